@@ -1,0 +1,46 @@
+//! Generates Rust bindings for Debian's MuJoCo 2.2.2 (`libmujoco-dev`) and links `libmujoco`.
+//!
+//! The bindings cover every `mj*` function, type and variable; `src/sim/ffi.rs` includes them and
+//! is the only module that touches them directly.
+
+use std::env;
+use std::path::{Path, PathBuf};
+
+const HEADER_HINT: &str = "MuJoCo headers not found (looked for mujoco/mujoco.h in /usr/include and \
+$MUJOCO_INCLUDE_DIR). On Debian/Ubuntu install them with:\n    \
+sudo apt-get install libmujoco-dev libclang-dev\n\
+(or run `make deps`, which installs every system package tempdata needs)";
+
+fn main() {
+    println!("cargo:rerun-if-changed=wrapper.h");
+    println!("cargo:rerun-if-env-changed=MUJOCO_INCLUDE_DIR");
+    println!("cargo:rerun-if-env-changed=MUJOCO_LIB_DIR");
+
+    let include_dir = env::var_os("MUJOCO_INCLUDE_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/include"));
+    if !include_dir.join("mujoco/mujoco.h").exists() {
+        // A panic in build.rs is how cargo reports a build-script failure; the message is the point.
+        panic!("{HEADER_HINT}");
+    }
+    if let Some(lib_dir) = env::var_os("MUJOCO_LIB_DIR") {
+        println!("cargo:rustc-link-search=native={}", Path::new(&lib_dir).display());
+    }
+    println!("cargo:rustc-link-lib=dylib=mujoco");
+
+    let bindings = bindgen::Builder::default()
+        .header("wrapper.h")
+        .clang_arg(format!("-I{}", include_dir.display()))
+        .allowlist_function("mj.*")
+        .allowlist_type("mj.*")
+        .allowlist_var("mj.*")
+        .default_enum_style(bindgen::EnumVariation::ModuleConsts)
+        .derive_default(true)
+        .layout_tests(false)
+        .generate()
+        .unwrap_or_else(|e| {
+            panic!("bindgen failed on the MuJoCo headers ({e}). bindgen needs libclang: sudo apt-get install libclang-dev")
+        });
+    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("mujoco_bindings.rs");
+    bindings.write_to_file(&out).expect("write MuJoCo bindings to OUT_DIR");
+}

@@ -1,0 +1,89 @@
+//! `tempdata collect`: generate a dataset with the D4RL procedure and write it atomically.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use tempdata::collect::{collect_maze2d, Maze2dConfig};
+use tempdata::envs::EnvId;
+
+use super::progress;
+use super::UsageError;
+
+#[derive(Debug, Args)]
+pub struct CollectArgs {
+    /// Environment to collect in (`tempdata envs` lists them). Only pointmaze-* can be
+    /// collected so far; AntMaze needs the ant expert controller.
+    #[arg(long)]
+    env: String,
+    /// Number of rows (steps) to record. D4RL's maze2d files hold 1,000,000 (umaze),
+    /// 2,000,000 (medium) and 4,000,000 (large).
+    #[arg(long, default_value_t = 1_000_000)]
+    steps: usize,
+    /// Seed of every random choice (start, targets, waypoint jitter, action noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output file (.hdf5); written to a temporary file first and renamed when complete.
+    #[arg(long)]
+    out: PathBuf,
+    /// Std of the Gaussian noise added to each action (D4RL `--noisy` = 0.5; 0 = clean).
+    #[arg(long, default_value_t = 0.5)]
+    action_noise: f64,
+    /// Worker threads (default: all cores). The file does not depend on this.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+impl CollectArgs {
+    /// The arguments of a default collection run (for `quickstart`).
+    pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.5, threads: None, quiet: false }
+    }
+}
+
+pub fn run(args: CollectArgs) -> anyhow::Result<()> {
+    let id = EnvId::parse(&args.env)?;
+    let EnvId::Point(variant) = id else {
+        return Err(UsageError(format!(
+            "collecting {} needs the trained ant controller, which tempdata does not have yet; \
+             use a D4RL antmaze file, or collect a pointmaze-* dataset",
+            id.name()
+        ))
+        .into());
+    };
+    if args.steps < 2 {
+        return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
+    }
+    if !(args.action_noise.is_finite() && args.action_noise >= 0.0) {
+        return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {}", args.action_noise)).into());
+    }
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
+    }
+    let mut cfg = Maze2dConfig::new(variant, args.steps, args.seed);
+    cfg.action_noise = args.action_noise;
+
+    let started = Instant::now();
+    let bar = progress::bar(args.steps as u64, "collect", args.quiet);
+    let (file, stats) = collect_maze2d(&cfg, &|n| bar.inc(n)).context("collecting")?;
+    bar.finish_and_clear();
+    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    if !args.quiet {
+        eprintln!(
+            "wrote {} rows to {} in {:.1} s: {} target segments, {} reached ({:.1}%), {} timed out",
+            stats.rows,
+            args.out.display(),
+            started.elapsed().as_secs_f64(),
+            stats.segments,
+            stats.solved,
+            100.0 * stats.solved as f64 / stats.segments.max(1) as f64,
+            stats.timed_out
+        );
+    }
+    Ok(())
+}

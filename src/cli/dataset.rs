@@ -1,0 +1,107 @@
+//! `tempdata dataset info`: summarise a D4RL file and check it against an environment.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use tempdata::data::{D4rlFile, Dataset, Summary};
+use tempdata::envs::EnvFactory;
+
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Print rows, transitions, trajectories, dimensions, value ranges and, with --env, whether
+    /// the file fits that environment and how much of its maze it covers. Exits with 3 if the
+    /// file is malformed or does not fit the environment.
+    Info(InfoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// A D4RL-format HDF5 file (ours or an original D4RL download).
+    file: PathBuf,
+    /// Check the file against this environment (D4RL ids such as antmaze-large-play-v2 work).
+    #[arg(long)]
+    env: Option<String>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+impl InfoArgs {
+    pub fn new(file: PathBuf, env: Option<String>) -> InfoArgs {
+        InfoArgs { file, env, json: false }
+    }
+}
+
+pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
+    match cmd {
+        DatasetCommand::Info(a) => info(a),
+    }
+}
+
+fn info(args: InfoArgs) -> anyhow::Result<()> {
+    let file = D4rlFile::read(&args.file)?;
+    let data = Dataset::from_d4rl(&file);
+    let mut summary = Summary::new(&file, &data);
+    if let Some(name) = &args.env {
+        let factory = EnvFactory::new(name)?;
+        let env = factory.make().context("making the environment")?;
+        summary.check_env(&file, &args.file, factory.spec(), env.maze());
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&args.file, &summary);
+    }
+    // A file that does not fit the environment is bad input for it, whatever the format says.
+    if let Some(mismatch) = summary.env.as_ref().and_then(|e| e.mismatch.clone()) {
+        anyhow::bail!(tempdata::data::DataError::EnvMismatch {
+            path: args.file.clone(),
+            env: summary.env.as_ref().map(|e| e.env.clone()).unwrap_or_default(),
+            what: mismatch,
+        });
+    }
+    Ok(())
+}
+
+fn print_summary(path: &std::path::Path, s: &Summary) {
+    println!("file           {}", path.display());
+    println!("rows           {}", s.rows);
+    println!("transitions    {}  (rows flagged timeouts and the last row start no transition)", s.transitions);
+    println!(
+        "trajectories   {}  (length min {} / mean {:.1} / max {})",
+        s.trajectories, s.trajectory_length_min, s.trajectory_length_mean, s.trajectory_length_max
+    );
+    println!("observations   {} dims", s.obs_dim);
+    println!("actions        {} dims, values in [{:.3}, {:.3}]", s.act_dim, s.action_min, s.action_max);
+    println!("rewards        sum {:.1}, {} nonzero", s.reward_sum, s.reward_nonzero);
+    println!("terminals      {}", s.terminals);
+    match s.timeouts {
+        Some(t) => println!("timeouts       {t}"),
+        None => println!("timeouts       (no key: trajectories split by observation jumps only)"),
+    }
+    println!("infos/goal     {}", if s.has_goals { "yes" } else { "no" });
+    println!("infos/qpos,qvel {}", if s.has_sim_state { "yes" } else { "no" });
+    if !s.extra_keys.is_empty() {
+        println!("other keys     {}", s.extra_keys.join(", "));
+    }
+    if !s.skipped_keys.is_empty() {
+        println!("not numeric    {} (not kept when copying)", s.skipped_keys.join(", "));
+    }
+    if let Some(e) = &s.env {
+        println!("--- check against {} ---", e.env);
+        match &e.mismatch {
+            Some(m) => println!("MISMATCH       {m}"),
+            None => {
+                println!("dimensions     ok");
+                println!("actions        {} entries outside the bounds{}", e.actions_out_of_bounds, if e.actions_out_of_bounds > 0 { " (clipped when used)" } else { "" });
+                println!("maze coverage  {}/{} open cells visited ({:.0}%)", e.cells_visited, e.open_cells, 100.0 * e.cells_visited as f64 / e.open_cells.max(1) as f64);
+                if let Some(t) = e.cells_targeted {
+                    println!("goal coverage  {}/{} open cells used as targets", t, e.open_cells);
+                }
+                println!("in walls       {} observations outside the open cells", e.positions_in_walls);
+            }
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! `tempdata envs`: the environment table.
+
+use clap::Args;
+use serde::Serialize;
+
+use tempdata::envs::{EnvFactory, EnvId};
+
+#[derive(Debug, Args)]
+pub struct EnvsArgs {
+    /// Print the table as JSON (one object per environment).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct EnvRow {
+    name: String,
+    d4rl_id: String,
+    obs_dim: usize,
+    act_dim: usize,
+    action_low: f32,
+    action_high: f32,
+    max_episode_steps: usize,
+    success_radius: f64,
+    maze_cells: String,
+}
+
+pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
+    let mut rows = Vec::new();
+    for id in EnvId::all() {
+        let f = EnvFactory::from_id(id)?;
+        let s = f.spec();
+        let maze = f.make()?.maze().grid.clone();
+        rows.push(EnvRow {
+            name: s.name.clone(),
+            d4rl_id: s.d4rl_id.clone(),
+            obs_dim: s.obs_dim,
+            act_dim: s.act_dim,
+            action_low: s.action_low[0],
+            action_high: s.action_high[0],
+            max_episode_steps: s.max_episode_steps,
+            success_radius: s.success_radius,
+            maze_cells: format!("{}x{}", maze.rows(), maze.cols()),
+        });
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    println!("{:<18} {:<26} {:>4} {:>4} {:>8} {:>6} {:>7} {:>6}", "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze");
+    for r in rows {
+        println!(
+            "{:<18} {:<26} {:>4} {:>4} {:>8} {:>6} {:>7} {:>6}",
+            r.name,
+            r.d4rl_id,
+            r.obs_dim,
+            r.act_dim,
+            format!("[{},{}]", r.action_low, r.action_high),
+            r.max_episode_steps,
+            format!("<={}", r.success_radius),
+            r.maze_cells
+        );
+    }
+    Ok(())
+}

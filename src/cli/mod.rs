@@ -1,0 +1,84 @@
+//! Command-line interface: one file per command. Arguments are parsed by clap here, checked and
+//! resolved in each command, and every failure reaches `main` as an error with context.
+
+mod bench;
+mod collect;
+mod dataset;
+mod envs;
+mod progress;
+mod quickstart;
+
+use clap::{Parser, Subcommand};
+
+use tempdata::data::DataError;
+use tempdata::envs::EnvError;
+use tempdata::sim::SimError;
+
+/// tempdata: offline goal-conditioned RL on MuJoCo, in one binary.
+///
+/// Environments re-create the D4RL benchmarks (PointMaze/maze2d, AntMaze) in-process, datasets
+/// are D4RL HDF5 files (the real ones or ones tempdata collects), and every command is
+/// reproducible from its seed.
+///
+/// Exit codes: 0 success, 1 failure, 2 bad usage, 3 bad input file, 4 simulator failure.
+#[derive(Debug, Parser)]
+#[command(name = "tempdata", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// List the environments with their dimensions and episode lengths.
+    Envs(envs::EnvsArgs),
+    /// Generate a D4RL-format dataset by running the D4RL collection procedure.
+    Collect(collect::CollectArgs),
+    /// Inspect and check dataset files.
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
+    /// Measure simulator and environment throughput.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// The default end-to-end job: collect a small pointmaze-umaze dataset and summarise it.
+    Quickstart(quickstart::QuickstartArgs),
+}
+
+/// Runs one parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Envs(a) => envs::run(a),
+        Command::Collect(a) => collect::run(a),
+        Command::Dataset(c) => dataset::run(c),
+        Command::Bench(c) => bench::run(c),
+        Command::Quickstart(a) => quickstart::run(a),
+    }
+}
+
+/// Maps an error to the documented exit status by the first typed error in its chain.
+pub fn exit_code(err: &anyhow::Error) -> i32 {
+    for cause in err.chain() {
+        if cause.downcast_ref::<DataError>().is_some() {
+            return tempdata::EXIT_BAD_INPUT;
+        }
+        if cause.downcast_ref::<SimError>().is_some() {
+            return tempdata::EXIT_SIM;
+        }
+        if let Some(e) = cause.downcast_ref::<EnvError>() {
+            return match e {
+                EnvError::Sim(_) => tempdata::EXIT_SIM,
+                EnvError::Unknown { .. } => tempdata::EXIT_USAGE,
+                _ => tempdata::EXIT_FAILURE,
+            };
+        }
+        if cause.downcast_ref::<UsageError>().is_some() {
+            return tempdata::EXIT_USAGE;
+        }
+    }
+    tempdata::EXIT_FAILURE
+}
+
+/// An argument value that parsed but makes no sense (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);

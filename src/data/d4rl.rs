@@ -1,0 +1,397 @@
+//! The D4RL HDF5 format: read, validate, write.
+//!
+//! Layout (benchmarks.md §1.7): `observations (N, obs_dim)`, `actions (N, act_dim)`, `rewards (N,)`,
+//! `terminals (N,)`, optional `timeouts (N,)`, optional `infos/goal (N, 2)`, `infos/qpos`,
+//! `infos/qvel`. Any other numeric dataset is carried along unchanged, so reading a file and
+//! writing it back loses nothing. Floats of any width are read as `f32`; flags may be stored as
+//! bool, integer or float (D4RL's relabel scripts store terminals as float).
+
+use std::fs;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use hdf5::types::TypeDescriptor;
+use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
+
+use super::error::DataError;
+use super::matrix::Matrix;
+use crate::envs::EnvSpec;
+
+/// The keys the reader interprets; everything else is an [`ExtraArray`].
+const KNOWN_KEYS: [&str; 8] =
+    ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel"];
+
+/// A D4RL dataset file in memory, one entry per row.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct D4rlFile {
+    pub observations: Matrix,
+    pub actions: Matrix,
+    pub rewards: Vec<f32>,
+    /// D4RL terminals (for AntMaze: "within 0.5 of the eval goal at the next state", not an end).
+    pub terminals: Vec<bool>,
+    /// True on the last row of each collection episode, when the file has the key.
+    pub timeouts: Option<Vec<bool>>,
+    /// `infos/goal`: the collection target of each row.
+    pub goals: Option<Matrix>,
+    /// `infos/qpos` / `infos/qvel`: the full simulator state of each row.
+    pub qpos: Option<Matrix>,
+    pub qvel: Option<Matrix>,
+    /// Other numeric datasets, kept so that a copy loses nothing.
+    pub extra: Vec<ExtraArray>,
+    /// Keys that were present but not numeric (strings, compounds): reported, not kept.
+    pub skipped_keys: Vec<String>,
+}
+
+/// A dataset the reader does not interpret, kept verbatim.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExtraArray {
+    /// Full HDF5 path inside the file, e.g. `infos/action_log_probs`.
+    pub key: String,
+    pub shape: Vec<usize>,
+    pub values: ExtraValues,
+}
+
+/// The element types an [`ExtraArray`] can hold.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExtraValues {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    I64(Vec<i64>),
+    U64(Vec<u64>),
+    Bool(Vec<bool>),
+}
+
+impl D4rlFile {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.observations.rows
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Reads and validates a D4RL file.
+    pub fn read(path: &Path) -> Result<D4rlFile, DataError> {
+        check_signature(path)?;
+        let file = hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
+        let r = Reader { file: &file, path };
+
+        let observations = r.matrix("observations")?.ok_or_else(|| r.missing("observations"))?;
+        let n = observations.rows;
+        if n == 0 {
+            return Err(DataError::Empty { path: path.to_path_buf() });
+        }
+        let actions = r.matrix("actions")?.ok_or_else(|| r.missing("actions"))?;
+        let rewards = r.vector("rewards")?.ok_or_else(|| r.missing("rewards"))?;
+        let terminals = r.flags("terminals")?.ok_or_else(|| r.missing("terminals"))?;
+        let timeouts = r.flags("timeouts")?;
+        let goals = r.matrix("infos/goal")?;
+        let qpos = r.matrix("infos/qpos")?;
+        let qvel = r.matrix("infos/qvel")?;
+
+        let rows = |key: &str, len: usize| -> Result<(), DataError> {
+            if len == n {
+                Ok(())
+            } else {
+                Err(DataError::LengthMismatch { path: path.to_path_buf(), key: key.into(), len, expected: n })
+            }
+        };
+        rows("actions", actions.rows)?;
+        rows("rewards", rewards.len())?;
+        rows("terminals", terminals.len())?;
+        if let Some(t) = &timeouts {
+            rows("timeouts", t.len())?;
+        }
+        for (key, m) in [("infos/goal", &goals), ("infos/qpos", &qpos), ("infos/qvel", &qvel)] {
+            if let Some(m) = m {
+                rows(key, m.rows)?;
+            }
+        }
+        for (key, m) in [("observations", Some(&observations)), ("actions", Some(&actions)), ("infos/goal", goals.as_ref()), ("infos/qpos", qpos.as_ref()), ("infos/qvel", qvel.as_ref())] {
+            if let Some((row, col, value)) = m.and_then(Matrix::find_non_finite) {
+                return Err(DataError::NonFinite { path: path.to_path_buf(), key: key.into(), row, col, value: value as f64 });
+            }
+        }
+        if let Some(row) = rewards.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::NonFinite { path: path.to_path_buf(), key: "rewards".into(), row, col: 0, value: rewards[row] as f64 });
+        }
+
+        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, ..Default::default() };
+        let mut keys = Vec::new();
+        collect_dataset_keys(&file, "", &mut keys).map_err(|e| DataError::hdf5(path, "listing datasets", e))?;
+        for key in keys.into_iter().filter(|k| !KNOWN_KEYS.contains(&k.as_str())) {
+            match r.extra(&key)? {
+                Some(x) => out.extra.push(x),
+                None => out.skipped_keys.push(key),
+            }
+        }
+        Ok(out)
+    }
+
+    /// Checks internal consistency (the reader guarantees it for files; this covers files built
+    /// in memory before they are written).
+    pub fn check_consistent(&self) -> Result<(), String> {
+        let n = self.len();
+        let mut lens = vec![("actions", self.actions.rows), ("rewards", self.rewards.len()), ("terminals", self.terminals.len())];
+        if let Some(t) = &self.timeouts {
+            lens.push(("timeouts", t.len()));
+        }
+        for (key, m) in [("infos/goal", &self.goals), ("infos/qpos", &self.qpos), ("infos/qvel", &self.qvel)] {
+            if let Some(m) = m {
+                lens.push((key, m.rows));
+            }
+        }
+        match lens.into_iter().find(|&(_, len)| len != n) {
+            Some((key, len)) => Err(format!("{key} has {len} rows, observations has {n}")),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks the file against an environment: observation and action widths, goal width.
+    /// Action values outside the bounds are not an error (they are clipped when used); see
+    /// [`D4rlFile::actions_out_of_bounds`].
+    pub fn check_env(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
+        let mismatch = |what: String| DataError::EnvMismatch { path: path.to_path_buf(), env: spec.name.clone(), what };
+        if self.observations.cols != spec.obs_dim {
+            return Err(mismatch(format!("observations have {} columns, the environment observes {}", self.observations.cols, spec.obs_dim)));
+        }
+        if self.actions.cols != spec.act_dim {
+            return Err(mismatch(format!("actions have {} columns, the environment takes {}", self.actions.cols, spec.act_dim)));
+        }
+        if let Some(g) = &self.goals {
+            if g.cols != 2 {
+                return Err(mismatch(format!("infos/goal has {} columns, expected 2 (goal x, y)", g.cols)));
+            }
+        }
+        Ok(())
+    }
+
+    /// How many action entries lie outside the environment's bounds (beyond 1e-6).
+    pub fn actions_out_of_bounds(&self, spec: &EnvSpec) -> usize {
+        let cols = self.actions.cols.min(spec.act_dim);
+        (0..self.actions.rows)
+            .flat_map(|i| (0..cols).map(move |j| (i, j)))
+            .filter(|&(i, j)| {
+                let a = self.actions.row(i)[j];
+                a < spec.action_low[j] - 1e-6 || a > spec.action_high[j] + 1e-6
+            })
+            .count()
+    }
+
+    /// Writes the file atomically: to a temporary file beside `path`, renamed into place only
+    /// once complete, so an interrupted write never leaves a half-written dataset.
+    pub fn write(&self, path: &Path) -> Result<(), DataError> {
+        self.check_consistent().map_err(|what| DataError::Hdf5 {
+            path: path.to_path_buf(),
+            context: "checking the dataset before writing".into(),
+            message: what,
+        })?;
+        let io = |source| DataError::Io { path: path.to_path_buf(), source };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            fs::create_dir_all(dir).map_err(io)?;
+        }
+        let tmp = temp_path(path);
+        let result = self.write_to(&tmp);
+        let result = result.and_then(|()| fs::rename(&tmp, path).map_err(io));
+        if result.is_err() {
+            let _ = fs::remove_file(&tmp);
+        }
+        result
+    }
+
+    fn write_to(&self, tmp: &Path) -> Result<(), DataError> {
+        let err = |ctx: &str, e: hdf5::Error| DataError::hdf5(tmp, ctx, e);
+        let file = hdf5::File::create(tmp).map_err(|e| err("creating the file", e))?;
+        let put_matrix = |key: &str, m: &Matrix| -> Result<(), DataError> {
+            let view = ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
+            file.new_dataset_builder().with_data(view).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
+        };
+        let put_vec = |key: &str, v: &[f32]| -> Result<(), DataError> {
+            file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
+        };
+        let put_flags = |key: &str, v: &[bool]| -> Result<(), DataError> {
+            file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
+        };
+        put_matrix("observations", &self.observations)?;
+        put_matrix("actions", &self.actions)?;
+        put_vec("rewards", &self.rewards)?;
+        put_flags("terminals", &self.terminals)?;
+        if let Some(t) = &self.timeouts {
+            put_flags("timeouts", t)?;
+        }
+        let has_infos = self.goals.is_some() || self.qpos.is_some() || self.qvel.is_some() || self.extra.iter().any(|x| x.key.starts_with("infos/"));
+        if has_infos {
+            file.create_group("infos").map_err(|e| err("creating group infos", e))?;
+        }
+        for (key, m) in [("infos/goal", &self.goals), ("infos/qpos", &self.qpos), ("infos/qvel", &self.qvel)] {
+            if let Some(m) = m {
+                put_matrix(key, m)?;
+            }
+        }
+        for x in &self.extra {
+            ensure_groups(&file, &x.key).map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
+            let shape = IxDyn(&x.shape);
+            let res = match &x.values {
+                ExtraValues::F32(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+                ExtraValues::F64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+                ExtraValues::I64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+                ExtraValues::U64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+                ExtraValues::Bool(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+            };
+            res.map_err(|e| err(&format!("writing {}", x.key), e))?;
+        }
+        file.flush().map_err(|e| err("flushing", e))?;
+        Ok(())
+    }
+}
+
+fn shape_err(path: &Path, x: &ExtraArray, e: ndarray::ShapeError) -> DataError {
+    DataError::Shape { path: path.to_path_buf(), key: x.key.clone(), shape: x.shape.clone(), expected: format!("a shape matching its {} values ({e})", extra_len(&x.values)) }
+}
+
+fn extra_len(v: &ExtraValues) -> usize {
+    match v {
+        ExtraValues::F32(v) => v.len(),
+        ExtraValues::F64(v) => v.len(),
+        ExtraValues::I64(v) => v.len(),
+        ExtraValues::U64(v) => v.len(),
+        ExtraValues::Bool(v) => v.len(),
+    }
+}
+
+/// `dir/.name.tmp-PID`: same folder (so the rename is atomic), hidden, unique per process.
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "dataset".into());
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// HDF5 files start with an 8-byte signature at offset 0, 512, 1024, 2048, ... (after an
+/// optional user block). Checking it first turns "not HDF5" into a clear message.
+fn check_signature(path: &Path) -> Result<(), DataError> {
+    const SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
+    let io = |source| DataError::Io { path: path.to_path_buf(), source };
+    let mut f = fs::File::open(path).map_err(io)?;
+    let mut head = Vec::new();
+    f.by_ref().take(1 << 16).read_to_end(&mut head).map_err(io)?;
+    let mut offset = 0usize;
+    while offset + 8 <= head.len() {
+        if head[offset..offset + 8] == SIGNATURE {
+            return Ok(());
+        }
+        offset = if offset == 0 { 512 } else { offset * 2 };
+    }
+    Err(DataError::NotHdf5 { path: path.to_path_buf() })
+}
+
+fn collect_dataset_keys(group: &hdf5::Group, prefix: &str, out: &mut Vec<String>) -> hdf5::Result<()> {
+    for name in group.member_names()? {
+        let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
+        if let Ok(sub) = group.group(&name) {
+            collect_dataset_keys(&sub, &full, out)?;
+        } else {
+            out.push(full);
+        }
+    }
+    Ok(())
+}
+
+fn ensure_groups(file: &hdf5::File, key: &str) -> hdf5::Result<()> {
+    let parts: Vec<&str> = key.split('/').collect();
+    let mut path = String::new();
+    for part in &parts[..parts.len().saturating_sub(1)] {
+        if !path.is_empty() {
+            path.push('/');
+        }
+        path.push_str(part);
+        if !file.link_exists(&path) {
+            file.create_group(&path)?;
+        }
+    }
+    Ok(())
+}
+
+/// Typed access to one open file, with errors that name the file and key.
+struct Reader<'a> {
+    file: &'a hdf5::File,
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn missing(&self, key: &str) -> DataError {
+        DataError::MissingKey { path: self.path.to_path_buf(), key: key.into() }
+    }
+
+    fn open(&self, key: &str) -> Result<Option<(hdf5::Dataset, TypeDescriptor)>, DataError> {
+        if !self.file.link_exists(key) {
+            return Ok(None);
+        }
+        let ds = self.file.dataset(key).map_err(|e| DataError::hdf5(self.path, format!("opening dataset {key}"), e))?;
+        let ty = ds.dtype().and_then(|t| t.to_descriptor()).map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
+        Ok(Some((ds, ty)))
+    }
+
+    fn wrong_type(&self, key: &str, found: &TypeDescriptor, expected: &str) -> DataError {
+        DataError::WrongDtype { path: self.path.to_path_buf(), key: key.into(), found: found.to_string(), expected: expected.into() }
+    }
+
+    fn read_f32(&self, key: &str, ds: &hdf5::Dataset, ty: &TypeDescriptor) -> Result<Vec<f32>, DataError> {
+        match ty {
+            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => {
+                ds.read_raw::<f32>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))
+            }
+            TypeDescriptor::Boolean => Ok(ds
+                .read_raw::<bool>()
+                .map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))?
+                .into_iter()
+                .map(|b| b as u8 as f32)
+                .collect()),
+            other => Err(self.wrong_type(key, other, "a numeric type (float, integer or bool)")),
+        }
+    }
+
+    /// A 2-D numeric dataset as an f32 matrix (1-D datasets count as one column).
+    fn matrix(&self, key: &str) -> Result<Option<Matrix>, DataError> {
+        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let shape = ds.shape();
+        let (rows, cols) = match shape.as_slice() {
+            [r, c] => (*r, *c),
+            _ => {
+                return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "2 dimensions (rows, columns)".into() })
+            }
+        };
+        if !matches!(ty, TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_)) {
+            return Err(self.wrong_type(key, &ty, "float"));
+        }
+        Ok(Some(Matrix::new(rows, cols, self.read_f32(key, &ds, &ty)?)))
+    }
+
+    /// A per-row scalar: shape (N,) or (N, 1).
+    fn vector(&self, key: &str) -> Result<Option<Vec<f32>>, DataError> {
+        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let shape = ds.shape();
+        if !(shape.len() == 1 || (shape.len() == 2 && shape[1] == 1)) {
+            return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "(N,) or (N, 1)".into() });
+        }
+        Ok(Some(self.read_f32(key, &ds, &ty)?))
+    }
+
+    fn flags(&self, key: &str) -> Result<Option<Vec<bool>>, DataError> {
+        Ok(self.vector(key)?.map(|v| v.into_iter().map(|x| x != 0.0).collect()))
+    }
+
+    /// Any other dataset, kept verbatim if numeric; `None` for types we do not carry.
+    fn extra(&self, key: &str) -> Result<Option<ExtraArray>, DataError> {
+        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let e = |err| DataError::hdf5(self.path, format!("reading {key}"), err);
+        let values = match ty {
+            TypeDescriptor::Float(hdf5::types::FloatSize::U4) => ExtraValues::F32(ds.read_raw().map_err(e)?),
+            TypeDescriptor::Float(_) => ExtraValues::F64(ds.read_raw().map_err(e)?),
+            TypeDescriptor::Integer(_) => ExtraValues::I64(ds.read_raw().map_err(e)?),
+            TypeDescriptor::Unsigned(_) => ExtraValues::U64(ds.read_raw().map_err(e)?),
+            TypeDescriptor::Boolean => ExtraValues::Bool(ds.read_raw().map_err(e)?),
+            _ => return Ok(None),
+        };
+        Ok(Some(ExtraArray { key: key.into(), shape: ds.shape(), values }))
+    }
+}

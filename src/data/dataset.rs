@@ -1,0 +1,169 @@
+//! The in-memory transition dataset that agents sample from.
+//!
+//! Built from a D4RL file the way HIQL/HILP/TempDATA build theirs (benchmarks.md §1.7):
+//! `d4rl.qlearning_dataset` pairs row i with row i + 1 and drops rows flagged `timeouts`, then a
+//! trajectory ends wherever the next transition does not start where this one ended
+//! (‖obs[i+1] − next_obs[i]‖ > 1e-6), and at the last transition. This one rule splits maze2d,
+//! AntMaze and our own files alike, with or without a `timeouts` key.
+
+use std::ops::Range;
+
+use super::d4rl::D4rlFile;
+use super::matrix::Matrix;
+
+/// Observation jump (L2) above which two consecutive transitions belong to different trajectories.
+pub const DISCONTINUITY_EPS: f32 = 1e-6;
+
+/// Transitions in struct-of-arrays form, with per-transition trajectory bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    pub observations: Matrix,
+    pub next_observations: Matrix,
+    pub actions: Matrix,
+    pub rewards: Vec<f32>,
+    /// The file's `terminals` (kept for reward-based tasks; goal-conditioned agents ignore them).
+    pub terminals: Vec<bool>,
+    /// True on the last transition of each trajectory.
+    pub dones: Vec<bool>,
+    /// `infos/goal` of each transition, when the file has it.
+    pub goals: Option<Matrix>,
+    /// Index of each transition's trajectory in `trajectories`.
+    traj_index: Vec<u32>,
+    trajectories: Vec<Range<usize>>,
+}
+
+impl Dataset {
+    /// Converts a file's rows into transitions and splits them into trajectories.
+    pub fn from_d4rl(file: &D4rlFile) -> Dataset {
+        let n = file.len();
+        let timeout = |i: usize| file.timeouts.as_ref().is_some_and(|t| t[i]);
+        let keep: Vec<usize> = (0..n.saturating_sub(1)).filter(|&i| !timeout(i)).collect();
+
+        let obs_dim = file.observations.cols;
+        let mut observations = Matrix::with_cols(obs_dim);
+        let mut next_observations = Matrix::with_cols(obs_dim);
+        let mut actions = Matrix::with_cols(file.actions.cols);
+        let mut goals = file.goals.as_ref().map(|g| Matrix::with_cols(g.cols));
+        let (mut rewards, mut terminals) = (Vec::with_capacity(keep.len()), Vec::with_capacity(keep.len()));
+        for &i in &keep {
+            observations.push_row(file.observations.row(i));
+            next_observations.push_row(file.observations.row(i + 1));
+            actions.push_row(file.actions.row(i));
+            rewards.push(file.rewards[i]);
+            terminals.push(file.terminals[i]);
+            if let (Some(out), Some(src)) = (goals.as_mut(), file.goals.as_ref()) {
+                out.push_row(src.row(i));
+            }
+        }
+        let m = keep.len();
+        let dones: Vec<bool> = (0..m)
+            .map(|i| i + 1 == m || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS)
+            .collect();
+        Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals)
+    }
+
+    /// Builds a dataset from transitions whose trajectory ends are already known.
+    pub fn assemble(
+        observations: Matrix,
+        next_observations: Matrix,
+        actions: Matrix,
+        rewards: Vec<f32>,
+        terminals: Vec<bool>,
+        dones: Vec<bool>,
+        goals: Option<Matrix>,
+    ) -> Dataset {
+        let mut trajectories = Vec::new();
+        let mut traj_index = Vec::with_capacity(dones.len());
+        let mut start = 0;
+        for (i, &done) in dones.iter().enumerate() {
+            traj_index.push(trajectories.len() as u32);
+            if done {
+                trajectories.push(start..i + 1);
+                start = i + 1;
+            }
+        }
+        if start < dones.len() {
+            trajectories.push(start..dones.len());
+        }
+        Dataset { observations, next_observations, actions, rewards, terminals, dones, goals, traj_index, trajectories }
+    }
+
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.dones.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.dones.is_empty()
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.observations.cols
+    }
+
+    pub fn act_dim(&self) -> usize {
+        self.actions.cols
+    }
+
+    /// The trajectories, as ranges of transition indices.
+    pub fn trajectories(&self) -> &[Range<usize>] {
+        &self.trajectories
+    }
+
+    /// The transition range of the trajectory that transition `i` belongs to.
+    pub fn trajectory_of(&self, i: usize) -> Range<usize> {
+        self.trajectories[self.traj_index[i] as usize].clone()
+    }
+
+    /// Index of the last transition of `i`'s trajectory (the furthest "future" goal for `i`).
+    pub fn trajectory_end(&self, i: usize) -> usize {
+        self.trajectory_of(i).end - 1
+    }
+}
+
+fn l2(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Nine rows with a large (but real) step 3→10 and a timeout flag on row 6 (12→20).
+    fn file() -> D4rlFile {
+        let xs = [0.0f32, 1.0, 2.0, 3.0, 10.0, 11.0, 12.0, 20.0, 21.0];
+        let n = xs.len();
+        D4rlFile {
+            observations: Matrix::new(n, 1, xs.to_vec()),
+            actions: Matrix::new(n, 1, vec![0.5; n]),
+            rewards: vec![0.0; n],
+            terminals: vec![false; n],
+            timeouts: Some((0..n).map(|i| i == 6).collect()),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn splits_on_discontinuities_and_drops_timeout_rows() {
+        let d = Dataset::from_d4rl(&file());
+        // Rows 0..7 give transitions 0→1 ... 7→8 except the timeout row 6 (12→20).
+        assert_eq!(d.len(), 7);
+        // A big step inside a transition is not a split; the dropped timeout row makes one.
+        assert_eq!(d.next_observations.row(3), &[10.0]);
+        assert_eq!(d.trajectories(), &[0..6, 6..7]);
+        assert_eq!(d.trajectory_end(4), 5);
+        assert_eq!(d.trajectory_of(6), 6..7);
+        assert!(d.dones[5] && d.dones[6] && !d.dones[3] && !d.dones[0]);
+    }
+
+    #[test]
+    fn without_timeouts_rows_chain_into_one_trajectory() {
+        let mut f = file();
+        f.timeouts = None;
+        let d = Dataset::from_d4rl(&f);
+        assert_eq!(d.len(), 8);
+        assert_eq!(d.trajectories(), &[0..8]);
+        // Consecutive rows always chain, so without timeouts the file is one trajectory.
+        assert!(d.dones[7] && d.dones.iter().filter(|&&x| x).count() == 1);
+    }
+}

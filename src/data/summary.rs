@@ -1,0 +1,112 @@
+//! What `tempdata dataset info` reports: sizes, trajectory lengths, value ranges, and checks
+//! against an environment (dimensions, action bounds, maze coverage).
+
+use serde::Serialize;
+
+use super::d4rl::D4rlFile;
+use super::dataset::Dataset;
+use crate::envs::{EnvSpec, Maze};
+
+/// A dataset's vital statistics.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    pub rows: usize,
+    pub transitions: usize,
+    pub trajectories: usize,
+    pub trajectory_length_min: usize,
+    pub trajectory_length_mean: f64,
+    pub trajectory_length_max: usize,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub action_min: f32,
+    pub action_max: f32,
+    pub reward_sum: f64,
+    pub reward_nonzero: usize,
+    pub terminals: usize,
+    pub timeouts: Option<usize>,
+    pub has_goals: bool,
+    pub has_sim_state: bool,
+    pub extra_keys: Vec<String>,
+    pub skipped_keys: Vec<String>,
+    pub env: Option<EnvCheck>,
+}
+
+/// Checks of a dataset against one environment.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EnvCheck {
+    pub env: String,
+    /// `None` when the widths match; the reason otherwise.
+    pub mismatch: Option<String>,
+    /// Action entries outside the environment's bounds (clipped when used).
+    pub actions_out_of_bounds: usize,
+    pub open_cells: usize,
+    /// Open maze cells that some observation lies in.
+    pub cells_visited: usize,
+    /// Open maze cells that some `infos/goal` target lies in.
+    pub cells_targeted: Option<usize>,
+    /// Observations whose x-y is inside a wall or outside the maze (should be ~0).
+    pub positions_in_walls: usize,
+}
+
+impl Summary {
+    pub fn new(file: &D4rlFile, data: &Dataset) -> Summary {
+        let lens: Vec<usize> = data.trajectories().iter().map(|r| r.len()).collect();
+        let (amin, amax) = file.actions.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &a| (lo.min(a), hi.max(a)));
+        Summary {
+            rows: file.len(),
+            transitions: data.len(),
+            trajectories: lens.len(),
+            trajectory_length_min: lens.iter().copied().min().unwrap_or(0),
+            trajectory_length_mean: if lens.is_empty() { 0.0 } else { lens.iter().sum::<usize>() as f64 / lens.len() as f64 },
+            trajectory_length_max: lens.iter().copied().max().unwrap_or(0),
+            obs_dim: file.observations.cols,
+            act_dim: file.actions.cols,
+            action_min: amin,
+            action_max: amax,
+            reward_sum: file.rewards.iter().map(|&r| r as f64).sum(),
+            reward_nonzero: file.rewards.iter().filter(|&&r| r != 0.0).count(),
+            terminals: file.terminals.iter().filter(|&&t| t).count(),
+            timeouts: file.timeouts.as_ref().map(|t| t.iter().filter(|&&x| x).count()),
+            has_goals: file.goals.is_some(),
+            has_sim_state: file.qpos.is_some() && file.qvel.is_some(),
+            extra_keys: file.extra.iter().map(|x| x.key.clone()).collect(),
+            skipped_keys: file.skipped_keys.clone(),
+            env: None,
+        }
+    }
+
+    /// Adds the checks against an environment (`path` only labels the mismatch message).
+    pub fn check_env(&mut self, file: &D4rlFile, path: &std::path::Path, spec: &EnvSpec, maze: &Maze) {
+        let mismatch = file.check_env(path, spec).err().map(|e| e.to_string());
+        let open = maze.grid.open_cells();
+        let mut visited = vec![false; maze.grid.rows() * maze.grid.cols()];
+        let mut in_walls = 0;
+        if mismatch.is_none() {
+            for i in 0..file.len() {
+                let o = file.observations.row(i);
+                match maze.cell_at([o[0] as f64, o[1] as f64]) {
+                    Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
+                    _ => in_walls += 1,
+                }
+            }
+        }
+        let targeted = file.goals.as_ref().filter(|g| g.cols == 2).map(|g| {
+            let mut hit = vec![false; visited.len()];
+            for i in 0..g.rows {
+                if let Some((r, c)) = maze.cell_at([g.row(i)[0] as f64, g.row(i)[1] as f64]) {
+                    hit[r * maze.grid.cols() + c] = true;
+                }
+            }
+            open.iter().filter(|&&(r, c)| hit[r * maze.grid.cols() + c]).count()
+        });
+        self.env = Some(EnvCheck {
+            env: spec.name.clone(),
+            actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 },
+            mismatch,
+            open_cells: open.len(),
+            cells_visited: open.iter().filter(|&&(r, c)| visited[r * maze.grid.cols() + c]).count(),
+            cells_targeted: targeted,
+            positions_in_walls: in_walls,
+        });
+    }
+}

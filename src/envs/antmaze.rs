@@ -1,0 +1,331 @@
+//! `antmaze-{umaze,medium,large,ultra}`: the D4RL AntMaze ant (v2) and AntMaze-Ultra (v0).
+//!
+//! Observation 29 = qpos (15) ++ qvel (14), x-y included, no goal appended (D4RL `eval=True`).
+//! Action 8 in [-1, 1], ctrl = 30·a. Maze cells are 4 m; the world origin is the reset cell.
+//! Facts: benchmarks.md §1.
+
+use std::fmt::Write as _;
+use std::sync::Arc;
+
+use rand::Rng as _;
+use rand_distr::StandardNormal;
+
+use super::layouts;
+use super::maze::{Cell, Grid, Maze, MazeFrame};
+use super::{clip_action, dist2, Env, EnvError, EnvSpec, Step};
+use crate::rng::{self, Rng};
+use crate::sim::{Data, Model, SimState};
+
+/// Our ant MJCF; walls are spliced in at the marker.
+const ANT_XML: &str = include_str!("../../assets/ant.xml");
+const WALL_MARKER: &str = "<!-- MAZE_WALLS -->";
+/// D4RL `maze_size_scaling`.
+pub const MAZE_SCALE: f64 = 4.0;
+/// D4RL `maze_height` (walls are `MAZE_HEIGHT * MAZE_SCALE` = 2 m tall).
+const MAZE_HEIGHT: f64 = 0.5;
+/// Episode success / termination radius around the target, in metres.
+const SUCCESS_RADIUS: f64 = 0.5;
+/// Env step = 5 physics steps of 0.02 s.
+const FRAME_SKIP: usize = 5;
+/// `NormalizedBoxEnv` maps [-1, 1] onto the motors' [-30, 30].
+const CTRL_SCALE: f64 = 30.0;
+
+/// The four AntMaze layouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AntMazeVariant {
+    UMaze,
+    Medium,
+    Large,
+    Ultra,
+}
+
+impl AntMazeVariant {
+    pub const ALL: [AntMazeVariant; 4] =
+        [AntMazeVariant::UMaze, AntMazeVariant::Medium, AntMazeVariant::Large, AntMazeVariant::Ultra];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            AntMazeVariant::UMaze => "antmaze-umaze",
+            AntMazeVariant::Medium => "antmaze-medium",
+            AntMazeVariant::Large => "antmaze-large",
+            AntMazeVariant::Ultra => "antmaze-ultra",
+        }
+    }
+
+    /// The data-generation map (several G cells for medium / large / ultra).
+    pub fn generation_grid(self) -> Grid {
+        layouts::grid(match self {
+            AntMazeVariant::UMaze => layouts::ANT_UMAZE,
+            AntMazeVariant::Medium => layouts::ANT_MEDIUM,
+            AntMazeVariant::Large => layouts::ANT_LARGE,
+            AntMazeVariant::Ultra => layouts::ANT_ULTRA,
+        })
+    }
+
+    /// The evaluation map (`*_TEST`), with the single evaluation goal cell.
+    pub fn test_grid(self) -> Grid {
+        match self {
+            AntMazeVariant::UMaze => layouts::grid(layouts::ANT_UMAZE),
+            AntMazeVariant::Medium => layouts::with_single_goal(&self.generation_grid(), (6, 6)),
+            AntMazeVariant::Large => layouts::with_single_goal(&self.generation_grid(), (7, 9)),
+            AntMazeVariant::Ultra => layouts::grid(layouts::ANT_ULTRA_TEST),
+        }
+    }
+
+    /// Ultra's maze_env (from TAP) shifts cell coordinates by −S/8 and draws its cell noise
+    /// centred; the D4RL mazes use the cell corner.
+    fn is_ultra(self) -> bool {
+        self == AntMazeVariant::Ultra
+    }
+
+    pub fn maze(self) -> Maze {
+        let grid = self.test_grid();
+        let (r, c) = grid.reset_cell().expect("invariant: every AntMaze layout has an R cell");
+        Maze { grid, frame: MazeFrame::Ant { scale: MAZE_SCALE, torso: [c as f64 * MAZE_SCALE, r as f64 * MAZE_SCALE] } }
+    }
+
+    pub fn max_episode_steps(self) -> usize {
+        match self {
+            AntMazeVariant::UMaze => 700,
+            AntMazeVariant::Medium | AntMazeVariant::Large => 1000,
+            AntMazeVariant::Ultra => 2000,
+        }
+    }
+
+    pub fn spec(self) -> EnvSpec {
+        let d4rl = match self {
+            AntMazeVariant::Ultra => "antmaze-ultra-diverse-v0".to_string(),
+            _ => format!("{}-diverse-v2", self.name()),
+        };
+        EnvSpec {
+            name: self.name().into(),
+            d4rl_id: d4rl,
+            obs_dim: 29,
+            act_dim: 8,
+            action_low: vec![-1.0; 8],
+            action_high: vec![1.0; 8],
+            max_episode_steps: self.max_episode_steps(),
+            success_radius: SUCCESS_RADIUS,
+            terminate_on_success: true,
+            control_dt: 0.02 * FRAME_SKIP as f64,
+        }
+    }
+
+    /// D4RL `_rowcol_to_xy`: the cell's corner-based coordinates, optionally with the collection
+    /// noise (U[0, S/4) per axis for v2; U[−S/8, S/8) and a −S/8 shift for ultra).
+    pub fn rowcol_to_xy(self, maze: &Maze, (r, c): (usize, usize), rng: Option<&mut Rng>) -> [f64; 2] {
+        let base = maze.cell_center((r, c));
+        let shift = if self.is_ultra() { -0.125 * MAZE_SCALE } else { 0.0 };
+        let mut xy = [base[0] + shift, base[1] + shift];
+        if let Some(rng) = rng {
+            let (lo, hi) = if self.is_ultra() { (-0.125 * MAZE_SCALE, 0.125 * MAZE_SCALE) } else { (0.0, 0.25 * MAZE_SCALE) };
+            xy[0] += rng.random_range(lo..hi);
+            xy[1] += rng.random_range(lo..hi);
+        }
+        xy
+    }
+
+    /// The evaluation target of one episode, as D4RL's goal sampler draws it: the TEST map's G
+    /// cell through `_rowcol_to_xy` with noise, plus U[0, S/8) per axis, clipped below at 0.
+    pub fn sample_eval_target(self, maze: &Maze, rng: &mut Rng) -> [f64; 2] {
+        let cell = maze.grid.goal_cells()[0];
+        let xy = self.rowcol_to_xy(maze, cell, Some(rng));
+        let extra = [rng.random_range(0.0..0.125 * MAZE_SCALE), rng.random_range(0.0..0.125 * MAZE_SCALE)];
+        [(xy[0] + extra[0]).max(0.0), (xy[1] + extra[1]).max(0.0)]
+    }
+}
+
+/// The MJCF of an AntMaze environment: our ant plus one 4×4×2 m box per wall cell, placed as D4RL
+/// `MazeEnv.__init__` places them.
+pub fn mjcf(variant: AntMazeVariant) -> String {
+    let maze = variant.maze();
+    let mut walls = String::new();
+    let half = 0.5 * MAZE_SCALE;
+    let z = MAZE_HEIGHT / 2.0 * MAZE_SCALE;
+    for (i, j) in maze.grid.cells_where(|c| c == Cell::Wall) {
+        let [x, y] = maze.cell_center((i, j));
+        let _ = writeln!(
+            walls,
+            r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#
+        );
+    }
+    ANT_XML.replace(WALL_MARKER, &walls).replace(r#"model="antmaze""#, &format!(r#"model="{}""#, variant.name()))
+}
+
+/// An AntMaze environment instance.
+pub struct AntMaze {
+    variant: AntMazeVariant,
+    spec: EnvSpec,
+    maze: Maze,
+    data: Data,
+    rng: Rng,
+    goal: [f64; 2],
+    /// Ultra (v0) draws its target once per environment and keeps it; v2 redraws on every reset.
+    fixed_goal: Option<[f64; 2]>,
+    steps: usize,
+    started: bool,
+    ctrl: [f64; 8],
+}
+
+impl AntMaze {
+    /// Compiles the variant's model.
+    pub fn compile(variant: AntMazeVariant) -> Result<Model, EnvError> {
+        Ok(Model::from_xml_str(variant.name(), &mjcf(variant))?)
+    }
+
+    /// An instance on a model from [`AntMaze::compile`].
+    pub fn new(variant: AntMazeVariant, model: Arc<Model>) -> Result<AntMaze, EnvError> {
+        let maze = variant.maze();
+        // D4RL ultra draws its target once in the constructor from numpy's global RNG; we draw it
+        // from a fixed stream so every process (and every parallel worker) sees the same target.
+        let fixed_goal = variant.is_ultra().then(|| variant.sample_eval_target(&maze, &mut rng::stream(0, "antmaze-ultra-target", 0)));
+        let goal = fixed_goal.unwrap_or_else(|| {
+            let cell = maze.grid.goal_cells()[0];
+            maze.cell_center(cell)
+        });
+        let mut env = AntMaze {
+            variant,
+            spec: variant.spec(),
+            maze,
+            data: Data::new(model)?,
+            rng: rng::stream(0, "antmaze-reset", 0),
+            goal,
+            fixed_goal,
+            steps: 0,
+            started: false,
+            ctrl: [0.0; 8],
+        };
+        env.place_marker();
+        Ok(env)
+    }
+
+    pub fn variant(&self) -> AntMazeVariant {
+        self.variant
+    }
+
+    fn place_marker(&mut self) {
+        let pos = [self.goal[0], self.goal[1], 0.5];
+        self.data.mocap_pos_mut().copy_from_slice(&pos);
+    }
+
+    /// The nominal rest pose as an observation: qpos0 (torso at (0, 0, 0.75), identity
+    /// orientation, joints at 0) and zero velocity.
+    pub fn rest_observation(&self) -> Vec<f32> {
+        let mut obs: Vec<f32> = self.data.model().qpos0().iter().map(|&q| q as f32).collect();
+        obs.resize(29, 0.0);
+        obs
+    }
+
+    /// Starts an episode with the torso moved to `xy` (D4RL's multi-start collection reset).
+    pub fn reset_at(&mut self, seed: u64, xy: [f64; 2]) -> Vec<f32> {
+        self.reset(seed);
+        self.data.qpos_mut()[..2].copy_from_slice(&xy);
+        self.data.forward();
+        self.observation()
+    }
+}
+
+impl Env for AntMaze {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.rng = rng::stream(seed, "antmaze-reset", 0);
+        self.data.reset();
+        // D4RL AntEnv.reset_model: qpos0 + U(−0.1, 0.1) on all 15 coordinates (the quaternion is
+        // not renormalised, as in the source) and 0.1·N(0, 1) on all 14 velocities.
+        let rng = &mut self.rng;
+        for q in self.data.qpos_mut() {
+            *q += rng.random_range(-0.1..0.1);
+        }
+        for v in self.data.qvel_mut() {
+            *v = 0.1 * rng.sample::<f64, _>(StandardNormal);
+        }
+        self.goal = match self.fixed_goal {
+            Some(g) => g,
+            None => self.variant.sample_eval_target(&self.maze, &mut self.rng),
+        };
+        self.place_marker();
+        self.data.forward();
+        self.steps = 0;
+        self.started = true;
+        self.observation()
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        if !self.started {
+            return Err(EnvError::NotReset { env: self.spec.name.clone() });
+        }
+        clip_action(&self.spec, action, &mut self.ctrl)?;
+        for (c, a) in self.data.ctrl_mut().iter_mut().zip(self.ctrl) {
+            *c = CTRL_SCALE * a;
+        }
+        for _ in 0..FRAME_SKIP {
+            self.data.step()?;
+        }
+        self.steps += 1;
+        let distance = dist2(self.position_xy(), self.goal);
+        let success = distance <= SUCCESS_RADIUS;
+        Ok(Step {
+            obs: self.observation(),
+            reward: success as u8 as f32,
+            success,
+            distance,
+            terminated: success,
+            truncated: self.steps >= self.spec.max_episode_steps,
+        })
+    }
+
+    fn observation(&self) -> Vec<f32> {
+        let mut obs = Vec::with_capacity(29);
+        obs.extend(self.data.qpos().iter().map(|&q| q as f32));
+        obs.extend(self.data.qvel().iter().map(|&v| v as f32));
+        obs
+    }
+
+    fn goal_xy(&self) -> [f64; 2] {
+        self.goal
+    }
+
+    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError> {
+        let open = self.maze.cell_at(goal).is_some_and(|(r, c)| self.maze.grid.get(r as i64, c as i64).is_open());
+        if !open || !goal.iter().all(|g| g.is_finite()) {
+            return Err(EnvError::BadGoal { env: self.spec.name.clone(), goal });
+        }
+        self.goal = goal;
+        self.place_marker();
+        Ok(())
+    }
+
+    fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
+        let mut g = reference.map_or_else(|| self.rest_observation(), |r| r.to_vec());
+        g.resize(29, 0.0);
+        g[0] = self.goal[0] as f32;
+        g[1] = self.goal[1] as f32;
+        g
+    }
+
+    fn position_xy(&self) -> [f64; 2] {
+        let q = self.data.qpos();
+        [q[0], q[1]]
+    }
+
+    fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+
+    fn sim_state(&self) -> SimState {
+        self.data.state()
+    }
+
+    fn set_sim_state(&mut self, state: &SimState) -> Result<(), EnvError> {
+        self.data.set_state(state)?;
+        self.started = true;
+        Ok(())
+    }
+
+    fn maze(&self) -> &Maze {
+        &self.maze
+    }
+}

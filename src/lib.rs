@@ -1,0 +1,20 @@
+//! tempdata: offline model-based goal-conditioned RL (TempDATA) in Rust.
+//!
+//! Data flows left to right through the modules, and each may depend only on those before it:
+//! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments) → [`data`] (D4RL datasets) →
+//! [`collect`] (dataset generators) → `cli` (the `tempdata` commands, in the binary).
+
+pub mod collect;
+pub mod data;
+pub mod envs;
+pub mod rng;
+pub mod sim;
+
+/// Exit status for a run that failed for a reason other than those below.
+pub const EXIT_FAILURE: i32 = 1;
+/// Exit status for bad command-line usage (clap's own convention).
+pub const EXIT_USAGE: i32 = 2;
+/// Exit status for an input file (dataset, model, config) that is missing or malformed.
+pub const EXIT_BAD_INPUT: i32 = 3;
+/// Exit status for a simulator failure (MuJoCo error, unstable simulation).
+pub const EXIT_SIM: i32 = 4;

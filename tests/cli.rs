@@ -1,0 +1,86 @@
+//! Smoke tests of every command, called as a user would, with tiny budgets.
+
+use std::process::{Command, Output};
+
+fn tempdata(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).output().expect("run tempdata")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn envs_lists_every_environment() {
+    let o = tempdata(&["envs"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["pointmaze-umaze", "pointmaze-large", "antmaze-umaze", "antmaze-ultra"] {
+        assert!(stdout(&o).contains(name), "{name} missing:\n{}", stdout(&o));
+    }
+    let o = tempdata(&["envs", "--json"]);
+    let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 7);
+    assert_eq!(rows[3]["name"], "antmaze-umaze");
+    assert_eq!(rows[3]["obs_dim"], 29);
+}
+
+#[test]
+fn collect_then_info_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("pm.hdf5");
+    let f = file.to_str().unwrap();
+    let o = tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "5000", "--seed", "2", "--out", f]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("wrote 5000 rows"), "{}", stderr(&o));
+    assert!(stdout(&o).is_empty(), "collect keeps stdout clean");
+
+    let o = tempdata(&["dataset", "info", f, "--env", "pointmaze-umaze", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(s["rows"], 5000);
+    assert_eq!(s["obs_dim"], 4);
+    assert!(s["trajectories"].as_u64().unwrap() > 10);
+    assert_eq!(s["env"]["cells_visited"], 7);
+    assert_eq!(s["env"]["positions_in_walls"], 0);
+    assert!(s["env"]["mismatch"].is_null());
+
+    // The same file checked against the ant is bad input: exit code 3, reason on stderr.
+    let o = tempdata(&["dataset", "info", f, "--env", "antmaze-umaze"]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(stderr(&o).contains("observations have 4 columns"), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_input_gets_a_clear_error_and_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.hdf5");
+    std::fs::write(&junk, "not hdf5").unwrap();
+    let o = tempdata(&["dataset", "info", junk.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(stderr(&o).contains("junk.hdf5") && stderr(&o).contains("not an HDF5 file"), "{}", stderr(&o));
+
+    let o = tempdata(&["collect", "--env", "pointmaze-huge", "--steps", "10", "--out", "x.hdf5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("pointmaze-huge") && stderr(&o).contains("pointmaze-umaze"), "{}", stderr(&o));
+
+    let out = dir.path().join("ant.hdf5");
+    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--steps", "10", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+
+    let o = tempdata(&["collect", "--env", "pointmaze-umaze"]);
+    assert_eq!(o.status.code(), Some(2), "missing --out is a usage error");
+}
+
+#[test]
+fn bench_reports_both_loops() {
+    let o = tempdata(&["bench", "env", "--env", "pointmaze-umaze", "--seconds", "0.05", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let r = &rows[0];
+    assert!(r["bare_mj_steps_per_s"].as_f64().unwrap() > 1000.0);
+    assert!(r["env_steps_per_s"].as_f64().unwrap() > 1000.0);
+}

@@ -1,0 +1,255 @@
+//! D4RL HDF5 reading and writing: round trips, and a clear error for each malformed file.
+
+use std::path::{Path, PathBuf};
+
+use ndarray::{Array1, Array2};
+use tempdata::data::{D4rlFile, DataError, Dataset, ExtraArray, ExtraValues, Matrix};
+use tempdata::envs::EnvFactory;
+
+fn sample(n: usize) -> D4rlFile {
+    let obs: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.37).sin()).collect();
+    D4rlFile {
+        observations: Matrix::new(n, 4, obs),
+        actions: Matrix::new(n, 2, (0..n * 2).map(|i| (i as f32 * 0.11).cos()).collect()),
+        rewards: (0..n).map(|i| (i % 3 == 0) as u8 as f32).collect(),
+        terminals: (0..n).map(|i| i % 5 == 0).collect(),
+        timeouts: Some((0..n).map(|i| i % 7 == 6).collect()),
+        goals: Some(Matrix::new(n, 2, vec![1.5; n * 2])),
+        qpos: Some(Matrix::new(n, 2, vec![0.25; n * 2])),
+        qvel: Some(Matrix::new(n, 2, vec![-0.5; n * 2])),
+        extra: vec![
+            ExtraArray { key: "infos/action_log_probs".into(), shape: vec![n], values: ExtraValues::F64((0..n).map(|i| -(i as f64)).collect()) },
+            ExtraArray { key: "metadata/algorithm_seed".into(), shape: vec![1], values: ExtraValues::I64(vec![42]) },
+            ExtraArray { key: "infos/flags".into(), shape: vec![n, 2], values: ExtraValues::Bool((0..2 * n).map(|i| i % 2 == 0).collect()) },
+        ],
+        skipped_keys: vec![],
+    }
+}
+
+/// Writes a file whose datasets are given by `build`, bypassing tempdata's writer.
+fn raw_file(dir: &Path, name: &str, build: impl FnOnce(&hdf5::File)) -> PathBuf {
+    let path = dir.join(name);
+    let f = hdf5::File::create(&path).unwrap();
+    build(&f);
+    path
+}
+
+fn put2(f: &hdf5::File, key: &str, rows: usize, cols: usize, v: f32) {
+    f.new_dataset_builder().with_data(&Array2::<f32>::from_elem((rows, cols), v)).create(key).unwrap();
+}
+
+fn put1(f: &hdf5::File, key: &str, n: usize) {
+    f.new_dataset_builder().with_data(&Array1::<f32>::zeros(n)).create(key).unwrap();
+}
+
+fn valid(f: &hdf5::File, n: usize) {
+    put2(f, "observations", n, 4, 0.5);
+    put2(f, "actions", n, 2, 0.0);
+    put1(f, "rewards", n);
+    f.new_dataset_builder().with_data(&Array1::from_elem(n, false)).create("terminals").unwrap();
+}
+
+#[test]
+fn round_trip_keeps_every_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub/dir/data.hdf5");
+    let mut original = sample(50);
+    original.write(&path).unwrap();
+    // Extra keys come back in HDF5's (alphabetical) order.
+    original.extra.sort_by(|a, b| a.key.cmp(&b.key));
+    let back = D4rlFile::read(&path).unwrap();
+    assert_eq!(back, original);
+    // Copying (read, write, read) loses nothing either.
+    let copy = dir.path().join("copy.hdf5");
+    back.write(&copy).unwrap();
+    assert_eq!(D4rlFile::read(&copy).unwrap(), original);
+    // No temporary file is left beside the result.
+    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(leftovers, vec![std::ffi::OsString::from("data.hdf5")]);
+}
+
+#[test]
+fn float64_data_and_float_flags_are_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "f64.hdf5", |f| {
+        f.new_dataset_builder().with_data(&Array2::<f64>::from_elem((6, 4), 0.25)).create("observations").unwrap();
+        f.new_dataset_builder().with_data(&Array2::<f64>::from_elem((6, 2), -0.5)).create("actions").unwrap();
+        f.new_dataset_builder().with_data(&Array1::<f64>::from_elem(6, 1.0)).create("rewards").unwrap();
+        // D4RL's relabel scripts store terminals as float; (N, 1) columns also occur.
+        f.new_dataset_builder().with_data(&Array2::<f64>::from_shape_fn((6, 1), |(i, _)| (i == 2) as u8 as f64)).create("terminals").unwrap();
+        f.new_dataset_builder().with_data(&Array1::<u8>::from_shape_fn(6, |i| (i == 5) as u8)).create("timeouts").unwrap();
+    });
+    let d = D4rlFile::read(&path).unwrap();
+    assert_eq!(d.observations.row(3), &[0.25; 4]);
+    assert_eq!(d.terminals, vec![false, false, true, false, false, false]);
+    assert_eq!(d.timeouts.unwrap()[5], true);
+}
+
+fn read_err(path: &Path) -> DataError {
+    D4rlFile::read(path).expect_err("malformed file must be rejected")
+}
+
+#[test]
+fn missing_key_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "nokey.hdf5", |f| {
+        put2(f, "observations", 5, 4, 0.0);
+        put2(f, "actions", 5, 2, 0.0);
+        put1(f, "rewards", 5);
+    });
+    let e = read_err(&path);
+    assert!(matches!(&e, DataError::MissingKey { key, .. } if key == "terminals"), "{e}");
+    assert!(e.to_string().contains("nokey.hdf5"));
+}
+
+#[test]
+fn wrong_dtype_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "dtype.hdf5", |f| {
+        put2(f, "observations", 3, 4, 0.0);
+        let s: hdf5::types::VarLenUnicode = "left".parse().unwrap();
+        f.new_dataset_builder().with_data(&Array2::from_elem((3, 2), s)).create("actions").unwrap();
+        put1(f, "rewards", 3);
+        put1(f, "terminals", 3);
+    });
+    let e = read_err(&path);
+    assert!(matches!(&e, DataError::WrongDtype { key, .. } if key == "actions"), "{e}");
+    assert!(e.to_string().contains("dtype.hdf5"), "{e}");
+}
+
+#[test]
+fn bad_shapes_and_lengths_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let flat = raw_file(dir.path(), "flat.hdf5", |f| {
+        put1(f, "observations", 5);
+        put2(f, "actions", 5, 2, 0.0);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+    });
+    let e = read_err(&flat);
+    assert!(matches!(&e, DataError::Shape { key, shape, .. } if key == "observations" && shape == &vec![5]), "{e}");
+
+    let short = raw_file(dir.path(), "short.hdf5", |f| {
+        put2(f, "observations", 5, 4, 0.0);
+        put2(f, "actions", 4, 2, 0.0);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+    });
+    let e = read_err(&short);
+    assert!(matches!(&e, DataError::LengthMismatch { key, len: 4, expected: 5, .. } if key == "actions"), "{e}");
+
+    let short_goal = raw_file(dir.path(), "goal.hdf5", |f| {
+        valid(f, 5);
+        f.create_group("infos").unwrap();
+        put2(f, "infos/goal", 3, 2, 0.0);
+    });
+    let e = read_err(&short_goal);
+    assert!(matches!(&e, DataError::LengthMismatch { key, .. } if key == "infos/goal"), "{e}");
+}
+
+#[test]
+fn non_finite_values_are_located() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "nan.hdf5", |f| {
+        let mut obs = Array2::<f32>::zeros((5, 4));
+        obs[(3, 2)] = f32::NAN;
+        f.new_dataset_builder().with_data(&obs).create("observations").unwrap();
+        put2(f, "actions", 5, 2, 0.0);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+    });
+    let e = read_err(&path);
+    assert!(matches!(&e, DataError::NonFinite { key, row: 3, col: 2, .. } if key == "observations"), "{e}");
+
+    let inf = raw_file(dir.path(), "inf.hdf5", |f| {
+        put2(f, "observations", 5, 4, 0.0);
+        put2(f, "actions", 5, 2, f32::INFINITY);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+    });
+    assert!(matches!(read_err(&inf), DataError::NonFinite { key, row: 0, .. } if key == "actions"));
+}
+
+#[test]
+fn empty_and_non_hdf5_files_are_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = raw_file(dir.path(), "empty.hdf5", |f| valid(f, 0));
+    assert!(matches!(read_err(&empty), DataError::Empty { .. }));
+
+    let nothing = raw_file(dir.path(), "nothing.hdf5", |_| {});
+    assert!(matches!(read_err(&nothing), DataError::MissingKey { key, .. } if key == "observations"));
+
+    let text = dir.path().join("notes.hdf5");
+    std::fs::write(&text, "this is not an HDF5 file\n").unwrap();
+    let e = read_err(&text);
+    assert!(matches!(e, DataError::NotHdf5 { .. }) && e.to_string().contains("notes.hdf5"), "{e}");
+
+    let zero = dir.path().join("zero.hdf5");
+    std::fs::write(&zero, "").unwrap();
+    assert!(matches!(read_err(&zero), DataError::NotHdf5 { .. }));
+
+    let missing = dir.path().join("absent.hdf5");
+    assert!(matches!(read_err(&missing), DataError::Io { .. }));
+}
+
+#[test]
+fn env_mismatch_names_the_dimension() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pm.hdf5");
+    sample(20).write(&path).unwrap();
+    let f = D4rlFile::read(&path).unwrap();
+    let pm = EnvFactory::new("pointmaze-umaze").unwrap();
+    f.check_env(&path, pm.spec()).unwrap();
+    let ant = EnvFactory::new("antmaze-umaze").unwrap();
+    let e = f.check_env(&path, ant.spec()).unwrap_err();
+    assert!(e.to_string().contains("observations have 4 columns") && e.to_string().contains("29"), "{e}");
+}
+
+#[test]
+fn failed_write_leaves_no_file_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("taken");
+    std::fs::create_dir(&target).unwrap();
+    std::fs::write(target.join("keep"), "x").unwrap();
+    // Renaming a file over a non-empty directory fails: the directory and its content survive.
+    assert!(sample(10).write(&target).is_err());
+    assert!(target.join("keep").exists());
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert_eq!(names, vec!["taken".to_string()], "no temporary file left");
+
+    let mut bad = sample(10);
+    bad.rewards.pop();
+    let e = bad.write(&dir.path().join("bad.hdf5")).unwrap_err();
+    assert!(e.to_string().contains("rewards"), "{e}");
+    assert!(!dir.path().join("bad.hdf5").exists());
+}
+
+#[test]
+fn dataset_from_file_drops_timeout_rows() {
+    // 52 rows: timeouts on rows 6, 13, ..., 48, then two more transitions (49, 50).
+    let f = sample(52);
+    let d = Dataset::from_d4rl(&f);
+    let timeouts = f.timeouts.as_ref().unwrap()[..51].iter().filter(|&&t| t).count();
+    assert_eq!(timeouts, 7);
+    assert_eq!(d.len(), 51 - timeouts);
+    assert_eq!(d.trajectories().len(), timeouts + 1);
+    for t in d.trajectories() {
+        for i in t.start..t.end - 1 {
+            assert_eq!(d.next_observations.row(i), d.observations.row(i + 1), "trajectories are continuous");
+        }
+    }
+}
+
+#[test]
+fn h5dump_reads_our_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dump.hdf5");
+    sample(8).write(&path).unwrap();
+    let out = std::process::Command::new("h5dump").arg("-H").arg(&path).output().expect("h5dump (Debian hdf5-tools) is installed by `make deps`");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for key in ["observations", "actions", "rewards", "terminals", "timeouts", "goal", "qpos", "qvel"] {
+        assert!(text.contains(&format!("DATASET \"{key}\"")), "h5dump lacks {key}:\n{text}");
+    }
+    assert!(text.contains("( 8, 4 )"), "observations shape:\n{text}");
+}
