@@ -87,7 +87,7 @@ fn measure(factory: &EnvFactory, threads: usize, seconds: f64) -> anyhow::Result
             (0..threads).into_par_iter().map(|_| bare_rate(factory, &actions, frame_skip, seconds)).collect::<anyhow::Result<_>>()
         })?;
         let env: Vec<f64> = pool.install(|| {
-            (0..threads).into_par_iter().map(|t| env_rate(factory, &actions, t as u64, seconds)).collect::<anyhow::Result<_>>()
+            (0..threads).into_par_iter().map(|_| env_rate(factory, &actions, seconds)).collect::<anyhow::Result<_>>()
         })?;
         best_bare = best_bare.max(bare.iter().sum());
         best_env = best_env.max(env.iter().sum());
@@ -104,44 +104,52 @@ fn measure(factory: &EnvFactory, threads: usize, seconds: f64) -> anyhow::Result
     })
 }
 
-/// Physics steps per second of `ctrl = a·ctrl_hi; mj_step × frame_skip`.
+/// Episodes in each measurement loop start from these env reset seeds, in turn.
+const RESET_SEEDS: u64 = 16;
+/// Env steps per measured episode (both loops replay the same episodes).
+const EPISODE_STEPS: usize = 100;
+
+/// Physics steps per second of `ctrl = a·ctrl_hi; mj_step × frame_skip`, replaying the env
+/// loop's episodes: same start states, same actions, same episode length.
 fn bare_rate(factory: &EnvFactory, actions: &[Vec<f32>], frame_skip: usize, seconds: f64) -> anyhow::Result<f64> {
+    let mut env = factory.make()?;
+    let starts: Vec<_> = (0..RESET_SEEDS).map(|seed| { env.reset(seed); env.sim_state() }).collect();
     let model = factory.model().clone();
     let scale: Vec<f64> = model.ctrl_ranges().iter().map(|&(_, hi)| if hi.is_finite() { hi } else { 1.0 }).collect();
     let mut data = Data::new(model)?;
     let (mut steps, start) = (0usize, Instant::now());
+    let mut episode = 0usize;
     while start.elapsed().as_secs_f64() < seconds {
-        for a in actions.iter().take(64) {
+        data.set_state(&starts[episode % starts.len()])?;
+        for a in actions.iter().take(EPISODE_STEPS) {
             for ((c, &x), s) in data.ctrl_mut().iter_mut().zip(a).zip(&scale) {
-                *c = x as f64 * s;
+                *c = x.clamp(-1.0, 1.0) as f64 * s;
             }
             for _ in 0..frame_skip {
                 data.step_unchecked();
             }
-            steps += frame_skip;
         }
-        if steps % (64 * frame_skip * 64) == 0 {
-            data.reset();
-        }
+        steps += EPISODE_STEPS * frame_skip;
+        episode += 1;
     }
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
-/// Env steps per second of `Env::step`, resetting at episode ends.
-fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], worker: u64, seconds: f64) -> anyhow::Result<f64> {
+/// Env steps per second of `Env::step` over the same episodes as [`bare_rate`].
+fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], seconds: f64) -> anyhow::Result<f64> {
     let mut env = factory.make()?;
-    env.reset(worker);
     let (mut steps, start) = (0usize, Instant::now());
     let mut episode = 0u64;
     while start.elapsed().as_secs_f64() < seconds {
-        for a in actions.iter().take(64) {
+        env.reset(episode % RESET_SEEDS);
+        for a in actions.iter().take(EPISODE_STEPS) {
             let s = env.step(a)?;
-            steps += 1;
-            if s.terminated || s.truncated {
-                episode += 1;
-                env.reset(worker * 1_000_000 + episode);
+            if s.terminated {
+                break;
             }
+            steps += 1;
         }
+        episode += 1;
     }
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }

@@ -162,6 +162,8 @@ pub struct AntMaze {
     goal: [f64; 2],
     /// Ultra (v0) draws its target once per environment and keeps it; v2 redraws on every reset.
     fixed_goal: Option<[f64; 2]>,
+    /// The state right after `mj_resetData`, restored on every reset.
+    initial: SimState,
     steps: usize,
     started: bool,
     ctrl: [f64; 8],
@@ -187,6 +189,7 @@ impl AntMaze {
             variant,
             spec: variant.spec(),
             maze,
+            initial: SimState::default(),
             data: Data::new(model)?,
             rng: rng::stream(0, "antmaze-reset", 0),
             goal,
@@ -195,6 +198,7 @@ impl AntMaze {
             started: false,
             ctrl: [0.0; 8],
         };
+        env.initial = env.data.state();
         env.place_marker();
         Ok(env)
     }
@@ -232,7 +236,7 @@ impl Env for AntMaze {
 
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         self.rng = rng::stream(seed, "antmaze-reset", 0);
-        self.data.reset();
+        self.data.write_state(&self.initial).expect("invariant: the initial state fits its model");
         // D4RL AntEnv.reset_model: qpos0 + U(−0.1, 0.1) on all 15 coordinates (the quaternion is
         // not renormalised, as in the source) and 0.1·N(0, 1) on all 14 velocities.
         let rng = &mut self.rng;

@@ -135,6 +135,8 @@ pub struct PointMaze {
     data: Data,
     rng: Rng,
     goal: [f64; 2],
+    /// The state right after `mj_resetData`, restored on every reset.
+    initial: SimState,
     steps: usize,
     started: bool,
     ctrl: [f64; 2],
@@ -155,12 +157,14 @@ impl PointMaze {
             spec: variant.spec(),
             goal: [goal_cell.0 as f64, goal_cell.1 as f64],
             maze,
+            initial: SimState::default(),
             data: Data::new(model)?,
             rng: rng::stream(0, "pointmaze-reset", 0),
             steps: 0,
             started: false,
             ctrl: [0.0; 2],
         };
+        env.initial = env.data.state();
         env.place_marker();
         Ok(env)
     }
@@ -177,7 +181,7 @@ impl PointMaze {
     /// Puts the particle at `xy` with velocity `vel` and starts a new episode there (the goal is
     /// kept). Used by the collector, which never resets between targets.
     pub fn reset_to(&mut self, xy: [f64; 2], vel: [f64; 2]) {
-        self.data.reset();
+        self.data.write_state(&self.initial).expect("invariant: the initial state fits its model");
         self.data.qpos_mut().copy_from_slice(&xy);
         self.data.qvel_mut().copy_from_slice(&vel);
         self.place_marker();

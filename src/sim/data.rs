@@ -9,7 +9,7 @@ use super::model::{Model, ObjectKind};
 
 /// Everything needed to put a simulation back exactly where it was: restoring a `SimState` and
 /// stepping gives bit-identical results to never having left (the solver warm start included).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SimState {
     pub time: f64,
     pub qpos: Vec<f64>,
@@ -186,6 +186,18 @@ impl Data {
 
     /// Restores a state taken with [`Data::state`] and recomputes derived quantities.
     pub fn set_state(&mut self, s: &SimState) -> Result<(), SimError> {
+        self.write_state(s)?;
+        self.forward();
+        // mj_forward stores its own solution as the next warm start: put the saved one back
+        // after it, so the next mj_step starts its solver exactly where the saved run would have.
+        self.qacc_warmstart_mut().copy_from_slice(&s.qacc_warmstart);
+        Ok(())
+    }
+
+    /// Writes a state without recomputing derived quantities: for callers that change it
+    /// further and call [`Data::forward`] themselves. Much cheaper than [`Data::reset`], which
+    /// clears MuJoCo's whole work arena.
+    pub fn write_state(&mut self, s: &SimState) -> Result<(), SimError> {
         // Validate every field before writing any, so a bad state leaves the data untouched.
         let m = self.model.raw();
         let fields: [(&'static str, &[f64], usize); 7] = [
@@ -214,11 +226,8 @@ impl Data {
         self.ctrl_mut().copy_from_slice(&s.ctrl);
         self.mocap_pos_mut().copy_from_slice(&s.mocap_pos);
         self.mocap_quat_mut().copy_from_slice(&s.mocap_quat);
-        self.raw_mut().time = s.time;
-        self.forward();
-        // mj_forward stores its own solution as the next warm start: put the saved one back
-        // after it, so the next mj_step starts its solver exactly where the saved run would have.
         self.qacc_warmstart_mut().copy_from_slice(&s.qacc_warmstart);
+        self.raw_mut().time = s.time;
         Ok(())
     }
 }
