@@ -6,9 +6,13 @@
 
 pub mod collect;
 pub mod data;
+pub mod agents;
 pub mod envs;
+pub mod eval;
+pub mod nn;
 pub mod rng;
 pub mod sim;
+pub mod train;
 
 /// Exit status for a run that failed for a reason other than those below.
 pub const EXIT_FAILURE: i32 = 1;

@@ -5,14 +5,17 @@ mod bench;
 mod collect;
 mod dataset;
 mod envs;
+mod eval;
 mod progress;
 mod quickstart;
+mod train;
 
 use clap::{Parser, Subcommand};
 
 use tempdata::data::DataError;
 use tempdata::envs::EnvError;
 use tempdata::sim::SimError;
+use tempdata::train::TrainError;
 
 /// tempdata: offline goal-conditioned RL on MuJoCo, in one binary.
 ///
@@ -37,6 +40,10 @@ enum Command {
     /// Inspect and check dataset files.
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
+    /// Train an agent (tempdata, gciql, gcbc) on a dataset into a run folder, or resume one.
+    Train(train::TrainArgs),
+    /// Evaluate a trained run in the simulator.
+    Eval(eval::EvalArgs),
     /// Measure simulator and environment throughput.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -50,6 +57,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Envs(a) => envs::run(a),
         Command::Collect(a) => collect::run(a),
         Command::Dataset(c) => dataset::run(c),
+        Command::Train(a) => train::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
     }
@@ -68,6 +77,14 @@ pub fn exit_code(err: &anyhow::Error) -> i32 {
             return match e {
                 EnvError::Sim(_) => tempdata::EXIT_SIM,
                 EnvError::Unknown { .. } => tempdata::EXIT_USAGE,
+                _ => tempdata::EXIT_FAILURE,
+            };
+        }
+        if let Some(e) = cause.downcast_ref::<TrainError>() {
+            return match e {
+                TrainError::Data(_) | TrainError::Resume { .. } => tempdata::EXIT_BAD_INPUT,
+                TrainError::Env(EnvError::Sim(_)) => tempdata::EXIT_SIM,
+                TrainError::Env(EnvError::Unknown { .. }) | TrainError::Config(_) => tempdata::EXIT_USAGE,
                 _ => tempdata::EXIT_FAILURE,
             };
         }

@@ -3,6 +3,7 @@
 
 pub mod d4rl;
 pub mod dataset;
+pub mod sampler;
 mod error;
 mod matrix;
 pub mod summary;
@@ -11,4 +12,5 @@ pub use d4rl::{D4rlFile, ExtraArray, ExtraValues};
 pub use dataset::Dataset;
 pub use error::DataError;
 pub use matrix::Matrix;
+pub use sampler::{sample_goal_batch, GoalBatch, GoalMix, Transitions};
 pub use summary::{EnvCheck, Summary};

@@ -12,7 +12,7 @@ use rand_distr::StandardNormal;
 
 use super::layouts;
 use super::maze::{Cell, Grid, Maze, MazeFrame};
-use super::{clip_action, dist2, Env, EnvError, EnvSpec, Step};
+use super::{clip_action, xy_distance, Env, EnvError, EnvSpec, Step};
 use crate::rng::{self, Rng};
 use crate::sim::{Data, Model, SimState};
 
@@ -269,7 +269,7 @@ impl Env for AntMaze {
             self.data.step()?;
         }
         self.steps += 1;
-        let distance = dist2(self.position_xy(), self.goal);
+        let distance = xy_distance(self.position_xy(), self.goal);
         let success = distance <= SUCCESS_RADIUS;
         Ok(Step {
             obs: self.observation(),

@@ -224,7 +224,7 @@ pub(crate) fn clip_action(spec: &EnvSpec, action: &[f32], out: &mut [f64]) -> Re
 }
 
 /// Euclidean distance between two x-y points.
-pub(crate) fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
+pub fn xy_distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 

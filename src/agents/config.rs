@@ -1,0 +1,318 @@
+//! Training configuration: every knob with its meaning and the reference default, presets per
+//! environment family, TOML files and `--set key=value` overrides. The resolved configuration
+//! is written into the run folder, so a run can be resumed (or reproduced) from it alone.
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::GoalMix;
+
+/// Which agent to train.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum AgentKind {
+    /// TempDATA: temporal-distance autoencoder, latent dynamics, skill policy on augmented data.
+    Tempdata,
+    /// Goal-conditioned IQL (HIQL's flat V-only variant) with an AWR actor.
+    Gciql,
+    /// Goal-conditioned behaviour cloning.
+    Gcbc,
+}
+
+impl AgentKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            AgentKind::Tempdata => "tempdata",
+            AgentKind::Gciql => "gciql",
+            AgentKind::Gcbc => "gcbc",
+        }
+    }
+}
+
+/// Everything a training run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub agent: AgentKind,
+    /// Environment for evaluation (and for checking the dataset).
+    pub env: String,
+    /// D4RL-format dataset file.
+    pub dataset: String,
+    /// Run seed: network init, batches, skills, rollouts and evaluation all derive from it.
+    pub seed: u64,
+    /// Updates of the policy phase (for the flat agents: all updates).
+    pub steps: u64,
+    pub batch_size: usize,
+    /// Adam learning rate (reference 3e-4).
+    pub lr: f64,
+    /// Polyak rate of target networks (reference 0.005).
+    pub tau: f64,
+    /// Hidden widths of value, critic, phi and decoder networks (reference 512×3).
+    pub value_hidden: Vec<usize>,
+    /// Hidden widths of the actor and the dynamics model (reference 512×3; HIQL's actor 256×2).
+    pub actor_hidden: Vec<usize>,
+    /// Updates between evaluations (0: only at the end).
+    pub eval_interval: u64,
+    /// Episodes per evaluation (reference 50).
+    pub eval_episodes: usize,
+    /// Updates between checkpoints.
+    pub checkpoint_interval: u64,
+    /// Updates between metric rows.
+    pub log_interval: u64,
+    pub gciql: GcIqlConfig,
+    pub tempdata: TempdataConfig,
+}
+
+/// GC-IQL / GCBC knobs (HIQL `iql` / `gcbc`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GcIqlConfig {
+    /// Discount γ of the goal-reaching value.
+    pub discount: f64,
+    /// Expectile of the value loss (HIQL: 0.9 antmaze-large, 0.7 kitchen).
+    pub expectile: f64,
+    /// AWR inverse temperature β (HIQL: 3 antmaze-large, 1 kitchen; GCBC ignores it).
+    pub temperature: f64,
+    /// Value-goal relabelling mix (HIQL: 0.2 / 0.5 / 0.3).
+    pub goals: GoalMix,
+    /// Probability that the actor's goal is a random state instead of a future one (HIQL 0.3).
+    pub actor_p_randomgoal: f64,
+}
+
+impl Default for GcIqlConfig {
+    fn default() -> Self {
+        GcIqlConfig { discount: 0.99, expectile: 0.9, temperature: 3.0, goals: GoalMix::HIQL, actor_p_randomgoal: 0.3 }
+    }
+}
+
+/// How the transition-level (smoothing) term measures consecutive latents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmoothingForm {
+    /// mean over the batch of relu(‖phi(s′) − phi(s)‖ − d0): the paper's per-transition term.
+    PerSample,
+    /// relu(‖Phi(s′) − Phi(s)‖_F − d0) over the whole batch matrix: what the released code does.
+    BatchFrobenius,
+}
+
+/// TempDATA knobs. Defaults are the correct reading of the paper; each `reference_*` switch
+/// reproduces one quirk of the released code (algorithm.md Flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TempdataConfig {
+    /// Phase 1 updates: temporal-distance representation phi.
+    pub repr_steps: u64,
+    /// Phase 2 updates: decoder h and latent dynamics zeta (phi frozen).
+    pub model_steps: u64,
+    /// Latent (skill) dimension (reference 32).
+    pub skill_dim: usize,
+    /// Discount γ of the temporal-distance value (0.99).
+    pub discount: f64,
+    /// Expectile τ of the phi value loss (0.95).
+    pub expectile: f64,
+    /// Weight η1 of the transition-level term (reference smoothing_coef 0.01).
+    pub smoothing_coef: f64,
+    /// Threshold d0 of the transition-level term (1).
+    pub smoothing_threshold: f64,
+    pub smoothing_form: SmoothingForm,
+    /// Weight η2 of the decoder reconstruction loss (1).
+    pub recon_coef: f64,
+    /// Reference quirk: train the decoder on s/255 even for state observations (and never scale
+    /// rollouts back).
+    pub reference_decoder_div255: bool,
+    /// Expectile of the skill value (0.9).
+    pub skill_expectile: f64,
+    /// AWR inverse temperature of the skill actor (create_learner 10; notebook 1).
+    pub skill_temperature: f64,
+    /// Discount of the skill critic (0.99).
+    pub skill_discount: f64,
+    /// Reference quirk: one fixed batch of skills for every update (frozen by jit).
+    pub reference_frozen_skills: bool,
+    /// Reference quirk: one Adam over all networks; untouched networks keep drifting on their
+    /// old first moments.
+    pub reference_single_optimizer: bool,
+    /// Model rollout length k (paper/notebook 3; create_learner 5).
+    pub rollout_length: usize,
+    /// Fraction of each policy batch drawn from the rollout buffer once it has data (0.2).
+    pub rollout_percent: f64,
+    /// Progress of the policy phase at which the first rollouts are added (0.3).
+    pub rollout_start: f64,
+    /// Progress between two rollout additions (0.1).
+    pub rollout_every: f64,
+    /// Transitions added per addition, as a fraction of the offline dataset (0.5).
+    pub rollout_fraction: f64,
+    /// Actor temperature when generating rollouts (1: sample π; 0: its mean).
+    pub rollout_temperature: f64,
+    /// Goal relabelling mix of the phi value (0 / 0.625 / 0.375).
+    pub goals: GoalMix,
+}
+
+impl Default for TempdataConfig {
+    fn default() -> Self {
+        TempdataConfig {
+            repr_steps: 1_000_000,
+            model_steps: 200_000,
+            skill_dim: 32,
+            discount: 0.99,
+            expectile: 0.95,
+            smoothing_coef: 0.01,
+            smoothing_threshold: 1.0,
+            smoothing_form: SmoothingForm::PerSample,
+            recon_coef: 1.0,
+            reference_decoder_div255: false,
+            skill_expectile: 0.9,
+            skill_temperature: 1.0,
+            skill_discount: 0.99,
+            reference_frozen_skills: false,
+            reference_single_optimizer: false,
+            rollout_length: 3,
+            rollout_percent: 0.2,
+            rollout_start: 0.3,
+            rollout_every: 0.1,
+            rollout_fraction: 0.5,
+            rollout_temperature: 1.0,
+            goals: GoalMix::TEMPDATA,
+        }
+    }
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            agent: AgentKind::Tempdata,
+            env: "pointmaze-umaze".into(),
+            dataset: String::new(),
+            seed: 0,
+            steps: 1_000_000,
+            batch_size: 512,
+            lr: 3e-4,
+            tau: 0.005,
+            value_hidden: vec![512, 512, 512],
+            actor_hidden: vec![512, 512, 512],
+            eval_interval: 100_000,
+            eval_episodes: 50,
+            checkpoint_interval: 50_000,
+            log_interval: 1_000,
+            gciql: GcIqlConfig::default(),
+            tempdata: TempdataConfig::default(),
+        }
+    }
+}
+
+/// A named starting point for a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// The reference hyper-parameters of the paper / HIQL for the environment family.
+    Paper,
+    /// Small networks and few updates: minutes on a 2-core CPU.
+    Quick,
+}
+
+impl TrainConfig {
+    /// The preset configuration of `agent` on `env`.
+    pub fn preset(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
+        let mut c = TrainConfig { agent, env: env.into(), ..Default::default() };
+        let antmaze = env.starts_with("antmaze");
+        if antmaze {
+            // HIQL antmaze-large GC-IQL: expectile 0.9, β 3; actor 256×2 for the baselines.
+            c.gciql.expectile = 0.9;
+            c.gciql.temperature = 3.0;
+        }
+        if agent != AgentKind::Tempdata {
+            c.batch_size = 1024;
+            c.actor_hidden = vec![256, 256];
+        }
+        if preset == Preset::Quick {
+            c.value_hidden = vec![128, 128];
+            c.actor_hidden = vec![128, 128];
+            c.batch_size = 256;
+            c.steps = 5_000;
+            c.eval_interval = 0;
+            c.checkpoint_interval = 2_500;
+            c.log_interval = 250;
+            c.tempdata.repr_steps = 5_000;
+            c.tempdata.model_steps = 2_000;
+            c.gciql.expectile = 0.9;
+            c.gciql.temperature = 3.0;
+            if antmaze {
+                c.steps = 20_000;
+                c.tempdata.repr_steps = 20_000;
+                c.tempdata.model_steps = 5_000;
+            }
+        }
+        c
+    }
+
+    /// Applies `key=value` overrides; keys are TOML paths (`tempdata.rollout_length=5`,
+    /// `value_hidden=[128,128]`), values TOML literals (bare words are taken as strings).
+    pub fn apply_overrides(&mut self, overrides: &[String]) -> Result<(), String> {
+        let mut doc: toml::Value = toml::Value::try_from(&*self).map_err(|e| e.to_string())?;
+        for o in overrides {
+            let (key, raw) = o.split_once('=').ok_or_else(|| format!("override {o:?} is not key=value"))?;
+            let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+                Ok(mut t) => t.remove("v").expect("invariant: parsed key v"),
+                Err(_) => toml::Value::String(raw.to_string()),
+            };
+            let mut slot = &mut doc;
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            for (i, part) in parts.iter().enumerate() {
+                let table = slot.as_table_mut().ok_or_else(|| format!("override {key}: {part} is not a section"))?;
+                if !table.contains_key(*part) {
+                    return Err(format!("unknown configuration key {key:?}"));
+                }
+                if i + 1 == parts.len() {
+                    table.insert(part.to_string(), value.clone());
+                    break;
+                }
+                slot = table.get_mut(*part).expect("invariant: checked above");
+            }
+        }
+        *self = doc.try_into().map_err(|e: toml::de::Error| format!("invalid override: {e}"))?;
+        Ok(())
+    }
+
+    /// Checks values that would make training meaningless or crash.
+    pub fn validate(&self) -> Result<(), String> {
+        let t = &self.tempdata;
+        let checks: [(bool, String); 9] = [
+            (self.batch_size > 0, "batch_size must be positive".into()),
+            (self.steps > 0, "steps must be positive".into()),
+            (self.lr > 0.0 && self.lr.is_finite(), format!("lr must be positive, got {}", self.lr)),
+            ((0.0..=1.0).contains(&self.tau), format!("tau must be in [0, 1], got {}", self.tau)),
+            (!self.value_hidden.is_empty() && !self.actor_hidden.is_empty(), "hidden layer lists must not be empty".into()),
+            ((0.0..1.0).contains(&t.expectile) && (0.0..1.0).contains(&t.skill_expectile) && (0.0..1.0).contains(&self.gciql.expectile), "expectiles must be in [0, 1)".into()),
+            (t.rollout_length > 0 && (0.0..=1.0).contains(&t.rollout_percent), "rollout_length must be positive and rollout_percent in [0, 1]".into()),
+            (t.skill_dim > 0, "skill_dim must be positive".into()),
+            (self.eval_episodes > 0, "eval_episodes must be positive".into()),
+        ];
+        if let Some((_, msg)) = checks.iter().find(|(ok, _)| !ok) {
+            return Err(msg.clone());
+        }
+        t.goals.validate()?;
+        self.gciql.goals.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_reach_nested_keys_and_reject_unknown_ones() {
+        let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
+        c.apply_overrides(&["tempdata.rollout_length=5".into(), "value_hidden=[64, 64]".into(), "env=antmaze-umaze".into()]).unwrap();
+        assert_eq!(c.tempdata.rollout_length, 5);
+        assert_eq!(c.value_hidden, vec![64, 64]);
+        assert_eq!(c.env, "antmaze-umaze");
+        assert!(c.apply_overrides(&["tempdata.rollout_lenght=5".into()]).unwrap_err().contains("rollout_lenght"));
+        assert!(c.apply_overrides(&["steps=many".into()]).is_err());
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        let c = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
+        let text = toml::to_string(&c).unwrap();
+        let back: TrainConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, c);
+        assert!(toml::from_str::<TrainConfig>("bogus = 1").is_err());
+    }
+}

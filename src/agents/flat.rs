@@ -1,0 +1,180 @@
+//! The flat goal-conditioned baselines, as HIQL's code defines them (algorithm.md §8):
+//!
+//! - **GC-IQL**: a two-member goal-conditioned value V(s, g) (LayerNorm MLPs on concat(s, g))
+//!   trained with the expectile double-V loss and a target copy; an AWR actor π(a | s, g_a) with
+//!   advantage V(s′, g_a) − V(s, g_a) (ensemble mean), weights min(exp(β·adv), 100).
+//! - **GCBC**: the same actor with every weight 1 (no value).
+//!
+//! The actor's goal g_a is a uniform future state of the trajectory (random with probability
+//! `actor_p_randomgoal`); the value's goal comes from the geometric / random / current mix.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor, D};
+
+use super::config::{AgentKind, GcIqlConfig, TrainConfig};
+use super::losses::{awr_weight, expectile_loss};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
+use crate::data::{sample_goal_batch, Dataset, Matrix};
+use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::rng;
+
+/// GC-IQL or GCBC.
+pub struct FlatAgent {
+    kind: AgentKind,
+    cfg: GcIqlConfig,
+    seed: u64,
+    steps: u64,
+    batch_size: usize,
+    tau: f64,
+    data: Arc<Dataset>,
+    device: Device,
+    store: ParamStore,
+    values: Vec<Mlp>,
+    target: HashMap<String, Tensor>,
+    actor: GaussianHead,
+    opt: Adam,
+}
+
+impl FlatAgent {
+    pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<FlatAgent> {
+        let (o, a) = (data.obs_dim(), data.act_dim());
+        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let values = if cfg.agent == AgentKind::Gciql {
+            (0..2).map(|i| Mlp::new(&mut store, &format!("value{i}"), MlpConfig::layer_norm(2 * o, &cfg.value_hidden, 1))).collect::<candle_core::Result<_>>()?
+        } else {
+            Vec::new()
+        };
+        let actor = GaussianHead::new(&mut store, "actor", 2 * o, &cfg.actor_hidden, a, -5.0)?;
+        let mut target = HashMap::new();
+        for i in 0..values.len() {
+            target.extend(store.snapshot(&format!("value{i}"))?);
+        }
+        let opt = Adam::new(store.params().to_vec(), AdamConfig { lr: cfg.lr, ..Default::default() })?;
+        Ok(FlatAgent {
+            kind: cfg.agent,
+            cfg: cfg.gciql.clone(),
+            seed: cfg.seed,
+            steps: cfg.steps,
+            batch_size: cfg.batch_size,
+            tau: cfg.tau,
+            data,
+            device: device.clone(),
+            store,
+            values,
+            target,
+            actor,
+            opt,
+        })
+    }
+
+    /// V_i(s, g) for each member, online (`target = None`) or from the target copy.
+    ///
+    /// # Shapes
+    /// `s, g: (batch, obs_dim)` → per member `(batch)`.
+    fn value(&self, s: &Tensor, g: &Tensor, target: bool) -> candle_core::Result<Vec<Tensor>> {
+        let x = Tensor::cat(&[s, g], D::Minus1)?;
+        self.values
+            .iter()
+            .map(|v| if target { v.forward_with(&x, &self.target) } else { v.forward(&x) }?.squeeze(D::Minus1))
+            .collect()
+    }
+}
+
+impl Agent for FlatAgent {
+    fn total_steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn phase(&self, _step: u64) -> &'static str {
+        "policy"
+    }
+
+    fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        let mut r = rng::stream(self.seed, "batch", step);
+        let b = sample_goal_batch(&self.data, &self.cfg.goals, self.cfg.actor_p_randomgoal, self.batch_size, &mut r);
+        let dev = &self.device;
+        let (s, s2, a) = (to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.actions, dev)?);
+        let ga = to_tensor(&b.actor_goals, dev)?;
+        let mut metrics = Metrics::new();
+
+        let actor_in = Tensor::cat(&[&s, &ga], D::Minus1)?;
+        let log_prob = self.actor.log_prob(&actor_in, &a)?;
+        let total = if self.kind == AgentKind::Gciql {
+            let g = to_tensor(&b.goals, dev)?;
+            let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
+            let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
+            let reward = success.affine(1.0, -1.0)?; // −1 until the goal
+            let gamma = self.cfg.discount;
+            let bsz = b.observations.rows;
+            // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
+            let tv = self.value(&Tensor::cat(&[&s2, &s], 0)?, &Tensor::cat(&[&g, &g], 0)?, true)?;
+            let tn: Vec<Tensor> = tv.iter().map(|t| t.narrow(0, 0, bsz)).collect::<candle_core::Result<_>>()?;
+            let tc: Vec<Tensor> = tv.iter().map(|t| t.narrow(0, bsz, bsz)).collect::<candle_core::Result<_>>()?;
+            let next_v = tn[0].minimum(&tn[1])?;
+            let q = (&reward + (&mask * gamma)?.mul(&next_v)?)?;
+            let v_mean = ((&tc[0] + &tc[1])? * 0.5)?;
+            let adv = (&q - &v_mean)?;
+            let online = self.value(&s, &g, false)?;
+            let mut value_loss = Tensor::zeros((), candle_core::DType::F32, dev)?;
+            for i in 0..2 {
+                let qi = (&reward + (&mask * gamma)?.mul(&tn[i])?)?;
+                value_loss = (value_loss + expectile_loss(&adv, &(qi - &online[i])?, self.cfg.expectile)?)?;
+            }
+            // The actor's advantage from the current value, as a constant: a graph-free forward
+            // over the stacked rows [(s′, g_a); (s, g_a)].
+            let current: HashMap<String, Tensor> = (0..2).flat_map(|i| self.store.detached(&format!("value{i}"))).collect();
+            let x = Tensor::cat(&[&Tensor::cat(&[&s2, &ga], D::Minus1)?, &Tensor::cat(&[&s, &ga], D::Minus1)?], 0)?;
+            let mut adv_a = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
+            for v in &self.values {
+                let out = v.forward_with(&x, &current)?.squeeze(D::Minus1)?;
+                adv_a = (adv_a + (out.narrow(0, 0, bsz)? - out.narrow(0, bsz, bsz)?)?)?;
+            }
+            let adv_a = (adv_a * 0.5)?;
+            let w = awr_weight(&adv_a, self.cfg.temperature)?;
+            metrics.push(("value/loss".into(), scalar(&value_loss)?));
+            metrics.push(("value/v_mean".into(), scalar(&v_mean.mean_all()?)?));
+            metrics.push(("actor/adv_mean".into(), scalar(&adv_a.mean_all()?)?));
+            metrics.push(("actor/weight_mean".into(), scalar(&w.mean_all()?)?));
+            let actor_loss = (w * &log_prob)?.mean_all()?.neg()?;
+            metrics.push(("actor/loss".into(), scalar(&actor_loss)?));
+            (value_loss + actor_loss)?
+        } else {
+            let actor_loss = log_prob.mean_all()?.neg()?;
+            metrics.push(("actor/loss".into(), scalar(&actor_loss)?));
+            actor_loss
+        };
+        let grads = total.backward()?;
+        self.opt.step(&grads)?;
+        polyak_update(&mut self.target, &self.store, self.tau)?;
+        Ok(metrics)
+    }
+
+    fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
+        let x = Tensor::cat(&[to_tensor(obs, &self.device)?, to_tensor(goals, &self.device)?], D::Minus1)?;
+        to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
+    }
+
+    fn save(&self, dir: &Path) -> candle_core::Result<()> {
+        self.store.save(&dir.join("params.safetensors"))?;
+        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        self.opt.save(&dir.join("optimizer.safetensors"))
+    }
+
+    fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
+        self.store.load(&dir.join("params.safetensors"))?;
+        if !self.target.is_empty() {
+            let t = candle_core::safetensors::load(dir.join("target.safetensors"), &self.device)?;
+            for (k, v) in self.target.iter_mut() {
+                *v = t.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{}: target lacks {k}", dir.display())))?.clone();
+            }
+        }
+        self.opt.load(&dir.join("optimizer.safetensors"))
+    }
+
+    fn num_params(&self) -> usize {
+        self.store.size()
+    }
+}

@@ -1,0 +1,75 @@
+//! Agents: TempDATA and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
+//! that `--agent` is the only difference in a comparison. Each agent owns its networks, its
+//! optimisers and its view of the dataset, draws every batch from a per-step random stream, and
+//! saves everything a resumed run needs.
+
+pub mod config;
+mod flat;
+mod losses;
+pub mod tempdata;
+
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor};
+
+pub use config::{AgentKind, TrainConfig};
+pub use flat::FlatAgent;
+pub use tempdata::TempData;
+
+use crate::data::{Dataset, Matrix};
+
+/// Named scalar results of one update (`value/loss`, `actor/adv_mean`, ...).
+pub type Metrics = Vec<(String, f64)>;
+
+/// A trainable goal-conditioned agent.
+pub trait Agent: Send {
+    /// The total number of updates of a full run (all phases).
+    fn total_steps(&self) -> u64;
+
+    /// The phase that update `step` belongs to (`repr`, `model`, `policy`).
+    fn phase(&self, step: u64) -> &'static str;
+
+    /// Performs update number `step` (0-based). Batches and noise come from per-step streams of
+    /// the run seed, so the result depends only on the seed, the step and the current weights.
+    fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics>;
+
+    /// Deterministic actions (temperature 0), clipped to [−1, 1].
+    ///
+    /// # Shapes
+    /// `obs: (batch, obs_dim)`, `goals: (batch, obs_dim)` → `(batch, act_dim)`.
+    fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix>;
+
+    /// Writes weights, optimiser state and any buffers into `dir`.
+    fn save(&self, dir: &Path) -> candle_core::Result<()>;
+
+    /// Restores what [`Agent::save`] wrote.
+    fn load(&mut self, dir: &Path) -> candle_core::Result<()>;
+
+    /// Number of trainable parameters.
+    fn num_params(&self) -> usize;
+}
+
+/// Builds the agent that `cfg.agent` names.
+pub fn build(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<Box<dyn Agent>> {
+    Ok(match cfg.agent {
+        AgentKind::Tempdata => Box::new(TempData::new(cfg, data, device)?),
+        AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),
+    })
+}
+
+/// A host matrix as a `(rows, cols)` tensor.
+pub(crate) fn to_tensor(m: &Matrix, device: &Device) -> candle_core::Result<Tensor> {
+    Tensor::from_slice(&m.data, (m.rows, m.cols), device)
+}
+
+/// A `(rows, cols)` tensor back to a host matrix.
+pub(crate) fn to_matrix(t: &Tensor) -> candle_core::Result<Matrix> {
+    let (rows, cols) = t.dims2()?;
+    Ok(Matrix::new(rows, cols, t.flatten_all()?.to_vec1::<f32>()?))
+}
+
+/// A scalar tensor as f64 (for metrics).
+pub(crate) fn scalar(t: &Tensor) -> candle_core::Result<f64> {
+    Ok(t.to_scalar::<f32>()? as f64)
+}

@@ -1,0 +1,135 @@
+//! TempDATA's losses, one function per phase, each returning (loss, metrics).
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Tensor, D};
+
+use super::Networks;
+use crate::agents::config::{SmoothingForm, TempdataConfig};
+use crate::agents::losses::{awr_weight, expectile_loss};
+use crate::agents::{scalar, to_tensor, Metrics};
+use crate::data::{GoalBatch, Transitions};
+
+/// V(s, g) = −sqrt(max(‖a − b‖², 1e−6)) for latent rows a, b.
+///
+/// # Shapes
+/// `a, b: (batch, skill_dim)` → `(batch)`.
+fn latent_value(a: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
+    (a - b)?.sqr()?.sum(D::Minus1)?.maximum(1e-6)?.sqrt()?.neg()
+}
+
+/// Phase 1 (`repr_update`): the expectile double-V loss toward the shortest-path distance, plus
+/// the transition-level term keeping consecutive latents within d0.
+pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &GoalBatch, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+    let (s, s2, g) = (to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.goals, dev)?);
+    let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
+    let mask = success.affine(-1.0, 1.0)?;
+    let reward = success.affine(1.0, -1.0)?;
+    let gamma = cfg.discount;
+
+    let bsz = b.observations.rows;
+    // One forward per network over the stacked rows [s; s′; g] (bigger matmuls, fewer ops).
+    let stacked = Tensor::cat(&[&s, &s2, &g], 0)?;
+    let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+        Ok((t.narrow(0, 0, bsz)?, t.narrow(0, bsz, bsz)?, t.narrow(0, 2 * bsz, bsz)?))
+    };
+    // Target values: the target copy holds detached tensors, so nothing here carries gradient.
+    let mut tn = Vec::new();
+    let mut tc = Vec::new();
+    for i in 0..2 {
+        let (ps, ps2, pg) = split(&nets.phi[i].forward_with(&stacked, target)?)?;
+        tn.push(latent_value(&ps2, &pg)?);
+        tc.push(latent_value(&ps, &pg)?);
+    }
+    let next_v = tn[0].minimum(&tn[1])?;
+    let q = (&reward + (&mask * gamma)?.mul(&next_v)?)?;
+    let adv = (&q - ((&tc[0] + &tc[1])? * 0.5)?)?;
+
+    let mut value_loss = Tensor::zeros((), DType::F32, dev)?;
+    let mut v_mean = 0.0;
+    let mut member0 = None;
+    for (i, tn_i) in tn.iter().enumerate() {
+        let (ps, ps2, pg) = split(&nets.phi[i].forward(&stacked)?)?;
+        let v = latent_value(&ps, &pg)?;
+        let qi = (&reward + (&mask * gamma)?.mul(tn_i)?)?;
+        value_loss = (value_loss + expectile_loss(&adv, &(qi - &v)?, cfg.expectile)?)?;
+        v_mean += scalar(&v.mean_all()?)? / 2.0;
+        if i == 0 {
+            member0 = Some((ps, ps2));
+        }
+    }
+    // Transition term on member 0: phi(s) held constant, phi(s′) carries the gradient.
+    let (phi_s, phi_s2) = member0.expect("invariant: member 0 computed");
+    let diff = (phi_s2 - phi_s.detach())?;
+    let smoothing = match cfg.smoothing_form {
+        SmoothingForm::PerSample => ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?.mean_all()?,
+        SmoothingForm::BatchFrobenius => ((diff.sqr()?.sum_all()? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?,
+    };
+    let loss = (&value_loss + (&smoothing * cfg.smoothing_coef)?)?;
+    let metrics = vec![
+        ("repr/value_loss".into(), scalar(&value_loss)?),
+        ("repr/smoothing".into(), scalar(&smoothing)?),
+        ("repr/v_mean".into(), v_mean),
+        ("repr/adv_mean".into(), scalar(&adv.mean_all()?)?),
+    ];
+    Ok((loss, metrics))
+}
+
+/// Phase 2 (`dec_update`): decoder reconstruction and latent-dynamics negative log-likelihood,
+/// both on phi member 0 held constant.
+pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Transitions, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+    let (s, a, s2) = (to_tensor(&b.observations, dev)?, to_tensor(&b.actions, dev)?, to_tensor(&b.next_observations, dev)?);
+    let bsz = b.observations.rows;
+    let zz = nets.phi[0].forward(&Tensor::cat(&[&s, &s2], 0)?)?.detach();
+    let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
+    let recon_target = if cfg.reference_decoder_div255 { (s / 255.0)? } else { s };
+    let decoder_loss = (nets.decoder.forward(&z)? - recon_target)?.sqr()?.mean_all()?;
+    let nll = nets.dynamics.log_prob(&Tensor::cat(&[&z, &a], D::Minus1)?, &z2)?.mean_all()?.neg()?;
+    let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
+    let metrics = vec![("model/decoder_mse".into(), scalar(&decoder_loss)?), ("model/dynamics_nll".into(), scalar(&nll)?)];
+    Ok((loss, metrics))
+}
+
+/// Phase 3 (`update`, HILP-style): skill value (expectile on the target critic's advantage),
+/// twin critics toward r + γ·V(s′, z) with the intrinsic reward (phi(s′) − phi(s))·z, and the
+/// AWR actor.
+pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &Transitions, z: &Tensor, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+    let (s, a, s2) = (to_tensor(&b.observations, dev)?, to_tensor(&b.actions, dev)?, to_tensor(&b.next_observations, dev)?);
+    let bsz = b.observations.rows;
+    // Intrinsic reward with phi frozen.
+    let pp = nets.phi[0].forward(&Tensor::cat(&[&s, &s2], 0)?)?.detach();
+    let reward = ((pp.narrow(0, bsz, bsz)? - pp.narrow(0, 0, bsz)?)? * z)?.sum(D::Minus1)?;
+    let sz = Tensor::cat(&[&s, z], D::Minus1)?;
+    let s2z = Tensor::cat(&[&s2, z], D::Minus1)?;
+    let sza = Tensor::cat(&[&s, z, &a], D::Minus1)?;
+
+    let tq: Vec<Tensor> = nets.critics.iter().map(|c| c.forward_with(&sza, target)?.squeeze(D::Minus1)).collect::<candle_core::Result<_>>()?;
+    let q_min = tq[0].minimum(&tq[1])?;
+    let vv = nets.skill_value.forward(&Tensor::cat(&[&sz, &s2z], 0)?)?.squeeze(D::Minus1)?;
+    let v = vv.narrow(0, 0, bsz)?;
+    let adv = (&q_min - &v)?;
+    let value_loss = expectile_loss(&adv, &adv, cfg.skill_expectile)?;
+
+    // Critic target uses the current value of s′, held constant; no done mask.
+    let v_next = vv.narrow(0, bsz, bsz)?.detach();
+    let y = (&reward + (v_next * cfg.skill_discount)?)?;
+    let mut critic_loss = Tensor::zeros((), DType::F32, dev)?;
+    for c in &nets.critics {
+        let q = c.forward(&sza)?.squeeze(D::Minus1)?;
+        critic_loss = (critic_loss + (q - &y)?.sqr()?.mean_all()?)?;
+    }
+
+    let adv_actor = adv.detach();
+    let w = awr_weight(&adv_actor, cfg.skill_temperature)?;
+    let actor_loss = (w.clone() * nets.actor.log_prob(&sz, &a)?)?.mean_all()?.neg()?;
+    let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
+    let metrics = vec![
+        ("skill/value_loss".into(), scalar(&value_loss)?),
+        ("skill/critic_loss".into(), scalar(&critic_loss)?),
+        ("skill/actor_loss".into(), scalar(&actor_loss)?),
+        ("skill/reward_mean".into(), scalar(&reward.mean_all()?)?),
+        ("skill/adv_mean".into(), scalar(&adv_actor.mean_all()?)?),
+        ("skill/weight_mean".into(), scalar(&w.mean_all()?)?),
+    ];
+    Ok((loss, metrics))
+}

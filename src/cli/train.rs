@@ -1,0 +1,125 @@
+//! `tempdata train`: train an agent into a run folder, or resume one.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use candle_core::Device;
+use clap::Args;
+
+use tempdata::agents::config::Preset;
+use tempdata::agents::{AgentKind, TrainConfig};
+use tempdata::train::{self, RunDir, TrainOptions};
+
+use super::progress;
+use super::UsageError;
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Environment (`tempdata envs`); D4RL ids work too.
+    #[arg(long, required_unless_present = "resume")]
+    env: Option<String>,
+    /// D4RL-format dataset (`tempdata collect` makes one).
+    #[arg(long, required_unless_present = "resume")]
+    dataset: Option<PathBuf>,
+    /// Agent to train.
+    #[arg(long, value_enum, default_value_t = AgentKind::Tempdata)]
+    agent: AgentKind,
+    /// Starting hyper-parameters: `paper` (the reference values) or `quick` (minutes on 2 cores).
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    preset: Preset,
+    /// TOML file with settings on top of the preset (any subset of the keys in config.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Overrides on top of preset and file: `--set steps=20000 --set tempdata.rollout_length=5`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Run folder (config, metrics, checkpoints, evaluation).
+    #[arg(long, conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in this folder from its last checkpoint (needs no other argument).
+    #[arg(long, value_name = "RUN")]
+    resume: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+impl TrainArgs {
+    /// Arguments of a default training run (for `quickstart`).
+    pub fn new(env: &str, dataset: PathBuf, agent: AgentKind, seed: u64, out: PathBuf) -> TrainArgs {
+        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, overrides: vec![], seed: Some(seed), out: Some(out), resume: None, quiet: false }
+    }
+}
+
+/// Builds the configuration: preset, then the TOML file, then `--set`.
+fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let env = args.env.clone().expect("invariant: clap requires --env without --resume");
+    let mut cfg = TrainConfig::preset(args.preset, args.agent, &env);
+    if let Some(path) = &args.config {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let table: toml::Table = toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+        let flat = flatten("", &toml::Value::Table(table));
+        cfg.apply_overrides(&flat).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    }
+    cfg.apply_overrides(&args.overrides).map_err(UsageError)?;
+    cfg.env = env;
+    cfg.agent = args.agent;
+    let dataset = args.dataset.clone().expect("invariant: clap requires --dataset without --resume");
+    cfg.dataset = std::fs::canonicalize(&dataset).unwrap_or(dataset).display().to_string();
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    cfg.validate().map_err(UsageError)?;
+    Ok(cfg)
+}
+
+/// `a.b = v` lines for every leaf of a TOML table.
+fn flatten(prefix: &str, v: &toml::Value) -> Vec<String> {
+    match v {
+        toml::Value::Table(t) => t.iter().flat_map(|(k, v)| flatten(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v)).collect(),
+        other => vec![format!("{prefix}={other}")],
+    }
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let (run, cfg, resume) = match &args.resume {
+        Some(dir) => {
+            let run = RunDir(dir.clone());
+            (run.clone(), run.read_config()?, true)
+        }
+        None => {
+            let out = args.out.clone().ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
+            (RunDir(out), resolve(&args)?, false)
+        }
+    };
+    let bar = progress::bar(0, "train", args.quiet);
+    let mut last_report = std::time::Instant::now();
+    let mut on_progress = |p: train::Progress<'_>| {
+        if bar.length() != Some(p.total) {
+            bar.set_length(p.total);
+        }
+        bar.set_position(p.step);
+        if last_report.elapsed().as_millis() > 250 {
+            let shown: Vec<String> = p.metrics.iter().filter(|(k, _)| k.ends_with("loss") || k.ends_with("mse") || k.ends_with("nll")).take(3).map(|(k, v)| format!("{k} {v:.3}")).collect();
+            bar.set_message(format!("{} {}", p.phase, shown.join(" ")));
+            last_report = std::time::Instant::now();
+        }
+    };
+    eprintln!("training {} on {} ({}) into {}", cfg.agent.name(), cfg.env, cfg.dataset, run.0.display());
+    let outcome = train::train(&run, &cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
+    bar.finish_and_clear();
+    if let Some(e) = &outcome.eval {
+        eprintln!(
+            "{} updates in {:.0} s; success rate {:.1}% ± {:.1} over {} episodes (mean final distance {:.2})",
+            outcome.steps,
+            outcome.wall_s,
+            100.0 * e.success_rate,
+            100.0 * e.stderr,
+            e.episodes,
+            e.mean_final_distance
+        );
+    }
+    Ok(())
+}

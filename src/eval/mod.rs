@@ -1,0 +1,128 @@
+//! Policy evaluation in the real simulator: episodes run in lockstep, the policy is queried once
+//! per step for every live episode (one batched forward pass), and the environments step in
+//! parallel on all cores. Each episode has its own seed, so results do not depend on threads.
+
+use rand::Rng as _;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::data::Matrix;
+use crate::envs::{Env, EnvError, EnvFactory};
+use crate::rng;
+
+/// The outcome of an evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub env: String,
+    pub episodes: usize,
+    pub seed: u64,
+    /// Fraction of episodes that came within the success radius of the goal at any step.
+    pub success_rate: f64,
+    /// Standard error of `success_rate`: sqrt(p(1 − p) / n).
+    pub stderr: f64,
+    /// Mean x-y distance to the goal at the last step.
+    pub mean_final_distance: f64,
+    /// Mean episode length in env steps.
+    pub mean_length: f64,
+    pub successes: Vec<bool>,
+    pub final_distances: Vec<f64>,
+}
+
+/// Errors of an evaluation: the environment, or the policy.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error("policy failed: {0}")]
+    Policy(String),
+}
+
+/// A batched policy: observations and goals in, actions out (rows aligned).
+pub type Policy<'a> = dyn FnMut(&Matrix, &Matrix) -> Result<Matrix, String> + 'a;
+
+/// The seed of episode `i` of an evaluation with seed `seed`.
+pub fn episode_seed(seed: u64, i: usize) -> u64 {
+    rng::stream_seed(seed, "eval-episode", i as u64)
+}
+
+/// Runs `episodes` episodes with `policy`. `reference` is the observation whose non-position
+/// dimensions fill the goal observation (HIQL: the dataset's first observation).
+pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64) -> Result<EvalSummary, EvalError> {
+    struct Episode {
+        env: Box<dyn Env>,
+        obs: Vec<f32>,
+        goal: Vec<f32>,
+        success: bool,
+        distance: f64,
+        length: usize,
+        live: bool,
+    }
+    let mut eps: Vec<Episode> = (0..episodes)
+        .map(|i| -> Result<Episode, EnvError> {
+            let mut env = factory.make()?;
+            let obs = env.reset(episode_seed(seed, i));
+            let goal = env.goal_observation(reference);
+            let distance = crate::envs::xy_distance(env.position_xy(), env.goal_xy());
+            Ok(Episode { env, obs, goal, success: false, distance, length: 0, live: true })
+        })
+        .collect::<Result<_, _>>()?;
+    let obs_dim = factory.spec().obs_dim;
+    loop {
+        let live: Vec<usize> = (0..eps.len()).filter(|&i| eps[i].live).collect();
+        if live.is_empty() {
+            break;
+        }
+        let mut obs = Matrix::with_cols(obs_dim);
+        let mut goals = Matrix::with_cols(obs_dim);
+        for &i in &live {
+            obs.push_row(&eps[i].obs);
+            goals.push_row(&eps[i].goal);
+        }
+        let actions = policy(&obs, &goals).map_err(EvalError::Policy)?;
+        if actions.rows != live.len() {
+            return Err(EvalError::Policy(format!("policy returned {} actions for {} observations", actions.rows, live.len())));
+        }
+        let mut live_eps: Vec<(&mut Episode, &[f32])> = Vec::with_capacity(live.len());
+        let mut k = 0;
+        for (i, e) in eps.iter_mut().enumerate() {
+            if e.live {
+                debug_assert_eq!(live[k], i);
+                live_eps.push((e, actions.row(k)));
+                k += 1;
+            }
+        }
+        live_eps.par_iter_mut().try_for_each(|(e, a)| -> Result<(), EnvError> {
+            let s = e.env.step(a)?;
+            e.success |= s.success;
+            e.distance = s.distance;
+            e.length += 1;
+            e.obs = s.obs;
+            e.live = !(s.terminated || s.truncated);
+            Ok(())
+        })?;
+    }
+    let n = episodes.max(1) as f64;
+    let successes: Vec<bool> = eps.iter().map(|e| e.success).collect();
+    let p = successes.iter().filter(|&&s| s).count() as f64 / n;
+    Ok(EvalSummary {
+        env: factory.spec().name.clone(),
+        episodes,
+        seed,
+        success_rate: p,
+        stderr: (p * (1.0 - p) / n).sqrt(),
+        mean_final_distance: eps.iter().map(|e| e.distance).sum::<f64>() / n,
+        mean_length: eps.iter().map(|e| e.length as f64).sum::<f64>() / n,
+        successes,
+        final_distances: eps.iter().map(|e| e.distance).collect(),
+    })
+}
+
+/// A policy of uniformly random actions in the environment's bounds (a floor for comparisons).
+pub fn random_policy(factory: &EnvFactory, seed: u64) -> impl FnMut(&Matrix, &Matrix) -> Result<Matrix, String> {
+    let spec = factory.spec().clone();
+    let mut r = rng::stream(seed, "random-policy", 0);
+    move |obs: &Matrix, _goals: &Matrix| {
+        let data = (0..obs.rows * spec.act_dim).map(|k| r.random_range(spec.action_low[k % spec.act_dim]..=spec.action_high[k % spec.act_dim])).collect();
+        Ok(Matrix::new(obs.rows, spec.act_dim, data))
+    }
+}

@@ -1,0 +1,174 @@
+//! Dense layers and the two MLP kinds of the reference code: plain ReLU MLPs (policies, dynamics)
+//! and LayerNorm MLPs (Dense → GELU → LayerNorm; values, critics, phi, decoder).
+//!
+//! LayerNorm is written from differentiable primitives: candle's own `layer_norm` has no
+//! backward pass, which would silently stop every gradient below it (engineering.md).
+
+use std::collections::HashMap;
+
+use candle_core::{Tensor, Var, D};
+
+use super::fused::gelu_layer_norm;
+use super::store::ParamStore;
+
+/// flax LayerNorm's epsilon.
+const LN_EPS: f64 = 1e-6;
+
+/// The hidden activation of an MLP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    Relu,
+    /// tanh-approximate GELU (flax `nn.gelu` default).
+    Gelu,
+}
+
+/// `y = x·W + b`.
+#[derive(Clone)]
+pub struct Dense {
+    pub name: String,
+    weight: Var,
+    bias: Var,
+}
+
+impl Dense {
+    /// A layer with variance-scaling init (`scale` 1 = Xavier-uniform) and zero bias.
+    pub fn new(store: &mut ParamStore, name: &str, input: usize, output: usize, scale: f64) -> candle_core::Result<Dense> {
+        let weight = store.weight(&format!("{name}.weight"), input, output, scale)?;
+        let bias = store.constant(&format!("{name}.bias"), output, 0.0)?;
+        Ok(Dense { name: name.into(), weight, bias })
+    }
+
+    /// # Shapes
+    /// `x: (batch, input)` → `(batch, output)`.
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.matmul(self.weight.as_tensor())?.broadcast_add(self.bias.as_tensor())
+    }
+
+    /// The same layer with parameters taken from `params` (a target copy) by name.
+    pub fn forward_with(&self, x: &Tensor, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+        let w = lookup(params, &format!("{}.weight", self.name))?;
+        let b = lookup(params, &format!("{}.bias", self.name))?;
+        x.matmul(w)?.broadcast_add(b)
+    }
+}
+
+fn lookup<'a>(params: &'a HashMap<String, Tensor>, name: &str) -> candle_core::Result<&'a Tensor> {
+    params.get(name).ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
+}
+
+/// LayerNorm over the last dimension with learned scale and bias.
+///
+/// # Shapes
+/// `x: (batch, n)`, `scale, bias: (n)` → `(batch, n)`.
+pub fn layer_norm(x: &Tensor, scale: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
+    let mean = x.mean_keepdim(D::Minus1)?;
+    let centred = x.broadcast_sub(&mean)?;
+    let var = centred.sqr()?.mean_keepdim(D::Minus1)?;
+    let normed = centred.broadcast_div(&(var + LN_EPS)?.sqrt()?)?;
+    normed.broadcast_mul(scale)?.broadcast_add(bias)
+}
+
+/// Shape and kind of an MLP.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpConfig {
+    pub input: usize,
+    /// Hidden widths followed by the output width, e.g. `[512, 512, 512, 32]`.
+    pub widths: Vec<usize>,
+    pub activation: Activation,
+    /// LayerNorm after the activation of every hidden layer.
+    pub layer_norm: bool,
+    /// Also activate (and normalise) the last layer.
+    pub activate_final: bool,
+}
+
+impl MlpConfig {
+    /// The reference `LayerNormMLP`: GELU + LayerNorm, no final activation.
+    pub fn layer_norm(input: usize, hidden: &[usize], output: usize) -> MlpConfig {
+        MlpConfig { input, widths: [hidden, &[output]].concat(), activation: Activation::Gelu, layer_norm: true, activate_final: false }
+    }
+
+    /// The reference plain `MLP` with ReLU; `activate_final` as the policy trunk uses it.
+    pub fn relu(input: usize, widths: &[usize], activate_final: bool) -> MlpConfig {
+        MlpConfig { input, widths: widths.to_vec(), activation: Activation::Relu, layer_norm: false, activate_final }
+    }
+}
+
+/// A multilayer perceptron.
+#[derive(Clone)]
+pub struct Mlp {
+    pub name: String,
+    cfg: MlpConfig,
+    layers: Vec<Dense>,
+    norms: Vec<Option<(Var, Var)>>,
+}
+
+impl Mlp {
+    pub fn new(store: &mut ParamStore, name: &str, cfg: MlpConfig) -> candle_core::Result<Mlp> {
+        let mut layers = Vec::new();
+        let mut norms = Vec::new();
+        let mut input = cfg.input;
+        for (i, &w) in cfg.widths.iter().enumerate() {
+            layers.push(Dense::new(store, &format!("{name}.layer{i}"), input, w, 1.0)?);
+            let activated = i + 1 < cfg.widths.len() || cfg.activate_final;
+            norms.push(if activated && cfg.layer_norm {
+                Some((store.constant(&format!("{name}.norm{i}.scale"), w, 1.0)?, store.constant(&format!("{name}.norm{i}.bias"), w, 0.0)?))
+            } else {
+                None
+            });
+            input = w;
+        }
+        Ok(Mlp { name: name.into(), cfg, layers, norms })
+    }
+
+    pub fn output_dim(&self) -> usize {
+        *self.cfg.widths.last().expect("invariant: an MLP has a layer")
+    }
+
+    fn run(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        let n = self.layers.len();
+        for (i, (layer, norm)) in self.layers.iter().zip(&self.norms).enumerate() {
+            h = match params {
+                Some(p) => layer.forward_with(&h, p)?,
+                None => layer.forward(&h)?,
+            };
+            if i + 1 < n || self.cfg.activate_final {
+                // GELU followed by LayerNorm runs as one fused kernel (forward and backward).
+                if let (Activation::Gelu, Some((scale, bias))) = (self.cfg.activation, norm) {
+                    h = match params {
+                        Some(p) => gelu_layer_norm(&h, lookup(p, &format!("{}.norm{i}.scale", self.name))?, lookup(p, &format!("{}.norm{i}.bias", self.name))?)?,
+                        None => gelu_layer_norm(&h, scale.as_tensor(), bias.as_tensor())?,
+                    };
+                    continue;
+                }
+                h = match self.cfg.activation {
+                    Activation::Relu => h.relu()?,
+                    Activation::Gelu => h.gelu()?,
+                };
+                if let Some((scale, bias)) = norm {
+                    h = match params {
+                        Some(p) => {
+                            let s = lookup(p, &format!("{}.norm{i}.scale", self.name))?;
+                            let b = lookup(p, &format!("{}.norm{i}.bias", self.name))?;
+                            layer_norm(&h, s, b)?
+                        }
+                        None => layer_norm(&h, scale.as_tensor(), bias.as_tensor())?,
+                    };
+                }
+            }
+        }
+        Ok(h)
+    }
+
+    /// # Shapes
+    /// `x: (batch, input)` → `(batch, output)`.
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.run(x, None)
+    }
+
+    /// Forward with the parameters of a target copy (same names), no gradient to the online net.
+    pub fn forward_with(&self, x: &Tensor, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+        self.run(x, Some(params))
+    }
+}

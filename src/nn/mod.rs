@@ -1,0 +1,22 @@
+//! Neural-network building blocks on candle: layers, the MLP variants of the reference code,
+//! the Gaussian policy head, Adam with serialisable state, Polyak averaging, and a parameter
+//! store that saves and loads safetensors.
+//!
+//! Every network is built through a [`ParamStore`], which names each parameter
+//! (`actor.layer0.weight`, ...) so that the optimiser, target copies and checkpoints all work by
+//! name. The device is a parameter everywhere: CPU now, CUDA later.
+
+mod adam;
+mod fused;
+mod gaussian;
+mod layers;
+mod store;
+
+pub use adam::{Adam, AdamConfig};
+pub use fused::gelu_layer_norm;
+pub use gaussian::GaussianHead;
+pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
+pub use store::{polyak_update, ParamStore};
+
+/// Errors of the network code (candle errors carry their own text).
+pub type Result<T> = candle_core::Result<T>;

@@ -1,0 +1,305 @@
+//! The training loop and its run folder.
+//!
+//! A run folder holds everything needed to continue or reproduce a run:
+//!
+//! ```text
+//! runs/NAME/config.toml        the resolved configuration (every knob, every quirk switch)
+//! runs/NAME/metrics.jsonl      one object per logged update / evaluation
+//! runs/NAME/metrics.csv        the same values in long form: step,phase,name,value
+//! runs/NAME/checkpoint/        weights, targets, optimiser moments, buffers, state.json
+//! runs/NAME/eval.json          the last evaluation summary
+//! ```
+//!
+//! Checkpoints are written to a temporary folder and swapped in by rename, so a run killed at
+//! any moment resumes from its last complete checkpoint. Batches and noise depend only on the
+//! seed and the step number, so a resumed run reproduces the uninterrupted one.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use candle_core::Device;
+use serde::{Deserialize, Serialize};
+
+use crate::agents::{self, Agent, Metrics, TrainConfig};
+use crate::data::{D4rlFile, DataError, Dataset, Matrix};
+use crate::envs::{EnvError, EnvFactory};
+use crate::eval::{self, EvalError, EvalSummary};
+
+/// Failures of a training or evaluation run.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+    #[error("network error: {0}")]
+    Nn(#[from] candle_core::Error),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    #[error("{path}: cannot resume: {why}")]
+    Resume { path: PathBuf, why: String },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |source| TrainError::Io { path: path.to_path_buf(), source }
+}
+
+/// What `checkpoint/state.json` records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointState {
+    /// Updates completed.
+    step: u64,
+    agent: String,
+}
+
+/// Paths of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    pub fn config(&self) -> PathBuf {
+        self.0.join("config.toml")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        self.0.join("checkpoint")
+    }
+    pub fn jsonl(&self) -> PathBuf {
+        self.0.join("metrics.jsonl")
+    }
+    pub fn csv(&self) -> PathBuf {
+        self.0.join("metrics.csv")
+    }
+    pub fn eval(&self) -> PathBuf {
+        self.0.join("eval.json")
+    }
+
+    /// Reads the resolved configuration of an existing run.
+    pub fn read_config(&self) -> Result<TrainConfig, TrainError> {
+        let path = self.config();
+        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        toml::from_str(&text).map_err(|e| TrainError::Resume { path, why: format!("config.toml does not parse: {e}") })
+    }
+
+    /// The completed-update count of the last checkpoint, if any.
+    pub fn checkpoint_step(&self) -> Result<Option<u64>, TrainError> {
+        let path = self.checkpoint().join("state.json");
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume { path, why: e.to_string() })?;
+        Ok(Some(s.step))
+    }
+}
+
+/// A loaded dataset with what evaluation needs from it.
+pub struct LoadedData {
+    pub dataset: Arc<Dataset>,
+    /// The first observation: HIQL/TempDATA fill the goal observation's non-position dims from it.
+    pub reference: Vec<f32>,
+}
+
+/// Reads and checks a dataset for an environment.
+pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, TrainError> {
+    let file = D4rlFile::read(path)?;
+    file.check_env(path, factory.spec())?;
+    let mut dataset = Dataset::from_d4rl(&file);
+    // HIQL clips dataset actions to ±(1 − 1e−5) so log-probabilities stay finite at the bounds.
+    for a in dataset.actions.data.iter_mut() {
+        *a = a.clamp(-1.0 + 1e-5, 1.0 - 1e-5);
+    }
+    if dataset.is_empty() {
+        return Err(DataError::Empty { path: path.to_path_buf() }.into());
+    }
+    let reference = file.observations.row(0).to_vec();
+    Ok(LoadedData { dataset: Arc::new(dataset), reference })
+}
+
+/// Evaluates an agent's deterministic policy.
+pub fn evaluate_agent(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64) -> Result<EvalSummary, TrainError> {
+    let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
+    Ok(eval::evaluate(factory, &mut policy, Some(reference), episodes, seed)?)
+}
+
+/// Progress report after each update.
+pub struct Progress<'a> {
+    pub step: u64,
+    pub total: u64,
+    pub phase: &'static str,
+    pub metrics: &'a Metrics,
+}
+
+/// What a finished run produced.
+pub struct TrainOutcome {
+    pub agent: Box<dyn Agent>,
+    pub eval: Option<EvalSummary>,
+    pub steps: u64,
+    pub wall_s: f64,
+}
+
+/// Options of one call to [`train`].
+pub struct TrainOptions<'a> {
+    pub device: Device,
+    /// Continue from the run folder's checkpoint.
+    pub resume: bool,
+    /// Stop after this many completed updates (for tests of interruption); `None` runs to the end.
+    pub stop_after: Option<u64>,
+    /// Skip the final evaluation.
+    pub skip_final_eval: bool,
+    pub progress: &'a mut dyn FnMut(Progress<'_>),
+}
+
+/// Trains (or resumes) the run in `run`.
+pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<TrainOutcome, TrainError> {
+    cfg.validate().map_err(TrainError::Config)?;
+    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
+    let factory = EnvFactory::new(&cfg.env)?;
+    let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
+    let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
+    let total = agent.total_steps();
+
+    let mut start = 0;
+    if opts.resume {
+        if let Some(step) = run.checkpoint_step()? {
+            agent.load(&run.checkpoint())?;
+            start = step;
+        }
+        truncate_metrics(run, start)?;
+    } else {
+        write_atomic(&run.config(), toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?.as_bytes())?;
+        for p in [run.jsonl(), run.csv()] {
+            let _ = fs::remove_file(p);
+        }
+        let _ = fs::remove_dir_all(run.checkpoint());
+    }
+    let mut log = MetricsLog::open(run)?;
+    let started = Instant::now();
+    let end = opts.stop_after.map_or(total, |s| s.min(total));
+    let mut last_eval = None;
+    for step in start..end {
+        let phase = agent.phase(step);
+        let metrics = agent.train_step(step)?;
+        let done = step + 1;
+        if metrics.iter().any(|(_, v)| !v.is_finite()) {
+            let bad: Vec<String> = metrics.iter().filter(|(_, v)| !v.is_finite()).map(|(k, _)| k.clone()).collect();
+            return Err(TrainError::Config(format!("training diverged at update {done}: non-finite {}", bad.join(", "))));
+        }
+        if done % cfg.log_interval.max(1) == 0 || done == total {
+            log.write(done, phase, &metrics, started.elapsed().as_secs_f64())?;
+        }
+        if cfg.eval_interval > 0 && done % cfg.eval_interval == 0 && done < total {
+            let e = evaluate_agent(agent.as_ref(), &factory, &data.reference, cfg.eval_episodes, cfg.seed)?;
+            log.write_eval(done, &e)?;
+            last_eval = Some(e);
+        }
+        if done % cfg.checkpoint_interval.max(1) == 0 || done == end {
+            save_checkpoint(run, agent.as_ref(), done, cfg)?;
+        }
+        (opts.progress)(Progress { step: done, total, phase, metrics: &metrics });
+    }
+    let finished = end == total;
+    if finished && !opts.skip_final_eval {
+        let e = evaluate_agent(agent.as_ref(), &factory, &data.reference, cfg.eval_episodes, cfg.seed)?;
+        log.write_eval(total, &e)?;
+        write_atomic(&run.eval(), serde_json::to_string_pretty(&e).expect("invariant: summary serialises").as_bytes())?;
+        last_eval = Some(e);
+    }
+    Ok(TrainOutcome { agent, eval: last_eval, steps: end, wall_s: started.elapsed().as_secs_f64() })
+}
+
+/// Loads the agent of a finished (or checkpointed) run for evaluation.
+pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData, u64), TrainError> {
+    let cfg = run.read_config()?;
+    let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume { path: run.checkpoint(), why: "the run has no checkpoint yet".into() })?;
+    let factory = EnvFactory::new(&cfg.env)?;
+    let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
+    let mut agent = agents::build(&cfg, data.dataset.clone(), device)?;
+    agent.load(&run.checkpoint())?;
+    Ok((cfg, agent, data, step))
+}
+
+fn save_checkpoint(run: &RunDir, agent: &dyn Agent, step: u64, cfg: &TrainConfig) -> Result<(), TrainError> {
+    let dir = run.checkpoint();
+    let tmp = run.0.join(format!(".checkpoint.tmp-{}", std::process::id()));
+    let old = run.0.join("checkpoint.old");
+    let _ = fs::remove_dir_all(&tmp);
+    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    agent.save(&tmp)?;
+    let state = CheckpointState { step, agent: cfg.agent.name().into() };
+    fs::write(tmp.join("state.json"), serde_json::to_string(&state).expect("invariant: state serialises")).map_err(io(&tmp))?;
+    // Swap: the previous checkpoint stays complete on disk until the new one is in place.
+    let _ = fs::remove_dir_all(&old);
+    if dir.exists() {
+        fs::rename(&dir, &old).map_err(io(&dir))?;
+    }
+    fs::rename(&tmp, &dir).map_err(io(&dir))?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// Drops metric rows logged after `step` (they belong to work the checkpoint does not hold).
+fn truncate_metrics(run: &RunDir, step: u64) -> Result<(), TrainError> {
+    let keep_jsonl = |line: &str| serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step);
+    let keep_csv = |line: &str| line.starts_with("step,") || line.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_some_and(|s| s <= step);
+    for (path, keep) in [(run.jsonl(), &keep_jsonl as &dyn Fn(&str) -> bool), (run.csv(), &keep_csv)] {
+        if let Ok(text) = fs::read_to_string(&path) {
+            let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
+            write_atomic(&path, kept.as_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+/// Appends metric rows to the JSONL and CSV files.
+struct MetricsLog {
+    jsonl: fs::File,
+    csv: fs::File,
+    jsonl_path: PathBuf,
+}
+
+impl MetricsLog {
+    fn open(run: &RunDir) -> Result<MetricsLog, TrainError> {
+        let open = |p: &Path| fs::OpenOptions::new().create(true).append(true).open(p).map_err(io(p));
+        let new_csv = !run.csv().exists();
+        let mut csv = open(&run.csv())?;
+        if new_csv {
+            writeln!(csv, "step,phase,name,value").map_err(io(&run.csv()))?;
+        }
+        Ok(MetricsLog { jsonl: open(&run.jsonl())?, csv, jsonl_path: run.jsonl() })
+    }
+
+    fn write(&mut self, step: u64, phase: &str, metrics: &Metrics, wall_s: f64) -> Result<(), TrainError> {
+        let mut obj = serde_json::Map::new();
+        obj.insert("step".into(), step.into());
+        obj.insert("phase".into(), phase.into());
+        obj.insert("wall_s".into(), wall_s.into());
+        for (k, v) in metrics {
+            obj.insert(k.clone(), (*v).into());
+            writeln!(self.csv, "{step},{phase},{k},{v}").map_err(io(&self.jsonl_path))?;
+        }
+        writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(io(&self.jsonl_path))
+    }
+
+    fn write_eval(&mut self, step: u64, e: &EvalSummary) -> Result<(), TrainError> {
+        let m = vec![
+            ("eval/success_rate".to_string(), e.success_rate),
+            ("eval/stderr".to_string(), e.stderr),
+            ("eval/mean_final_distance".to_string(), e.mean_final_distance),
+        ];
+        self.write(step, "eval", &m, 0.0)
+    }
+}
