@@ -3,7 +3,7 @@
 use tempdata::collect::planner::WaypointController;
 use tempdata::collect::{collect_maze2d, Maze2dConfig};
 use tempdata::data::Dataset;
-use tempdata::envs::{self, Env, PointMazeVariant};
+use tempdata::envs::{self, PointMazeVariant};
 use tempdata::rng;
 
 #[test]
@@ -45,7 +45,8 @@ fn controller_walks_every_waypoint_to_a_far_target() {
 #[test]
 fn noisy_collection_reaches_its_targets() {
     for (variant, min_solved) in [(PointMazeVariant::UMaze, 0.97), (PointMazeVariant::Medium, 0.95)] {
-        let cfg = Maze2dConfig::new(variant, 30_000, 3);
+        // D4RL's `--noisy` setting: the controller must still reach its targets.
+        let cfg = Maze2dConfig { action_noise: 0.5, ..Maze2dConfig::new(variant, 30_000, 3) };
         let (file, stats) = collect_maze2d(&cfg, &|_| {}).unwrap();
         assert_eq!(file.len(), 30_000);
         let finished = stats.solved + stats.timed_out;

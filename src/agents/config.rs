@@ -121,7 +121,8 @@ pub struct TempdataConfig {
     pub reference_decoder_div255: bool,
     /// Expectile of the skill value (0.9).
     pub skill_expectile: f64,
-    /// AWR inverse temperature of the skill actor (create_learner 10; notebook 1).
+    /// AWR inverse temperature of the skill actor (create_learner and HILP 10; the TempDATA
+    /// notebook sets 1, which makes the weights ≈ 1 at these advantage scales: plain BC).
     pub skill_temperature: f64,
     /// Discount of the skill critic (0.99).
     pub skill_discount: f64,
@@ -160,7 +161,7 @@ impl Default for TempdataConfig {
             recon_coef: 1.0,
             reference_decoder_div255: false,
             skill_expectile: 0.9,
-            skill_temperature: 1.0,
+            skill_temperature: 10.0,
             skill_discount: 0.99,
             reference_frozen_skills: false,
             reference_single_optimizer: false,
@@ -231,6 +232,12 @@ impl TrainConfig {
             c.log_interval = 250;
             c.tempdata.repr_steps = 5_000;
             c.tempdata.model_steps = 2_000;
+            // The skill policy needs far more updates than the flat actors (measured on
+            // pointmaze-umaze: 14-26% up to 9k policy updates, 32% at 11k, 92% at 12k,
+            // 98-100% from 13k on).
+            if agent == AgentKind::Tempdata {
+                c.steps = 15_000;
+            }
             c.gciql.expectile = 0.9;
             c.gciql.temperature = 3.0;
             if antmaze {

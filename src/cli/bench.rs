@@ -20,6 +20,33 @@ use tempdata::sim::Data;
 pub enum BenchCommand {
     /// Env steps per second for each environment, one core and all cores, beside bare mj_step.
     Env(EnvBenchArgs),
+    /// Training updates per second of each agent and phase, at paper and quick sizes.
+    Train(TrainBenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainBenchArgs {
+    /// Timed updates per measurement (after 2 warm-up updates).
+    #[arg(long, default_value_t = 10)]
+    updates: u64,
+    /// Observation / action sizes of the synthetic dataset (AntMaze: 29 / 8).
+    #[arg(long, default_value_t = 29)]
+    obs_dim: usize,
+    #[arg(long, default_value_t = 8)]
+    act_dim: usize,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct TrainBench {
+    agent: String,
+    phase: String,
+    size: String,
+    hidden: String,
+    batch: usize,
+    updates_per_s: f64,
 }
 
 #[derive(Debug, Args)]
@@ -51,7 +78,10 @@ struct EnvBench {
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
-    let BenchCommand::Env(args) = cmd;
+    let args = match cmd {
+        BenchCommand::Env(a) => a,
+        BenchCommand::Train(a) => return bench_train(a),
+    };
     let cores = rayon::current_num_threads();
     let mut results = Vec::new();
     for name in &args.env {
@@ -152,4 +182,75 @@ fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], seconds: f64) -> anyhow:
         episode += 1;
     }
     Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
+
+/// A synthetic dataset: 20 trajectories of 500 steps with random-walk observations.
+fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset {
+    use tempdata::data::{Dataset, Matrix};
+    let mut r = rng::stream(0, "bench-data", 0);
+    let (mut o, mut n, mut a) = (Matrix::with_cols(obs_dim), Matrix::with_cols(obs_dim), Matrix::with_cols(act_dim));
+    let mut dones = Vec::new();
+    for _ in 0..20 {
+        let mut s: Vec<f32> = (0..obs_dim).map(|_| r.random_range(-1.0..1.0)).collect();
+        for t in 0..500 {
+            let next: Vec<f32> = s.iter().map(|x| x + r.random_range(-0.05..0.05)).collect();
+            o.push_row(&s);
+            n.push_row(&next);
+            a.push_row(&(0..act_dim).map(|_| r.random_range(-1.0..1.0)).collect::<Vec<f32>>());
+            dones.push(t == 499);
+            s = next;
+        }
+    }
+    let len = dones.len();
+    Dataset::assemble(o, n, a, vec![0.0; len], vec![false; len], dones, None)
+}
+
+fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
+    use tempdata::agents::{self, config::Preset, AgentKind, TrainConfig};
+    let data = std::sync::Arc::new(synthetic_dataset(args.obs_dim, args.act_dim));
+    let mut results = Vec::new();
+    for (size, preset) in [("paper", Preset::Paper), ("quick", Preset::Quick)] {
+        for kind in [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc] {
+            let mut cfg = TrainConfig::preset(preset, kind, "antmaze-umaze");
+            let n = args.updates;
+            // Short phases so each is timed on its own; rollouts are left out (measured apart).
+            cfg.tempdata.repr_steps = n + 2;
+            cfg.tempdata.model_steps = n + 2;
+            cfg.tempdata.rollout_fraction = 0.0;
+            cfg.steps = n + 2;
+            let mut agent = agents::build(&cfg, data.clone(), &candle_core::Device::Cpu)?;
+            let mut step = 0;
+            while step < agent.total_steps() {
+                let phase = agent.phase(step);
+                let end = (step..agent.total_steps()).find(|&s| agent.phase(s) != phase).unwrap_or(agent.total_steps());
+                for s in step..step + 2 {
+                    agent.train_step(s)?;
+                }
+                let t = Instant::now();
+                for s in step + 2..end {
+                    agent.train_step(s)?;
+                }
+                let rate = (end - step - 2) as f64 / t.elapsed().as_secs_f64();
+                let hidden = if phase == "policy" && kind != AgentKind::Tempdata { &cfg.actor_hidden } else { &cfg.value_hidden };
+                results.push(TrainBench {
+                    agent: kind.name().into(),
+                    phase: phase.into(),
+                    size: size.into(),
+                    hidden: format!("{:?}", hidden),
+                    batch: cfg.batch_size,
+                    updates_per_s: rate,
+                });
+                step = end;
+            }
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+        return Ok(());
+    }
+    println!("{:<9} {:<7} {:<6} {:<16} {:>6} {:>10}", "agent", "phase", "size", "hidden", "batch", "updates/s");
+    for r in &results {
+        println!("{:<9} {:<7} {:<6} {:<16} {:>6} {:>10.2}", r.agent, r.phase, r.size, r.hidden, r.batch, r.updates_per_s);
+    }
+    Ok(())
 }

@@ -28,8 +28,9 @@ pub struct CollectArgs {
     /// Output file (.hdf5); written to a temporary file first and renamed when complete.
     #[arg(long)]
     out: PathBuf,
-    /// Std of the Gaussian noise added to each action (D4RL `--noisy` = 0.5; 0 = clean).
-    #[arg(long, default_value_t = 0.5)]
+    /// Std of the Gaussian noise added to each action. D4RL's script adds none unless run with
+    /// `--noisy`, which adds 0.5.
+    #[arg(long, default_value_t = 0.0)]
     action_noise: f64,
     /// Worker threads (default: all cores). The file does not depend on this.
     #[arg(long)]
@@ -42,7 +43,7 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.5, threads: None, quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, quiet: false }
     }
 }
 

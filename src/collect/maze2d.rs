@@ -27,8 +27,8 @@ pub struct Maze2dConfig {
     /// Total rows to write.
     pub steps: usize,
     pub seed: u64,
-    /// Std of the Gaussian noise added to the controller's action before clipping (D4RL
-    /// `--noisy` uses 0.5; 0 gives the clean controller).
+    /// Std of the Gaussian noise added to the controller's action before clipping (D4RL's script
+    /// default is 0; `--noisy` uses 0.5).
     pub action_noise: f64,
     /// Longest continuous run; shorter shards parallelise better, longer ones have fewer seams.
     pub shard_steps: usize,
@@ -36,7 +36,7 @@ pub struct Maze2dConfig {
 
 impl Maze2dConfig {
     pub fn new(variant: PointMazeVariant, steps: usize, seed: u64) -> Maze2dConfig {
-        Maze2dConfig { variant, steps, seed, action_noise: 0.5, shard_steps: 50_000 }
+        Maze2dConfig { variant, steps, seed, action_noise: 0.0, shard_steps: 50_000 }
     }
 }
 

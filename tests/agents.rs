@@ -1,0 +1,151 @@
+//! Properties every agent must have: saved and loaded agents act identically, a run resumed
+//! from a checkpoint ends bit-identical to an uninterrupted one, and TempDATA's rollout schedule
+//! and reference-quirk switches behave as configured.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::Device;
+use tempdata::agents::{self, config::Preset, AgentKind, TrainConfig};
+use tempdata::collect::{collect_maze2d, Maze2dConfig};
+use tempdata::data::Matrix;
+use tempdata::envs::{EnvFactory, PointMazeVariant};
+use tempdata::train::{self, RunDir, TrainOptions};
+
+fn dataset(dir: &Path) -> String {
+    let path = dir.join("pm.hdf5");
+    let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 6_000, 4), &|_| {}).unwrap();
+    file.write(&path).unwrap();
+    path.display().to_string()
+}
+
+/// A tiny configuration: seconds per run.
+fn tiny(agent: AgentKind, data: &str) -> TrainConfig {
+    let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
+    c.dataset = data.into();
+    c.value_hidden = vec![32, 32];
+    c.actor_hidden = vec![32, 32];
+    c.batch_size = 32;
+    c.steps = 40;
+    c.tempdata.repr_steps = 30;
+    c.tempdata.model_steps = 20;
+    c.tempdata.skill_dim = 8;
+    c.tempdata.rollout_fraction = 0.05;
+    c.checkpoint_interval = 25;
+    c.log_interval = 5;
+    c.eval_episodes = 4;
+    c
+}
+
+fn run(dir: &Path, cfg: &TrainConfig, resume: bool, stop_after: Option<u64>) -> Box<dyn agents::Agent> {
+    let mut quiet = |_: train::Progress<'_>| {};
+    let opts = TrainOptions { device: Device::Cpu, resume, stop_after, skip_final_eval: true, progress: &mut quiet };
+    train::train(&RunDir(dir.to_path_buf()), cfg, opts).unwrap().agent
+}
+
+fn probe(agent: &dyn agents::Agent) -> Matrix {
+    let obs = Matrix::new(3, 4, vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0, 2.0, 1.0, -1.0, 0.5]);
+    let goals = Matrix::new(3, 4, vec![1.0, 1.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0]);
+    agent.act(&obs, &goals).unwrap()
+}
+
+#[test]
+fn save_load_gives_identical_actions() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    for kind in [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc] {
+        let cfg = tiny(kind, &data);
+        let out = dir.path().join(kind.name());
+        let trained = run(&out, &cfg, false, None);
+        let (_, loaded, _, step) = train::load_run(&RunDir(out.clone()), &Device::Cpu).unwrap();
+        assert_eq!(step, trained.total_steps());
+        assert_eq!(probe(trained.as_ref()), probe(loaded.as_ref()), "{}", kind.name());
+        assert!(probe(loaded.as_ref()).data.iter().all(|a| a.abs() <= 1.0));
+        // A fresh agent acts differently: training changed the weights.
+        let fresh = agents::build(&cfg, loaded_dataset(&data), &Device::Cpu).unwrap();
+        assert_ne!(probe(fresh.as_ref()), probe(loaded.as_ref()), "{}", kind.name());
+    }
+}
+
+fn loaded_dataset(path: &str) -> Arc<tempdata::data::Dataset> {
+    let f = EnvFactory::new("pointmaze-umaze").unwrap();
+    train::load_dataset(Path::new(path), &f).unwrap().dataset
+}
+
+#[test]
+fn resumed_runs_end_identical_to_uninterrupted_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    for (kind, stops) in [(AgentKind::Tempdata, vec![12, 60]), (AgentKind::Gciql, vec![17])] {
+        let cfg = tiny(kind, &data);
+        let whole = dir.path().join(format!("{}-whole", kind.name()));
+        let reference = probe(run(&whole, &cfg, false, None).as_ref());
+        let split = dir.path().join(format!("{}-split", kind.name()));
+        // Killed after `stop` updates: the checkpoint holds the last multiple of 25 (or the stop).
+        run(&split, &cfg, false, Some(stops[0]));
+        for &s in &stops[1..] {
+            run(&split, &cfg, true, Some(s));
+        }
+        let resumed = run(&split, &cfg, true, None);
+        assert_eq!(probe(resumed.as_ref()), reference, "{}", kind.name());
+        let bytes = |d: &Path| std::fs::read(d.join("checkpoint/params.safetensors")).unwrap();
+        assert_eq!(bytes(&split), bytes(&whole), "{}: final weights differ", kind.name());
+        // The metrics of the resumed run are those of the uninterrupted one (wall time aside).
+        let strip = |d: &Path| -> Vec<String> {
+            std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(String::from).collect()
+        };
+        assert_eq!(strip(&split), strip(&whole), "{}", kind.name());
+    }
+}
+
+#[test]
+fn tempdata_adds_rollouts_on_schedule() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let mut cfg = tiny(AgentKind::Tempdata, &data);
+    cfg.steps = 100;
+    let ds = loaded_dataset(&data);
+    let mut agent = agents::TempData::new(&cfg, ds.clone(), &Device::Cpu).unwrap();
+    let start = cfg.tempdata.repr_steps + cfg.tempdata.model_steps;
+    // 30%, 40%, ..., 90% of the policy phase.
+    let expected: Vec<u64> = (3..10).map(|k| start + k * 10).collect();
+    assert_eq!(agent.rollout_steps(), expected);
+    let per_add = ((0.05 * ds.len() as f64).round() as usize).div_ceil(3) * 3;
+    for step in 0..start + 100 {
+        agents::Agent::train_step(&mut agent, step).unwrap();
+        let adds = expected.iter().filter(|&&s| s <= step).count();
+        assert_eq!(agent.buffer().len(), adds * per_add, "after step {step}");
+    }
+    // Rollout states are decoded states: finite and of the observation width.
+    let b = agent.buffer();
+    assert_eq!(b.next_observations.cols, 4);
+    assert!(b.next_observations.data.iter().all(|v| v.is_finite()));
+    assert!(b.actions.data.iter().all(|a| a.abs() <= 1.0));
+}
+
+#[test]
+fn reference_quirk_switches_run_and_change_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let base = tiny(AgentKind::Tempdata, &data);
+    let reference = probe(run(&dir.path().join("base"), &base, false, None).as_ref());
+    let quirks = [
+        "tempdata.reference_single_optimizer=true",
+        "tempdata.reference_frozen_skills=true",
+        "tempdata.smoothing_form=\"batch_frobenius\"",
+        "tempdata.reference_decoder_div255=true",
+        "tempdata.rollout_length=5",
+    ];
+    for (i, q) in quirks.iter().enumerate() {
+        let mut cfg = base.clone();
+        cfg.apply_overrides(&[q.to_string()]).unwrap();
+        let out = dir.path().join(format!("q{i}"));
+        let acts = probe(run(&out, &cfg, false, None).as_ref());
+        assert_ne!(acts, reference, "{q} must change the outcome");
+        // The switch is recorded in the run folder.
+        let text = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        let (key, value) = q.split_once('=').unwrap();
+        let key = key.rsplit('.').next().unwrap();
+        assert!(text.lines().any(|l| l.starts_with(key) && l.contains(value.trim_matches('"'))), "{q} not in config.toml");
+    }
+}

@@ -1,0 +1,69 @@
+//! CI regression test on success rates (the product promises it): on pointmaze-umaze, with a
+//! dataset collected inside the test, a quick training of each agent is evaluated over 50
+//! episodes and compared with an untrained agent and a uniform-random policy, evaluated on the
+//! same episodes. Thresholds come from measured runs (see README "Regression thresholds").
+
+use std::path::Path;
+
+use candle_core::Device;
+use tempdata::agents::{self, config::Preset, AgentKind, TrainConfig};
+use tempdata::collect::{collect_maze2d, Maze2dConfig};
+use tempdata::envs::{EnvFactory, PointMazeVariant};
+use tempdata::eval;
+use tempdata::train::{self, RunDir, TrainOptions};
+
+const EPISODES: usize = 50;
+const EVAL_SEED: u64 = 1;
+
+/// Minimum success rates after the quick preset, and margins over the untrained agent and the
+/// random policy. Measured with these seeds (README "Regression thresholds"): TempDATA 0.92
+/// (untrained 0.14), GC-IQL 0.64 (untrained 0.42), GCBC 0.70 (untrained about 0.40), random
+/// 0.27. An untrained flat actor drifts in one direction, which already solves the 3 of 7
+/// start cells that lie on a straight line to the goal, hence its high floor. The minima sit
+/// two to three 50-episode standard errors below the measurements.
+const TEMPDATA_MIN: f64 = 0.75;
+const BASELINE_MIN: f64 = 0.45;
+const TEMPDATA_MARGIN_OVER_UNTRAINED: f64 = 0.40;
+const BASELINE_MARGIN_OVER_UNTRAINED: f64 = 0.15;
+const MARGIN_OVER_RANDOM: f64 = 0.25;
+
+fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
+    let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
+    c.dataset = data.display().to_string();
+    c.eval_episodes = EPISODES;
+    c
+}
+
+#[test]
+fn quick_training_beats_untrained_and_random_policies() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("pointmaze-umaze.hdf5");
+    let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 200_000, 0), &|_| {}).unwrap();
+    file.write(&data).unwrap();
+    let factory = EnvFactory::new("pointmaze-umaze").unwrap();
+    let loaded = train::load_dataset(&data, &factory).unwrap();
+
+    let mut random = eval::random_policy(&factory, 0);
+    let random_rate = eval::evaluate(&factory, &mut random, Some(&loaded.reference), EPISODES, EVAL_SEED).unwrap().success_rate;
+
+    let mut report = Vec::new();
+    let cases = [
+        (AgentKind::Tempdata, TEMPDATA_MIN, TEMPDATA_MARGIN_OVER_UNTRAINED),
+        (AgentKind::Gciql, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED),
+        (AgentKind::Gcbc, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED),
+    ];
+    for (kind, min, margin) in cases {
+        let cfg = quick(kind, &data);
+        let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
+        let before = train::evaluate_agent(untrained.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
+        let mut quiet = |_: train::Progress<'_>| {};
+        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let out = train::train(&RunDir(dir.path().join(kind.name())), &cfg, opts).unwrap();
+        let after = train::evaluate_agent(out.agent.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
+        report.push(format!("{}: untrained {before:.2}, trained {after:.2} ({:.0} s)", kind.name(), out.wall_s));
+        eprintln!("{}", report.last().unwrap());
+        assert!(after >= min, "{} reached {after:.2} < {min} (random {random_rate:.2}); {report:?}", kind.name());
+        assert!(after >= before + margin, "{} trained {after:.2} is not far above untrained {before:.2}", kind.name());
+        assert!(after >= random_rate + MARGIN_OVER_RANDOM, "{} trained {after:.2} vs random {random_rate:.2}", kind.name());
+    }
+}
