@@ -144,16 +144,19 @@ impl CustomOp3 for GeluLayerNormBackward {
         let rows = h.len() / n;
         let mut out = vec![0f32; (rows + 2) * n];
         let (dh_all, sums) = out.split_at_mut(rows * n);
-        // Each row writes its dh and returns its contributions to dscale / dbias.
+        // Rows are processed in fixed blocks; each block returns its partial dscale / dbias and
+        // the partials are added in block order, so the result does not depend on how rayon
+        // schedules the blocks (bit-identical runs on any thread count).
+        const BLOCK_ROWS: usize = 32;
         let partial: Vec<Vec<f32>> = dh_all
-            .par_chunks_mut(n)
-            .zip(h.par_chunks(n))
-            .zip(dy.par_chunks(n))
-            .fold(
-                || vec![0f32; 2 * n],
-                |mut acc, ((dh, hr), dyr)| {
-                    let mut a = vec![0f32; n];
-                    let mut gelu_grad = vec![0f32; n];
+            .par_chunks_mut(n * BLOCK_ROWS)
+            .zip(h.par_chunks(n * BLOCK_ROWS))
+            .zip(dy.par_chunks(n * BLOCK_ROWS))
+            .map(|((dh_block, h_block), dy_block)| {
+                let mut acc = vec![0f32; 2 * n];
+                let mut a = vec![0f32; n];
+                let mut gelu_grad = vec![0f32; n];
+                for ((dh, hr), dyr) in dh_block.chunks_mut(n).zip(h_block.chunks(n)).zip(dy_block.chunks(n)) {
                     let (mean, inv) = normalise_row(hr, &mut a, Some(&mut gelu_grad));
                     let (mut mean_g, mut mean_gx) = (0f32, 0f32);
                     for k in 0..n {
@@ -171,9 +174,9 @@ impl CustomOp3 for GeluLayerNormBackward {
                         let g = dyr[k] * scale[k];
                         dh[k] = (g - mean_g - a[k] * mean_gx) * inv * gelu_grad[k];
                     }
-                    acc
-                },
-            )
+                }
+                acc
+            })
             .collect();
         for p in partial {
             for (s, v) in sums.iter_mut().zip(p) {
@@ -207,6 +210,28 @@ mod tests {
         }
         assert!(worst < 2e-6, "max error {worst}");
         assert_eq!(fast_tanh(50.0), fast_tanh(8.0));
+    }
+
+    /// Regression: the backward reduction once used rayon's `fold`, whose split points depend
+    /// on scheduling, so resumed runs drifted from uninterrupted ones on two threads.
+    #[test]
+    fn backward_is_bit_identical_on_any_thread_count() {
+        let d = Device::Cpu;
+        let h = Var::from_tensor(&Tensor::randn(0f32, 2.0, (300, 64), &d).unwrap()).unwrap();
+        let s = Var::from_tensor(&Tensor::randn(1f32, 0.3, 64, &d).unwrap()).unwrap();
+        let b = Var::from_tensor(&Tensor::randn(0f32, 0.3, 64, &d).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (300, 64), &d).unwrap();
+        let grads = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let g = (gelu_layer_norm(h.as_tensor(), s.as_tensor(), b.as_tensor()).unwrap() * &w).unwrap().sum_all().unwrap().backward().unwrap();
+                [&h, &s, &b].map(|v| g.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            })
+        };
+        let one = grads(1);
+        for threads in [2, 3, 4] {
+            assert_eq!(grads(threads), one, "{threads} threads");
+        }
     }
 
     #[test]
