@@ -16,9 +16,8 @@ const EPISODES: usize = 50;
 const EVAL_SEED: u64 = 1;
 
 /// Minimum success rates after the quick preset, and margins over the untrained agent and the
-/// random policy. Measured with these seeds (README "Regression thresholds"): TempDATA 0.92
-/// (untrained 0.14), GC-IQL 0.64 (untrained 0.42), GCBC 0.70 (untrained about 0.40), random
-/// 0.27. An untrained flat actor drifts in one direction, which already solves the 3 of 7
+/// random policy. Measured with these seeds (README "Regression thresholds"): TempDATA 0.88
+/// (untrained 0.14), GC-IQL 0.68 (untrained 0.42), GCBC 0.70 (untrained 0.22), random 0.27. An untrained flat actor drifts in one direction, which already solves the 3 of 7
 /// start cells that lie on a straight line to the goal, hence its high floor. The minima sit
 /// two to three 50-episode standard errors below the measurements.
 const TEMPDATA_MIN: f64 = 0.75;
