@@ -18,7 +18,7 @@ use super::config::{AgentKind, GcIqlConfig, TrainConfig};
 use super::losses::{awr_weight, expectile_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix};
-use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
 use crate::rng;
 
 /// GC-IQL or GCBC.
@@ -165,12 +165,7 @@ impl Agent for FlatAgent {
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
         self.store.load(&dir.join("params.safetensors"))?;
-        if !self.target.is_empty() {
-            let t = candle_core::safetensors::load(dir.join("target.safetensors"), &self.device)?;
-            for (k, v) in self.target.iter_mut() {
-                *v = t.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{}: target lacks {k}", dir.display())))?.clone();
-            }
-        }
+        load_targets(&mut self.target, &dir.join("target.safetensors"), &self.device)?;
         self.opt.load(&dir.join("optimizer.safetensors"))
     }
 

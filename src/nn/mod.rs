@@ -16,7 +16,7 @@ pub use adam::{Adam, AdamConfig};
 pub use fused::gelu_layer_norm;
 pub use gaussian::GaussianHead;
 pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
-pub use store::{polyak_update, ParamStore};
+pub use store::{load_targets, polyak_update, ParamStore};
 
 /// Errors of the network code (candle errors carry their own text).
 pub type Result<T> = candle_core::Result<T>;

@@ -102,6 +102,18 @@ impl ParamStore {
     }
 }
 
+/// Overwrites every tensor of a target copy with the one saved under the same name at `path`.
+pub fn load_targets(target: &mut HashMap<String, Tensor>, path: &Path, device: &Device) -> Result<(), candle_core::Error> {
+    if target.is_empty() {
+        return Ok(());
+    }
+    let saved = candle_core::safetensors::load(path, device)?;
+    for (k, v) in target.iter_mut() {
+        *v = saved.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{}: target copy lacks {k}", path.display())))?.clone();
+    }
+    Ok(())
+}
+
 /// `target ← τ·online + (1 − τ)·target` for every named target tensor.
 pub fn polyak_update(target: &mut HashMap<String, Tensor>, online: &ParamStore, tau: f64) -> Result<(), candle_core::Error> {
     for (name, var) in online.params() {

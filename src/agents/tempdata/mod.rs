@@ -20,7 +20,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::config::{TempdataConfig, TrainConfig};
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix, Transitions};
-use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
 use crate::rng;
 
 /// The TempDATA agent.
@@ -265,10 +265,7 @@ impl Agent for TempData {
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
         self.store.load(&dir.join("params.safetensors"))?;
-        let t = candle_core::safetensors::load(dir.join("target.safetensors"), &self.device)?;
-        for (k, v) in self.target.iter_mut() {
-            *v = t.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{}: target lacks {k}", dir.display())))?.clone();
-        }
+        load_targets(&mut self.target, &dir.join("target.safetensors"), &self.device)?;
         match &mut self.opts {
             Optimisers::Single(a) => a.load(&dir.join("optimizer.safetensors"))?,
             Optimisers::PerPhase { repr, model, policy } => {
