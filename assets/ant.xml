@@ -5,7 +5,7 @@
   <option timestep="0.02" integrator="RK4"/>
   <visual>
     <global offwidth="1024" offheight="1024"/>
-    <quality shadowsize="0"/>
+    <quality shadowsize="0" offsamples="0"/>
   </visual>
   <default>
     <joint limited="true" armature="1" damping="1"/>

@@ -2,7 +2,8 @@
 //!
 //! Data flows left to right through the modules, and each may depend only on those before it:
 //! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments) → [`data`] (D4RL datasets) →
-//! [`collect`] (dataset generators) → `cli` (the `tempdata` commands, in the binary).
+//! [`collect`] (dataset generators) → [`nn`] / [`agents`] / [`train`] / [`eval`] (learning) →
+//! [`render`] (videos, pixel observations, figures) → `cli` (the `tempdata` commands, in the binary).
 
 pub mod collect;
 pub mod data;
@@ -10,6 +11,7 @@ pub mod agents;
 pub mod envs;
 pub mod eval;
 pub mod nn;
+pub mod render;
 pub mod rng;
 pub mod sim;
 pub mod train;

@@ -157,6 +157,15 @@ impl Agent for FlatAgent {
         to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
     }
 
+    fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
+        if self.values.is_empty() {
+            return Ok(None);
+        }
+        let v = self.value(&to_tensor(obs, &self.device)?, &to_tensor(goals, &self.device)?, false)?;
+        let mean = (Tensor::stack(&v, 0)?.mean(0)? * -1.0)?;
+        Ok(Some(mean.to_vec1::<f32>()?))
+    }
+
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
         self.store.save(&dir.join("params.safetensors"))?;
         candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;

@@ -40,6 +40,16 @@ pub trait Agent: Send {
     /// `obs: (batch, obs_dim)`, `goals: (batch, obs_dim)` → `(batch, act_dim)`.
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix>;
 
+    /// The learned distance from each observation to its goal, or `None` for agents that learn
+    /// none (GCBC). TempDATA: `||phi(s) − phi(g)||` (mean over the ensemble); GC-IQL: `−V(s, g)`
+    /// (mean over the ensemble), the discounted steps-to-go.
+    ///
+    /// # Shapes
+    /// `obs: (batch, obs_dim)`, `goals: (batch, obs_dim)` → `batch` values.
+    fn distance(&self, _obs: &Matrix, _goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
+        Ok(None)
+    }
+
     /// Writes weights, optimiser state and any buffers into `dir`.
     fn save(&self, dir: &Path) -> candle_core::Result<()>;
 

@@ -22,6 +22,8 @@ pub enum BenchCommand {
     Env(EnvBenchArgs),
     /// Training updates per second of each agent and phase, at paper and quick sizes.
     Train(TrainBenchArgs),
+    /// Off-screen rendering frames per second (64x64 and 480x480) and video encoding speed.
+    Render(super::bench_render::RenderBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -81,6 +83,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     let args = match cmd {
         BenchCommand::Env(a) => a,
         BenchCommand::Train(a) => return bench_train(a),
+        BenchCommand::Render(a) => return super::bench_render::run(a),
     };
     let cores = rayon::current_num_threads();
     let mut results = Vec::new();

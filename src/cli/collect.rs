@@ -7,7 +7,8 @@ use anyhow::Context;
 use clap::Args;
 
 use tempdata::collect::{collect_maze2d, Maze2dConfig};
-use tempdata::envs::EnvId;
+use tempdata::envs::{EnvFactory, EnvId};
+use tempdata::render::pixels::{render_dataset, CameraChoice};
 
 use super::progress;
 use super::UsageError;
@@ -35,6 +36,14 @@ pub struct CollectArgs {
     /// Worker threads (default: all cores). The file does not depend on this.
     #[arg(long)]
     threads: Option<usize>,
+    /// Also render every observation to a SIDE x SIDE RGB image (stored as `pixels`,
+    /// (N, SIDE, SIDE, 3) uint8, chunked and compressed). The visual benchmarks use 64.
+    #[arg(long, value_name = "SIDE")]
+    pixels: Option<usize>,
+    /// Camera of the pixel observations: overview, follow, fixed:NAME or
+    /// free:x,y,z,distance,azimuth,elevation.
+    #[arg(long, default_value = "overview")]
+    pixel_camera: String,
     /// No progress bar or summary.
     #[arg(long, short)]
     quiet: bool,
@@ -43,7 +52,7 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 
@@ -63,6 +72,12 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if !(args.action_noise.is_finite() && args.action_noise >= 0.0) {
         return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {}", args.action_noise)).into());
     }
+    let camera = CameraChoice::parse(&args.pixel_camera).map_err(UsageError)?;
+    if let Some(side) = args.pixels {
+        if !(8..=1024).contains(&side) {
+            return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
+        }
+    }
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
@@ -71,8 +86,14 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
 
     let started = Instant::now();
     let bar = progress::bar(args.steps as u64, "collect", args.quiet);
-    let (file, stats) = collect_maze2d(&cfg, &|n| bar.inc(n)).context("collecting")?;
+    let (mut file, stats) = collect_maze2d(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
+    if let Some(side) = args.pixels {
+        let factory = EnvFactory::from_id(id)?;
+        let bar = progress::bar(file.len() as u64, "render", args.quiet);
+        file.pixels = Some(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?);
+        bar.finish_and_clear();
+    }
     file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
         eprintln!(

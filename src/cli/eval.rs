@@ -1,4 +1,4 @@
-//! `tempdata eval`: evaluate a trained run's policy in the simulator.
+//! `tempdata eval`: evaluate a trained run's policy in the simulator, optionally with videos.
 
 use std::path::PathBuf;
 
@@ -6,7 +6,10 @@ use candle_core::Device;
 use clap::Args;
 
 use tempdata::envs::EnvFactory;
+use tempdata::render;
 use tempdata::train::{self, RunDir};
+
+use super::render::{clips_from_recordings, VideoArgs};
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -22,15 +25,30 @@ pub struct EvalArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// Write one video per evaluated episode into this folder
+    /// (`episode-007-success.mp4`; step and outcome are also drawn in the corner).
+    #[arg(long)]
+    video: Option<PathBuf>,
+    /// With --video: only the first N episodes.
+    #[arg(long)]
+    video_episodes: Option<usize>,
+    #[command(flatten)]
+    look: VideoArgs,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let run = RunDir(args.run.clone());
     let (cfg, agent, data, step) = train::load_run(&run, &Device::Cpu)?;
     let factory = EnvFactory::new(&cfg.env)?;
-    let summary = train::evaluate_agent(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed)?;
+    let record = if args.video.is_some() { args.video_episodes.unwrap_or(args.episodes).min(args.episodes) } else { 0 };
+    let opts = args.look.options(&factory)?;
+    let (summary, recordings) = train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record)?;
     let text = serde_json::to_string_pretty(&summary)?;
     train::write_atomic(&run.eval(), text.as_bytes())?;
+    let videos = match &args.video {
+        Some(dir) => render::write_clips(&factory, &clips_from_recordings(recordings), dir, &opts)?,
+        None => Vec::new(),
+    };
     if args.json {
         println!("{text}");
     } else {
@@ -44,6 +62,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             summary.episodes,
             summary.mean_final_distance
         );
+    }
+    if let Some(dir) = &args.video {
+        // On stderr so that --json output stays one JSON document.
+        eprintln!("wrote {} videos to {}", videos.len(), dir.display());
     }
     Ok(())
 }

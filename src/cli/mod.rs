@@ -2,12 +2,15 @@
 //! resolved in each command, and every failure reaches `main` as an error with context.
 
 mod bench;
+mod bench_render;
 mod collect;
 mod dataset;
 mod envs;
 mod eval;
+mod figures;
 mod progress;
 mod quickstart;
+mod render;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -44,6 +47,12 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained run in the simulator.
     Eval(eval::EvalArgs),
+    /// Replay a dataset trajectory (or random actions) as a video or still image.
+    Render(render::RenderArgs),
+    /// Figure of a run's learned distance to goals over the maze.
+    Heatmap(figures::HeatmapArgs),
+    /// Learning curves of runs (mean and band over seeds), PNG and SVG.
+    Plot(figures::PlotArgs),
     /// Measure simulator and environment throughput.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -59,6 +68,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(c) => dataset::run(c),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Heatmap(a) => figures::heatmap(a),
+        Command::Plot(a) => figures::plot(a),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
     }

@@ -18,8 +18,28 @@ use super::matrix::Matrix;
 use crate::envs::EnvSpec;
 
 /// The keys the reader interprets; everything else is an [`ExtraArray`].
-const KNOWN_KEYS: [&str; 8] =
-    ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel"];
+const KNOWN_KEYS: [&str; 9] =
+    ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel", PIXELS_KEY];
+
+/// Where rendered observations live: `(N, height, width, 3)` uint8, beside the state observations.
+pub const PIXELS_KEY: &str = "pixels";
+
+/// Rendered RGB observations, one image per row, rows top to bottom, `height * width * 3` bytes each.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Pixels {
+    pub rows: usize,
+    pub height: usize,
+    pub width: usize,
+    pub data: Vec<u8>,
+}
+
+impl Pixels {
+    /// The image of row `i`.
+    pub fn image(&self, i: usize) -> &[u8] {
+        let n = self.height * self.width * 3;
+        &self.data[i * n..(i + 1) * n]
+    }
+}
 
 /// A D4RL dataset file in memory, one entry per row.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -36,6 +56,8 @@ pub struct D4rlFile {
     /// `infos/qpos` / `infos/qvel`: the full simulator state of each row.
     pub qpos: Option<Matrix>,
     pub qvel: Option<Matrix>,
+    /// `pixels`: rendered observations, when the dataset was collected or rendered with them.
+    pub pixels: Option<Pixels>,
     /// Other numeric datasets, kept so that a copy loses nothing.
     pub extra: Vec<ExtraArray>,
     /// Keys that were present but not numeric (strings, compounds): reported, not kept.
@@ -89,6 +111,7 @@ impl D4rlFile {
         let goals = r.matrix("infos/goal")?;
         let qpos = r.matrix("infos/qpos")?;
         let qvel = r.matrix("infos/qvel")?;
+        let pixels = r.pixels()?;
 
         let rows = |key: &str, len: usize| -> Result<(), DataError> {
             if len == n {
@@ -108,6 +131,9 @@ impl D4rlFile {
                 rows(key, m.rows)?;
             }
         }
+        if let Some(p) = &pixels {
+            rows(PIXELS_KEY, p.rows)?;
+        }
         for (key, m) in [("observations", Some(&observations)), ("actions", Some(&actions)), ("infos/goal", goals.as_ref()), ("infos/qpos", qpos.as_ref()), ("infos/qvel", qvel.as_ref())] {
             if let Some((row, col, value)) = m.and_then(Matrix::find_non_finite) {
                 return Err(DataError::NonFinite { path: path.to_path_buf(), key: key.into(), row, col, value: value as f64 });
@@ -117,7 +143,7 @@ impl D4rlFile {
             return Err(DataError::NonFinite { path: path.to_path_buf(), key: "rewards".into(), row, col: 0, value: rewards[row] as f64 });
         }
 
-        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, ..Default::default() };
+        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, pixels, ..Default::default() };
         let mut keys = Vec::new();
         collect_dataset_keys(&file, "", &mut keys).map_err(|e| DataError::hdf5(path, "listing datasets", e))?;
         for key in keys.into_iter().filter(|k| !KNOWN_KEYS.contains(&k.as_str())) {
@@ -141,6 +167,12 @@ impl D4rlFile {
             if let Some(m) = m {
                 lens.push((key, m.rows));
             }
+        }
+        if let Some(p) = &self.pixels {
+            if p.data.len() != p.rows * p.height * p.width * 3 {
+                return Err(format!("pixels hold {} bytes, {} rows of {}x{}x3 need {}", p.data.len(), p.rows, p.height, p.width, p.rows * p.height * p.width * 3));
+            }
+            lens.push((PIXELS_KEY, p.rows));
         }
         match lens.into_iter().find(|&(_, len)| len != n) {
             Some((key, len)) => Err(format!("{key} has {len} rows, observations has {n}")),
@@ -228,6 +260,17 @@ impl D4rlFile {
             if let Some(m) = m {
                 put_matrix(key, m)?;
             }
+        }
+        if let Some(p) = &self.pixels {
+            let view = ndarray::ArrayView4::from_shape((p.rows, p.height, p.width, 3), &p.data).expect("invariant: checked by check_consistent");
+            // Images compress well and are read in batches: chunks of 256 frames, deflate level 4.
+            let chunk = (p.rows.clamp(1, 256), p.height, p.width, 3);
+            file.new_dataset_builder()
+                .chunk(chunk)
+                .deflate(4)
+                .with_data(view)
+                .create(PIXELS_KEY)
+                .map_err(|e| err(&format!("writing {PIXELS_KEY}"), e))?;
         }
         for x in &self.extra {
             ensure_groups(&file, &x.key).map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
@@ -378,6 +421,20 @@ impl Reader<'_> {
 
     fn flags(&self, key: &str) -> Result<Option<Vec<bool>>, DataError> {
         Ok(self.vector(key)?.map(|v| v.into_iter().map(|x| x != 0.0).collect()))
+    }
+
+    /// The rendered observations: `(N, H, W, 3)` uint8.
+    fn pixels(&self) -> Result<Option<Pixels>, DataError> {
+        let Some((ds, ty)) = self.open(PIXELS_KEY)? else { return Ok(None) };
+        let shape = ds.shape();
+        let [rows, height, width, 3] = shape.as_slice() else {
+            return Err(DataError::Shape { path: self.path.to_path_buf(), key: PIXELS_KEY.into(), shape, expected: "(N, height, width, 3)".into() });
+        };
+        if ty != TypeDescriptor::Unsigned(hdf5::types::IntSize::U1) {
+            return Err(self.wrong_type(PIXELS_KEY, &ty, "uint8"));
+        }
+        let data = ds.read_raw::<u8>().map_err(|e| DataError::hdf5(self.path, format!("reading {PIXELS_KEY}"), e))?;
+        Ok(Some(Pixels { rows: *rows, height: *height, width: *width, data }))
     }
 
     /// Any other dataset, kept verbatim if numeric; `None` for types we do not carry.

@@ -8,7 +8,7 @@ mod error;
 mod matrix;
 pub mod summary;
 
-pub use d4rl::{D4rlFile, ExtraArray, ExtraValues};
+pub use d4rl::{D4rlFile, ExtraArray, ExtraValues, Pixels, PIXELS_KEY};
 pub use dataset::Dataset;
 pub use error::DataError;
 pub use matrix::Matrix;

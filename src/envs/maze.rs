@@ -172,6 +172,23 @@ impl Maze {
         }
     }
 
+    /// World x-y minus observation x-y: maze2d's particle body sits at (1.2, 1.2), so its qpos is
+    /// offset from the world; the ant's free joint is in world coordinates.
+    pub fn world_offset(&self) -> [f64; 2] {
+        match self.frame {
+            MazeFrame::Point => [1.2, 1.2],
+            MazeFrame::Ant { .. } => [0.0, 0.0],
+        }
+    }
+
+    /// The grid's outer edges in observation coordinates: (min x-y, max x-y).
+    pub fn bounds(&self) -> ([f64; 2], [f64; 2]) {
+        let a = self.cell_center((0, 0));
+        let b = self.cell_center((self.grid.rows() - 1, self.grid.cols() - 1));
+        let half = self.cell_size() / 2.0;
+        ([a[0].min(b[0]) - half, a[1].min(b[1]) - half], [a[0].max(b[0]) + half, a[1].max(b[1]) + half])
+    }
+
     /// The cell whose square contains `xy` (nearest centre), if it lies inside the grid.
     pub fn cell_at(&self, xy: [f64; 2]) -> Option<(usize, usize)> {
         let (r, c) = match self.frame {

@@ -67,6 +67,8 @@ pub enum EnvError {
     NonFiniteAction { index: usize, value: f32 },
     #[error("{env}: step() called before reset()")]
     NotReset { env: String },
+    #[error("{env}: observation has {got} values, at least {expected} (qpos then qvel) are needed")]
+    ObsShape { env: String, expected: usize, got: usize },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
     #[error(transparent)]
@@ -112,6 +114,20 @@ pub trait Env: Send {
 
     /// The maze the robot moves in.
     fn maze(&self) -> &Maze;
+
+    /// The simulator state an observation describes (for replaying or rendering stored data):
+    /// the current state with qpos and qvel taken from the observation, which for the maze
+    /// families is exactly `[qpos, qvel]`.
+    fn state_from_observation(&self, obs: &[f32]) -> Result<SimState, EnvError> {
+        let mut s = self.sim_state();
+        let (nq, nv) = (s.qpos.len(), s.qvel.len());
+        if obs.len() < nq + nv {
+            return Err(EnvError::ObsShape { env: self.spec().name.clone(), expected: nq + nv, got: obs.len() });
+        }
+        s.qpos.iter_mut().zip(&obs[..nq]).for_each(|(q, &o)| *q = o as f64);
+        s.qvel.iter_mut().zip(&obs[nq..nq + nv]).for_each(|(q, &o)| *q = o as f64);
+        Ok(s)
+    }
 }
 
 /// Every registered environment.

@@ -95,7 +95,7 @@ pub fn mjcf(variant: PointMazeVariant) -> String {
         r#"<mujoco model="{name}">
   <compiler angle="radian" coordinate="local" inertiafromgeom="true"/>
   <option timestep="0.01" gravity="0 0 0" iterations="20" integrator="Euler"/>
-  <visual><global offwidth="1024" offheight="1024"/><quality shadowsize="0"/></visual>
+  <visual><global offwidth="1024" offheight="1024"/><quality shadowsize="0" offsamples="0"/></visual>
   <default>
     <joint damping="1" limited="false"/>
     <geom friction=".5 .1 .1" density="1000" margin="0.002" condim="1" contype="2" conaffinity="1"/>
@@ -107,7 +107,7 @@ pub fn mjcf(variant: PointMazeVariant) -> String {
   </asset>
   <worldbody>
     <light pos="0 0 10" dir="0 0 -1" directional="true"/>
-    <geom name="ground" type="plane" size="40 40 0.25" pos="0 0 -0.1" contype="1" conaffinity="0" material="floor"/>
+    <geom name="ground" type="plane" size="40 40 2" pos="0 0 -0.1" contype="1" conaffinity="0" material="floor"/>
 {walls}    <body name="particle" pos="1.2 1.2 0">
       <geom name="particle_geom" type="sphere" size="0.1" contype="1" rgba="0.9 0.2 0.2 1"/>
       <joint name="ball_x" type="slide" pos="0 0 0" axis="1 0 0"/>

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::Matrix;
 use crate::envs::{Env, EnvError, EnvFactory};
 use crate::rng;
+use crate::sim::SimState;
 
 /// The outcome of an evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,9 +46,24 @@ pub fn episode_seed(seed: u64, i: usize) -> u64 {
     rng::stream_seed(seed, "eval-episode", i as u64)
 }
 
+/// The simulator states of one evaluated episode (for videos): the reset state, then the state
+/// after every step, with the success flag of each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    pub episode: usize,
+    pub states: Vec<SimState>,
+    pub success: Vec<bool>,
+}
+
 /// Runs `episodes` episodes with `policy`. `reference` is the observation whose non-position
 /// dimensions fill the goal observation (HIQL: the dataset's first observation).
 pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64) -> Result<EvalSummary, EvalError> {
+    Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0)?.0)
+}
+
+/// [`evaluate`], also recording the states of the first `record` episodes. Recording changes
+/// nothing about the episodes themselves.
+pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64, record: usize) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
     struct Episode {
         env: Box<dyn Env>,
         obs: Vec<f32>,
@@ -56,6 +72,7 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
         distance: f64,
         length: usize,
         live: bool,
+        recording: Option<Recording>,
     }
     let mut eps: Vec<Episode> = (0..episodes)
         .map(|i| -> Result<Episode, EnvError> {
@@ -63,7 +80,8 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
             let obs = env.reset(episode_seed(seed, i));
             let goal = env.goal_observation(reference);
             let distance = crate::envs::xy_distance(env.position_xy(), env.goal_xy());
-            Ok(Episode { env, obs, goal, success: false, distance, length: 0, live: true })
+            let recording = (i < record).then(|| Recording { episode: i, states: vec![env.sim_state()], success: vec![false] });
+            Ok(Episode { env, obs, goal, success: false, distance, length: 0, live: true, recording })
         })
         .collect::<Result<_, _>>()?;
     let obs_dim = factory.spec().obs_dim;
@@ -98,13 +116,18 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
             e.length += 1;
             e.obs = s.obs;
             e.live = !(s.terminated || s.truncated);
+            if let Some(r) = &mut e.recording {
+                r.states.push(e.env.sim_state());
+                r.success.push(s.success);
+            }
             Ok(())
         })?;
     }
     let n = episodes.max(1) as f64;
+    let recordings = eps.iter_mut().filter_map(|e| e.recording.take()).collect();
     let successes: Vec<bool> = eps.iter().map(|e| e.success).collect();
     let p = successes.iter().filter(|&&s| s).count() as f64 / n;
-    Ok(EvalSummary {
+    let summary = EvalSummary {
         env: factory.spec().name.clone(),
         episodes,
         seed,
@@ -114,7 +137,8 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
         mean_length: eps.iter().map(|e| e.length as f64).sum::<f64>() / n,
         successes,
         final_distances: eps.iter().map(|e| e.distance).collect(),
-    })
+    };
+    Ok((summary, recordings))
 }
 
 /// A policy of uniformly random actions in the environment's bounds (a floor for comparisons).

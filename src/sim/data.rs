@@ -71,6 +71,10 @@ impl Data {
         &self.model
     }
 
+    pub(crate) fn as_mut_ptr(&mut self) -> *mut ffi::mjData {
+        self.ptr.as_ptr()
+    }
+
     fn raw(&self) -> &ffi::mjData {
         // SAFETY: ptr is valid for the lifetime of self.
         unsafe { self.ptr.as_ref() }

@@ -8,10 +8,12 @@ mod data;
 mod error;
 mod ffi;
 mod model;
+mod render;
 
 pub use data::{Data, SimState};
 pub use error::SimError;
 pub use model::{Joint, JointKind, Model, ObjectKind};
+pub use render::{Camera, Frame, RenderError, Renderer};
 
 /// The MuJoCo library version this process is linked against (222 for 2.2.2).
 pub fn mujoco_version() -> i32 {

@@ -20,6 +20,7 @@ pub enum ObjectKind {
     Geom,
     Site,
     Actuator,
+    Camera,
 }
 
 impl ObjectKind {
@@ -31,6 +32,7 @@ impl ObjectKind {
             ObjectKind::Geom => mjOBJ_GEOM,
             ObjectKind::Site => mjOBJ_SITE,
             ObjectKind::Actuator => mjOBJ_ACTUATOR,
+            ObjectKind::Camera => mjOBJ_CAMERA,
         }) as c_int
     }
 
@@ -38,6 +40,7 @@ impl ObjectKind {
         match self {
             ObjectKind::Body => "body",
             ObjectKind::Joint => "joint",
+            ObjectKind::Camera => "camera",
             ObjectKind::Geom => "geom",
             ObjectKind::Site => "site",
             ObjectKind::Actuator => "actuator",

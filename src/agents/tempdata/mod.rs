@@ -240,6 +240,18 @@ impl Agent for TempData {
         to_matrix(&self.nets.actor.mean(&x)?.clamp(-1.0, 1.0)?)
     }
 
+    fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
+        let s = to_tensor(obs, &self.device)?;
+        let g = to_tensor(goals, &self.device)?;
+        let members = self
+            .nets
+            .phi
+            .iter()
+            .map(|phi| (phi.forward(&s)? - phi.forward(&g)?)?.sqr()?.sum(D::Minus1)?.sqrt())
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(Some(Tensor::stack(&members, 0)?.mean(0)?.to_vec1::<f32>()?))
+    }
+
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
         self.store.save(&dir.join("params.safetensors"))?;
         candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
