@@ -17,6 +17,7 @@ fn sample(n: usize) -> D4rlFile {
         goals: Some(Matrix::new(n, 2, vec![1.5; n * 2])),
         qpos: Some(Matrix::new(n, 2, vec![0.25; n * 2])),
         qvel: Some(Matrix::new(n, 2, vec![-0.5; n * 2])),
+        pixels: None,
         extra: vec![
             ExtraArray { key: "infos/action_log_probs".into(), shape: vec![n], values: ExtraValues::F64((0..n).map(|i| -(i as f64)).collect()) },
             ExtraArray { key: "metadata/algorithm_seed".into(), shape: vec![1], values: ExtraValues::I64(vec![42]) },
@@ -115,6 +116,29 @@ fn wrong_dtype_is_named() {
     let e = read_err(&path);
     assert!(matches!(&e, DataError::WrongDtype { key, .. } if key == "actions"), "{e}");
     assert!(e.to_string().contains("dtype.hdf5"), "{e}");
+}
+
+#[test]
+fn bad_pixel_arrays_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let as_float = raw_file(dir.path(), "pxf.hdf5", |f| {
+        valid(f, 3);
+        f.new_dataset_builder().with_data(&ndarray::Array4::<f32>::zeros((3, 4, 4, 3))).create("pixels").unwrap();
+    });
+    let e = read_err(&as_float);
+    assert!(matches!(&e, DataError::WrongDtype { key, .. } if key == "pixels"), "{e}");
+    let no_channels = raw_file(dir.path(), "pxs.hdf5", |f| {
+        valid(f, 3);
+        f.new_dataset_builder().with_data(&ndarray::Array3::<u8>::zeros((3, 4, 4))).create("pixels").unwrap();
+    });
+    let e = read_err(&no_channels);
+    assert!(matches!(&e, DataError::Shape { key, .. } if key == "pixels"), "{e}");
+    let short = raw_file(dir.path(), "pxn.hdf5", |f| {
+        valid(f, 3);
+        f.new_dataset_builder().with_data(&ndarray::Array4::<u8>::zeros((2, 4, 4, 3))).create("pixels").unwrap();
+    });
+    let e = read_err(&short);
+    assert!(matches!(&e, DataError::LengthMismatch { key, .. } if key == "pixels"), "{e}");
 }
 
 #[test]
