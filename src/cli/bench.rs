@@ -12,6 +12,7 @@ use rand::Rng as _;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use tempdata::agents::{config::Preset, AgentKind};
 use tempdata::envs::EnvFactory;
 use tempdata::rng;
 use tempdata::sim::Data;
@@ -36,6 +37,12 @@ pub struct TrainBenchArgs {
     obs_dim: usize,
     #[arg(long, default_value_t = 8)]
     act_dim: usize,
+    /// Agents to measure.
+    #[arg(long, value_enum, num_args = 1.., default_values_t = [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc])]
+    agents: Vec<AgentKind>,
+    /// Network sizes to measure.
+    #[arg(long, value_enum, num_args = 1.., default_values_t = [Preset::Paper, Preset::Quick])]
+    sizes: Vec<Preset>,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -209,11 +216,12 @@ fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset 
 }
 
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
-    use tempdata::agents::{self, config::Preset, AgentKind, TrainConfig};
+    use tempdata::agents::{self, TrainConfig};
     let data = std::sync::Arc::new(synthetic_dataset(args.obs_dim, args.act_dim));
     let mut results = Vec::new();
-    for (size, preset) in [("paper", Preset::Paper), ("quick", Preset::Quick)] {
-        for kind in [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc] {
+    for &preset in &args.sizes {
+        let size = if preset == Preset::Paper { "paper" } else { "quick" };
+        for &kind in &args.agents {
             let mut cfg = TrainConfig::preset(preset, kind, "antmaze-umaze");
             let n = args.updates;
             // Short phases so each is timed on its own; rollouts are left out (measured apart).

@@ -6,6 +6,8 @@ use std::path::Path;
 
 use candle_core::{backprop::GradStore, Tensor, Var};
 
+use super::inplace::{adam_apply, moment_update};
+
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamConfig {
@@ -37,7 +39,8 @@ pub struct Adam {
 impl Adam {
     pub fn new(params: Vec<(String, Var)>, cfg: AdamConfig) -> candle_core::Result<Adam> {
         let m = params.iter().map(|(_, p)| p.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
-        let v = m.clone();
+        // Separate buffers: the moments are updated in place.
+        let v = params.iter().map(|(_, p)| p.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
         Ok(Adam { cfg, params, m, v, t: 0, dense: false })
     }
 
@@ -50,19 +53,19 @@ impl Adam {
         let c2 = 1.0 - b2.powi(self.t as i32);
         let step = self.cfg.lr / c1;
         for (i, (_, p)) in self.params.iter().enumerate() {
-            // Gradients computed from variables record their own ops; detach them so the moments
-            // never hold on to (and chain) the graphs of earlier steps.
-            let (m, v) = match grads.get(p.as_tensor()).map(|g| g.detach()) {
-                Some(g) => (((&self.m[i] * b1)? + (&g * (1.0 - b1))?)?, ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?),
-                None if self.dense => ((&self.m[i] * b1)?, (&self.v[i] * b2)?),
+            match grads.get(p.as_tensor()) {
+                Some(g) => {
+                    // In place: one pass per buffer, no allocation (the moments are never shared).
+                    moment_update(&self.m[i], g, b1, false)?;
+                    moment_update(&self.v[i], g, b2, true)?;
+                }
+                None if self.dense => {
+                    self.m[i] = (&self.m[i] * b1)?;
+                    self.v[i] = (&self.v[i] * b2)?;
+                }
                 None => continue,
-            };
-            // p ← p − lr·m̂ / (sqrt(v̂) + ε), with m̂ = m / c1 and v̂ = v / c2.
-            let denom = ((&v / c2)?.sqrt()? + self.cfg.eps)?;
-            let update = (m.div(&denom)? * step)?;
-            p.set(&(p.as_tensor().detach() - update)?)?;
-            self.m[i] = m;
-            self.v[i] = v;
+            }
+            adam_apply(p.as_tensor(), &self.m[i], &self.v[i], step, c2, self.cfg.eps)?;
         }
         Ok(())
     }

@@ -9,6 +9,7 @@
 mod adam;
 mod fused;
 mod gaussian;
+mod inplace;
 mod layers;
 mod store;
 

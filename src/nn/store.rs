@@ -118,7 +118,8 @@ pub fn load_targets(target: &mut HashMap<String, Tensor>, path: &Path, device: &
 pub fn polyak_update(target: &mut HashMap<String, Tensor>, online: &ParamStore, tau: f64) -> Result<(), candle_core::Error> {
     for (name, var) in online.params() {
         if let Some(t) = target.get_mut(name) {
-            *t = ((var.as_tensor() * tau)? + (&*t * (1.0 - tau))?)?.detach();
+            // Target copies own their storage (`snapshot` copies), so they update in place.
+            super::inplace::polyak_in_place(t, var.as_tensor(), tau)?;
         }
     }
     Ok(())
