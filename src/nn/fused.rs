@@ -3,13 +3,14 @@
 //! candle's stock ops make this block slow on CPU: its GELU calls scalar libm `tanhf` per
 //! element, and the primitive-op LayerNorm builds a dozen graph nodes whose backward passes each
 //! allocate (engineering.md measured 20% of GEMM peak). Here the forward and backward of
-//! `y = LN(gelu(h))·scale + bias` are single passes over the rows, parallel across cores, with a
+//! `y = LN(gelu(h + b))·scale + beta` (with the dense layer's bias b) are single passes over the rows, parallel across cores, with a
 //! branch-free rational tanh.
 //!
 //! Backward, per row with a = gelu(h), â = (a − μ)/σ, g = dy·scale:
-//! da = (g − mean(g) − â·mean(g·â)) / σ, dh = da·gelu′(h), dscale = Σ_rows dy·â, dbias = Σ_rows dy.
+//! da = (g − mean(g) − â·mean(g·â)) / σ, dh = da·gelu′(h + b), db = Σ_rows dh, dscale = Σ_rows dy·â,
+//! dbeta = Σ_rows dy.
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
 /// flax LayerNorm epsilon.
@@ -99,53 +100,67 @@ fn normalise_row(h: &[f32], a: &mut [f32], grad: Option<&mut [f32]>) -> (f32, f3
     (mean, 1.0 / (var + EPS).sqrt())
 }
 
-/// Forward: `(h, scale, bias) → LN(gelu(h))·scale + bias`.
-struct GeluLayerNorm;
+/// Forward: `(h, [b; scale; beta]) → LN(gelu(h + b))·scale + beta`, the dense layer's bias `b`
+/// folded in so that neither its broadcast add nor its row reduction runs as a separate op.
+struct BiasGeluLayerNorm;
 
-impl CustomOp3 for GeluLayerNorm {
+/// The three parameter rows of [`BiasGeluLayerNorm`].
+fn param_rows<'a>(p: &'a [f32], n: usize) -> (&'a [f32], &'a [f32], &'a [f32]) {
+    (&p[..n], &p[n..2 * n], &p[2 * n..3 * n])
+}
+
+impl CustomOp2 for BiasGeluLayerNorm {
     fn name(&self) -> &'static str {
-        "gelu_layer_norm"
+        "bias_gelu_layer_norm"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (h, scale, bias) = (slice(s1, l1, "input")?, slice(s2, l2, "scale")?, slice(s3, l3, "bias")?);
-        let n = scale.len();
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (h, p) = (slice(s1, l1, "input")?, slice(s2, l2, "parameters")?);
+        let n = p.len() / 3;
+        let (b, scale, beta) = param_rows(p, n);
         let mut out = vec![0f32; h.len()];
-        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each(|(y, hr)| {
-            let (mean, inv) = normalise_row(hr, y, None);
-            for ((v, s), b) in y.iter_mut().zip(scale).zip(bias) {
-                *v = (*v - mean) * inv * s + b;
-            }
-        });
+        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each_init(
+            || vec![0f32; n],
+            |pre, (y, hr)| {
+                for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
+                    *q = x + bb;
+                }
+                let (mean, inv) = normalise_row(pre, y, None);
+                for ((v, s), o) in y.iter_mut().zip(scale).zip(beta) {
+                    *v = (*v - mean) * inv * s + o;
+                }
+            },
+        );
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 
-    fn bwd(&self, h: &Tensor, scale: &Tensor, _bias: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    fn bwd(&self, h: &Tensor, params: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let (rows, n) = h.dims2()?;
-        let packed = h.apply_op3_no_bwd(&scale.contiguous()?, &grad.contiguous()?, &GeluLayerNormBackward)?;
+        let packed = h.apply_op3_no_bwd(&params.contiguous()?, &grad.contiguous()?, &BiasGeluLayerNormBackward)?;
         let dh = packed.narrow(0, 0, rows)?;
-        let dscale = packed.narrow(0, rows, 1)?.reshape(n)?;
-        let dbias = packed.narrow(0, rows + 1, 1)?.reshape(n)?;
-        Ok((Some(dh), Some(dscale), Some(dbias)))
+        let dparams = packed.narrow(0, rows, 3)?;
+        debug_assert_eq!(dparams.dims2()?, (3, n));
+        Ok((Some(dh), Some(dparams)))
     }
 }
 
-/// Backward kernel: `(h, scale, dy) → [dh; dscale; dbias]` packed as rows+2 rows.
-struct GeluLayerNormBackward;
+/// Backward kernel: `(h, params, dy) → [dh; Σdh; dscale; dbeta]` packed as rows+3 rows.
+struct BiasGeluLayerNormBackward;
 
-impl CustomOp3 for GeluLayerNormBackward {
+impl CustomOp3 for BiasGeluLayerNormBackward {
     fn name(&self) -> &'static str {
-        "gelu_layer_norm_backward"
+        "bias_gelu_layer_norm_backward"
     }
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (h, scale, dy) = (slice(s1, l1, "input")?, slice(s2, l2, "scale")?, slice(s3, l3, "gradient")?);
-        let n = scale.len();
+        let (h, p, dy) = (slice(s1, l1, "input")?, slice(s2, l2, "parameters")?, slice(s3, l3, "gradient")?);
+        let n = p.len() / 3;
+        let (b, scale, _) = param_rows(p, n);
         let rows = h.len() / n;
-        let mut out = vec![0f32; (rows + 2) * n];
+        let mut out = vec![0f32; (rows + 3) * n];
         let (dh_all, sums) = out.split_at_mut(rows * n);
-        // Rows are processed in fixed blocks; each block returns its partial dscale / dbias and
-        // the partials are added in block order, so the result does not depend on how rayon
+        // Rows are processed in fixed blocks; each block returns its partial parameter gradients
+        // and the partials are added in block order, so the result does not depend on how rayon
         // schedules the blocks (bit-identical runs on any thread count).
         const BLOCK_ROWS: usize = 32;
         let partial: Vec<Vec<f32>> = dh_all
@@ -153,11 +168,15 @@ impl CustomOp3 for GeluLayerNormBackward {
             .zip(h.par_chunks(n * BLOCK_ROWS))
             .zip(dy.par_chunks(n * BLOCK_ROWS))
             .map(|((dh_block, h_block), dy_block)| {
-                let mut acc = vec![0f32; 2 * n];
+                let mut acc = vec![0f32; 3 * n];
+                let mut pre = vec![0f32; n];
                 let mut a = vec![0f32; n];
                 let mut gelu_grad = vec![0f32; n];
                 for ((dh, hr), dyr) in dh_block.chunks_mut(n).zip(h_block.chunks(n)).zip(dy_block.chunks(n)) {
-                    let (mean, inv) = normalise_row(hr, &mut a, Some(&mut gelu_grad));
+                    for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
+                        *q = x + bb;
+                    }
+                    let (mean, inv) = normalise_row(&pre, &mut a, Some(&mut gelu_grad));
                     let (mut mean_g, mut mean_gx) = (0f32, 0f32);
                     for k in 0..n {
                         let xhat = (a[k] - mean) * inv;
@@ -165,34 +184,45 @@ impl CustomOp3 for GeluLayerNormBackward {
                         let g = dyr[k] * scale[k];
                         mean_g += g;
                         mean_gx += g * xhat;
-                        acc[k] += dyr[k] * xhat;
-                        acc[n + k] += dyr[k];
+                        acc[n + k] += dyr[k] * xhat;
+                        acc[2 * n + k] += dyr[k];
                     }
                     mean_g /= n as f32;
                     mean_gx /= n as f32;
                     for k in 0..n {
                         let g = dyr[k] * scale[k];
                         dh[k] = (g - mean_g - a[k] * mean_gx) * inv * gelu_grad[k];
+                        acc[k] += dh[k];
                     }
                 }
                 acc
             })
             .collect();
-        for p in partial {
-            for (s, v) in sums.iter_mut().zip(p) {
+        for part in partial {
+            for (s, v) in sums.iter_mut().zip(part) {
                 *s += v;
             }
         }
-        Ok((CpuStorage::F32(out), Shape::from((rows + 2, n))))
+        Ok((CpuStorage::F32(out), Shape::from((rows + 3, n))))
     }
 }
 
-/// `LN(gelu(h))·scale + bias` over the last dimension, differentiable in all three inputs.
+/// `LN(gelu(h + b))·scale + beta` over the last dimension, differentiable in all four inputs:
+/// a dense layer's bias, GELU and LayerNorm in one kernel each way.
 ///
 /// # Shapes
-/// `h: (batch, n)`, `scale, bias: (n)` → `(batch, n)`.
-pub fn gelu_layer_norm(h: &Tensor, scale: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
-    h.contiguous()?.apply_op3(&scale.contiguous()?, &bias.contiguous()?, GeluLayerNorm)
+/// `h: (batch, n)`, `b, scale, beta: (n)` → `(batch, n)`.
+pub fn bias_gelu_layer_norm(h: &Tensor, b: &Tensor, scale: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {
+    let params = Tensor::stack(&[b, scale, beta], 0)?;
+    h.contiguous()?.apply_op2(&params, BiasGeluLayerNorm)
+}
+
+/// `LN(gelu(h))·scale + beta` (no dense bias).
+///
+/// # Shapes
+/// `h: (batch, n)`, `scale, beta: (n)` → `(batch, n)`.
+pub fn gelu_layer_norm(h: &Tensor, scale: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {
+    bias_gelu_layer_norm(h, &scale.zeros_like()?, scale, beta)
 }
 
 #[cfg(test)]
@@ -231,6 +261,29 @@ mod tests {
         let one = grads(1);
         for threads in [2, 3, 4] {
             assert_eq!(grads(threads), one, "{threads} threads");
+        }
+    }
+
+    #[test]
+    fn dense_bias_is_folded_in_with_its_gradient() {
+        let d = Device::Cpu;
+        let h = Var::from_tensor(&Tensor::randn(0f32, 2.0, (9, 11), &d).unwrap()).unwrap();
+        let b = Var::from_tensor(&Tensor::randn(0f32, 0.5, 11, &d).unwrap()).unwrap();
+        let s = Var::from_tensor(&Tensor::randn(1f32, 0.3, 11, &d).unwrap()).unwrap();
+        let o = Var::from_tensor(&Tensor::randn(0f32, 0.3, 11, &d).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (9, 11), &d).unwrap();
+        let fused = bias_gelu_layer_norm(h.as_tensor(), b.as_tensor(), s.as_tensor(), o.as_tensor()).unwrap();
+        let pre = h.as_tensor().broadcast_add(b.as_tensor()).unwrap();
+        let plain = layer_norm(&pre.gelu().unwrap(), s.as_tensor(), o.as_tensor()).unwrap();
+        let gf = (fused * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let gp = (plain * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        for v in [&h, &b, &s, &o] {
+            let a = gf.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let e = gp.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            assert!(e.iter().any(|x| x.abs() > 1e-3), "a gradient that is all zero proves nothing");
+            for (x, y) in a.iter().zip(&e) {
+                assert!((x - y).abs() < 1e-3 * (1.0 + y.abs()), "{x} vs {y}");
+            }
         }
     }
 

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 
 use candle_core::{Tensor, Var, D};
 
-use super::fused::gelu_layer_norm;
+use super::fused::bias_gelu_layer_norm;
 use super::store::ParamStore;
 
 /// flax LayerNorm's epsilon.
@@ -43,6 +43,14 @@ impl Dense {
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         x.matmul(self.weight.as_tensor())?.broadcast_add(self.bias.as_tensor())
+    }
+
+    /// `(x·W, b)`: the product and the bias apart, for kernels that add the bias themselves.
+    pub fn product_and_bias(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<(Tensor, Tensor)> {
+        match params {
+            Some(p) => Ok((x.matmul(lookup(p, &format!("{}.weight", self.name))?)?, lookup(p, &format!("{}.bias", self.name))?.clone())),
+            None => Ok((x.matmul(self.weight.as_tensor())?, self.bias.as_tensor().clone())),
+        }
     }
 
     /// The same layer with parameters taken from `params` (a target copy) by name.
@@ -129,19 +137,21 @@ impl Mlp {
         let mut h = x.clone();
         let n = self.layers.len();
         for (i, (layer, norm)) in self.layers.iter().zip(&self.norms).enumerate() {
+            let activated = i + 1 < n || self.cfg.activate_final;
+            // Dense bias, GELU and LayerNorm run as one fused kernel (forward and backward).
+            if let (true, Activation::Gelu, Some((scale, beta))) = (activated, self.cfg.activation, norm) {
+                let (product, bias) = layer.product_and_bias(&h, params)?;
+                h = match params {
+                    Some(p) => bias_gelu_layer_norm(&product, &bias, lookup(p, &format!("{}.norm{i}.scale", self.name))?, lookup(p, &format!("{}.norm{i}.bias", self.name))?)?,
+                    None => bias_gelu_layer_norm(&product, &bias, scale.as_tensor(), beta.as_tensor())?,
+                };
+                continue;
+            }
             h = match params {
                 Some(p) => layer.forward_with(&h, p)?,
                 None => layer.forward(&h)?,
             };
-            if i + 1 < n || self.cfg.activate_final {
-                // GELU followed by LayerNorm runs as one fused kernel (forward and backward).
-                if let (Activation::Gelu, Some((scale, bias))) = (self.cfg.activation, norm) {
-                    h = match params {
-                        Some(p) => gelu_layer_norm(&h, lookup(p, &format!("{}.norm{i}.scale", self.name))?, lookup(p, &format!("{}.norm{i}.bias", self.name))?)?,
-                        None => gelu_layer_norm(&h, scale.as_tensor(), bias.as_tensor())?,
-                    };
-                    continue;
-                }
+            if activated {
                 h = match self.cfg.activation {
                     Activation::Relu => h.relu()?,
                     Activation::Gelu => h.gelu()?,
