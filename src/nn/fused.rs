@@ -13,6 +13,8 @@
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::simd::multiversion;
+
 /// flax LayerNorm epsilon.
 const EPS: f32 = 1e-6;
 /// sqrt(2/π) and the cubic coefficient of the tanh GELU.
@@ -100,6 +102,49 @@ fn normalise_row(h: &[f32], a: &mut [f32], grad: Option<&mut [f32]>) -> (f32, f3
     (mean, 1.0 / (var + EPS).sqrt())
 }
 
+multiversion! {
+    /// One row forward: `y = LN(gelu(h + b))·scale + beta`, `pre` is scratch.
+    fn forward_row(hr: &[f32], b: &[f32], scale: &[f32], beta: &[f32], pre: &mut [f32], y: &mut [f32]) {
+        for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
+            *q = x + bb;
+        }
+        let (mean, inv) = normalise_row(pre, y, None);
+        for ((v, s), o) in y.iter_mut().zip(scale).zip(beta) {
+            *v = (*v - mean) * inv * s + o;
+        }
+    }
+}
+
+multiversion! {
+    /// One row backward: writes dh and adds the row's parameter gradients into
+    /// `acc = [db; dscale; dbeta]`; `pre`, `a`, `gelu_grad` are scratch.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_row(hr: &[f32], dyr: &[f32], b: &[f32], scale: &[f32], pre: &mut [f32], a: &mut [f32], gelu_grad: &mut [f32], dh: &mut [f32], acc: &mut [f32]) {
+        let n = hr.len();
+        for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
+            *q = x + bb;
+        }
+        let (mean, inv) = normalise_row(pre, a, Some(gelu_grad));
+        let (mut mean_g, mut mean_gx) = (0f32, 0f32);
+        for k in 0..n {
+            let xhat = (a[k] - mean) * inv;
+            a[k] = xhat;
+            let g = dyr[k] * scale[k];
+            mean_g += g;
+            mean_gx += g * xhat;
+            acc[n + k] += dyr[k] * xhat;
+            acc[2 * n + k] += dyr[k];
+        }
+        mean_g /= n as f32;
+        mean_gx /= n as f32;
+        for k in 0..n {
+            let g = dyr[k] * scale[k];
+            dh[k] = (g - mean_g - a[k] * mean_gx) * inv * gelu_grad[k];
+            acc[k] += dh[k];
+        }
+    }
+}
+
 /// Forward: `(h, [b; scale; beta]) → LN(gelu(h + b))·scale + beta`, the dense layer's bias `b`
 /// folded in so that neither its broadcast add nor its row reduction runs as a separate op.
 struct BiasGeluLayerNorm;
@@ -119,18 +164,7 @@ impl CustomOp2 for BiasGeluLayerNorm {
         let n = p.len() / 3;
         let (b, scale, beta) = param_rows(p, n);
         let mut out = vec![0f32; h.len()];
-        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each_init(
-            || vec![0f32; n],
-            |pre, (y, hr)| {
-                for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
-                    *q = x + bb;
-                }
-                let (mean, inv) = normalise_row(pre, y, None);
-                for ((v, s), o) in y.iter_mut().zip(scale).zip(beta) {
-                    *v = (*v - mean) * inv * s + o;
-                }
-            },
-        );
+        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each_init(|| vec![0f32; n], |pre, (y, hr)| forward_row(hr, b, scale, beta, pre, y));
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 
@@ -173,27 +207,7 @@ impl CustomOp3 for BiasGeluLayerNormBackward {
                 let mut a = vec![0f32; n];
                 let mut gelu_grad = vec![0f32; n];
                 for ((dh, hr), dyr) in dh_block.chunks_mut(n).zip(h_block.chunks(n)).zip(dy_block.chunks(n)) {
-                    for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
-                        *q = x + bb;
-                    }
-                    let (mean, inv) = normalise_row(&pre, &mut a, Some(&mut gelu_grad));
-                    let (mut mean_g, mut mean_gx) = (0f32, 0f32);
-                    for k in 0..n {
-                        let xhat = (a[k] - mean) * inv;
-                        a[k] = xhat;
-                        let g = dyr[k] * scale[k];
-                        mean_g += g;
-                        mean_gx += g * xhat;
-                        acc[n + k] += dyr[k] * xhat;
-                        acc[2 * n + k] += dyr[k];
-                    }
-                    mean_g /= n as f32;
-                    mean_gx /= n as f32;
-                    for k in 0..n {
-                        let g = dyr[k] * scale[k];
-                        dh[k] = (g - mean_g - a[k] * mean_gx) * inv * gelu_grad[k];
-                        acc[k] += dh[k];
-                    }
+                    backward_row(hr, dyr, b, scale, &mut pre, &mut a, &mut gelu_grad, dh, &mut acc);
                 }
                 acc
             })
@@ -262,6 +276,26 @@ mod tests {
         for threads in [2, 3, 4] {
             assert_eq!(grads(threads), one, "{threads} threads");
         }
+    }
+
+    /// The AVX2/AVX-512 builds of the row kernels give the baseline build's exact bits.
+    #[test]
+    fn simd_paths_match_the_baseline_bit_for_bit() {
+        let n = 77;
+        let hr: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.07).collect();
+        let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.3).sin() * 0.2).collect();
+        let scale: Vec<f32> = (0..n).map(|i| 1.0 + (i as f32 * 0.1).cos() * 0.1).collect();
+        let beta: Vec<f32> = (0..n).map(|i| (i as f32 * 0.05).sin() * 0.1).collect();
+        let (mut pre, mut y) = (vec![0f32; n], vec![0f32; n]);
+        forward_row(&hr, &b, &scale, &beta, &mut pre, &mut y);
+        // The same arithmetic, compiled here for the baseline target.
+        let pre2: Vec<f32> = hr.iter().zip(&b).map(|(x, bb)| x + bb).collect();
+        let mut y2 = vec![0f32; n];
+        let (mean, inv) = normalise_row(&pre2, &mut y2, None);
+        for ((v, s), o) in y2.iter_mut().zip(&scale).zip(&beta) {
+            *v = (*v - mean) * inv * s + o;
+        }
+        assert_eq!(y, y2);
     }
 
     #[test]

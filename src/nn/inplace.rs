@@ -8,6 +8,8 @@
 use candle_core::{CpuStorage, InplaceOp2, InplaceOp3, Layout, Tensor};
 use rayon::prelude::*;
 
+use super::simd::multiversion;
+
 /// Elements per parallel chunk: large enough that scheduling costs nothing.
 const CHUNK: usize = 1 << 14;
 
@@ -32,6 +34,30 @@ fn check_len(op: &str, dst: usize, src: usize) -> candle_core::Result<()> {
     }
 }
 
+multiversion! {
+    fn moment_chunk(m: &mut [f32], g: &[f32], decay: f32, rest: f32, square: bool) {
+        if square {
+            m.iter_mut().zip(g).for_each(|(m, &g)| *m = *m * decay + (g * g) * rest);
+        } else {
+            m.iter_mut().zip(g).for_each(|(m, &g)| *m = *m * decay + g * rest);
+        }
+    }
+}
+
+multiversion! {
+    fn adam_chunk(p: &mut [f32], m: &[f32], v: &[f32], step: f32, inv_c2: f32, eps: f32) {
+        for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
+            *p -= (m / ((v * inv_c2).sqrt() + eps)) * step;
+        }
+    }
+}
+
+multiversion! {
+    fn polyak_chunk(t: &mut [f32], o: &[f32], tau: f32, keep: f32) {
+        t.iter_mut().zip(o).for_each(|(t, &o)| *t = o * tau + *t * keep);
+    }
+}
+
 /// `m ← decay·m + (1 − decay)·f(g)` with f = identity or square (Adam's two moments).
 struct Moment {
     decay: f32,
@@ -48,13 +74,7 @@ impl InplaceOp2 for Moment {
         let m = contiguous_mut(s1, l1, self.name())?;
         check_len(self.name(), m.len(), g.len())?;
         let (decay, rest, square) = (self.decay, self.rest, self.square);
-        m.par_chunks_mut(CHUNK).zip(g.par_chunks(CHUNK)).for_each(|(m, g)| {
-            if square {
-                m.iter_mut().zip(g).for_each(|(m, &g)| *m = *m * decay + (g * g) * rest);
-            } else {
-                m.iter_mut().zip(g).for_each(|(m, &g)| *m = *m * decay + g * rest);
-            }
-        });
+        m.par_chunks_mut(CHUNK).zip(g.par_chunks(CHUNK)).for_each(|(m, g)| moment_chunk(m, g, decay, rest, square));
         Ok(())
     }
 }
@@ -76,11 +96,7 @@ impl InplaceOp3 for AdamApply {
         check_len(self.name(), p.len(), m.len())?;
         check_len(self.name(), p.len(), v.len())?;
         let (step, inv_c2, eps) = (self.step, self.inv_c2, self.eps);
-        p.par_chunks_mut(CHUNK).zip(m.par_chunks(CHUNK)).zip(v.par_chunks(CHUNK)).for_each(|((p, m), v)| {
-            for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
-                *p -= (m / ((v * inv_c2).sqrt() + eps)) * step;
-            }
-        });
+        p.par_chunks_mut(CHUNK).zip(m.par_chunks(CHUNK)).zip(v.par_chunks(CHUNK)).for_each(|((p, m), v)| adam_chunk(p, m, v, step, inv_c2, eps));
         Ok(())
     }
 }
@@ -100,9 +116,7 @@ impl InplaceOp2 for Polyak {
         let t = contiguous_mut(s1, l1, self.name())?;
         check_len(self.name(), t.len(), o.len())?;
         let (tau, keep) = (self.tau, self.keep);
-        t.par_chunks_mut(CHUNK).zip(o.par_chunks(CHUNK)).for_each(|(t, o)| {
-            t.iter_mut().zip(o).for_each(|(t, &o)| *t = o * tau + *t * keep);
-        });
+        t.par_chunks_mut(CHUNK).zip(o.par_chunks(CHUNK)).for_each(|(t, o)| polyak_chunk(t, o, tau, keep));
         Ok(())
     }
 }

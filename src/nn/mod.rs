@@ -10,6 +10,7 @@ mod adam;
 mod fused;
 mod gaussian;
 mod inplace;
+mod simd;
 mod layers;
 mod store;
 
