@@ -10,6 +10,7 @@ pub mod data;
 pub mod agents;
 pub mod envs;
 pub mod eval;
+pub mod expert;
 pub mod nn;
 pub mod render;
 pub mod rng;

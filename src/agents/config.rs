@@ -252,28 +252,7 @@ impl TrainConfig {
     /// Applies `key=value` overrides; keys are TOML paths (`tempdata.rollout_length=5`,
     /// `value_hidden=[128,128]`), values TOML literals (bare words are taken as strings).
     pub fn apply_overrides(&mut self, overrides: &[String]) -> Result<(), String> {
-        let mut doc: toml::Value = toml::Value::try_from(&*self).map_err(|e| e.to_string())?;
-        for o in overrides {
-            let (key, raw) = o.split_once('=').ok_or_else(|| format!("override {o:?} is not key=value"))?;
-            let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-                Ok(mut t) => t.remove("v").expect("invariant: parsed key v"),
-                Err(_) => toml::Value::String(raw.to_string()),
-            };
-            let mut slot = &mut doc;
-            let parts: Vec<&str> = key.trim().split('.').collect();
-            for (i, part) in parts.iter().enumerate() {
-                let table = slot.as_table_mut().ok_or_else(|| format!("override {key}: {part} is not a section"))?;
-                if !table.contains_key(*part) {
-                    return Err(format!("unknown configuration key {key:?}"));
-                }
-                if i + 1 == parts.len() {
-                    table.insert(part.to_string(), value.clone());
-                    break;
-                }
-                slot = table.get_mut(*part).expect("invariant: checked above");
-            }
-        }
-        *self = doc.try_into().map_err(|e: toml::de::Error| format!("invalid override: {e}"))?;
+        *self = with_overrides(&*self, overrides)?;
         Ok(())
     }
 
@@ -322,4 +301,31 @@ mod tests {
         assert_eq!(back, c);
         assert!(toml::from_str::<TrainConfig>("bogus = 1").is_err());
     }
+}
+
+/// A copy of any serialisable configuration with `key=value` overrides applied (TOML paths and
+/// literals, as `--set` takes them); unknown keys are refused by name.
+pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overrides: &[String]) -> Result<T, String> {
+    let mut doc: toml::Value = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
+    for o in overrides {
+        let (key, raw) = o.split_once('=').ok_or_else(|| format!("override {o:?} is not key=value"))?;
+        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+            Ok(mut t) => t.remove("v").expect("invariant: parsed key v"),
+            Err(_) => toml::Value::String(raw.to_string()),
+        };
+        let mut slot = &mut doc;
+        let parts: Vec<&str> = key.trim().split('.').collect();
+        for (i, part) in parts.iter().enumerate() {
+            let table = slot.as_table_mut().ok_or_else(|| format!("override {key}: {part} is not a section"))?;
+            if !table.contains_key(*part) {
+                return Err(format!("unknown configuration key {key:?}"));
+            }
+            if i + 1 == parts.len() {
+                table.insert(part.to_string(), value.clone());
+                break;
+            }
+            slot = table.get_mut(*part).expect("invariant: checked above");
+        }
+    }
+    doc.try_into().map_err(|e: toml::de::Error| format!("invalid override: {e}"))
 }

@@ -7,6 +7,7 @@ mod collect;
 mod dataset;
 mod envs;
 mod eval;
+mod expert;
 mod figures;
 mod progress;
 mod quickstart;
@@ -47,6 +48,9 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained run in the simulator.
     Eval(eval::EvalArgs),
+    /// Train and measure the low-level controllers that collect AntMaze data.
+    #[command(subcommand)]
+    Expert(expert::ExpertCommand),
     /// Replay a dataset trajectory (or random actions) as a video or still image.
     Render(render::RenderArgs),
     /// Figure of a run's learned distance to goals over the maze.
@@ -68,6 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(c) => dataset::run(c),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Expert(c) => expert::run(c),
         Command::Render(a) => render::run(a),
         Command::Heatmap(a) => figures::heatmap(a),
         Command::Plot(a) => figures::plot(a),
@@ -97,6 +102,14 @@ pub fn exit_code(err: &anyhow::Error) -> i32 {
                 TrainError::Data(_) | TrainError::Resume { .. } => tempdata::EXIT_BAD_INPUT,
                 TrainError::Env(EnvError::Sim(_)) => tempdata::EXIT_SIM,
                 TrainError::Env(EnvError::Unknown { .. }) | TrainError::Config(_) => tempdata::EXIT_USAGE,
+                _ => tempdata::EXIT_FAILURE,
+            };
+        }
+        if let Some(e) = cause.downcast_ref::<tempdata::expert::ExpertError>() {
+            return match e {
+                tempdata::expert::ExpertError::Env(EnvError::Sim(_)) => tempdata::EXIT_SIM,
+                tempdata::expert::ExpertError::UnknownRobot(_) => tempdata::EXIT_USAGE,
+                tempdata::expert::ExpertError::Run { .. } | tempdata::expert::ExpertError::Io { .. } => tempdata::EXIT_BAD_INPUT,
                 _ => tempdata::EXIT_FAILURE,
             };
         }

@@ -24,11 +24,11 @@ pub const MAZE_SCALE: f64 = 4.0;
 /// D4RL `maze_height` (walls are `MAZE_HEIGHT * MAZE_SCALE` = 2 m tall).
 const MAZE_HEIGHT: f64 = 0.5;
 /// Episode success / termination radius around the target, in metres.
-const SUCCESS_RADIUS: f64 = 0.5;
+pub const SUCCESS_RADIUS: f64 = 0.5;
 /// Env step = 5 physics steps of 0.02 s.
-const FRAME_SKIP: usize = 5;
+pub const FRAME_SKIP: usize = 5;
 /// `NormalizedBoxEnv` maps [-1, 1] onto the motors' [-30, 30].
-const CTRL_SCALE: f64 = 30.0;
+pub const CTRL_SCALE: f64 = 30.0;
 
 /// The four AntMaze layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -133,6 +133,12 @@ impl AntMazeVariant {
         let extra = [rng.random_range(0.0..0.125 * MAZE_SCALE), rng.random_range(0.0..0.125 * MAZE_SCALE)];
         [(xy[0] + extra[0]).max(0.0), (xy[1] + extra[1]).max(0.0)]
     }
+}
+
+/// The MJCF of the ant alone on an open floor (no walls): where the low-level walking
+/// controller is trained and measured.
+pub fn arena_mjcf() -> String {
+    ANT_XML.replace(WALL_MARKER, "").replace(r#"model="antmaze""#, r#"model="ant-arena""#)
 }
 
 /// The MJCF of an AntMaze environment: our ant plus one 4×4×2 m box per wall cell, placed as D4RL

@@ -5,7 +5,7 @@
 //! against it. Environments are made by name through [`EnvFactory`], which compiles the MuJoCo
 //! model once and hands out any number of instances (one per worker thread).
 
-mod antmaze;
+pub mod antmaze;
 pub mod layouts;
 pub mod maze;
 mod pointmaze;

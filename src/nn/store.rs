@@ -91,7 +91,17 @@ impl ParamStore {
 
     /// Loads values from a name → tensor map.
     pub fn load_map(&self, map: &HashMap<String, Tensor>, source: &str) -> Result<(), candle_core::Error> {
-        for (name, var) in &self.params {
+        self.load_map_under(map, source, "")
+    }
+
+    /// Loads only the parameters under `prefix` (e.g. a deployed actor) from a safetensors file.
+    pub fn load_under(&self, path: &Path, prefix: &str) -> Result<(), candle_core::Error> {
+        let map = candle_core::safetensors::load(path, &self.device)?;
+        self.load_map_under(&map, &path.display().to_string(), prefix)
+    }
+
+    fn load_map_under(&self, map: &HashMap<String, Tensor>, source: &str, prefix: &str) -> Result<(), candle_core::Error> {
+        for (name, var) in self.params.iter().filter(|(n, _)| n.starts_with(prefix)) {
             let t = map.get(name).ok_or_else(|| candle_core::Error::Msg(format!("{source}: missing parameter {name}")))?;
             if t.dims() != var.dims() {
                 return Err(candle_core::Error::Msg(format!("{source}: parameter {name} has shape {:?}, the network needs {:?}", t.dims(), var.dims())));

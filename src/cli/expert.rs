@@ -1,0 +1,144 @@
+//! `tempdata expert train | eval`: the low-level controller that drives data collection.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use tempdata::agents::config::with_overrides;
+use tempdata::data::Matrix;
+use tempdata::expert::{self, arena, ExpertConfig, ExpertOptions, ExpertRun};
+use tempdata::train::write_atomic;
+
+use super::{progress, UsageError};
+
+#[derive(Debug, Subcommand)]
+pub enum ExpertCommand {
+    /// Train a goal-reaching controller online (soft actor-critic) in the simulator.
+    Train(ExpertTrainArgs),
+    /// Measure a controller: random targets 2-6 m away on an open floor, success within 0.5 m in 30 s.
+    Eval(ExpertEvalArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExpertTrainArgs {
+    /// Robot (only `ant` so far).
+    #[arg(long, default_value = "ant")]
+    robot: String,
+    /// Environment steps (default 1,000,000).
+    #[arg(long)]
+    steps: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Other settings as key=value (e.g. `sac.batch_size=512`, `start_steps=5000`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Run folder.
+    #[arg(long, conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Continue this run from its last checkpoint (to its configured steps, or to --steps).
+    #[arg(long, value_name = "RUN")]
+    resume: Option<PathBuf>,
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ExpertEvalArgs {
+    #[arg(long, default_value = "ant")]
+    robot: String,
+    /// A run folder of `expert train` (its actor.safetensors and config).
+    #[arg(long, conflicts_with = "weights")]
+    run: Option<PathBuf>,
+    /// An actor weights file (the config's default network sizes).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    #[arg(long, default_value_t = 100)]
+    trials: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: ExpertCommand) -> anyhow::Result<()> {
+    match cmd {
+        ExpertCommand::Train(a) => train(a),
+        ExpertCommand::Eval(a) => eval(a),
+    }
+}
+
+fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
+    let (run, mut cfg, resume) = match &args.resume {
+        Some(dir) => {
+            let run = ExpertRun(dir.clone());
+            let cfg = run.read_config()?;
+            (run, cfg, true)
+        }
+        None => {
+            let out = args.out.clone().ok_or_else(|| UsageError("expert train needs --out RUN (or --resume RUN)".into()))?;
+            let mut cfg = ExpertConfig { robot: args.robot.clone(), seed: args.seed, ..Default::default() };
+            cfg = with_overrides(&cfg, &args.overrides).map_err(UsageError)?;
+            (ExpertRun(out), cfg, false)
+        }
+    };
+    if let Some(s) = args.steps {
+        cfg.steps = s;
+    }
+    if resume && cfg.steps != run.read_config()?.steps {
+        write_atomic(&run.config(), toml::to_string(&cfg)?.as_bytes())?;
+    }
+    if cfg.steps == 0 || cfg.sac.batch_size == 0 || cfg.episode_steps == 0 {
+        return Err(UsageError("steps, sac.batch_size and episode_steps must be positive".into()).into());
+    }
+    let bar = progress::bar(cfg.steps, "expert", args.quiet);
+    let on_step = |step: u64, msg: &str| {
+        bar.set_position(step);
+        if step % 100 == 0 {
+            bar.set_message(msg.to_string());
+        }
+    };
+    let outcome = expert::train_expert(&run, &cfg, resume, ExpertOptions { on_step: &on_step, stop_after: None }).context("training the expert")?;
+    bar.finish_and_clear();
+    let rate = outcome.eval.as_ref().map_or("no evaluation".to_string(), |e| format!("success rate {:.1}% ± {:.1} over {} trials", 100.0 * e.success_rate, 100.0 * e.stderr, e.trials));
+    eprintln!("{} steps in {:.0} s; {rate}; controller in {}", outcome.steps, outcome.wall_s, run.actor().display());
+    Ok(())
+}
+
+fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
+    if args.robot != "ant" {
+        return Err(UsageError(format!("--robot {}: only ant has an expert so far", args.robot)).into());
+    }
+    let (weights, cfg) = match (&args.run, &args.weights) {
+        (Some(dir), _) => {
+            let run = ExpertRun(dir.clone());
+            (run.actor(), run.read_config()?)
+        }
+        (None, Some(w)) => (w.clone(), ExpertConfig::default()),
+        (None, None) => return Err(UsageError("expert eval needs --run RUN or --weights FILE".into()).into()),
+    };
+    let mut sac = expert::build(&cfg)?;
+    sac.load_weights(&weights).with_context(|| format!("loading the controller {}", weights.display()))?;
+    let model = arena::compile()?;
+    let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+    let e = expert::evaluate(&model, &mut policy, args.trials, args.seed)?;
+    if let Some(dir) = &args.run {
+        write_atomic(&ExpertRun(dir.clone()).eval(), serde_json::to_string_pretty(&e)?.as_bytes())?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&e)?);
+    } else {
+        println!(
+            "ant controller {}: success rate {:.1}% ± {:.1} over {} trials (targets 2-6 m, 0.5 m radius, {} steps), {} falls, mean {:.0} steps to reach",
+            weights.display(),
+            100.0 * e.success_rate,
+            100.0 * e.stderr,
+            e.trials,
+            e.time_limit_steps,
+            e.falls,
+            e.mean_steps_to_success
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,364 @@
+//! Low-level expert controllers for data collection, trained online in tempdata's simulator.
+//!
+//! D4RL's AntMaze data came from a pretrained goal-reaching ant policy steered along maze
+//! waypoints; that checkpoint is not public. This module trains one with soft actor-critic on
+//! the open-floor task of [`arena`], measures it, and deploys its actor as a weights file.
+//!
+//! A run folder holds `config.toml`, `metrics.jsonl`, `checkpoint/` (weights, targets, Adam
+//! moments, replay buffer, counters; replaced atomically) and `actor.safetensors`. Checkpoints
+//! are taken between episodes, and every random draw comes from a stream named by the step or
+//! episode, so a resumed run continues exactly as an uninterrupted one.
+
+pub mod arena;
+mod replay;
+pub mod sac;
+
+use std::fs;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use candle_core::Device;
+use rand::Rng as _;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use self::arena::{Arena, ACT_DIM, INPUT_DIM};
+use self::replay::Replay;
+use self::sac::{Sac, SacConfig};
+use crate::data::Matrix;
+use crate::rng;
+use crate::sim::Model;
+use crate::train::write_atomic;
+
+/// Everything a run needs; stored as the run's `config.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExpertConfig {
+    pub robot: String,
+    pub seed: u64,
+    /// Environment steps of the whole run.
+    pub steps: u64,
+    /// Uniform-random actions before learning starts (SAC paper: 10k for Ant).
+    pub start_steps: u64,
+    /// Episode length in control steps; a reached target is replaced by a new one.
+    pub episode_steps: usize,
+    pub buffer_capacity: usize,
+    pub eval_interval: u64,
+    pub eval_trials: usize,
+    pub checkpoint_interval: u64,
+    pub log_interval: u64,
+    pub sac: SacConfig,
+}
+
+impl Default for ExpertConfig {
+    fn default() -> Self {
+        ExpertConfig {
+            robot: "ant".into(),
+            seed: 0,
+            steps: 1_000_000,
+            start_steps: 10_000,
+            episode_steps: 500,
+            buffer_capacity: 1_000_000,
+            eval_interval: 25_000,
+            eval_trials: 50,
+            checkpoint_interval: 25_000,
+            log_interval: 1_000,
+            sac: SacConfig::default(),
+        }
+    }
+}
+
+/// Errors of expert training and evaluation, each naming the file or value at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ExpertError {
+    #[error("robot {0:?}: only \"ant\" has an expert so far")]
+    UnknownRobot(String),
+    #[error("{path}: {why}")]
+    Run { path: PathBuf, why: String },
+    #[error(transparent)]
+    Env(#[from] crate::envs::EnvError),
+    #[error(transparent)]
+    Nn(#[from] candle_core::Error),
+    #[error(transparent)]
+    Train(#[from] crate::train::TrainError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExpertError + '_ {
+    move |source| ExpertError::Io { path: path.to_path_buf(), source }
+}
+
+/// Time limit of one evaluation trial: 30 s of simulated time.
+pub const EVAL_STEPS: usize = 300;
+
+/// The outcome of `expert eval`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExpertEval {
+    pub robot: String,
+    pub trials: usize,
+    pub seed: u64,
+    /// Fraction of trials that came within 0.5 m of a target 2–6 m away within the time limit.
+    pub success_rate: f64,
+    pub stderr: f64,
+    /// Mean control steps to reach the target, over successful trials.
+    pub mean_steps_to_success: f64,
+    /// Trials that ended with the ant fallen over.
+    pub falls: usize,
+    pub time_limit_steps: usize,
+}
+
+/// Runs `trials` reach-a-target trials with a batched deterministic controller, in lockstep,
+/// the simulations in parallel. Trial `i` uses its own seed, so results do not depend on threads.
+pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Result<Matrix, String>, trials: usize, seed: u64) -> Result<ExpertEval, ExpertError> {
+    struct Trial {
+        arena: Arena,
+        done: bool,
+        reached_at: Option<usize>,
+        fallen: bool,
+    }
+    let mut ts: Vec<Trial> = (0..trials)
+        .map(|i| -> Result<Trial, ExpertError> {
+            let mut arena = Arena::new(model.clone())?;
+            arena.reset(rng::stream_seed(seed, "expert-eval-trial", i as u64));
+            Ok(Trial { arena, done: false, reached_at: None, fallen: false })
+        })
+        .collect::<Result<_, _>>()?;
+    for t in 0..EVAL_STEPS {
+        let live: Vec<usize> = (0..ts.len()).filter(|&i| !ts[i].done).collect();
+        if live.is_empty() {
+            break;
+        }
+        let mut x = Matrix::with_cols(INPUT_DIM);
+        for &i in &live {
+            x.push_row(&ts[i].arena.input());
+        }
+        let a = controller(&x).map_err(|why| ExpertError::Run { path: PathBuf::from("<controller>"), why })?;
+        let mut jobs: Vec<(&mut Trial, Vec<f32>)> = Vec::with_capacity(live.len());
+        let mut k = 0;
+        for tr in ts.iter_mut().filter(|tr| !tr.done) {
+            jobs.push((tr, a.row(k).to_vec()));
+            k += 1;
+        }
+        jobs.par_iter_mut().try_for_each(|(tr, a)| -> Result<(), ExpertError> {
+            let s = tr.arena.step(a)?;
+            if s.reached {
+                tr.reached_at = Some(t + 1);
+                tr.done = true;
+            } else if s.fallen {
+                tr.fallen = true;
+                tr.done = true;
+            }
+            Ok(())
+        })?;
+    }
+    let n = trials.max(1) as f64;
+    let reached: Vec<usize> = ts.iter().filter_map(|t| t.reached_at).collect();
+    let p = reached.len() as f64 / n;
+    Ok(ExpertEval {
+        robot: "ant".into(),
+        trials,
+        seed,
+        success_rate: p,
+        stderr: (p * (1.0 - p) / n).sqrt(),
+        mean_steps_to_success: if reached.is_empty() { f64::NAN } else { reached.iter().sum::<usize>() as f64 / reached.len() as f64 },
+        falls: ts.iter().filter(|t| t.fallen).count(),
+        time_limit_steps: EVAL_STEPS,
+    })
+}
+
+/// Counters saved with a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Counters {
+    step: u64,
+    episode: u64,
+}
+
+/// A run folder of `expert train`.
+pub struct ExpertRun(pub PathBuf);
+
+impl ExpertRun {
+    pub fn config(&self) -> PathBuf {
+        self.0.join("config.toml")
+    }
+    pub fn jsonl(&self) -> PathBuf {
+        self.0.join("metrics.jsonl")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        self.0.join("checkpoint")
+    }
+    /// The deployable controller: the actor's weights alone.
+    pub fn actor(&self) -> PathBuf {
+        self.0.join("actor.safetensors")
+    }
+    pub fn eval(&self) -> PathBuf {
+        self.0.join("eval.json")
+    }
+
+    pub fn read_config(&self) -> Result<ExpertConfig, ExpertError> {
+        let path = self.config();
+        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        toml::from_str(&text).map_err(|e| ExpertError::Run { path, why: format!("config.toml does not parse: {e}") })
+    }
+}
+
+/// Options of one call to [`train_expert`].
+pub struct ExpertOptions<'a> {
+    /// Called after every environment step (for a progress bar).
+    pub on_step: &'a dyn Fn(u64, &str),
+    /// Stop right after this step as if killed, writing nothing more (for tests of resume).
+    pub stop_after: Option<u64>,
+}
+
+/// What a finished `train_expert` reports.
+pub struct ExpertOutcome {
+    pub steps: u64,
+    pub wall_s: f64,
+    pub eval: Option<ExpertEval>,
+}
+
+/// Builds the SAC learner of a config.
+pub fn build(cfg: &ExpertConfig) -> Result<Sac, ExpertError> {
+    if cfg.robot != "ant" {
+        return Err(ExpertError::UnknownRobot(cfg.robot.clone()));
+    }
+    Ok(Sac::new(&cfg.sac, INPUT_DIM, ACT_DIM, cfg.seed, &Device::Cpu)?)
+}
+
+/// Trains (or, with `resume`, continues) the expert of `run`.
+pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: ExpertOptions<'_>) -> Result<ExpertOutcome, ExpertError> {
+    let started = Instant::now();
+    let model = arena::compile()?;
+    let mut sac = build(cfg)?;
+    let mut replay = Replay::new(cfg.buffer_capacity, INPUT_DIM, ACT_DIM);
+    let mut counters = Counters { step: 0, episode: 0 };
+    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
+    if resume && run.checkpoint().join("state.json").exists() {
+        let dir = run.checkpoint();
+        let text = fs::read_to_string(dir.join("state.json")).map_err(io(&dir))?;
+        counters = serde_json::from_str(&text).map_err(|e| ExpertError::Run { path: dir.join("state.json"), why: e.to_string() })?;
+        sac.load(&dir)?;
+        replay.load(&dir.join("replay.safetensors"))?;
+        truncate_metrics(&run.jsonl(), counters.step)?;
+    } else {
+        write_atomic(&run.config(), toml::to_string(cfg).map_err(|e| ExpertError::Run { path: run.config(), why: e.to_string() })?.as_bytes())?;
+        fs::write(run.jsonl(), "").map_err(io(&run.jsonl()))?;
+    }
+    let mut log = fs::OpenOptions::new().append(true).create(true).open(run.jsonl()).map_err(io(&run.jsonl()))?;
+    let mut write = |obj: serde_json::Value| -> Result<(), ExpertError> { writeln!(log, "{obj}").map_err(io(&run.jsonl())) };
+    let mut arena = Arena::new(model.clone())?;
+    let mut next_eval = next_multiple(counters.step, cfg.eval_interval);
+    let mut next_checkpoint = next_multiple(counters.step, cfg.checkpoint_interval);
+    let mut last_eval = None;
+    let mut last_metrics: Vec<(String, f64)> = Vec::new();
+    while counters.step < cfg.steps {
+        arena.reset(rng::stream_seed(cfg.seed, "expert-episode", counters.episode));
+        let (mut ret, mut reached, mut fallen) = (0.0f64, 0usize, false);
+        while counters.step < cfg.steps && arena.steps() < cfg.episode_steps {
+            let step = counters.step;
+            let input = arena.input();
+            let action: Vec<f32> = if step < cfg.start_steps {
+                let mut r = rng::stream(cfg.seed, "expert-random-action", step);
+                (0..ACT_DIM).map(|_| r.random_range(-1.0f32..=1.0)).collect()
+            } else {
+                sac.act(&Matrix::new(1, INPUT_DIM, input.clone()), Some(("expert-explore", step)))?.data
+            };
+            let s = arena.step(&action)?;
+            // The next input keeps this step's target, so the critic bootstraps on the same task.
+            let next = arena::controller_input(&arena.observation(), arena.target());
+            replay.push(&input, &action, s.reward, &next, s.fallen);
+            ret += s.reward as f64;
+            if s.reached {
+                reached += 1;
+                arena.new_target();
+            }
+            counters.step += 1;
+            if counters.step > cfg.start_steps && replay.len() >= cfg.sac.batch_size {
+                let batch = replay.sample(cfg.sac.batch_size, &mut rng::stream(cfg.seed, "expert-batch", step));
+                last_metrics = sac.update(&batch, step)?;
+                if last_metrics.iter().any(|(_, v)| !v.is_finite()) {
+                    return Err(ExpertError::Run { path: run.0.clone(), why: format!("training diverged at step {step}: {last_metrics:?}") });
+                }
+            }
+            if counters.step % cfg.log_interval == 0 {
+                let mut obj = serde_json::json!({ "step": counters.step, "phase": "sac", "wall_s": started.elapsed().as_secs_f64() });
+                for (k, v) in &last_metrics {
+                    obj[k] = (*v).into();
+                }
+                write(obj)?;
+            }
+            (opts.on_step)(counters.step, &format!("targets reached this episode {reached}"));
+            if opts.stop_after == Some(counters.step) {
+                return Ok(ExpertOutcome { steps: counters.step, wall_s: started.elapsed().as_secs_f64(), eval: last_eval });
+            }
+            if s.fallen {
+                fallen = true;
+                break;
+            }
+        }
+        counters.episode += 1;
+        write(serde_json::json!({ "step": counters.step, "phase": "episode", "episode/return": ret, "episode/targets_reached": reached as f64, "episode/fallen": fallen as u8 as f64 }))?;
+        if counters.step >= next_eval || counters.step >= cfg.steps {
+            let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+            let e = evaluate(&model, &mut policy, cfg.eval_trials, rng::stream_seed(cfg.seed, "expert-eval", counters.step))?;
+            write(serde_json::json!({ "step": counters.step, "phase": "eval", "eval/success_rate": e.success_rate, "eval/falls": e.falls as f64 }))?;
+            last_eval = Some(e);
+            next_eval = next_multiple(counters.step, cfg.eval_interval);
+        }
+        if counters.step >= next_checkpoint || counters.step >= cfg.steps {
+            save_checkpoint(run, &sac, &replay, counters)?;
+            sac.save_actor(&run.actor())?;
+            next_checkpoint = next_multiple(counters.step, cfg.checkpoint_interval);
+        }
+    }
+    if let Some(e) = &last_eval {
+        write_atomic(&run.eval(), serde_json::to_string_pretty(e).expect("invariant: eval serialises").as_bytes())?;
+    }
+    Ok(ExpertOutcome { steps: counters.step, wall_s: started.elapsed().as_secs_f64(), eval: last_eval })
+}
+
+/// The first multiple of `every` strictly above `step`.
+fn next_multiple(step: u64, every: u64) -> u64 {
+    let every = every.max(1);
+    (step / every + 1) * every
+}
+
+fn save_checkpoint(run: &ExpertRun, sac: &Sac, replay: &Replay, counters: Counters) -> Result<(), ExpertError> {
+    let dir = run.checkpoint();
+    let tmp = run.0.join(format!(".checkpoint.tmp-{}", std::process::id()));
+    let old = run.0.join("checkpoint.old");
+    let _ = fs::remove_dir_all(&tmp);
+    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    sac.save(&tmp)?;
+    replay.save(&tmp.join("replay.safetensors"))?;
+    fs::write(tmp.join("state.json"), serde_json::to_string(&counters).expect("invariant: counters serialise")).map_err(io(&tmp))?;
+    // The previous checkpoint stays complete on disk until the new one is in place.
+    let _ = fs::remove_dir_all(&old);
+    if dir.exists() {
+        fs::rename(&dir, &old).map_err(io(&dir))?;
+    }
+    fs::rename(&tmp, &dir).map_err(io(&dir))?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Drops metric lines written after the checkpoint a resumed run continues from.
+fn truncate_metrics(path: &Path, step: u64) -> Result<(), ExpertError> {
+    let text = fs::read_to_string(path).unwrap_or_default();
+    let kept: String = text
+        .lines()
+        .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    write_atomic(path, kept.as_bytes())?;
+    Ok(())
+}
+
+/// Loads a deployed actor (`actor.safetensors`) as a batched deterministic controller.
+pub fn load_actor(path: &Path) -> Result<Sac, ExpertError> {
+    let mut sac = build(&ExpertConfig::default())?;
+    sac.load_weights(path).map_err(|e| ExpertError::Run { path: path.to_path_buf(), why: e.to_string() })?;
+    Ok(sac)
+}
