@@ -112,3 +112,44 @@ fn collection_is_reproducible_and_independent_of_threads() {
     let (c, _) = collect_maze2d(&other, &|_| {}).unwrap();
     assert_ne!(a.observations, c.observations);
 }
+
+/// AntMaze collection plumbing (the controller here is a fixed gait-free policy; reaching the
+/// waypoints needs the trained controller and is measured by `tempdata collect` itself).
+#[test]
+fn antmaze_collection_has_d4rls_layout_and_is_thread_independent() {
+    use tempdata::collect::{collect_antmaze, AntMazeConfig, AntMazeKind};
+    use tempdata::data::Matrix;
+    use tempdata::envs::AntMazeVariant;
+    let mut cfg = AntMazeConfig::new(AntMazeVariant::Medium, AntMazeKind::Diverse, 3, 11);
+    cfg.episode_steps = 40;
+    // A controller that answers from its input, so the noise and planner visibly matter.
+    let controller = |x: &Matrix| Ok(Matrix::new(x.rows, 8, (0..x.rows * 8).map(|k| (x.row(k / 8)[27 + k % 2] / 10.0).clamp(-1.0, 1.0)).collect()));
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| collect_antmaze(&cfg, &controller, &|_| {}).unwrap())
+    };
+    let (file, stats) = run(1);
+    assert_eq!(stats.episodes, 3);
+    assert_eq!(file.len(), 3 * 41, "episodes of episode_steps + 1 rows, as D4RL's");
+    let timeouts = file.timeouts.as_ref().unwrap();
+    let ends: Vec<usize> = (0..file.len()).filter(|&i| timeouts[i]).collect();
+    assert_eq!(ends, vec![40, 81, 122]);
+    let (goals, qpos, qvel) = (file.goals.as_ref().unwrap(), file.qpos.as_ref().unwrap(), file.qvel.as_ref().unwrap());
+    let maze = AntMazeVariant::Medium.maze();
+    for e in 0..3 {
+        let g = goals.row(e * 41);
+        assert!((e * 41..(e + 1) * 41).all(|i| goals.row(i) == g), "one target per episode");
+        assert!(maze.cell_at([g[0] as f64, g[1] as f64]).is_some_and(|(r, c)| maze.grid.get(r as i64, c as i64).is_open()), "target {g:?} in a free cell");
+    }
+    for i in 0..file.len() {
+        let o = file.observations.row(i);
+        assert_eq!(qpos.row(i), &o[..15]);
+        assert_eq!(qvel.row(i), &o[15..]);
+        assert!(file.actions.row(i).iter().all(|a| (-1.0..=1.0).contains(a)));
+        assert_eq!(file.terminals[i], file.rewards[i] > 0.0);
+    }
+    // Starts differ between episodes (multi-start) and the noise makes actions vary.
+    assert_ne!(file.observations.row(0)[..2], file.observations.row(41)[..2]);
+    let (two, _) = run(2);
+    assert_eq!(two, file, "the file does not depend on the thread count");
+}

@@ -6,21 +6,36 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use tempdata::collect::{collect_maze2d, Maze2dConfig};
+use tempdata::collect::{collect_antmaze, collect_maze2d, AntMazeConfig, AntMazeKind, Maze2dConfig};
+use tempdata::data::Matrix;
+use tempdata::envs::AntMazeVariant;
+use tempdata::render::heatmap::{coverage_panel, draw_value_maps};
 use tempdata::envs::{EnvFactory, EnvId};
 use tempdata::render::pixels::{render_dataset, CameraChoice};
 
 use super::progress;
 use super::UsageError;
 
+/// Where the committed ant controller lives (see assets/README.md).
+const DEFAULT_CONTROLLER: &str = "assets/ant_expert.safetensors";
+
 #[derive(Debug, Args)]
 pub struct CollectArgs {
-    /// Environment to collect in (`tempdata envs` lists them). Only pointmaze-* can be
-    /// collected so far; AntMaze needs the ant expert controller.
+    /// Environment to collect in (`tempdata envs` lists them): pointmaze-* (D4RL maze2d
+    /// procedure) or antmaze-* (waypoint planner + the trained ant controller).
     #[arg(long)]
     env: String,
-    /// Number of rows (steps) to record. D4RL's maze2d files hold 1,000,000 (umaze),
-    /// 2,000,000 (medium) and 4,000,000 (large).
+    /// AntMaze: play (hand-picked goal cells; umaze: fixed start) or diverse (any cell).
+    #[arg(long, value_enum, default_value_t = AntMazeKind::Diverse)]
+    kind: AntMazeKind,
+    /// AntMaze: collection episodes of 1001 rows (D4RL files hold 999).
+    #[arg(long, default_value_t = 999)]
+    trajectories: usize,
+    /// AntMaze: the low-level controller (actor weights from `tempdata expert train`).
+    #[arg(long, default_value = DEFAULT_CONTROLLER)]
+    controller: PathBuf,
+    /// Number of rows (steps) to record (pointmaze). D4RL's maze2d files hold 1,000,000
+    /// (umaze), 2,000,000 (medium) and 4,000,000 (large).
     #[arg(long, default_value_t = 1_000_000)]
     steps: usize,
     /// Seed of every random choice (start, targets, waypoint jitter, action noise).
@@ -52,19 +67,15 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 
 pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     let id = EnvId::parse(&args.env)?;
-    let EnvId::Point(variant) = id else {
-        return Err(UsageError(format!(
-            "collecting {} needs the trained ant controller, which tempdata does not have yet; \
-             use a D4RL antmaze file, or collect a pointmaze-* dataset",
-            id.name()
-        ))
-        .into());
+    let variant = match id {
+        EnvId::Point(v) => v,
+        EnvId::Ant(v) => return collect_ant(&args, v),
     };
     if args.steps < 2 {
         return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
@@ -105,6 +116,54 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
             stats.solved,
             100.0 * stats.solved as f64 / stats.segments.max(1) as f64,
             stats.timed_out
+        );
+    }
+    Ok(())
+}
+
+fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()> {
+    if args.trajectories == 0 {
+        return Err(UsageError("--trajectories must be at least 1".into()).into());
+    }
+    if !args.controller.exists() {
+        return Err(UsageError(format!(
+            "--controller {}: no such file. AntMaze collection drives a trained ant controller: train one with \
+             `tempdata expert train --robot ant --out runs/ant-expert` and pass --controller runs/ant-expert/actor.safetensors",
+            args.controller.display()
+        ))
+        .into());
+    }
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
+    }
+    let sac = tempdata::expert::load_controller(&args.controller).with_context(|| format!("loading the controller {}", args.controller.display()))?;
+    let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+    let mut cfg = AntMazeConfig::new(variant, args.kind, args.trajectories, args.seed);
+    if args.action_noise > 0.0 {
+        cfg.action_noise = args.action_noise;
+    }
+    let started = Instant::now();
+    let bar = progress::bar((args.trajectories * (cfg.episode_steps + 1)) as u64, "collect", args.quiet);
+    let (file, stats) = collect_antmaze(&cfg, &controller, &|n| bar.inc(n)).context("collecting")?;
+    bar.finish_and_clear();
+    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    let maze = variant.maze();
+    let coverage = args.out.with_extension("coverage.png");
+    let xy = (0..file.len()).map(|i| [file.observations.row(i)[0] as f64, file.observations.row(i)[1] as f64]);
+    let caption = format!("{} {:?}: {} rows, log(1 + rows) per bin", variant.name(), args.kind, file.len());
+    let panel = coverage_panel(&maze, xy, 4, caption);
+    draw_value_maps(&coverage, &[panel], &format!("Where the data went: {}", args.out.display()))?;
+    if !args.quiet {
+        eprintln!(
+            "wrote {} rows ({} episodes) to {} in {:.1} s: {} of {} targets reached, mean final distance {:.2}; coverage image {}",
+            stats.rows,
+            stats.episodes,
+            args.out.display(),
+            started.elapsed().as_secs_f64(),
+            stats.targets_reached,
+            stats.episodes,
+            stats.mean_final_distance,
+            coverage.display()
         );
     }
     Ok(())

@@ -110,16 +110,12 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
     if args.robot != "ant" {
         return Err(UsageError(format!("--robot {}: only ant has an expert so far", args.robot)).into());
     }
-    let (weights, cfg) = match (&args.run, &args.weights) {
-        (Some(dir), _) => {
-            let run = ExpertRun(dir.clone());
-            (run.actor(), run.read_config()?)
-        }
-        (None, Some(w)) => (w.clone(), ExpertConfig::default()),
+    let weights = match (&args.run, &args.weights) {
+        (Some(dir), _) => ExpertRun(dir.clone()).actor(),
+        (None, Some(w)) => w.clone(),
         (None, None) => return Err(UsageError("expert eval needs --run RUN or --weights FILE".into()).into()),
     };
-    let mut sac = expert::build(&cfg)?;
-    sac.load_weights(&weights).with_context(|| format!("loading the controller {}", weights.display()))?;
+    let sac = expert::load_controller(&weights).with_context(|| format!("loading the controller {}", weights.display()))?;
     let model = arena::compile()?;
     let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let e = expert::evaluate(&model, &mut policy, args.trials, args.seed)?;

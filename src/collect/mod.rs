@@ -1,6 +1,8 @@
 //! Dataset generators that reproduce the D4RL collection procedures, so no download is needed.
 
+pub mod antmaze;
 pub mod maze2d;
 pub mod planner;
 
+pub use antmaze::{collect_antmaze, AntMazeConfig, AntMazeKind, AntMazeStats};
 pub use maze2d::{collect_maze2d, Maze2dConfig, Maze2dStats};

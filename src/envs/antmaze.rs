@@ -135,6 +135,20 @@ impl AntMazeVariant {
     }
 }
 
+/// The relative goal as D4RL's collector fed it to its policy: direction only, norm 10.
+pub fn scaled_direction(rel: [f64; 2]) -> [f32; 2] {
+    let n = (rel[0] * rel[0] + rel[1] * rel[1]).sqrt().max(1e-8);
+    [(rel[0] / n * 10.0) as f32, (rel[1] / n * 10.0) as f32]
+}
+
+/// The controller input from an AntMaze-layout observation (qpos 15 + qvel 14) and a target.
+pub fn controller_input(obs29: &[f32], target: [f64; 2]) -> Vec<f32> {
+    let rel = [target[0] - obs29[0] as f64, target[1] - obs29[1] as f64];
+    let mut x = obs29[2..29].to_vec();
+    x.extend(scaled_direction(rel));
+    x
+}
+
 /// The MJCF of the ant alone on an open floor (no walls): where the low-level walking
 /// controller is trained and measured.
 pub fn arena_mjcf() -> String {

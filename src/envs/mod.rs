@@ -71,6 +71,8 @@ pub enum EnvError {
     ObsShape { env: String, expected: usize, got: usize },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
+    #[error("controller failed: {why}")]
+    Controller { why: String },
     #[error(transparent)]
     Sim(#[from] SimError),
 }

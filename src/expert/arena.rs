@@ -9,6 +9,7 @@ use std::sync::Arc;
 use rand::Rng as _;
 use rand_distr::StandardNormal;
 
+pub use crate::envs::antmaze::{controller_input, scaled_direction};
 use crate::envs::antmaze::{arena_mjcf, CTRL_SCALE, FRAME_SKIP, SUCCESS_RADIUS};
 use crate::envs::EnvError;
 use crate::rng::{self, Rng};
@@ -26,20 +27,6 @@ const HEALTHY_Z: (f64, f64) = (0.2, 1.0);
 /// Where targets are drawn: uniform direction, distance in this range (metres). D4RL's waypoints
 /// are at most about one 4 m cell away.
 pub const TARGET_DISTANCE: (f64, f64) = (2.0, 6.0);
-
-/// The relative goal as D4RL's collector fed it to its policy: direction only, norm 10.
-pub fn scaled_direction(rel: [f64; 2]) -> [f32; 2] {
-    let n = (rel[0] * rel[0] + rel[1] * rel[1]).sqrt().max(1e-8);
-    [(rel[0] / n * 10.0) as f32, (rel[1] / n * 10.0) as f32]
-}
-
-/// The controller input from an AntMaze-layout observation (qpos 15 + qvel 14) and a target.
-pub fn controller_input(obs29: &[f32], target: [f64; 2]) -> Vec<f32> {
-    let rel = [target[0] - obs29[0] as f64, target[1] - obs29[1] as f64];
-    let mut x = obs29[2..29].to_vec();
-    x.extend(scaled_direction(rel));
-    x
-}
 
 /// What one arena step returns.
 #[derive(Debug, Clone, PartialEq)]

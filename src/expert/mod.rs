@@ -356,9 +356,19 @@ fn truncate_metrics(path: &Path, step: u64) -> Result<(), ExpertError> {
     Ok(())
 }
 
-/// Loads a deployed actor (`actor.safetensors`) as a batched deterministic controller.
-pub fn load_actor(path: &Path) -> Result<Sac, ExpertError> {
-    let mut sac = build(&ExpertConfig::default())?;
+/// Loads a deployed actor (`actor.safetensors`) as a batched deterministic controller. The
+/// network sizes come from a `config.toml` beside the file (a run folder, or the committed
+/// `assets/ant_expert.toml`), else the defaults.
+pub fn load_controller(path: &Path) -> Result<Sac, ExpertError> {
+    let beside = [path.with_extension("toml"), path.parent().map(|d| d.join("config.toml")).unwrap_or_default()];
+    let cfg = match beside.iter().find(|p| p.is_file()) {
+        Some(p) => {
+            let text = fs::read_to_string(p).map_err(io(p))?;
+            toml::from_str(&text).map_err(|e| ExpertError::Run { path: p.clone(), why: format!("does not parse: {e}") })?
+        }
+        None => ExpertConfig::default(),
+    };
+    let mut sac = build(&cfg)?;
     sac.load_weights(path).map_err(|e| ExpertError::Run { path: path.to_path_buf(), why: e.to_string() })?;
     Ok(sac)
 }

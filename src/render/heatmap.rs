@@ -69,10 +69,41 @@ pub fn distance_grid(agent: &dyn Agent, env: &mut dyn Env, reference: &[f32], go
     Ok(DistanceGrid { goal, per_cell, xs, ys, values })
 }
 
-/// Draws the panels side by side into `path` (`.png` or `.svg`), written atomically.
+/// One panel of a value map: a regular grid of values (`None` = wall) with an optional marker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValuePanel {
+    pub caption: String,
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    pub values: Vec<Option<f32>>,
+    pub marker: Option<[f64; 2]>,
+    /// Colour the largest values brightest (else the smallest, as for distances).
+    pub high_is_bright: bool,
+}
+
+/// Draws the distance panels side by side into `path` (`.png` or `.svg`), written atomically.
 pub fn draw_heatmaps(path: &Path, grids: &[DistanceGrid], title: &str) -> anyhow::Result<()> {
+    let panels: Vec<ValuePanel> = grids
+        .iter()
+        .map(|g| {
+            let (lo, hi) = g.range();
+            ValuePanel {
+                caption: format!("goal ({:.1}, {:.1}): d in [{lo:.1}, {hi:.1}]", g.goal[0], g.goal[1]),
+                xs: g.xs.clone(),
+                ys: g.ys.clone(),
+                values: g.values.clone(),
+                marker: Some(g.goal),
+                high_is_bright: false,
+            }
+        })
+        .collect();
+    draw_value_maps(path, &panels, title)
+}
+
+/// Draws value-map panels side by side into `path` (`.png` or `.svg`), written atomically.
+pub fn draw_value_maps(path: &Path, grids: &[ValuePanel], title: &str) -> anyhow::Result<()> {
     ensure_font()?;
-    let Some(first) = grids.first() else { bail!("no goals to draw") };
+    let Some(first) = grids.first() else { bail!("nothing to draw") };
     let aspect = first.ys.len() as f64 / first.xs.len().max(1) as f64;
     let panel_w = 360u32;
     let size = ((panel_w * grids.len() as u32).max(720), (panel_w as f64 * aspect) as u32 + 90);
@@ -103,7 +134,7 @@ pub fn draw_heatmaps(path: &Path, grids: &[DistanceGrid], title: &str) -> anyhow
     Ok(())
 }
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, grids: &[DistanceGrid], title: &str) -> anyhow::Result<()>
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, grids: &[ValuePanel], title: &str) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -111,13 +142,13 @@ where
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(title, ("sans-serif", 16)).map_err(e)?;
     for (panel, g) in root.split_evenly((1, grids.len())).iter().zip(grids) {
-        let (lo, hi) = g.range();
+        let (lo, hi) = g.values.iter().flatten().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
         let span = (hi - lo).max(1e-6);
         let dx = g.xs.get(1).map_or(1.0, |x1| x1 - g.xs[0]);
         let x_range = (g.xs[0] - dx / 2.0)..(g.xs[g.xs.len() - 1] + dx / 2.0);
         let y_range = (g.ys[0] - dx / 2.0)..(g.ys[g.ys.len() - 1] + dx / 2.0);
         let mut chart = ChartBuilder::on(panel)
-            .caption(format!("goal ({:.1}, {:.1}): d in [{lo:.1}, {hi:.1}]", g.goal[0], g.goal[1]), ("sans-serif", 14))
+            .caption(&g.caption, ("sans-serif", 14))
             .margin(6)
             .x_label_area_size(30)
             .y_label_area_size(36)
@@ -129,17 +160,45 @@ where
             let (x, y) = (g.xs[k % nx], g.ys[k / nx]);
             let colour = match v {
                 // Near = bright: the figure reads as "how close the agent thinks it is".
+                Some(d) if g.high_is_bright => ViridisRGB::get_color_normalized(d - lo, 0.0, span).to_rgba(),
                 Some(d) => ViridisRGB::get_color_normalized(hi - d, 0.0, span).to_rgba(),
                 None => RGBColor(90, 90, 90).to_rgba(),
             };
             Rectangle::new([(x - dx / 2.0, y - dx / 2.0), (x + dx / 2.0, y + dx / 2.0)], colour.filled())
         });
         chart.draw_series(cells).map_err(e)?;
-        let goal = (g.goal[0], g.goal[1]);
-        chart.draw_series(std::iter::once(Circle::new(goal, 7, RED.stroke_width(3)))).map_err(e)?;
-        chart.draw_series(std::iter::once(Cross::new(goal, 4, RED.stroke_width(2)))).map_err(e)?;
+        if let Some(m) = g.marker {
+            let m = (m[0], m[1]);
+            chart.draw_series(std::iter::once(Circle::new(m, 7, RED.stroke_width(3)))).map_err(e)?;
+            chart.draw_series(std::iter::once(Cross::new(m, 4, RED.stroke_width(2)))).map_err(e)?;
+        }
     }
     Ok(())
+}
+
+/// Where a dataset went: log(1 + rows) per `per_cell`² bin of every maze cell, walls masked.
+pub fn coverage_panel(maze: &crate::envs::Maze, xy: impl Iterator<Item = [f64; 2]>, per_cell: usize, caption: String) -> ValuePanel {
+    let (lo, hi) = maze.bounds();
+    let step = maze.cell_size() / per_cell.max(1) as f64;
+    let axis = |a: f64, b: f64| -> Vec<f64> { (0..((b - a) / step).round() as usize).map(|i| a + (i as f64 + 0.5) * step).collect() };
+    let (xs, ys) = (axis(lo[0], hi[0]), axis(lo[1], hi[1]));
+    let mut counts = vec![0u32; xs.len() * ys.len()];
+    for p in xy {
+        let (ix, iy) = (((p[0] - lo[0]) / step).floor(), ((p[1] - lo[1]) / step).floor());
+        if ix >= 0.0 && iy >= 0.0 && (ix as usize) < xs.len() && (iy as usize) < ys.len() {
+            counts[iy as usize * xs.len() + ix as usize] += 1;
+        }
+    }
+    let values = counts
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| {
+            let (x, y) = (xs[k % xs.len()], ys[k / xs.len()]);
+            let open = maze.cell_at([x, y]).is_some_and(|(r, c)| maze.grid.get(r as i64, c as i64) != Cell::Wall);
+            open.then(|| (1.0 + c as f32).ln())
+        })
+        .collect();
+    ValuePanel { caption, xs, ys, values, marker: None, high_is_bright: true }
 }
 
 /// Parses `x,y;x,y;...`.
