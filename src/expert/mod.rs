@@ -30,7 +30,7 @@ use self::sac::{Sac, SacConfig};
 use crate::data::Matrix;
 use crate::rng;
 use crate::sim::Model;
-use crate::train::write_atomic;
+use crate::train::{write_atomic, write_dir_atomic};
 
 /// Everything a run needs; stored as the run's `config.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -326,22 +326,11 @@ fn next_multiple(step: u64, every: u64) -> u64 {
 }
 
 fn save_checkpoint(run: &ExpertRun, sac: &Sac, replay: &Replay, counters: Counters) -> Result<(), ExpertError> {
-    let dir = run.checkpoint();
-    let tmp = run.0.join(format!(".checkpoint.tmp-{}", std::process::id()));
-    let old = run.0.join("checkpoint.old");
-    let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    sac.save(&tmp)?;
-    replay.save(&tmp.join("replay.safetensors"))?;
-    fs::write(tmp.join("state.json"), serde_json::to_string(&counters).expect("invariant: counters serialise")).map_err(io(&tmp))?;
-    // The previous checkpoint stays complete on disk until the new one is in place.
-    let _ = fs::remove_dir_all(&old);
-    if dir.exists() {
-        fs::rename(&dir, &old).map_err(io(&dir))?;
-    }
-    fs::rename(&tmp, &dir).map_err(io(&dir))?;
-    let _ = fs::remove_dir_all(&old);
-    Ok(())
+    write_dir_atomic(&run.checkpoint(), |tmp: &Path| -> Result<(), ExpertError> {
+        sac.save(tmp)?;
+        replay.save(&tmp.join("replay.safetensors"))?;
+        fs::write(tmp.join("state.json"), serde_json::to_string(&counters).expect("invariant: counters serialise")).map_err(io(tmp))
+    })
 }
 
 /// Drops metric lines written after the checkpoint a resumed run continues from.

@@ -231,20 +231,30 @@ pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn A
 }
 
 fn save_checkpoint(run: &RunDir, agent: &dyn Agent, step: u64, cfg: &TrainConfig) -> Result<(), TrainError> {
-    let dir = run.checkpoint();
-    let tmp = run.0.join(format!(".checkpoint.tmp-{}", std::process::id()));
-    let old = run.0.join("checkpoint.old");
+    write_dir_atomic(&run.checkpoint(), |tmp| {
+        agent.save(tmp)?;
+        let state = CheckpointState { step, agent: cfg.agent.name().into() };
+        fs::write(tmp.join("state.json"), serde_json::to_string(&state).expect("invariant: state serialises")).map_err(io(tmp))?;
+        Ok(())
+    })
+}
+
+/// Replaces the folder `dir` by what `fill` writes into a fresh temporary folder beside it. The
+/// previous folder stays complete on disk until the new one is in place, so a run killed at any
+/// moment leaves one whole checkpoint.
+pub fn write_dir_atomic<E: From<TrainError>>(dir: &Path, fill: impl FnOnce(&Path) -> Result<(), E>) -> Result<(), E> {
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let name = dir.file_name().map_or("dir".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let old = parent.join(format!("{name}.old"));
     let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    agent.save(&tmp)?;
-    let state = CheckpointState { step, agent: cfg.agent.name().into() };
-    fs::write(tmp.join("state.json"), serde_json::to_string(&state).expect("invariant: state serialises")).map_err(io(&tmp))?;
-    // Swap: the previous checkpoint stays complete on disk until the new one is in place.
+    fs::create_dir_all(&tmp).map_err(|e| E::from(io(&tmp)(e)))?;
+    fill(&tmp)?;
     let _ = fs::remove_dir_all(&old);
     if dir.exists() {
-        fs::rename(&dir, &old).map_err(io(&dir))?;
+        fs::rename(dir, &old).map_err(|e| E::from(io(dir)(e)))?;
     }
-    fs::rename(&tmp, &dir).map_err(io(&dir))?;
+    fs::rename(&tmp, dir).map_err(|e| E::from(io(dir)(e)))?;
     let _ = fs::remove_dir_all(&old);
     Ok(())
 }
