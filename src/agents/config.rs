@@ -278,31 +278,6 @@ impl TrainConfig {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn overrides_reach_nested_keys_and_reject_unknown_ones() {
-        let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
-        c.apply_overrides(&["tempdata.rollout_length=5".into(), "value_hidden=[64, 64]".into(), "env=antmaze-umaze".into()]).unwrap();
-        assert_eq!(c.tempdata.rollout_length, 5);
-        assert_eq!(c.value_hidden, vec![64, 64]);
-        assert_eq!(c.env, "antmaze-umaze");
-        assert!(c.apply_overrides(&["tempdata.rollout_lenght=5".into()]).unwrap_err().contains("rollout_lenght"));
-        assert!(c.apply_overrides(&["steps=many".into()]).is_err());
-    }
-
-    #[test]
-    fn toml_round_trip() {
-        let c = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
-        let text = toml::to_string(&c).unwrap();
-        let back: TrainConfig = toml::from_str(&text).unwrap();
-        assert_eq!(back, c);
-        assert!(toml::from_str::<TrainConfig>("bogus = 1").is_err());
-    }
-}
-
 /// A copy of any serialisable configuration with `key=value` overrides applied (TOML paths and
 /// literals, as `--set` takes them); unknown keys are refused by name.
 pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overrides: &[String]) -> Result<T, String> {
@@ -328,4 +303,29 @@ pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overr
         }
     }
     doc.try_into().map_err(|e: toml::de::Error| format!("invalid override: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_reach_nested_keys_and_reject_unknown_ones() {
+        let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
+        c.apply_overrides(&["tempdata.rollout_length=5".into(), "value_hidden=[64, 64]".into(), "env=antmaze-umaze".into()]).unwrap();
+        assert_eq!(c.tempdata.rollout_length, 5);
+        assert_eq!(c.value_hidden, vec![64, 64]);
+        assert_eq!(c.env, "antmaze-umaze");
+        assert!(c.apply_overrides(&["tempdata.rollout_lenght=5".into()]).unwrap_err().contains("rollout_lenght"));
+        assert!(c.apply_overrides(&["steps=many".into()]).is_err());
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        let c = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
+        let text = toml::to_string(&c).unwrap();
+        let back: TrainConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, c);
+        assert!(toml::from_str::<TrainConfig>("bogus = 1").is_err());
+    }
 }

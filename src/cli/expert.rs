@@ -95,7 +95,7 @@ fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
     let bar = progress::bar(cfg.steps, "expert", args.quiet);
     let on_step = |step: u64, msg: &str| {
         bar.set_position(step);
-        if step % 100 == 0 {
+        if step.is_multiple_of(100) {
             bar.set_message(msg.to_string());
         }
     };

@@ -136,12 +136,7 @@ pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Resul
             x.push_row(&ts[i].arena.input());
         }
         let a = controller(&x).map_err(|why| ExpertError::Run { path: PathBuf::from("<controller>"), why })?;
-        let mut jobs: Vec<(&mut Trial, Vec<f32>)> = Vec::with_capacity(live.len());
-        let mut k = 0;
-        for tr in ts.iter_mut().filter(|tr| !tr.done) {
-            jobs.push((tr, a.row(k).to_vec()));
-            k += 1;
-        }
+        let mut jobs: Vec<(&mut Trial, Vec<f32>)> = ts.iter_mut().filter(|tr| !tr.done).enumerate().map(|(k, tr)| (tr, a.row(k).to_vec())).collect();
         jobs.par_iter_mut().try_for_each(|(tr, a)| -> Result<(), ExpertError> {
             let s = tr.arena.step(a)?;
             if s.reached {
@@ -282,7 +277,7 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
                     return Err(ExpertError::Run { path: run.0.clone(), why: format!("training diverged at step {step}: {last_metrics:?}") });
                 }
             }
-            if counters.step % cfg.log_interval == 0 {
+            if counters.step.is_multiple_of(cfg.log_interval) {
                 let mut obj = serde_json::json!({ "step": counters.step, "phase": "sac", "wall_s": started.elapsed().as_secs_f64() });
                 for (k, v) in &last_metrics {
                     obj[k] = (*v).into();

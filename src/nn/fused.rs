@@ -150,7 +150,7 @@ multiversion! {
 struct BiasGeluLayerNorm;
 
 /// The three parameter rows of [`BiasGeluLayerNorm`].
-fn param_rows<'a>(p: &'a [f32], n: usize) -> (&'a [f32], &'a [f32], &'a [f32]) {
+fn param_rows(p: &[f32], n: usize) -> (&[f32], &[f32], &[f32]) {
     (&p[..n], &p[n..2 * n], &p[2 * n..3 * n])
 }
 
