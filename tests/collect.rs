@@ -153,3 +153,29 @@ fn antmaze_collection_has_d4rls_layout_and_is_thread_independent() {
     let (two, _) = run(2);
     assert_eq!(two, file, "the file does not depend on the thread count");
 }
+
+/// With the committed ant controller (assets/ant_expert.*), the collector's episodes reach their
+/// targets through the maze; a random controller, the same procedure and seeds, does not.
+#[test]
+fn committed_ant_controller_reaches_antmaze_targets_where_random_actions_do_not() {
+    use tempdata::collect::{collect_antmaze, AntMazeConfig, AntMazeKind};
+    use tempdata::data::Matrix;
+    use tempdata::envs::AntMazeVariant;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ant_expert.safetensors");
+    let sac = tempdata::expert::load_controller(&path).unwrap();
+    let trained = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+    // Uniform random actions, drawn from a stream keyed by the state so runs repeat exactly.
+    let random = |x: &Matrix| {
+        let key = x.data.iter().fold(0u64, |h, v| h.rotate_left(7) ^ v.to_bits() as u64);
+        let mut r = tempdata::rng::stream(key, "random-controller", 0);
+        Ok(Matrix::new(x.rows, 8, (0..x.rows * 8).map(|_| rand::Rng::random_range(&mut r, -1.0f32..1.0)).collect()))
+    };
+    let mut cfg = AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 8, 3);
+    cfg.episode_steps = 500;
+    let (_, with_expert) = collect_antmaze(&cfg, &trained, &|_| {}).unwrap();
+    let (_, with_random) = collect_antmaze(&cfg, &random, &|_| {}).unwrap();
+    assert!(with_expert.targets_reached >= 5, "the controller reached {} of 8 targets", with_expert.targets_reached);
+    assert!(with_expert.targets_reached >= with_random.targets_reached + 3, "controller {} vs random {}", with_expert.targets_reached, with_random.targets_reached);
+    assert!(with_expert.mean_final_distance < with_random.mean_final_distance);
+    eprintln!("targets reached: controller {}/8, random {}/8", with_expert.targets_reached, with_random.targets_reached);
+}

@@ -17,7 +17,7 @@ use super::progress;
 use super::UsageError;
 
 /// Where the committed ant controller lives (see assets/README.md).
-const DEFAULT_CONTROLLER: &str = "assets/ant_expert.safetensors";
+pub const DEFAULT_CONTROLLER: &str = "assets/ant_expert.safetensors";
 
 #[derive(Debug, Args)]
 pub struct CollectArgs {

@@ -50,7 +50,8 @@ pub struct ExpertEvalArgs {
     /// A run folder of `expert train` (its actor.safetensors and config).
     #[arg(long, conflicts_with = "weights")]
     run: Option<PathBuf>,
-    /// An actor weights file (the config's default network sizes).
+    /// An actor weights file (network sizes from a .toml or config.toml beside it; default: the
+    /// committed assets/ant_expert.safetensors).
     #[arg(long)]
     weights: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
@@ -113,7 +114,8 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
     let weights = match (&args.run, &args.weights) {
         (Some(dir), _) => ExpertRun(dir.clone()).actor(),
         (None, Some(w)) => w.clone(),
-        (None, None) => return Err(UsageError("expert eval needs --run RUN or --weights FILE".into()).into()),
+        (None, None) if std::path::Path::new(super::collect::DEFAULT_CONTROLLER).exists() => PathBuf::from(super::collect::DEFAULT_CONTROLLER),
+        (None, None) => return Err(UsageError(format!("expert eval needs --run RUN or --weights FILE (no committed controller at {})", super::collect::DEFAULT_CONTROLLER)).into()),
     };
     let sac = expert::load_controller(&weights).with_context(|| format!("loading the controller {}", weights.display()))?;
     let model = arena::compile()?;
