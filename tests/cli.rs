@@ -67,9 +67,16 @@ fn bad_input_gets_a_clear_error_and_exit_code() {
     assert!(stderr(&o).contains("pointmaze-huge") && stderr(&o).contains("pointmaze-umaze"), "{}", stderr(&o));
 
     let out = dir.path().join("ant.hdf5");
-    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--steps", "10", "--out", out.to_str().unwrap()]);
+    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--controller", "no/such/actor.safetensors", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no/such/actor.safetensors") && stderr(&o).contains("expert train"), "{}", stderr(&o));
     assert!(!out.exists());
+
+    // With the committed controller, one AntMaze episode: 1001 rows and a coverage image.
+    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--trajectories", "1", "--seed", "2", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("wrote 1001 rows (1 episodes)"), "{}", stderr(&o));
+    assert!(std::fs::read(out.with_extension("coverage.png")).unwrap().starts_with(b"\x89PNG"));
 
     let o = tempdata(&["collect", "--env", "pointmaze-umaze"]);
     assert_eq!(o.status.code(), Some(2), "missing --out is a usage error");
