@@ -32,6 +32,9 @@ fn raw_file(dir: &Path, name: &str, build: impl FnOnce(&hdf5::File)) -> PathBuf 
     let path = dir.join(name);
     let f = hdf5::File::create(&path).unwrap();
     build(&f);
+    // Close now (not at drop): a lingering handle keeps HDF5's file lock and the read that
+    // follows fails with "unable to lock file" (seen once in CI).
+    f.close().unwrap();
     path
 }
 

@@ -285,7 +285,8 @@ impl D4rlFile {
             res.map_err(|e| err(&format!("writing {}", x.key), e))?;
         }
         file.flush().map_err(|e| err("flushing", e))?;
-        Ok(())
+        // Close explicitly so the file (and HDF5's lock on it) is released before the rename.
+        file.close().map_err(|e| err("closing", e))
     }
 }
 
