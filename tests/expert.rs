@@ -79,7 +79,7 @@ fn tiny(steps: u64) -> ExpertConfig {
 
 fn train(dir: &Path, cfg: &ExpertConfig, resume: bool, stop_after: Option<u64>) {
     let quiet = |_: u64, _: &str| {};
-    expert::train_expert(&ExpertRun(dir.to_path_buf()), cfg, resume, ExpertOptions { on_step: &quiet, stop_after }).unwrap();
+    expert::train_expert(&ExpertRun::new(dir), cfg, resume, ExpertOptions { on_step: &quiet, stop_after }).unwrap();
 }
 
 #[test]
@@ -112,7 +112,7 @@ fn a_killed_expert_run_resumes_to_the_same_result() {
     assert_eq!(a.len(), b.len());
     assert!(a == b, "metrics differ after resume");
     // The deployed actor loads on its own and acts.
-    let run = ExpertRun(whole.clone());
+    let run = ExpertRun::new(whole.clone());
     let mut sac = expert::build(&run.read_config().unwrap()).unwrap();
     sac.load_weights(&run.actor()).unwrap();
     let model = arena::compile().unwrap();

@@ -206,6 +206,19 @@ pub enum Preset {
     Paper,
     /// Small networks and few updates: minutes on a 2-core CPU.
     Quick,
+    /// Mid-size networks and enough updates for AntMaze: one run in about an hour on one core
+    /// of a 2-core CPU (two runs side by side in about the same time).
+    Cpu,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::Quick => "quick",
+            Preset::Cpu => "cpu",
+        }
+    }
 }
 
 impl TrainConfig {
@@ -245,6 +258,19 @@ impl TrainConfig {
                 c.tempdata.repr_steps = 20_000;
                 c.tempdata.model_steps = 5_000;
             }
+        }
+        if preset == Preset::Cpu {
+            c.value_hidden = vec![256, 256];
+            c.actor_hidden = vec![256, 256];
+            c.batch_size = 256;
+            // Every agent gets the same 60k policy-phase updates; TempDATA also trains phi
+            // (60k) and its model (10k) first.
+            c.steps = 60_000;
+            c.eval_interval = 0;
+            c.checkpoint_interval = 10_000;
+            c.log_interval = 500;
+            c.tempdata.repr_steps = 60_000;
+            c.tempdata.model_steps = 10_000;
         }
         c
     }

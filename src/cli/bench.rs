@@ -220,7 +220,7 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     let data = std::sync::Arc::new(synthetic_dataset(args.obs_dim, args.act_dim));
     let mut results = Vec::new();
     for &preset in &args.sizes {
-        let size = if preset == Preset::Paper { "paper" } else { "quick" };
+        let size = preset.name();
         for &kind in &args.agents {
             let mut cfg = TrainConfig::preset(preset, kind, "antmaze-umaze");
             let n = args.updates;

@@ -10,6 +10,7 @@ use tempdata::data::Matrix;
 use tempdata::expert::{self, arena, ExpertConfig, ExpertOptions, ExpertRun};
 use tempdata::train::write_atomic;
 
+use super::run_args::RunArgs;
 use super::{progress, UsageError};
 
 #[derive(Debug, Subcommand)]
@@ -30,17 +31,8 @@ pub struct ExpertTrainArgs {
     steps: Option<u64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Other settings as key=value (e.g. `sac.batch_size=512`, `start_steps=5000`).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    overrides: Vec<String>,
-    /// Run folder.
-    #[arg(long, conflicts_with = "resume")]
-    out: Option<PathBuf>,
-    /// Continue this run from its last checkpoint (to its configured steps, or to --steps).
-    #[arg(long, value_name = "RUN")]
-    resume: Option<PathBuf>,
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 #[derive(Debug, Args)]
@@ -71,17 +63,17 @@ pub fn run(cmd: ExpertCommand) -> anyhow::Result<()> {
 }
 
 fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
-    let (run, mut cfg, resume) = match &args.resume {
+    let (run, mut cfg, resume) = match &args.run.resume {
         Some(dir) => {
-            let run = ExpertRun(dir.clone());
+            let run = ExpertRun::new(dir.clone());
             let cfg = run.read_config()?;
             (run, cfg, true)
         }
         None => {
-            let out = args.out.clone().ok_or_else(|| UsageError("expert train needs --out RUN (or --resume RUN)".into()))?;
+            let out = args.run.out.clone().ok_or_else(|| UsageError("expert train needs --out RUN (or --resume RUN)".into()))?;
             let mut cfg = ExpertConfig { robot: args.robot.clone(), seed: args.seed, ..Default::default() };
-            cfg = with_overrides(&cfg, &args.overrides).map_err(UsageError)?;
-            (ExpertRun(out), cfg, false)
+            cfg = with_overrides(&cfg, &args.run.overrides).map_err(UsageError)?;
+            (ExpertRun::new(out), cfg, false)
         }
     };
     if let Some(s) = args.steps {
@@ -93,7 +85,7 @@ fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
     if cfg.steps == 0 || cfg.sac.batch_size == 0 || cfg.episode_steps == 0 {
         return Err(UsageError("steps, sac.batch_size and episode_steps must be positive".into()).into());
     }
-    let bar = progress::bar(cfg.steps, "expert", args.quiet);
+    let bar = progress::bar(cfg.steps, "expert", args.run.quiet);
     let on_step = |step: u64, msg: &str| {
         bar.set_position(step);
         if step.is_multiple_of(100) {
@@ -112,7 +104,7 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
         return Err(UsageError(format!("--robot {}: only ant has an expert so far", args.robot)).into());
     }
     let weights = match (&args.run, &args.weights) {
-        (Some(dir), _) => ExpertRun(dir.clone()).actor(),
+        (Some(dir), _) => ExpertRun::new(dir.clone()).actor(),
         (None, Some(w)) => w.clone(),
         (None, None) if std::path::Path::new(super::collect::DEFAULT_CONTROLLER).exists() => PathBuf::from(super::collect::DEFAULT_CONTROLLER),
         (None, None) => return Err(UsageError(format!("expert eval needs --run RUN or --weights FILE (no committed controller at {})", super::collect::DEFAULT_CONTROLLER)).into()),
@@ -122,7 +114,7 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
     let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let e = expert::evaluate(&model, &mut policy, args.trials, args.seed)?;
     if let Some(dir) = &args.run {
-        write_atomic(&ExpertRun(dir.clone()).eval(), serde_json::to_string_pretty(&e)?.as_bytes())?;
+        write_atomic(&ExpertRun::new(dir.clone()).eval(), serde_json::to_string_pretty(&e)?.as_bytes())?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);

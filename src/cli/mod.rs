@@ -12,6 +12,7 @@ mod figures;
 mod progress;
 mod quickstart;
 mod render;
+mod run_args;
 mod train;
 
 use clap::{Parser, Subcommand};

@@ -11,6 +11,7 @@ use tempdata::agents::{AgentKind, TrainConfig};
 use tempdata::train::{self, RunDir, TrainOptions};
 
 use super::progress;
+use super::run_args::RunArgs;
 use super::UsageError;
 
 #[derive(Debug, Args)]
@@ -24,32 +25,23 @@ pub struct TrainArgs {
     /// Agent to train.
     #[arg(long, value_enum, default_value_t = AgentKind::Tempdata)]
     agent: AgentKind,
-    /// Starting hyper-parameters: `paper` (the reference values) or `quick` (minutes on 2 cores).
+    /// Starting hyper-parameters: `paper` (the reference values), `quick` (minutes on 2 cores) or
+    /// `cpu` (256x2 networks, 60k updates per phase: about an hour per AntMaze run on one core).
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
     /// TOML file with settings on top of the preset (any subset of the keys in config.toml).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Overrides on top of preset and file: `--set steps=20000 --set tempdata.rollout_length=5`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    overrides: Vec<String>,
     #[arg(long)]
     seed: Option<u64>,
-    /// Run folder (config, metrics, checkpoints, evaluation).
-    #[arg(long, conflicts_with = "resume")]
-    out: Option<PathBuf>,
-    /// Continue the run in this folder from its last checkpoint (needs no other argument).
-    #[arg(long, value_name = "RUN")]
-    resume: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 impl TrainArgs {
     /// Arguments of a default training run (for `quickstart`).
     pub fn new(env: &str, dataset: PathBuf, agent: AgentKind, seed: u64, out: PathBuf) -> TrainArgs {
-        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, overrides: vec![], seed: Some(seed), out: Some(out), resume: None, quiet: false }
+        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, seed: Some(seed), run: RunArgs { out: Some(out), ..RunArgs::default() } }
     }
 }
 
@@ -63,7 +55,7 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         let flat = flatten("", &toml::Value::Table(table));
         cfg.apply_overrides(&flat).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     }
-    cfg.apply_overrides(&args.overrides).map_err(UsageError)?;
+    cfg.apply_overrides(&args.run.overrides).map_err(UsageError)?;
     cfg.env = env;
     cfg.agent = args.agent;
     let dataset = args.dataset.clone().expect("invariant: clap requires --dataset without --resume");
@@ -84,17 +76,17 @@ fn flatten(prefix: &str, v: &toml::Value) -> Vec<String> {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let (run, cfg, resume) = match &args.resume {
+    let (run, cfg, resume) = match &args.run.resume {
         Some(dir) => {
             let run = RunDir(dir.clone());
             (run.clone(), run.read_config()?, true)
         }
         None => {
-            let out = args.out.clone().ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
+            let out = args.run.out.clone().ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
             (RunDir(out), resolve(&args)?, false)
         }
     };
-    let bar = progress::bar(0, "train", args.quiet);
+    let bar = progress::bar(0, "train", args.run.quiet);
     let mut last_report = std::time::Instant::now();
     let mut on_progress = |p: train::Progress<'_>| {
         if bar.length() != Some(p.total) {

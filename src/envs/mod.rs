@@ -6,6 +6,7 @@
 //! model once and hands out any number of instances (one per worker thread).
 
 pub mod antmaze;
+pub mod kitchen;
 pub mod layouts;
 pub mod maze;
 mod pointmaze;

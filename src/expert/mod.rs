@@ -30,7 +30,7 @@ use self::sac::{Sac, SacConfig};
 use crate::data::Matrix;
 use crate::rng;
 use crate::sim::Model;
-use crate::train::{write_atomic, write_dir_atomic};
+use crate::train::{retain_metrics_through, write_atomic, write_dir_atomic, RunDir};
 
 /// Everything a run needs; stored as the run's `config.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,30 +172,30 @@ struct Counters {
 }
 
 /// A run folder of `expert train`.
-pub struct ExpertRun(pub PathBuf);
+pub struct ExpertRun(pub RunDir);
 
 impl ExpertRun {
-    pub fn config(&self) -> PathBuf {
-        self.0.join("config.toml")
+    pub fn new(dir: impl Into<PathBuf>) -> ExpertRun {
+        ExpertRun(RunDir(dir.into()))
     }
-    pub fn jsonl(&self) -> PathBuf {
-        self.0.join("metrics.jsonl")
-    }
-    pub fn checkpoint(&self) -> PathBuf {
-        self.0.join("checkpoint")
-    }
+
     /// The deployable controller: the actor's weights alone.
     pub fn actor(&self) -> PathBuf {
-        self.0.join("actor.safetensors")
-    }
-    pub fn eval(&self) -> PathBuf {
-        self.0.join("eval.json")
+        self.root().join("actor.safetensors")
     }
 
     pub fn read_config(&self) -> Result<ExpertConfig, ExpertError> {
         let path = self.config();
         let text = fs::read_to_string(&path).map_err(io(&path))?;
         toml::from_str(&text).map_err(|e| ExpertError::Run { path, why: format!("config.toml does not parse: {e}") })
+    }
+}
+
+/// The shared run-folder paths (config.toml, metrics.jsonl, checkpoint/, eval.json).
+impl std::ops::Deref for ExpertRun {
+    type Target = RunDir;
+    fn deref(&self) -> &RunDir {
+        &self.0
     }
 }
 
@@ -229,14 +229,14 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
     let mut sac = build(cfg)?;
     let mut replay = Replay::new(cfg.buffer_capacity, INPUT_DIM, ACT_DIM);
     let mut counters = Counters { step: 0, episode: 0 };
-    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
+    fs::create_dir_all(run.root()).map_err(io(run.root()))?;
     if resume && run.checkpoint().join("state.json").exists() {
         let dir = run.checkpoint();
         let text = fs::read_to_string(dir.join("state.json")).map_err(io(&dir))?;
         counters = serde_json::from_str(&text).map_err(|e| ExpertError::Run { path: dir.join("state.json"), why: e.to_string() })?;
         sac.load(&dir)?;
         replay.load(&dir.join("replay.safetensors"))?;
-        truncate_metrics(&run.jsonl(), counters.step)?;
+        retain_metrics_through(&run.jsonl(), counters.step)?;
     } else {
         write_atomic(&run.config(), toml::to_string(cfg).map_err(|e| ExpertError::Run { path: run.config(), why: e.to_string() })?.as_bytes())?;
         fs::write(run.jsonl(), "").map_err(io(&run.jsonl()))?;
@@ -274,7 +274,7 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
                 let batch = replay.sample(cfg.sac.batch_size, &mut rng::stream(cfg.seed, "expert-batch", step));
                 last_metrics = sac.update(&batch, step)?;
                 if last_metrics.iter().any(|(_, v)| !v.is_finite()) {
-                    return Err(ExpertError::Run { path: run.0.clone(), why: format!("training diverged at step {step}: {last_metrics:?}") });
+                    return Err(ExpertError::Run { path: run.root().to_path_buf(), why: format!("training diverged at step {step}: {last_metrics:?}") });
                 }
             }
             if counters.step.is_multiple_of(cfg.log_interval) {
@@ -326,18 +326,6 @@ fn save_checkpoint(run: &ExpertRun, sac: &Sac, replay: &Replay, counters: Counte
         replay.save(&tmp.join("replay.safetensors"))?;
         fs::write(tmp.join("state.json"), serde_json::to_string(&counters).expect("invariant: counters serialise")).map_err(io(tmp))
     })
-}
-
-/// Drops metric lines written after the checkpoint a resumed run continues from.
-fn truncate_metrics(path: &Path, step: u64) -> Result<(), ExpertError> {
-    let text = fs::read_to_string(path).unwrap_or_default();
-    let kept: String = text
-        .lines()
-        .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    write_atomic(path, kept.as_bytes())?;
-    Ok(())
 }
 
 /// Loads a deployed actor (`actor.safetensors`) as a batched deterministic controller. The

@@ -231,19 +231,17 @@ pub fn bias_gelu_layer_norm(h: &Tensor, b: &Tensor, scale: &Tensor, beta: &Tenso
     h.contiguous()?.apply_op2(&params, BiasGeluLayerNorm)
 }
 
-/// `LN(gelu(h))·scale + beta` (no dense bias).
-///
-/// # Shapes
-/// `h: (batch, n)`, `scale, beta: (n)` → `(batch, n)`.
-pub fn gelu_layer_norm(h: &Tensor, scale: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {
-    bias_gelu_layer_norm(h, &scale.zeros_like()?, scale, beta)
-}
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::nn::layers::layer_norm;
     use candle_core::{Device, Var};
+
+    /// The fused kernel without a dense bias, as the reference's `LN(gelu(h))·scale + beta`.
+    fn gelu_layer_norm(h: &Tensor, scale: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {
+        bias_gelu_layer_norm(h, &scale.zeros_like()?, scale, beta)
+    }
 
     #[test]
     fn fast_tanh_matches_libm() {

@@ -15,7 +15,7 @@ mod layers;
 mod store;
 
 pub use adam::{Adam, AdamConfig};
-pub use fused::gelu_layer_norm;
+pub use fused::bias_gelu_layer_norm;
 pub use gaussian::GaussianHead;
 pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
 pub use store::{load_targets, polyak_update, ParamStore};

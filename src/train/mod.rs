@@ -64,6 +64,9 @@ struct CheckpointState {
 pub struct RunDir(pub PathBuf);
 
 impl RunDir {
+    pub fn root(&self) -> &Path {
+        &self.0
+    }
     pub fn config(&self) -> PathBuf {
         self.0.join("config.toml")
     }
@@ -268,15 +271,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
 
 /// Drops metric rows logged after `step` (they belong to work the checkpoint does not hold).
 fn truncate_metrics(run: &RunDir, step: u64) -> Result<(), TrainError> {
-    let keep_jsonl = |line: &str| serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step);
-    let keep_csv = |line: &str| line.starts_with("step,") || line.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_some_and(|s| s <= step);
-    for (path, keep) in [(run.jsonl(), &keep_jsonl as &dyn Fn(&str) -> bool), (run.csv(), &keep_csv)] {
-        if let Ok(text) = fs::read_to_string(&path) {
-            let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
-            write_atomic(&path, kept.as_bytes())?;
+    retain_metrics_through(&run.jsonl(), step)?;
+    retain_metrics_through(&run.csv(), step)
+}
+
+/// Keeps the rows of a metrics file (`.csv`: header + `step,...` rows; otherwise JSON lines with a
+/// `step` field) whose step is at most `step`; a missing file is left missing.
+pub fn retain_metrics_through(path: &Path, step: u64) -> Result<(), TrainError> {
+    let csv = path.extension().is_some_and(|e| e == "csv");
+    let keep = |line: &str| {
+        if csv {
+            line.starts_with("step,") || line.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_some_and(|s| s <= step)
+        } else {
+            serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step)
         }
-    }
-    Ok(())
+    };
+    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
+    let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
+    write_atomic(path, kept.as_bytes())
 }
 
 /// Appends metric rows to the JSONL and CSV files.
