@@ -87,6 +87,8 @@
                     <geom name="link7_c" type="cylinder" pos="0 0 0.075" size="0.045 0.025"/>
                     <geom name="hand_c" type="box" pos="0 0 0.127" quat="0.92388 0 0 -0.382683" size="0.025 0.092 0.046" rgba="0.92 0.92 0.92 1"/>
                     <site name="end_effector" pos="0 0 0.210" size="0.01" rgba="1 0 0 0.4"/>
+                    <!-- between the finger pads' centres: where scripted grasps aim -->
+                    <site name="grip" pos="0 0 0.226" size="0.005" rgba="0 1 0 0"/>
                     <body name="panda0_leftfinger" pos="0 0 0.1654" quat="0.92388 0 0 -0.382683" childclass="finger">
                       <inertial pos="0 0.01 0.03" mass="0.0927059" diaginertia="6.57e-5 6.1e-5 1.1e-5"/>
                       <joint name="panda0_finger_joint1"/>

@@ -176,3 +176,23 @@ fn actions_are_velocity_commands_from_the_observed_pose() {
     assert!(env.step(&[f32::NAN; 9]).is_err());
     assert!(env.step(&[0.0; 8]).is_err());
 }
+
+/// Every subtask script completes its subtask from the reset state in the simulator.
+#[test]
+fn each_subtask_script_completes_its_subtask_from_reset() {
+    use tempdata::collect::kitchen_scripts::{front_orientation, run_script};
+    let model = kitchen::compile().unwrap();
+    let front = front_orientation(&model);
+    let mut failures = vec![];
+    for element in Element::ALL {
+        let mut env = Kitchen::new(model.clone(), KitchenVariant::Partial).unwrap();
+        env.reset(0);
+        let out = run_script(&mut env, element, front, &mut |_| {}, &mut |_, _| {}).unwrap();
+        let q = env.data().qpos().to_vec();
+        eprintln!("{:>14}: done {} in {} steps (stalled: {:?}), distance {:.3}", element.name(), out.done, out.steps, out.stalled, element.distance(&q));
+        if !out.done {
+            failures.push(element.name());
+        }
+    }
+    assert!(failures.is_empty(), "scripts that did not complete: {failures:?}");
+}

@@ -66,3 +66,46 @@ fn quick_training_beats_untrained_and_random_policies() {
         assert!(after >= random_rate + MARGIN_OVER_RANDOM, "{} trained {after:.2} vs random {random_rate:.2}", kind.name());
     }
 }
+
+/// Issue 5's CI check at small size: 100 antmaze-umaze-diverse episodes collected in the test by
+/// the committed ant controller, a quick GC-IQL training (20k updates), evaluated on 50
+/// episodes toward the free cell next to the start, (4, 0), against the same agent untrained.
+/// The benchmark's own far goal (the U's other end) is out of reach of a training this short:
+/// measured 0% there, 73% (30 episodes) at (4, 0); see README "AntMaze results".
+#[test]
+fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
+    use tempdata::collect::{collect_antmaze, AntMazeConfig, AntMazeKind};
+    use tempdata::data::Matrix;
+    use tempdata::envs::AntMazeVariant;
+    const NEAR_GOAL: [f64; 2] = [4.0, 0.0];
+    const MIN: f64 = 0.45;
+    const MARGIN_OVER_UNTRAINED: f64 = 0.30;
+
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("antmaze-umaze-diverse.hdf5");
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ant_expert.safetensors");
+    let sac = tempdata::expert::load_controller(&weights).unwrap();
+    let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+    let (file, stats) = collect_antmaze(&AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 100, 3), &controller, &|_| {}).unwrap();
+    assert!(stats.targets_reached >= 60, "the collector's episodes reached only {} of 100 targets", stats.targets_reached);
+    file.write(&data).unwrap();
+
+    let factory = EnvFactory::new("antmaze-umaze").unwrap();
+    let loaded = train::load_dataset(&data, &factory).unwrap();
+    let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Gciql, "antmaze-umaze");
+    cfg.dataset = data.display().to_string();
+    let rate = |agent: &dyn agents::Agent| {
+        let (s, _) = train::evaluate_agent_recorded(agent, &factory, &loaded.reference, EPISODES, EVAL_SEED, 0, Some(NEAR_GOAL)).unwrap();
+        (s.success_rate, s.mean_final_distance)
+    };
+    let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
+    let before = rate(untrained.as_ref());
+    let mut quiet = |_: train::Progress<'_>| {};
+    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+    let out = train::train(&RunDir(dir.path().join("gciql")), &cfg, opts).unwrap();
+    let after = rate(out.agent.as_ref());
+    eprintln!("antmaze-umaze gciql toward {NEAR_GOAL:?}: untrained {before:?}, trained {after:?} ({:.0} s)", out.wall_s);
+    assert!(after.0 >= MIN, "trained success {:.2} < {MIN}", after.0);
+    assert!(after.0 >= before.0 + MARGIN_OVER_UNTRAINED, "trained {:.2} is not far above untrained {:.2}", after.0, before.0);
+    assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
+}

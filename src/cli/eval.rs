@@ -22,6 +22,10 @@ pub struct EvalArgs {
     /// Evaluation seed (episode starts and goals).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Aim every episode at this x-y (e.g. `4,0`) instead of the environment's goal; the
+    /// summary is then not written to the run's eval.json.
+    #[arg(long, value_parser = parse_xy)]
+    goal: Option<[f64; 2]>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -42,9 +46,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let factory = EnvFactory::new(&cfg.env)?;
     let record = if args.video.is_some() { args.video_episodes.unwrap_or(args.episodes).min(args.episodes) } else { 0 };
     let opts = args.look.options(&factory)?;
-    let (summary, recordings) = train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record)?;
+    let (summary, recordings) = train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record, args.goal)?;
     let text = serde_json::to_string_pretty(&summary)?;
-    train::write_atomic(&run.eval(), text.as_bytes())?;
+    if args.goal.is_none() {
+        train::write_atomic(&run.eval(), text.as_bytes())?;
+    }
     let videos = match &args.video {
         Some(dir) => render::write_clips(&factory, &clips_from_recordings(recordings), dir, &opts)?,
         None => Vec::new(),
@@ -68,4 +74,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         eprintln!("wrote {} videos to {}", videos.len(), dir.display());
     }
     Ok(())
+}
+
+/// `x,y` in world units.
+fn parse_xy(text: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    match parts.as_slice() {
+        [x, y] => match (x.parse::<f64>(), y.parse::<f64>()) {
+            (Ok(x), Ok(y)) if x.is_finite() && y.is_finite() => Ok([x, y]),
+            _ => Err(format!("{text:?}: expected two numbers x,y")),
+        },
+        _ => Err(format!("{text:?}: expected x,y")),
+    }
 }

@@ -1,6 +1,8 @@
 //! Dataset generators that reproduce the D4RL collection procedures, so no download is needed.
 
 pub mod antmaze;
+pub mod arm;
+pub mod kitchen_scripts;
 pub mod maze2d;
 pub mod planner;
 

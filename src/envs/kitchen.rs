@@ -153,6 +153,11 @@ pub fn site(data: &Data, name: &str) -> Result<[f64; 3], SimError> {
     Ok(data.site_xpos(data.model().id(ObjectKind::Site, name)?))
 }
 
+/// Position-actuator gains, in actuator order (arm joints 1-7, fingers).
+pub const KP: [f64; ROBOT_DOF] = [870.0, 870.0, 870.0, 870.0, 120.0, 120.0, 120.0, 500.0, 500.0];
+/// Arm joint ranges (the Panda's, as in chain0.xml).
+pub const ARM_RANGE: [(f64, f64); 7] =
+    [(-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.4), (-2.8973, 2.8973), (-1.6573, 2.1127), (-2.8973, 2.8973)];
 /// Velocity command scale: joint velocity = 2·a (`act_mid + a·act_amp`).
 pub const VELOCITY_SCALE: f64 = 2.0;
 /// Seconds per env step (40 × 0.002).
@@ -314,6 +319,11 @@ impl Kitchen {
     /// The current 60-dim observation: noisy qpos (30) ++ the goal vector (30).
     pub fn observation(&self) -> Vec<f32> {
         self.observed.iter().chain(self.variant.goal_vector().iter()).map(|&v| v as f32).collect()
+    }
+
+    /// The last observed (noisy) qpos, from which the next position target is formed.
+    pub fn observed_qpos(&self) -> &[f64; NQ] {
+        &self.observed
     }
 
     /// Task elements still pending.

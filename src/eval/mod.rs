@@ -27,6 +27,9 @@ pub struct EvalSummary {
     pub mean_length: f64,
     pub successes: Vec<bool>,
     pub final_distances: Vec<f64>,
+    /// The goal x-y every episode used, when one was set instead of the environment's own draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<[f64; 2]>,
 }
 
 /// Errors of an evaluation: the environment, or the policy.
@@ -58,12 +61,13 @@ pub struct Recording {
 /// Runs `episodes` episodes with `policy`. `reference` is the observation whose non-position
 /// dimensions fill the goal observation (HIQL: the dataset's first observation).
 pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64) -> Result<EvalSummary, EvalError> {
-    Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0)?.0)
+    Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0, None)?.0)
 }
 
-/// [`evaluate`], also recording the states of the first `record` episodes. Recording changes
-/// nothing about the episodes themselves.
-pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64, record: usize) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
+/// [`evaluate`], also recording the states of the first `record` episodes (recording changes
+/// nothing about the episodes themselves), and with `goal`, every episode aims at that x-y
+/// instead of the environment's own goal draw (starts are unchanged).
+pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64, record: usize, goal: Option<[f64; 2]>) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
     struct Episode {
         env: Box<dyn Env>,
         obs: Vec<f32>,
@@ -78,6 +82,9 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
         .map(|i| -> Result<Episode, EnvError> {
             let mut env = factory.make()?;
             let obs = env.reset(episode_seed(seed, i));
+            if let Some(g) = goal {
+                env.set_goal_xy(g)?;
+            }
             let goal = env.goal_observation(reference);
             let distance = crate::envs::xy_distance(env.position_xy(), env.goal_xy());
             let recording = (i < record).then(|| Recording { episode: i, states: vec![env.sim_state()], success: vec![false] });
@@ -137,6 +144,7 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
         mean_length: eps.iter().map(|e| e.length as f64).sum::<f64>() / n,
         successes,
         final_distances: eps.iter().map(|e| e.distance).collect(),
+        goal,
     };
     Ok((summary, recordings))
 }

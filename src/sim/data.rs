@@ -97,6 +97,8 @@ impl Data {
         qacc, qacc_mut, qacc, nv;
         /// Solver warm start (length nv).
         qacc_warmstart, qacc_warmstart_mut, qacc_warmstart, nv;
+        /// Bias forces of the last forward pass: gravity, Coriolis, centrifugal (length nv).
+        qfrc_bias, qfrc_bias_mut, qfrc_bias, nv;
         /// Applied generalised forces (length nv).
         qfrc_applied, qfrc_applied_mut, qfrc_applied, nv;
         /// Mocap body positions (nmocap x 3).
@@ -164,6 +166,24 @@ impl Data {
         unsafe { read3(self.raw().site_xpos.add(3 * site)) }
     }
 
+    /// World orientation of a site as a row-major 3x3 rotation matrix (columns: the site's axes).
+    pub fn site_xmat(&self, site: usize) -> [f64; 9] {
+        assert!(site < self.model.raw().nsite as usize, "site index {site} out of range");
+        // SAFETY: site_xmat is nsite x 9 and site < nsite.
+        unsafe { std::array::from_fn(|i| *self.raw().site_xmat.add(9 * site + i)) }
+    }
+
+    /// The site's translational and rotational Jacobians (each 3 x nv, row-major) at the current
+    /// state (after `forward` or `step`).
+    pub fn site_jacobian(&mut self, site: usize) -> (Vec<f64>, Vec<f64>) {
+        assert!(site < self.model.raw().nsite as usize, "site index {site} out of range");
+        let nv = self.model.nv();
+        let (mut jacp, mut jacr) = (vec![0.0; 3 * nv], vec![0.0; 3 * nv]);
+        // SAFETY: both buffers hold 3 x nv doubles, site < nsite, and model/data match.
+        unsafe { ffi::mj_jacSite(self.model.as_ptr(), self.ptr.as_ptr(), jacp.as_mut_ptr(), jacr.as_mut_ptr(), site as i32) };
+        (jacp, jacr)
+    }
+
     /// World position of a named body.
     pub fn body_xpos_by_name(&self, name: &str) -> Result<[f64; 3], SimError> {
         Ok(self.body_xpos(self.model.id(ObjectKind::Body, name)?))
@@ -172,6 +192,13 @@ impl Data {
     /// Number of active contacts after the last step / forward.
     pub fn ncon(&self) -> usize {
         self.raw().ncon as usize
+    }
+
+    /// The geom pairs of the active contacts.
+    pub fn contact_pairs(&self) -> Vec<(usize, usize)> {
+        let d = self.raw();
+        // SAFETY: contact holds ncon valid entries after forward / step.
+        (0..d.ncon as usize).map(|i| unsafe { let c = &*d.contact.add(i); (c.geom1 as usize, c.geom2 as usize) }).collect()
     }
 
     /// Copies out the full state.

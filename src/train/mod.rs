@@ -127,13 +127,13 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
 
 /// Evaluates an agent's deterministic policy.
 pub fn evaluate_agent(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64) -> Result<EvalSummary, TrainError> {
-    Ok(evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0)?.0)
+    Ok(evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, None)?.0)
 }
 
 /// [`evaluate_agent`], also recording the states of the first `record` episodes (for videos).
-pub fn evaluate_agent_recorded(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64, record: usize) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
+pub fn evaluate_agent_recorded(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64, record: usize, goal: Option<[f64; 2]>) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
     let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
-    Ok(eval::evaluate_recorded(factory, &mut policy, Some(reference), episodes, seed, record)?)
+    Ok(eval::evaluate_recorded(factory, &mut policy, Some(reference), episodes, seed, record, goal)?)
 }
 
 /// Progress report after each update.

@@ -1,0 +1,257 @@
+//! Scripted demonstrations of the seven kitchen subtasks.
+//!
+//! Each script is a list of phases; a phase names a gripper target computed from the live scene
+//! (handles move as doors open) and a condition that ends it. The arm follows the targets through
+//! [`super::arm::action_toward`], so every demonstration is made of ordinary env actions.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::arm::{action_toward, rotation, GripTarget, Gains};
+use crate::envs::kitchen::{self, Element, Kitchen, KitchenStep, INIT_QPOS};
+use crate::envs::EnvError;
+use crate::sim::{Data, Model, ObjectKind};
+
+const OPEN: f64 = 0.04;
+const CLOSED: f64 = 0.0;
+
+/// When a phase is over.
+#[derive(Debug, Clone, Copy)]
+enum Until {
+    /// The grip site is within this distance of the target.
+    Reached(f64),
+    /// A fixed number of steps (grasp, release).
+    Steps(usize),
+    /// qpos[index] has passed `value` in the direction of travel.
+    Passed { index: usize, value: f64 },
+}
+
+type TargetFn = Box<dyn Fn(&Kitchen) -> GripTarget + Send + Sync>;
+
+struct Phase {
+    name: &'static str,
+    target: TargetFn,
+    until: Until,
+    max_steps: usize,
+}
+
+fn phase(name: &'static str, until: Until, max_steps: usize, target: impl Fn(&Kitchen) -> GripTarget + Send + Sync + 'static) -> Phase {
+    Phase { name, target: Box::new(target), until, max_steps }
+}
+
+fn site(env: &Kitchen, name: &str) -> Vector3<f64> {
+    let p = kitchen::site(env.data(), name).expect("invariant: kitchen.xml defines the subtask sites");
+    Vector3::new(p[0], p[1], p[2])
+}
+
+/// The hand pointing straight ahead (+y), fingers opening along ±x: the reset orientation of the
+/// grip site turned so its approach axis is exactly +y.
+pub fn front_orientation(model: &std::sync::Arc<Model>) -> Matrix3<f64> {
+    let mut d = Data::new(model.clone()).expect("invariant: the kitchen model allocates");
+    d.qpos_mut().copy_from_slice(&INIT_QPOS);
+    d.forward();
+    let id = model.id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip");
+    let r0 = Matrix3::from_row_slice(&d.site_xmat(id));
+    let approach: Vector3<f64> = r0.column(2).into();
+    let align = nalgebra::Rotation3::rotation_between(&approach, &Vector3::y()).expect("invariant: approach is not -y at reset");
+    align.matrix() * r0
+}
+
+fn rz(angle: f64) -> Matrix3<f64> {
+    rotation(Vector3::z(), angle)
+}
+
+/// Grasp a vertical door handle from the front and swing the door to `open` along the handle's
+/// arc. After the grasp the closed hand turns by `wrap` about the vertical: the pads then hook
+/// the handle rather than hold it by friction alone. With `follow` 1 the hand turns with the
+/// door as it opens; with 0 it keeps facing the way it grasped (better where the arc ends near
+/// the arm's reach, as the microwave's does). `base_yaw` is the door's yaw when shut.
+#[allow(clippy::too_many_arguments)]
+fn swing_door(front: Matrix3<f64>, handle: &'static str, hinge: [f64; 2], index: usize, base_yaw: f64, open: f64, wrap: f64, follow: f64) -> Vec<Phase> {
+    let sign = open.signum();
+    // Outward normal of the door face (toward the robot), at door angle q.
+    let normal = move |q: f64| rz(base_yaw + q) * Vector3::new(0.0, -1.0, 0.0);
+    // The handle's position when shut, relative to the hinge, from the live pose.
+    let rel0 = move |env: &Kitchen| {
+        let q = env.data().qpos()[index];
+        let h = site(env, handle);
+        rz(-q) * Vector3::new(h.x - hinge[0], h.y - hinge[1], 0.0) + Vector3::new(0.0, 0.0, h.z)
+    };
+    let at_angle = move |env: &Kitchen, q: f64| {
+        let r = rel0(env);
+        let xy = rz(q) * Vector3::new(r.x, r.y, 0.0);
+        Vector3::new(hinge[0] + xy.x, hinge[1] + xy.y, r.z)
+    };
+    let facing = move |q: f64| rz(base_yaw + q) * front;
+    vec![
+        phase("approach", Until::Reached(0.02), 80, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle) + normal(q) * 0.12, rot: facing(q), finger: OPEN }
+        }),
+        phase("reach", Until::Reached(0.01), 50, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
+        }),
+        phase("grasp", Until::Steps(6), 6, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle), rot: facing(q), finger: CLOSED }
+        }),
+        phase("wrap", Until::Steps(8), 8, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle), rot: rz(wrap) * facing(q), finger: CLOSED }
+        }),
+        phase("swing", Until::Passed { index, value: open - 0.02 * sign }, 150, move |env| {
+            let q = env.data().qpos()[index];
+            let lead = if sign < 0.0 { (q - 0.1).max(open) } else { (q + 0.1).min(open) };
+            GripTarget { pos: at_angle(env, lead), rot: rz(wrap) * facing(follow * lead), finger: CLOSED }
+        }),
+        phase("release", Until::Steps(5), 5, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
+        }),
+        phase("retreat", Until::Reached(0.03), 40, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, handle) + normal(q) * 0.15, rot: facing(q), finger: OPEN }
+        }),
+    ]
+}
+
+/// Grasp a knob's pointer bar and turn the wrist about the knob's axis (−y) to `turn` (< 0).
+/// `tilt` pitches the approach down (< 0) where a level approach would need the wrist past its
+/// limit (the bottom knobs).
+fn turn_knob(front: Matrix3<f64>, knob: &'static str, index: usize, turn: f64, tilt: f64) -> Vec<Phase> {
+    let front = rotation(Vector3::x(), tilt) * front;
+    let ahead = Vector3::new(0.0, -0.005, 0.0);
+    let twist = move |q: f64| rotation(Vector3::y(), -q) * front;
+    vec![
+        phase("approach", Until::Reached(0.02), 80, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
+        phase("reach", Until::Reached(0.012), 50, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: OPEN }),
+        phase("grasp", Until::Steps(8), 8, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: CLOSED }),
+        phase("turn", Until::Passed { index, value: turn + 0.03 }, 80, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, knob) + ahead, rot: twist((q - 0.3).max(turn)), finger: CLOSED }
+        }),
+        phase("release", Until::Steps(5), 5, move |env| {
+            let q = env.data().qpos()[index];
+            GripTarget { pos: site(env, knob) + ahead, rot: twist(q), finger: OPEN }
+        }),
+        phase("retreat", Until::Reached(0.03), 40, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
+    ]
+}
+
+/// Push the light-switch lever toward −x with the closed fingers' side.
+fn flip_light(front: Matrix3<f64>) -> Vec<Phase> {
+    let side = Vector3::new(0.045, 0.0, 0.0);
+    vec![
+        phase("approach", Until::Reached(0.02), 80, move |env| GripTarget { pos: site(env, "light_site") + side + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: CLOSED }),
+        phase("reach", Until::Reached(0.01), 50, move |env| GripTarget { pos: site(env, "light_site") + side, rot: front, finger: CLOSED }),
+        phase("push", Until::Passed { index: 17, value: -0.66 }, 80, move |env| {
+            GripTarget { pos: site(env, "light_site") + side - Vector3::new(0.06, 0.0, 0.0), rot: front, finger: CLOSED }
+        }),
+        phase("retreat", Until::Reached(0.03), 40, move |env| GripTarget { pos: site(env, "light_site") + Vector3::new(0.03, -0.15, 0.0), rot: front, finger: CLOSED }),
+    ]
+}
+
+/// Grasp the slide door's handle and pull it along +x.
+fn slide_cabinet(front: Matrix3<f64>) -> Vec<Phase> {
+    let h = |env: &Kitchen| site(env, "slide_site");
+    vec![
+        phase("approach", Until::Reached(0.02), 80, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
+        phase("reach", Until::Reached(0.01), 50, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
+        phase("grasp", Until::Steps(6), 6, move |env| GripTarget { pos: h(env), rot: front, finger: CLOSED }),
+        phase("slide", Until::Passed { index: 19, value: 0.40 }, 120, move |env| {
+            let p = h(env);
+            GripTarget { pos: Vector3::new((p.x + 0.08).min(0.312), p.y, p.z), rot: front, finger: CLOSED }
+        }),
+        phase("release", Until::Steps(5), 5, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
+        phase("retreat", Until::Reached(0.03), 40, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
+    ]
+}
+
+/// Grasp the kettle's handle bar from the front (wrist rolled so the fingers close vertically),
+/// lift it, carry it to the back-left burner and set it down.
+fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
+    let rolled = rotation(Vector3::y(), std::f64::consts::FRAC_PI_2) * front;
+    let bar = |env: &Kitchen| site(env, "kettle_site");
+    // D4RL's kettle goal (body at (−0.23, 0.75, 1.62)) puts the bar centre 0.259 above it.
+    let goal_bar = Vector3::new(-0.23, 0.75, 1.62 + 0.259);
+    let lift = Vector3::new(0.0, 0.0, 0.06);
+    vec![
+        phase("approach", Until::Reached(0.02), 80, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.0), rot: rolled, finger: OPEN }),
+        phase("reach", Until::Reached(0.008), 60, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
+        phase("grasp", Until::Steps(10), 10, move |env| GripTarget { pos: bar(env), rot: rolled, finger: CLOSED }),
+        phase("lift", Until::Reached(0.015), 60, move |env| GripTarget { pos: bar(env).xy().push(goal_bar.z) + lift, rot: rolled, finger: CLOSED }),
+        phase("carry", Until::Reached(0.015), 150, move |_| GripTarget { pos: goal_bar + lift, rot: rolled, finger: CLOSED }),
+        phase("lower", Until::Reached(0.01), 60, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
+        phase("release", Until::Steps(6), 6, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
+        phase("retreat", Until::Reached(0.03), 40, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.03), rot: rolled, finger: OPEN }),
+    ]
+}
+
+/// The phases that perform `element` from wherever the arm is.
+fn script(element: Element, front: Matrix3<f64>) -> Vec<Phase> {
+    match element {
+        Element::Microwave => swing_door(front, "microhandle_site", [-1.128, 0.455], 22, 0.3, -0.85, 0.0, 0.0),
+        Element::HingeCabinet => swing_door(front, "hinge_site2", [-0.224, 0.710], 21, 0.0, 1.5, -0.9, 1.0),
+        Element::BottomBurner => turn_knob(front, "knob2_site", 11, -0.95, -0.15),
+        Element::TopBurner => turn_knob(front, "knob4_site", 15, -0.95, 0.0),
+        Element::LightSwitch => flip_light(front),
+        Element::SlideCabinet => slide_cabinet(front),
+        Element::Kettle => move_kettle(front),
+    }
+}
+
+/// How one scripted subtask went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptOutcome {
+    pub element: Element,
+    /// The element is within D4RL's threshold of its goal when the script ends.
+    pub done: bool,
+    pub steps: usize,
+    /// The phase that ran out of steps, if one did.
+    pub stalled: Option<&'static str>,
+}
+
+/// Runs the script of `element` in `env`, calling `on_step` with every action and step result;
+/// `perturb` may alter each action (collection noise). Stops early if the episode ends.
+pub fn run_script(
+    env: &mut Kitchen,
+    element: Element,
+    front: Matrix3<f64>,
+    perturb: &mut dyn FnMut(&mut [f32]),
+    on_step: &mut dyn FnMut(&[f32], &KitchenStep),
+) -> Result<ScriptOutcome, EnvError> {
+    let gains = Gains::default();
+    let mut steps = 0;
+    let mut stalled = None;
+    'phases: for ph in script(element, front) {
+        let start = env.data().qpos().to_vec();
+        for n in 0..ph.max_steps {
+            let target = (ph.target)(env);
+            let over = match ph.until {
+                Until::Reached(tol) => (super::arm::grip_pose(env).0 - target.pos).norm() < tol,
+                Until::Steps(k) => n >= k,
+                Until::Passed { index, value } => {
+                    let q = env.data().qpos()[index];
+                    if value < start[index] { q <= value } else { q >= value }
+                }
+            };
+            if over {
+                continue 'phases;
+            }
+            let mut action = action_toward(env, &target, &gains);
+            perturb(&mut action);
+            let step = env.step(&action)?;
+            steps += 1;
+            on_step(&action, &step);
+            if step.terminated || step.truncated {
+                break 'phases;
+            }
+        }
+        if !matches!(ph.until, Until::Steps(_)) {
+            stalled = Some(ph.name);
+            break;
+        }
+    }
+    let done = element.is_complete(env.data().qpos());
+    Ok(ScriptOutcome { element, done, steps, stalled })
+}
