@@ -187,7 +187,7 @@ fn each_subtask_script_completes_its_subtask_from_reset() {
     for element in Element::ALL {
         let mut env = Kitchen::new(model.clone(), KitchenVariant::Partial).unwrap();
         env.reset(0);
-        let out = run_script(&mut env, element, front, &mut |_| {}, &mut |_, _| {}).unwrap();
+        let out = run_script(&mut env, element, front, &mut |_| {}, &mut |_, _, _| {}).unwrap();
         let q = env.data().qpos().to_vec();
         eprintln!("{:>14}: done {} in {} steps (stalled: {:?}), distance {:.3}", element.name(), out.done, out.steps, out.stalled, element.distance(&q));
         if !out.done {
@@ -195,4 +195,63 @@ fn each_subtask_script_completes_its_subtask_from_reset() {
         }
     }
     assert!(failures.is_empty(), "scripts that did not complete: {failures:?}");
+}
+
+/// Partial holds some demonstrations of exactly the four target subtasks; mixed holds none, yet
+/// every target subtask appears in its sequences (D4RL's dataset structure).
+#[test]
+fn demonstration_sequences_have_d4rls_structure() {
+    use tempdata::collect::kitchen::demo_sequence;
+    use tempdata::collect::KitchenCollectConfig;
+    for variant in KitchenVariant::ALL {
+        let cfg = KitchenCollectConfig::new(variant, 400, 0);
+        let tasks = variant.tasks();
+        let seqs: Vec<Vec<Element>> = (0..400).map(|i| demo_sequence(&cfg, i)).collect();
+        assert!(seqs.iter().all(|s| s.len() == 4 && (0..4).all(|i| !s[i + 1..].contains(&s[i]))), "four distinct subtasks each");
+        let full = seqs.iter().filter(|s| tasks.iter().all(|t| s.contains(t))).count();
+        match variant {
+            KitchenVariant::Partial => assert!((60..160).contains(&full), "partial: {full} of 400 target sequences"),
+            KitchenVariant::Mixed => assert_eq!(full, 0, "mixed never holds the whole target set"),
+        }
+        for t in tasks {
+            assert!(seqs.iter().filter(|s| s.contains(&t)).count() > 100, "{} appears in the data", t.name());
+        }
+        assert_ne!(seqs[0], seqs[1]);
+        assert_eq!(seqs[5], demo_sequence(&cfg, 5), "sequences are reproducible");
+    }
+}
+
+/// The file: 60-dim observations whose goal half is the task goal, Markovian rewards (task
+/// elements satisfied in each state), terminals on each demonstration's last row, the state in
+/// infos/qpos matching the observation up to the observation noise, and actions in bounds.
+#[test]
+fn collected_demonstrations_follow_the_d4rl_kitchen_layout() {
+    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+    let mut cfg = KitchenCollectConfig::new(KitchenVariant::Mixed, 2, 4);
+    cfg.action_noise = 0.0;
+    let (file, stats) = collect_kitchen(&cfg, &|_| {}).unwrap();
+    assert_eq!(stats.demos, 2);
+    // Each demonstration's first subtask starts from the reset state, where every script works.
+    assert!(stats.subtasks_completed >= 2, "{stats:?}");
+    assert_eq!(file.observations.cols, 60);
+    assert_eq!(file.terminals.iter().filter(|&&t| t).count(), 2);
+    assert!(*file.terminals.last().unwrap());
+    let goal = KitchenVariant::Mixed.goal_vector();
+    let qpos = file.qpos.as_ref().unwrap();
+    for i in 0..file.len() {
+        let o = file.observations.row(i);
+        assert!(o[30..].iter().zip(goal.iter()).all(|(&a, &g)| a == g as f32), "row {i}: goal half");
+        let q: Vec<f64> = o[..30].iter().map(|&v| v as f64).collect();
+        let satisfied = KitchenVariant::Mixed.tasks().iter().filter(|e| e.is_complete(&q)).count();
+        assert_eq!(file.rewards[i], satisfied as f32, "row {i}: Markovian reward");
+        for j in 0..30 {
+            assert!((o[j] - qpos.row(i)[j]).abs() <= kitchen::OBS_NOISE[j] as f32 + 1e-5, "row {i}: obs[{j}] vs qpos");
+        }
+        assert!(file.actions.row(i).iter().all(|a| a.abs() <= 1.0));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kitchen-mixed.hdf5");
+    file.write(&path).unwrap();
+    let back = tempdata::data::D4rlFile::read(&path).unwrap();
+    assert_eq!(back.observations, file.observations);
 }

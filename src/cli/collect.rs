@@ -10,6 +10,8 @@ use tempdata::collect::{collect_antmaze, collect_maze2d, AntMazeConfig, AntMazeK
 use tempdata::data::Matrix;
 use tempdata::envs::AntMazeVariant;
 use tempdata::render::heatmap::{coverage_panel, draw_value_maps};
+use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+use tempdata::envs::kitchen::KitchenVariant;
 use tempdata::envs::{EnvFactory, EnvId};
 use tempdata::render::pixels::{render_dataset, CameraChoice};
 
@@ -22,7 +24,8 @@ pub const DEFAULT_CONTROLLER: &str = "assets/ant_expert.safetensors";
 #[derive(Debug, Args)]
 pub struct CollectArgs {
     /// Environment to collect in (`tempdata envs` lists them): pointmaze-* (D4RL maze2d
-    /// procedure) or antmaze-* (waypoint planner + the trained ant controller).
+    /// procedure), antmaze-* (waypoint planner + the trained ant controller) or
+    /// kitchen-partial / kitchen-mixed (scripted subtask demonstrations).
     #[arg(long)]
     env: String,
     /// AntMaze: play (hand-picked goal cells; umaze: fixed start) or diverse (any cell).
@@ -31,6 +34,9 @@ pub struct CollectArgs {
     /// AntMaze: collection episodes of 1001 rows (D4RL files hold 999).
     #[arg(long, default_value_t = 999)]
     trajectories: usize,
+    /// Kitchen: scripted demonstrations of four subtasks each.
+    #[arg(long, default_value_t = 600)]
+    demos: usize,
     /// AntMaze: the low-level controller (actor weights from `tempdata expert train`).
     #[arg(long, default_value = DEFAULT_CONTROLLER)]
     controller: PathBuf,
@@ -67,11 +73,14 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 600, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 
 pub fn run(args: CollectArgs) -> anyhow::Result<()> {
+    if let Some(variant) = KitchenVariant::parse(&args.env) {
+        return collect_kitchen_demos(&args, variant);
+    }
     let id = EnvId::parse(&args.env)?;
     let variant = match id {
         EnvId::Point(v) => v,
@@ -116,6 +125,40 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
             stats.solved,
             100.0 * stats.solved as f64 / stats.segments.max(1) as f64,
             stats.timed_out
+        );
+    }
+    Ok(())
+}
+
+fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant) -> anyhow::Result<()> {
+    if args.demos == 0 {
+        return Err(UsageError("--demos must be at least 1".into()).into());
+    }
+    if args.pixels.is_some() {
+        return Err(UsageError("--pixels is not available for the kitchen yet".into()).into());
+    }
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
+    }
+    let mut cfg = KitchenCollectConfig::new(variant, args.demos, args.seed);
+    if args.action_noise > 0.0 {
+        cfg.action_noise = args.action_noise;
+    }
+    let started = Instant::now();
+    let bar = progress::bar(args.demos as u64, "collect", args.quiet);
+    let (file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
+    bar.finish_and_clear();
+    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    if !args.quiet {
+        eprintln!(
+            "wrote {} rows ({} demonstrations) to {} in {:.1} s: {} of {} scripted subtasks completed, {} demonstrations end with all four task elements done",
+            stats.rows,
+            stats.demos,
+            args.out.display(),
+            started.elapsed().as_secs_f64(),
+            stats.subtasks_completed,
+            stats.subtasks_attempted,
+            stats.full_task_demos
         );
     }
     Ok(())

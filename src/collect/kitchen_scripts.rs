@@ -187,8 +187,19 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
     ]
 }
 
-/// The phases that perform `element` from wherever the arm is.
+/// Where the grip site is at D4RL's reset pose.
+const HOME: [f64; 3] = [-0.423, 0.135, 2.027];
+
+/// The phases that perform `element` from wherever the arm is: back to the reset pose's grip
+/// position first (so every script starts from the state it was tuned in), then the subtask.
 fn script(element: Element, front: Matrix3<f64>) -> Vec<Phase> {
+    let home = phase("home", Until::Reached(0.03), 60, move |_| GripTarget { pos: Vector3::from(HOME), rot: front, finger: OPEN });
+    let mut phases = vec![home];
+    phases.extend(subtask(element, front));
+    phases
+}
+
+fn subtask(element: Element, front: Matrix3<f64>) -> Vec<Phase> {
     match element {
         Element::Microwave => swing_door(front, "microhandle_site", [-1.128, 0.455], 22, 0.3, -0.85, 0.0, 0.0),
         Element::HingeCabinet => swing_door(front, "hinge_site2", [-0.224, 0.710], 21, 0.0, 1.5, -0.9, 1.0),
@@ -212,13 +223,13 @@ pub struct ScriptOutcome {
 }
 
 /// Runs the script of `element` in `env`, calling `on_step` with every action and step result;
-/// `perturb` may alter each action (collection noise). Stops early if the episode ends.
+/// `perturb` may alter each action (collection noise). Stops early if the task is complete.
 pub fn run_script(
     env: &mut Kitchen,
     element: Element,
     front: Matrix3<f64>,
     perturb: &mut dyn FnMut(&mut [f32]),
-    on_step: &mut dyn FnMut(&[f32], &KitchenStep),
+    on_step: &mut dyn FnMut(&[f32], &KitchenStep, &Kitchen),
 ) -> Result<ScriptOutcome, EnvError> {
     let gains = Gains::default();
     let mut steps = 0;
@@ -242,8 +253,9 @@ pub fn run_script(
             perturb(&mut action);
             let step = env.step(&action)?;
             steps += 1;
-            on_step(&action, &step);
-            if step.terminated || step.truncated {
+            on_step(&action, &step, env);
+            // Demonstrations may run past the 280-step evaluation limit; only task completion ends them.
+            if step.terminated {
                 break 'phases;
             }
         }

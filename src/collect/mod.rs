@@ -2,9 +2,11 @@
 
 pub mod antmaze;
 pub mod arm;
+pub mod kitchen;
 pub mod kitchen_scripts;
 pub mod maze2d;
 pub mod planner;
 
 pub use antmaze::{collect_antmaze, AntMazeConfig, AntMazeKind, AntMazeStats};
+pub use kitchen::{collect_kitchen, KitchenCollectConfig, KitchenCollectStats};
 pub use maze2d::{collect_maze2d, Maze2dConfig, Maze2dStats};

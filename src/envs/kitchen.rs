@@ -197,6 +197,13 @@ impl KitchenVariant {
         }
     }
 
+    /// `kitchen-partial`, `kitchen-mixed`, or their D4RL ids (`kitchen-mixed-v0`).
+    pub fn parse(name: &str) -> Option<KitchenVariant> {
+        let lower = name.trim().to_ascii_lowercase();
+        let base = lower.strip_suffix("-v0").unwrap_or(&lower);
+        KitchenVariant::ALL.into_iter().find(|v| v.name() == base)
+    }
+
     /// The four task elements, in D4RL's `TASK_ELEMENTS` order.
     pub fn tasks(self) -> [Element; 4] {
         match self {
