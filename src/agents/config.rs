@@ -236,15 +236,7 @@ impl TrainConfig {
             c.actor_hidden = vec![256, 256];
         }
         if preset == Preset::Quick {
-            c.value_hidden = vec![128, 128];
-            c.actor_hidden = vec![128, 128];
-            c.batch_size = 256;
-            c.steps = 5_000;
-            c.eval_interval = 0;
-            c.checkpoint_interval = 2_500;
-            c.log_interval = 250;
-            c.tempdata.repr_steps = 5_000;
-            c.tempdata.model_steps = 2_000;
+            c.shrink(128, 5_000, 5_000, 2_000, 2_500, 250);
             // The skill policy needs far more updates than the flat actors (measured on
             // pointmaze-umaze: 14-26% up to 9k policy updates, 32% at 11k, 92% at 12k,
             // 98-100% from 13k on).
@@ -260,19 +252,25 @@ impl TrainConfig {
             }
         }
         if preset == Preset::Cpu {
-            c.value_hidden = vec![256, 256];
-            c.actor_hidden = vec![256, 256];
-            c.batch_size = 256;
             // Every agent gets the same 60k policy-phase updates; TempDATA also trains phi
             // (60k) and its model (10k) first.
-            c.steps = 60_000;
-            c.eval_interval = 0;
-            c.checkpoint_interval = 10_000;
-            c.log_interval = 500;
-            c.tempdata.repr_steps = 60_000;
-            c.tempdata.model_steps = 10_000;
+            c.shrink(256, 60_000, 60_000, 10_000, 10_000, 500);
         }
         c
+    }
+
+    /// Two-layer networks of `width`, batch 256, the given update counts (policy phase / flat
+    /// agents, phi, model), checkpoint and log intervals, and no evaluation during training.
+    fn shrink(&mut self, width: usize, steps: u64, repr_steps: u64, model_steps: u64, checkpoint_interval: u64, log_interval: u64) {
+        self.value_hidden = vec![width, width];
+        self.actor_hidden = vec![width, width];
+        self.batch_size = 256;
+        self.steps = steps;
+        self.eval_interval = 0;
+        self.checkpoint_interval = checkpoint_interval;
+        self.log_interval = log_interval;
+        self.tempdata.repr_steps = repr_steps;
+        self.tempdata.model_steps = model_steps;
     }
 
     /// Applies `key=value` overrides; keys are TOML paths (`tempdata.rollout_length=5`,
