@@ -91,3 +91,21 @@ fn bench_reports_both_loops() {
     assert!(r["bare_mj_steps_per_s"].as_f64().unwrap() > 1000.0);
     assert!(r["env_steps_per_s"].as_f64().unwrap() > 1000.0);
 }
+
+#[test]
+fn kitchen_collection_writes_a_demonstration_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("kitchen-partial.hdf5");
+    let f = file.to_str().unwrap();
+    let o = tempdata(&["collect", "--env", "kitchen-partial-v0", "--demos", "0", "--out", f]);
+    assert_eq!(o.status.code(), Some(2), "--demos 0 is bad usage");
+    assert!(stderr(&o).contains("--demos"), "{}", stderr(&o));
+    let o = tempdata(&["collect", "--env", "kitchen-partial", "--demos", "1", "--seed", "1", "--action-noise", "0", "--out", f]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("(1 demonstrations)"), "{}", stderr(&o));
+    let o = tempdata(&["dataset", "info", f, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(s["obs_dim"], 60);
+    assert_eq!(s["trajectories"], 1);
+}

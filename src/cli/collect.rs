@@ -50,10 +50,10 @@ pub struct CollectArgs {
     /// Output file (.hdf5); written to a temporary file first and renamed when complete.
     #[arg(long)]
     out: PathBuf,
-    /// Std of the Gaussian noise added to each action. D4RL's script adds none unless run with
-    /// `--noisy`, which adds 0.5.
-    #[arg(long, default_value_t = 0.0)]
-    action_noise: f64,
+    /// Std of the Gaussian noise added to each action. Defaults: pointmaze 0 (D4RL's script adds
+    /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.1.
+    #[arg(long)]
+    action_noise: Option<f64>,
     /// Worker threads (default: all cores). The file does not depend on this.
     #[arg(long)]
     threads: Option<usize>,
@@ -73,11 +73,14 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: 0.0, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 600, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 600, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 
 pub fn run(args: CollectArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.action_noise.filter(|n| !(n.is_finite() && *n >= 0.0)) {
+        return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {n}")).into());
+    }
     if let Some(variant) = KitchenVariant::parse(&args.env) {
         return collect_kitchen_demos(&args, variant);
     }
@@ -89,9 +92,6 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if args.steps < 2 {
         return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
     }
-    if !(args.action_noise.is_finite() && args.action_noise >= 0.0) {
-        return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {}", args.action_noise)).into());
-    }
     let camera = CameraChoice::parse(&args.pixel_camera).map_err(UsageError)?;
     if let Some(side) = args.pixels {
         if !(8..=1024).contains(&side) {
@@ -102,7 +102,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
     let mut cfg = Maze2dConfig::new(variant, args.steps, args.seed);
-    cfg.action_noise = args.action_noise;
+    cfg.action_noise = args.action_noise.unwrap_or(0.0);
 
     let started = Instant::now();
     let bar = progress::bar(args.steps as u64, "collect", args.quiet);
@@ -141,8 +141,8 @@ fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant) -> anyhow:
         rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
     let mut cfg = KitchenCollectConfig::new(variant, args.demos, args.seed);
-    if args.action_noise > 0.0 {
-        cfg.action_noise = args.action_noise;
+    if let Some(n) = args.action_noise {
+        cfg.action_noise = n;
     }
     let started = Instant::now();
     let bar = progress::bar(args.demos as u64, "collect", args.quiet);
@@ -182,8 +182,8 @@ fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()
     let sac = tempdata::expert::load_controller(&args.controller).with_context(|| format!("loading the controller {}", args.controller.display()))?;
     let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let mut cfg = AntMazeConfig::new(variant, args.kind, args.trajectories, args.seed);
-    if args.action_noise > 0.0 {
-        cfg.action_noise = args.action_noise;
+    if let Some(n) = args.action_noise {
+        cfg.action_noise = n;
     }
     let started = Instant::now();
     let bar = progress::bar((args.trajectories * (cfg.episode_steps + 1)) as u64, "collect", args.quiet);
