@@ -51,7 +51,7 @@ pub struct CollectArgs {
     #[arg(long)]
     out: PathBuf,
     /// Std of the Gaussian noise added to each action. Defaults: pointmaze 0 (D4RL's script adds
-    /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.1.
+    /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.03.
     #[arg(long)]
     action_noise: Option<f64>,
     /// Worker threads (default: all cores). The file does not depend on this.

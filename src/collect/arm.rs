@@ -126,3 +126,15 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
 pub fn rotation(axis: Vector3<f64>, angle: f64) -> Matrix3<f64> {
     *nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle).matrix()
 }
+
+/// The env action that moves the arm's joints toward `q_target` (at most `max_step` rad per env
+/// step per joint, gravity sag compensated) and the fingers to `finger`.
+pub fn joint_action_toward(env: &Kitchen, q_target: &[f64; 7], finger: f64, max_step: f64) -> [f32; ROBOT_DOF] {
+    let (q, bias, observed) = (env.data().qpos(), env.data().qfrc_bias(), env.observed_qpos());
+    let mut action = [0.0f32; ROBOT_DOF];
+    for i in 0..ROBOT_DOF {
+        let wanted = if i < 7 { q[i] + (q_target[i] - q[i]).clamp(-max_step, max_step) + bias[i] / KP[i] } else { finger };
+        action[i] = ((wanted - observed[i]) / (VELOCITY_SCALE * CONTROL_DT)).clamp(-1.0, 1.0) as f32;
+    }
+    action
+}

@@ -38,7 +38,7 @@ pub struct KitchenCollectConfig {
 
 impl KitchenCollectConfig {
     pub fn new(variant: KitchenVariant, demos: usize, seed: u64) -> KitchenCollectConfig {
-        KitchenCollectConfig { variant, demos, seed, action_noise: 0.1, target_share: 0.25 }
+        KitchenCollectConfig { variant, demos, seed, action_noise: 0.03, target_share: 0.25 }
     }
 }
 

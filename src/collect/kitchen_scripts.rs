@@ -23,6 +23,8 @@ enum Until {
     Steps(usize),
     /// qpos[index] has passed `value` in the direction of travel.
     Passed { index: usize, value: f64 },
+    /// A joint-space move back to the reset posture, until every arm joint is within this (rad).
+    Homed(f64),
 }
 
 type TargetFn = Box<dyn Fn(&Kitchen) -> GripTarget + Send + Sync>;
@@ -180,20 +182,19 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
         phase("reach", Until::Reached(0.008), 60, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
         phase("grasp", Until::Steps(10), 10, move |env| GripTarget { pos: bar(env), rot: rolled, finger: CLOSED }),
         phase("lift", Until::Reached(0.015), 60, move |env| GripTarget { pos: bar(env).xy().push(goal_bar.z) + lift, rot: rolled, finger: CLOSED }),
-        phase("carry", Until::Reached(0.015), 150, move |_| GripTarget { pos: goal_bar + lift, rot: rolled, finger: CLOSED }),
-        phase("lower", Until::Reached(0.01), 60, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
+        phase("carry", Until::Reached(0.03), 150, move |_| GripTarget { pos: goal_bar + lift, rot: rolled, finger: CLOSED }),
+        // At the far burner the arm is near its reach: lower as far as it goes, then let go.
+        phase("lower", Until::Steps(25), 25, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
         phase("release", Until::Steps(6), 6, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
         phase("retreat", Until::Reached(0.03), 40, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.03), rot: rolled, finger: OPEN }),
     ]
 }
 
-/// Where the grip site is at D4RL's reset pose.
-const HOME: [f64; 3] = [-0.423, 0.135, 2.027];
-
-/// The phases that perform `element` from wherever the arm is: back to the reset pose's grip
-/// position first (so every script starts from the state it was tuned in), then the subtask.
+/// The phases that perform `element` from wherever the arm is: back to the reset posture first,
+/// in joint space (so every script starts from the state it was tuned in, and no Cartesian
+/// path from an awkward pose can stall), then the subtask.
 fn script(element: Element, front: Matrix3<f64>) -> Vec<Phase> {
-    let home = phase("home", Until::Reached(0.03), 60, move |_| GripTarget { pos: Vector3::from(HOME), rot: front, finger: OPEN });
+    let home = phase("home", Until::Homed(0.05), 60, move |env| GripTarget { pos: super::arm::grip_pose(env).0, rot: front, finger: OPEN });
     let mut phases = vec![home];
     phases.extend(subtask(element, front));
     phases
@@ -245,11 +246,15 @@ pub fn run_script(
                     let q = env.data().qpos()[index];
                     if value < start[index] { q <= value } else { q >= value }
                 }
+                Until::Homed(tol) => (0..7).all(|i| (env.data().qpos()[i] - INIT_QPOS[i]).abs() < tol),
             };
             if over {
                 continue 'phases;
             }
-            let mut action = action_toward(env, &target, &gains);
+            let mut action = match ph.until {
+                Until::Homed(_) => super::arm::joint_action_toward(env, &std::array::from_fn(|i| INIT_QPOS[i]), OPEN, 0.12),
+                _ => action_toward(env, &target, &gains),
+            };
             perturb(&mut action);
             let step = env.step(&action)?;
             steps += 1;
