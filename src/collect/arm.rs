@@ -45,10 +45,14 @@ impl Default for Gains {
 /// The current pose of the `grip` site.
 pub fn grip_pose(env: &Kitchen) -> (Vector3<f64>, Matrix3<f64>) {
     let d = env.data();
-    let site = d.model().id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip");
+    let site = grip_site(env);
     let p = d.site_xpos(site);
     let m = d.site_xmat(site);
     (Vector3::new(p[0], p[1], p[2]), Matrix3::from_row_slice(&m))
+}
+
+fn grip_site(env: &Kitchen) -> usize {
+    env.data().model().id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip")
 }
 
 /// Orientation error as a rotation vector (small-angle): ½ Σ cᵢ × dᵢ over the axes.
@@ -68,7 +72,7 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
     let w = clamp_norm(rotation_error(&rot, &target.rot) * gains.rotation, gains.max_turn);
     let twist = SVector::<f64, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
 
-    let site = env.data().model().id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip");
+    let site = grip_site(env);
     let (jacp, jacr) = env.data_mut().site_jacobian(site);
     let nv = jacp.len() / 3;
     let full = SMatrix::<f64, 6, 7>::from_fn(|r, c| if r < 3 { jacp[r * nv + c] } else { jacr[(r - 3) * nv + c] });
@@ -84,13 +88,15 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
         }
         let jjt = jac * jac.transpose() + SMatrix::<f64, 6, 6>::identity() * gains.damping.powi(2);
         let solve = jjt.cholesky().expect("invariant: J Jᵀ + λ²I is positive definite");
-        let pinv_j = jac.transpose() * solve.solve(&jac);
-        let mut free = SMatrix::<f64, 7, 7>::identity() - pinv_j;
-        for (c, _) in locked.iter().enumerate().filter(|(_, &l)| l) {
-            free.row_mut(c).fill(0.0);
+        dq = jac.transpose() * solve.solve(&twist);
+        if gains.posture != 0.0 {
+            // Null-space posture term: (I − J⁺J) k (q_rest − q).
+            let mut free = SMatrix::<f64, 7, 7>::identity() - jac.transpose() * solve.solve(&jac);
+            for (c, _) in locked.iter().enumerate().filter(|(_, &l)| l) {
+                free.row_mut(c).fill(0.0);
+            }
+            dq += free * rest;
         }
-        // Null-space posture term: (I − J⁺J) k (q_rest − q).
-        dq = jac.transpose() * solve.solve(&twist) + free * rest;
         let mut changed = false;
         for i in 0..7 {
             let (lo, hi) = ARM_RANGE[i];
@@ -110,16 +116,18 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
         }
     }
 
-    // Aim each position servo at where the joint should be one step from now, raised by the
-    // servo's sag under gravity (bias force / kp), and express that target the way the env
-    // forms it: from the *observed* qpos plus 2·a·0.08.
+    servo_action(env, |i| dq[i] * CONTROL_DT, target.finger)
+}
+
+/// Aims each arm servo at its joint's position plus `step(i)` one env step from now, raised by
+/// the servo's sag under gravity (bias force / kp), and the fingers at `finger`; and expresses
+/// those targets the way the env forms them: from the *observed* qpos plus 2·a·0.08.
+fn servo_action(env: &Kitchen, step: impl Fn(usize) -> f64, finger: f64) -> [f32; ROBOT_DOF] {
     let (q, bias, observed) = (env.data().qpos(), env.data().qfrc_bias(), env.observed_qpos());
-    let mut action = [0.0f32; ROBOT_DOF];
-    for i in 0..ROBOT_DOF {
-        let wanted = if i < 7 { q[i] + dq[i] * CONTROL_DT + bias[i] / KP[i] } else { target.finger };
-        action[i] = ((wanted - observed[i]) / (VELOCITY_SCALE * CONTROL_DT)).clamp(-1.0, 1.0) as f32;
-    }
-    action
+    std::array::from_fn(|i| {
+        let wanted = if i < 7 { q[i] + step(i) + bias[i] / KP[i] } else { finger };
+        ((wanted - observed[i]) / (VELOCITY_SCALE * CONTROL_DT)).clamp(-1.0, 1.0) as f32
+    })
 }
 
 /// Rotation about a world axis (Rodrigues), for building target orientations.
@@ -130,11 +138,6 @@ pub fn rotation(axis: Vector3<f64>, angle: f64) -> Matrix3<f64> {
 /// The env action that moves the arm's joints toward `q_target` (at most `max_step` rad per env
 /// step per joint, gravity sag compensated) and the fingers to `finger`.
 pub fn joint_action_toward(env: &Kitchen, q_target: &[f64; 7], finger: f64, max_step: f64) -> [f32; ROBOT_DOF] {
-    let (q, bias, observed) = (env.data().qpos(), env.data().qfrc_bias(), env.observed_qpos());
-    let mut action = [0.0f32; ROBOT_DOF];
-    for i in 0..ROBOT_DOF {
-        let wanted = if i < 7 { q[i] + (q_target[i] - q[i]).clamp(-max_step, max_step) + bias[i] / KP[i] } else { finger };
-        action[i] = ((wanted - observed[i]) / (VELOCITY_SCALE * CONTROL_DT)).clamp(-1.0, 1.0) as f32;
-    }
-    action
+    let q = env.data().qpos();
+    servo_action(env, |i| (q_target[i] - q[i]).clamp(-max_step, max_step), finger)
 }
