@@ -136,7 +136,6 @@ pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Syn
         })
         .collect::<Result<_, _>>()?;
     let tasks = cfg.variant.tasks();
-    let goal = cfg.variant.goal_vector();
     let mut file = D4rlFile {
         observations: Matrix::with_cols(60),
         actions: Matrix::with_cols(9),
@@ -150,14 +149,14 @@ pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Syn
     for d in &demos {
         stats.subtasks_attempted += d.outcomes.len();
         stats.subtasks_completed += d.outcomes.iter().filter(|o| o.done).count();
+        // The env's observations already end in the task goal, as D4RL's overwritten obs[30:] do.
         for i in 0..d.obs.rows {
-            let mut o = d.obs.row(i).to_vec();
-            o[30..].iter_mut().zip(goal.iter()).for_each(|(v, &g)| *v = g as f32);
+            let o = d.obs.row(i);
             let q: Vec<f64> = o[..NQ].iter().map(|&v| v as f64).collect();
             file.rewards.push(tasks.iter().filter(|e| e.is_complete(&q)).count() as f32);
             file.terminals.push(i + 1 == d.obs.rows);
             file.timeouts.as_mut().expect("set above").push(i + 1 == d.obs.rows);
-            file.observations.push_row(&o);
+            file.observations.push_row(o);
             file.actions.push_row(d.actions.row(i));
             file.qpos.as_mut().expect("set above").push_row(d.qpos.row(i));
             file.qvel.as_mut().expect("set above").push_row(d.qvel.row(i));
