@@ -180,14 +180,14 @@ fn actions_are_velocity_commands_from_the_observed_pose() {
 /// Every subtask script completes its subtask from the reset state in the simulator.
 #[test]
 fn each_subtask_script_completes_its_subtask_from_reset() {
-    use tempdata::collect::kitchen_scripts::{front_orientation, run_script};
+    use tempdata::collect::kitchen_scripts::{run_script, Scripts};
     let model = kitchen::compile().unwrap();
-    let front = front_orientation(&model);
+    let scripts = Scripts::new(&model).unwrap();
     let mut failures = vec![];
     for element in Element::ALL {
         let mut env = Kitchen::new(model.clone(), KitchenVariant::Partial).unwrap();
         env.reset(0);
-        let out = run_script(&mut env, element, front, &mut |_| {}, &mut |_, _, _| {}).unwrap();
+        let out = run_script(&mut env, &scripts, element, &mut |_| {}, &mut |_, _, _| {}).unwrap();
         let q = env.data().qpos().to_vec();
         eprintln!("{:>14}: done {} in {} steps (stalled: {:?}), distance {:.3}", element.name(), out.done, out.steps, out.stalled, element.distance(&q));
         if !out.done {

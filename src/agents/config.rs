@@ -231,6 +231,11 @@ impl TrainConfig {
             c.gciql.expectile = 0.9;
             c.gciql.temperature = 3.0;
         }
+        if env.starts_with("kitchen") {
+            // HIQL/HILP/TempDATA train the kitchen for 500k updates.
+            c.steps = 500_000;
+            c.tempdata.repr_steps = 500_000;
+        }
         if agent != AgentKind::Tempdata {
             c.batch_size = 1024;
             c.actor_hidden = vec![256, 256];

@@ -81,13 +81,10 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if let Some(n) = args.action_noise.filter(|n| !(n.is_finite() && *n >= 0.0)) {
         return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {n}")).into());
     }
-    if let Some(variant) = KitchenVariant::parse(&args.env) {
-        return collect_kitchen_demos(&args, variant);
-    }
-    let id = EnvId::parse(&args.env)?;
-    let variant = match id {
+    let variant = match EnvId::parse(&args.env)? {
         EnvId::Point(v) => v,
         EnvId::Ant(v) => return collect_ant(&args, v),
+        EnvId::Kitchen(v) => return collect_kitchen_demos(&args, v),
     };
     if args.steps < 2 {
         return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
@@ -109,7 +106,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     let (mut file, stats) = collect_maze2d(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
     if let Some(side) = args.pixels {
-        let factory = EnvFactory::from_id(id)?;
+        let factory = EnvFactory::from_id(EnvId::Point(variant))?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
         file.pixels = Some(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?);
         bar.finish_and_clear();

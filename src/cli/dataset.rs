@@ -47,7 +47,7 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     if let Some(name) = &args.env {
         let factory = EnvFactory::new(name)?;
         let env = factory.make().context("making the environment")?;
-        summary.check_env(&file, &args.file, factory.spec(), env.maze());
+        summary.check_env(&file, &args.file, factory.spec(), env.as_maze().map(|m| m.maze()));
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -96,11 +96,13 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
             None => {
                 println!("dimensions     ok");
                 println!("actions        {} entries outside the bounds{}", e.actions_out_of_bounds, if e.actions_out_of_bounds > 0 { " (clipped when used)" } else { "" });
-                println!("maze coverage  {}/{} open cells visited ({:.0}%)", e.cells_visited, e.open_cells, 100.0 * e.cells_visited as f64 / e.open_cells.max(1) as f64);
-                if let Some(t) = e.cells_targeted {
-                    println!("goal coverage  {}/{} open cells used as targets", t, e.open_cells);
+                if let Some(c) = &e.coverage {
+                    println!("maze coverage  {}/{} open cells visited ({:.0}%)", c.cells_visited, c.open_cells, 100.0 * c.cells_visited as f64 / c.open_cells.max(1) as f64);
+                    if let Some(t) = c.cells_targeted {
+                        println!("goal coverage  {}/{} open cells used as targets", t, c.open_cells);
+                    }
+                    println!("in walls       {} observations outside the open cells", c.positions_in_walls);
                 }
-                println!("in walls       {} observations outside the open cells", e.positions_in_walls);
             }
         }
     }

@@ -30,7 +30,8 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
     for id in EnvId::all() {
         let f = EnvFactory::from_id(id)?;
         let s = f.spec();
-        let maze = f.make()?.maze().grid.clone();
+        let env = f.make()?;
+        let maze = env.as_maze().map_or("-".to_string(), |m| format!("{}x{}", m.maze().grid.rows(), m.maze().grid.cols()));
         rows.push(EnvRow {
             name: s.name.clone(),
             d4rl_id: s.d4rl_id.clone(),
@@ -40,7 +41,7 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             action_high: s.action_high[0],
             max_episode_steps: s.max_episode_steps,
             success_radius: s.success_radius,
-            maze_cells: format!("{}x{}", maze.rows(), maze.cols()),
+            maze_cells: maze,
         });
     }
     if args.json {

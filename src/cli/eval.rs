@@ -58,16 +58,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{text}");
     } else {
-        println!(
-            "{} ({} after {} updates): success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}",
-            cfg.env,
-            cfg.agent.name(),
-            step,
-            100.0 * summary.success_rate,
-            100.0 * summary.stderr,
-            summary.episodes,
-            summary.mean_final_distance
-        );
+        println!("{} ({} after {} updates): {}", cfg.env, cfg.agent.name(), step, summary.headline());
     }
     if let Some(dir) = &args.video {
         // On stderr so that --json output stays one JSON document.

@@ -33,7 +33,7 @@ pub fn heatmap(args: HeatmapArgs) -> anyhow::Result<()> {
     let run = RunDir(args.run.clone());
     let (cfg, agent, data, step) = train::load_run(&run, &Device::Cpu)?;
     let factory = EnvFactory::new(&cfg.env)?;
-    let mut env = factory.make()?;
+    let mut env = factory.make_maze().context("heatmaps draw the maze")?;
     let goals = match &args.goals {
         Some(g) => parse_goals(g).map_err(UsageError)?,
         None => {

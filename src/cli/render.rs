@@ -132,8 +132,8 @@ fn trajectory_states(factory: &EnvFactory, env: &mut dyn Env, path: &Path, index
     let mut states = Vec::with_capacity(end - range.start + 1);
     for i in range.start..end {
         // The marker shows the row's collection target when the file stores one.
-        if let Some(g) = data.goals.as_ref().map(|g| g.row(i)) {
-            let _ = env.set_goal_xy([g[0] as f64, g[1] as f64]);
+        if let (Some(g), Some(maze_env)) = (data.goals.as_ref().map(|g| g.row(i)), env.as_maze_mut()) {
+            let _ = maze_env.set_goal_xy([g[0] as f64, g[1] as f64]);
         }
         states.push(env.state_from_observation(data.observations.row(i)).with_context(|| format!("{} row {i}", path.display()))?);
     }

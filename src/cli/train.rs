@@ -103,15 +103,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let outcome = train::train(&run, &cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
     bar.finish_and_clear();
     if let Some(e) = &outcome.eval {
-        eprintln!(
-            "{} updates in {:.0} s; success rate {:.1}% ± {:.1} over {} episodes (mean final distance {:.2})",
-            outcome.steps,
-            outcome.wall_s,
-            100.0 * e.success_rate,
-            100.0 * e.stderr,
-            e.episodes,
-            e.mean_final_distance
-        );
+        eprintln!("{} updates in {:.0} s; {}", outcome.steps, outcome.wall_s, e.headline());
     }
     Ok(())
 }

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::data::{D4rlFile, Matrix};
 use crate::envs::antmaze::{controller_input, MAZE_SCALE};
-use crate::envs::{AntMaze, AntMazeVariant, Cell, Env, EnvError, EnvFactory, EnvId, Grid, Maze};
+use crate::envs::{AntMaze, AntMazeVariant, Cell, Env, EnvError, EnvFactory, EnvId, Grid, Maze, MazeEnv};
 use crate::rng::{self, Rng};
 
 /// Which D4RL dataset family to reproduce.

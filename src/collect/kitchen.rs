@@ -12,13 +12,12 @@
 //! `actions` (N, 9), Markovian `rewards` (the number of task elements satisfied in each state),
 //! `terminals` 1 on the last row of each demonstration; and `infos/qpos`, `infos/qvel`.
 
-use nalgebra::Matrix3;
 use rand::seq::SliceRandom as _;
 use rand::Rng as _;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
-use super::kitchen_scripts::{front_orientation, run_script, ScriptOutcome};
+use super::kitchen_scripts::{run_script, ScriptOutcome, Scripts};
 use crate::data::{D4rlFile, Matrix};
 use crate::envs::kitchen::{self, Element, Kitchen, KitchenVariant, NQ, NV};
 use crate::envs::EnvError;
@@ -68,6 +67,14 @@ pub fn demo_sequence(cfg: &KitchenCollectConfig, index: u64) -> Vec<Element> {
             all
         };
         seq.shuffle(&mut r);
+        // An open hinge-cabinet door hangs in front of the slide door's handle: slide first.
+        let slide = seq.iter().position(|&e| e == Element::SlideCabinet);
+        let hinge = seq.iter().position(|&e| e == Element::HingeCabinet);
+        if let (Some(s), Some(h)) = (slide, hinge) {
+            if h < s {
+                seq.swap(s, h);
+            }
+        }
         let is_target_set = tasks.iter().all(|t| seq.contains(t));
         // Mixed never holds the whole target set; partial keeps it only in its target share.
         let allowed = match cfg.variant {
@@ -88,7 +95,7 @@ struct Demo {
     outcomes: Vec<ScriptOutcome>,
 }
 
-fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model>, front: Matrix3<f64>, index: u64) -> Result<Demo, EnvError> {
+fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model>, scripts: &Scripts, index: u64) -> Result<Demo, EnvError> {
     let mut env = Kitchen::new(model.clone(), cfg.variant)?;
     env.reset(rng::stream_seed(cfg.seed, "kitchen-demo", index));
     let mut noise_rng = rng::stream(cfg.seed, "kitchen-action-noise", index);
@@ -113,7 +120,7 @@ fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model
             demo.qvel.push_row(&before.2);
             before = state(env);
         };
-        let outcome = run_script(&mut env, element, front, &mut perturb, &mut record)?;
+        let outcome = run_script(&mut env, scripts, element, &mut perturb, &mut record)?;
         let done = outcome.done;
         demo.outcomes.push(outcome);
         if !done {
@@ -126,11 +133,11 @@ fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model
 /// Collects `cfg.demos` demonstrations in parallel (the file does not depend on the thread count).
 pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Sync)) -> Result<(D4rlFile, KitchenCollectStats), EnvError> {
     let model = kitchen::compile()?;
-    let front = front_orientation(&model);
+    let scripts = Scripts::new(&model)?;
     let demos: Vec<Demo> = (0..cfg.demos as u64)
         .into_par_iter()
         .map(|i| {
-            let d = run_demo(cfg, &model, front, i);
+            let d = run_demo(cfg, &model, &scripts, i);
             progress(1);
             d
         })

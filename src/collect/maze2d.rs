@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use super::planner::WaypointController;
 use crate::data::{D4rlFile, Matrix};
-use crate::envs::{Env, EnvError, PointMaze, PointMazeVariant};
+use crate::envs::{Env, EnvError, MazeEnv, PointMaze, PointMazeVariant};
 use crate::rng;
 use crate::sim::Model;
 

@@ -185,8 +185,8 @@ impl D4rlFile {
     /// [`D4rlFile::actions_out_of_bounds`].
     pub fn check_env(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
         let mismatch = |what: String| DataError::EnvMismatch { path: path.to_path_buf(), env: spec.name.clone(), what };
-        if self.observations.cols != spec.obs_dim {
-            return Err(mismatch(format!("observations have {} columns, the environment observes {}", self.observations.cols, spec.obs_dim)));
+        if self.observations.cols != spec.dataset_obs_dim {
+            return Err(mismatch(format!("observations have {} columns, the environment's datasets store {}", self.observations.cols, spec.dataset_obs_dim)));
         }
         if self.actions.cols != spec.act_dim {
             return Err(mismatch(format!("actions have {} columns, the environment takes {}", self.actions.cols, spec.act_dim)));

@@ -88,6 +88,40 @@ impl Dataset {
         Dataset { observations, next_observations, actions, rewards, terminals, dones, goals, traj_index, trajectories }
     }
 
+    /// HIQL's `get_dataset(filter_terminals=True)` (used for the kitchen): drops every transition
+    /// flagged `terminals` and ends the trajectory on the transition before it. In a D4RL kitchen
+    /// file the terminal row is a demo's last, and without `timeouts` its transition leads into
+    /// the next demo.
+    pub fn without_terminal_transitions(&self) -> Dataset {
+        let n = self.len();
+        let keep: Vec<usize> = (0..n).filter(|&i| !self.terminals[i]).collect();
+        let pick = |m: &Matrix| {
+            let mut out = Matrix::with_cols(m.cols);
+            keep.iter().for_each(|&i| out.push_row(m.row(i)));
+            out
+        };
+        let dones = keep.iter().map(|&i| self.dones[i] || (i + 1 < n && self.terminals[i + 1])).collect();
+        Dataset::assemble(
+            pick(&self.observations),
+            pick(&self.next_observations),
+            pick(&self.actions),
+            keep.iter().map(|&i| self.rewards[i]).collect(),
+            vec![false; keep.len()],
+            dones,
+            self.goals.as_ref().map(pick),
+        )
+    }
+
+    /// Keeps the first `cols` observation columns (the kitchen agents see `obs[:30]`).
+    pub fn truncate_observations(&mut self, cols: usize) {
+        for m in [&mut self.observations, &mut self.next_observations] {
+            if cols < m.cols {
+                let data = (0..m.rows).flat_map(|i| m.row(i)[..cols].to_vec()).collect();
+                *m = Matrix::new(m.rows, cols, data);
+            }
+        }
+    }
+
     /// Number of transitions.
     pub fn len(&self) -> usize {
         self.dones.len()
@@ -154,6 +188,32 @@ mod tests {
         assert_eq!(d.trajectory_end(4), 5);
         assert_eq!(d.trajectory_of(6), 6..7);
         assert!(d.dones[5] && d.dones[6] && !d.dones[3] && !d.dones[0]);
+    }
+
+    #[test]
+    fn filtering_terminals_drops_their_transitions_and_ends_the_one_before() {
+        let mut f = file();
+        f.timeouts = None;
+        // Two "demos" 0..4 and 4..9 whose last rows are flagged terminal, D4RL-kitchen style.
+        f.terminals = (0..9).map(|i| i == 3 || i == 8).collect();
+        let d = Dataset::from_d4rl(&f).without_terminal_transitions();
+        // Transitions 0..8 minus the terminal one 3→10 (row 8 pairs with nothing).
+        assert_eq!(d.len(), 7);
+        assert_eq!(d.trajectories(), &[0..3, 3..7]);
+        assert_eq!(d.next_observations.row(2), &[3.0], "the demo's last kept transition ends at its terminal row");
+        assert_eq!(d.observations.row(3), &[10.0]);
+        assert!(d.terminals.iter().all(|&t| !t));
+    }
+
+    #[test]
+    fn truncating_observations_keeps_the_leading_columns() {
+        let mut f = file();
+        f.observations = Matrix::new(9, 2, (0..18).map(|v| v as f32).collect());
+        let mut d = Dataset::from_d4rl(&f);
+        d.truncate_observations(1);
+        assert_eq!((d.observations.cols, d.next_observations.cols), (1, 1));
+        assert_eq!(d.observations.row(1), &[2.0]);
+        assert_eq!(d.next_observations.row(0), &[2.0]);
     }
 
     #[test]

@@ -39,6 +39,14 @@ pub struct EnvCheck {
     pub mismatch: Option<String>,
     /// Action entries outside the environment's bounds (clipped when used).
     pub actions_out_of_bounds: usize,
+    /// How the data covers the maze (maze environments only).
+    #[serde(flatten)]
+    pub coverage: Option<MazeCoverage>,
+}
+
+/// How a dataset's observations and targets cover a maze's open cells.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct MazeCoverage {
     pub open_cells: usize,
     /// Open maze cells that some observation lies in.
     pub cells_visited: usize,
@@ -76,18 +84,27 @@ impl Summary {
     }
 
     /// Adds the checks against an environment (`path` only labels the mismatch message).
-    pub fn check_env(&mut self, file: &D4rlFile, path: &std::path::Path, spec: &EnvSpec, maze: &Maze) {
+    pub fn check_env(&mut self, file: &D4rlFile, path: &std::path::Path, spec: &EnvSpec, maze: Option<&Maze>) {
         let mismatch = file.check_env(path, spec).err().map(|e| e.to_string());
+        let coverage = maze.filter(|_| mismatch.is_none()).map(|m| maze_coverage(file, m));
+        self.env = Some(EnvCheck {
+            env: spec.name.clone(),
+            actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 },
+            mismatch,
+            coverage,
+        });
+    }
+}
+
+fn maze_coverage(file: &D4rlFile, maze: &Maze) -> MazeCoverage {
         let open = maze.grid.open_cells();
         let mut visited = vec![false; maze.grid.rows() * maze.grid.cols()];
         let mut in_walls = 0;
-        if mismatch.is_none() {
-            for i in 0..file.len() {
-                let o = file.observations.row(i);
-                match maze.cell_at([o[0] as f64, o[1] as f64]) {
-                    Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
-                    _ => in_walls += 1,
-                }
+        for i in 0..file.len() {
+            let o = file.observations.row(i);
+            match maze.cell_at([o[0] as f64, o[1] as f64]) {
+                Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
+                _ => in_walls += 1,
             }
         }
         let targeted = file.goals.as_ref().filter(|g| g.cols == 2).map(|g| {
@@ -99,14 +116,10 @@ impl Summary {
             }
             open.iter().filter(|&&(r, c)| hit[r * maze.grid.cols() + c]).count()
         });
-        self.env = Some(EnvCheck {
-            env: spec.name.clone(),
-            actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 },
-            mismatch,
+        MazeCoverage {
             open_cells: open.len(),
             cells_visited: open.iter().filter(|&&(r, c)| visited[r * maze.grid.cols() + c]).count(),
             cells_targeted: targeted,
             positions_in_walls: in_walls,
-        });
-    }
+        }
 }

@@ -10,9 +10,9 @@ use std::sync::Arc;
 
 use rand::Rng as _;
 
-use super::EnvError;
+use super::{EnvError, EnvSpec};
 use crate::rng;
-use crate::sim::{Data, Model, ObjectKind, SimError};
+use crate::sim::{Data, Model, ObjectKind, SimError, SimState};
 
 /// Our kitchen MJCF.
 pub const KITCHEN_XML: &str = include_str!("../../assets/kitchen.xml");
@@ -212,6 +212,29 @@ impl KitchenVariant {
         }
     }
 
+    /// What agents see of the environment (the Env-trait view, [`super::KitchenEnv`]).
+    pub fn spec(self) -> EnvSpec {
+        EnvSpec {
+            name: self.name().into(),
+            d4rl_id: format!("{}-v0", self.name()),
+            obs_dim: NQ,
+            dataset_obs_dim: 2 * NQ,
+            filter_terminals: true,
+            act_dim: ROBOT_DOF,
+            action_low: vec![-1.0; ROBOT_DOF],
+            action_high: vec![1.0; ROBOT_DOF],
+            max_episode_steps: EPISODE_STEPS,
+            success_radius: BONUS_THRESH,
+            terminate_on_success: true,
+            control_dt: CONTROL_DT,
+        }
+    }
+
+    /// L2 distance of a 30-dim qpos from the task goal over the four task elements' coordinates.
+    pub fn task_distance(self, qpos: &[f64]) -> f64 {
+        self.tasks().iter().map(|e| e.distance(qpos).powi(2)).sum::<f64>().sqrt()
+    }
+
     /// The 30-dim goal vector: zero except at the task elements' indices.
     pub fn goal_vector(self) -> [f64; NQ] {
         let mut g = [0.0; NQ];
@@ -326,6 +349,15 @@ impl Kitchen {
     /// The current 60-dim observation: noisy qpos (30) ++ the goal vector (30).
     pub fn observation(&self) -> Vec<f32> {
         self.observed.iter().chain(self.variant.goal_vector().iter()).map(|&v| v as f32).collect()
+    }
+
+    /// Puts the simulator in `state`; the next position target starts from its (noise-free)
+    /// qpos. The pending task elements and the step counter are left as they are.
+    pub fn restore(&mut self, state: &SimState) -> Result<(), SimError> {
+        self.data.set_state(state)?;
+        self.observed.copy_from_slice(&self.data.qpos()[..NQ]);
+        self.started = true;
+        Ok(())
     }
 
     /// The last observed (noisy) qpos, from which the next position target is formed.

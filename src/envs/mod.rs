@@ -7,6 +7,7 @@
 
 pub mod antmaze;
 pub mod kitchen;
+mod kitchen_env;
 pub mod layouts;
 pub mod maze;
 mod pointmaze;
@@ -14,6 +15,8 @@ mod pointmaze;
 use std::sync::Arc;
 
 pub use antmaze::{AntMaze, AntMazeVariant};
+pub use kitchen::KitchenVariant;
+pub use kitchen_env::KitchenEnv;
 pub use maze::{Cell, Grid, Maze, MazeFrame};
 pub use pointmaze::{PointMaze, PointMazeVariant};
 
@@ -26,14 +29,22 @@ pub struct EnvSpec {
     pub name: String,
     /// The D4RL environment id it reproduces.
     pub d4rl_id: String,
+    /// Width of the observations the environment returns and the agents see.
     pub obs_dim: usize,
+    /// Width of the observations its D4RL files store: the kitchen files keep the 30-dim task goal
+    /// in every row after the 30 the agents see (HIQL/TempDATA cut them to `[:30]`).
+    pub dataset_obs_dim: usize,
+    /// Drop dataset rows flagged `terminals` and end the trajectory on the row before, as
+    /// HIQL/TempDATA's `get_dataset(filter_terminals=True)` does for the kitchen.
+    pub filter_terminals: bool,
     pub act_dim: usize,
     /// Per-dimension action bounds; actions outside are clipped.
     pub action_low: Vec<f32>,
     pub action_high: Vec<f32>,
     /// Time limit of one evaluation episode, in env steps.
     pub max_episode_steps: usize,
-    /// Distance to the goal (x-y, world units) within which the episode counts as a success.
+    /// Mazes: the x-y distance to the goal (world units) within which the episode counts as a
+    /// success. Kitchen: the distance within which one task element counts as done.
     pub success_radius: f64,
     /// Whether the episode ends on success (AntMaze, as in D4RL) or runs to the limit (maze2d).
     pub terminate_on_success: bool,
@@ -45,12 +56,17 @@ pub struct EnvSpec {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
     pub obs: Vec<f32>,
-    /// The D4RL sparse reward: 1 on success, else 0.
+    /// The D4RL reward: mazes 1 on success, else 0; kitchen +1 per task element completed by
+    /// this step.
     pub reward: f32,
-    /// Within `success_radius` of the goal after this step.
+    /// The task is accomplished after this step: within `success_radius` of the goal (mazes), all
+    /// four task elements done (kitchen).
     pub success: bool,
-    /// x-y distance to the goal after this step.
+    /// Distance to the goal after this step: x-y world units (mazes); the L2 distance of the
+    /// observed object state from the task goal over the task elements' coordinates (kitchen).
     pub distance: f64,
+    /// Kitchen: task elements completed so far this episode (0-4); `None` for single-goal tasks.
+    pub subtasks: Option<usize>,
     /// The episode ended by the task (success with `terminate_on_success`).
     pub terminated: bool,
     /// The episode hit `max_episode_steps`.
@@ -72,6 +88,8 @@ pub enum EnvError {
     ObsShape { env: String, expected: usize, got: usize },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
+    #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
+    NotAMaze { env: String },
     #[error("controller failed: {why}")]
     Controller { why: String },
     #[error(transparent)]
@@ -92,19 +110,14 @@ pub trait Env: Send {
     /// The current observation.
     fn observation(&self) -> Vec<f32>;
 
-    /// The goal's x-y in observation coordinates.
-    fn goal_xy(&self) -> [f64; 2];
-
-    /// Moves the goal (e.g. for data collection or custom evaluation goals).
-    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError>;
-
-    /// The goal as a full observation, built as HIQL/TempDATA do: the goal x-y in front of the
-    /// remaining dimensions of `reference` (they use the dataset's first observation), or of the
-    /// environment's nominal rest pose when no reference is given.
+    /// The goal as a full observation, built as HIQL/TempDATA do from `reference` (they use the
+    /// dataset's first observation), or from the environment's nominal rest pose when no
+    /// reference is given: the goal x-y in front of the reference's other dimensions (mazes), the
+    /// reference's robot pose with the task's object goals (kitchen).
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32>;
 
-    /// The robot's current x-y.
-    fn position_xy(&self) -> [f64; 2];
+    /// How far the current state is from the goal, in the units of [`Step::distance`].
+    fn goal_distance(&self) -> f64;
 
     /// Env steps taken in the current episode.
     fn elapsed_steps(&self) -> usize;
@@ -114,9 +127,6 @@ pub trait Env: Send {
 
     /// Restores a state from [`Env::sim_state`]; the episode step counter is left unchanged.
     fn set_sim_state(&mut self, state: &SimState) -> Result<(), EnvError>;
-
-    /// The maze the robot moves in.
-    fn maze(&self) -> &Maze;
 
     /// The simulator state an observation describes (for replaying or rendering stored data):
     /// the current state with qpos and qvel taken from the observation, which for the maze
@@ -131,6 +141,30 @@ pub trait Env: Send {
         s.qvel.iter_mut().zip(&obs[nq..nq + nv]).for_each(|(q, &o)| *q = o as f64);
         Ok(s)
     }
+
+    /// The maze view, for environments whose goal is a point in a maze.
+    fn as_maze(&self) -> Option<&dyn MazeEnv> {
+        None
+    }
+
+    fn as_maze_mut(&mut self) -> Option<&mut dyn MazeEnv> {
+        None
+    }
+}
+
+/// An environment whose task is reaching an x-y goal in a maze (PointMaze, AntMaze).
+pub trait MazeEnv: Env {
+    /// The goal's x-y in observation coordinates.
+    fn goal_xy(&self) -> [f64; 2];
+
+    /// Moves the goal (e.g. for data collection or custom evaluation goals).
+    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError>;
+
+    /// The robot's current x-y.
+    fn position_xy(&self) -> [f64; 2];
+
+    /// The maze the robot moves in.
+    fn maze(&self) -> &Maze;
 }
 
 /// Every registered environment.
@@ -138,6 +172,7 @@ pub trait Env: Send {
 pub enum EnvId {
     Point(PointMazeVariant),
     Ant(AntMazeVariant),
+    Kitchen(KitchenVariant),
 }
 
 impl EnvId {
@@ -145,6 +180,7 @@ impl EnvId {
     pub fn all() -> Vec<EnvId> {
         let mut v: Vec<EnvId> = PointMazeVariant::ALL.iter().map(|&p| EnvId::Point(p)).collect();
         v.extend(AntMazeVariant::ALL.iter().map(|&a| EnvId::Ant(a)));
+        v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::Kitchen(k)));
         v
     }
 
@@ -153,11 +189,12 @@ impl EnvId {
         match self {
             EnvId::Point(p) => p.name(),
             EnvId::Ant(a) => a.name(),
+            EnvId::Kitchen(k) => k.name(),
         }
     }
 
-    /// Looks a name up. D4RL ids (`antmaze-medium-diverse-v2`, `maze2d-umaze-v1`) are accepted
-    /// too: they map to the environment their evaluation uses.
+    /// Looks a name up. D4RL ids (`antmaze-medium-diverse-v2`, `maze2d-umaze-v1`,
+    /// `kitchen-mixed-v0`) are accepted too: they map to the environment their evaluation uses.
     pub fn parse(name: &str) -> Result<EnvId, EnvError> {
         let lower = name.trim().to_ascii_lowercase();
         let canonical = canonical_name(&lower);
@@ -197,10 +234,11 @@ impl EnvFactory {
 
     pub fn from_id(id: EnvId) -> Result<EnvFactory, EnvError> {
         let (model, spec) = match id {
-            EnvId::Point(v) => (PointMaze::compile(v)?, v.spec()),
-            EnvId::Ant(v) => (AntMaze::compile(v)?, v.spec()),
+            EnvId::Point(v) => (Arc::new(PointMaze::compile(v)?), v.spec()),
+            EnvId::Ant(v) => (Arc::new(AntMaze::compile(v)?), v.spec()),
+            EnvId::Kitchen(v) => (kitchen::compile()?, v.spec()),
         };
-        Ok(EnvFactory { id, model: Arc::new(model), spec })
+        Ok(EnvFactory { id, model, spec })
     }
 
     pub fn id(&self) -> EnvId {
@@ -217,8 +255,17 @@ impl EnvFactory {
     /// A new, independent instance (needs `reset` before `step`).
     pub fn make(&self) -> Result<Box<dyn Env>, EnvError> {
         Ok(match self.id {
+            EnvId::Kitchen(v) => Box::new(KitchenEnv::new(v, self.model.clone())?),
+            _ => self.make_maze()?,
+        })
+    }
+
+    /// A new instance of a maze environment, with its maze view; other families are refused.
+    pub fn make_maze(&self) -> Result<Box<dyn MazeEnv>, EnvError> {
+        Ok(match self.id {
             EnvId::Point(v) => Box::new(PointMaze::new(v, self.model.clone())?),
             EnvId::Ant(v) => Box::new(AntMaze::new(v, self.model.clone())?),
+            EnvId::Kitchen(_) => return Err(EnvError::NotAMaze { env: self.spec.name.clone() }),
         })
     }
 }
@@ -226,6 +273,11 @@ impl EnvFactory {
 /// Shorthand: compile and make one instance of the named environment.
 pub fn make(name: &str) -> Result<Box<dyn Env>, EnvError> {
     EnvFactory::new(name)?.make()
+}
+
+/// Shorthand: compile and make one instance of the named maze environment.
+pub fn make_maze(name: &str) -> Result<Box<dyn MazeEnv>, EnvError> {
+    EnvFactory::new(name)?.make_maze()
 }
 
 /// Checks an action's length and finiteness and clips it into `[low, high]`.
@@ -257,6 +309,7 @@ mod tests {
         assert_eq!(EnvId::parse("antmaze-ultra-play-v0").unwrap().name(), "antmaze-ultra");
         assert_eq!(EnvId::parse("maze2d-large-v1").unwrap().name(), "pointmaze-large");
         assert_eq!(EnvId::parse("PointMaze-UMaze").unwrap().name(), "pointmaze-umaze");
+        assert_eq!(EnvId::parse("kitchen-mixed-v0").unwrap().name(), "kitchen-mixed");
         let err = EnvId::parse("antmaze-huge").unwrap_err().to_string();
         assert!(err.contains("antmaze-huge") && err.contains("antmaze-umaze"), "{err}");
     }

@@ -11,7 +11,7 @@ use rand_distr::StandardNormal;
 
 use super::layouts;
 use super::maze::{Cell, Maze, MazeFrame};
-use super::{clip_action, xy_distance, Env, EnvError, EnvSpec, Step};
+use super::{clip_action, xy_distance, Env, EnvError, EnvSpec, MazeEnv, Step};
 use crate::rng::{self, Rng};
 use crate::sim::{Data, Model, SimState};
 
@@ -67,6 +67,8 @@ impl PointMazeVariant {
             name: self.name().into(),
             d4rl_id: d4rl,
             obs_dim: 4,
+            dataset_obs_dim: 4,
+            filter_terminals: false,
             act_dim: 2,
             action_low: vec![-1.0; 2],
             action_high: vec![1.0; 2],
@@ -231,6 +233,7 @@ impl Env for PointMaze {
             reward: success as u8 as f32,
             success,
             distance,
+            subtasks: None,
             terminated: false,
             truncated: self.steps >= self.spec.max_episode_steps,
         })
@@ -241,31 +244,12 @@ impl Env for PointMaze {
         vec![q[0] as f32, q[1] as f32, v[0] as f32, v[1] as f32]
     }
 
-    fn goal_xy(&self) -> [f64; 2] {
-        self.goal
-    }
-
-    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError> {
-        let open = self.maze.cell_at(goal).is_some_and(|(r, c)| self.maze.grid.get(r as i64, c as i64).is_open());
-        if !open || !goal.iter().all(|g| g.is_finite()) {
-            return Err(EnvError::BadGoal { env: self.spec.name.clone(), goal });
-        }
-        self.goal = goal;
-        self.place_marker();
-        Ok(())
-    }
-
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
         let mut g = reference.map_or(vec![0.0; 4], |r| r.to_vec());
         g.resize(4, 0.0);
         g[0] = self.goal[0] as f32;
         g[1] = self.goal[1] as f32;
         g
-    }
-
-    fn position_xy(&self) -> [f64; 2] {
-        let q = self.data.qpos();
-        [q[0], q[1]]
     }
 
     fn elapsed_steps(&self) -> usize {
@@ -280,6 +264,39 @@ impl Env for PointMaze {
         self.data.set_state(state)?;
         self.started = true;
         Ok(())
+    }
+
+    fn goal_distance(&self) -> f64 {
+        xy_distance(self.position_xy(), self.goal)
+    }
+
+    fn as_maze(&self) -> Option<&dyn MazeEnv> {
+        Some(self)
+    }
+
+    fn as_maze_mut(&mut self) -> Option<&mut dyn MazeEnv> {
+        Some(self)
+    }
+}
+
+impl MazeEnv for PointMaze {
+    fn goal_xy(&self) -> [f64; 2] {
+        self.goal
+    }
+
+    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError> {
+        let open = self.maze.cell_at(goal).is_some_and(|(r, c)| self.maze.grid.get(r as i64, c as i64).is_open());
+        if !open || !goal.iter().all(|g| g.is_finite()) {
+            return Err(EnvError::BadGoal { env: self.spec.name.clone(), goal });
+        }
+        self.goal = goal;
+        self.place_marker();
+        Ok(())
+    }
+
+    fn position_xy(&self) -> [f64; 2] {
+        let q = self.data.qpos();
+        [q[0], q[1]]
     }
 
     fn maze(&self) -> &Maze {

@@ -27,9 +27,32 @@ pub struct EvalSummary {
     pub mean_length: f64,
     pub successes: Vec<bool>,
     pub final_distances: Vec<f64>,
+    /// Kitchen: mean number of task elements completed per episode (0-4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_subtasks: Option<f64>,
+    /// Kitchen: task elements completed in each episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subtasks: Option<Vec<usize>>,
     /// The goal x-y every episode used, when one was set instead of the environment's own draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<[f64; 2]>,
+}
+
+impl EvalSummary {
+    /// One line for people: success rate, final distance and (kitchen) subtasks completed.
+    pub fn headline(&self) -> String {
+        let mut s = format!(
+            "success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}",
+            100.0 * self.success_rate,
+            100.0 * self.stderr,
+            self.episodes,
+            self.mean_final_distance
+        );
+        if let Some(m) = self.mean_subtasks {
+            s += &format!(", mean subtasks completed {m:.2} of 4");
+        }
+        s
+    }
 }
 
 /// Errors of an evaluation: the environment, or the policy.
@@ -74,6 +97,7 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
         goal: Vec<f32>,
         success: bool,
         distance: f64,
+        subtasks: Option<usize>,
         length: usize,
         live: bool,
         recording: Option<Recording>,
@@ -83,12 +107,13 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
             let mut env = factory.make()?;
             let obs = env.reset(episode_seed(seed, i));
             if let Some(g) = goal {
-                env.set_goal_xy(g)?;
+                let name = env.spec().name.clone();
+                env.as_maze_mut().ok_or(EnvError::NotAMaze { env: name })?.set_goal_xy(g)?;
             }
             let goal = env.goal_observation(reference);
-            let distance = crate::envs::xy_distance(env.position_xy(), env.goal_xy());
+            let distance = env.goal_distance();
             let recording = (i < record).then(|| Recording { episode: i, states: vec![env.sim_state()], success: vec![false] });
-            Ok(Episode { env, obs, goal, success: false, distance, length: 0, live: true, recording })
+            Ok(Episode { env, obs, goal, success: false, distance, subtasks: None, length: 0, live: true, recording })
         })
         .collect::<Result<_, _>>()?;
     let obs_dim = factory.spec().obs_dim;
@@ -120,6 +145,7 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
             let s = e.env.step(a)?;
             e.success |= s.success;
             e.distance = s.distance;
+            e.subtasks = s.subtasks;
             e.length += 1;
             e.obs = s.obs;
             e.live = !(s.terminated || s.truncated);
@@ -134,6 +160,7 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
     let recordings = eps.iter_mut().filter_map(|e| e.recording.take()).collect();
     let successes: Vec<bool> = eps.iter().map(|e| e.success).collect();
     let p = successes.iter().filter(|&&s| s).count() as f64 / n;
+    let subtasks: Option<Vec<usize>> = eps.iter().map(|e| e.subtasks).collect();
     let summary = EvalSummary {
         env: factory.spec().name.clone(),
         episodes,
@@ -144,6 +171,8 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
         mean_length: eps.iter().map(|e| e.length as f64).sum::<f64>() / n,
         successes,
         final_distances: eps.iter().map(|e| e.distance).collect(),
+        mean_subtasks: subtasks.as_ref().map(|s| s.iter().sum::<usize>() as f64 / n),
+        subtasks,
         goal,
     };
     Ok((summary, recordings))

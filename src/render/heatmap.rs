@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use super::plot::ensure_font;
 use crate::agents::Agent;
 use crate::data::Matrix;
-use crate::envs::{Cell, Env};
+use crate::envs::{Cell, MazeEnv};
 
 /// Distances on a regular grid over one maze.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,7 +36,7 @@ impl DistanceGrid {
 /// Evaluates `agent.distance` at `per_cell`² points of every cell. Observations are `reference`
 /// with x-y replaced (HILP/TempDATA's figure holds the other dimensions at the dataset's first
 /// observation); the goal is the environment's goal observation at `goal`.
-pub fn distance_grid(agent: &dyn Agent, env: &mut dyn Env, reference: &[f32], goal: [f64; 2], per_cell: usize) -> anyhow::Result<DistanceGrid> {
+pub fn distance_grid(agent: &dyn Agent, env: &mut dyn MazeEnv, reference: &[f32], goal: [f64; 2], per_cell: usize) -> anyhow::Result<DistanceGrid> {
     if per_cell == 0 {
         bail!("--per-cell must be at least 1");
     }

@@ -27,18 +27,30 @@ pub enum View {
     Follow,
 }
 
-/// The preset camera of `view` for an environment.
+/// The preset camera of `view` for an environment. The kitchen has no maze: its overview is
+/// D4RL's own render pose, and `follow` is the visual benchmark's observation camera.
 pub fn camera_for(env: &dyn Env, view: View) -> Camera {
+    let Some(maze_env) = env.as_maze() else {
+        return match view {
+            View::Overview => KITCHEN_OVERVIEW,
+            View::Follow => KITCHEN_PIXEL_CAMERA,
+        };
+    };
     match view {
-        View::Overview => overview_camera(env.maze()),
+        View::Overview => overview_camera(maze_env.maze()),
         View::Follow => {
             let body = if env.spec().name.starts_with("antmaze") { "torso" } else { "particle" };
             // Steep enough that the maze walls (one cell high for the ant) do not hide the robot.
-            let distance = 2.5 * env.maze().cell_size();
+            let distance = 2.5 * maze_env.maze().cell_size();
             Camera::Tracking { body: body.into(), distance, azimuth: 90.0, elevation: -70.0 }
         }
     }
 }
+
+/// D4RL's kitchen `render('rgb_array')` pose (benchmarks.md §2.4).
+pub const KITCHEN_OVERVIEW: Camera = Camera::Free { lookat: [-0.2, 0.5, 2.0], distance: 2.2, azimuth: 70.0, elevation: -35.0 };
+/// The pixel-kitchen observation camera of HILP/TempDATA's `dataset_render.py`.
+pub const KITCHEN_PIXEL_CAMERA: Camera = Camera::Free { lookat: [-0.3, 0.5, 2.0], distance: 1.86, azimuth: 90.0, elevation: -60.0 };
 
 /// A top-down camera that fits the maze in a square frame.
 pub fn overview_camera(maze: &Maze) -> Camera {

@@ -125,10 +125,10 @@ pub fn render_dataset(factory: &EnvFactory, file: &D4rlFile, camera: &CameraChoi
             let mut r = Renderer::new(factory.model().clone(), side, side)?;
             let mut out = Vec::with_capacity((end - start) * side * side * 3);
             for row in start..end {
-                if let Some(g) = &file.goals {
+                if let (Some(g), Some(maze_env)) = (&file.goals, env.as_maze_mut()) {
                     let goal = g.row(row);
                     // A collection target may sit anywhere; a goal the env refuses just hides the marker.
-                    let _ = env.set_goal_xy([goal[0] as f64, goal[1] as f64]);
+                    let _ = maze_env.set_goal_xy([goal[0] as f64, goal[1] as f64]);
                 }
                 let state = env.state_from_observation(file.observations.row(row))?;
                 out.extend_from_slice(&r.render(&state, &cam, None)?.rgb);

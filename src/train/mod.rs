@@ -114,6 +114,10 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
     let file = D4rlFile::read(path)?;
     file.check_env(path, factory.spec())?;
     let mut dataset = Dataset::from_d4rl(&file);
+    if factory.spec().filter_terminals {
+        dataset = dataset.without_terminal_transitions();
+    }
+    dataset.truncate_observations(factory.spec().obs_dim);
     // HIQL clips dataset actions to ±(1 − 1e−5) so log-probabilities stay finite at the bounds.
     for a in dataset.actions.data.iter_mut() {
         *a = a.clamp(-1.0 + 1e-5, 1.0 - 1e-5);
@@ -322,11 +326,14 @@ impl MetricsLog {
     }
 
     fn write_eval(&mut self, step: u64, e: &EvalSummary) -> Result<(), TrainError> {
-        let m = vec![
+        let mut m = vec![
             ("eval/success_rate".to_string(), e.success_rate),
             ("eval/stderr".to_string(), e.stderr),
             ("eval/mean_final_distance".to_string(), e.mean_final_distance),
         ];
+        if let Some(s) = e.mean_subtasks {
+            m.push(("eval/mean_subtasks".to_string(), s));
+        }
         self.write(step, "eval", &m, 0.0)
     }
 }
