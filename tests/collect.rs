@@ -9,7 +9,7 @@ use tempdata::rng;
 #[test]
 fn controller_walks_every_waypoint_to_a_far_target() {
     // Noise-free: from the start corner of the large maze to the far goal corner.
-    let mut env = envs::make("pointmaze-large").unwrap();
+    let mut env = envs::make_maze("pointmaze-large").unwrap();
     env.reset(0);
     let mut st = env.sim_state();
     st.qpos.copy_from_slice(&[1.0, 1.0]);
@@ -65,7 +65,7 @@ fn noisy_collection_reaches_its_targets() {
         assert_eq!(checked, stats.solved, "every solved segment ends on its target");
         // Actions respect the bounds, the walls hold, every open cell is visited.
         assert!(file.actions.data.iter().all(|a| a.abs() <= 1.0));
-        let env = envs::make(match variant { PointMazeVariant::UMaze => "pointmaze-umaze", _ => "pointmaze-medium" }).unwrap();
+        let env = envs::make_maze(match variant { PointMazeVariant::UMaze => "pointmaze-umaze", _ => "pointmaze-medium" }).unwrap();
         let maze = env.maze();
         let mut seen = std::collections::HashSet::new();
         for i in 0..file.len() {

@@ -18,9 +18,10 @@ fn dimensions_bounds_and_lengths_match_d4rl() {
         ("antmaze-large", 29, 8, 1000),
         ("antmaze-ultra", 29, 8, 2000),
     ];
-    assert_eq!(EnvId::all().len(), expect.len());
+    // And the two kitchens (tests/kitchen.rs).
+    assert_eq!(EnvId::all().len(), expect.len() + 2);
     for (name, obs, act, steps) in expect {
-        let mut env = envs::make(name).unwrap();
+        let mut env = envs::make_maze(name).unwrap();
         let s = env.spec().clone();
         assert_eq!((s.obs_dim, s.act_dim, s.max_episode_steps), (obs, act, steps), "{name}");
         assert!(s.action_low.iter().all(|&l| l == -1.0) && s.action_high.iter().all(|&h| h == 1.0), "{name}");
@@ -35,7 +36,7 @@ fn dimensions_bounds_and_lengths_match_d4rl() {
 
 #[test]
 fn ant_starts_at_the_reset_cell_with_d4rl_noise() {
-    let mut env = envs::make("antmaze-medium").unwrap();
+    let mut env = envs::make_maze("antmaze-medium").unwrap();
     for seed in 0..20 {
         let o = env.reset(seed);
         // qpos0 + U(-0.1, 0.1): torso near (0, 0, 0.75), quaternion near identity.
@@ -53,7 +54,7 @@ fn ant_starts_at_the_reset_cell_with_d4rl_noise() {
 fn antmaze_eval_goals_follow_the_d4rl_sampler() {
     // (env, base x, base y): target = base + U[0,1) + U[0,0.5) per axis.
     for (name, bx, by) in [("antmaze-umaze", 0.0, 8.0), ("antmaze-medium", 20.0, 20.0), ("antmaze-large", 32.0, 24.0)] {
-        let mut env = envs::make(name).unwrap();
+        let mut env = envs::make_maze(name).unwrap();
         let (mut mx, mut my, n) = (0.0, 0.0, 400);
         let mut goals = std::collections::HashSet::new();
         for seed in 0..n {
@@ -68,18 +69,18 @@ fn antmaze_eval_goals_follow_the_d4rl_sampler() {
         assert_eq!(goals.len(), n as usize, "v2 envs draw a fresh target every reset");
     }
     // Ultra: (52, 36) − 1 + U[0,1) + U[0,0.5), drawn once and kept.
-    let mut env = envs::make("antmaze-ultra").unwrap();
+    let mut env = envs::make_maze("antmaze-ultra").unwrap();
     env.reset(0);
     let g = env.goal_xy();
     assert!(g[0] >= 51.0 && g[0] < 52.5 && g[1] >= 35.0 && g[1] < 36.5, "{g:?}");
     env.reset(99);
     assert_eq!(env.goal_xy(), g);
-    assert_eq!(envs::make("antmaze-ultra").unwrap().goal_xy(), g, "every instance agrees");
+    assert_eq!(envs::make_maze("antmaze-ultra").unwrap().goal_xy(), g, "every instance agrees");
 }
 
 #[test]
 fn reaching_the_goal_succeeds_and_ends_antmaze_episodes() {
-    let mut env = envs::make("antmaze-umaze").unwrap();
+    let mut env = envs::make_maze("antmaze-umaze").unwrap();
     env.reset(3);
     let goal = env.goal_xy();
     let mut state = env.sim_state();
@@ -100,7 +101,7 @@ fn reaching_the_goal_succeeds_and_ends_antmaze_episodes() {
 #[test]
 fn pointmaze_goal_is_the_g_cell_and_success_does_not_end_the_episode() {
     for (name, goal) in [("pointmaze-umaze", [1.0, 1.0]), ("pointmaze-medium", [6.0, 6.0]), ("pointmaze-large", [7.0, 9.0])] {
-        let mut env = envs::make(name).unwrap();
+        let mut env = envs::make_maze(name).unwrap();
         env.reset(0);
         assert_eq!(env.goal_xy(), goal, "{name}");
         let mut st = env.sim_state();
@@ -114,7 +115,7 @@ fn pointmaze_goal_is_the_g_cell_and_success_does_not_end_the_episode() {
 
 #[test]
 fn pointmaze_resets_into_open_cells_and_truncates_at_the_limit() {
-    let mut env = envs::make("pointmaze-umaze").unwrap();
+    let mut env = envs::make_maze("pointmaze-umaze").unwrap();
     let open: Vec<(usize, usize)> = env.maze().grid.open_cells();
     let mut starts = std::collections::HashSet::new();
     for seed in 0..200 {
@@ -137,7 +138,7 @@ fn pointmaze_resets_into_open_cells_and_truncates_at_the_limit() {
 
 #[test]
 fn pointmaze_velocity_is_clipped_to_5() {
-    let mut env = envs::make("pointmaze-large").unwrap();
+    let mut env = envs::make_maze("pointmaze-large").unwrap();
     env.reset(0);
     let mut st = env.sim_state();
     st.qpos.copy_from_slice(&[3.0, 3.0]);
@@ -151,7 +152,7 @@ fn pointmaze_velocity_is_clipped_to_5() {
 #[test]
 fn actions_are_clipped_and_bad_actions_are_errors() {
     let f = EnvFactory::new("antmaze-umaze").unwrap();
-    let (mut a, mut b) = (f.make().unwrap(), f.make().unwrap());
+    let (mut a, mut b) = (f.make_maze().unwrap(), f.make_maze().unwrap());
     a.reset(7);
     b.reset(7);
     let sa = a.step(&[5.0, -9.0, 1.0, -1.0, 2.0, 0.5, -0.5, 100.0]).unwrap();
@@ -162,7 +163,7 @@ fn actions_are_clipped_and_bad_actions_are_errors() {
     assert!(matches!(err, EnvError::NonFiniteAction { index: 2, .. }), "{err}");
     let err = a.step(&[0.0; 3]).unwrap_err();
     assert!(matches!(err, EnvError::ActionShape { expected: 8, got: 3, .. }), "{err}");
-    let mut fresh = f.make().unwrap();
+    let mut fresh = f.make_maze().unwrap();
     assert!(matches!(fresh.step(&[0.0; 8]).unwrap_err(), EnvError::NotReset { .. }));
 }
 
@@ -170,7 +171,7 @@ fn actions_are_clipped_and_bad_actions_are_errors() {
 fn same_seed_same_actions_give_bit_identical_trajectories() {
     for name in ["pointmaze-medium", "antmaze-large"] {
         let run = |seed: u64| {
-            let mut env = envs::make(name).unwrap();
+            let mut env = envs::make_maze(name).unwrap();
             let mut obs = env.reset(seed);
             for t in 0..150 {
                 let a: Vec<f32> = (0..env.spec().act_dim).map(|i| ((t * 13 + i * 5) as f32 * 0.21).sin()).collect();
@@ -186,7 +187,7 @@ fn same_seed_same_actions_give_bit_identical_trajectories() {
 
 #[test]
 fn ant_stands_stably_under_zero_action() {
-    let mut env = envs::make("antmaze-umaze").unwrap();
+    let mut env = envs::make_maze("antmaze-umaze").unwrap();
     env.reset(0);
     for _ in 0..200 {
         env.step(&[0.0; 8]).unwrap();
@@ -199,7 +200,7 @@ fn ant_stands_stably_under_zero_action() {
 #[test]
 fn ant_cannot_walk_through_walls() {
     // Push the torso at the wall south of the start cell (row 0 is wall): y must stay above it.
-    let mut env = envs::make("antmaze-umaze").unwrap();
+    let mut env = envs::make_maze("antmaze-umaze").unwrap();
     env.reset(0);
     let mut st = env.sim_state();
     st.qvel[1] = -8.0;
@@ -215,7 +216,7 @@ fn ant_cannot_walk_through_walls() {
 
 #[test]
 fn goal_observation_puts_the_goal_in_front_of_the_reference() {
-    let mut env = envs::make("antmaze-medium").unwrap();
+    let mut env = envs::make_maze("antmaze-medium").unwrap();
     let first = env.reset(4);
     let g = env.goal_xy();
     let go = env.goal_observation(Some(&first));
@@ -225,7 +226,7 @@ fn goal_observation_puts_the_goal_in_front_of_the_reference() {
     assert_eq!(&rest[2..7], &[0.75, 1.0, 0.0, 0.0, 0.0], "nominal pose: height 0.75, identity quaternion");
     assert!(rest[7..].iter().all(|&v| v == 0.0));
 
-    let mut pm = envs::make("pointmaze-umaze").unwrap();
+    let mut pm = envs::make_maze("pointmaze-umaze").unwrap();
     pm.reset(0);
     assert_eq!(pm.goal_observation(None), vec![1.0, 1.0, 0.0, 0.0]);
     assert!(pm.set_goal_xy([0.0, 0.0]).is_err(), "a goal inside a wall is refused");

@@ -216,6 +216,11 @@ fn demonstration_sequences_have_d4rls_structure() {
         for t in tasks {
             assert!(seqs.iter().filter(|s| s.contains(&t)).count() > 100, "{} appears in the data", t.name());
         }
+        let order = |s: &Vec<Element>, e: Element| s.iter().position(|&x| x == e);
+        assert!(
+            seqs.iter().all(|s| !matches!((order(s, Element::HingeCabinet), order(s, Element::SlideCabinet)), (Some(h), Some(sl)) if h < sl)),
+            "the slide door is never scheduled behind an open hinge door"
+        );
         assert_ne!(seqs[0], seqs[1]);
         assert_eq!(seqs[5], demo_sequence(&cfg, 5), "sequences are reproducible");
     }
@@ -254,4 +259,109 @@ fn collected_demonstrations_follow_the_d4rl_kitchen_layout() {
     file.write(&path).unwrap();
     let back = tempdata::data::D4rlFile::read(&path).unwrap();
     assert_eq!(back.observations, file.observations);
+}
+
+/// What agents see (HIQL/TempDATA's kitchen view): 30-dim observations, the goal observation =
+/// the reference's robot pose with the task's object goals, subtask counts with every step, and
+/// no maze.
+#[test]
+fn the_env_trait_view_is_the_agents_kitchen() {
+    use tempdata::envs::{EnvError, EnvFactory};
+    let factory = EnvFactory::new("kitchen-mixed-v0").unwrap();
+    let spec = factory.spec();
+    assert_eq!((spec.obs_dim, spec.dataset_obs_dim, spec.act_dim, spec.max_episode_steps), (30, 60, 9, 280));
+    assert!(spec.filter_terminals && spec.terminate_on_success);
+    let mut env = factory.make().unwrap();
+    let obs = env.reset(3);
+    assert_eq!(obs.len(), 30);
+    let reference: Vec<f32> = (0..60).map(|i| i as f32).collect();
+    let goal = env.goal_observation(Some(&reference));
+    assert_eq!(&goal[..9], &reference[..9], "robot part from the reference");
+    let task = KitchenVariant::Mixed.goal_vector();
+    assert!(goal[9..].iter().zip(&task[9..]).all(|(&g, &t)| g == t as f32), "object part is the task goal");
+    let rest = env.goal_observation(None);
+    assert!(rest[..9].iter().zip(&INIT_QPOS[..9]).all(|(&g, &q)| g == q as f32));
+    let before = env.goal_distance();
+    let step = env.step(&[0.0; 9]).unwrap();
+    assert_eq!((step.obs.len(), step.subtasks, step.success), (30, Some(0), false));
+    assert!((step.distance - before).abs() < 0.05, "an idle step leaves the task distance ({before:.3} → {:.3})", step.distance);
+    assert!(env.as_maze().is_none());
+    assert!(matches!(factory.make_maze(), Err(EnvError::NotAMaze { .. })));
+    // A stored observation (qpos only) becomes a state with zero velocity.
+    let state = env.state_from_observation(&reference).unwrap();
+    assert_eq!(state.qpos[5], 5.0);
+    assert!(state.qvel.iter().all(|&v| v == 0.0));
+}
+
+/// Evaluation reports subtasks completed, and the dataset view drops the goal half and the
+/// terminal rows as HIQL's `get_dataset(filter_terminals=True)` does.
+#[test]
+fn kitchen_data_and_evaluation_use_the_agents_view() {
+    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+    use tempdata::envs::EnvFactory;
+    let mut cfg = KitchenCollectConfig::new(KitchenVariant::Mixed, 3, 5);
+    cfg.action_noise = 0.0;
+    let (mut file, stats) = collect_kitchen(&cfg, &|_| {}).unwrap();
+    // As D4RL writes kitchen files: no timeouts, so demonstrations chain through terminal rows.
+    file.timeouts = None;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("kitchen-mixed.hdf5");
+    file.write(&path).unwrap();
+    let factory = EnvFactory::new("kitchen-mixed").unwrap();
+    let loaded = tempdata::train::load_dataset(&path, &factory).unwrap();
+    let d = &loaded.dataset;
+    assert_eq!(d.obs_dim(), 30);
+    assert_eq!(d.trajectories().len(), stats.demos, "one trajectory per demonstration");
+    // Each demo of n rows gives n − 1 transitions inside it (its terminal row's is dropped).
+    assert_eq!(d.len(), file.len() - stats.demos);
+    assert_eq!(loaded.reference.len(), 60);
+
+    let mut random = tempdata::eval::random_policy(&factory, 0);
+    let summary = tempdata::eval::evaluate(&factory, &mut random, Some(&loaded.reference), 2, 0).unwrap();
+    assert_eq!(summary.subtasks.as_ref().map(|s| s.len()), Some(2));
+    assert!(summary.mean_subtasks.is_some() && summary.headline().contains("subtasks"));
+    assert!(summary.mean_length <= 280.0);
+}
+
+/// The mixed task's four subtasks chained from reset by the scripts, without noise: all done,
+/// inside a budget that pins the scripts' pace (measured 354 steps; D4RL's limit is 280).
+#[test]
+fn the_scripts_chain_the_mixed_task_from_reset() {
+    use tempdata::collect::kitchen_scripts::{run_script, Scripts};
+    let model = kitchen::compile().unwrap();
+    let scripts = Scripts::new(&model).unwrap();
+    let mut env = Kitchen::new(model, KitchenVariant::Mixed).unwrap();
+    env.reset(1);
+    let mut steps = 0;
+    let mut last = None;
+    for element in KitchenVariant::Mixed.tasks() {
+        let out = run_script(&mut env, &scripts, element, &mut |_| {}, &mut |_, s, _| last = Some(s.clone())).unwrap();
+        assert!(out.done, "{out:?}");
+        steps += out.steps;
+    }
+    let last = last.unwrap();
+    assert!(last.terminated && last.completed == 4, "{last:?}");
+    assert!(steps <= 400, "{steps} steps for the four subtasks");
+}
+
+/// The kitchen cameras see the scene: the benchmark's 64x64 pixel view changes when the
+/// microwave door opens.
+#[test]
+fn the_pixel_camera_sees_the_microwave_door() {
+    use tempdata::render::{Renderer, KITCHEN_PIXEL_CAMERA};
+    let model = kitchen::compile().unwrap();
+    let mut d = Data::new(model.clone()).unwrap();
+    d.qpos_mut().copy_from_slice(&INIT_QPOS);
+    d.forward();
+    let shut = d.state();
+    let mut open = shut.clone();
+    open.qpos[22] = -0.75;
+    let mut r = Renderer::new(model, 64, 64).unwrap();
+    let a = r.render(&shut, &KITCHEN_PIXEL_CAMERA, None).unwrap();
+    let b = r.render(&open, &KITCHEN_PIXEL_CAMERA, None).unwrap();
+    let mean = a.rgb.iter().map(|&v| v as f64).sum::<f64>() / a.rgb.len() as f64;
+    let std = (a.rgb.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / a.rgb.len() as f64).sqrt();
+    assert!(std > 15.0, "the frame is nearly flat (std {std:.1})");
+    let changed = a.rgb.chunks(3).zip(b.rgb.chunks(3)).filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 30)).count();
+    assert!(changed > 40, "only {changed} pixels changed when the door opened");
 }

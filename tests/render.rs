@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 
 use tempdata::collect::{collect_maze2d, Maze2dConfig};
 use tempdata::data::D4rlFile;
-use tempdata::envs::{Env, EnvFactory, PointMazeVariant};
+use tempdata::envs::{Env, MazeEnv, EnvFactory, PointMazeVariant};
 use tempdata::render::pixels::{render_dataset, CameraChoice, PixelEnv};
 use tempdata::render::{self, read_video, Camera, Frame, RenderError, Renderer, View};
 use tempdata::sim::SimState;
@@ -50,9 +50,9 @@ fn is_green(p: [u8; 3]) -> bool {
     p[1] > 120 && p[0] < 110 && p[2] < 110
 }
 
-fn point_env() -> (EnvFactory, Box<dyn Env>) {
+fn point_env() -> (EnvFactory, Box<dyn MazeEnv>) {
     let f = EnvFactory::new("pointmaze-umaze").unwrap();
-    let e = f.make().unwrap();
+    let e = f.make_maze().unwrap();
     (f, e)
 }
 
@@ -63,7 +63,7 @@ fn pointmaze_overview_shows_the_particle_goal_walls_and_floor_where_the_camera_p
     let particle = [3.0, 3.0];
     let state = env.state_from_observation(&[particle[0] as f32, particle[1] as f32, 0.0, 0.0]).unwrap();
     let side = 128;
-    let camera = render::camera_for(env.as_ref(), View::Overview);
+    let camera = render::camera_for(env.as_ref() as &dyn Env, View::Overview);
     let mut r = Renderer::new(factory.model().clone(), side, side).unwrap();
     let frame = r.render(&state, &camera, None).unwrap();
     assert_eq!((frame.width, frame.height, frame.rgb.len()), (side, side, side * side * 3));
@@ -100,7 +100,7 @@ fn pointmaze_overview_shows_the_particle_goal_walls_and_floor_where_the_camera_p
 #[test]
 fn ant_is_drawn_at_its_position_and_moves_with_it() {
     let factory = EnvFactory::new("antmaze-umaze").unwrap();
-    let mut env = factory.make().unwrap();
+    let mut env = factory.make_maze().unwrap();
     env.reset(0);
     let camera = render::camera_for(env.as_ref(), View::Overview);
     let side = 160;
@@ -165,7 +165,7 @@ fn renderer_errors_name_the_problem() {
         Ok(_) => panic!("an oversized frame was accepted"),
     }
     let mut r = Renderer::new(factory.model().clone(), 32, 32).unwrap();
-    let env = factory.make().unwrap();
+    let env = factory.make_maze().unwrap();
     let e = r.render(&env.sim_state(), &Camera::Fixed { name: "no-such-camera".into() }, None).unwrap_err();
     assert!(e.to_string().contains("no-such-camera"), "{e}");
     assert!(CameraChoice::parse("free:1,2,3").unwrap_err().contains("6 numbers"));
@@ -186,7 +186,7 @@ fn pixel_env_returns_64x64_frames_of_state_and_goal() {
     let goal = env.goal_pixels(None).unwrap();
     assert_ne!(goal, last);
     // The goal image is the particle standing on the goal, at rest, from the same camera.
-    let g = env.env().goal_xy();
+    let g = env.env().as_maze().unwrap().goal_xy();
     let at_goal = env.env().state_from_observation(&[g[0] as f32, g[1] as f32, 0.0, 0.0]).unwrap();
     let mut r = Renderer::new(factory.model().clone(), 64, 64).unwrap();
     let camera = render::camera_for(env.env(), View::Overview);
@@ -209,7 +209,7 @@ fn pixel_datasets_round_trip_and_match_fresh_renders() {
     assert_eq!(back.pixels, file.pixels);
     assert_eq!(back.observations, file.observations, "state observations kept beside the pixels");
     // Row 300 is the render of observation 300.
-    let mut env = factory.make().unwrap();
+    let mut env = factory.make_maze().unwrap();
     let g = file.goals.as_ref().unwrap().row(300);
     env.set_goal_xy([g[0] as f64, g[1] as f64]).unwrap();
     let state = env.state_from_observation(file.observations.row(300)).unwrap();
