@@ -261,6 +261,19 @@ fn collected_demonstrations_follow_the_d4rl_kitchen_layout() {
     assert_eq!(back.observations, file.observations);
 }
 
+/// A partial demonstration of exactly the target subtasks ends in states with all four done
+/// (D4RL's partial holds complete target sequences): the script lets go after the last one.
+#[test]
+fn a_target_demonstration_ends_with_the_whole_task_done() {
+    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+    let mut cfg = KitchenCollectConfig::new(KitchenVariant::Partial, 1, 0);
+    cfg.action_noise = 0.0;
+    cfg.target_share = 1.0;
+    let (file, stats) = collect_kitchen(&cfg, &|_| {}).unwrap();
+    assert_eq!((stats.subtasks_completed, stats.full_task_demos), (4, 1), "{stats:?}");
+    assert_eq!(*file.rewards.last().unwrap(), 4.0, "the last row has all four elements satisfied");
+}
+
 /// What agents see (HIQL/TempDATA's kitchen view): 30-dim observations, the goal observation =
 /// the reference's robot pose with the task's object goals, subtask counts with every step, and
 /// no maze.

@@ -288,7 +288,9 @@ pub struct ScriptOutcome {
 }
 
 /// Runs the script of `element` in `env`, calling `on_step` with every action and step result;
-/// `perturb` may alter each action (collection noise). Stops early if the task is complete.
+/// `perturb` may alter each action (collection noise). The script runs to its end even when the
+/// env's task completes during it (the hand lets go and backs off), so a demonstration's data
+/// holds states with every task element done; it may run past the 280-step evaluation limit.
 pub fn run_script(
     env: &mut Kitchen,
     scripts: &Scripts,
@@ -323,10 +325,6 @@ pub fn run_script(
             let step = env.step(&action)?;
             steps += 1;
             on_step(&action, &step, env);
-            // Demonstrations may run past the 280-step evaluation limit; only task completion ends them.
-            if step.terminated {
-                break 'phases;
-            }
         }
         // A posture or a final reach that runs out of steps still leaves the hand where the
         // next phase can work from; the other conditions are the subtask's progress.
