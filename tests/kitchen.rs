@@ -198,10 +198,10 @@ fn each_subtask_script_completes_its_subtask_from_reset() {
 }
 
 /// Partial holds some demonstrations of exactly the four target subtasks; mixed holds none, yet
-/// every target subtask appears in its sequences (D4RL's dataset structure).
+/// every target subtask appears in its sequences (D4RL's dataset structure); all follow one order.
 #[test]
 fn demonstration_sequences_have_d4rls_structure() {
-    use tempdata::collect::kitchen::demo_sequence;
+    use tempdata::collect::kitchen::{demo_sequence, DEMO_ORDER};
     use tempdata::collect::KitchenCollectConfig;
     for variant in KitchenVariant::ALL {
         let cfg = KitchenCollectConfig::new(variant, 400, 0);
@@ -216,6 +216,8 @@ fn demonstration_sequences_have_d4rls_structure() {
         for t in tasks {
             assert!(seqs.iter().filter(|s| s.contains(&t)).count() > 100, "{} appears in the data", t.name());
         }
+        let rank = |e: &Element| DEMO_ORDER.iter().position(|x| x == e).unwrap();
+        assert!(seqs.iter().all(|s| s.windows(2).all(|w| rank(&w[0]) < rank(&w[1]))), "every sequence follows the fixed order");
         let order = |s: &Vec<Element>, e: Element| s.iter().position(|&x| x == e);
         assert!(
             seqs.iter().all(|s| !matches!((order(s, Element::HingeCabinet), order(s, Element::SlideCabinet)), (Some(h), Some(sl)) if h < sl)),
@@ -337,7 +339,7 @@ fn kitchen_data_and_evaluation_use_the_agents_view() {
 }
 
 /// The mixed task's four subtasks chained from reset by the scripts, without noise: all done,
-/// inside a budget that pins the scripts' pace (measured 354 steps; D4RL's limit is 280).
+/// still done at the end, inside a budget that pins the scripts' pace (measured 304 steps, over D4RL's 280-step limit by a little).
 #[test]
 fn the_scripts_chain_the_mixed_task_from_reset() {
     use tempdata::collect::kitchen_scripts::{run_script, Scripts};
@@ -354,7 +356,13 @@ fn the_scripts_chain_the_mixed_task_from_reset() {
     }
     let last = last.unwrap();
     assert!(last.terminated && last.completed == 4, "{last:?}");
-    assert!(steps <= 400, "{steps} steps for the four subtasks");
+    // Done once is not enough: no later script may knock an earlier element out of its goal
+    // (the kettle sits on the back burner, between the knobs and the light).
+    let q = env.data().qpos();
+    for e in KitchenVariant::Mixed.tasks() {
+        assert!(e.is_complete(q), "{} is {:.2} from its goal at the end", e.name(), e.distance(q));
+    }
+    assert!(steps <= 320, "{steps} steps for the four subtasks");
 }
 
 /// The kitchen cameras see the scene: the benchmark's 64x64 pixel view changes when the

@@ -34,8 +34,9 @@ pub struct CollectArgs {
     /// AntMaze: collection episodes of 1001 rows (D4RL files hold 999).
     #[arg(long, default_value_t = 999)]
     trajectories: usize,
-    /// Kitchen: scripted demonstrations of four subtasks each.
-    #[arg(long, default_value_t = 600)]
+    /// Kitchen: scripted demonstrations of four subtasks each (400 of ours hold about as many
+    /// rows as D4RL's 136,950).
+    #[arg(long, default_value_t = 400)]
     demos: usize,
     /// AntMaze: the low-level controller (actor weights from `tempdata expert train`).
     #[arg(long, default_value = DEFAULT_CONTROLLER)]
@@ -73,7 +74,7 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 600, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 400, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 

@@ -1,8 +1,8 @@
 //! `kitchen-{partial,mixed}` datasets from scripted demonstrations.
 //!
 //! D4RL's kitchen data are teleoperated demonstrations of four subtasks in a row. Ours are the
-//! subtask scripts of [`super::kitchen_scripts`] chained in varied orders, with Gaussian noise on
-//! every action, so the two datasets have D4RL's structure (benchmarks.md §2.3):
+//! subtask scripts of [`super::kitchen_scripts`] chained, four subtasks each in one fixed order
+//! ([`DEMO_ORDER`]), with Gaussian noise on every action, so the two datasets have D4RL's structure (benchmarks.md §2.3):
 //! - `partial`: a share of the demonstrations performs exactly the four target subtasks (in a
 //!   random order); the rest perform other four-subtask sequences;
 //! - `mixed`: no demonstration performs all four target subtasks; every target subtask appears
@@ -12,7 +12,7 @@
 //! `actions` (N, 9), Markovian `rewards` (the number of task elements satisfied in each state),
 //! `terminals` 1 on the last row of each demonstration; and `infos/qpos`, `infos/qvel`.
 
-use rand::seq::SliceRandom as _;
+use rand::seq::IndexedRandom as _;
 use rand::Rng as _;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
@@ -53,35 +53,38 @@ pub struct KitchenCollectStats {
     pub full_task_demos: usize,
 }
 
-/// The four subtasks demonstration `index` performs, in order.
+/// The order every demonstration does its subtasks in: the order D4RL's task names list them
+/// (microwave, kettle, bottom burner, top burner, light, slide, hinge), which also keeps the
+/// slide door ahead of the hinge door that would hang in front of its handle once open.
+///
+/// A fixed order makes the next subtask a function of the state and the goal (the first one
+/// the goal wants that is not done yet). With freely shuffled orders the first move from the
+/// reset pose is a seven-way choice that a goal cannot settle, and a unimodal policy trained
+/// on it averages the seven reaches into none.
+pub const DEMO_ORDER: [Element; 7] = [
+    Element::Microwave,
+    Element::Kettle,
+    Element::BottomBurner,
+    Element::TopBurner,
+    Element::LightSwitch,
+    Element::SlideCabinet,
+    Element::HingeCabinet,
+];
+
+/// The four subtasks demonstration `index` performs, in [`DEMO_ORDER`].
 pub fn demo_sequence(cfg: &KitchenCollectConfig, index: u64) -> Vec<Element> {
     let mut r = rng::stream(cfg.seed, "kitchen-sequence", index);
     let tasks = cfg.variant.tasks();
     loop {
-        let mut seq: Vec<Element> = if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) {
+        let chosen: Vec<Element> = if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) {
             tasks.to_vec()
         } else {
-            let mut all = Element::ALL.to_vec();
-            all.shuffle(&mut r);
-            all.truncate(4);
-            all
+            Element::ALL.choose_multiple(&mut r, 4).copied().collect()
         };
-        seq.shuffle(&mut r);
-        // An open hinge-cabinet door hangs in front of the slide door's handle: slide first.
-        let slide = seq.iter().position(|&e| e == Element::SlideCabinet);
-        let hinge = seq.iter().position(|&e| e == Element::HingeCabinet);
-        if let (Some(s), Some(h)) = (slide, hinge) {
-            if h < s {
-                seq.swap(s, h);
-            }
-        }
+        let seq: Vec<Element> = DEMO_ORDER.iter().copied().filter(|e| chosen.contains(e)).collect();
         let is_target_set = tasks.iter().all(|t| seq.contains(t));
         // Mixed never holds the whole target set; partial keeps it only in its target share.
-        let allowed = match cfg.variant {
-            KitchenVariant::Mixed => !is_target_set,
-            KitchenVariant::Partial => true,
-        };
-        if allowed {
+        if cfg.variant == KitchenVariant::Partial || !is_target_set {
             return seq;
         }
     }

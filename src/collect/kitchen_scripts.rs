@@ -19,11 +19,14 @@ const READY_TOL: f64 = 0.1;
 /// The pre-grasp point only needs to put the hand roughly in front of the handle.
 const APPROACH_TOL: f64 = 0.04;
 /// Steps of backing off after letting go (clears the handle before the next move).
-const RETREAT_STEPS: usize = 6;
+const RETREAT_STEPS: usize = 4;
 /// A joint-driven subtask stops this far short of its D4RL goal (well inside the 0.3 threshold,
 /// as a person stops once the door is clearly open).
-const DONE_MARGIN: f64 = 0.12;
+const DONE_MARGIN: f64 = 0.15;
 const CLOSED: f64 = 0.0;
+/// Steps with the fingers closing on a handle, and opening to let go.
+const GRASP_STEPS: usize = 4;
+const RELEASE_STEPS: usize = 3;
 
 /// When a phase is over.
 #[derive(Debug, Clone, Copy)]
@@ -110,11 +113,11 @@ fn swing_door(front: Matrix3<f64>, handle: &'static str, hinge: [f64; 2], index:
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
         }),
-        phase("grasp", Until::Steps(6), 6, move |env| {
+        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| {
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, handle), rot: facing(q), finger: CLOSED }
         }),
-        phase("wrap", Until::Steps(8), 8, move |env| {
+        phase("wrap", Until::Steps(5), 5, move |env| {
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, handle), rot: rz(wrap) * facing(q), finger: CLOSED }
         }),
@@ -123,7 +126,7 @@ fn swing_door(front: Matrix3<f64>, handle: &'static str, hinge: [f64; 2], index:
             let lead = if sign < 0.0 { (q - lead).max(open) } else { (q + lead).min(open) };
             GripTarget { pos: at_angle(env, lead), rot: rz(wrap) * facing(follow * lead), finger: CLOSED }
         }),
-        phase("release", Until::Steps(5), 5, move |env| {
+        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| {
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
         }),
@@ -144,18 +147,22 @@ fn turn_knob(front: Matrix3<f64>, knob: &'static str, index: usize, turn: f64, t
     vec![
         phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
         phase("reach", Until::Settled(0.012), 25, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: OPEN }),
-        phase("grasp", Until::Steps(8), 8, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: CLOSED }),
-        phase("turn", Until::Passed { index, value: turn + 0.03 }, 80, move |env| {
+        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: CLOSED }),
+        phase("turn", Until::Passed { index, value: KNOB_DONE }, 80, move |env| {
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, knob) + ahead, rot: twist((q - 0.3).max(turn)), finger: CLOSED }
         }),
-        phase("release", Until::Steps(5), 5, move |env| {
+        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| {
             let q = env.data().qpos()[index];
             GripTarget { pos: site(env, knob) + ahead, rot: twist(q), finger: OPEN }
         }),
         phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
     ]
 }
+
+/// Where a knob turn stops: 0.15 short of the bottom burner's goal (−0.88) and 0.19 of the top
+/// burner's (−0.92), inside the 0.3 threshold for both.
+const KNOB_DONE: f64 = -0.73;
 
 /// How far past the lever (−x, m) the hand aims while pushing it.
 const LIGHT_PUSH: f64 = 0.10;
@@ -165,7 +172,7 @@ fn flip_light(front: Matrix3<f64>) -> Vec<Phase> {
     let side = Vector3::new(0.045, 0.0, 0.0);
     vec![
         phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: site(env, "light_site") + side + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: CLOSED }),
-        phase("reach", Until::Settled(0.01), 30, move |env| GripTarget { pos: site(env, "light_site") + side, rot: front, finger: CLOSED }),
+        phase("reach", Until::Settled(0.01), 12, move |env| GripTarget { pos: site(env, "light_site") + side, rot: front, finger: CLOSED }),
         phase("push", Until::Passed { index: 17, value: -0.69 + DONE_MARGIN }, 80, move |env| {
             GripTarget { pos: site(env, "light_site") + side - Vector3::new(LIGHT_PUSH, 0.0, 0.0), rot: front, finger: CLOSED }
         }),
@@ -179,12 +186,12 @@ fn slide_cabinet(front: Matrix3<f64>) -> Vec<Phase> {
     vec![
         phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
         phase("reach", Until::Settled(0.012), 25, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
-        phase("grasp", Until::Steps(6), 6, move |env| GripTarget { pos: h(env), rot: front, finger: CLOSED }),
+        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| GripTarget { pos: h(env), rot: front, finger: CLOSED }),
         phase("slide", Until::Passed { index: 19, value: 0.37 - DONE_MARGIN }, 120, move |env| {
             let p = h(env);
             GripTarget { pos: Vector3::new((p.x + 0.08).min(0.312), p.y, p.z), rot: front, finger: CLOSED }
         }),
-        phase("release", Until::Steps(5), 5, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
+        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
         phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
     ]
 }
@@ -205,8 +212,11 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
         phase("carry", Until::Reached(0.03), 150, move |_| GripTarget { pos: goal_bar + lift, rot: rolled, finger: CLOSED }),
         // At the far burner the arm is near its reach: lower as far as it goes, then let go.
         phase("lower", Until::Steps(12), 12, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
-        phase("release", Until::Steps(6), 6, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
+        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
         phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.03), rot: rolled, finger: OPEN }),
+        // Up and back out of the kettle's way: the next subtask's joint-space move to its ready
+        // posture would otherwise sweep the hand through the kettle.
+        phase("clear", Until::Settled(0.03), 25, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, -0.3, 0.03), rot: rolled, finger: OPEN }),
     ]
 }
 
