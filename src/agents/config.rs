@@ -231,10 +231,14 @@ impl TrainConfig {
             c.gciql.expectile = 0.9;
             c.gciql.temperature = 3.0;
         }
-        if env.starts_with("kitchen") {
-            // HIQL/HILP/TempDATA train the kitchen for 500k updates.
+        let kitchen = env.starts_with("kitchen");
+        if kitchen {
+            // HIQL/HILP/TempDATA train the kitchen for 500k updates; HIQL's kitchen GC-IQL uses
+            // expectile 0.7 and β 1.
             c.steps = 500_000;
             c.tempdata.repr_steps = 500_000;
+            c.gciql.expectile = 0.7;
+            c.gciql.temperature = 1.0;
         }
         if agent != AgentKind::Tempdata {
             c.batch_size = 1024;
@@ -248,8 +252,10 @@ impl TrainConfig {
             if agent == AgentKind::Tempdata {
                 c.steps = 15_000;
             }
-            c.gciql.expectile = 0.9;
-            c.gciql.temperature = 3.0;
+            if !kitchen {
+                c.gciql.expectile = 0.9;
+                c.gciql.temperature = 3.0;
+            }
             if antmaze {
                 c.steps = 20_000;
                 c.tempdata.repr_steps = 20_000;
@@ -347,6 +353,18 @@ mod tests {
         assert_eq!(c.env, "antmaze-umaze");
         assert!(c.apply_overrides(&["tempdata.rollout_lenght=5".into()]).unwrap_err().contains("rollout_lenght"));
         assert!(c.apply_overrides(&["steps=many".into()]).is_err());
+    }
+
+    /// HIQL's GC-IQL values per family (algorithm.md): kitchen 0.7 / β 1 at every preset size,
+    /// antmaze-large 0.9 / β 3.
+    #[test]
+    fn presets_carry_each_familys_gciql_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            let k = TrainConfig::preset(preset, AgentKind::Gciql, "kitchen-mixed");
+            assert_eq!((k.gciql.expectile, k.gciql.temperature), (0.7, 1.0), "{preset:?}");
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
+        assert_eq!((a.gciql.expectile, a.gciql.temperature), (0.9, 3.0));
     }
 
     #[test]
