@@ -214,8 +214,8 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
         phase("lower", Until::Steps(12), 12, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
         phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
         phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.03), rot: rolled, finger: OPEN }),
-        // Up and back out of the kettle's way: the next subtask's joint-space move to its ready
-        // posture would otherwise sweep the hand through the kettle.
+        // Back out of the kettle's way: the next subtask's joint-space move to its ready posture
+        // would otherwise sweep the hand through the kettle.
         phase("clear", Until::Settled(0.03), 25, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, -0.3, 0.03), rot: rolled, finger: OPEN }),
     ]
 }
