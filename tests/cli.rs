@@ -110,4 +110,23 @@ fn kitchen_collection_writes_a_demonstration_file() {
     let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(s["obs_dim"], 60);
     assert_eq!(s["trajectories"], 1);
+    assert!(s["pixels"].is_null());
+
+    // The pixel dataset: the same rows, each rendered from its observation.
+    let rendered = dir.path().join("visual.hdf5");
+    let r = rendered.to_str().unwrap();
+    let o = tempdata(&["dataset", "render", f, "--env", "kitchen-partial", "--camera", "sideways", "--out", r]);
+    assert_eq!(o.status.code(), Some(2), "a bad camera is bad usage: {}", stderr(&o));
+    assert!(stderr(&o).contains("sideways"), "{}", stderr(&o));
+    assert!(!rendered.exists(), "a refused render must not leave a file");
+    let o = tempdata(&["dataset", "render", f, "--env", "kitchen-partial", "--side", "16", "--out", r]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = tempdata(&["dataset", "info", r, "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["pixels"], serde_json::json!([16, 16, 3]));
+    assert_eq!(v["rows"], s["rows"]);
+    let px = tempdata::data::D4rlFile::read(&rendered).unwrap().pixels.unwrap();
+    let (first, last) = (px.image(0), px.image(px.rows - 1));
+    let changed = first.iter().zip(last).filter(|(a, b)| a != b).count();
+    assert!(changed > 10, "the first and last frames of a demonstration differ in only {changed} bytes");
 }

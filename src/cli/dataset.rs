@@ -1,4 +1,5 @@
 //! `tempdata dataset info`: summarise a D4RL file and check it against an environment.
+//! `tempdata dataset render`: add rendered pixel observations to a state dataset.
 
 use std::path::PathBuf;
 
@@ -7,6 +8,9 @@ use clap::{Args, Subcommand};
 
 use tempdata::data::{D4rlFile, Dataset, Summary};
 use tempdata::envs::EnvFactory;
+use tempdata::render::pixels::{render_dataset, CameraChoice, DEFAULT_PIXEL_SIDE};
+
+use super::{progress, UsageError};
 
 #[derive(Debug, Subcommand)]
 pub enum DatasetCommand {
@@ -14,6 +18,37 @@ pub enum DatasetCommand {
     /// the file fits that environment and how much of its maze it covers. Exits with 3 if the
     /// file is malformed or does not fit the environment.
     Info(InfoArgs),
+    /// Render every observation of a state dataset to an RGB image and write a copy of the file
+    /// with them (`pixels`, (N, SIDE, SIDE, 3) uint8). Each row's simulator state is its
+    /// observation with zero velocities, as HILP's `dataset_render.py` sets it. The default camera
+    /// is the visual benchmark's: for the kitchen, distance 1.86, lookat (−0.3, 0.5, 2.0), azimuth 90,
+    /// elevation −60.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The state dataset (D4RL HDF5 layout).
+    file: PathBuf,
+    /// The environment whose scene is rendered.
+    #[arg(long)]
+    env: String,
+    /// Where the copy with pixels goes (written to a temporary file, then renamed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Side of the square images.
+    #[arg(long, default_value_t = DEFAULT_PIXEL_SIDE)]
+    side: usize,
+    /// Camera: follow (the visual benchmark's observation camera), overview, fixed:NAME or
+    /// free:x,y,z,distance,azimuth,elevation.
+    #[arg(long, default_value = "follow")]
+    camera: String,
+    /// Worker threads (default: all cores; one renderer each).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -37,7 +72,38 @@ impl InfoArgs {
 pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {
         DatasetCommand::Info(a) => info(a),
+        DatasetCommand::Render(a) => render(a),
     }
+}
+
+fn render(args: RenderArgs) -> anyhow::Result<()> {
+    let camera = CameraChoice::parse(&args.camera).map_err(UsageError)?;
+    if !(8..=1024).contains(&args.side) {
+        return Err(UsageError(format!("--side {}: the image side must be 8..=1024", args.side)).into());
+    }
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
+    }
+    let factory = EnvFactory::new(&args.env)?;
+    let mut file = D4rlFile::read(&args.file)?;
+    let obs_dim = file.observations.cols;
+    let want = factory.spec().obs_dim;
+    if obs_dim < want {
+        anyhow::bail!(tempdata::data::DataError::EnvMismatch {
+            path: args.file.clone(),
+            env: factory.spec().name.clone(),
+            what: format!("observations have {obs_dim} columns, the scene needs at least {want} to set its state"),
+        });
+    }
+    let started = std::time::Instant::now();
+    let bar = progress::bar(file.len() as u64, "render", args.quiet);
+    file.pixels = Some(render_dataset(&factory, &file, &camera, args.side, &|n| bar.inc(n)).context("rendering")?);
+    bar.finish_and_clear();
+    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    if !args.quiet {
+        eprintln!("rendered {} rows at {}x{} into {} in {:.1} s", file.len(), args.side, args.side, args.out.display(), started.elapsed().as_secs_f64());
+    }
+    Ok(())
 }
 
 fn info(args: InfoArgs) -> anyhow::Result<()> {
@@ -83,6 +149,10 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
     }
     println!("infos/goal     {}", if s.has_goals { "yes" } else { "no" });
     println!("infos/qpos,qvel {}", if s.has_sim_state { "yes" } else { "no" });
+    match s.pixels {
+        Some([h, w, c]) => println!("pixels         {h}x{w}x{c} uint8 per row"),
+        None => println!("pixels         no"),
+    }
     if !s.extra_keys.is_empty() {
         println!("other keys     {}", s.extra_keys.join(", "));
     }

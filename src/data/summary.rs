@@ -26,6 +26,8 @@ pub struct Summary {
     pub timeouts: Option<usize>,
     pub has_goals: bool,
     pub has_sim_state: bool,
+    /// `[height, width, 3]` of the rendered `pixels`, when the file has them.
+    pub pixels: Option<[usize; 3]>,
     pub extra_keys: Vec<String>,
     pub skipped_keys: Vec<String>,
     pub env: Option<EnvCheck>,
@@ -77,6 +79,7 @@ impl Summary {
             timeouts: file.timeouts.as_ref().map(|t| t.iter().filter(|&&x| x).count()),
             has_goals: file.goals.is_some(),
             has_sim_state: file.qpos.is_some() && file.qvel.is_some(),
+            pixels: file.pixels.as_ref().map(|p| [p.height, p.width, 3]),
             extra_keys: file.extra.iter().map(|x| x.key.clone()).collect(),
             skipped_keys: file.skipped_keys.clone(),
             env: None,

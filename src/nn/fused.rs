@@ -44,7 +44,7 @@ pub fn fast_tanh(x: f32) -> f32 {
 
 /// tanh-approximate GELU and its derivative.
 #[inline(always)]
-fn gelu_and_grad(h: f32) -> (f32, f32) {
+pub(super) fn gelu_and_grad(h: f32) -> (f32, f32) {
     let u = GELU_C * (h + GELU_K * h * h * h);
     let t = fast_tanh(u);
     let du = GELU_C * (1.0 + 3.0 * GELU_K * h * h);

@@ -39,6 +39,13 @@ impl Dense {
         Ok(Dense { name: name.into(), weight, bias })
     }
 
+    /// A layer with flax's default init (variance 1/fan_in, [`ParamStore::fan_in_weight`]).
+    pub fn new_fan_in(store: &mut ParamStore, name: &str, input: usize, output: usize) -> candle_core::Result<Dense> {
+        let weight = store.fan_in_weight(&format!("{name}.weight"), input, output)?;
+        let bias = store.constant(&format!("{name}.bias"), output, 0.0)?;
+        Ok(Dense { name: name.into(), weight, bias })
+    }
+
     /// # Shapes
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {

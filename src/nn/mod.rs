@@ -7,16 +7,20 @@
 //! name. The device is a parameter everywhere: CPU now, CUDA later.
 
 mod adam;
+mod conv;
 mod fused;
 mod gaussian;
 mod inplace;
 mod simd;
 mod layers;
+mod patches;
 mod store;
 
 pub use adam::{Adam, AdamConfig};
+pub use conv::{EncoderKind, ImageShape, PixelEncoder};
 pub use fused::bias_gelu_layer_norm;
 pub use gaussian::GaussianHead;
+pub use patches::{bias_gelu, patches, Window};
 pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
 pub use store::{load_targets, polyak_update, ParamStore};
 

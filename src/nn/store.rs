@@ -59,6 +59,14 @@ impl ParamStore {
         self.add(name, values, &[fan_in, fan_out])
     }
 
+    /// A weight matrix (in, out) with flax's default `lecun_normal` variance, 1/fan_in, drawn
+    /// uniform (±sqrt(3/fan_in)): the init of the reference's convolutions and encoder Dense.
+    pub fn fan_in_weight(&mut self, name: &str, fan_in: usize, fan_out: usize) -> Result<Var, candle_core::Error> {
+        let limit = (3.0 / fan_in as f64).sqrt();
+        let values = (0..fan_in * fan_out).map(|_| self.rng.random_range(-limit..limit) as f32).collect();
+        self.add(name, values, &[fan_in, fan_out])
+    }
+
     /// A vector filled with `value` (biases 0, LayerNorm scales 1, log-stds 0).
     pub fn constant(&mut self, name: &str, len: usize, value: f32) -> Result<Var, candle_core::Error> {
         self.add(name, vec![value; len], &[len])
