@@ -17,16 +17,18 @@ fn stderr(o: &Output) -> String {
 fn envs_lists_every_environment() {
     let o = tempdata(&["envs"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for name in ["pointmaze-umaze", "pointmaze-large", "antmaze-umaze", "antmaze-ultra", "kitchen-partial", "kitchen-mixed"] {
+    for name in ["pointmaze-umaze", "pointmaze-large", "antmaze-umaze", "antmaze-ultra", "kitchen-partial", "kitchen-mixed", "visual-kitchen-mixed"] {
         assert!(stdout(&o).contains(name), "{name} missing:\n{}", stdout(&o));
     }
     let o = tempdata(&["envs", "--json"]);
     let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 9);
+    assert_eq!(rows.as_array().unwrap().len(), 11);
     assert_eq!(rows[3]["name"], "antmaze-umaze");
     assert_eq!(rows[3]["obs_dim"], 29);
     assert_eq!(rows[8]["name"], "kitchen-mixed");
     assert_eq!((rows[8]["obs_dim"].as_u64(), rows[8]["maze_cells"].as_str()), (Some(30), Some("-")));
+    assert!(rows[8]["pixels"].is_null());
+    assert_eq!((rows[10]["name"].as_str(), rows[10]["pixels"].as_u64()), (Some("visual-kitchen-mixed"), Some(64)));
 }
 
 #[test]

@@ -386,3 +386,49 @@ fn the_pixel_camera_sees_the_microwave_door() {
     let changed = a.rgb.chunks(3).zip(b.rgb.chunks(3)).filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 30)).count();
     assert!(changed > 40, "only {changed} pixels changed when the door opened");
 }
+
+/// `visual-kitchen-*`: the same env and files, seen as 64×64 renders. The goal image shows HILP's
+/// fixed robot pose with the task's object goals (so the open microwave), and an evaluation hands
+/// the policy images of that size, which change as the arm moves.
+#[test]
+fn the_pixel_benchmark_observes_renders_and_a_goal_image() {
+    use tempdata::data::Matrix;
+    use tempdata::envs::EnvFactory;
+    use tempdata::render::pixels::PixelView;
+
+    let factory = EnvFactory::new("visual-kitchen-mixed-v0").unwrap();
+    assert_eq!(factory.spec().name, "visual-kitchen-mixed");
+    assert_eq!(factory.spec().pixels, Some(64));
+    assert_eq!(factory.spec().dataset_obs_dim, 60, "the pixel benchmark reads the state files' layout");
+    let mut env = factory.make().unwrap();
+    env.reset(3);
+    let goal = env.goal_observation(Some(&[0.5; 30]));
+    assert!((goal[0] - -2.340_378).abs() < 1e-5, "the goal's robot pose is HILP's fixed one, not the reference: {}", goal[0]);
+    assert!((goal[22] - -0.75).abs() < 1e-6, "the microwave goal is in the goal state");
+
+    let view = PixelView::of(&factory).unwrap().expect("a pixel benchmark has a view");
+    assert_eq!(view.len(), 64 * 64 * 3);
+    let reset = view.observe(env.as_ref()).unwrap();
+    let goal_image = view.goal(env.as_ref(), None).unwrap();
+    assert!(reset.iter().all(|&v| (0.0..=255.0).contains(&v)));
+    let differ = reset.iter().zip(&goal_image).filter(|(a, b)| (*a - *b).abs() > 30.0).count();
+    assert!(differ > 100, "the goal image differs from the reset image in only {differ} values");
+    assert!(PixelView::of(&EnvFactory::new("kitchen-mixed").unwrap()).unwrap().is_none());
+
+    // An evaluation feeds images: the policy checks the widths and how the frames change.
+    let mut first: Option<Vec<f32>> = None;
+    let mut moved = 0usize;
+    let mut policy = |obs: &Matrix, goals: &Matrix| -> Result<Matrix, String> {
+        assert_eq!((obs.cols, goals.cols), (64 * 64 * 3, 64 * 64 * 3));
+        let now = obs.row(0).to_vec();
+        if let Some(f) = &first {
+            moved = moved.max(f.iter().zip(&now).filter(|(a, b)| (*a - *b).abs() > 30.0).count());
+        }
+        first.get_or_insert(now);
+        Ok(Matrix::new(obs.rows, 9, vec![0.6; obs.rows * 9]))
+    };
+    let summary = tempdata::eval::evaluate(&factory, &mut policy, None, 2, 0).unwrap();
+    assert_eq!(summary.env, "visual-kitchen-mixed");
+    assert_eq!(summary.subtasks.as_ref().map(|s| s.len()), Some(2));
+    assert!(moved > 50, "the observed frames never changed as the arm moved ({moved} values)");
+}

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::data::GoalMix;
+use crate::nn::EncoderKind;
 
 /// Which agent to train.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -58,6 +59,12 @@ pub struct TrainConfig {
     pub checkpoint_interval: u64,
     /// Updates between metric rows.
     pub log_interval: u64,
+    /// Pixel benchmarks: the encoder in front of every network (`conv`, the reference
+    /// VisualEncoder; `impala_small`, HILP's). `none`: state observations.
+    #[serde(with = "encoder_name")]
+    pub encoder: Option<EncoderKind>,
+    /// Pixel benchmarks: probability per batch of the random-crop augmentation (HILP 0.5).
+    pub p_aug: f64,
     pub gciql: GcIqlConfig,
     pub tempdata: TempdataConfig,
 }
@@ -193,8 +200,39 @@ impl Default for TrainConfig {
             eval_episodes: 50,
             checkpoint_interval: 50_000,
             log_interval: 1_000,
+            encoder: None,
+            p_aug: 0.0,
             gciql: GcIqlConfig::default(),
             tempdata: TempdataConfig::default(),
+        }
+    }
+}
+
+/// `encoder` as a TOML string, `none` for state observations (TOML has no null, and `--set`
+/// can only set keys that the written configuration has).
+mod encoder_name {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::nn::EncoderKind;
+
+    pub fn serialize<S: Serializer>(v: &Option<EncoderKind>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(k) => k.serialize(s),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<EncoderKind>, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Named {
+            Kind(EncoderKind),
+            Other(String),
+        }
+        match Named::deserialize(d)? {
+            Named::Kind(k) => Ok(Some(k)),
+            Named::Other(s) if s == "none" => Ok(None),
+            Named::Other(s) => Err(serde::de::Error::custom(format!("unknown encoder {s:?}: expected none, conv or impala_small"))),
         }
     }
 }
@@ -231,7 +269,12 @@ impl TrainConfig {
             c.gciql.expectile = 0.9;
             c.gciql.temperature = 3.0;
         }
-        let kitchen = env.starts_with("kitchen");
+        let kitchen = env.contains("kitchen");
+        if env.starts_with("visual-") {
+            // HILP's visual-kitchen settings: IMPALA-small, random crops with p 0.5, batch 256.
+            c.encoder = Some(EncoderKind::ImpalaSmall);
+            c.p_aug = 0.5;
+        }
         if kitchen {
             // HIQL/HILP/TempDATA train the kitchen for 500k updates; HIQL's kitchen GC-IQL uses
             // expectile 0.7 and β 1.
@@ -241,7 +284,7 @@ impl TrainConfig {
             c.gciql.temperature = 1.0;
         }
         if agent != AgentKind::Tempdata {
-            c.batch_size = 1024;
+            c.batch_size = if c.encoder.is_some() { 256 } else { 1024 };
             c.actor_hidden = vec![256, 256];
         }
         if preset == Preset::Quick {
@@ -294,7 +337,7 @@ impl TrainConfig {
     /// Checks values that would make training meaningless or crash.
     pub fn validate(&self) -> Result<(), String> {
         let t = &self.tempdata;
-        let checks: [(bool, String); 9] = [
+        let checks: [(bool, String); 10] = [
             (self.batch_size > 0, "batch_size must be positive".into()),
             (self.steps > 0, "steps must be positive".into()),
             (self.lr > 0.0 && self.lr.is_finite(), format!("lr must be positive, got {}", self.lr)),
@@ -304,6 +347,7 @@ impl TrainConfig {
             (t.rollout_length > 0 && (0.0..=1.0).contains(&t.rollout_percent), "rollout_length must be positive and rollout_percent in [0, 1]".into()),
             (t.skill_dim > 0, "skill_dim must be positive".into()),
             (self.eval_episodes > 0, "eval_episodes must be positive".into()),
+            ((0.0..=1.0).contains(&self.p_aug), format!("p_aug must be in [0, 1], got {}", self.p_aug)),
         ];
         if let Some((_, msg)) = checks.iter().find(|(ok, _)| !ok) {
             return Err(msg.clone());
@@ -365,6 +409,26 @@ mod tests {
         }
         let a = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
         assert_eq!((a.gciql.expectile, a.gciql.temperature), (0.9, 3.0));
+    }
+
+    /// The pixel Kitchen takes HILP's visual settings; `encoder` is a TOML string that `--set`
+    /// can change or clear, and a wrong name is refused by name.
+    #[test]
+    fn pixel_presets_name_their_encoder() {
+        let mut v = TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "visual-kitchen-mixed");
+        assert_eq!((v.encoder, v.p_aug, v.batch_size), (Some(EncoderKind::ImpalaSmall), 0.5, 256));
+        assert_eq!((v.gciql.expectile, v.steps), (0.7, 500_000), "the kitchen's values carry over");
+        assert_eq!(TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder, None);
+        let text = toml::to_string(&v).unwrap();
+        assert!(text.contains("encoder = \"impala_small\""), "{text}");
+        assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), v);
+        v.apply_overrides(&["encoder=conv".into()]).unwrap();
+        assert_eq!(v.encoder, Some(EncoderKind::Conv));
+        v.apply_overrides(&["encoder=none".into()]).unwrap();
+        assert_eq!(v.encoder, None);
+        assert!(toml::to_string(&v).unwrap().contains("encoder = \"none\""));
+        let err = v.apply_overrides(&["encoder=resnet".into()]).unwrap_err();
+        assert!(err.contains("resnet"), "{err}");
     }
 
     #[test]

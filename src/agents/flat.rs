@@ -7,6 +7,11 @@
 //!
 //! The actor's goal g_a is a uniform future state of the trajectory (random with probability
 //! `actor_p_randomgoal`); the value's goal comes from the geometric / random / current mix.
+//!
+//! On pixel benchmarks each network (the actor, each value member) has its own encoder in
+//! front. Its input is the observation image and the goal image stacked as six channels, the way
+//! HIQL concatenates observation and goal on the last axis before its encoder. Every sample's
+//! images share one random-crop offset.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -17,8 +22,8 @@ use candle_core::{Device, Tensor, D};
 use super::config::{AgentKind, GcIqlConfig, TrainConfig};
 use super::losses::{awr_weight, expectile_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
-use crate::data::{sample_goal_batch, Dataset, Matrix};
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
+use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelEncoder};
 use crate::rng;
 
 /// GC-IQL or GCBC.
@@ -35,19 +40,40 @@ pub struct FlatAgent {
     values: Vec<Mlp>,
     target: HashMap<String, Tensor>,
     actor: GaussianHead,
+    /// Pixel benchmarks: the encoders of the value members and of the actor.
+    encoders: Option<Encoders>,
+    p_aug: f64,
     opt: Adam,
+}
+
+struct Encoders {
+    image: ImageShape,
+    values: Vec<PixelEncoder>,
+    actor: PixelEncoder,
 }
 
 impl FlatAgent {
     pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<FlatAgent> {
         let (o, a) = (data.obs_dim(), data.act_dim());
         let mut store = ParamStore::new(device.clone(), cfg.seed);
-        let values = if cfg.agent == AgentKind::Gciql {
-            (0..2).map(|i| Mlp::new(&mut store, &format!("value{i}"), MlpConfig::layer_norm(2 * o, &cfg.value_hidden, 1))).collect::<candle_core::Result<_>>()?
-        } else {
-            Vec::new()
+        let members = if cfg.agent == AgentKind::Gciql { 2 } else { 0 };
+        let encoders = match cfg.encoder {
+            None => None,
+            Some(kind) => {
+                let frames = data.frames.as_ref().ok_or_else(|| {
+                    candle_core::Error::Msg(format!("encoder {kind:?} needs rendered observations, and the dataset has no `pixels`: render them with `tempdata dataset render`"))
+                })?;
+                let p = &frames.pixels;
+                // Observation and goal images side by side as channels.
+                let pair = ImageShape { height: p.height, width: p.width, channels: 6 };
+                let values = (0..members).map(|i| PixelEncoder::new(&mut store, &format!("value{i}.encoder"), kind, pair, 0)).collect::<candle_core::Result<_>>()?;
+                let actor = PixelEncoder::new(&mut store, "actor.encoder", kind, pair, 0)?;
+                Some(Encoders { image: ImageShape { channels: 3, ..pair }, values, actor })
+            }
         };
-        let actor = GaussianHead::new(&mut store, "actor", 2 * o, &cfg.actor_hidden, a, -5.0)?;
+        let value_in = encoders.as_ref().map_or(2 * o, |e| e.actor.output_dim());
+        let values: Vec<Mlp> = (0..members).map(|i| Mlp::new(&mut store, &format!("value{i}"), MlpConfig::layer_norm(value_in, &cfg.value_hidden, 1))).collect::<candle_core::Result<_>>()?;
+        let actor = GaussianHead::new(&mut store, "actor", value_in, &cfg.actor_hidden, a, -5.0)?;
         let mut target = HashMap::new();
         for i in 0..values.len() {
             target.extend(store.snapshot(&format!("value{i}"))?);
@@ -66,8 +92,53 @@ impl FlatAgent {
             values,
             target,
             actor,
+            encoders,
+            p_aug: cfg.p_aug,
             opt,
         })
+    }
+
+    /// The network input for observations `s` and goals `g`: their concatenation, or on pixels
+    /// the two images stacked as six channels (row-major HWC, so a channel concat per pixel).
+    fn join(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => Tensor::cat(&[s, g], D::Minus1),
+            Some(e) => {
+                let (b, im) = (s.dim(0)?, e.image);
+                let hw = (b, im.height, im.width, 3);
+                Tensor::cat(&[&s.reshape(hw)?, &g.reshape(hw)?], D::Minus1)?.reshape((b, im.height * im.width * 6))
+            }
+        }
+    }
+
+    /// Value member `i`'s input features (its encoder's output on pixels).
+    fn value_features(&self, i: usize, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+        match (&self.encoders, params) {
+            (None, _) => Ok(x.clone()),
+            (Some(e), None) => e.values[i].forward(x, None),
+            (Some(e), Some(p)) => e.values[i].forward_with(x, None, p),
+        }
+    }
+
+    fn actor_features(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => Ok(x.clone()),
+            Some(e) => e.actor.forward(x, None),
+        }
+    }
+
+    /// The batch's observations, next observations, value goals and actor goals as tensors:
+    /// state rows, or on pixels the images (one crop offset per sample, with probability `p_aug`
+    /// per batch).
+    fn batch_inputs(&self, b: &GoalBatch, step: u64) -> candle_core::Result<[Tensor; 4]> {
+        let dev = &self.device;
+        let Some(frames) = self.data.frames.as_ref().filter(|_| self.encoders.is_some()) else {
+            return Ok([to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.goals, dev)?, to_tensor(&b.actor_goals, dev)?]);
+        };
+        let shifts = crop_shifts(self.p_aug, b.indices.len(), &mut rng::stream(self.seed, "crop", step));
+        let rows = |idx: &[usize], next: bool| -> Vec<u32> { idx.iter().map(|&i| if next { frames.next_rows[i] } else { frames.obs_rows[i] }).collect() };
+        let gather = |r: Vec<u32>| to_tensor(&frames.gather(&r, shifts.as_deref()), dev);
+        Ok([gather(rows(&b.indices, false))?, gather(rows(&b.indices, true))?, gather(rows(&b.goal_indices, false))?, gather(rows(&b.actor_goal_indices, false))?])
     }
 
     /// V_i(s, g) for each member, online (`target = None`) or from the target copy.
@@ -75,10 +146,14 @@ impl FlatAgent {
     /// # Shapes
     /// `s, g: (batch, obs_dim)` → per member `(batch)`.
     fn value(&self, s: &Tensor, g: &Tensor, target: bool) -> candle_core::Result<Vec<Tensor>> {
-        let x = Tensor::cat(&[s, g], D::Minus1)?;
+        let x = self.join(s, g)?;
         self.values
             .iter()
-            .map(|v| if target { v.forward_with(&x, &self.target) } else { v.forward(&x) }?.squeeze(D::Minus1))
+            .enumerate()
+            .map(|(i, v)| {
+                let out = if target { v.forward_with(&self.value_features(i, &x, Some(&self.target))?, &self.target) } else { v.forward(&self.value_features(i, &x, None)?) };
+                out?.squeeze(D::Minus1)
+            })
             .collect()
     }
 }
@@ -96,14 +171,13 @@ impl Agent for FlatAgent {
         let mut r = rng::stream(self.seed, "batch", step);
         let b = sample_goal_batch(&self.data, &self.cfg.goals, self.cfg.actor_p_randomgoal, self.batch_size, &mut r);
         let dev = &self.device;
-        let (s, s2, a) = (to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.actions, dev)?);
-        let ga = to_tensor(&b.actor_goals, dev)?;
+        let [s, s2, g, ga] = self.batch_inputs(&b, step)?;
+        let a = to_tensor(&b.actions, dev)?;
         let mut metrics = Metrics::new();
 
-        let actor_in = Tensor::cat(&[&s, &ga], D::Minus1)?;
+        let actor_in = self.actor_features(&self.join(&s, &ga)?)?;
         let log_prob = self.actor.log_prob(&actor_in, &a)?;
         let total = if self.kind == AgentKind::Gciql {
-            let g = to_tensor(&b.goals, dev)?;
             let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
             let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
             let reward = success.affine(1.0, -1.0)?; // −1 until the goal
@@ -126,10 +200,10 @@ impl Agent for FlatAgent {
             // The actor's advantage from the current value, as a constant: a graph-free forward
             // over the stacked rows [(s′, g_a); (s, g_a)].
             let current: HashMap<String, Tensor> = (0..2).flat_map(|i| self.store.detached(&format!("value{i}"))).collect();
-            let x = Tensor::cat(&[&Tensor::cat(&[&s2, &ga], D::Minus1)?, &Tensor::cat(&[&s, &ga], D::Minus1)?], 0)?;
+            let x = Tensor::cat(&[&self.join(&s2, &ga)?, &self.join(&s, &ga)?], 0)?;
             let mut adv_a = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
-            for v in &self.values {
-                let out = v.forward_with(&x, &current)?.squeeze(D::Minus1)?;
+            for (i, v) in self.values.iter().enumerate() {
+                let out = v.forward_with(&self.value_features(i, &x, Some(&current))?, &current)?.squeeze(D::Minus1)?;
                 adv_a = (adv_a + (out.narrow(0, 0, bsz)? - out.narrow(0, bsz, bsz)?)?)?;
             }
             let adv_a = (adv_a * 0.5)?;
@@ -153,7 +227,7 @@ impl Agent for FlatAgent {
     }
 
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
-        let x = Tensor::cat(&[to_tensor(obs, &self.device)?, to_tensor(goals, &self.device)?], D::Minus1)?;
+        let x = self.actor_features(&self.join(&to_tensor(obs, &self.device)?, &to_tensor(goals, &self.device)?)?)?;
         to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
     }
 

@@ -63,7 +63,8 @@ pub struct CollectArgs {
     #[arg(long, value_name = "SIDE")]
     pixels: Option<usize>,
     /// Camera of the pixel observations: overview, follow, fixed:NAME or
-    /// free:x,y,z,distance,azimuth,elevation.
+    /// free:x,y,z,distance,azimuth,elevation. `visual-kitchen-*` uses the pixel benchmark's camera
+    /// (`follow`) unless another is named.
     #[arg(long, default_value = "overview")]
     pixel_camera: String,
     /// No progress bar or summary.
@@ -85,7 +86,8 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     let variant = match EnvId::parse(&args.env)? {
         EnvId::Point(v) => v,
         EnvId::Ant(v) => return collect_ant(&args, v),
-        EnvId::Kitchen(v) => return collect_kitchen_demos(&args, v),
+        EnvId::Kitchen(v) => return collect_kitchen_demos(&args, v, false),
+        EnvId::VisualKitchen(v) => return collect_kitchen_demos(&args, v, true),
     };
     if args.steps < 2 {
         return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
@@ -128,13 +130,17 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant) -> anyhow::Result<()> {
+/// Kitchen demonstrations; `visual` (or `--pixels`) also renders every row, by default with the
+/// pixel benchmark's camera at 64×64.
+fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant, visual: bool) -> anyhow::Result<()> {
     if args.demos == 0 {
         return Err(UsageError("--demos must be at least 1".into()).into());
     }
-    if args.pixels.is_some() {
-        return Err(UsageError("--pixels is not available for the kitchen yet".into()).into());
+    let side = args.pixels.or(visual.then_some(tempdata::envs::kitchen::VISUAL_SIDE));
+    if let Some(side) = side.filter(|s| !(8..=1024).contains(s)) {
+        return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
     }
+    let camera = if visual && args.pixel_camera == "overview" { CameraChoice::Preset(tempdata::render::View::Follow) } else { CameraChoice::parse(&args.pixel_camera).map_err(UsageError)? };
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
@@ -144,8 +150,14 @@ fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant) -> anyhow:
     }
     let started = Instant::now();
     let bar = progress::bar(args.demos as u64, "collect", args.quiet);
-    let (file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
+    let (mut file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
+    if let Some(side) = side {
+        let factory = EnvFactory::from_id(EnvId::Kitchen(variant))?;
+        let bar = progress::bar(file.len() as u64, "render", args.quiet);
+        file.pixels = Some(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?);
+        bar.finish_and_clear();
+    }
     file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
         eprintln!(

@@ -23,6 +23,9 @@ struct EnvRow {
     max_episode_steps: usize,
     success_radius: f64,
     maze_cells: String,
+    /// Pixel benchmarks: the side of the square RGB observations (`obs_dim` is then the state the
+    /// images are rendered from).
+    pixels: Option<usize>,
 }
 
 pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
@@ -42,19 +45,20 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             max_episode_steps: s.max_episode_steps,
             success_radius: s.success_radius,
             maze_cells: maze,
+            pixels: s.pixels,
         });
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
     }
-    println!("{:<18} {:<26} {:>4} {:>4} {:>8} {:>6} {:>7} {:>6}", "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze");
+    println!("{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}", "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze");
     for r in rows {
         println!(
-            "{:<18} {:<26} {:>4} {:>4} {:>8} {:>6} {:>7} {:>6}",
+            "{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
             r.name,
             r.d4rl_id,
-            r.obs_dim,
+            r.pixels.map_or(r.obs_dim.to_string(), |p| format!("{p}x{p}x3")),
             r.act_dim,
             format!("[{},{}]", r.action_low, r.action_high),
             r.max_episode_steps,

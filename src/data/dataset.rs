@@ -8,7 +8,10 @@
 
 use std::ops::Range;
 
+use std::sync::Arc;
+
 use super::d4rl::D4rlFile;
+use super::frames::Frames;
 use super::matrix::Matrix;
 
 /// Observation jump (L2) above which two consecutive transitions belong to different trajectories.
@@ -27,6 +30,8 @@ pub struct Dataset {
     pub dones: Vec<bool>,
     /// `infos/goal` of each transition, when the file has it.
     pub goals: Option<Matrix>,
+    /// The rendered images of each transition's observations, when the file has `pixels`.
+    pub frames: Option<Frames>,
     /// Index of each transition's trajectory in `trajectories`.
     traj_index: Vec<u32>,
     trajectories: Vec<Range<usize>>,
@@ -59,7 +64,13 @@ impl Dataset {
         let dones: Vec<bool> = (0..m)
             .map(|i| i + 1 == m || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS)
             .collect();
-        Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals)
+        let mut out = Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals);
+        out.frames = file.pixels.as_ref().map(|p| Frames {
+            pixels: Arc::new(p.clone()),
+            obs_rows: keep.iter().map(|&i| i as u32).collect(),
+            next_rows: keep.iter().map(|&i| i as u32 + 1).collect(),
+        });
+        out
     }
 
     /// Builds a dataset from transitions whose trajectory ends are already known.
@@ -85,7 +96,7 @@ impl Dataset {
         if start < dones.len() {
             trajectories.push(start..dones.len());
         }
-        Dataset { observations, next_observations, actions, rewards, terminals, dones, goals, traj_index, trajectories }
+        Dataset { observations, next_observations, actions, rewards, terminals, dones, goals, frames: None, traj_index, trajectories }
     }
 
     /// HIQL's `get_dataset(filter_terminals=True)` (used for the kitchen): drops every transition
@@ -101,7 +112,7 @@ impl Dataset {
             out
         };
         let dones = keep.iter().map(|&i| self.dones[i] || (i + 1 < n && self.terminals[i + 1])).collect();
-        Dataset::assemble(
+        let mut out = Dataset::assemble(
             pick(&self.observations),
             pick(&self.next_observations),
             pick(&self.actions),
@@ -109,7 +120,9 @@ impl Dataset {
             vec![false; keep.len()],
             dones,
             self.goals.as_ref().map(pick),
-        )
+        );
+        out.frames = self.frames.as_ref().map(|f| f.pick(&keep));
+        out
     }
 
     /// Keeps the first `cols` observation columns (the kitchen agents see `obs[:30]`).

@@ -3,6 +3,7 @@
 
 pub mod d4rl;
 pub mod dataset;
+pub mod frames;
 pub mod sampler;
 mod error;
 mod matrix;
@@ -11,6 +12,7 @@ pub mod summary;
 pub use d4rl::{D4rlFile, ExtraArray, ExtraValues, Pixels, PIXELS_KEY};
 pub use dataset::Dataset;
 pub use error::DataError;
+pub use frames::{crop_shifts, Frames, Shift, CROP_PAD};
 pub use matrix::Matrix;
 pub use sampler::{sample_goal_batch, GoalBatch, GoalMix, Transitions};
 pub use summary::{EnvCheck, Summary};

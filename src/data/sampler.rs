@@ -60,6 +60,8 @@ pub struct GoalBatch {
     /// Goals for the actor (HIQL's `high_goals`): a uniform future state of the trajectory, or a
     /// random state with probability `actor_p_randomgoal`.
     pub actor_goals: Matrix,
+    /// Dataset index of each actor goal.
+    pub actor_goal_indices: Vec<usize>,
 }
 
 /// Draws a future offset k ≥ 1 with P(k) = γ^(k−1)(1 − γ) (HIQL `geom_sample`).
@@ -81,6 +83,7 @@ pub fn sample_goal_batch(data: &Dataset, mix: &GoalMix, actor_p_randomgoal: f64,
         goals: Matrix::with_cols(d),
         success: Vec::with_capacity(batch),
         actor_goals: Matrix::with_cols(d),
+        actor_goal_indices: Vec::with_capacity(batch),
     };
     let p_traj_given_not_curr = if mix.p_currgoal < 1.0 { mix.p_trajgoal / (1.0 - mix.p_currgoal) } else { 0.0 };
     for _ in 0..batch {
@@ -106,6 +109,7 @@ pub fn sample_goal_batch(data: &Dataset, mix: &GoalMix, actor_p_randomgoal: f64,
         out.goals.push_row(data.observations.row(g));
         out.success.push((g == i) as u8 as f32);
         out.actor_goals.push_row(data.observations.row(ag));
+        out.actor_goal_indices.push(ag);
     }
     out
 }

@@ -110,6 +110,7 @@ impl AntMazeVariant {
             success_radius: SUCCESS_RADIUS,
             terminate_on_success: true,
             control_dt: 0.02 * FRAME_SKIP as f64,
+            pixels: None,
         }
     }
 

@@ -187,6 +187,14 @@ pub enum KitchenVariant {
     Mixed,
 }
 
+/// Side of the pixel Kitchen's square images.
+pub const VISUAL_SIDE: usize = 64;
+
+/// The robot half of the state the pixel benchmark's goal image is rendered from: HILP's fixed
+/// example dataset state (benchmarks.md §2.4). Its object half is replaced by the task goal.
+pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] =
+    [-2.340_378, -1.305_392_4, 1.102_118, -1.861_301_9, 0.150_870_37, 1.768_780_9, 1.252_577_9, 0.029_698_312, 0.030_899_283];
+
 impl KitchenVariant {
     pub const ALL: [KitchenVariant; 2] = [KitchenVariant::Partial, KitchenVariant::Mixed];
 
@@ -195,6 +203,20 @@ impl KitchenVariant {
             KitchenVariant::Partial => "kitchen-partial",
             KitchenVariant::Mixed => "kitchen-mixed",
         }
+    }
+
+    /// The pixel benchmark's name (HILP's `visual-kitchen-*`).
+    pub fn visual_name(self) -> &'static str {
+        match self {
+            KitchenVariant::Partial => "visual-kitchen-partial",
+            KitchenVariant::Mixed => "visual-kitchen-mixed",
+        }
+    }
+
+    /// The pixel benchmark: the same task, episode and dataset layout, observed as 64×64×3
+    /// renders (benchmarks.md §2.4).
+    pub fn visual_spec(self) -> EnvSpec {
+        EnvSpec { name: self.visual_name().into(), pixels: Some(VISUAL_SIDE), ..self.spec() }
     }
 
     /// `kitchen-partial`, `kitchen-mixed`, or their D4RL ids (`kitchen-mixed-v0`).
@@ -227,6 +249,7 @@ impl KitchenVariant {
             success_radius: BONUS_THRESH,
             terminate_on_success: true,
             control_dt: CONTROL_DT,
+            pixels: None,
         }
     }
 

@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 
-use super::kitchen::{Kitchen, KitchenVariant, INIT_QPOS, NQ, NV, ROBOT_DOF};
+use super::kitchen::{Kitchen, KitchenVariant, INIT_QPOS, NQ, NV, ROBOT_DOF, VISUAL_GOAL_ROBOT};
 use super::{Env, EnvError, EnvSpec, Step};
 use crate::sim::{Model, SimError, SimState};
 
@@ -18,6 +18,13 @@ pub struct KitchenEnv {
 impl KitchenEnv {
     pub fn new(variant: KitchenVariant, model: Arc<Model>) -> Result<KitchenEnv, SimError> {
         Ok(KitchenEnv { kitchen: Kitchen::new(model, variant)?, spec: variant.spec() })
+    }
+
+    /// `visual-kitchen-*`: the same env under the pixel benchmark's spec. Its state observations
+    /// are what the images are rendered from; its goal state is HILP's fixed robot pose with the
+    /// task's object goals.
+    pub fn visual(variant: KitchenVariant, model: Arc<Model>) -> Result<KitchenEnv, SimError> {
+        Ok(KitchenEnv { kitchen: Kitchen::new(model, variant)?, spec: variant.visual_spec() })
     }
 
     /// The full D4RL environment underneath (60-dim observations, scripted-controller access).
@@ -60,8 +67,13 @@ impl Env for KitchenEnv {
 
     /// D4RL's reset observation `[30:60]` (zeros but for the task elements' goals) with the robot
     /// part replaced by `reference[..9]` (the dataset's first robot pose), or by the reset pose.
+    /// The pixel benchmark ignores `reference`: its goal image shows HILP's fixed robot pose.
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
         let mut g: Vec<f32> = self.kitchen.variant().goal_vector().iter().map(|&v| v as f32).collect();
+        if self.spec.pixels.is_some() {
+            g[..ROBOT_DOF].iter_mut().zip(&VISUAL_GOAL_ROBOT).for_each(|(g, &q)| *g = q as f32);
+            return g;
+        }
         match reference.filter(|r| r.len() >= ROBOT_DOF) {
             Some(r) => g[..ROBOT_DOF].copy_from_slice(&r[..ROBOT_DOF]),
             None => g[..ROBOT_DOF].iter_mut().zip(&INIT_QPOS).for_each(|(g, &q)| *g = q as f32),

@@ -50,6 +50,9 @@ pub struct EnvSpec {
     pub terminate_on_success: bool,
     /// Seconds of simulated time per env step.
     pub control_dt: f64,
+    /// Pixel benchmarks: the side of the square RGB images the agents see instead of the state
+    /// (observations and goal), rendered with the benchmark's camera. `None`: state observations.
+    pub pixels: Option<usize>,
 }
 
 /// What one env step returns.
@@ -90,6 +93,8 @@ pub enum EnvError {
     BadGoal { env: String, goal: [f64; 2] },
     #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
     NotAMaze { env: String },
+    #[error("rendering the observation failed: {why}")]
+    Render { why: String },
     #[error("controller failed: {why}")]
     Controller { why: String },
     #[error(transparent)]
@@ -173,6 +178,8 @@ pub enum EnvId {
     Point(PointMazeVariant),
     Ant(AntMazeVariant),
     Kitchen(KitchenVariant),
+    /// The pixel Kitchen (HILP's `visual-kitchen-*`): the same task seen as 64×64 renders.
+    VisualKitchen(KitchenVariant),
 }
 
 impl EnvId {
@@ -181,6 +188,7 @@ impl EnvId {
         let mut v: Vec<EnvId> = PointMazeVariant::ALL.iter().map(|&p| EnvId::Point(p)).collect();
         v.extend(AntMazeVariant::ALL.iter().map(|&a| EnvId::Ant(a)));
         v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::Kitchen(k)));
+        v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::VisualKitchen(k)));
         v
     }
 
@@ -190,6 +198,7 @@ impl EnvId {
             EnvId::Point(p) => p.name(),
             EnvId::Ant(a) => a.name(),
             EnvId::Kitchen(k) => k.name(),
+            EnvId::VisualKitchen(k) => k.visual_name(),
         }
     }
 
@@ -237,6 +246,7 @@ impl EnvFactory {
             EnvId::Point(v) => (Arc::new(PointMaze::compile(v)?), v.spec()),
             EnvId::Ant(v) => (Arc::new(AntMaze::compile(v)?), v.spec()),
             EnvId::Kitchen(v) => (kitchen::compile()?, v.spec()),
+            EnvId::VisualKitchen(v) => (kitchen::compile()?, v.visual_spec()),
         };
         Ok(EnvFactory { id, model, spec })
     }
@@ -256,6 +266,7 @@ impl EnvFactory {
     pub fn make(&self) -> Result<Box<dyn Env>, EnvError> {
         Ok(match self.id {
             EnvId::Kitchen(v) => Box::new(KitchenEnv::new(v, self.model.clone())?),
+            EnvId::VisualKitchen(v) => Box::new(KitchenEnv::visual(v, self.model.clone())?),
             _ => self.make_maze()?,
         })
     }
@@ -265,7 +276,7 @@ impl EnvFactory {
         Ok(match self.id {
             EnvId::Point(v) => Box::new(PointMaze::new(v, self.model.clone())?),
             EnvId::Ant(v) => Box::new(AntMaze::new(v, self.model.clone())?),
-            EnvId::Kitchen(_) => return Err(EnvError::NotAMaze { env: self.spec.name.clone() }),
+            EnvId::Kitchen(_) | EnvId::VisualKitchen(_) => return Err(EnvError::NotAMaze { env: self.spec.name.clone() }),
         })
     }
 }

@@ -76,6 +76,7 @@ impl PointMazeVariant {
             success_radius: SUCCESS_RADIUS,
             terminate_on_success: false,
             control_dt: 0.01,
+            pixels: None,
         }
     }
 }

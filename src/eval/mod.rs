@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::Matrix;
 use crate::envs::{Env, EnvError, EnvFactory};
+use crate::render::pixels::PixelView;
 use crate::rng;
 use crate::sim::SimState;
 
@@ -82,7 +83,8 @@ pub struct Recording {
 }
 
 /// Runs `episodes` episodes with `policy`. `reference` is the observation whose non-position
-/// dimensions fill the goal observation (HIQL: the dataset's first observation).
+/// dimensions fill the goal observation (HIQL: the dataset's first observation). On a pixel
+/// benchmark (`spec.pixels`) the policy sees renders of the state and of the goal instead.
 pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64) -> Result<EvalSummary, EvalError> {
     Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0, None)?.0)
 }
@@ -93,6 +95,7 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
 pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64, record: usize, goal: Option<[f64; 2]>) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
     struct Episode {
         env: Box<dyn Env>,
+        /// What the policy sees: the state observation, or its image on a pixel benchmark.
         obs: Vec<f32>,
         goal: Vec<f32>,
         success: bool,
@@ -102,21 +105,28 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
         live: bool,
         recording: Option<Recording>,
     }
+    let view = PixelView::of(factory)?;
     let mut eps: Vec<Episode> = (0..episodes)
         .map(|i| -> Result<Episode, EnvError> {
             let mut env = factory.make()?;
-            let obs = env.reset(episode_seed(seed, i));
+            let mut obs = env.reset(episode_seed(seed, i));
             if let Some(g) = goal {
                 let name = env.spec().name.clone();
                 env.as_maze_mut().ok_or(EnvError::NotAMaze { env: name })?.set_goal_xy(g)?;
             }
-            let goal = env.goal_observation(reference);
+            let goal = match &view {
+                Some(v) => {
+                    obs = v.observe(env.as_ref())?;
+                    v.goal(env.as_ref(), reference)?
+                }
+                None => env.goal_observation(reference),
+            };
             let distance = env.goal_distance();
             let recording = (i < record).then(|| Recording { episode: i, states: vec![env.sim_state()], success: vec![false] });
             Ok(Episode { env, obs, goal, success: false, distance, subtasks: None, length: 0, live: true, recording })
         })
         .collect::<Result<_, _>>()?;
-    let obs_dim = factory.spec().obs_dim;
+    let obs_dim = view.as_ref().map_or(factory.spec().obs_dim, |v| v.len());
     loop {
         let live: Vec<usize> = (0..eps.len()).filter(|&i| eps[i].live).collect();
         if live.is_empty() {
@@ -147,7 +157,10 @@ pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, referenc
             e.distance = s.distance;
             e.subtasks = s.subtasks;
             e.length += 1;
-            e.obs = s.obs;
+            e.obs = match &view {
+                Some(v) => v.observe(e.env.as_ref())?,
+                None => s.obs,
+            };
             e.live = !(s.terminated || s.truncated);
             if let Some(r) = &mut e.recording {
                 r.states.push(e.env.sim_state());

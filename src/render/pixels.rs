@@ -108,6 +108,71 @@ impl PixelEnv {
     }
 }
 
+/// How a pixel benchmark turns states into the agents' observations: the env's benchmark camera
+/// (`follow`) at `side`×`side`, as f32 rows of `side·side·3` values in 0..=255 (row-major RGB, the
+/// dataset `pixels` layout). Each thread renders with its own renderer, made on first use and
+/// kept, so the view can be used from parallel env steps.
+#[derive(Clone)]
+pub struct PixelView {
+    model: std::sync::Arc<crate::sim::Model>,
+    camera: Camera,
+    side: usize,
+}
+
+thread_local! {
+    /// This thread's renderer, with the model and side it was made for.
+    static THREAD_RENDERER: std::cell::RefCell<Option<(usize, usize, Renderer)>> = const { std::cell::RefCell::new(None) };
+}
+
+impl PixelView {
+    /// The view of a pixel benchmark (`spec.pixels`), or `None` for state environments.
+    pub fn of(factory: &EnvFactory) -> Result<Option<PixelView>, EnvError> {
+        let Some(side) = factory.spec().pixels else { return Ok(None) };
+        let env = factory.make()?;
+        Ok(Some(PixelView { model: factory.model().clone(), camera: camera_for(env.as_ref(), View::Follow), side }))
+    }
+
+    /// Values per observation row.
+    pub fn len(&self) -> usize {
+        self.side * self.side * 3
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The image of a simulator state.
+    pub fn render(&self, state: &crate::sim::SimState) -> Result<Vec<f32>, EnvError> {
+        self.render_state(state).map_err(|e| match e {
+            RenderError::Sim(s) => EnvError::Sim(s),
+            other => EnvError::Render { why: other.to_string() },
+        })
+    }
+
+    fn render_state(&self, state: &crate::sim::SimState) -> Result<Vec<f32>, RenderError> {
+        let key = std::sync::Arc::as_ptr(&self.model) as usize;
+        THREAD_RENDERER.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            if !matches!(&*slot, Some((k, s, _)) if *k == key && *s == self.side) {
+                *slot = Some((key, self.side, Renderer::new(self.model.clone(), self.side, self.side)?));
+            }
+            let (_, _, r) = slot.as_mut().expect("invariant: set above");
+            Ok(r.render(state, &self.camera, None)?.rgb.iter().map(|&v| v as f32).collect())
+        })
+    }
+
+    /// The image of the env's current state.
+    pub fn observe(&self, env: &dyn Env) -> Result<Vec<f32>, EnvError> {
+        self.render(&env.sim_state())
+    }
+
+    /// The goal image: the env's goal observation set as the state (zero velocities) and rendered.
+    pub fn goal(&self, env: &dyn Env, reference: Option<&[f32]>) -> Result<Vec<f32>, EnvError> {
+        let state = env.state_from_observation(&env.goal_observation(reference))?;
+        self.render(&state)
+    }
+}
+
 /// Rows rendered per parallel job (each job makes its own renderer).
 const ROWS_PER_JOB: usize = 2048;
 

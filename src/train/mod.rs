@@ -118,6 +118,18 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
         dataset = dataset.without_terminal_transitions();
     }
     dataset.truncate_observations(factory.spec().obs_dim);
+    if let Some(side) = factory.spec().pixels {
+        match dataset.frames.as_ref().map(|f| (f.pixels.height, f.pixels.width)) {
+            None => {
+                let what = format!("the file has no {:?} images, and {} observes {side}x{side} renders: add them with `tempdata dataset render {} --env {} --out FILE`", crate::data::PIXELS_KEY, factory.spec().name, path.display(), factory.spec().name);
+                return Err(DataError::EnvMismatch { path: path.to_path_buf(), env: factory.spec().name.clone(), what }.into());
+            }
+            Some((h, w)) if (h, w) != (side, side) => {
+                return Err(DataError::Shape { path: path.to_path_buf(), key: crate::data::PIXELS_KEY.into(), shape: vec![h, w, 3], expected: format!("{side}x{side}x3 images for {}", factory.spec().name) }.into())
+            }
+            Some(_) => {}
+        }
+    }
     // HIQL clips dataset actions to ±(1 − 1e−5) so log-probabilities stay finite at the bounds.
     for a in dataset.actions.data.iter_mut() {
         *a = a.clamp(-1.0 + 1e-5, 1.0 - 1e-5);
@@ -171,8 +183,13 @@ pub struct TrainOptions<'a> {
 /// Trains (or resumes) the run in `run`.
 pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<TrainOutcome, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
-    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
     let factory = EnvFactory::new(&cfg.env)?;
+    match (factory.spec().pixels, cfg.encoder) {
+        (Some(_), None) => return Err(TrainError::Config(format!("{} observes pixels: set an encoder (encoder = \"impala_small\" or \"conv\")", cfg.env))),
+        (None, Some(e)) => return Err(TrainError::Config(format!("encoder {e:?} is for pixel benchmarks; {} observes states (use encoder = \"none\")", cfg.env))),
+        _ => {}
+    }
+    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
     let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
     let total = agent.total_steps();

@@ -73,6 +73,9 @@ impl Optimisers {
 
 impl TempData {
     pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<TempData> {
+        if let Some(e) = cfg.encoder {
+            return Err(candle_core::Error::Msg(format!("TempDATA with a pixel encoder ({e:?}) is not built yet: train gcbc or gciql on pixel benchmarks")));
+        }
         let t = &cfg.tempdata;
         let (o, a, z) = (data.obs_dim(), data.act_dim(), t.skill_dim);
         let mut store = ParamStore::new(device.clone(), cfg.seed);
