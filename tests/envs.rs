@@ -18,8 +18,8 @@ fn dimensions_bounds_and_lengths_match_d4rl() {
         ("antmaze-large", 29, 8, 1000),
         ("antmaze-ultra", 29, 8, 2000),
     ];
-    // And the two kitchens (tests/kitchen.rs).
-    assert_eq!(EnvId::all().len(), expect.len() + 2);
+    // And the two kitchens and their pixel versions (tests/kitchen.rs).
+    assert_eq!(EnvId::all().len(), expect.len() + 4);
     for (name, obs, act, steps) in expect {
         let mut env = envs::make_maze(name).unwrap();
         let s = env.spec().clone();

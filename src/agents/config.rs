@@ -271,8 +271,9 @@ impl TrainConfig {
         }
         let kitchen = env.contains("kitchen");
         if env.starts_with("visual-") {
-            // HILP's visual-kitchen settings: IMPALA-small, random crops with p 0.5, batch 256.
-            c.encoder = Some(EncoderKind::ImpalaSmall);
+            // The reference VisualEncoder (the default; HILP used IMPALA-small, which is
+            // `encoder = "impala_small"`), and HILP's random crops with p 0.5 and batch 256.
+            c.encoder = Some(EncoderKind::Conv);
             c.p_aug = 0.5;
         }
         if kitchen {
@@ -416,14 +417,14 @@ mod tests {
     #[test]
     fn pixel_presets_name_their_encoder() {
         let mut v = TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "visual-kitchen-mixed");
-        assert_eq!((v.encoder, v.p_aug, v.batch_size), (Some(EncoderKind::ImpalaSmall), 0.5, 256));
+        assert_eq!((v.encoder, v.p_aug, v.batch_size), (Some(EncoderKind::Conv), 0.5, 256));
         assert_eq!((v.gciql.expectile, v.steps), (0.7, 500_000), "the kitchen's values carry over");
         assert_eq!(TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder, None);
         let text = toml::to_string(&v).unwrap();
-        assert!(text.contains("encoder = \"impala_small\""), "{text}");
+        assert!(text.contains("encoder = \"conv\""), "{text}");
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), v);
-        v.apply_overrides(&["encoder=conv".into()]).unwrap();
-        assert_eq!(v.encoder, Some(EncoderKind::Conv));
+        v.apply_overrides(&["encoder=impala_small".into()]).unwrap();
+        assert_eq!(v.encoder, Some(EncoderKind::ImpalaSmall));
         v.apply_overrides(&["encoder=none".into()]).unwrap();
         assert_eq!(v.encoder, None);
         assert!(toml::to_string(&v).unwrap().contains("encoder = \"none\""));

@@ -25,6 +25,8 @@ pub enum BenchCommand {
     Train(TrainBenchArgs),
     /// Off-screen rendering frames per second (64x64 and 480x480) and video encoding speed.
     Render(super::bench_render::RenderBenchArgs),
+    /// Pixel encoder images per second, forward and forward+backward, against candle's conv2d.
+    Encoder(super::bench_encoder::EncoderBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -91,6 +93,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Env(a) => a,
         BenchCommand::Train(a) => return bench_train(a),
         BenchCommand::Render(a) => return super::bench_render::run(a),
+        BenchCommand::Encoder(a) => return super::bench_encoder::run(a),
     };
     let cores = rayon::current_num_threads();
     let mut results = Vec::new();

@@ -2,6 +2,7 @@
 //! resolved in each command, and every failure reaches `main` as an error with context.
 
 mod bench;
+mod bench_encoder;
 mod bench_render;
 mod collect;
 mod dataset;
