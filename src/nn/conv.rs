@@ -19,7 +19,7 @@ use candle_core::{Tensor, Var, D};
 use serde::{Deserialize, Serialize};
 
 use super::layers::Dense;
-use super::patches::{bias_gelu, patches, Window};
+use super::patches::{bias_gelu, max_pool, patches, Window};
 use super::store::ParamStore;
 
 /// Which pixel encoder sits in front of the networks.
@@ -98,13 +98,6 @@ fn lookup<'a>(params: &'a HashMap<String, Tensor>, name: &str) -> candle_core::R
     params.get(name).ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
 }
 
-/// 3×3 max-pool with stride 2, `SAME` (the padding never wins: it is −∞).
-fn max_pool(x: &Tensor) -> candle_core::Result<Tensor> {
-    let (b, _, _, c) = x.dims4()?;
-    let cols = patches(x, Window { size: 3, stride: 2 }, f32::NEG_INFINITY)?;
-    let (_, ho, wo, _) = cols.dims4()?;
-    cols.reshape((b, ho, wo, 9, c))?.max(3)
-}
 
 /// One IMPALA stack: conv, pool, residual block.
 #[derive(Clone)]
@@ -115,7 +108,7 @@ struct ImpalaStack {
 
 impl ImpalaStack {
     fn forward(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
-        let h = max_pool(&self.conv.forward(x, After::Nothing, params)?)?;
+        let h = max_pool(&self.conv.forward(x, After::Nothing, params)?, Window { size: 3, stride: 2 })?;
         let r = self.res[0].forward(&h.relu()?, After::Nothing, params)?;
         let r = self.res[1].forward(&r.relu()?, After::Nothing, params)?;
         h + r

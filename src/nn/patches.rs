@@ -135,6 +135,94 @@ pub fn patches(x: &Tensor, window: Window, fill: f32) -> candle_core::Result<Ten
     x.contiguous()?.apply_op1(Patches { window, fill })
 }
 
+/// `SAME` max-pooling on NHWC: each output the largest input in its window (padding never wins).
+/// The backward sends each output's gradient to the input it took (the first one on ties).
+struct MaxPool {
+    window: Window,
+}
+
+/// For each output of a max-pool, the flat input index it took (per image).
+fn max_pool_argmax(x: &[f32], (h, w, c): (usize, usize, usize), win: Window) -> Vec<u32> {
+    let (ho, wo, k) = (win.out(h), win.out(w), win.size);
+    let mut arg = vec![0u32; ho * wo * c];
+    for oy in 0..ho {
+        for ox in 0..wo {
+            let cell = &mut arg[(oy * wo + ox) * c..][..c];
+            let mut best = vec![f32::NEG_INFINITY; c];
+            for dy in 0..k {
+                for dx in 0..k {
+                    if let Some((y, xx)) = source(win, (h, w), (oy, ox), (dy, dx)) {
+                        let base = (y * w + xx) * c;
+                        for ch in 0..c {
+                            let v = x[base + ch];
+                            if v > best[ch] {
+                                best[ch] = v;
+                                cell[ch] = (base + ch) as u32;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    arg
+}
+
+impl CustomOp1 for MaxPool {
+    fn name(&self) -> &'static str {
+        "max_pool"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (b, h, w, c) = l.shape().dims4()?;
+        let x = contiguous(s, l, "max_pool")?;
+        let (ho, wo) = (self.window.out(h), self.window.out(w));
+        let mut out = vec![0f32; b * ho * wo * c];
+        out.par_chunks_mut(ho * wo * c).zip(x.par_chunks(h * w * c)).for_each(|(dst, img)| {
+            for (o, &i) in dst.iter_mut().zip(&max_pool_argmax(img, (h, w, c), self.window)) {
+                *o = img[i as usize];
+            }
+        });
+        Ok((CpuStorage::F32(out), Shape::from((b, ho, wo, c))))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(arg.contiguous()?.apply_op2_no_bwd(&grad.contiguous()?, &MaxPoolBackward { window: self.window })?))
+    }
+}
+
+/// `(x, dy) → dx` of [`MaxPool`] (the argmax recomputed from x).
+struct MaxPoolBackward {
+    window: Window,
+}
+
+impl CustomOp2 for MaxPoolBackward {
+    fn name(&self) -> &'static str {
+        "max_pool_backward"
+    }
+
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (b, h, w, c) = l1.shape().dims4()?;
+        let (x, g) = (contiguous(s1, l1, "max_pool_backward")?, contiguous(s2, l2, "max_pool_backward")?);
+        let (ho, wo) = (self.window.out(h), self.window.out(w));
+        let mut out = vec![0f32; b * h * w * c];
+        out.par_chunks_mut(h * w * c).zip(x.par_chunks(h * w * c)).zip(g.par_chunks(ho * wo * c)).for_each(|((dx, img), dy)| {
+            for (&i, &v) in max_pool_argmax(img, (h, w, c), self.window).iter().zip(dy) {
+                dx[i as usize] += v;
+            }
+        });
+        Ok((CpuStorage::F32(out), Shape::from((b, h, w, c))))
+    }
+}
+
+/// `SAME`-padded max-pooling, differentiable in `x`.
+///
+/// # Shapes
+/// `x: (B, H, W, C)` → `(B, ⌈H/s⌉, ⌈W/s⌉, C)`.
+pub fn max_pool(x: &Tensor, window: Window) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(MaxPool { window })
+}
+
 /// `gelu(h + b)` (tanh form) with `b` broadcast over rows, as one pass each way.
 struct BiasGelu;
 
@@ -259,6 +347,25 @@ mod tests {
         assert_eq!(p.dims(), &[1, 2, 2, 9]);
         // Top-left output: its window is centred on pixel (0, 0), so row 0 and column 0 lie outside.
         assert_eq!(values(&p)[..9], [-9.0, -9.0, -9.0, -9.0, 1.0, 2.0, -9.0, 3.0, 4.0]);
+    }
+
+    /// The pooling kernel equals the max over the −∞-filled patches, with gradients.
+    #[test]
+    fn max_pool_matches_the_max_over_patches() {
+        let d = Device::Cpu;
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 7, 6, 3), &d).unwrap()).unwrap();
+        let win = Window { size: 3, stride: 2 };
+        let w = Tensor::randn(0f32, 1.0, (2, 4, 3, 3), &d).unwrap();
+        let fast = max_pool(x.as_tensor(), win).unwrap();
+        let slow = patches(x.as_tensor(), win, f32::NEG_INFINITY).unwrap().reshape((2, 4, 3, 9, 3)).unwrap().max(3).unwrap();
+        assert_eq!(values(&fast), values(&slow));
+        let gf = (fast * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let gs = (slow * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let (a, e) = (values(gf.get(x.as_tensor()).unwrap()), values(gs.get(x.as_tensor()).unwrap()));
+        assert!(e.iter().any(|v| v.abs() > 0.1));
+        for (p, q) in a.iter().zip(&e) {
+            assert!((p - q).abs() < 1e-5, "{p} vs {q}");
+        }
     }
 
     #[test]
