@@ -87,6 +87,18 @@ fn bad_input_gets_a_clear_error_and_exit_code() {
 }
 
 #[test]
+fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
+    let o = tempdata(&["bench", "encoder", "--batch", "2", "--batches", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let names: Vec<&str> = rows.as_array().unwrap().iter().map(|r| r["encoder"].as_str().unwrap()).collect();
+    assert_eq!(names, ["Conv", "ImpalaSmall", "Conv (candle conv2d)"]);
+    for r in rows.as_array().unwrap() {
+        assert!(r["train_images_per_s"].as_f64().unwrap() > 0.0 && r["forward_images_per_s"].as_f64().unwrap() >= r["train_images_per_s"].as_f64().unwrap() * 0.5, "{r}");
+    }
+}
+
+#[test]
 fn bench_reports_both_loops() {
     let o = tempdata(&["bench", "env", "--env", "pointmaze-umaze", "--seconds", "0.05", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
