@@ -15,7 +15,9 @@
   <size njmax="2000" nconmax="500"/>
 
   <visual>
-    <quality offsamples="0"/>
+    <!-- Coarser capsules and cylinders than MuJoCo's 28x16: the 64x64 pixel observations look the
+         same and the software rasteriser draws the scene 3-4x faster. -->
+    <quality offsamples="0" numslices="12" numstacks="6"/>
     <global offwidth="640" offheight="640"/>
     <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6"/>
   </visual>
