@@ -143,4 +143,19 @@ fn kitchen_collection_writes_a_demonstration_file() {
     let (first, last) = (px.image(0), px.image(px.rows - 1));
     let changed = first.iter().zip(last).filter(|(a, b)| a != b).count();
     assert!(changed > 10, "the first and last frames of a demonstration differ in only {changed} bytes");
+
+    // A tiny run, evaluated toward one element's goal (not written to eval.json).
+    let run = dir.path().join("run");
+    let rs = run.to_str().unwrap();
+    let o = tempdata(&["train", "--env", "kitchen-partial", "--dataset", f, "--agent", "gcbc", "--preset", "quick", "--set", "steps=3", "--set", "eval_episodes=1", "--out", rs]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::remove_file(run.join("eval.json")).unwrap();
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--element", "light-switch", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(e["subtasks"].as_array().map(|a| a.len()), Some(1));
+    assert!(!run.join("eval.json").exists(), "a single-element evaluation is not the run's result");
+    let o = tempdata(&["eval", "--run", rs, "--element", "oven"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("light-switch"), "{}", stderr(&o));
 }

@@ -5,11 +5,15 @@ use std::path::PathBuf;
 use candle_core::Device;
 use clap::Args;
 
+use tempdata::data::Matrix;
+use tempdata::envs::kitchen::Element;
 use tempdata::envs::EnvFactory;
 use tempdata::render;
+use tempdata::render::pixels::PixelView;
 use tempdata::train::{self, RunDir};
 
 use super::render::{clips_from_recordings, VideoArgs};
+use super::UsageError;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -26,6 +30,12 @@ pub struct EvalArgs {
     /// summary is then not written to the run's eval.json.
     #[arg(long, value_parser = parse_xy)]
     goal: Option<[f64; 2]>,
+    /// Kitchen: give every episode the goal of this one task element (microwave, kettle,
+    /// bottom-burner, top-burner, light-switch, slide-cabinet, hinge-cabinet), with the robot at
+    /// the dataset's first pose and every other object as the reset leaves it. Subtasks completed
+    /// still count the task's four elements. The summary is then not written to eval.json.
+    #[arg(long, value_parser = parse_element)]
+    element: Option<Element>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -46,9 +56,27 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let factory = EnvFactory::new(&cfg.env)?;
     let record = if args.video.is_some() { args.video_episodes.unwrap_or(args.episodes).min(args.episodes) } else { 0 };
     let opts = args.look.options(&factory)?;
-    let (summary, recordings) = train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record, args.goal)?;
+    let (summary, recordings) = match args.element {
+        None => train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record, args.goal)?,
+        Some(element) => {
+            if !factory.spec().name.contains("kitchen") {
+                return Err(UsageError(format!("--element is for the kitchen; {} has no task elements", factory.spec().name)).into());
+            }
+            let state_goal = element.alone_goal(Some(&data.reference));
+            // On the pixel benchmark the goal is that state rendered.
+            let goal = match PixelView::of(&factory)? {
+                Some(view) => view.render(&factory.make()?.state_from_observation(&state_goal)?)?,
+                None => state_goal,
+            };
+            let mut policy = |obs: &Matrix, _: &Matrix| {
+                let goals = Matrix::new(obs.rows, goal.len(), goal.repeat(obs.rows));
+                agent.act(obs, &goals).map_err(|e| e.to_string())
+            };
+            tempdata::eval::evaluate_recorded(&factory, &mut policy, Some(&data.reference), args.episodes, args.seed, record, None)?
+        }
+    };
     let text = serde_json::to_string_pretty(&summary)?;
-    if args.goal.is_none() {
+    if args.goal.is_none() && args.element.is_none() {
         train::write_atomic(&run.eval(), text.as_bytes())?;
     }
     let videos = match &args.video {
@@ -65,6 +93,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         eprintln!("wrote {} videos to {}", videos.len(), dir.display());
     }
     Ok(())
+}
+
+fn parse_element(text: &str) -> Result<Element, String> {
+    Element::parse(text).ok_or_else(|| format!("{text:?}: expected one of {}", Element::ALL.map(|e| e.name().replace(' ', "-")).join(", ")))
 }
 
 /// `x,y` in world units.

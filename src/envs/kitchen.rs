@@ -100,6 +100,25 @@ impl Element {
         }
     }
 
+    /// An element by its D4RL name, with `-` or `_` accepted for the space (`bottom-burner`).
+    pub fn parse(name: &str) -> Option<Element> {
+        let n = name.trim().to_ascii_lowercase().replace(['-', '_'], " ");
+        Element::ALL.into_iter().find(|e| e.name() == n)
+    }
+
+    /// A goal observation that asks for this element alone: the robot at `reference[..9]` (or
+    /// the reset pose), this element at its goal, and every other object where the reset leaves it.
+    pub fn alone_goal(self, reference: Option<&[f32]>) -> Vec<f32> {
+        let mut g: Vec<f32> = INIT_QPOS.iter().map(|&v| v as f32).collect();
+        if let Some(r) = reference.filter(|r| r.len() >= ROBOT_DOF) {
+            g[..ROBOT_DOF].copy_from_slice(&r[..ROBOT_DOF]);
+        }
+        for (&i, &v) in self.indices().iter().zip(self.goal()) {
+            g[i] = v as f32;
+        }
+        g
+    }
+
     /// Indices into the 30-dim [robot 9 ++ object 21] qpos vector.
     pub fn indices(self) -> &'static [usize] {
         match self {
