@@ -109,3 +109,62 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
     assert!(after.0 >= before.0 + MARGIN_OVER_UNTRAINED, "trained {:.2} is not far above untrained {:.2}", after.0, before.0);
     assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
 }
+
+/// Issue 6's CI check at small size: 150 `kitchen-mixed` demonstrations collected in the test,
+/// GCBC at the cpu preset's size (256×2, batch 256) for 10k updates, against the same agent
+/// untrained. Each episode is given one task element's goal (the reference robot pose, that
+/// element at its goal, every other object where the reset leaves it), so that a short training
+/// can show progress: the full four-element goal is out of reach at this size (measured 0.00
+/// subtasks over 20 episodes). Measured with these seeds: microwave 0, kettle 0, bottom burner
+/// 1, light switch 7 subtasks over 20 episodes each (8 of 80); untrained 0. See README
+/// "Franka Kitchen".
+#[test]
+fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
+    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+    use tempdata::data::Matrix;
+    use tempdata::envs::kitchen::{Element, KitchenVariant, NQ};
+    const DEMOS: usize = 150;
+    const PER_GOAL: usize = 20;
+    const UNTRAINED_PER_GOAL: usize = 5;
+    const MIN_SUBTASKS: usize = 4;
+
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("kitchen-mixed.hdf5");
+    let (file, stats) = collect_kitchen(&KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0), &|_| {}).unwrap();
+    assert!(stats.subtasks_completed * 10 >= stats.subtasks_attempted * 8, "the scripts completed only {} of {} subtasks", stats.subtasks_completed, stats.subtasks_attempted);
+    file.write(&data).unwrap();
+    let factory = EnvFactory::new("kitchen-mixed").unwrap();
+    let loaded = train::load_dataset(&data, &factory).unwrap();
+    let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
+    cfg.dataset = data.display().to_string();
+    cfg.steps = 10_000;
+
+    // Subtasks completed over `episodes` episodes toward each single-element goal.
+    let completed = |agent: &dyn agents::Agent, episodes: usize| -> Vec<usize> {
+        KitchenVariant::Mixed
+            .tasks()
+            .iter()
+            .map(|&element: &Element| {
+                let goal = element.alone_goal(Some(&loaded.reference));
+                let mut policy = |o: &Matrix, _: &Matrix| {
+                    let g = Matrix::new(o.rows, NQ, (0..o.rows).flat_map(|_| goal.clone()).collect());
+                    agent.act(o, &g).map_err(|e| e.to_string())
+                };
+                let s = eval::evaluate(&factory, &mut policy, Some(&loaded.reference), episodes, EVAL_SEED).unwrap();
+                s.subtasks.unwrap().iter().sum()
+            })
+            .collect()
+    };
+    let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
+    let before = completed(untrained.as_ref(), UNTRAINED_PER_GOAL);
+    let mut quiet = |_: train::Progress<'_>| {};
+    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+    let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
+    let after = completed(out.agent.as_ref(), PER_GOAL);
+    eprintln!("kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, {:.0} s)", out.wall_s);
+    let (b, a): (usize, usize) = (before.iter().sum(), after.iter().sum());
+    assert!(a >= MIN_SUBTASKS, "trained completed {a} subtasks over {} episodes: {after:?}", 4 * PER_GOAL);
+    // The untrained count scaled to the trained episode count.
+    let b_scaled = b * PER_GOAL / UNTRAINED_PER_GOAL;
+    assert!(a >= b_scaled + MIN_SUBTASKS / 2, "trained {a} subtasks is not above untrained {b} (×{})", PER_GOAL / UNTRAINED_PER_GOAL);
+}
