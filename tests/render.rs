@@ -201,7 +201,7 @@ fn pixel_datasets_round_trip_and_match_fresh_renders() {
     let (mut file, _) = collect_maze2d(&cfg, &|_| {}).unwrap();
     let factory = EnvFactory::new("pointmaze-umaze").unwrap();
     let camera = CameraChoice::Preset(View::Overview);
-    file.pixels = Some(render_dataset(&factory, &file, &camera, 32, &|_| {}).unwrap());
+    file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, 32, &|_| {}).unwrap()));
     file.write(&path).unwrap();
     let back = D4rlFile::read(&path).unwrap();
     let px = back.pixels.as_ref().expect("pixels read back");
@@ -220,7 +220,7 @@ fn pixel_datasets_round_trip_and_match_fresh_renders() {
 
     // A pixels array of the wrong shape is refused by name.
     let mut bad = file.clone();
-    bad.pixels.as_mut().unwrap().rows = 599;
+    std::sync::Arc::make_mut(bad.pixels.as_mut().unwrap()).rows = 599;
     assert!(bad.write(&dir.path().join("bad.hdf5")).unwrap_err().to_string().contains("pixels"));
     assert!(!dir.path().join("bad.hdf5").exists());
 }

@@ -111,7 +111,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if let Some(side) = args.pixels {
         let factory = EnvFactory::from_id(EnvId::Point(variant))?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
-        file.pixels = Some(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?);
+        file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?));
         bar.finish_and_clear();
     }
     file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
@@ -155,7 +155,7 @@ fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant, visual: bo
     if let Some(side) = side {
         let factory = EnvFactory::from_id(EnvId::Kitchen(variant))?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
-        file.pixels = Some(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?);
+        file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?));
         bar.finish_and_clear();
     }
     file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;

@@ -97,7 +97,7 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     }
     let started = std::time::Instant::now();
     let bar = progress::bar(file.len() as u64, "render", args.quiet);
-    file.pixels = Some(render_dataset(&factory, &file, &camera, args.side, &|n| bar.inc(n)).context("rendering")?);
+    file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, args.side, &|n| bar.inc(n)).context("rendering")?));
     bar.finish_and_clear();
     file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {

@@ -9,6 +9,7 @@
 use std::fs;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use hdf5::types::TypeDescriptor;
 use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
@@ -57,7 +58,7 @@ pub struct D4rlFile {
     pub qpos: Option<Matrix>,
     pub qvel: Option<Matrix>,
     /// `pixels`: rendered observations, when the dataset was collected or rendered with them.
-    pub pixels: Option<Pixels>,
+    pub pixels: Option<Arc<Pixels>>,
     /// Other numeric datasets, kept so that a copy loses nothing.
     pub extra: Vec<ExtraArray>,
     /// Keys that were present but not numeric (strings, compounds): reported, not kept.
@@ -143,7 +144,7 @@ impl D4rlFile {
             return Err(DataError::NonFinite { path: path.to_path_buf(), key: "rewards".into(), row, col: 0, value: rewards[row] as f64 });
         }
 
-        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, pixels, ..Default::default() };
+        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, pixels: pixels.map(Arc::new), ..Default::default() };
         let mut keys = Vec::new();
         collect_dataset_keys(&file, "", &mut keys).map_err(|e| DataError::hdf5(path, "listing datasets", e))?;
         for key in keys.into_iter().filter(|k| !KNOWN_KEYS.contains(&k.as_str())) {

@@ -8,8 +8,6 @@
 
 use std::ops::Range;
 
-use std::sync::Arc;
-
 use super::d4rl::D4rlFile;
 use super::frames::Frames;
 use super::matrix::Matrix;
@@ -66,7 +64,7 @@ impl Dataset {
             .collect();
         let mut out = Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals);
         out.frames = file.pixels.as_ref().map(|p| Frames {
-            pixels: Arc::new(p.clone()),
+            pixels: p.clone(),
             obs_rows: keep.iter().map(|&i| i as u32).collect(),
             next_rows: keep.iter().map(|&i| i as u32 + 1).collect(),
         });

@@ -13,7 +13,7 @@ use super::simd::multiversion;
 /// Elements per parallel chunk: large enough that scheduling costs nothing.
 const CHUNK: usize = 1 << 14;
 
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> candle_core::Result<&'a [f32]> {
+pub(super) fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> candle_core::Result<&'a [f32]> {
     let (a, b) = l.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg(format!("{op}: operand must be contiguous")))?;
     Ok(&s.as_slice::<f32>()?[a..b])
 }

@@ -12,6 +12,7 @@ use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Shape, Te
 use rayon::prelude::*;
 
 use super::fused::gelu_and_grad;
+use super::inplace::contiguous;
 
 /// A square window moved with a stride, padded `SAME`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,11 +31,6 @@ impl Window {
     fn pad_before(self, n: usize) -> usize {
         ((self.out(n) - 1) * self.stride + self.size).saturating_sub(n) / 2
     }
-}
-
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> candle_core::Result<&'a [f32]> {
-    let (a, b) = l.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg(format!("{op}: input must be contiguous")))?;
-    Ok(&s.as_slice::<f32>()?[a..b])
 }
 
 /// The input pixel `(y, x)` that window position `(oy, ox)` reads at offset `(dy, dx)`, if inside.
