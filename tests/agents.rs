@@ -114,10 +114,10 @@ fn tempdata_adds_rollouts_on_schedule() {
     for step in 0..start + 100 {
         agents::Agent::train_step(&mut agent, step).unwrap();
         let adds = expected.iter().filter(|&&s| s <= step).count();
-        assert_eq!(agent.buffer().len(), adds * per_add, "after step {step}");
+        assert_eq!(agent.rollouts(), adds * per_add, "after step {step}");
     }
     // Rollout states are decoded states: finite and of the observation width.
-    let b = agent.buffer();
+    let b = agent.state_rollouts().unwrap();
     assert_eq!(b.next_observations.cols, 4);
     assert!(b.next_observations.data.iter().all(|v| v.is_finite()));
     assert!(b.actions.data.iter().all(|a| a.abs() <= 1.0));

@@ -159,3 +159,33 @@ fn kitchen_collection_writes_a_demonstration_file() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("light-switch"), "{}", stderr(&o));
 }
+
+/// The pixel Kitchen end to end with TempDATA: collect (every row rendered), train its three
+/// phases with image rollouts, evaluate on renders and write a video of the episode.
+#[test]
+fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("visual-kitchen-partial.hdf5");
+    let f = file.to_str().unwrap();
+    let o = tempdata(&["collect", "--env", "visual-kitchen-partial", "--demos", "1", "--seed", "2", "--out", f]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run = dir.path().join("run");
+    let rs = run.to_str().unwrap();
+    let tiny = ["--set", "steps=10", "--set", "tempdata.repr_steps=2", "--set", "tempdata.model_steps=2", "--set", "batch_size=4", "--set", "value_hidden=[16,16]", "--set", "actor_hidden=[16,16]", "--set", "tempdata.rollout_fraction=0.01", "--set", "eval_episodes=1"];
+    let args = [&["train", "--env", "visual-kitchen-partial", "--dataset", f, "--agent", "tempdata", "--preset", "quick", "--out", rs][..], &tiny[..]].concat();
+    let o = tempdata(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("encoder = \"conv\""), "{config}");
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let buffer = metrics.lines().filter(|l| l.contains("rollout/buffer_size")).last().unwrap();
+    assert!(buffer.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0, "no image rollouts were added: {buffer}");
+    let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
+    assert_eq!((e["env"].as_str(), e["mean_length"].as_f64()), (Some("visual-kitchen-partial"), Some(280.0)));
+    let videos = dir.path().join("videos");
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--video", videos.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mp4: Vec<_> = std::fs::read_dir(&videos).unwrap().filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "mp4")).collect();
+    assert_eq!(mp4.len(), 1, "one video per episode");
+    assert!(mp4[0].metadata().unwrap().len() > 1000);
+}

@@ -275,6 +275,11 @@ impl TrainConfig {
             // `encoder = "impala_small"`), and HILP's random crops with p 0.5 and batch 256.
             c.encoder = Some(EncoderKind::Conv);
             c.p_aug = 0.5;
+            c.batch_size = 256;
+            // Rollouts are stored as 64×64 images (12 KB each): a tenth of the dataset per
+            // addition keeps the seven additions near 1.5 GB on the 130k-row kitchen files,
+            // where the state default (half) would need seven times that.
+            c.tempdata.rollout_fraction = 0.1;
         }
         if kitchen {
             // HIQL/HILP/TempDATA train the kitchen for 500k updates; HIQL's kitchen GC-IQL uses
@@ -418,6 +423,8 @@ mod tests {
     fn pixel_presets_name_their_encoder() {
         let mut v = TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "visual-kitchen-mixed");
         assert_eq!((v.encoder, v.p_aug, v.batch_size), (Some(EncoderKind::Conv), 0.5, 256));
+        let t = TrainConfig::preset(Preset::Paper, AgentKind::Tempdata, "visual-kitchen-mixed");
+        assert_eq!((t.encoder, t.batch_size, t.tempdata.rollout_fraction), (Some(EncoderKind::Conv), 256, 0.1));
         assert_eq!((v.gciql.expectile, v.steps), (0.7, 500_000), "the kitchen's values carry over");
         assert_eq!(TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder, None);
         let text = toml::to_string(&v).unwrap();

@@ -8,6 +8,7 @@
 
 mod adam;
 mod conv;
+mod decoder;
 mod fused;
 mod gaussian;
 mod inplace;
@@ -18,6 +19,7 @@ mod store;
 
 pub use adam::{Adam, AdamConfig};
 pub use conv::{EncoderKind, ImageShape, PixelEncoder};
+pub use decoder::PixelDecoder;
 pub use fused::bias_gelu_layer_norm;
 pub use gaussian::GaussianHead;
 pub use patches::{bias_gelu, patches, Window};

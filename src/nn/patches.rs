@@ -121,6 +121,11 @@ impl CustomOp1 for PatchesBackward {
         });
         Ok((CpuStorage::F32(out), Shape::from((b, h, w, c))))
     }
+
+    /// The adjoint of the scatter-add is the gather: the patches of the output gradient.
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(grad.contiguous()?.apply_op1_no_bwd(&Patches { window: self.window, fill: 0.0 })?))
+    }
 }
 
 /// The `SAME`-padded windows of an NHWC image batch, differentiable in `x`.
@@ -129,6 +134,21 @@ impl CustomOp1 for PatchesBackward {
 /// `x: (B, H, W, C)` → `(B, ⌈H/s⌉, ⌈W/s⌉, k·k·C)`, the last axis ordered (dy, dx, c).
 pub fn patches(x: &Tensor, window: Window, fill: f32) -> candle_core::Result<Tensor> {
     x.contiguous()?.apply_op1(Patches { window, fill })
+}
+
+/// The adjoint of [`patches`]: every patch entry added onto the pixel of an `(h, w)` image it
+/// covers, differentiable in `cols`. A transposed convolution is one GEMM into patch rows followed
+/// by this (see `nn::decoder`).
+///
+/// # Shapes
+/// `cols: (B, ⌈h/s⌉, ⌈w/s⌉, k·k·C)` → `(B, h, w, C)`.
+pub fn unpatches(cols: &Tensor, window: Window, (h, w): (usize, usize)) -> candle_core::Result<Tensor> {
+    let (b, ho, wo, row) = cols.dims4()?;
+    let k2 = window.size * window.size;
+    if (ho, wo) != (window.out(h), window.out(w)) || row % k2 != 0 {
+        return Err(candle_core::Error::Msg(format!("unpatches: patch grid {ho}×{wo}×{row} does not fit a {h}×{w} image with {}×{} windows, stride {}", window.size, window.size, window.stride)));
+    }
+    cols.contiguous()?.apply_op1(PatchesBackward { window, input: (b, h, w, row / k2) })
 }
 
 /// `SAME` max-pooling on NHWC: each output the largest input in its window (padding never wins).
@@ -333,6 +353,27 @@ mod tests {
                 assert!((p - q).abs() < 1e-4 * (1.0 + q.abs()), "{p} vs {q}");
             }
         }
+    }
+
+    /// `unpatches` is the adjoint of `patches`: ⟨patches(x), c⟩ = ⟨x, unpatches(c)⟩, and its
+    /// gradient is the patches of the output gradient.
+    #[test]
+    fn unpatches_is_the_adjoint_of_patches_with_gradients() {
+        let d = Device::Cpu;
+        let win = Window { size: 3, stride: 2 };
+        let (b, h, w, c) = (2, 8, 6, 3);
+        let x = Tensor::randn(0f32, 1.0, (b, h, w, c), &d).unwrap();
+        let cols = Var::from_tensor(&Tensor::randn(0f32, 1.0, (b, 4, 3, 9 * c), &d).unwrap()).unwrap();
+        let dot = |a: &Tensor, b: &Tensor| (a * b).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+        let up = unpatches(cols.as_tensor(), win, (h, w)).unwrap();
+        assert_eq!(up.dims(), &[b, h, w, c]);
+        let (lhs, rhs) = (dot(&patches(&x, win, 0.0).unwrap(), cols.as_tensor()), dot(&x, &up));
+        assert!((lhs - rhs).abs() < 1e-3 * (1.0 + lhs.abs()), "{lhs} vs {rhs}");
+        let g = (up * &x).unwrap().sum_all().unwrap().backward().unwrap();
+        let expected = values(&patches(&x, win, 0.0).unwrap());
+        assert_eq!(values(g.get(cols.as_tensor()).unwrap()), expected);
+        let err = unpatches(cols.as_tensor(), win, (5, 5)).unwrap_err().to_string();
+        assert!(err.contains("5×5"), "{err}");
     }
 
     #[test]

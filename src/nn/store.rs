@@ -62,9 +62,15 @@ impl ParamStore {
     /// A weight matrix (in, out) with flax's default `lecun_normal` variance, 1/fan_in, drawn
     /// uniform (±sqrt(3/fan_in)): the init of the reference's convolutions and encoder Dense.
     pub fn fan_in_weight(&mut self, name: &str, fan_in: usize, fan_out: usize) -> Result<Var, candle_core::Error> {
+        self.fan_in_matrix(name, fan_in, (fan_in, fan_out))
+    }
+
+    /// A `(rows, cols)` matrix with variance 1/fan_in, for kernels whose fan-in is not their row
+    /// count (a transposed convolution's kernel is (C_in, k·k·C_out) with fan-in k·k·C_in).
+    pub fn fan_in_matrix(&mut self, name: &str, fan_in: usize, (rows, cols): (usize, usize)) -> Result<Var, candle_core::Error> {
         let limit = (3.0 / fan_in as f64).sqrt();
-        let values = (0..fan_in * fan_out).map(|_| self.rng.random_range(-limit..limit) as f32).collect();
-        self.add(name, values, &[fan_in, fan_out])
+        let values = (0..rows * cols).map(|_| self.rng.random_range(-limit..limit) as f32).collect();
+        self.add(name, values, &[rows, cols])
     }
 
     /// A vector filled with `value` (biases 0, LayerNorm scales 1, log-stds 0).

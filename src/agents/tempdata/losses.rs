@@ -7,8 +7,7 @@ use candle_core::{DType, Device, Tensor, D};
 use super::Networks;
 use crate::agents::config::{SmoothingForm, TempdataConfig};
 use crate::agents::losses::{awr_weight, expectile_loss};
-use crate::agents::{scalar, to_tensor, Metrics};
-use crate::data::{GoalBatch, Transitions};
+use crate::agents::{scalar, Metrics};
 
 /// V(s, g) = −sqrt(max(‖a − b‖², 1e−6)) for latent rows a, b.
 ///
@@ -18,18 +17,25 @@ fn latent_value(a: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
     (a - b)?.sqr()?.sum(D::Minus1)?.maximum(1e-6)?.sqrt()?.neg()
 }
 
+/// A batch of transitions as network inputs (state rows, or images in 0..=255).
+pub struct Batch {
+    pub s: Tensor,
+    pub a: Tensor,
+    pub s2: Tensor,
+}
+
 /// Phase 1 (`repr_update`): the expectile double-V loss toward the shortest-path distance, plus
-/// the transition-level term keeping consecutive latents within d0.
-pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &GoalBatch, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
-    let (s, s2, g) = (to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.goals, dev)?);
-    let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
+/// the transition-level term keeping consecutive latents within d0. `success` is 1 where the goal
+/// `g` is the state itself.
+pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, (s, s2, g): (&Tensor, &Tensor, &Tensor), success: &[f32], dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+    let success = Tensor::from_slice(success, success.len(), dev)?;
     let mask = success.affine(-1.0, 1.0)?;
     let reward = success.affine(1.0, -1.0)?;
     let gamma = cfg.discount;
 
-    let bsz = b.observations.rows;
+    let bsz = s.dim(0)?;
     // One forward per network over the stacked rows [s; s′; g] (bigger matmuls, fewer ops).
-    let stacked = Tensor::cat(&[&s, &s2, &g], 0)?;
+    let stacked = Tensor::cat(&[s, s2, g], 0)?;
     let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         Ok((t.narrow(0, 0, bsz)?, t.narrow(0, bsz, bsz)?, t.narrow(0, 2 * bsz, bsz)?))
     };
@@ -37,7 +43,7 @@ pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Tempda
     let mut tn = Vec::new();
     let mut tc = Vec::new();
     for i in 0..2 {
-        let (ps, ps2, pg) = split(&nets.phi[i].forward_with(&stacked, target)?)?;
+        let (ps, ps2, pg) = split(&nets.phi(i, &stacked, Some(target))?)?;
         tn.push(latent_value(&ps2, &pg)?);
         tc.push(latent_value(&ps, &pg)?);
     }
@@ -49,7 +55,7 @@ pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Tempda
     let mut v_mean = 0.0;
     let mut member0 = None;
     for (i, tn_i) in tn.iter().enumerate() {
-        let (ps, ps2, pg) = split(&nets.phi[i].forward(&stacked)?)?;
+        let (ps, ps2, pg) = split(&nets.phi(i, &stacked, None)?)?;
         let v = latent_value(&ps, &pg)?;
         let qi = (&reward + (&mask * gamma)?.mul(tn_i)?)?;
         value_loss = (value_loss + expectile_loss(&adv, &(qi - &v)?, cfg.expectile)?)?;
@@ -77,14 +83,14 @@ pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Tempda
 
 /// Phase 2 (`dec_update`): decoder reconstruction and latent-dynamics negative log-likelihood,
 /// both on phi member 0 held constant.
-pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Transitions, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
-    let (s, a, s2) = (to_tensor(&b.observations, dev)?, to_tensor(&b.actions, dev)?, to_tensor(&b.next_observations, dev)?);
-    let bsz = b.observations.rows;
-    let zz = nets.phi[0].forward(&Tensor::cat(&[&s, &s2], 0)?)?.detach();
+pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Batch) -> candle_core::Result<(Tensor, Metrics)> {
+    let Batch { s, a, s2 } = b;
+    let bsz = s.dim(0)?;
+    let zz = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
-    let recon_target = if cfg.reference_decoder_div255 { (s / 255.0)? } else { s };
+    let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
     let decoder_loss = (nets.decoder.forward(&z)? - recon_target)?.sqr()?.mean_all()?;
-    let nll = nets.dynamics.log_prob(&Tensor::cat(&[&z, &a], D::Minus1)?, &z2)?.mean_all()?.neg()?;
+    let nll = nets.dynamics.log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?.mean_all()?.neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
     let metrics = vec![("model/decoder_mse".into(), scalar(&decoder_loss)?), ("model/dynamics_nll".into(), scalar(&nll)?)];
     Ok((loss, metrics))
@@ -93,19 +99,16 @@ pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Transitions, dev: &
 /// Phase 3 (`update`, HILP-style): skill value (expectile on the target critic's advantage),
 /// twin critics toward r + γ·V(s′, z) with the intrinsic reward (phi(s′) − phi(s))·z, and the
 /// AWR actor.
-pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &Transitions, z: &Tensor, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
-    let (s, a, s2) = (to_tensor(&b.observations, dev)?, to_tensor(&b.actions, dev)?, to_tensor(&b.next_observations, dev)?);
-    let bsz = b.observations.rows;
+pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &Batch, z: &Tensor, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+    let Batch { s, a, s2 } = b;
+    let bsz = s.dim(0)?;
     // Intrinsic reward with phi frozen.
-    let pp = nets.phi[0].forward(&Tensor::cat(&[&s, &s2], 0)?)?.detach();
+    let pp = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let reward = ((pp.narrow(0, bsz, bsz)? - pp.narrow(0, 0, bsz)?)? * z)?.sum(D::Minus1)?;
-    let sz = Tensor::cat(&[&s, z], D::Minus1)?;
-    let s2z = Tensor::cat(&[&s2, z], D::Minus1)?;
-    let sza = Tensor::cat(&[&s, z, &a], D::Minus1)?;
 
-    let tq: Vec<Tensor> = nets.critics.iter().map(|c| c.forward_with(&sza, target)?.squeeze(D::Minus1)).collect::<candle_core::Result<_>>()?;
+    let tq: Vec<Tensor> = (0..2).map(|i| nets.critic(i, s, z, a, Some(target))).collect::<candle_core::Result<_>>()?;
     let q_min = tq[0].minimum(&tq[1])?;
-    let vv = nets.skill_value.forward(&Tensor::cat(&[&sz, &s2z], 0)?)?.squeeze(D::Minus1)?;
+    let vv = nets.skill_value(&Tensor::cat(&[s, s2], 0)?, &Tensor::cat(&[z, z], 0)?)?;
     let v = vv.narrow(0, 0, bsz)?;
     let adv = (&q_min - &v)?;
     let value_loss = expectile_loss(&adv, &adv, cfg.skill_expectile)?;
@@ -114,14 +117,14 @@ pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Temp
     let v_next = vv.narrow(0, bsz, bsz)?.detach();
     let y = (&reward + (v_next * cfg.skill_discount)?)?;
     let mut critic_loss = Tensor::zeros((), DType::F32, dev)?;
-    for c in &nets.critics {
-        let q = c.forward(&sza)?.squeeze(D::Minus1)?;
+    for i in 0..2 {
+        let q = nets.critic(i, s, z, a, None)?;
         critic_loss = (critic_loss + (q - &y)?.sqr()?.mean_all()?)?;
     }
 
     let adv_actor = adv.detach();
     let w = awr_weight(&adv_actor, cfg.skill_temperature)?;
-    let actor_loss = (w.clone() * nets.actor.log_prob(&sz, &a)?)?.mean_all()?.neg()?;
+    let actor_loss = (w.clone() * nets.actor.log_prob(&nets.actor_input(s, z)?, a)?)?.mean_all()?.neg()?;
     let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
     let metrics = vec![
         ("skill/value_loss".into(), scalar(&value_loss)?),

@@ -6,8 +6,15 @@
 //! `policy` (skill value, twin critics, actor; rollouts added on the schedule of
 //! [`TempdataConfig`]). At test time the skill toward a goal is
 //! w* = (phi(g) − phi(s)) / ‖phi(g) − phi(s)‖.
+//!
+//! On pixel benchmarks the networks read images ([`networks`]), the decoder draws them, and the
+//! rollout buffer keeps the decoded images as bytes ([`buffer`]). Every batch of every phase
+//! takes one random-crop offset per sample with probability `p_aug`, as the reference's
+//! `GCDataset` crops every batch it hands out.
 
+mod buffer;
 mod losses;
+mod networks;
 mod rollout;
 
 use std::collections::HashMap;
@@ -19,9 +26,12 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::config::{TempdataConfig, TrainConfig};
 use super::{to_matrix, to_tensor, Agent, Metrics};
-use crate::data::{sample_goal_batch, Dataset, Matrix, Transitions};
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::data::{crop_shifts, sample_goal_batch, Dataset, Matrix, Shift};
+use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, ImageShape, ParamStore};
 use crate::rng;
+use buffer::RolloutBuffer;
+use losses::Batch;
+use networks::Networks;
 
 /// The TempDATA agent.
 pub struct TempData {
@@ -30,6 +40,8 @@ pub struct TempData {
     policy_steps: u64,
     batch_size: usize,
     tau: f64,
+    /// Pixel benchmarks: the probability of a random crop per batch.
+    p_aug: f64,
     data: Arc<Dataset>,
     device: Device,
     store: ParamStore,
@@ -38,18 +50,7 @@ pub struct TempData {
     target: HashMap<String, Tensor>,
     opts: Optimisers,
     /// Decoded model rollouts.
-    buffer: Transitions,
-}
-
-/// All networks of the agent.
-pub(crate) struct Networks {
-    /// phi ensemble; member 0 is the representation used downstream.
-    pub phi: Vec<Mlp>,
-    pub decoder: Mlp,
-    pub dynamics: GaussianHead,
-    pub skill_value: Mlp,
-    pub critics: Vec<Mlp>,
-    pub actor: GaussianHead,
+    buffer: RolloutBuffer,
 }
 
 /// One optimiser per phase, or the reference's single optimiser for everything.
@@ -73,18 +74,11 @@ impl Optimisers {
 
 impl TempData {
     pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<TempData> {
-        if let Some(e) = cfg.encoder {
-            return Err(candle_core::Error::Msg(format!("TempDATA with a pixel encoder ({e:?}) is not built yet: train gcbc or gciql on pixel benchmarks")));
-        }
         let t = &cfg.tempdata;
-        let (o, a, z) = (data.obs_dim(), data.act_dim(), t.skill_dim);
+        let (o, a) = (data.obs_dim(), data.act_dim());
         let mut store = ParamStore::new(device.clone(), cfg.seed);
-        let phi = (0..2).map(|i| Mlp::new(&mut store, &format!("phi{i}"), MlpConfig::layer_norm(o, &cfg.value_hidden, z))).collect::<candle_core::Result<Vec<_>>>()?;
-        let decoder = Mlp::new(&mut store, "decoder", MlpConfig::layer_norm(z, &cfg.value_hidden, o))?;
-        let dynamics = GaussianHead::new(&mut store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
-        let skill_value = Mlp::new(&mut store, "skill_value", MlpConfig::layer_norm(o + z, &cfg.value_hidden, 1))?;
-        let critics = (0..2).map(|i| Mlp::new(&mut store, &format!("critic{i}"), MlpConfig::layer_norm(o + z + a, &cfg.value_hidden, 1))).collect::<candle_core::Result<Vec<_>>>()?;
-        let actor = GaussianHead::new(&mut store, "actor", o + z, &cfg.actor_hidden, a, -5.0)?;
+        let image = data.frames.as_ref().filter(|_| cfg.encoder.is_some()).map(|f| ImageShape { height: f.pixels.height, width: f.pixels.width, channels: 3 });
+        let nets = Networks::new(&mut store, cfg, o, a, image)?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {
             target.extend(store.snapshot(prefix)?);
@@ -108,11 +102,12 @@ impl TempData {
             policy_steps: cfg.steps,
             batch_size: cfg.batch_size,
             tau: cfg.tau,
-            buffer: Transitions::new(o, a),
+            p_aug: cfg.p_aug,
+            buffer: RolloutBuffer::new(o, a, image.map(|i| (i.height, i.width))),
             data,
             device: device.clone(),
             store,
-            nets: Networks { phi, decoder, dynamics, skill_value, critics, actor },
+            nets,
             target,
             opts,
         })
@@ -138,8 +133,70 @@ impl TempData {
     }
 
     /// Rollout transitions generated so far.
-    pub fn buffer(&self) -> &Transitions {
-        &self.buffer
+    pub fn rollouts(&self) -> usize {
+        self.buffer.len()
+    }
+
+    /// The rollouts of a state agent.
+    pub fn state_rollouts(&self) -> Option<&crate::data::Transitions> {
+        match &self.buffer {
+            RolloutBuffer::States(t) => Some(t),
+            RolloutBuffer::Images { .. } => None,
+        }
+    }
+
+    /// The rollouts of a pixel agent: every stored image and each transition's rows, and the
+    /// actions.
+    pub fn image_rollouts(&self) -> Option<(&crate::data::Frames, &Matrix)> {
+        match &self.buffer {
+            RolloutBuffer::States(_) => None,
+            RolloutBuffer::Images { frames, actions } => Some((frames, actions)),
+        }
+    }
+
+    /// Whether the agent reads images.
+    fn pixels(&self) -> bool {
+        self.nets.pixels()
+    }
+
+    /// The crop offsets of `step`'s batch of `rows` samples (pixels only, with probability p_aug).
+    fn shifts(&self, step: u64, rows: usize) -> Option<Vec<Shift>> {
+        if !self.pixels() {
+            return None;
+        }
+        crop_shifts(self.p_aug, rows, &mut rng::stream(self.seed, "crop", step))
+    }
+
+    /// The observations (or next observations) of dataset transitions `idx`: state rows, or
+    /// their images cropped by `shifts`.
+    fn observations(&self, idx: &[usize], next: bool, shifts: Option<&[Shift]>) -> Matrix {
+        match self.data.frames.as_ref().filter(|_| self.pixels()) {
+            Some(f) => {
+                let rows = if next { &f.next_rows } else { &f.obs_rows };
+                f.gather(&idx.iter().map(|&i| rows[i]).collect::<Vec<_>>(), shifts)
+            }
+            None => {
+                let m = if next { &self.data.next_observations } else { &self.data.observations };
+                let mut out = Matrix::with_cols(m.cols);
+                idx.iter().for_each(|&i| out.push_row(m.row(i)));
+                out
+            }
+        }
+    }
+
+    /// Dataset transitions `idx` as a batch of tensors, with rows `extra` appended.
+    fn batch(&self, idx: &[usize], shifts: Option<&[Shift]>, extra: Option<buffer::Rows>) -> candle_core::Result<Batch> {
+        let mut s = self.observations(idx, false, shifts);
+        let mut s2 = self.observations(idx, true, shifts);
+        let mut a = Matrix::with_cols(self.data.act_dim());
+        idx.iter().for_each(|&i| a.push_row(self.data.actions.row(i)));
+        if let Some((es, ea, es2)) = extra {
+            s.extend(&es);
+            a.extend(&ea);
+            s2.extend(&es2);
+        }
+        let dev = &self.device;
+        Ok(Batch { s: to_tensor(&s, dev)?, a: to_tensor(&a, dev)?, s2: to_tensor(&s2, dev)? })
     }
 
     /// Random unit skills, one per row (fresh each step, or one fixed batch with the
@@ -152,13 +209,22 @@ impl TempData {
 
     /// phi member 0 of observations.
     pub fn phi(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
-        self.nets.phi[0].forward(obs)
+        self.nets.phi(0, obs, None)
     }
 
     fn repr_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
         let b = sample_goal_batch(&self.data, &self.cfg.goals, 0.0, self.batch_size, &mut r);
-        let (loss, metrics) = losses::repr_loss(&self.nets, &self.target, &self.cfg, &b, &self.device)?;
+        let dev = &self.device;
+        let (s, s2, g) = if self.pixels() {
+            let shifts = self.shifts(step, b.indices.len());
+            let sh = shifts.as_deref();
+            (self.observations(&b.indices, false, sh), self.observations(&b.indices, true, sh), self.observations(&b.goal_indices, false, sh))
+        } else {
+            (b.observations, b.next_observations, b.goals)
+        };
+        let (s, s2, g) = (to_tensor(&s, dev)?, to_tensor(&s2, dev)?, to_tensor(&g, dev)?);
+        let (loss, metrics) = losses::repr_loss(&self.nets, &self.target, &self.cfg, (&s, &s2, &g), &b.success, dev)?;
         let grads = loss.backward()?;
         self.opts.get("repr").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
@@ -168,8 +234,8 @@ impl TempData {
     fn model_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
         let idx: Vec<usize> = (0..self.batch_size).map(|_| rand::Rng::random_range(&mut r, 0..self.data.len())).collect();
-        let batch = Transitions::from_dataset(&self.data, &idx);
-        let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch, &self.device)?;
+        let batch = self.batch(&idx, self.shifts(step, idx.len()).as_deref(), None)?;
+        let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch)?;
         let grads = loss.backward()?;
         self.opts.get("model").step(&grads)?;
         Ok(metrics)
@@ -184,11 +250,14 @@ impl TempData {
         let mut r = rng::stream(self.seed, "batch", step);
         let from_buffer = if self.buffer.is_empty() { 0 } else { (self.cfg.rollout_percent * self.batch_size as f64).round() as usize };
         let idx: Vec<usize> = (0..self.batch_size - from_buffer).map(|_| rand::Rng::random_range(&mut r, 0..self.data.len())).collect();
-        let mut batch = Transitions::from_dataset(&self.data, &idx);
-        if from_buffer > 0 {
-            batch.extend(&self.buffer.sample(from_buffer, &mut r));
-        }
-        let z = self.skills(step, batch.len())?;
+        let shifts = self.shifts(step, self.batch_size);
+        let (data_shifts, buffer_shifts) = match &shifts {
+            Some(v) => (Some(&v[..idx.len()]), Some(&v[idx.len()..])),
+            None => (None, None),
+        };
+        let extra = (from_buffer > 0).then(|| self.buffer.sample(from_buffer, &mut r, buffer_shifts));
+        let batch = self.batch(&idx, data_shifts, extra)?;
+        let z = self.skills(step, batch.s.dim(0)?)?;
         let (loss, mut metrics) = losses::policy_loss(&self.nets, &self.target, &self.cfg, &batch, &z, &self.device)?;
         let grads = loss.backward()?;
         self.opts.get("policy").step(&grads)?;
@@ -239,18 +308,14 @@ impl Agent for TempData {
         // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
         let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
         let w = diff.broadcast_div(&norm)?;
-        let x = Tensor::cat(&[&s, &w], D::Minus1)?;
-        to_matrix(&self.nets.actor.mean(&x)?.clamp(-1.0, 1.0)?)
+        to_matrix(&self.nets.actor.mean(&self.nets.actor_input(&s, &w)?)?.clamp(-1.0, 1.0)?)
     }
 
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
-        let members = self
-            .nets
-            .phi
-            .iter()
-            .map(|phi| (phi.forward(&s)? - phi.forward(&g)?)?.sqr()?.sum(D::Minus1)?.sqrt())
+        let members = (0..2)
+            .map(|i| (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?.sqr()?.sum(D::Minus1)?.sqrt())
             .collect::<candle_core::Result<Vec<_>>>()?;
         Ok(Some(Tensor::stack(&members, 0)?.mean(0)?.to_vec1::<f32>()?))
     }
@@ -266,16 +331,7 @@ impl Agent for TempData {
                 policy.save(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
-        let b = &self.buffer;
-        let map: HashMap<String, Tensor> = [
-            ("observations", &b.observations),
-            ("actions", &b.actions),
-            ("next_observations", &b.next_observations),
-        ]
-        .into_iter()
-        .map(|(k, m)| Ok((k.to_string(), Tensor::from_slice(&m.data, m.data.len(), &self.device)?)))
-        .collect::<candle_core::Result<_>>()?;
-        candle_core::safetensors::save(&map, dir.join("rollouts.safetensors"))
+        self.buffer.save(&dir.join("rollouts.safetensors"), &self.device)
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
@@ -289,14 +345,7 @@ impl Agent for TempData {
                 policy.load(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
-        let r = candle_core::safetensors::load(dir.join("rollouts.safetensors"), &self.device)?;
-        let get = |k: &str, cols: usize| -> candle_core::Result<Matrix> {
-            let v = r.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{}: rollouts lack {k}", dir.display())))?.to_vec1::<f32>()?;
-            Ok(Matrix::new(v.len() / cols.max(1), cols, v))
-        };
-        let (o, a) = (self.data.obs_dim(), self.data.act_dim());
-        self.buffer = Transitions { observations: get("observations", o)?, actions: get("actions", a)?, next_observations: get("next_observations", o)? };
-        Ok(())
+        self.buffer.load(&dir.join("rollouts.safetensors"), &self.device)
     }
 
     fn num_params(&self) -> usize {

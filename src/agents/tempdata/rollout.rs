@@ -1,49 +1,62 @@
 //! Model rollouts (`sample_rollout`, algorithm.md §5): from dataset states, follow the skill
 //! actor for `rollout_length` steps in latent space with the dynamics mean, decoding each latent
 //! back to a state. The latent chain is not re-encoded from decoded states.
+//!
+//! On pixels the decoder draws image / 255, so each decoded image is multiplied by 255 once and
+//! rounded to bytes. The reference multiplies by 255 on every step, the 0–255 start image
+//! included (algorithm.md §5 Flags); that is a bug, not a choice, and is not reproduced.
 
 use candle_core::{Tensor, D};
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::buffer::RolloutBuffer;
 use super::{random_unit_rows, TempData};
 use crate::agents::{to_matrix, to_tensor};
-use crate::data::{Matrix, Transitions};
 use crate::rng;
 
-/// Rows processed per forward pass (bounds memory for large additions).
+/// Start states processed per forward pass (bounds memory for large additions).
 const CHUNK: usize = 4096;
+/// The same for images, whose activations are a few hundred times larger.
+const IMAGE_CHUNK: usize = 256;
 
 /// About `n` new transitions (n / rollout_length start states × rollout_length steps).
-pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Transitions> {
+pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<RolloutBuffer> {
     let cfg = &agent.cfg;
     let dev = &agent.device;
     let nets = &agent.nets;
+    let pixels = nets.pixels();
     let starts = n.div_ceil(cfg.rollout_length).max(1);
     let mut r = rng::stream(agent.seed, "rollout", step);
-    let mut out = Transitions::new(agent.data.obs_dim(), agent.data.act_dim());
+    let image = agent.data.frames.as_ref().filter(|_| pixels).map(|f| (f.pixels.height, f.pixels.width));
+    let mut out = RolloutBuffer::new(agent.data.obs_dim(), agent.data.act_dim(), image);
+    let chunk = if pixels { IMAGE_CHUNK } else { CHUNK };
     let mut done = 0;
     while done < starts {
-        let rows = CHUNK.min(starts - done);
-        let mut obs = Matrix::with_cols(agent.data.obs_dim());
-        for _ in 0..rows {
-            obs.push_row(agent.data.observations.row(r.random_range(0..agent.data.len())));
-        }
+        let rows = chunk.min(starts - done);
+        let picks: Vec<usize> = (0..rows).map(|_| r.random_range(0..agent.data.len())).collect();
+        let start = agent.observations(&picks, false, None);
+        let mut image_rows = out.add_images(&start);
         let z = random_unit_rows(&mut r, rows, cfg.skill_dim, dev)?;
-        let mut s = to_tensor(&obs, dev)?;
-        let mut latent = nets.phi[0].forward(&s)?;
+        let mut s = to_tensor(&start, dev)?;
+        let mut latent = nets.phi(0, &s, None)?;
         let std = nets.actor.log_std()?.exp()?;
         for _ in 0..cfg.rollout_length {
-            let mean = nets.actor.mean(&Tensor::cat(&[&s, &z], D::Minus1)?)?;
+            let mean = nets.actor.mean(&nets.actor_input(&s, &z)?)?;
             let (b, a_dim) = mean.dims2()?;
             let noise: Vec<f32> = (0..b * a_dim).map(|_| StandardNormal.sample(&mut r)).collect();
             let noise = (Tensor::from_vec(noise, (b, a_dim), dev)?.broadcast_mul(&std)? * cfg.rollout_temperature)?;
             let a = (mean + noise)?.clamp(-1.0, 1.0)?;
             latent = nets.dynamics.mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?;
-            let s_next = nets.decoder.forward(&latent)?;
+            let decoded = nets.decoder.forward(&latent)?;
+            let s_next = if pixels { (decoded * 255.0)?.clamp(0.0, 255.0)?.round()? } else { decoded };
             let (so, ao, no) = (to_matrix(&s)?, to_matrix(&a)?, to_matrix(&s_next)?);
-            for i in 0..rows {
-                out.push(so.row(i), ao.row(i), no.row(i));
+            if pixels {
+                let next_rows = out.add_images(&no);
+                out.push_step(&so, &ao, &no, Some((&image_rows, &next_rows)));
+                image_rows = next_rows;
+            } else {
+                out.push_step(&so, &ao, &no, None);
             }
             s = s_next;
         }

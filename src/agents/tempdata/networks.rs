@@ -1,0 +1,148 @@
+//! TempDATA's networks and how each one reads its inputs.
+//!
+//! On state observations every network takes the concatenation of its inputs, as in the
+//! reference. On pixels (algorithm.md, pixel variant) phi, the skill value, each critic and the
+//! actor have an encoder of their own in front, and the skill (and the critic's action) enter as
+//! extra image channels broadcast over the image (`unsqueeze_context`). The dynamics model works
+//! in latent space and has no encoder; the decoder draws images.
+
+use std::collections::HashMap;
+
+use candle_core::{Tensor, D};
+
+use crate::agents::config::TrainConfig;
+use crate::nn::{GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelDecoder, PixelEncoder};
+
+/// All networks of the agent.
+pub(crate) struct Networks {
+    /// phi ensemble; member 0 is the representation used downstream.
+    phi: Vec<Mlp>,
+    pub decoder: Decoder,
+    pub dynamics: GaussianHead,
+    skill_value: Mlp,
+    critics: Vec<Mlp>,
+    pub actor: GaussianHead,
+    encoders: Option<Encoders>,
+}
+
+/// The pixel encoders, one per network that sees observations.
+struct Encoders {
+    phi: Vec<PixelEncoder>,
+    skill_value: PixelEncoder,
+    critics: Vec<PixelEncoder>,
+    actor: PixelEncoder,
+}
+
+/// The decoder h: latent → state row, or latent → image / 255.
+pub(crate) enum Decoder {
+    State(Mlp),
+    Pixels(PixelDecoder),
+}
+
+impl Decoder {
+    pub fn forward(&self, latent: &Tensor) -> candle_core::Result<Tensor> {
+        match self {
+            Decoder::State(m) => m.forward(latent),
+            Decoder::Pixels(p) => p.forward(latent),
+        }
+    }
+}
+
+/// The online parameters, or a target copy's.
+fn mlp(m: &Mlp, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    match params {
+        Some(p) => m.forward_with(x, p),
+        None => m.forward(x),
+    }
+}
+
+fn encode(e: &PixelEncoder, s: &Tensor, context: Option<&Tensor>, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    match params {
+        Some(p) => e.forward_with(s, context, p),
+        None => e.forward(s, context),
+    }
+}
+
+impl Networks {
+    /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set.
+    /// Encoders are named under their network (`phi0.encoder`, ...), so target copies and the
+    /// per-phase optimisers take them with it.
+    pub fn new(store: &mut ParamStore, cfg: &TrainConfig, obs_dim: usize, act_dim: usize, image: Option<ImageShape>) -> candle_core::Result<Networks> {
+        let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
+        let encoders = match (cfg.encoder, image) {
+            (None, _) => None,
+            (Some(kind), None) => return Err(candle_core::Error::Msg(format!("encoder {kind:?} needs rendered observations, and the dataset has no `pixels`: render them with `tempdata dataset render`"))),
+            (Some(kind), Some(im)) => Some(Encoders {
+                phi: (0..2).map(|i| PixelEncoder::new(store, &format!("phi{i}.encoder"), kind, im, 0)).collect::<candle_core::Result<_>>()?,
+                skill_value: PixelEncoder::new(store, "skill_value.encoder", kind, im, z)?,
+                critics: (0..2).map(|i| PixelEncoder::new(store, &format!("critic{i}.encoder"), kind, im, z + a)).collect::<candle_core::Result<_>>()?,
+                actor: PixelEncoder::new(store, "actor.encoder", kind, im, z)?,
+            }),
+        };
+        // Input widths of the heads: the encoder's features, or the concatenated rows.
+        let features = encoders.as_ref().map(|e| e.actor.output_dim());
+        let (phi_in, sz_in, sza_in) = features.map_or((o, o + z, o + z + a), |f| (f, f, f));
+        let phi = (0..2).map(|i| Mlp::new(store, &format!("phi{i}"), MlpConfig::layer_norm(phi_in, &cfg.value_hidden, z))).collect::<candle_core::Result<Vec<_>>>()?;
+        let decoder = match image.filter(|_| encoders.is_some()) {
+            Some(im) => Decoder::Pixels(PixelDecoder::new(store, "decoder", z, &cfg.value_hidden, im)?),
+            None => Decoder::State(Mlp::new(store, "decoder", MlpConfig::layer_norm(z, &cfg.value_hidden, o))?),
+        };
+        let dynamics = GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
+        let skill_value = Mlp::new(store, "skill_value", MlpConfig::layer_norm(sz_in, &cfg.value_hidden, 1))?;
+        let critics = (0..2).map(|i| Mlp::new(store, &format!("critic{i}"), MlpConfig::layer_norm(sza_in, &cfg.value_hidden, 1))).collect::<candle_core::Result<Vec<_>>>()?;
+        let actor = GaussianHead::new(store, "actor", sz_in, &cfg.actor_hidden, a, -5.0)?;
+        Ok(Networks { phi, decoder, dynamics, skill_value, critics, actor, encoders })
+    }
+
+    /// Whether the networks read images.
+    pub fn pixels(&self) -> bool {
+        self.encoders.is_some()
+    }
+
+    /// phi member `i` of observations, online or from a target copy.
+    ///
+    /// # Shapes
+    /// `s: (batch, obs)` → `(batch, skill_dim)`.
+    pub fn phi(&self, i: usize, s: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => mlp(&self.phi[i], s, params),
+            Some(e) => mlp(&self.phi[i], &encode(&e.phi[i], s, None, params)?, params),
+        }
+    }
+
+    /// V(s, z) → `(batch)`.
+    pub fn skill_value(&self, s: &Tensor, z: &Tensor) -> candle_core::Result<Tensor> {
+        let x = match &self.encoders {
+            None => Tensor::cat(&[s, z], D::Minus1)?,
+            Some(e) => e.skill_value.forward(s, Some(z))?,
+        };
+        self.skill_value.forward(&x)?.squeeze(D::Minus1)
+    }
+
+    /// Q_i(s, z, a), online or from a target copy → `(batch)`.
+    pub fn critic(&self, i: usize, s: &Tensor, z: &Tensor, a: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+        let x = match &self.encoders {
+            None => Tensor::cat(&[s, z, a], D::Minus1)?,
+            Some(e) => encode(&e.critics[i], s, Some(&Tensor::cat(&[z, a], D::Minus1)?), params)?,
+        };
+        mlp(&self.critics[i], &x, params)?.squeeze(D::Minus1)
+    }
+
+    /// The actor head's input for observations `s` and skills `z`.
+    pub fn actor_input(&self, s: &Tensor, z: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => Tensor::cat(&[s, z], D::Minus1),
+            Some(e) => e.actor.forward(s, Some(z)),
+        }
+    }
+
+    /// The decoder's reconstruction target for observations `s`: images and (with the
+    /// reference's quirk) states are divided by 255.
+    pub fn recon_target(&self, s: &Tensor, div255_states: bool) -> candle_core::Result<Tensor> {
+        if self.pixels() || div255_states {
+            s / 255.0
+        } else {
+            Ok(s.clone())
+        }
+    }
+}
