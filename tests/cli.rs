@@ -178,7 +178,7 @@ fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("encoder = \"conv\""), "{config}");
     let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    let buffer = metrics.lines().filter(|l| l.contains("rollout/buffer_size")).last().unwrap();
+    let buffer = metrics.lines().rfind(|l| l.contains("rollout/buffer_size")).unwrap();
     assert!(buffer.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0, "no image rollouts were added: {buffer}");
     let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
     assert_eq!((e["env"].as_str(), e["mean_length"].as_f64()), (Some("visual-kitchen-partial"), Some(280.0)));

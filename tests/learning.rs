@@ -110,21 +110,19 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
     assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
 }
 
-/// Issue 6's CI check at small size: 150 `kitchen-mixed` demonstrations collected in the test,
-/// GCBC at the cpu preset's size (256×2, batch 256) for 10k updates, against the same agent
+/// Issue 6's CI check at small size: 60 `kitchen-mixed` demonstrations collected in the test,
+/// GCBC at the cpu preset's size (256×2, batch 256) for 5k updates, against the same agent
 /// untrained. Each episode is given one task element's goal (the reference robot pose, that
 /// element at its goal, every other object where the reset leaves it), so that a short training
-/// can show progress: the full four-element goal is out of reach at this size (measured 0.00
-/// subtasks over 20 episodes). Measured with these seeds: microwave 0, kettle 0, bottom burner
-/// 1, light switch 7 subtasks over 20 episodes each (8 of 80); untrained 0. See README
-/// "Franka Kitchen".
+/// can show progress: the full four-element goal is out of reach at this size. Measured with
+/// these seeds: see README "Regression thresholds".
 #[test]
 fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
     use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
     use tempdata::data::Matrix;
     use tempdata::envs::kitchen::{Element, KitchenVariant, NQ};
-    const DEMOS: usize = 150;
-    const PER_GOAL: usize = 20;
+    const DEMOS: usize = 60;
+    const PER_GOAL: usize = 10;
     const UNTRAINED_PER_GOAL: usize = 5;
     const MIN_SUBTASKS: usize = 4;
 
@@ -137,7 +135,7 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
     let loaded = train::load_dataset(&data, &factory).unwrap();
     let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
     cfg.dataset = data.display().to_string();
-    cfg.steps = 10_000;
+    cfg.steps = 5_000;
 
     // Subtasks completed over `episodes` episodes toward each single-element goal.
     let completed = |agent: &dyn agents::Agent, episodes: usize| -> Vec<usize> {

@@ -65,7 +65,7 @@ impl PixelDecoder {
     /// 16, 3 channels).
     pub fn new(store: &mut ParamStore, name: &str, latent: usize, hidden: &[usize], image: ImageShape) -> candle_core::Result<PixelDecoder> {
         let up = 1 << DECONV_CHANNELS.len();
-        if image.height % up != 0 || image.width % up != 0 || image.channels != DECONV_CHANNELS[DECONV_CHANNELS.len() - 1] {
+        if !image.height.is_multiple_of(up) || !image.width.is_multiple_of(up) || image.channels != DECONV_CHANNELS[DECONV_CHANNELS.len() - 1] {
             return Err(candle_core::Error::Msg(format!("{name}: the decoder draws H×W×3 images with H and W divisible by {up}, not {}×{}×{}", image.height, image.width, image.channels)));
         }
         let grid = (image.height / up, image.width / up);
