@@ -60,9 +60,7 @@ impl FlatAgent {
         let encoders = match cfg.encoder {
             None => None,
             Some(kind) => {
-                let frames = data.frames.as_ref().ok_or_else(|| {
-                    candle_core::Error::Msg(format!("encoder {kind:?} needs rendered observations, and the dataset has no `pixels`: render them with `tempdata dataset render`"))
-                })?;
+                let frames = data.frames.as_ref().ok_or_else(|| super::missing_pixels(kind))?;
                 let p = &frames.pixels;
                 // Observation and goal images side by side as channels.
                 let pair = ImageShape { height: p.height, width: p.width, channels: 6 };
@@ -136,9 +134,8 @@ impl FlatAgent {
             return Ok([to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.goals, dev)?, to_tensor(&b.actor_goals, dev)?]);
         };
         let shifts = crop_shifts(self.p_aug, b.indices.len(), &mut rng::stream(self.seed, "crop", step));
-        let rows = |idx: &[usize], next: bool| -> Vec<u32> { idx.iter().map(|&i| if next { frames.next_rows[i] } else { frames.obs_rows[i] }).collect() };
-        let gather = |r: Vec<u32>| to_tensor(&frames.gather(&r, shifts.as_deref()), dev);
-        Ok([gather(rows(&b.indices, false))?, gather(rows(&b.indices, true))?, gather(rows(&b.goal_indices, false))?, gather(rows(&b.actor_goal_indices, false))?])
+        let images = |idx: &[usize], next: bool| to_tensor(&frames.transition_images(idx, next, shifts.as_deref()), dev);
+        Ok([images(&b.indices, false)?, images(&b.indices, true)?, images(&b.goal_indices, false)?, images(&b.actor_goal_indices, false)?])
     }
 
     /// V_i(s, g) for each member, online (`target = None`) or from the target copy.

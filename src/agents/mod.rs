@@ -83,3 +83,8 @@ pub(crate) fn to_matrix(t: &Tensor) -> candle_core::Result<Matrix> {
 pub(crate) fn scalar(t: &Tensor) -> candle_core::Result<f64> {
     Ok(t.to_scalar::<f32>()? as f64)
 }
+
+/// The error for a pixel encoder configured on a dataset without rendered observations.
+pub(crate) fn missing_pixels(kind: crate::nn::EncoderKind) -> candle_core::Error {
+    candle_core::Error::Msg(format!("encoder {kind:?} needs rendered observations, and the dataset has no `pixels`: render them with `tempdata dataset render`"))
+}

@@ -39,6 +39,13 @@ impl Frames {
         Frames { pixels: self.pixels.clone(), obs_rows: keep.iter().map(|&i| self.obs_rows[i]).collect(), next_rows: keep.iter().map(|&i| self.next_rows[i]).collect() }
     }
 
+    /// The observation (or, with `next`, next-observation) images of transitions `idx`, cropped
+    /// by `shifts` as [`Self::gather`] does.
+    pub fn transition_images(&self, idx: &[usize], next: bool, shifts: Option<&[Shift]>) -> Matrix {
+        let rows = if next { &self.next_rows } else { &self.obs_rows };
+        self.gather(&idx.iter().map(|&i| rows[i]).collect::<Vec<_>>(), shifts)
+    }
+
     /// The images of file rows `rows` as f32 rows, each shifted by its crop offset when given:
     /// the image padded by repeating its edge [`CROP_PAD`] pixels on every side, then cut back to
     /// its size at offset (dy, dx), as HILP's `random_crop` (`jnp.pad(mode='edge')`) does.

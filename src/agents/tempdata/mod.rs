@@ -171,10 +171,7 @@ impl TempData {
     /// their images cropped by `shifts`.
     fn observations(&self, idx: &[usize], next: bool, shifts: Option<&[Shift]>) -> Matrix {
         match self.data.frames.as_ref().filter(|_| self.pixels()) {
-            Some(f) => {
-                let rows = if next { &f.next_rows } else { &f.obs_rows };
-                f.gather(&idx.iter().map(|&i| rows[i]).collect::<Vec<_>>(), shifts)
-            }
+            Some(f) => f.transition_images(idx, next, shifts),
             None => {
                 let m = if next { &self.data.next_observations } else { &self.data.observations };
                 let mut out = Matrix::with_cols(m.cols);

@@ -71,7 +71,7 @@ impl Networks {
         let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
         let encoders = match (cfg.encoder, image) {
             (None, _) => None,
-            (Some(kind), None) => return Err(candle_core::Error::Msg(format!("encoder {kind:?} needs rendered observations, and the dataset has no `pixels`: render them with `tempdata dataset render`"))),
+            (Some(kind), None) => return Err(crate::agents::missing_pixels(kind)),
             (Some(kind), Some(im)) => Some(Encoders {
                 phi: (0..2).map(|i| PixelEncoder::new(store, &format!("phi{i}.encoder"), kind, im, 0)).collect::<candle_core::Result<_>>()?,
                 skill_value: PixelEncoder::new(store, "skill_value.encoder", kind, im, z)?,
