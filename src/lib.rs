@@ -17,6 +17,14 @@ pub mod rng;
 pub mod sim;
 pub mod train;
 
+/// mimalloc for every program built on this crate (the `tempdata` binary, the tests, the
+/// benches). A pixel batch allocates blocks of 10–80 MB per layer and update (image rows, conv
+/// patches, their gradients); glibc serves every block above 32 MB with a fresh `mmap`, so each
+/// update faulted its pages in again and spent more time in the kernel than computing. mimalloc
+/// reuses them: `tempdata bench train --pixels` ran 2–3× more updates/s (README "Performance").
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Exit status for a run that failed for a reason other than those below.
 pub const EXIT_FAILURE: i32 = 1;
 /// Exit status for bad command-line usage (clap's own convention).

@@ -98,6 +98,27 @@ fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
     }
 }
 
+
+/// `bench train --pixels` times the visual kitchen's settings (conv encoder, batch 256) on
+/// 64×64 images; without it the rows say no encoder.
+#[test]
+fn bench_train_measures_pixel_updates_with_the_visual_settings() {
+    let rows = |extra: &[&str]| -> Vec<serde_json::Value> {
+        let mut args = vec!["bench", "train", "--updates", "1", "--sizes", "quick", "--agents", "gcbc", "--json"];
+        args.extend_from_slice(extra);
+        let o = tempdata(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str::<serde_json::Value>(&stdout(&o)).unwrap().as_array().unwrap().clone()
+    };
+    let pixels = rows(&["--pixels"]);
+    assert_eq!(pixels.len(), 1, "{pixels:?}");
+    let r = &pixels[0];
+    assert_eq!((r["agent"].as_str(), r["encoder"].as_str(), r["batch"].as_u64()), (Some("gcbc"), Some("conv"), Some(256)), "{r}");
+    assert!(r["updates_per_s"].as_f64().unwrap() > 0.0, "{r}");
+    let state = rows(&[]);
+    assert!(state[0]["encoder"].is_null(), "{:?}", state[0]);
+    assert!(state[0]["updates_per_s"].as_f64().unwrap() > r["updates_per_s"].as_f64().unwrap(), "a state update must be cheaper than a pixel one");
+}
 #[test]
 fn bench_reports_both_loops() {
     let o = tempdata(&["bench", "env", "--env", "pointmaze-umaze", "--seconds", "0.05", "--json"]);

@@ -185,6 +185,26 @@ fn same_seed_same_actions_give_bit_identical_trajectories() {
     }
 }
 
+/// Evaluation steps its episodes on rayon's pool; the summary must not depend on how many
+/// threads that pool has (the CI learning tests evaluate on one thread, users on all cores).
+#[test]
+fn evaluation_is_identical_on_any_thread_count() {
+    let factory = EnvFactory::new("pointmaze-umaze").unwrap();
+    let evaluate = |threads: usize| {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+            let mut policy = tempdata::eval::random_policy(&factory, 0);
+            tempdata::eval::evaluate(&factory, &mut policy, None, 20, 1).unwrap()
+        })
+    };
+    let one = evaluate(1);
+    for threads in [2, 3] {
+        let many = evaluate(threads);
+        assert_eq!(many.successes, one.successes, "{threads} threads");
+        assert_eq!(many.final_distances, one.final_distances, "{threads} threads");
+    }
+    assert_ne!(evaluate(1).final_distances, tempdata::eval::evaluate(&factory, &mut tempdata::eval::random_policy(&factory, 5), None, 20, 1).unwrap().final_distances, "another policy seed must differ");
+}
+
 #[test]
 fn ant_stands_stably_under_zero_action() {
     let mut env = envs::make_maze("antmaze-umaze").unwrap();

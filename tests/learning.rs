@@ -1,7 +1,11 @@
-//! CI regression test on success rates (the product promises it): on pointmaze-umaze, with a
+//! CI regression tests on success rates (the product promises them): on pointmaze-umaze, with a
 //! dataset collected inside the test, a quick training of each agent is evaluated over 50
 //! episodes and compared with an untrained agent and a uniform-random policy, evaluated on the
-//! same episodes. Thresholds come from measured runs (see README "Regression thresholds").
+//! same episodes; then AntMaze and Kitchen at small size. Thresholds come from measured runs (see
+//! README "Regression thresholds"). Each test is one training on one thread: libtest runs two
+//! tests side by side, which keeps the 2 cores busy, and a second rayon thread per test only
+//! contends for them (measured: the kitchen's training took 142 s on two threads beside another
+//! test, 76 s on one; the whole file 524 s with every test on two threads).
 
 use std::path::Path;
 
@@ -17,9 +21,10 @@ const EVAL_SEED: u64 = 1;
 
 /// Minimum success rates after the quick preset, and margins over the untrained agent and the
 /// random policy. Measured with these seeds (README "Regression thresholds"): TempDATA 0.88
-/// (untrained 0.14), GC-IQL 0.68 (untrained 0.42), GCBC 0.70 (untrained 0.22), random 0.27. An untrained flat actor drifts in one direction, which already solves the 3 of 7
-/// start cells that lie on a straight line to the goal, hence its high floor. The minima sit
-/// two to three 50-episode standard errors below the measurements.
+/// (untrained 0.14), GC-IQL 0.66 (untrained 0.42), GCBC 0.70 (untrained 0.22), random 0.27. An
+/// untrained flat actor drifts in one direction, which already solves the 3 of 7 start cells
+/// that lie on a straight line to the goal, hence its high floor. The minima sit two to three
+/// 50-episode standard errors below the measurements.
 const TEMPDATA_MIN: f64 = 0.75;
 const BASELINE_MIN: f64 = 0.45;
 const TEMPDATA_MARGIN_OVER_UNTRAINED: f64 = 0.40;
@@ -33,25 +38,27 @@ fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
     c
 }
 
-#[test]
-fn quick_training_beats_untrained_and_random_policies() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("pointmaze-umaze.hdf5");
-    let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 200_000, 0), &|_| {}).unwrap();
-    file.write(&data).unwrap();
-    let factory = EnvFactory::new("pointmaze-umaze").unwrap();
-    let loaded = train::load_dataset(&data, &factory).unwrap();
+/// Runs `f` in a one-thread rayon pool (collection, training and evaluation alike). Results are
+/// the same on any thread count: the kernels' determinism tests, and
+/// `evaluation_is_identical_on_any_thread_count` in tests/envs.rs.
+fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(f)
+}
 
-    let mut random = eval::random_policy(&factory, 0);
-    let random_rate = eval::evaluate(&factory, &mut random, Some(&loaded.reference), EPISODES, EVAL_SEED).unwrap().success_rate;
+/// Collects the 200k-step pointmaze-umaze dataset (under a second), trains `kind` with the quick
+/// preset, and checks it against the same agent untrained and against a uniform-random policy.
+fn pointmaze_quick_training_beats_untrained_and_random(kind: AgentKind, min: f64, margin: f64) {
+    on_one_thread(|| {
+        let clock = std::time::Instant::now();
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("pointmaze-umaze.hdf5");
+        let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 200_000, 0), &|_| {}).unwrap();
+        file.write(&data).unwrap();
+        let factory = EnvFactory::new("pointmaze-umaze").unwrap();
+        let loaded = train::load_dataset(&data, &factory).unwrap();
 
-    let mut report = Vec::new();
-    let cases = [
-        (AgentKind::Tempdata, TEMPDATA_MIN, TEMPDATA_MARGIN_OVER_UNTRAINED),
-        (AgentKind::Gciql, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED),
-        (AgentKind::Gcbc, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED),
-    ];
-    for (kind, min, margin) in cases {
+        let mut random = eval::random_policy(&factory, 0);
+        let random_rate = eval::evaluate(&factory, &mut random, Some(&loaded.reference), EPISODES, EVAL_SEED).unwrap().success_rate;
         let cfg = quick(kind, &data);
         let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
         let before = train::evaluate_agent(untrained.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
@@ -59,12 +66,27 @@ fn quick_training_beats_untrained_and_random_policies() {
         let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
         let out = train::train(&RunDir(dir.path().join(kind.name())), &cfg, opts).unwrap();
         let after = train::evaluate_agent(out.agent.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
-        report.push(format!("{}: untrained {before:.2}, trained {after:.2} ({:.0} s)", kind.name(), out.wall_s));
-        eprintln!("{}", report.last().unwrap());
-        assert!(after >= min, "{} reached {after:.2} < {min} (random {random_rate:.2}); {report:?}", kind.name());
-        assert!(after >= before + margin, "{} trained {after:.2} is not far above untrained {before:.2}", kind.name());
-        assert!(after >= random_rate + MARGIN_OVER_RANDOM, "{} trained {after:.2} vs random {random_rate:.2}", kind.name());
-    }
+        let name = kind.name();
+        eprintln!("pointmaze-umaze {name}: untrained {before:.2}, trained {after:.2}, random {random_rate:.2} (training {:.0} s, test {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
+        assert!(after >= min, "{name} reached {after:.2} < {min} (untrained {before:.2}, random {random_rate:.2})");
+        assert!(after >= before + margin, "{name} trained {after:.2} is not far above untrained {before:.2}");
+        assert!(after >= random_rate + MARGIN_OVER_RANDOM, "{name} trained {after:.2} vs random {random_rate:.2}");
+    })
+}
+
+#[test]
+fn pointmaze_tempdata_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Tempdata, TEMPDATA_MIN, TEMPDATA_MARGIN_OVER_UNTRAINED);
+}
+
+#[test]
+fn pointmaze_gciql_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Gciql, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED);
+}
+
+#[test]
+fn pointmaze_gcbc_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Gcbc, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED);
 }
 
 /// Issue 5's CI check at small size: 100 antmaze-umaze-diverse episodes collected in the test by
@@ -74,40 +96,45 @@ fn quick_training_beats_untrained_and_random_policies() {
 /// measured 0% there, 73% (30 episodes) at (4, 0); see README "AntMaze results".
 #[test]
 fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
-    use tempdata::collect::{collect_antmaze, AntMazeConfig, AntMazeKind};
-    use tempdata::data::Matrix;
-    use tempdata::envs::AntMazeVariant;
-    const NEAR_GOAL: [f64; 2] = [4.0, 0.0];
-    const MIN: f64 = 0.45;
-    const MARGIN_OVER_UNTRAINED: f64 = 0.30;
+    on_one_thread(|| {
+        use tempdata::collect::{collect_antmaze, AntMazeConfig, AntMazeKind};
+        use tempdata::data::Matrix;
+        use tempdata::envs::AntMazeVariant;
+        const NEAR_GOAL: [f64; 2] = [4.0, 0.0];
+        const MIN: f64 = 0.45;
+        const MARGIN_OVER_UNTRAINED: f64 = 0.30;
 
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("antmaze-umaze-diverse.hdf5");
-    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ant_expert.safetensors");
-    let sac = tempdata::expert::load_controller(&weights).unwrap();
-    let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
-    let (file, stats) = collect_antmaze(&AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 100, 3), &controller, &|_| {}).unwrap();
-    assert!(stats.targets_reached >= 60, "the collector's episodes reached only {} of 100 targets", stats.targets_reached);
-    file.write(&data).unwrap();
+        let clock = std::time::Instant::now();
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("antmaze-umaze-diverse.hdf5");
+        let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ant_expert.safetensors");
+        let sac = tempdata::expert::load_controller(&weights).unwrap();
+        let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
+        let (file, stats) = collect_antmaze(&AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 100, 3), &controller, &|_| {}).unwrap();
+        assert!(stats.targets_reached >= 60, "the collector's episodes reached only {} of 100 targets", stats.targets_reached);
+        file.write(&data).unwrap();
+        eprintln!("antmaze collected at {:.0} s", clock.elapsed().as_secs_f64());
 
-    let factory = EnvFactory::new("antmaze-umaze").unwrap();
-    let loaded = train::load_dataset(&data, &factory).unwrap();
-    let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Gciql, "antmaze-umaze");
-    cfg.dataset = data.display().to_string();
-    let rate = |agent: &dyn agents::Agent| {
-        let (s, _) = train::evaluate_agent_recorded(agent, &factory, &loaded.reference, EPISODES, EVAL_SEED, 0, Some(NEAR_GOAL)).unwrap();
-        (s.success_rate, s.mean_final_distance)
-    };
-    let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
-    let before = rate(untrained.as_ref());
-    let mut quiet = |_: train::Progress<'_>| {};
-    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
-    let out = train::train(&RunDir(dir.path().join("gciql")), &cfg, opts).unwrap();
-    let after = rate(out.agent.as_ref());
-    eprintln!("antmaze-umaze gciql toward {NEAR_GOAL:?}: untrained {before:?}, trained {after:?} ({:.0} s)", out.wall_s);
-    assert!(after.0 >= MIN, "trained success {:.2} < {MIN}", after.0);
-    assert!(after.0 >= before.0 + MARGIN_OVER_UNTRAINED, "trained {:.2} is not far above untrained {:.2}", after.0, before.0);
-    assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
+        let factory = EnvFactory::new("antmaze-umaze").unwrap();
+        let loaded = train::load_dataset(&data, &factory).unwrap();
+        let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Gciql, "antmaze-umaze");
+        cfg.dataset = data.display().to_string();
+        let rate = |agent: &dyn agents::Agent| {
+            let (s, _) = train::evaluate_agent_recorded(agent, &factory, &loaded.reference, EPISODES, EVAL_SEED, 0, Some(NEAR_GOAL)).unwrap();
+            (s.success_rate, s.mean_final_distance)
+        };
+        let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
+        let before = rate(untrained.as_ref());
+        eprintln!("antmaze untrained evaluated at {:.0} s", clock.elapsed().as_secs_f64());
+        let mut quiet = |_: train::Progress<'_>| {};
+        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let out = train::train(&RunDir(dir.path().join("gciql")), &cfg, opts).unwrap();
+        let after = rate(out.agent.as_ref());
+        eprintln!("antmaze-umaze gciql toward {NEAR_GOAL:?}: untrained {before:?}, trained {after:?} (training {:.0} s, at {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
+        assert!(after.0 >= MIN, "trained success {:.2} < {MIN}", after.0);
+        assert!(after.0 >= before.0 + MARGIN_OVER_UNTRAINED, "trained {:.2} is not far above untrained {:.2}", after.0, before.0);
+        assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
+    })
 }
 
 /// Issue 6's CI check at small size: 60 `kitchen-mixed` demonstrations collected in the test,
@@ -118,51 +145,56 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
 /// these seeds: see README "Regression thresholds".
 #[test]
 fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
-    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
-    use tempdata::data::Matrix;
-    use tempdata::envs::kitchen::{Element, KitchenVariant, NQ};
-    const DEMOS: usize = 60;
-    const PER_GOAL: usize = 10;
-    const UNTRAINED_PER_GOAL: usize = 5;
-    const MIN_SUBTASKS: usize = 4;
+    on_one_thread(|| {
+        use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+        use tempdata::data::Matrix;
+        use tempdata::envs::kitchen::{Element, KitchenVariant, NQ};
+        const DEMOS: usize = 60;
+        const PER_GOAL: usize = 10;
+        const UNTRAINED_PER_GOAL: usize = 5;
+        const MIN_SUBTASKS: usize = 4;
 
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("kitchen-mixed.hdf5");
-    let (file, stats) = collect_kitchen(&KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0), &|_| {}).unwrap();
-    assert!(stats.subtasks_completed * 10 >= stats.subtasks_attempted * 8, "the scripts completed only {} of {} subtasks", stats.subtasks_completed, stats.subtasks_attempted);
-    file.write(&data).unwrap();
-    let factory = EnvFactory::new("kitchen-mixed").unwrap();
-    let loaded = train::load_dataset(&data, &factory).unwrap();
-    let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
-    cfg.dataset = data.display().to_string();
-    cfg.steps = 5_000;
+        let clock = std::time::Instant::now();
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("kitchen-mixed.hdf5");
+        let (file, stats) = collect_kitchen(&KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0), &|_| {}).unwrap();
+        assert!(stats.subtasks_completed * 10 >= stats.subtasks_attempted * 8, "the scripts completed only {} of {} subtasks", stats.subtasks_completed, stats.subtasks_attempted);
+        file.write(&data).unwrap();
+        eprintln!("kitchen collected at {:.0} s", clock.elapsed().as_secs_f64());
+        let factory = EnvFactory::new("kitchen-mixed").unwrap();
+        let loaded = train::load_dataset(&data, &factory).unwrap();
+        let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
+        cfg.dataset = data.display().to_string();
+        cfg.steps = 5_000;
 
-    // Subtasks completed over `episodes` episodes toward each single-element goal.
-    let completed = |agent: &dyn agents::Agent, episodes: usize| -> Vec<usize> {
-        KitchenVariant::Mixed
-            .tasks()
-            .iter()
-            .map(|&element: &Element| {
-                let goal = element.alone_goal(Some(&loaded.reference));
-                let mut policy = |o: &Matrix, _: &Matrix| {
-                    let g = Matrix::new(o.rows, NQ, (0..o.rows).flat_map(|_| goal.clone()).collect());
-                    agent.act(o, &g).map_err(|e| e.to_string())
-                };
-                let s = eval::evaluate(&factory, &mut policy, Some(&loaded.reference), episodes, EVAL_SEED).unwrap();
-                s.subtasks.unwrap().iter().sum()
-            })
-            .collect()
-    };
-    let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
-    let before = completed(untrained.as_ref(), UNTRAINED_PER_GOAL);
-    let mut quiet = |_: train::Progress<'_>| {};
-    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
-    let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
-    let after = completed(out.agent.as_ref(), PER_GOAL);
-    eprintln!("kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, {:.0} s)", out.wall_s);
-    let (b, a): (usize, usize) = (before.iter().sum(), after.iter().sum());
-    assert!(a >= MIN_SUBTASKS, "trained completed {a} subtasks over {} episodes: {after:?}", 4 * PER_GOAL);
-    // The untrained count scaled to the trained episode count.
-    let b_scaled = b * PER_GOAL / UNTRAINED_PER_GOAL;
-    assert!(a >= b_scaled + MIN_SUBTASKS / 2, "trained {a} subtasks is not above untrained {b} (×{})", PER_GOAL / UNTRAINED_PER_GOAL);
+        // Subtasks completed over `episodes` episodes toward each single-element goal.
+        let completed = |agent: &dyn agents::Agent, episodes: usize| -> Vec<usize> {
+            KitchenVariant::Mixed
+                .tasks()
+                .iter()
+                .map(|&element: &Element| {
+                    let goal = element.alone_goal(Some(&loaded.reference));
+                    let mut policy = |o: &Matrix, _: &Matrix| {
+                        let g = Matrix::new(o.rows, NQ, (0..o.rows).flat_map(|_| goal.clone()).collect());
+                        agent.act(o, &g).map_err(|e| e.to_string())
+                    };
+                    let s = eval::evaluate(&factory, &mut policy, Some(&loaded.reference), episodes, EVAL_SEED).unwrap();
+                    s.subtasks.unwrap().iter().sum()
+                })
+                .collect()
+        };
+        let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
+        let before = completed(untrained.as_ref(), UNTRAINED_PER_GOAL);
+        eprintln!("kitchen untrained evaluated at {:.0} s", clock.elapsed().as_secs_f64());
+        let mut quiet = |_: train::Progress<'_>| {};
+        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
+        let after = completed(out.agent.as_ref(), PER_GOAL);
+        eprintln!("kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, training {:.0} s, at {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
+        let (b, a): (usize, usize) = (before.iter().sum(), after.iter().sum());
+        assert!(a >= MIN_SUBTASKS, "trained completed {a} subtasks over {} episodes: {after:?}", 4 * PER_GOAL);
+        // The untrained count scaled to the trained episode count.
+        let b_scaled = b * PER_GOAL / UNTRAINED_PER_GOAL;
+        assert!(a >= b_scaled + MIN_SUBTASKS / 2, "trained {a} subtasks is not above untrained {b} (×{})", PER_GOAL / UNTRAINED_PER_GOAL);
+    })
 }

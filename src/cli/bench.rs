@@ -45,6 +45,10 @@ pub struct TrainBenchArgs {
     /// Network sizes to measure.
     #[arg(long, value_enum, num_args = 1.., default_values_t = [Preset::Paper, Preset::Quick])]
     sizes: Vec<Preset>,
+    /// Measure on 64×64×3 images with the `visual-kitchen` settings (its encoder, random crops,
+    /// batch 256), to size a pixel run; pair with a small `--updates`.
+    #[arg(long)]
+    pixels: bool,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -56,6 +60,8 @@ struct TrainBench {
     phase: String,
     size: String,
     hidden: String,
+    /// The pixel encoder in front of the networks, if any.
+    encoder: Option<String>,
     batch: usize,
     updates_per_s: f64,
 }
@@ -218,14 +224,33 @@ fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset 
     Dataset::assemble(o, n, a, vec![0.0; len], vec![false; len], dones, None)
 }
 
+/// `data` with a 64×64×3 noise image per row; a transition's next image is the next row's
+/// (its own at a trajectory's end). What the images show does not change an update's cost.
+fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempdata::data::Dataset {
+    use rand::RngCore as _;
+    use tempdata::data::{Frames, Pixels};
+    let rows = data.len();
+    let mut bytes = vec![0u8; rows * 64 * 64 * 3];
+    rng::stream(0, "bench-pixels", 0).fill_bytes(&mut bytes);
+    data.frames = Some(Frames {
+        pixels: std::sync::Arc::new(Pixels { rows, height: 64, width: 64, data: bytes }),
+        obs_rows: (0..rows as u32).collect(),
+        next_rows: (0..rows).map(|i| if data.dones[i] { i as u32 } else { i as u32 + 1 }).collect(),
+    });
+    data
+}
+
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     use tempdata::agents::{self, TrainConfig};
-    let data = std::sync::Arc::new(synthetic_dataset(args.obs_dim, args.act_dim));
+    let data = synthetic_dataset(args.obs_dim, args.act_dim);
+    let data = std::sync::Arc::new(if args.pixels { with_synthetic_pixels(data) } else { data });
+    // The pixel presets are the visual kitchen's (encoder, crops, batch 256).
+    let env = if args.pixels { "visual-kitchen-mixed" } else { "antmaze-umaze" };
     let mut results = Vec::new();
     for &preset in &args.sizes {
         let size = preset.name();
         for &kind in &args.agents {
-            let mut cfg = TrainConfig::preset(preset, kind, "antmaze-umaze");
+            let mut cfg = TrainConfig::preset(preset, kind, env);
             let n = args.updates;
             // Short phases so each is timed on its own; rollouts are left out (measured apart).
             cfg.tempdata.repr_steps = n + 2;
@@ -251,6 +276,7 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
                     phase: phase.into(),
                     size: size.into(),
                     hidden: format!("{:?}", hidden),
+                    encoder: cfg.encoder.map(|e| format!("{e:?}").to_lowercase()),
                     batch: cfg.batch_size,
                     updates_per_s: rate,
                 });
@@ -262,9 +288,10 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());
     }
-    println!("{:<9} {:<7} {:<6} {:<16} {:>6} {:>10}", "agent", "phase", "size", "hidden", "batch", "updates/s");
+    println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10}", "agent", "phase", "size", "hidden", "encoder", "batch", "updates/s");
     for r in &results {
-        println!("{:<9} {:<7} {:<6} {:<16} {:>6} {:>10.2}", r.agent, r.phase, r.size, r.hidden, r.batch, r.updates_per_s);
+        let encoder = r.encoder.as_deref().unwrap_or("-");
+        println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10.2}", r.agent, r.phase, r.size, r.hidden, encoder, r.batch, r.updates_per_s);
     }
     Ok(())
 }
