@@ -86,6 +86,31 @@ fn bad_input_gets_a_clear_error_and_exit_code() {
     assert_eq!(o.status.code(), Some(2), "missing --out is a usage error");
 }
 
+/// `eval --untrained` evaluates the run's agent as its training started: the same episodes
+/// end elsewhere than under the checkpoint, and eval.json keeps the trained result.
+#[test]
+fn eval_untrained_is_the_run_before_its_first_update() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("pm.hdf5");
+    let run = dir.path().join("run");
+    let (d, rs) = (data.to_str().unwrap(), run.to_str().unwrap());
+    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--set", "steps=200", "--set", "eval_episodes=2", "--out", rs]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let trained = std::fs::read_to_string(run.join("eval.json")).unwrap();
+    let t: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--untrained", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let u: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!((&u["episodes"], &u["seed"]), (&t["episodes"], &t["seed"]));
+    assert_ne!(u["final_distances"], t["final_distances"], "200 updates must change where the episodes end");
+    assert_eq!(std::fs::read_to_string(run.join("eval.json")).unwrap(), trained, "an untrained evaluation is not the run's result");
+    let again = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--untrained", "--json"]);
+    assert_eq!(stdout(&again), stdout(&o), "the untrained agent is the run's seed, every time");
+}
+
 #[test]
 fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
     let o = tempdata(&["bench", "encoder", "--batch", "2", "--batches", "1", "--json"]);
@@ -176,6 +201,9 @@ fn kitchen_collection_writes_a_demonstration_file() {
     let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(e["subtasks"].as_array().map(|a| a.len()), Some(1));
     assert!(!run.join("eval.json").exists(), "a single-element evaluation is not the run's result");
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--element", "light-switch", "--untrained"]);
+    assert!(o.status.success() && stdout(&o).contains("(gcbc untrained)"), "{}", stdout(&o));
+    assert!(!run.join("eval.json").exists());
     let o = tempdata(&["eval", "--run", rs, "--element", "oven"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("light-switch"), "{}", stderr(&o));

@@ -43,6 +43,10 @@ pub struct EvalArgs {
     /// (`episode-007-success.mp4`; step and outcome are also drawn in the corner).
     #[arg(long)]
     video: Option<PathBuf>,
+    /// Evaluate the run's agent as its training started (same config and seed, no update), not
+    /// its checkpoint: the untrained floor to compare a run with. Not written to eval.json.
+    #[arg(long)]
+    untrained: bool,
     /// With --video: only the first N episodes.
     #[arg(long)]
     video_episodes: Option<usize>,
@@ -52,7 +56,12 @@ pub struct EvalArgs {
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let run = RunDir(args.run.clone());
-    let (cfg, agent, data, step) = train::load_run(&run, &Device::Cpu)?;
+    let (cfg, agent, data, step) = if args.untrained {
+        let (cfg, agent, data) = train::load_run_untrained(&run, &Device::Cpu)?;
+        (cfg, agent, data, 0)
+    } else {
+        train::load_run(&run, &Device::Cpu)?
+    };
     let factory = EnvFactory::new(&cfg.env)?;
     let record = if args.video.is_some() { args.video_episodes.unwrap_or(args.episodes).min(args.episodes) } else { 0 };
     let opts = args.look.options(&factory)?;
@@ -76,7 +85,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
     };
     let text = serde_json::to_string_pretty(&summary)?;
-    if args.goal.is_none() && args.element.is_none() {
+    if args.goal.is_none() && args.element.is_none() && !args.untrained {
         train::write_atomic(&run.eval(), text.as_bytes())?;
     }
     let videos = match &args.video {
@@ -86,7 +95,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{text}");
     } else {
-        println!("{} ({} after {} updates): {}", cfg.env, cfg.agent.name(), step, summary.headline());
+        let when = if args.untrained { "untrained".to_string() } else { format!("after {step} updates") };
+        println!("{} ({} {when}): {}", cfg.env, cfg.agent.name(), summary.headline());
     }
     if let Some(dir) = &args.video {
         // On stderr so that --json output stays one JSON document.
