@@ -60,8 +60,8 @@ struct TrainBench {
     phase: String,
     size: String,
     hidden: String,
-    /// The pixel encoder in front of the networks, if any.
-    encoder: Option<String>,
+    /// The pixel encoder in front of the networks, if any (named as in config.toml).
+    encoder: Option<tempdata::nn::EncoderKind>,
     batch: usize,
     updates_per_s: f64,
 }
@@ -276,7 +276,7 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
                     phase: phase.into(),
                     size: size.into(),
                     hidden: format!("{:?}", hidden),
-                    encoder: cfg.encoder.map(|e| format!("{e:?}").to_lowercase()),
+                    encoder: cfg.encoder,
                     batch: cfg.batch_size,
                     updates_per_s: rate,
                 });
@@ -290,7 +290,7 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     }
     println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10}", "agent", "phase", "size", "hidden", "encoder", "batch", "updates/s");
     for r in &results {
-        let encoder = r.encoder.as_deref().unwrap_or("-");
+        let encoder = r.encoder.map_or_else(|| "-".to_string(), |e| serde_json::to_value(e).expect("invariant: a unit enum serialises").as_str().unwrap_or("?").to_string());
         println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10.2}", r.agent, r.phase, r.size, r.hidden, encoder, r.batch, r.updates_per_s);
     }
     Ok(())

@@ -246,7 +246,7 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
 /// Loads the agent of a finished (or checkpointed) run for evaluation.
 pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData, u64), TrainError> {
     let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume { path: run.checkpoint(), why: "the run has no checkpoint yet".into() })?;
-    let (cfg, mut agent, data) = build_run_agent(run, device)?;
+    let (cfg, mut agent, data) = load_run_untrained(run, device)?;
     agent.load(&run.checkpoint())?;
     Ok((cfg, agent, data, step))
 }
@@ -254,10 +254,6 @@ pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn A
 /// The agent of a run as its training started: the run's config and seed, no update yet. The
 /// floor a trained run is compared against; needs no checkpoint.
 pub fn load_run_untrained(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData), TrainError> {
-    build_run_agent(run, device)
-}
-
-fn build_run_agent(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData), TrainError> {
     let cfg = run.read_config()?;
     let factory = EnvFactory::new(&cfg.env)?;
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
