@@ -12,6 +12,7 @@ sudo apt-get install libmujoco-dev libclang-dev\n\
 (or run `make deps`, which installs every system package tempdata needs)";
 
 fn main() {
+    git_commit();
     println!("cargo:rerun-if-changed=wrapper.h");
     println!("cargo:rerun-if-env-changed=MUJOCO_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=MUJOCO_LIB_DIR");
@@ -43,4 +44,24 @@ fn main() {
         });
     let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("mujoco_bindings.rs");
     bindings.write_to_file(&out).expect("write MuJoCo bindings to OUT_DIR");
+}
+
+/// Records the commit being built as `TEMPDATA_GIT_COMMIT` (run manifests carry it), rerunning
+/// when HEAD or the branch it names moves; `unknown` outside a git checkout.
+fn git_commit() {
+    let run = |args: &[&str]| {
+        std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success()).map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let commit = run(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    println!("cargo:rustc-env=TEMPDATA_GIT_COMMIT={commit}");
+    if let Some(git_dir) = run(&["rev-parse", "--git-dir"]) {
+        let git_dir = PathBuf::from(git_dir);
+        println!("cargo:rerun-if-changed={}", git_dir.join("HEAD").display());
+        if let Some(r) = run(&["symbolic-ref", "-q", "HEAD"]) {
+            let reference = git_dir.join(r);
+            if reference.exists() {
+                println!("cargo:rerun-if-changed={}", reference.display());
+            }
+        }
+    }
 }

@@ -3,7 +3,8 @@
 //! Data flows left to right through the modules, and each may depend only on those before it:
 //! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments) → [`data`] (D4RL datasets) →
 //! [`collect`] (dataset generators) → [`nn`] / [`agents`] / [`train`] / [`eval`] (learning) →
-//! [`render`] (videos, pixel observations, figures) → `cli` (the `tempdata` commands, in the binary).
+//! [`render`] (videos, pixel observations, figures) → [`sweep`] / [`report`] (seeds, budgets,
+//! statistics) → `cli` (the `tempdata` commands, in the binary).
 
 pub mod collect;
 pub mod data;
@@ -13,8 +14,10 @@ pub mod eval;
 pub mod expert;
 pub mod nn;
 pub mod render;
+pub mod report;
 pub mod rng;
 pub mod sim;
+pub mod sweep;
 pub mod train;
 
 /// mimalloc for every program built on this crate (the `tempdata` binary, the tests, the

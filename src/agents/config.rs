@@ -257,6 +257,11 @@ impl Preset {
             Preset::Cpu => "cpu",
         }
     }
+
+    /// The preset of a name (`paper`, `quick`, `cpu`), as sweep files spell it.
+    pub fn parse(name: &str) -> Option<Preset> {
+        [Preset::Paper, Preset::Quick, Preset::Cpu].into_iter().find(|p| p.name() == name)
+    }
 }
 
 impl TrainConfig {

@@ -13,7 +13,9 @@ mod figures;
 mod progress;
 mod quickstart;
 mod render;
+mod report;
 mod run_args;
+mod sweep;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -59,6 +61,11 @@ enum Command {
     Heatmap(figures::HeatmapArgs),
     /// Learning curves of runs (mean and band over seeds), PNG and SVG.
     Plot(figures::PlotArgs),
+    /// Run a sweep file: datasets, then every task × agent × seed run, locally or on Slurm; resumable.
+    Sweep(sweep::SweepArgs),
+    /// Tables and figures of run folders: mean ± 2σ, IQM with bootstrap CIs, probability of
+    /// improvement, performance profiles, learning curves.
+    Report(report::ReportArgs),
     /// Measure simulator and environment throughput.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -78,6 +85,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(a) => render::run(a),
         Command::Heatmap(a) => figures::heatmap(a),
         Command::Plot(a) => figures::plot(a),
+        Command::Sweep(a) => sweep::run(a),
+        Command::Report(a) => report::run(a),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
     }
@@ -114,6 +123,9 @@ pub fn exit_code(err: &anyhow::Error) -> i32 {
                 tempdata::expert::ExpertError::Run { .. } | tempdata::expert::ExpertError::Io { .. } => tempdata::EXIT_BAD_INPUT,
                 _ => tempdata::EXIT_FAILURE,
             };
+        }
+        if cause.downcast_ref::<tempdata::sweep::PlanError>().is_some() {
+            return tempdata::EXIT_USAGE;
         }
         if cause.downcast_ref::<UsageError>().is_some() {
             return tempdata::EXIT_USAGE;

@@ -234,7 +234,10 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
         (opts.progress)(Progress { step: done, total, phase, metrics: &metrics });
     }
     let finished = end == total;
-    if finished && !opts.skip_final_eval {
+    // A resumed run that had finished and been evaluated has nothing left to do: evaluating
+    // again would log its final evaluation twice.
+    let evaluated_before = opts.resume && start == total && run.eval().exists();
+    if finished && !opts.skip_final_eval && !evaluated_before {
         let e = evaluate_agent(agent.as_ref(), &factory, &data.reference, cfg.eval_episodes, cfg.seed)?;
         log.write_eval(total, &e)?;
         write_atomic(&run.eval(), serde_json::to_string_pretty(&e).expect("invariant: summary serialises").as_bytes())?;

@@ -1,0 +1,127 @@
+//! The report's figures, as PNG and SVG: performance profiles with bootstrap bands, the aggregate
+//! IQM with its interval per method, and learning curves per task (one line per method, mean
+//! over seeds with the min–max band).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{Found, Report};
+use crate::render::plot::{ensure_font, plot_runs, read_run};
+
+fn colour(i: usize) -> RGBAColor {
+    Palette99::pick(i).to_rgba()
+}
+
+/// Draws `draw` into `stem.png` and `stem.svg` (each written whole, then renamed).
+fn both(stem: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>, draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<Vec<PathBuf>> {
+    ensure_font()?;
+    let png = stem.with_extension("png");
+    let tmp = stem.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        draw(&root)?;
+        root.present().with_context(|| format!("writing {}", png.display()))?;
+    }
+    std::fs::rename(&tmp, &png).with_context(|| format!("writing {}", png.display()))?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        draw_svg(&root)?;
+        root.present().context("drawing the SVG")?;
+    }
+    let svg = stem.with_extension("svg");
+    crate::train::write_atomic(&svg, text.as_bytes())?;
+    Ok(vec![png, svg])
+}
+
+fn profile_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(format!("Performance profile over {} (band: 95% bootstrap CI)", r.common_tasks.join(", ")), ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..100f64, 0f64..1.02f64)
+        .map_err(e)?;
+    chart.configure_mesh().x_desc("score τ").y_desc("fraction of runs with score > τ").draw().map_err(e)?;
+    for (i, (m, points)) in r.profiles.iter().enumerate() {
+        let c = colour(i);
+        let mut outline: Vec<(f64, f64)> = points.iter().map(|(t, iv)| (*t, iv.high)).collect();
+        outline.extend(points.iter().rev().map(|(t, iv)| (*t, iv.low)));
+        chart.draw_series(std::iter::once(Polygon::new(outline, c.mix(0.18).filled()))).map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(points.iter().map(|(t, iv)| (*t, iv.point)), c.stroke_width(2)))
+            .map_err(e)?
+            .label(m.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+    }
+    chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 13)).draw().map_err(e)?;
+    Ok(())
+}
+
+fn aggregate_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    root.fill(&WHITE).map_err(e)?;
+    let n = r.aggregate.len();
+    let mut chart = ChartBuilder::on(root)
+        .caption("IQM score across tasks (95% stratified-bootstrap CI)", ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(160)
+        .build_cartesian_2d(0f64..100f64, -0.5f64..(n as f64 - 0.5))
+        .map_err(e)?;
+    let names: Vec<String> = r.aggregate.iter().map(|(m, _, _)| m.clone()).collect();
+    // Method i sits at y = n − 1 − i, so the first method is on top.
+    let name_at = |v: &f64| {
+        let i = n as f64 - 1.0 - v;
+        if (i - i.round()).abs() < 1e-6 && i >= 0.0 { names.get(i.round() as usize).cloned().unwrap_or_default() } else { String::new() }
+    };
+    chart.configure_mesh().x_desc("IQM score").y_label_formatter(&name_at).y_labels(2 * n + 1).disable_y_mesh().draw().map_err(e)?;
+    for (i, (_, iv, _)) in r.aggregate.iter().enumerate() {
+        let c = colour(i);
+        let y = (n - 1 - i) as f64;
+        chart.draw_series(std::iter::once(Rectangle::new([(iv.low, y - 0.3), (iv.high.max(iv.low + 0.3), y + 0.3)], c.mix(0.45).filled()))).map_err(e)?;
+        chart.draw_series(std::iter::once(PathElement::new(vec![(iv.point, y - 0.3), (iv.point, y + 0.3)], BLACK.stroke_width(2)))).map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Writes every figure of the report into `dir`; returns (caption, file name) of each PNG.
+pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(String, PathBuf)>> {
+    let mut out = Vec::new();
+    if !r.aggregate.is_empty() {
+        let h = 120 + 60 * r.aggregate.len() as u32;
+        both(&dir.join("aggregate"), (760, h), |a| aggregate_panel(a, r), |a| aggregate_panel(a, r))?;
+        out.push(("Aggregate IQM".to_string(), PathBuf::from("aggregate.png")));
+        both(&dir.join("profile"), (760, 480), |a| profile_panel(a, r), |a| profile_panel(a, r))?;
+        out.push(("Performance profile".to_string(), PathBuf::from("profile.png")));
+    }
+    // Learning curves from the evaluations logged during training, one figure per task.
+    for (task, runs) in super::runs_by_task(found) {
+        let mut curves = Vec::new();
+        for run in runs {
+            let mut c = read_run(&run.path)?;
+            c.label = run.method.clone();
+            curves.push(c);
+        }
+        let metric = "eval/success_rate".to_string();
+        let points = curves.iter().filter_map(|c| c.series.get(&metric)).map(Vec::len).max().unwrap_or(0);
+        if points < 2 {
+            continue;
+        }
+        let name = format!("curves-{}", task.replace(['/', ' '], "_"));
+        plot_runs(&curves, &[metric], &dir.join(&name)).with_context(|| format!("learning curves of {task}"))?;
+        out.push((format!("Learning curves, {task} (evaluations during training, on the runs' own seeds)"), PathBuf::from(format!("{name}.png"))));
+    }
+    Ok(out)
+}

@@ -1,0 +1,423 @@
+//! `tempdata report`: the results of run folders as a reader can trust them. Per task and
+//! method: mean ± 2 standard deviations over training seeds (the papers' tables) and the IQM with
+//! a 95% stratified-bootstrap interval; across tasks: aggregate IQM, probability of improvement
+//! of each method over each other, performance profiles and learning curves (Agarwal et al.
+//! 2021). Written as Markdown, CSV and PNG/SVG figures.
+
+pub mod figures;
+pub mod stats;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::eval::EvalSummary;
+use crate::sweep::manifest::{self, Manifest};
+use crate::sweep::plan::total_updates;
+use crate::train::RunDir;
+use stats::{Bootstrap, Interval};
+
+/// One evaluated run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub path: PathBuf,
+    pub task: String,
+    pub method: String,
+    pub env: String,
+    pub seed: u64,
+    /// Success rate × 100, or on the Kitchen mean subtasks completed / 4 × 100 (the papers' scale).
+    pub score: f64,
+    pub episodes: usize,
+    pub eval_seed: u64,
+    pub updates: u64,
+    pub wall_s: Option<f64>,
+    pub cpu_s: Option<f64>,
+}
+
+/// What [`collect_runs`] found.
+#[derive(Debug, Default)]
+pub struct Found {
+    pub runs: Vec<RunResult>,
+    /// Run folders without a finished evaluation, left out.
+    pub unfinished: Vec<PathBuf>,
+    pub manifests: Vec<Manifest>,
+}
+
+/// Run folders under `roots` (a root may itself be a run), at most `depth` levels down.
+fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+    if root.join("config.toml").is_file() {
+        out.push(root.to_path_buf());
+        return;
+    }
+    if depth == 0 {
+        return;
+    }
+    let Ok(entries) = fs::read_dir(root) else { return };
+    let mut dirs: Vec<PathBuf> = entries.filter_map(|e| e.ok()).filter(|e| e.file_type().is_ok_and(|t| t.is_dir())).map(|e| e.path()).collect();
+    dirs.sort();
+    for d in dirs {
+        run_folders(&d, depth - 1, out);
+    }
+}
+
+/// Reads every run folder under `roots`: its config, its evaluation and (sweep runs) its manifest.
+pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
+    let mut dirs = Vec::new();
+    for r in roots {
+        anyhow::ensure!(r.is_dir(), "{}: not a folder", r.display());
+        run_folders(r, 6, &mut dirs);
+    }
+    dirs.sort();
+    dirs.dedup();
+    let mut found = Found::default();
+    for dir in dirs {
+        let run = RunDir(dir.clone());
+        let cfg = run.read_config().with_context(|| format!("{}: reading the run", dir.display()))?;
+        let manifest = manifest::read(&dir.join("manifest.json"));
+        if manifest.as_ref().is_some_and(|m| !m.finished) || !run.eval().exists() {
+            found.unfinished.push(dir);
+            continue;
+        }
+        let text = fs::read_to_string(run.eval()).with_context(|| format!("reading {}", run.eval().display()))?;
+        let e: EvalSummary = serde_json::from_str(&text).with_context(|| format!("{}: not an evaluation summary", run.eval().display()))?;
+        let score = 100.0 * e.mean_subtasks.map_or(e.success_rate, |s| s / 4.0);
+        let (task, method) = match &manifest {
+            Some(m) => (m.sweep.task.clone(), m.sweep.method.clone()),
+            None => (cfg.env.clone(), cfg.agent.name().to_string()),
+        };
+        found.runs.push(RunResult {
+            path: dir,
+            task,
+            method,
+            env: cfg.env.clone(),
+            seed: cfg.seed,
+            score,
+            episodes: e.episodes,
+            eval_seed: e.seed,
+            updates: total_updates(&cfg),
+            wall_s: manifest.as_ref().map(|m| m.wall_s),
+            cpu_s: manifest.as_ref().map(|m| m.cpu_s),
+        });
+        if let Some(m) = manifest {
+            found.manifests.push(m);
+        }
+    }
+    Ok(found)
+}
+
+/// One task × method cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    pub task: String,
+    pub method: String,
+    pub seeds: Vec<u64>,
+    pub scores: Vec<f64>,
+    pub mean: f64,
+    pub std: f64,
+    pub iqm: Interval,
+    pub updates: BTreeSet<u64>,
+}
+
+/// The statistics of a set of runs.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub tasks: Vec<String>,
+    pub methods: Vec<String>,
+    pub cells: Vec<Cell>,
+    /// Tasks every method has runs on: the aggregates use these.
+    pub common_tasks: Vec<String>,
+    /// Per method: IQM over the common tasks' runs, with its interval, and the plain mean.
+    pub aggregate: Vec<(String, Interval, f64)>,
+    /// (X, Y, P(X > Y) with interval).
+    pub improvement: Vec<(String, String, Interval)>,
+    /// Per method: (τ, fraction of runs above τ with interval).
+    pub profiles: Vec<(String, Vec<(f64, Interval)>)>,
+    /// Things a reader must know (unequal budgets, single seeds, evaluation on a training seed).
+    pub warnings: Vec<String>,
+    pub bootstrap: Bootstrap,
+}
+
+impl Report {
+    /// Score table of `method` over `tasks` (one row of run scores per task).
+    pub fn table(&self, method: &str, tasks: &[String]) -> Vec<Vec<f64>> {
+        tasks.iter().map(|t| self.cell(t, method).map_or_else(Vec::new, |c| c.scores.clone())).collect()
+    }
+
+    pub fn cell(&self, task: &str, method: &str) -> Option<&Cell> {
+        self.cells.iter().find(|c| c.task == task && c.method == method)
+    }
+}
+
+/// Computes the report of `runs`. Methods appear in `order` first (if given), then by name.
+pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
+    let mut tasks: Vec<String> = runs.iter().map(|r| r.task.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    // Tasks in the order they first appear keeps a sweep's own order.
+    tasks.sort_by_key(|t| runs.iter().position(|r| &r.task == t));
+    let mut methods: Vec<String> = runs.iter().map(|r| r.method.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    methods.sort_by_key(|m| (order.iter().position(|o| o == m).unwrap_or(usize::MAX), m.clone()));
+    let mut warnings = Vec::new();
+    let mut cells = Vec::new();
+    for (ti, t) in tasks.iter().enumerate() {
+        for (mi, m) in methods.iter().enumerate() {
+            let mut rs: Vec<&RunResult> = runs.iter().filter(|r| &r.task == t && &r.method == m).collect();
+            if rs.is_empty() {
+                continue;
+            }
+            rs.sort_by_key(|r| r.seed);
+            let scores: Vec<f64> = rs.iter().map(|r| r.score).collect();
+            let seeds: Vec<u64> = rs.iter().map(|r| r.seed).collect();
+            if seeds.windows(2).any(|w| w[0] == w[1]) {
+                warnings.push(format!("{t} / {m}: several runs share a training seed ({seeds:?})"));
+            }
+            let cell_b = Bootstrap { seed: b.seed ^ ((ti as u64) << 32 | mi as u64), ..b };
+            cells.push(Cell {
+                task: t.clone(),
+                method: m.clone(),
+                mean: stats::mean(&scores),
+                std: stats::std_dev(&scores),
+                iqm: stats::iqm_interval(&[scores.clone()], cell_b),
+                updates: rs.iter().map(|r| r.updates).collect(),
+                seeds,
+                scores,
+            });
+        }
+        let budgets: BTreeSet<u64> = cells.iter().filter(|c| &c.task == t).flat_map(|c| c.updates.iter().copied()).collect();
+        if budgets.len() > 1 {
+            warnings.push(format!("{t}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget", budgets.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")));
+        }
+    }
+    for c in &cells {
+        if c.scores.len() < 3 {
+            warnings.push(format!("{} / {}: {} — fewer than 3 training seeds, not a comparison", c.task, c.method, if c.scores.len() == 1 { "a single seed".to_string() } else { format!("{} seeds", c.scores.len()) }));
+        }
+    }
+    let on_training_seed: Vec<String> = runs.iter().filter(|r| r.eval_seed == r.seed).map(|r| r.path.display().to_string()).collect();
+    if !on_training_seed.is_empty() {
+        warnings.push(format!("{} run(s) were evaluated on their own training seed (e.g. {}); evaluate on a held-out seed (`tempdata eval --seed`, or a sweep's eval.seed)", on_training_seed.len(), on_training_seed[0]));
+    }
+    let episodes: BTreeSet<usize> = runs.iter().map(|r| r.episodes).collect();
+    if episodes.len() > 1 {
+        warnings.push(format!("evaluations differ in episode count ({episodes:?})"));
+    }
+
+    let common_tasks: Vec<String> = tasks.iter().filter(|t| methods.iter().all(|m| cells.iter().any(|c| &c.task == *t && &c.method == m))).cloned().collect();
+    let mut report = Report { tasks, methods, cells, common_tasks, aggregate: Vec::new(), improvement: Vec::new(), profiles: Vec::new(), warnings, bootstrap: b };
+    let common = report.common_tasks.clone();
+    if !common.is_empty() {
+        let taus: Vec<f64> = (0..=50).map(|i| i as f64 * 2.0).collect();
+        for (mi, m) in report.methods.clone().iter().enumerate() {
+            let table = report.table(m, &common);
+            let agg_b = Bootstrap { seed: b.seed.wrapping_add(1_000 + mi as u64), ..b };
+            let all: Vec<f64> = table.iter().flatten().copied().collect();
+            report.aggregate.push((m.clone(), stats::iqm_interval(&table, agg_b), stats::mean(&all)));
+            let profile_b = Bootstrap { resamples: b.resamples.min(1_000), ..agg_b };
+            report.profiles.push((m.clone(), stats::performance_profile(&table, &taus, profile_b)));
+        }
+        for (xi, x) in report.methods.iter().enumerate() {
+            for (yi, y) in report.methods.iter().enumerate() {
+                if xi == yi {
+                    continue;
+                }
+                let pb = Bootstrap { seed: b.seed.wrapping_add(10_000 + (xi * 64 + yi) as u64), ..b };
+                report.improvement.push((x.clone(), y.clone(), stats::prob_improvement_interval(&report.table(x, &common), &report.table(y, &common), pb)));
+            }
+        }
+    }
+    report
+}
+
+fn pm(mean: f64, std: f64) -> String {
+    format!("{mean:.1} ± {:.1}", 2.0 * std)
+}
+
+fn ci(i: &Interval) -> String {
+    format!("{:.1} [{:.1}, {:.1}]", i.point, i.low, i.high)
+}
+
+/// The report as Markdown: the tables, then the figures written beside it.
+pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, PathBuf)]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# {title}\n");
+    let seeds: BTreeSet<usize> = r.cells.iter().map(|c| c.scores.len()).collect();
+    let eval_seeds: BTreeSet<u64> = found.runs.iter().map(|x| x.eval_seed).collect();
+    let episodes: BTreeSet<usize> = found.runs.iter().map(|x| x.episodes).collect();
+    let _ = writeln!(
+        s,
+        "{} runs: {} tasks × {} methods, {} training seeds per cell; each run evaluated on {} episodes of evaluation seed {}. \
+         Scores are success rates × 100 (Kitchen: mean subtasks completed / 4 × 100). Intervals: mean ± 2 standard deviations over seeds, \
+         and the interquartile mean (IQM) with a 95% stratified-bootstrap percentile interval ({} resamples, seed {}).\n",
+        found.runs.len(),
+        r.tasks.len(),
+        r.methods.len(),
+        seeds.iter().map(usize::to_string).collect::<Vec<_>>().join("–"),
+        episodes.iter().map(usize::to_string).collect::<Vec<_>>().join("/"),
+        eval_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
+        r.bootstrap.resamples,
+        r.bootstrap.seed
+    );
+    if !r.warnings.is_empty() {
+        let _ = writeln!(s, "**Read with care:**\n");
+        for w in &r.warnings {
+            let _ = writeln!(s, "- {w}");
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(s, "## Per task: mean ± 2σ (IQM [95% CI])\n");
+    let _ = writeln!(s, "| task | updates | {} |", r.methods.join(" | "));
+    let _ = writeln!(s, "|---|---|{}", "---|".repeat(r.methods.len()));
+    for t in &r.tasks {
+        let updates: BTreeSet<u64> = r.cells.iter().filter(|c| &c.task == t).flat_map(|c| c.updates.iter().copied()).collect();
+        let row: Vec<String> = r
+            .methods
+            .iter()
+            .map(|m| match r.cell(t, m) {
+                Some(c) => format!("{} ({}) n={}", pm(c.mean, c.std), ci(&c.iqm), c.scores.len()),
+                None => "–".into(),
+            })
+            .collect();
+        let _ = writeln!(s, "| {t} | {} | {} |", updates.iter().map(u64::to_string).collect::<Vec<_>>().join(", "), row.join(" | "));
+    }
+    if !r.aggregate.is_empty() {
+        let _ = writeln!(s, "\n## Across tasks ({})\n", r.common_tasks.join(", "));
+        let _ = writeln!(s, "| method | IQM [95% CI] | mean | runs |");
+        let _ = writeln!(s, "|---|---|---|---|");
+        for (m, i, mean) in &r.aggregate {
+            let n: usize = r.table(m, &r.common_tasks).iter().map(Vec::len).sum();
+            let _ = writeln!(s, "| {m} | {} | {mean:.1} | {n} |", ci(i));
+        }
+        let _ = writeln!(s, "\n## Probability of improvement P(row > column) [95% CI]\n");
+        let _ = writeln!(s, "| | {} |", r.methods.join(" | "));
+        let _ = writeln!(s, "|---|{}", "---|".repeat(r.methods.len()));
+        for x in &r.methods {
+            let row: Vec<String> = r
+                .methods
+                .iter()
+                .map(|y| r.improvement.iter().find(|(a, b, _)| a == x && b == y).map_or("–".into(), |(_, _, i)| format!("{:.2} [{:.2}, {:.2}]", i.point, i.low, i.high)))
+                .collect();
+            let _ = writeln!(s, "| {x} | {} |", row.join(" | "));
+        }
+    }
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        for (caption, path) in figures {
+            let _ = writeln!(s, "![{caption}]({})\n", path.display());
+        }
+    }
+    let cpu: f64 = found.runs.iter().filter_map(|x| x.cpu_s).sum();
+    let wall: f64 = found.runs.iter().filter_map(|x| x.wall_s).sum();
+    let _ = writeln!(s, "## Provenance\n");
+    if cpu > 0.0 {
+        let _ = writeln!(s, "- compute: {:.2} CPU-hours ({:.2} run-hours of wall time) over the runs with manifests", cpu / 3600.0, wall / 3600.0);
+    }
+    let commits: BTreeSet<&str> = found.manifests.iter().map(|m| m.git_commit.as_str()).collect();
+    let cpus: BTreeSet<String> = found.manifests.iter().map(|m| format!("{} ({} cores; {})", m.cpu.model, m.cpu.cores, m.cpu.features.join(", "))).collect();
+    let sweeps: BTreeSet<String> = found.manifests.iter().map(|m| format!("`{}` ({})", m.sweep.name, m.sweep.file)).collect();
+    for (what, set) in [("sweeps", sweeps.into_iter().collect::<Vec<_>>()), ("commits", commits.iter().map(|c| c.to_string()).collect()), ("machines", cpus.into_iter().collect())] {
+        if !set.is_empty() {
+            let _ = writeln!(s, "- {what}: {}", set.join("; "));
+        }
+    }
+    if !found.unfinished.is_empty() {
+        let _ = writeln!(s, "- {} run folder(s) without a finished evaluation left out (e.g. {})", found.unfinished.len(), found.unfinished[0].display());
+    }
+    s
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// `runs.csv`, `cells.csv`, `aggregate.csv` and `improvement.csv` as (file name, text).
+pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
+    let mut runs = String::from("task,method,env,seed,score,episodes,eval_seed,updates,wall_s,cpu_s,path\n");
+    for x in &found.runs {
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
+        let _ = writeln!(runs, "{},{},{},{},{},{},{},{},{},{},{}", csv_field(&x.task), csv_field(&x.method), csv_field(&x.env), x.seed, x.score, x.episodes, x.eval_seed, x.updates, opt(x.wall_s), opt(x.cpu_s), csv_field(&x.path.display().to_string()));
+    }
+    let mut cells = String::from("task,method,seeds,mean,std,mean_minus_2std,mean_plus_2std,iqm,iqm_low,iqm_high,updates\n");
+    for c in &r.cells {
+        let _ = writeln!(cells, "{},{},{},{},{},{},{},{},{},{},{}", csv_field(&c.task), csv_field(&c.method), c.scores.len(), c.mean, c.std, c.mean - 2.0 * c.std, c.mean + 2.0 * c.std, c.iqm.point, c.iqm.low, c.iqm.high, c.updates.iter().map(u64::to_string).collect::<Vec<_>>().join(" "));
+    }
+    let mut agg = String::from("method,tasks,iqm,iqm_low,iqm_high,mean\n");
+    for (m, i, mean) in &r.aggregate {
+        let _ = writeln!(agg, "{},{},{},{},{},{}", csv_field(m), r.common_tasks.len(), i.point, i.low, i.high, mean);
+    }
+    let mut poi = String::from("x,y,p_x_over_y,low,high\n");
+    for (x, y, i) in &r.improvement {
+        let _ = writeln!(poi, "{},{},{},{},{}", csv_field(x), csv_field(y), i.point, i.low, i.high);
+    }
+    vec![("runs.csv", runs), ("cells.csv", cells), ("aggregate.csv", agg), ("improvement.csv", poi)]
+}
+
+/// Groups learning curves by task: task → run folders (for one figure per task).
+pub fn runs_by_task(found: &Found) -> BTreeMap<String, Vec<&RunResult>> {
+    let mut m: BTreeMap<String, Vec<&RunResult>> = BTreeMap::new();
+    for r in &found.runs {
+        m.entry(r.task.clone()).or_default().push(r);
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(task: &str, method: &str, seed: u64, score: f64, updates: u64) -> RunResult {
+        RunResult { path: format!("/r/{task}/{method}/{seed}").into(), task: task.into(), method: method.into(), env: task.into(), seed, score, episodes: 50, eval_seed: 99, updates, wall_s: None, cpu_s: None }
+    }
+
+    /// The table worked by hand: a has 20/40/60 on t1 (mean 40, σ 20) and 100/100/100 on t2;
+    /// b has 0/0/30 and 50/50/50.
+    #[test]
+    fn a_small_table_by_hand() {
+        let runs = vec![
+            run("t1", "a", 0, 20.0, 10),
+            run("t1", "a", 1, 40.0, 10),
+            run("t1", "a", 2, 60.0, 10),
+            run("t2", "a", 0, 100.0, 10),
+            run("t2", "a", 1, 100.0, 10),
+            run("t2", "a", 2, 100.0, 10),
+            run("t1", "b", 0, 0.0, 10),
+            run("t1", "b", 1, 0.0, 10),
+            run("t1", "b", 2, 30.0, 10),
+            run("t2", "b", 0, 50.0, 10),
+            run("t2", "b", 1, 50.0, 10),
+            run("t2", "b", 2, 50.0, 10),
+        ];
+        let r = analyse(&runs, &[], Bootstrap { resamples: 2_000, ..Default::default() });
+        assert_eq!(r.methods, ["a", "b"]);
+        let c = r.cell("t1", "a").unwrap();
+        assert_eq!((c.mean, c.std), (40.0, 20.0));
+        assert_eq!(c.iqm.point, 40.0, "three values: nothing trimmed");
+        // Pooled a: 20 40 60 100 100 100 → drop one each end → (40 + 60 + 100 + 100) / 4 = 75.
+        assert_eq!(r.aggregate[0].1.point, 75.0);
+        // Pooled b: 0 0 30 50 50 50 → (0 + 30 + 50 + 50) / 4 = 32.5.
+        assert_eq!(r.aggregate[1].1.point, 32.5);
+        // P(a > b): t1 pairs: 20 beats 0,0 and loses to 30; 40, 60 beat all → 8/9; t2: 1.
+        let p = r.improvement.iter().find(|(x, y, _)| x == "a" && y == "b").unwrap().2;
+        assert!((p.point - (8.0 / 9.0 + 1.0) / 2.0).abs() < 1e-12, "{p:?}");
+        assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+        let md = markdown(&r, &Found { runs: runs.clone(), ..Default::default() }, "T", &[]);
+        assert!(md.contains("| t1 | 10 | 40.0 ± 40.0 (40.0 ["), "{md}");
+        assert!(md.contains("| a | 75.0 ["), "{md}");
+    }
+
+    #[test]
+    fn unequal_budgets_single_seeds_and_training_seed_evaluations_are_called_out() {
+        let mut runs = vec![run("t", "a", 0, 10.0, 100), run("t", "b", 0, 20.0, 200)];
+        runs[1].eval_seed = 0;
+        let r = analyse(&runs, &["b".to_string()], Bootstrap { resamples: 100, ..Default::default() });
+        assert_eq!(r.methods, ["b", "a"], "the given order first");
+        let all = r.warnings.join("\n");
+        assert!(all.contains("different numbers of updates (100, 200)"), "{all}");
+        assert!(all.contains("a single seed"), "{all}");
+        assert!(all.contains("evaluated on their own training seed"), "{all}");
+    }
+}

@@ -1,0 +1,159 @@
+//! `manifest.json` of a sweep run: what ran, on what, from which inputs, for how long. Written at
+//! the start of every attempt (unfinished) and again when the run is evaluated, so a reader can
+//! tell a finished run from a killed one and reproduce either.
+
+use std::fs;
+use std::io::Read;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::plan::EvalPlan;
+
+/// The git commit the binary was built from (`unknown` outside a git checkout).
+pub const GIT_COMMIT: &str = env!("TEMPDATA_GIT_COMMIT");
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub tempdata_version: String,
+    pub git_commit: String,
+    pub mujoco_version: String,
+    pub host: String,
+    pub cpu: CpuInfo,
+    /// Worker threads of the run.
+    pub threads: usize,
+    pub sweep: SweepEntry,
+    pub dataset: DatasetInfo,
+    /// The resolved configuration (also in config.toml).
+    pub config: serde_json::Value,
+    /// Gradient updates in all.
+    pub updates: u64,
+    pub eval: EvalPlan,
+    /// Attempts so far (1 + resumes).
+    pub attempts: u32,
+    /// Wall and CPU seconds over every attempt.
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    /// Evaluated and complete.
+    pub finished: bool,
+    /// The last attempt's failure, if it failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// Where in the sweep the run sits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepEntry {
+    pub name: String,
+    pub file: String,
+    pub task: String,
+    pub method: String,
+    pub agent: String,
+    pub variant: String,
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetInfo {
+    pub path: String,
+    pub bytes: u64,
+    pub sha256: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CpuInfo {
+    pub model: String,
+    pub cores: usize,
+    /// The SIMD features the kernels dispatch on that this CPU has.
+    pub features: Vec<String>,
+}
+
+impl CpuInfo {
+    pub fn detect() -> CpuInfo {
+        let model = fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split_once(':')).map(|(_, v)| v.trim().to_string()))
+            .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut features = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        {
+            let have = [
+                ("avx", std::arch::is_x86_feature_detected!("avx")),
+                ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+                ("fma", std::arch::is_x86_feature_detected!("fma")),
+                ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
+            ];
+            features.extend(have.iter().filter(|(_, on)| *on).map(|(n, _)| n.to_string()));
+        }
+        CpuInfo { model, cores, features }
+    }
+}
+
+/// The machine's host name.
+pub fn host_name() -> String {
+    fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "unknown".into())
+}
+
+/// SHA-256 and size of a file.
+pub fn file_digest(path: &Path) -> std::io::Result<(String, u64)> {
+    let mut f = fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut bytes = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+        bytes += n as u64;
+    }
+    let hex: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok((hex, bytes))
+}
+
+/// CPU seconds (user + system) this process has used, all threads.
+pub fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own; RUSAGE_SELF is always valid.
+    let usage = unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut u);
+        u
+    };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
+}
+
+/// Reads a manifest; `None` when there is none or it does not parse (a run from another version).
+pub fn read(path: &Path) -> Option<Manifest> {
+    serde_json::from_str(&fs::read_to_string(path).ok()?).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn digest_of_a_known_string() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("abc");
+        fs::write(&p, b"abc").unwrap();
+        let (hex, bytes) = file_digest(&p).unwrap();
+        assert_eq!(bytes, 3);
+        assert_eq!(hex, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    }
+
+    #[test]
+    fn cpu_time_grows_with_work() {
+        let before = process_cpu_seconds();
+        let mut x = 0u64;
+        let start = std::time::Instant::now();
+        while start.elapsed().as_millis() < 60 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        std::hint::black_box(x);
+        assert!(process_cpu_seconds() > before);
+    }
+}

@@ -1,0 +1,169 @@
+//! One run of a sweep, as the local pool and each Slurm array task execute it: train (or resume
+//! from the checkpoint a killed attempt left), evaluate on the sweep's evaluation seed, write
+//! `eval.json` and the manifest. Running it again on a finished run does nothing.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::Device;
+use serde::{Deserialize, Serialize};
+
+use super::manifest::{self, CpuInfo, DatasetInfo, Manifest, SweepEntry};
+use super::plan::{Plan, PlannedRun};
+use crate::agents::TrainConfig;
+use crate::eval::EvalSummary;
+use crate::train::{self, RunDir, TrainError, TrainOptions};
+
+/// Where a run stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    /// No folder yet.
+    New,
+    /// Started, not finished (killed, failed or still running): the next attempt resumes it.
+    Started,
+    /// Evaluated on the sweep's evaluation plan.
+    Finished,
+}
+
+/// What `.progress` in a running run's folder says (the pool and the Slurm watcher read it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ProgressFile {
+    pub step: u64,
+    pub total: u64,
+}
+
+pub fn manifest_path(dir: &Path) -> PathBuf {
+    dir.join("manifest.json")
+}
+
+pub fn progress_path(dir: &Path) -> PathBuf {
+    dir.join(".progress")
+}
+
+/// Where `run` stands on disk.
+pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
+    match manifest::read(&manifest_path(&run.dir)) {
+        Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => RunState::Finished,
+        _ if run.dir.join("config.toml").exists() => RunState::Started,
+        _ => RunState::New,
+    }
+}
+
+/// Updates done so far by a run (from its progress file, else its checkpoint).
+pub fn steps_done(run: &PlannedRun) -> u64 {
+    let from_file = std::fs::read_to_string(progress_path(&run.dir)).ok().and_then(|t| serde_json::from_str::<ProgressFile>(&t).ok()).map(|p| p.step);
+    from_file.or_else(|| RunDir(run.dir.clone()).checkpoint_step().ok().flatten()).unwrap_or(0)
+}
+
+/// The keys whose values differ between two configurations (`a.b` paths).
+fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
+    fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => t.iter().for_each(|(k, v)| leaves(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
+            other => out.push((prefix.to_string(), other.to_string())),
+        }
+    }
+    let (mut la, mut lb) = (Vec::new(), Vec::new());
+    leaves("", &toml::Value::try_from(a).expect("invariant: configs serialise"), &mut la);
+    leaves("", &toml::Value::try_from(b).expect("invariant: configs serialise"), &mut lb);
+    la.iter().filter(|x| !lb.contains(x)).map(|(k, _)| k.clone()).collect()
+}
+
+/// Trains and evaluates one run of the plan; returns its evaluation (`None` if it had finished
+/// before). Errors are also recorded in the run's manifest.
+pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn FnMut(u64, u64)) -> Result<Option<EvalSummary>, TrainError> {
+    if state(plan, run) == RunState::Finished {
+        return Ok(None);
+    }
+    let dir = RunDir(run.dir.clone());
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| TrainError::Io { path, source }
+    };
+    std::fs::create_dir_all(&run.dir).map_err(io(&run.dir))?;
+    let resume = dir.config().exists();
+    if resume {
+        let written = dir.read_config()?;
+        let changed = differing_keys(&written, &run.cfg);
+        if !changed.is_empty() {
+            return Err(TrainError::Resume {
+                path: dir.config(),
+                why: format!("the sweep file now gives this run other settings ({}); restore them, or move the run folder away to start it anew", changed.join(", ")),
+            });
+        }
+    }
+    let data_path = Path::new(&run.cfg.dataset);
+    let (sha256, bytes) = manifest::file_digest(data_path).map_err(io(data_path))?;
+    let previous = manifest::read(&manifest_path(&run.dir));
+    let mut m = Manifest {
+        tempdata_version: env!("CARGO_PKG_VERSION").into(),
+        git_commit: manifest::GIT_COMMIT.into(),
+        mujoco_version: { let v = crate::sim::mujoco_version(); format!("{}.{}.{}", v / 100, v / 10 % 10, v % 10) },
+        host: manifest::host_name(),
+        cpu: CpuInfo::detect(),
+        threads,
+        sweep: SweepEntry {
+            name: plan.name.clone(),
+            file: plan.file.display().to_string(),
+            task: run.task.clone(),
+            method: run.method.clone(),
+            agent: run.agent.name().into(),
+            variant: run.variant.clone(),
+            seed: run.seed,
+        },
+        dataset: DatasetInfo { path: run.cfg.dataset.clone(), bytes, sha256 },
+        config: serde_json::to_value(&run.cfg).expect("invariant: configs serialise"),
+        updates: run.updates,
+        eval: plan.eval,
+        attempts: previous.as_ref().map_or(0, |p| p.attempts) + 1,
+        wall_s: previous.as_ref().map_or(0.0, |p| p.wall_s),
+        cpu_s: previous.as_ref().map_or(0.0, |p| p.cpu_s),
+        finished: false,
+        error: None,
+    };
+    if let Some(p) = &previous {
+        if p.dataset.sha256 != m.dataset.sha256 {
+            return Err(TrainError::Resume { path: manifest_path(&run.dir), why: format!("the dataset {} changed since this run started (SHA-256 {} then, {} now)", m.dataset.path, p.dataset.sha256, m.dataset.sha256) });
+        }
+    }
+    write_manifest(&run.dir, &m)?;
+    let (wall0, cpu0) = (Instant::now(), manifest::process_cpu_seconds());
+    let (base_wall, base_cpu) = (m.wall_s, m.cpu_s);
+    let result = train_and_evaluate(plan, run, resume, progress);
+    m.wall_s = base_wall + wall0.elapsed().as_secs_f64();
+    m.cpu_s = base_cpu + (manifest::process_cpu_seconds() - cpu0);
+    match &result {
+        Ok(_) => m.finished = true,
+        Err(e) => m.error = Some(e.to_string()),
+    }
+    write_manifest(&run.dir, &m)?;
+    let _ = std::fs::remove_file(progress_path(&run.dir));
+    result.map(Some)
+}
+
+fn train_and_evaluate(plan: &Plan, run: &PlannedRun, resume: bool, progress: &mut dyn FnMut(u64, u64)) -> Result<EvalSummary, TrainError> {
+    let dir = RunDir(run.dir.clone());
+    let mut last_write = Instant::now();
+    let progress_file = progress_path(&run.dir);
+    let mut on_progress = |p: train::Progress<'_>| {
+        progress(p.step, p.total);
+        if last_write.elapsed().as_millis() >= 1000 || p.step == p.total {
+            let text = serde_json::to_string(&ProgressFile { step: p.step, total: p.total }).expect("invariant: progress serialises");
+            let _ = train::write_atomic(&progress_file, text.as_bytes());
+            last_write = Instant::now();
+        }
+    };
+    // train's own final evaluation (on the run's seed, like those during training) ends the
+    // learning curve; the result of the run is the evaluation on the sweep's held-out seed.
+    train::train(&dir, &run.cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
+    let (_, agent, data, _) = train::load_run(&dir, &Device::Cpu)?;
+    let factory = crate::envs::EnvFactory::new(&run.cfg.env)?;
+    let summary = train::evaluate_agent(agent.as_ref(), &factory, &data.reference, plan.eval.episodes, plan.eval.seed)?;
+    let text = serde_json::to_string_pretty(&summary).expect("invariant: summary serialises");
+    train::write_atomic(&dir.eval(), text.as_bytes())?;
+    Ok(summary)
+}
+
+fn write_manifest(dir: &Path, m: &Manifest) -> Result<(), TrainError> {
+    train::write_atomic(&manifest_path(dir), serde_json::to_string_pretty(m).expect("invariant: manifest serialises").as_bytes())
+}
