@@ -101,8 +101,12 @@ pub fn submit(script: &Path, extra_args: &[String]) -> Result<String, SlurmError
 
 /// Array tasks of job `id` that are still pending or running.
 pub fn live_tasks(id: &str) -> Result<usize, SlurmError> {
-    let out = run(Command::new("squeue").args(["-h", "-r", "-j", id, "-o", "%i %T"]))?;
-    Ok(out.lines().filter(|l| !l.trim().is_empty()).count())
+    match run(Command::new("squeue").args(["-h", "-r", "-j", id, "-o", "%i %T"])) {
+        Ok(out) => Ok(out.lines().filter(|l| !l.trim().is_empty()).count()),
+        // Once a finished job is purged from the controller, squeue no longer knows its id.
+        Err(e) if e.why.contains("Invalid job id") => Ok(0),
+        Err(e) => Err(e),
+    }
 }
 
 /// Cancels job `id` (when the watcher is interrupted the tasks would otherwise run on).
