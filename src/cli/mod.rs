@@ -10,6 +10,7 @@ mod envs;
 mod eval;
 mod expert;
 mod figures;
+mod probe;
 mod progress;
 mod quickstart;
 mod render;
@@ -61,6 +62,8 @@ enum Command {
     Heatmap(figures::HeatmapArgs),
     /// Learning curves of runs (mean and band over seeds), PNG and SVG.
     Plot(figures::PlotArgs),
+    /// Rank correlation of a run's learned distance with the maze's shortest paths (probe.json).
+    Probe(probe::ProbeArgs),
     /// Run a sweep file: datasets, then every task × agent × seed run, locally or on Slurm; resumable.
     Sweep(sweep::SweepArgs),
     /// Tables and figures of run folders: mean ± 2σ, IQM with bootstrap CIs, probability of
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(a) => render::run(a),
         Command::Heatmap(a) => figures::heatmap(a),
         Command::Plot(a) => figures::plot(a),
+        Command::Probe(a) => probe::run(a),
         Command::Sweep(a) => sweep::run(a),
         Command::Report(a) => report::run(a),
         Command::Bench(c) => bench::run(c),

@@ -2,6 +2,8 @@
 //! per step for every live episode (one batched forward pass), and the environments step in
 //! parallel on all cores. Each episode has its own seed, so results do not depend on threads.
 
+pub mod probe;
+
 use rand::Rng as _;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

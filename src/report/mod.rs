@@ -35,6 +35,8 @@ pub struct RunResult {
     pub updates: u64,
     pub wall_s: Option<f64>,
     pub cpu_s: Option<f64>,
+    /// The learned distance's Spearman ρ with the maze's shortest paths, per goal (probe.json).
+    pub distance_rho: Option<f64>,
 }
 
 /// What [`collect_runs`] found.
@@ -88,6 +90,7 @@ pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
             Some(m) => (m.sweep.task.clone(), m.sweep.method.clone()),
             None => (cfg.env.clone(), cfg.agent.name().to_string()),
         };
+        let distance_rho = fs::read_to_string(dir.join("probe.json")).ok().and_then(|t| serde_json::from_str::<crate::eval::probe::DistanceProbe>(&t).ok()).map(|p| p.spearman_per_goal);
         found.runs.push(RunResult {
             path: dir,
             task,
@@ -100,6 +103,7 @@ pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
             updates: total_updates(&cfg),
             wall_s: manifest.as_ref().map(|m| m.wall_s),
             cpu_s: manifest.as_ref().map(|m| m.cpu_s),
+            distance_rho,
         });
         if let Some(m) = manifest {
             found.manifests.push(m);
@@ -280,6 +284,25 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
             .collect();
         let _ = writeln!(s, "| {t} | {} | {} |", updates.iter().map(u64::to_string).collect::<Vec<_>>().join(", "), row.join(" | "));
     }
+    let probed: Vec<&String> = r.methods.iter().filter(|m| found.runs.iter().any(|x| &x.method == *m && x.distance_rho.is_some())).collect();
+    if !probed.is_empty() {
+        let _ = writeln!(s, "\n## Learned distance vs the maze's shortest paths\n");
+        let _ = writeln!(s, "Spearman ρ between the learned distance (TempDATA ‖φ(s) − φ(g)‖, GC-IQL −V) and the shortest-path distance, per goal cell and averaged over goals (`tempdata probe`); mean ± 2σ over seeds. 1 ranks every state as the maze does.\n");
+        let _ = writeln!(s, "| task | {} |", probed.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(s, "|---|{}", "---|".repeat(probed.len()));
+        for t in &r.tasks {
+            let row: Vec<String> = probed
+                .iter()
+                .map(|m| {
+                    let rho: Vec<f64> = found.runs.iter().filter(|x| &x.task == t && &x.method == *m).filter_map(|x| x.distance_rho).collect();
+                    if rho.is_empty() { "–".into() } else { format!("{:.3} ± {:.3} n={}", stats::mean(&rho), 2.0 * stats::std_dev(&rho), rho.len()) }
+                })
+                .collect();
+            if row.iter().any(|c| c != "–") {
+                let _ = writeln!(s, "| {t} | {} |", row.join(" | "));
+            }
+        }
+    }
     if !r.aggregate.is_empty() {
         let _ = writeln!(s, "\n## Across tasks ({})\n", r.common_tasks.join(", "));
         let _ = writeln!(s, "| method | IQM [95% CI] | mean | runs |");
@@ -336,10 +359,11 @@ fn csv_field(s: &str) -> String {
 
 /// `runs.csv`, `cells.csv`, `aggregate.csv` and `improvement.csv` as (file name, text).
 pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
-    let mut runs = String::from("task,method,env,seed,score,episodes,eval_seed,updates,wall_s,cpu_s,path\n");
+    let mut runs = String::from("task,method,env,seed,score,episodes,eval_seed,updates,wall_s,cpu_s,distance_rho,path\n");
     for x in &found.runs {
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
-        let _ = writeln!(runs, "{},{},{},{},{},{},{},{},{},{},{}", csv_field(&x.task), csv_field(&x.method), csv_field(&x.env), x.seed, x.score, x.episodes, x.eval_seed, x.updates, opt(x.wall_s), opt(x.cpu_s), csv_field(&x.path.display().to_string()));
+        let rho = x.distance_rho.map_or(String::new(), |v| format!("{v:.4}"));
+        let _ = writeln!(runs, "{},{},{},{},{},{},{},{},{},{},{rho},{}", csv_field(&x.task), csv_field(&x.method), csv_field(&x.env), x.seed, x.score, x.episodes, x.eval_seed, x.updates, opt(x.wall_s), opt(x.cpu_s), csv_field(&x.path.display().to_string()));
     }
     let mut cells = String::from("task,method,seeds,mean,std,mean_minus_2std,mean_plus_2std,iqm,iqm_low,iqm_high,updates\n");
     for c in &r.cells {
@@ -370,7 +394,7 @@ mod tests {
     use super::*;
 
     fn run(task: &str, method: &str, seed: u64, score: f64, updates: u64) -> RunResult {
-        RunResult { path: format!("/r/{task}/{method}/{seed}").into(), task: task.into(), method: method.into(), env: task.into(), seed, score, episodes: 50, eval_seed: 99, updates, wall_s: None, cpu_s: None }
+        RunResult { path: format!("/r/{task}/{method}/{seed}").into(), task: task.into(), method: method.into(), env: task.into(), seed, score, episodes: 50, eval_seed: 99, updates, wall_s: None, cpu_s: None, distance_rho: None }
     }
 
     /// The table worked by hand: a has 20/40/60 on t1 (mean 40, σ 20) and 100/100/100 on t2;

@@ -109,11 +109,6 @@ pub fn live_tasks(id: &str) -> Result<usize, SlurmError> {
     }
 }
 
-/// Cancels job `id` (when the watcher is interrupted the tasks would otherwise run on).
-pub fn cancel(id: &str) -> Result<(), SlurmError> {
-    run(Command::new("scancel").arg(id)).map(|_| ())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -159,6 +159,13 @@ fn train_and_evaluate(plan: &Plan, run: &PlannedRun, resume: bool, progress: &mu
     let (_, agent, data, _) = train::load_run(&dir, &Device::Cpu)?;
     let factory = crate::envs::EnvFactory::new(&run.cfg.env)?;
     let summary = train::evaluate_agent(agent.as_ref(), &factory, &data.reference, plan.eval.episodes, plan.eval.seed)?;
+    // The learned distance's rank agreement with the maze (mazes, agents with a distance).
+    if let Ok(mut maze) = factory.make_maze() {
+        let probe = crate::eval::probe::probe_distance(agent.as_ref(), maze.as_mut(), &data.reference, 2).map_err(|e| TrainError::Probe(format!("{e:#}")))?;
+        if let Some(p) = probe {
+            train::write_atomic(&run.dir.join("probe.json"), serde_json::to_string_pretty(&p).expect("invariant: probe serialises").as_bytes())?;
+        }
+    }
     let text = serde_json::to_string_pretty(&summary).expect("invariant: summary serialises");
     train::write_atomic(&dir.eval(), text.as_bytes())?;
     Ok(summary)

@@ -43,6 +43,8 @@ pub enum TrainError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("invalid configuration: {0}")]
     Config(String),
+    #[error("distance probe failed: {0}")]
+    Probe(String),
     #[error("{path}: cannot resume: {why}")]
     Resume { path: PathBuf, why: String },
 }
