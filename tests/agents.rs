@@ -149,3 +149,33 @@ fn reference_quirk_switches_run_and_change_results() {
         assert!(text.lines().any(|l| l.starts_with(key) && l.contains(value.trim_matches('"'))), "{q} not in config.toml");
     }
 }
+
+/// `gciql.goal_dims = 2`: the flat agents see the goal's x-y alone, so goals that differ only in
+/// their velocity columns give the same actions and values; the whole goal (0) does not.
+#[test]
+fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let obs = Matrix::new(2, 4, vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0]);
+    let still = Matrix::new(2, 4, vec![1.0, 1.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0]);
+    let moving = Matrix::new(2, 4, vec![1.0, 1.0, 2.0, -3.0, 3.0, 1.0, -1.0, 4.0]);
+    for kind in [AgentKind::Gciql, AgentKind::Gcbc] {
+        for dims in [0, 2] {
+            let mut cfg = tiny(kind, &data);
+            cfg.gciql.goal_dims = dims;
+            let agent = run(&dir.path().join(format!("{}-{dims}", kind.name())), &cfg, false, None);
+            let same = agent.act(&obs, &still).unwrap() == agent.act(&obs, &moving).unwrap();
+            assert_eq!(same, dims == 2, "{} goal_dims {dims}", kind.name());
+            if kind == AgentKind::Gciql {
+                let same_v = agent.distance(&obs, &still).unwrap() == agent.distance(&obs, &moving).unwrap();
+                assert_eq!(same_v, dims == 2, "value, goal_dims {dims}");
+            }
+        }
+    }
+    let mut cfg = tiny(AgentKind::Gcbc, &data);
+    cfg.gciql.goal_dims = 5;
+    let mut quiet = |_: train::Progress<'_>| {};
+    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+    let err = train::train(&RunDir(dir.path().join("bad")), &cfg, opts).err().expect("5 goal columns of 4").to_string();
+    assert!(err.contains("goal_dims = 5") && err.contains("4 columns"), "{err}");
+}

@@ -83,11 +83,15 @@ pub struct GcIqlConfig {
     pub goals: GoalMix,
     /// Probability that the actor's goal is a random state instead of a future one (HIQL 0.3).
     pub actor_p_randomgoal: f64,
+    /// Goal columns the networks see: 0 for the whole goal observation (HIQL: the goal x-y in
+    /// front of a reference observation), 2 for its x-y alone (OGBench's point mazes observe
+    /// x-y only; a goal velocity means nothing).
+    pub goal_dims: usize,
 }
 
 impl Default for GcIqlConfig {
     fn default() -> Self {
-        GcIqlConfig { discount: 0.99, expectile: 0.9, temperature: 3.0, goals: GoalMix::HIQL, actor_p_randomgoal: 0.3 }
+        GcIqlConfig { discount: 0.99, expectile: 0.9, temperature: 3.0, goals: GoalMix::HIQL, actor_p_randomgoal: 0.3, goal_dims: 0 }
     }
 }
 
@@ -362,6 +366,9 @@ impl TrainConfig {
         ];
         if let Some((_, msg)) = checks.iter().find(|(ok, _)| !ok) {
             return Err(msg.clone());
+        }
+        if self.gciql.goal_dims > 0 && self.encoder.is_some() {
+            return Err("gciql.goal_dims selects state columns; pixel goals are images (set it to 0)".into());
         }
         t.goals.validate()?;
         self.gciql.goals.validate()

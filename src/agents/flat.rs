@@ -55,6 +55,9 @@ struct Encoders {
 impl FlatAgent {
     pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<FlatAgent> {
         let (o, a) = (data.obs_dim(), data.act_dim());
+        if cfg.gciql.goal_dims > o {
+            return Err(candle_core::Error::Msg(format!("gciql.goal_dims = {} but observations have {o} columns", cfg.gciql.goal_dims)));
+        }
         let mut store = ParamStore::new(device.clone(), cfg.seed);
         let members = if cfg.agent == AgentKind::Gciql { 2 } else { 0 };
         let encoders = match cfg.encoder {
@@ -69,7 +72,8 @@ impl FlatAgent {
                 Some(Encoders { image: ImageShape { channels: 3, ..pair }, values, actor })
             }
         };
-        let value_in = encoders.as_ref().map_or(2 * o, |e| e.actor.output_dim());
+        let goal_in = if cfg.gciql.goal_dims > 0 { cfg.gciql.goal_dims } else { o };
+        let value_in = encoders.as_ref().map_or(o + goal_in, |e| e.actor.output_dim());
         let values: Vec<Mlp> = (0..members).map(|i| Mlp::new(&mut store, &format!("value{i}"), MlpConfig::layer_norm(value_in, &cfg.value_hidden, 1))).collect::<candle_core::Result<_>>()?;
         let actor = GaussianHead::new(&mut store, "actor", value_in, &cfg.actor_hidden, a, -5.0)?;
         let mut target = HashMap::new();
@@ -96,10 +100,12 @@ impl FlatAgent {
         })
     }
 
-    /// The network input for observations `s` and goals `g`: their concatenation, or on pixels
+    /// The network input for observations `s` and goals `g`: their concatenation (of the goal's
+    /// first `goal_dims` columns only, when set), or on pixels
     /// the two images stacked as six channels (row-major HWC, so a channel concat per pixel).
     fn join(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
         match &self.encoders {
+            None if self.cfg.goal_dims > 0 => Tensor::cat(&[s, &g.narrow(D::Minus1, 0, self.cfg.goal_dims)?], D::Minus1),
             None => Tensor::cat(&[s, g], D::Minus1),
             Some(e) => {
                 let (b, im) = (s.dim(0)?, e.image);

@@ -30,6 +30,37 @@ pub struct ReportArgs {
     /// Seed of the bootstrap resampling (a report is reproducible from it).
     #[arg(long, default_value_t = 0)]
     bootstrap_seed: u64,
+    /// Also put the report into this Markdown file, between the lines
+    /// `<!-- report:begin -->` and `<!-- report:end -->` (headings one level down, figure links
+    /// relative to the file).
+    #[arg(long, value_name = "FILE")]
+    readme: Option<PathBuf>,
+}
+
+const BEGIN: &str = "<!-- report:begin -->";
+const END: &str = "<!-- report:end -->";
+
+/// `doc` with the text between its report markers replaced by `report`, its headings one level
+/// down and its figure links prefixed by `figures` (the report folder as seen from `doc`).
+fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
+    let (Some(b), Some(e)) = (doc.find(BEGIN), doc.find(END)) else {
+        return Err(format!("the file has no {BEGIN} ... {END} lines to put the report between"));
+    };
+    if e < b {
+        return Err(format!("{END} comes before {BEGIN}"));
+    }
+    let body: String = report
+        .lines()
+        .map(|l| {
+            let l = if l.starts_with('#') { format!("#{l}") } else { l.to_string() };
+            match (l.strip_prefix("!["), l.find("](")) {
+                (Some(_), Some(i)) if !l[i + 2..].starts_with('/') => format!("{}]({figures}/{}", &l[..i], &l[i + 2..]),
+                _ => l,
+            }
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    Ok(format!("{}{BEGIN}\n{body}{}", &doc[..b], &doc[e..]))
 }
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
@@ -49,7 +80,33 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     }
     let md = report::markdown(&r, &found, &args.title, &figs);
     tempdata::train::write_atomic(&args.out.join("report.md"), md.as_bytes())?;
+    if let Some(readme) = &args.readme {
+        let doc = std::fs::read_to_string(readme).with_context(|| format!("reading {}", readme.display()))?;
+        let base = readme.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        let out_abs = std::path::absolute(&args.out)?;
+        let base_abs = std::path::absolute(base)?;
+        let figures = out_abs.strip_prefix(&base_abs).map_or(out_abs.display().to_string(), |p| p.display().to_string());
+        let new = embed(&doc, &md, &figures).map_err(|e| UsageError(format!("--readme {}: {e}", readme.display())))?;
+        tempdata::train::write_atomic(readme, new.as_bytes())?;
+        eprintln!("put the report into {}", readme.display());
+    }
     print!("{md}");
     eprintln!("wrote {} (report.md, runs.csv, cells.csv, aggregate.csv, improvement.csv, {} figures)", args.out.display(), figs.len());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embed_replaces_only_the_marked_section() {
+        let doc = "# Tool\n\n## Results\n<!-- report:begin -->\nold\n<!-- report:end -->\n\n## After\n";
+        let report = "# Title\n\n## Per task\n| a |\n![Profile](profile.png)\n";
+        let out = embed(doc, report, "docs/results").unwrap();
+        assert_eq!(out, "# Tool\n\n## Results\n<!-- report:begin -->\n## Title\n\n### Per task\n| a |\n![Profile](docs/results/profile.png)\n<!-- report:end -->\n\n## After\n");
+        assert!(embed("no markers", report, ".").is_err());
+        // Idempotent: embedding again gives the same file.
+        assert_eq!(embed(&out, report, "docs/results").unwrap(), out);
+    }
 }

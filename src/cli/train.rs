@@ -102,8 +102,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     eprintln!("training {} on {} ({}) into {}", cfg.agent.name(), cfg.env, cfg.dataset, run.0.display());
     let outcome = train::train(&run, &cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
     bar.finish_and_clear();
-    if let Some(e) = &outcome.eval {
-        eprintln!("{} updates in {:.0} s; {}", outcome.steps, outcome.wall_s, e.headline());
+    match &outcome.eval {
+        Some(e) => eprintln!("{} updates in {:.0} s; {}", outcome.steps, outcome.wall_s, e.headline()),
+        None if resume => eprintln!("nothing to do: the run had finished its {} updates and been evaluated ({})", outcome.steps, run.eval().display()),
+        None => {}
     }
     Ok(())
 }
