@@ -97,6 +97,15 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
     let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--set", "steps=200", "--set", "eval_episodes=2", "--out", rs]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // The same --out again would delete the run: refused unless --force, nothing touched.
+    let ckpt = std::fs::read(run.join("checkpoint/params.safetensors")).unwrap();
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--set", "steps=20", "--out", rs]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("already holds a run") && stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(), ckpt);
+    // Resuming the finished run does nothing and says so.
+    let o = tempdata(&["train", "--resume", rs]);
+    assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
     let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let trained = std::fs::read_to_string(run.join("eval.json")).unwrap();

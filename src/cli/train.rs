@@ -34,6 +34,9 @@ pub struct TrainArgs {
     config: Option<PathBuf>,
     #[arg(long)]
     seed: Option<u64>,
+    /// Start anew in an --out folder that already holds a run, deleting its checkpoint and metrics.
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -41,7 +44,7 @@ pub struct TrainArgs {
 impl TrainArgs {
     /// Arguments of a default training run (for `quickstart`).
     pub fn new(env: &str, dataset: PathBuf, agent: AgentKind, seed: u64, out: PathBuf) -> TrainArgs {
-        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, seed: Some(seed), run: RunArgs { out: Some(out), ..RunArgs::default() } }
+        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, seed: Some(seed), force: true, run: RunArgs { out: Some(out), ..RunArgs::default() } }
     }
 }
 
@@ -83,7 +86,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         None => {
             let out = args.run.out.clone().ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
-            (RunDir(out), resolve(&args)?, false)
+            let run = RunDir(out);
+            if run.config().exists() && !args.force {
+                return Err(UsageError(format!("{} already holds a run: continue it with --resume {0}, or start it anew (deleting its checkpoint and metrics) with --force", run.0.display())).into());
+            }
+            (run, resolve(&args)?, false)
         }
     };
     let bar = progress::bar(0, "train", args.run.quiet);
