@@ -29,6 +29,16 @@ fn main() {
     }
     println!("cargo:rustc-link-lib=dylib=mujoco");
 
+    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("mujoco_bindings.rs");
+    // build.rs also reruns for the commit stamp; the bindings only change with the headers.
+    let header = include_dir.join("mujoco/mujoco.h");
+    let newer = |a: &Path, b: &Path| match (std::fs::metadata(a).and_then(|m| m.modified()), std::fs::metadata(b).and_then(|m| m.modified())) {
+        (Ok(a), Ok(b)) => a >= b,
+        _ => false,
+    };
+    if newer(&out, Path::new("wrapper.h")) && newer(&out, &header) {
+        return;
+    }
     let bindings = bindgen::Builder::default()
         .header("wrapper.h")
         .clang_arg(format!("-I{}", include_dir.display()))
@@ -42,7 +52,6 @@ fn main() {
         .unwrap_or_else(|e| {
             panic!("bindgen failed on the MuJoCo headers ({e}). bindgen needs libclang: sudo apt-get install libclang-dev")
         });
-    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("mujoco_bindings.rs");
     bindings.write_to_file(&out).expect("write MuJoCo bindings to OUT_DIR");
 }
 
@@ -52,8 +61,15 @@ fn git_commit() {
     let run = |args: &[&str]| {
         std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success()).map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
-    let commit = run(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    let mut commit = run(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    // A build of edited sources is not the commit: say so (the sources are watched below).
+    if run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()) {
+        commit.push_str("-dirty");
+    }
     println!("cargo:rustc-env=TEMPDATA_GIT_COMMIT={commit}");
+    for watched in ["src", "Cargo.toml", "build.rs"] {
+        println!("cargo:rerun-if-changed={watched}");
+    }
     if let Some(git_dir) = run(&["rev-parse", "--git-dir"]) {
         let git_dir = PathBuf::from(git_dir);
         println!("cargo:rerun-if-changed={}", git_dir.join("HEAD").display());

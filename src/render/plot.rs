@@ -114,31 +114,37 @@ pub fn default_metrics(runs: &[RunCurves]) -> Vec<String> {
 
 /// Writes one figure with a panel per metric to `stem.png` and `stem.svg`. Returns the paths.
 pub fn plot_runs(runs: &[RunCurves], metrics: &[String], stem: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    ensure_font()?;
     if metrics.is_empty() {
         bail!("nothing to plot: the runs logged none of the requested metrics");
     }
     let cols = metrics.len().min(3);
     let rows = metrics.len().div_ceil(cols);
     let size = (420 * cols as u32, 320 * rows as u32 + 40);
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let tmp_png = stem.with_extension("png.tmp.png");
+    write_png_and_svg(stem, size, |root| draw_panels(root, runs, metrics, rows, cols), |root| draw_panels(root, runs, metrics, rows, cols))
+}
+
+/// Draws one figure into `stem.png` and `stem.svg` (each written whole, then renamed): `draw`
+/// and `draw_svg` are the same drawing for the two backends. Returns the paths.
+pub fn write_png_and_svg(stem: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>, draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<Vec<PathBuf>> {
+    ensure_font()?;
+    let png = stem.with_extension("png");
+    let tmp = stem.with_extension("tmp.png");
     {
-        let root = BitMapBackend::new(&tmp_png, size).into_drawing_area();
-        draw_panels(&root, runs, metrics, rows, cols)?;
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        draw(&root)?;
         root.present().with_context(|| format!("writing {}", png.display()))?;
     }
-    fs::rename(&tmp_png, &png).with_context(|| format!("writing {}", png.display()))?;
+    std::fs::rename(&tmp, &png).with_context(|| format!("writing {}", png.display()))?;
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw_panels(&root, runs, metrics, rows, cols)?;
+        draw_svg(&root)?;
         root.present().context("drawing the SVG")?;
     }
+    let svg = stem.with_extension("svg");
     crate::train::write_atomic(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }

@@ -9,32 +9,10 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{Found, Report};
-use crate::render::plot::{ensure_font, plot_runs, read_run};
+use crate::render::plot::{write_png_and_svg, plot_runs, read_run};
 
 fn colour(i: usize) -> RGBAColor {
     Palette99::pick(i).to_rgba()
-}
-
-/// Draws `draw` into `stem.png` and `stem.svg` (each written whole, then renamed).
-fn both(stem: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>, draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<Vec<PathBuf>> {
-    ensure_font()?;
-    let png = stem.with_extension("png");
-    let tmp = stem.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        draw(&root)?;
-        root.present().with_context(|| format!("writing {}", png.display()))?;
-    }
-    std::fs::rename(&tmp, &png).with_context(|| format!("writing {}", png.display()))?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw_svg(&root)?;
-        root.present().context("drawing the SVG")?;
-    }
-    let svg = stem.with_extension("svg");
-    crate::train::write_atomic(&svg, text.as_bytes())?;
-    Ok(vec![png, svg])
 }
 
 fn profile_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> anyhow::Result<()>
@@ -101,9 +79,9 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
     let mut out = Vec::new();
     if !r.aggregate.is_empty() {
         let h = 120 + 60 * r.aggregate.len() as u32;
-        both(&dir.join("aggregate"), (760, h), |a| aggregate_panel(a, r), |a| aggregate_panel(a, r))?;
+        write_png_and_svg(&dir.join("aggregate"), (760, h), |a| aggregate_panel(a, r), |a| aggregate_panel(a, r))?;
         out.push(("Aggregate IQM".to_string(), PathBuf::from("aggregate.png")));
-        both(&dir.join("profile"), (760, 480), |a| profile_panel(a, r), |a| profile_panel(a, r))?;
+        write_png_and_svg(&dir.join("profile"), (760, 480), |a| profile_panel(a, r), |a| profile_panel(a, r))?;
         out.push(("Performance profile".to_string(), PathBuf::from("profile.png")));
     }
     // Learning curves from the evaluations logged during training, one figure per task.
