@@ -28,7 +28,8 @@ use tempdata::train::TrainError;
 
 /// tempdata: offline goal-conditioned RL on MuJoCo, in one binary.
 ///
-/// Environments re-create the D4RL benchmarks (PointMaze/maze2d, AntMaze) in-process, datasets
+/// Environments re-create the D4RL benchmarks (PointMaze/maze2d, AntMaze, Franka Kitchen, and
+/// the Kitchen on pixels) in-process, datasets
 /// are D4RL HDF5 files (the real ones or ones tempdata collects), and every command is
 /// reproducible from its seed.
 ///
@@ -72,7 +73,8 @@ enum Command {
     /// Measure simulator and environment throughput.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
-    /// The default end-to-end job: collect a small pointmaze-umaze dataset and summarise it.
+    /// The default end-to-end job: collect a pointmaze-umaze dataset, train TempDATA (quick
+    /// preset) on it and evaluate 50 episodes.
     Quickstart(quickstart::QuickstartArgs),
 }
 
