@@ -9,15 +9,17 @@ cmd=${1:?usage: slurm-local.sh start|stop DIR}
 dir=$(realpath -m "${2:?usage: slurm-local.sh start|stop DIR}")
 
 stop() {
+  local pids=()
   for p in slurmd slurmctld munged; do
-    if [ -f "$dir/$p.pid" ]; then kill "$(cat "$dir/$p.pid")" 2>/dev/null || true; fi
+    local pid
+    pid=$(cat "$dir/$p.pid" 2>/dev/null || true)
+    if [ -n "$pid" ]; then kill "$pid" 2>/dev/null || true; pids+=("$pid"); fi
+    rm -f "$dir/$p.pid"
   done
-  for p in slurmd slurmctld munged; do
-    if [ -f "$dir/$p.pid" ]; then
-      for _ in $(seq 50); do kill -0 "$(cat "$dir/$p.pid")" 2>/dev/null || break; sleep 0.1; done
-      rm -f "$dir/$p.pid"
-    fi
+  for pid in "${pids[@]}"; do
+    for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
   done
+  return 0
 }
 
 if [ "$cmd" = stop ]; then stop; exit 0; fi

@@ -24,11 +24,12 @@ where
     let mut chart = ChartBuilder::on(root)
         .caption(format!("Performance profile over {} (band: 95% bootstrap CI)", r.common_tasks.join(", ")), ("sans-serif", 16))
         .margin(12)
+        .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(0f64..100f64, 0f64..1.02f64)
         .map_err(e)?;
-    chart.configure_mesh().x_desc("score τ").y_desc("fraction of runs with score > τ").draw().map_err(e)?;
+    chart.configure_mesh().x_desc("score τ").y_desc("fraction of runs with score > τ").x_label_formatter(&|v| format!("{v:.0}")).draw().map_err(e)?;
     for (i, (m, points)) in r.profiles.iter().enumerate() {
         let c = colour(i);
         let mut outline: Vec<(f64, f64)> = points.iter().map(|(t, iv)| (*t, iv.high)).collect();
@@ -54,6 +55,7 @@ where
     let mut chart = ChartBuilder::on(root)
         .caption("IQM score across tasks (95% stratified-bootstrap CI)", ("sans-serif", 16))
         .margin(12)
+        .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(160)
         .build_cartesian_2d(0f64..100f64, -0.5f64..(n as f64 - 0.5))
@@ -64,7 +66,7 @@ where
         let i = n as f64 - 1.0 - v;
         if (i - i.round()).abs() < 1e-6 && i >= 0.0 { names.get(i.round() as usize).cloned().unwrap_or_default() } else { String::new() }
     };
-    chart.configure_mesh().x_desc("IQM score").y_label_formatter(&name_at).y_labels(2 * n + 1).disable_y_mesh().draw().map_err(e)?;
+    chart.configure_mesh().x_desc("IQM score").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&name_at).y_labels(2 * n + 1).disable_y_mesh().draw().map_err(e)?;
     for (i, (_, iv, _)) in r.aggregate.iter().enumerate() {
         let c = colour(i);
         let y = (n - 1 - i) as f64;
