@@ -119,7 +119,8 @@ pub fn plot_runs(runs: &[RunCurves], metrics: &[String], stem: &Path) -> anyhow:
     }
     let cols = metrics.len().min(3);
     let rows = metrics.len().div_ceil(cols);
-    let size = (420 * cols as u32, 320 * rows as u32 + 40);
+    // Wide enough for the figure title over a single panel.
+    let size = ((420 * cols as u32).max(720), 320 * rows as u32 + 40);
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
