@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2};
+use tempdata::data::hdf5_fd::close_on_exec;
 use tempdata::data::{D4rlFile, DataError, Dataset, ExtraArray, ExtraValues, Matrix};
 use tempdata::envs::EnvFactory;
 
@@ -31,9 +32,10 @@ fn sample(n: usize) -> D4rlFile {
 fn raw_file(dir: &Path, name: &str, build: impl FnOnce(&hdf5::File)) -> PathBuf {
     let path = dir.join(name);
     let f = hdf5::File::create(&path).unwrap();
+    // Without this, `h5dump_reads_our_files` spawning h5dump meanwhile hands the child this
+    // descriptor and its lock, and the read below fails with "unable to lock file".
+    close_on_exec(&f).unwrap();
     build(&f);
-    // Close now (not at drop): a lingering handle keeps HDF5's file lock and the read that
-    // follows fails with "unable to lock file" (seen once in CI).
     f.close().unwrap();
     path
 }
@@ -70,6 +72,25 @@ fn round_trip_keeps_every_key() {
     // No temporary file is left beside the result.
     let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(leftovers, vec![std::ffi::OsString::from("data.hdf5")]);
+}
+
+#[test]
+fn a_child_started_while_a_file_is_open_does_not_keep_it_locked() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("open.hdf5");
+    let f = hdf5::File::create(&path).unwrap();
+    close_on_exec(&f).unwrap();
+    // The child outlives the handle; had it inherited the descriptor, it would hold HDF5's lock.
+    let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+    put2(&f, "observations", 4, 3, 1.0);
+    put2(&f, "actions", 4, 2, 0.0);
+    put1(&f, "rewards", 4);
+    put1(&f, "terminals", 4);
+    f.close().unwrap();
+    let read = D4rlFile::read(&path);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(read.unwrap().len(), 4);
 }
 
 #[test]

@@ -15,6 +15,7 @@ use hdf5::types::TypeDescriptor;
 use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
 
 use super::error::DataError;
+use super::hdf5_fd::close_on_exec;
 use super::matrix::Matrix;
 use crate::envs::EnvSpec;
 
@@ -98,6 +99,7 @@ impl D4rlFile {
     pub fn read(path: &Path) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
         let file = hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
+        close_on_exec(&file).map_err(|message| DataError::Hdf5 { path: path.to_path_buf(), context: "opening the file".into(), message })?;
         let r = Reader { file: &file, path };
 
         let observations = r.matrix("observations")?.ok_or_else(|| r.missing("observations"))?;
@@ -236,6 +238,7 @@ impl D4rlFile {
     fn write_to(&self, tmp: &Path) -> Result<(), DataError> {
         let err = |ctx: &str, e: hdf5::Error| DataError::hdf5(tmp, ctx, e);
         let file = hdf5::File::create(tmp).map_err(|e| err("creating the file", e))?;
+        close_on_exec(&file).map_err(|message| DataError::Hdf5 { path: tmp.to_path_buf(), context: "creating the file".into(), message })?;
         let put_matrix = |key: &str, m: &Matrix| -> Result<(), DataError> {
             let view = ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
             file.new_dataset_builder().with_data(view).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))

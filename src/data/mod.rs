@@ -4,6 +4,7 @@
 pub mod d4rl;
 pub mod dataset;
 pub mod frames;
+pub mod hdf5_fd;
 pub mod sampler;
 mod error;
 mod matrix;
