@@ -1,5 +1,5 @@
 # The two README commands: `make run` (install, build, run the main job) and `make test`.
-.PHONY: deps build run test bench
+.PHONY: deps build run test bench install
 
 deps:
 	bash scripts/install-deps.sh
@@ -17,3 +17,13 @@ test: deps
 
 bench: build
 	./target/release/tempdata bench env --seconds 2
+
+# The binary, shell completions and man pages under PREFIX (default /usr/local).
+PREFIX ?= /usr/local
+install: build
+	install -Dm755 target/release/tempdata $(DESTDIR)$(PREFIX)/bin/tempdata
+	mkdir -p $(DESTDIR)$(PREFIX)/share/bash-completion/completions $(DESTDIR)$(PREFIX)/share/zsh/site-functions $(DESTDIR)$(PREFIX)/share/fish/vendor_completions.d
+	./target/release/tempdata completions bash > $(DESTDIR)$(PREFIX)/share/bash-completion/completions/tempdata
+	./target/release/tempdata completions zsh > $(DESTDIR)$(PREFIX)/share/zsh/site-functions/_tempdata
+	./target/release/tempdata completions fish > $(DESTDIR)$(PREFIX)/share/fish/vendor_completions.d/tempdata.fish
+	./target/release/tempdata man --out $(DESTDIR)$(PREFIX)/share/man/man1

@@ -247,3 +247,94 @@ fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
     assert_eq!(mp4.len(), 1, "one video per episode");
     assert!(mp4[0].metadata().unwrap().len() > 1000);
 }
+
+/// `runs` tells finished, partial and unreadable run folders apart, with steps and success.
+#[test]
+fn runs_lists_each_run_folder_with_its_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("pm.hdf5");
+    let runs = dir.path().join("runs");
+    let d = data.to_str().unwrap();
+    assert!(tempdata(&["--threads", "1", "collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
+    let done = runs.join("done");
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--set", "steps=200", "--set", "eval_episodes=2", "--set", "eval_interval=100", "--out", done.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same run with a longer schedule: its checkpoint is short of the end.
+    let partial = runs.join("nested/partial");
+    std::fs::create_dir_all(&partial).unwrap();
+    for f in ["config.toml", "metrics.jsonl"] {
+        std::fs::copy(done.join(f), partial.join(f)).unwrap();
+    }
+    let cfg = std::fs::read_to_string(partial.join("config.toml")).unwrap().replace("steps = 200", "steps = 900");
+    std::fs::write(partial.join("config.toml"), cfg).unwrap();
+    copy_dir(&done.join("checkpoint"), &partial.join("checkpoint"));
+    std::fs::create_dir_all(runs.join("broken")).unwrap();
+    std::fs::write(runs.join("broken/config.toml"), "agent = [").unwrap();
+
+    let o = tempdata(&["runs", runs.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    let by_name = |n: &str| rows.iter().find(|r| r["path"].as_str().unwrap().ends_with(n)).unwrap_or_else(|| panic!("{n} missing: {rows:?}"));
+    assert_eq!(rows.len(), 3);
+    let r = by_name("done");
+    assert_eq!((r["state"].as_str(), r["agent"].as_str(), r["step"].as_u64(), r["total"].as_u64()), (Some("finished"), Some("gcbc"), Some(200), Some(200)));
+    assert!(r["success"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{r}");
+    let r = by_name("partial");
+    assert_eq!((r["state"].as_str(), r["saved"].as_u64(), r["total"].as_u64()), (Some("partial"), Some(200), Some(900)));
+    let r = by_name("broken");
+    assert_eq!(r["state"].as_str(), Some("broken"));
+    assert!(r["error"].as_str().unwrap().contains("config.toml"), "{r}");
+    let table = stdout(&tempdata(&["runs", runs.to_str().unwrap()]));
+    assert!(table.contains("3 runs: 1 finished, 1 running or stopped, 1 unreadable"), "{table}");
+    assert!(table.lines().any(|l| l.starts_with("nested/partial") && l.contains("200 / 900")), "{table}");
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+/// `doctor` checks every part on this (fully installed) machine and says where it looked.
+#[test]
+fn doctor_checks_the_machine() {
+    let o = tempdata(&["doctor", "--json", "--threads", "1"]);
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
+    let checks: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    let names: Vec<&str> = checks.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["mujoco", "rendering", "hdf5", "cpu", "threads", "disk", "font", "gpu", "slurm"]);
+    let level = |n: &str| checks.iter().find(|c| c["name"] == n).unwrap()["level"].as_str().unwrap().to_string();
+    for n in ["mujoco", "rendering", "hdf5", "font"] {
+        assert_eq!(level(n), "ok", "{checks:?}");
+    }
+    let detail = |n: &str| checks.iter().find(|c| c["name"] == n).unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail("mujoco").starts_with("2.2.2 (") && detail("mujoco").contains("libmujoco"), "{}", detail("mujoco"));
+    assert!(detail("threads").contains("1 worker threads"), "--threads reaches the pool: {}", detail("threads"));
+    // A folder that does not exist: the disk check warns and says what to pass.
+    let o = tempdata(&["doctor", "--dir", "/nonexistent/runs"]);
+    assert!(o.status.success());
+    assert!(stdout(&o).lines().any(|l| l.starts_with("warn  disk")), "{}", stdout(&o));
+    let o = tempdata(&["--threads", "0", "doctor"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// Shell completions and man pages come from the same command definitions as `--help`.
+#[test]
+fn completions_and_man_pages_cover_every_command() {
+    let bash = stdout(&tempdata(&["completions", "bash"]));
+    let zsh = stdout(&tempdata(&["completions", "zsh"]));
+    assert!(zsh.starts_with("#compdef tempdata"), "{}", &zsh[..zsh.len().min(80)]);
+    let dir = tempfile::tempdir().unwrap();
+    let o = tempdata(&["man", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for cmd in ["collect", "train", "sweep", "report", "runs", "doctor"] {
+        assert!(bash.contains(cmd) && zsh.contains(cmd), "{cmd} missing from the completions");
+        let page = std::fs::read_to_string(dir.path().join(format!("tempdata-{cmd}.1"))).unwrap();
+        assert!(page.starts_with(".ie") || page.starts_with(".TH"), "{cmd}: {}", &page[..page.len().min(60)]);
+        assert!(page.contains(&format!("tempdata\\-{cmd}")), "{cmd}");
+    }
+    assert!(std::fs::read_to_string(dir.path().join("tempdata.1")).unwrap().contains("sweep"));
+    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| e.unwrap().path().extension().is_some_and(|x| x == "1")), "no temp files left");
+}

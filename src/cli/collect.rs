@@ -55,9 +55,6 @@ pub struct CollectArgs {
     /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.03.
     #[arg(long)]
     action_noise: Option<f64>,
-    /// Worker threads (default: all cores). The file does not depend on this.
-    #[arg(long)]
-    threads: Option<usize>,
     /// Also render every observation to a SIDE x SIDE RGB image (stored as `pixels`,
     /// (N, SIDE, SIDE, 3) uint8, chunked and compressed). The visual benchmarks use 64.
     #[arg(long, value_name = "SIDE")]
@@ -75,7 +72,7 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, threads: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 400, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 400, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
     }
 }
 
@@ -97,9 +94,6 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         if !(8..=1024).contains(&side) {
             return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
         }
-    }
-    if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
     let mut cfg = Maze2dConfig::new(variant, args.steps, args.seed);
     cfg.action_noise = args.action_noise.unwrap_or(0.0);
@@ -141,9 +135,6 @@ fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant, visual: bo
         return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
     }
     let camera = if visual && args.pixel_camera == "overview" { CameraChoice::Preset(tempdata::render::View::Follow) } else { CameraChoice::parse(&args.pixel_camera).map_err(UsageError)? };
-    if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
-    }
     let mut cfg = KitchenCollectConfig::new(variant, args.demos, args.seed);
     if let Some(n) = args.action_noise {
         cfg.action_noise = n;
@@ -185,9 +176,6 @@ fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()
             args.controller.display()
         ))
         .into());
-    }
-    if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
     let sac = tempdata::expert::load_controller(&args.controller).with_context(|| format!("loading the controller {}", args.controller.display()))?;
     let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());

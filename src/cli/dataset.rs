@@ -43,9 +43,6 @@ pub struct RenderArgs {
     /// free:x,y,z,distance,azimuth,elevation.
     #[arg(long, default_value = "follow")]
     camera: String,
-    /// Worker threads (default: all cores; one renderer each).
-    #[arg(long)]
-    threads: Option<usize>,
     /// No progress bar or summary.
     #[arg(long, short)]
     quiet: bool,
@@ -80,9 +77,6 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     let camera = CameraChoice::parse(&args.camera).map_err(UsageError)?;
     if !(8..=1024).contains(&args.side) {
         return Err(UsageError(format!("--side {}: the image side must be 8..=1024", args.side)).into());
-    }
-    if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t.max(1)).build_global().context("configuring worker threads")?;
     }
     let factory = EnvFactory::new(&args.env)?;
     let mut file = D4rlFile::read(&args.file)?;

@@ -6,6 +6,7 @@ mod bench_encoder;
 mod bench_render;
 mod collect;
 mod dataset;
+mod doctor;
 mod envs;
 mod eval;
 mod expert;
@@ -15,6 +16,7 @@ mod progress;
 mod quickstart;
 mod render;
 mod report;
+mod runs;
 mod run_args;
 mod sweep;
 mod train;
@@ -37,6 +39,11 @@ use tempdata::train::TrainError;
 #[derive(Debug, Parser)]
 #[command(name = "tempdata", version, propagate_version = true)]
 pub struct Cli {
+    /// Worker threads for what the command computes (simulation, training, rendering); default:
+    /// all cores. For `sweep` the threads of each run, default 1 (two one-thread runs beat one
+    /// two-thread run on small networks, `tempdata bench train`). Results do not depend on it.
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
 }
@@ -70,6 +77,15 @@ enum Command {
     /// Tables and figures of run folders: mean ± 2σ, IQM with bootstrap CIs, probability of
     /// improvement, performance profiles, learning curves.
     Report(report::ReportArgs),
+    /// Table of the run folders under a folder: agent, env, seed, step reached, finished, last
+    /// success rate.
+    Runs(runs::RunsArgs),
+    /// Check this machine: MuJoCo, off-screen rendering, HDF5, CPU kernels, threads, disk, font.
+    Doctor(doctor::DoctorArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions(CompletionsArgs),
+    /// Write man pages (tempdata.1 and one per command) into a folder.
+    Man(ManArgs),
     /// Measure simulator and environment throughput.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -78,8 +94,32 @@ enum Command {
     Quickstart(quickstart::QuickstartArgs),
 }
 
+#[derive(Debug, clap::Args)]
+pub struct CompletionsArgs {
+    /// The shell to complete for.
+    shell: clap_complete::Shell,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ManArgs {
+    /// Folder for the pages (created if missing).
+    #[arg(long, default_value = "man")]
+    out: std::path::PathBuf,
+}
+
 /// Runs one parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    if cli.threads == Some(0) {
+        return Err(UsageError("--threads must be at least 1".into()).into());
+    }
+    if let Command::Sweep(mut a) = cli.command {
+        // The sweep hands its runs the threads; the parent itself computes nothing.
+        a.threads = cli.threads.unwrap_or(1);
+        return sweep::run(a);
+    }
+    if let Some(n) = cli.threads {
+        set_threads(n)?;
+    }
     match cli.command {
         Command::Envs(a) => envs::run(a),
         Command::Collect(a) => collect::run(a),
@@ -91,11 +131,45 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Heatmap(a) => figures::heatmap(a),
         Command::Plot(a) => figures::plot(a),
         Command::Probe(a) => probe::run(a),
-        Command::Sweep(a) => sweep::run(a),
+        Command::Sweep(_) => unreachable!("handled above"),
         Command::Report(a) => report::run(a),
+        Command::Runs(a) => runs::run(a),
+        Command::Doctor(a) => doctor::run(a),
+        Command::Completions(a) => {
+            clap_complete::generate(a.shell, &mut <Cli as clap::CommandFactory>::command(), "tempdata", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man(a) => write_man_pages(&a.out),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
     }
+}
+
+/// Sets the worker threads of this process: rayon's pool (simulation, rendering) and candle's
+/// matrix kernels, which read `RAYON_NUM_THREADS`; child processes inherit it.
+pub fn set_threads(n: usize) -> anyhow::Result<()> {
+    // Still one thread here: nothing else reads the environment concurrently.
+    std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| anyhow::anyhow!("configuring {n} worker threads: {e}"))
+}
+
+/// Writes `tempdata.1` and `tempdata-<command>.1` for every command, each through a temp file.
+fn write_man_pages(out: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let root = <Cli as clap::CommandFactory>::command();
+    let mut pages = vec![("tempdata".to_string(), root.clone())];
+    for sub in root.get_subcommands() {
+        pages.push((format!("tempdata-{}", sub.get_name()), sub.clone().name(format!("tempdata-{}", sub.get_name()))));
+    }
+    for (name, cmd) in pages {
+        let mut text = Vec::new();
+        clap_mangen::Man::new(cmd).render(&mut text).with_context(|| format!("rendering the man page of {name}"))?;
+        let path = out.join(format!("{name}.1"));
+        tempdata::train::write_atomic(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    println!("man pages in {}", out.display());
+    Ok(())
 }
 
 /// Maps an error to the documented exit status by the first typed error in its chain.

@@ -26,10 +26,10 @@ pub struct SweepArgs {
     /// Runs at once on this machine (default: one per core).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Worker threads per run (default 1: on small networks two one-thread runs beat one
-    /// two-thread run, `tempdata bench train`).
-    #[arg(long, default_value_t = 1)]
-    threads: usize,
+    /// Worker threads per run: the global `--threads`, which for a sweep defaults to 1 (on small
+    /// networks two one-thread runs beat one two-thread run, `tempdata bench train`).
+    #[arg(skip = 1usize)]
+    pub threads: usize,
     /// Submit the runs as one Slurm job array (`sbatch`) instead, and follow it until it ends.
     /// The binary, the sweep file and --out must be on a path the compute nodes share.
     #[arg(long)]

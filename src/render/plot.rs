@@ -17,14 +17,19 @@ use crate::train::RunDir;
 const FONT_CANDIDATES: [&str; 3] =
     ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"];
 
+/// The font figures are lettered with: `TEMPDATA_FONT`, else the first candidate present.
+pub fn find_font() -> Result<PathBuf, String> {
+    let candidates: Vec<PathBuf> = std::env::var_os("TEMPDATA_FONT").map(PathBuf::from).into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from)).collect();
+    candidates.iter().find(|p| p.exists()).cloned().ok_or_else(|| {
+        format!("no TrueType font found for figure text (looked at {}); install fonts-dejavu-core (`make deps`) or set TEMPDATA_FONT", candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))
+    })
+}
+
 /// Registers a sans-serif font with plotters once per process.
 pub fn ensure_font() -> anyhow::Result<()> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
-        let candidates: Vec<PathBuf> = std::env::var_os("TEMPDATA_FONT").map(PathBuf::from).into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from)).collect();
-        let path = candidates.iter().find(|p| p.exists()).ok_or_else(|| {
-            format!("no TrueType font found for figure text (looked at {}); install fonts-dejavu-core (`make deps`) or set TEMPDATA_FONT", candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))
-        })?;
+        let path = &find_font()?;
         let bytes: &'static [u8] = Box::leak(fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| format!("{}: not a usable TrueType font", path.display()))?;
         Ok(())

@@ -49,7 +49,7 @@ pub struct Found {
 }
 
 /// Run folders under `roots` (a root may itself be a run), at most `depth` levels down.
-fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+pub fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
     if root.join("config.toml").is_file() {
         out.push(root.to_path_buf());
         return;
