@@ -338,3 +338,54 @@ fn completions_and_man_pages_cover_every_command() {
     assert!(std::fs::read_to_string(dir.path().join("tempdata.1")).unwrap().contains("sweep"));
     assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| e.unwrap().path().extension().is_some_and(|x| x == "1")), "no temp files left");
 }
+
+/// `report --html` is a page a real browser loads without console errors, with the report's
+/// numbers in its tables and each run's video playable (headless Chromium; CI installs it).
+#[test]
+fn html_report_loads_in_a_browser_with_playable_videos() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("pm.hdf5");
+    let runs = dir.path().join("runs");
+    let d = data.to_str().unwrap();
+    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
+    for (agent, seed) in [("gcbc", "1"), ("gcbc", "2"), ("gciql", "1")] {
+        let out = runs.join(format!("{agent}-{seed}"));
+        let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", agent, "--preset", "quick", "--seed", seed, "--set", "steps=200", "--set", "eval_episodes=2", "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let a = runs.join("gcbc-1");
+    let o = tempdata(&["eval", "--run", a.to_str().unwrap(), "--episodes", "2", "--seed", "4", "--video", a.join("videos").to_str().unwrap(), "--video-episodes", "1", "--size", "96x96"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(tempdata(&["heatmap", "--run", runs.join("gciql-1").to_str().unwrap(), "--per-cell", "1"]).status.success());
+    let rep = dir.path().join("report");
+    let o = tempdata(&["report", runs.to_str().unwrap(), "--out", rep.to_str().unwrap(), "--html", "--resamples", "200"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    // Every linked file was copied beside the page.
+    for href in page.split("href=\"").skip(1).chain(page.split("src=\"").skip(1)).map(|s| &s[..s.find('"').unwrap()]) {
+        assert!(rep.join(href).is_file(), "{href} is linked but missing");
+    }
+    assert!(page.contains("<video") && page.contains("heatmap.png") && page.contains("config.toml"), "video, heatmap and config linked");
+    let cells = std::fs::read_to_string(rep.join("cells.csv")).unwrap();
+    let gcbc_mean: f64 = cells.lines().find(|l| l.contains(",gcbc,")).and_then(|l| l.split(',').nth(3)).unwrap().parse().unwrap();
+
+    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())) else {
+        assert!(std::env::var_os("CI").is_none(), "CI must check the page in a real browser (apt-get install chromium)");
+        eprintln!("no chromium: the browser half of this test is skipped");
+        return;
+    };
+    let url = format!("file://{}", rep.join("index.html").display());
+    let flags = ["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000", "--autoplay-policy=no-user-gesture-required"];
+    let o = Command::new(chromium).args(flags).args(["--enable-logging=stderr", "--v=0", "--dump-dom", &url]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let console: Vec<String> = stderr(&o).lines().filter(|l| l.contains("CONSOLE")).map(String::from).collect();
+    assert!(console.is_empty(), "console messages: {console:?}");
+    let dom = stdout(&o);
+    let video = &dom[dom.find("<video").expect("video element")..];
+    assert!(video[..video.find('>').unwrap()].contains("data-ready=\"1\""), "the video never reached HAVE_ENOUGH_DATA: {}", &video[..video.find('>').unwrap()]);
+    assert!(dom.contains(&format!("{gcbc_mean:.1} ±")), "the table holds the report's gcbc mean {gcbc_mean:.1}");
+    let shot = dir.path().join("page.png");
+    let o = Command::new(chromium).args(flags).args(["--window-size=1200,1600", &format!("--screenshot={}", shot.display()), &url]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(&shot).unwrap().starts_with(b"\x89PNG"), "a screenshot was taken");
+}

@@ -35,6 +35,14 @@ pub struct ReportArgs {
     /// relative to the file).
     #[arg(long, value_name = "FILE")]
     readme: Option<PathBuf>,
+    /// Also write index.html: the tables and figures, and per run its config, manifest,
+    /// evaluation, heatmaps and videos (`RUN/videos/*.mp4`), copied beside it. Opens from disk.
+    #[arg(long)]
+    html: bool,
+    /// After writing, serve the report folder on http://127.0.0.1:PORT until interrupted
+    /// (implies --html).
+    #[arg(long, value_name = "PORT")]
+    serve: Option<u16>,
 }
 
 const BEGIN: &str = "<!-- report:begin -->";
@@ -92,6 +100,13 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     }
     print!("{md}");
     eprintln!("wrote {} (report.md, runs.csv, cells.csv, aggregate.csv, improvement.csv, {} figures)", args.out.display(), figs.len());
+    if args.html || args.serve.is_some() {
+        let page = report::html::write_page(&args.out, &args.title, &md, &found)?;
+        eprintln!("wrote {}", page.display());
+    }
+    if let Some(port) = args.serve {
+        report::serve::serve(&args.out, port)?;
+    }
     Ok(())
 }
 

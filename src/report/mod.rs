@@ -2,9 +2,11 @@
 //! method: mean ± 2 standard deviations over training seeds (the papers' tables) and the IQM with
 //! a 95% stratified-bootstrap interval; across tasks: aggregate IQM, probability of improvement
 //! of each method over each other, performance profiles and learning curves (Agarwal et al.
-//! 2021). Written as Markdown, CSV and PNG/SVG figures.
+//! 2021). Written as Markdown, CSV and PNG/SVG figures, and optionally as a web page.
 
 pub mod figures;
+pub mod html;
+pub mod serve;
 pub mod stats;
 
 use std::collections::{BTreeMap, BTreeSet};
