@@ -111,6 +111,10 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
     assert!(r.status.success(), "{}", text(&r));
     assert!(text(&r).contains("all 4 runs finished"), "{}", text(&r));
     assert_eq!(std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(), before);
+    // Evaluating a sweep run another way (here for videos) keeps its held-out result.
+    let r = tempdata(&["eval", "--run", out.join(RUNS[0]).to_str().unwrap(), "--episodes", "2", "--seed", "5"]);
+    assert!(r.status.success() && text(&r).contains("not saved"), "{}", text(&r));
+    assert_eq!(std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(), before);
 
     let rep = dir.path().join("report");
     let r = tempdata(&["report", o, "--out", rep.to_str().unwrap(), "--order", "tempdata,gcbc", "--resamples", "500"]);

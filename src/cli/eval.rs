@@ -86,7 +86,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     };
     let text = serde_json::to_string_pretty(&summary)?;
     if args.goal.is_none() && args.element.is_none() && !args.untrained {
-        train::write_atomic(&run.eval(), text.as_bytes())?;
+        // A sweep run's eval.json is its held-out result, which reports read: only the sweep's
+        // own evaluation plan may replace it.
+        match tempdata::sweep::manifest::read(&run.0.join("manifest.json")) {
+            Some(m) if (m.eval.episodes, m.eval.seed) != (args.episodes, args.seed) => {
+                eprintln!("not saved: eval.json keeps the sweep's held-out evaluation ({} episodes, seed {})", m.eval.episodes, m.eval.seed)
+            }
+            _ => train::write_atomic(&run.eval(), text.as_bytes())?,
+        }
     }
     let videos = match &args.video {
         Some(dir) => render::write_clips(&factory, &clips_from_recordings(recordings), dir, &opts)?,
