@@ -89,10 +89,24 @@ pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Batch) -> candle_co
     let zz = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
     let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
-    let decoder_loss = (nets.decoder.forward(&z)? - recon_target)?.sqr()?.mean_all()?;
+    let decoder_loss = (nets.decoder.forward(&z)? - &recon_target)?.sqr()?.mean_all()?;
     let nll = nets.dynamics.log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?.mean_all()?.neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
-    let metrics = vec![("model/decoder_mse".into(), scalar(&decoder_loss)?), ("model/dynamics_nll".into(), scalar(&nll)?)];
+    // Fidelity of a rollout step (a diagnostic, not trained on): the decoded predicted next state
+    // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
+    // above the step size means rollout transitions are mostly model error.
+    let za = Tensor::cat(&[&z, a], D::Minus1)?;
+    let predicted = nets.decoder.forward(&nets.dynamics.mean(&za)?)?.detach();
+    let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
+    let rms = |t: Tensor| -> candle_core::Result<f64> { Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt()) };
+    let next_error = rms((&predicted - &next_target)?)?;
+    let step_size = rms((&next_target - &recon_target)?)?;
+    let metrics = vec![
+        ("model/decoder_mse".into(), scalar(&decoder_loss)?),
+        ("model/dynamics_nll".into(), scalar(&nll)?),
+        ("model/next_state_rmse".into(), next_error),
+        ("model/step_rms".into(), step_size),
+    ];
     Ok((loss, metrics))
 }
 

@@ -1,0 +1,147 @@
+//! The documentation cannot rot: every `sh runnable` block of README.md and docs/ runs (at a small
+//! size), every command any shell block names exists, and every relative link points at a file.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn doc_files() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = vec![root.join("README.md"), root.join("ARCHITECTURE.md")];
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "md")).collect();
+    docs.sort();
+    files.extend(docs);
+    files
+}
+
+/// The fenced blocks of a Markdown file whose info string starts with `sh`: (info, commands),
+/// with `\` continuations joined and comments dropped.
+fn shell_blocks(text: &str) -> Vec<(String, Vec<String>)> {
+    let mut out = Vec::new();
+    let mut current: Option<(String, Vec<String>)> = None;
+    let mut pending = String::new();
+    for line in text.lines() {
+        let trimmed = line.trim_start();
+        if let Some(info) = trimmed.strip_prefix("```") {
+            match current.take() {
+                Some(block) => out.push(block),
+                None if info.starts_with("sh") => current = Some((info.to_string(), Vec::new())),
+                None => current = Some(("other".into(), Vec::new())),
+            }
+            continue;
+        }
+        let Some((_, cmds)) = current.as_mut() else { continue };
+        let code = if line.trim_start().starts_with('#') { "" } else { line.split(" #").next().unwrap_or("").trim_end() };
+        if let Some(head) = code.strip_suffix('\\') {
+            pending.push_str(head);
+            continue;
+        }
+        pending.push_str(code);
+        if !pending.trim().is_empty() {
+            cmds.push(pending.split_whitespace().collect::<Vec<_>>().join(" "));
+        }
+        pending.clear();
+    }
+    out.into_iter().filter(|(info, _)| info.starts_with("sh")).collect()
+}
+
+/// The same command at a size a test can afford: fewer collected steps, updates and episodes.
+fn small(cmd: &str) -> Vec<String> {
+    let mut args: Vec<String> = cmd.split_whitespace().map(String::from).collect();
+    for i in 1..args.len() {
+        let cap = match args[i - 1].as_str() {
+            "--steps" => Some(3000),
+            "--episodes" => Some(2),
+            "--video-episodes" => Some(1),
+            _ => None,
+        };
+        if let (Some(cap), Ok(n)) = (cap, args[i].parse::<u64>()) {
+            args[i] = n.min(cap).to_string();
+        }
+        if args[i - 1] == "--set" && args[i].starts_with("steps=") {
+            args[i] = "steps=200".into();
+        }
+    }
+    args
+}
+
+#[test]
+fn runnable_blocks_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ran = 0;
+    for file in doc_files() {
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (info, cmds) in shell_blocks(&text) {
+            if !info.split_whitespace().any(|w| w == "runnable") {
+                continue;
+            }
+            for cmd in cmds {
+                let args = small(&cmd);
+                assert_eq!(args[0], "tempdata", "{}: runnable blocks hold tempdata commands: {cmd}", file.display());
+                let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(&args[1..]).current_dir(dir.path()).env("RAYON_NUM_THREADS", "1").output().unwrap();
+                assert!(o.status.success(), "{}: `{}` failed:\n{}", file.display(), args.join(" "), String::from_utf8_lossy(&o.stderr));
+                ran += 1;
+            }
+        }
+    }
+    assert!(ran >= 8, "the README's tour is runnable ({ran} commands ran)");
+    assert!(dir.path().join("runs/tour/gciql/heatmap.png").is_file() && dir.path().join("runs/tour/curves.png").is_file());
+    let videos = std::fs::read_dir(dir.path().join("runs/tour/gciql/videos")).unwrap().count();
+    assert_eq!(videos, 1, "the tour's evaluation wrote its video");
+}
+
+#[test]
+fn every_documented_command_exists() {
+    let help = Command::new(env!("CARGO_BIN_EXE_tempdata")).arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    let commands: Vec<&str> = help.lines().skip_while(|l| !l.starts_with("Commands:")).skip(1).take_while(|l| l.starts_with("  ")).filter_map(|l| l.split_whitespace().next()).collect();
+    assert!(commands.contains(&"sweep") && commands.contains(&"doctor"), "{help}");
+    for file in doc_files() {
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (_, cmds) in shell_blocks(&text) {
+            for cmd in cmds.iter().filter(|c| c.starts_with("tempdata ")) {
+                let sub = cmd.split_whitespace().nth(1).unwrap();
+                let sub = if sub == "--threads" { cmd.split_whitespace().nth(3).unwrap() } else { sub };
+                assert!(commands.contains(&sub), "{}: `{cmd}` names no command ({commands:?})", file.display());
+            }
+        }
+    }
+}
+
+#[test]
+fn relative_links_point_at_files() {
+    for file in doc_files() {
+        let text = std::fs::read_to_string(&file).unwrap();
+        let base = file.parent().unwrap();
+        for part in text.split("](").skip(1) {
+            let Some(end) = part.find(')') else { continue };
+            let target = part[..end].split('#').next().unwrap();
+            if target.is_empty() || target.contains("://") || target.starts_with("mailto:") || target.contains(' ') {
+                continue;
+            }
+            assert!(base.join(target).exists(), "{}: link to {target} points at nothing", file.display());
+        }
+    }
+}
+
+#[test]
+fn shell_blocks_are_read_as_commands() {
+    let md = "text\n```sh runnable\ntempdata a --x 1 \\\n    --y 2   # note\n# only a comment\n```\n```toml\nx = 1\n```\n";
+    assert_eq!(shell_blocks(md), vec![("sh runnable".to_string(), vec!["tempdata a --x 1 --y 2".to_string()])]);
+    assert_eq!(small("tempdata collect --steps 200000 --set steps=5000 --episodes 50"), ["tempdata", "collect", "--steps", "3000", "--set", "steps=200", "--episodes", "2"]);
+}
+
+/// Every committed suite is a sweep file that expands (the ones too big to run here included).
+#[test]
+fn committed_suites_expand() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let mut suites: Vec<PathBuf> = std::fs::read_dir(root.join("suites")).unwrap().map(|e| e.unwrap().path()).collect();
+    suites.sort();
+    assert!(suites.len() >= 4, "{suites:?}");
+    for s in suites {
+        let out = dir.path().join(s.file_stem().unwrap());
+        let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(["sweep", s.to_str().unwrap(), "--out", out.to_str().unwrap(), "--dry-run"]).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && text.contains(" runs, "), "{}: {}{}", s.display(), text, String::from_utf8_lossy(&o.stderr));
+    }
+}
