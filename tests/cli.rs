@@ -389,3 +389,23 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::read(&shot).unwrap().starts_with(b"\x89PNG"), "a screenshot was taken");
 }
+
+/// `--config FILE` sits between the preset and `--set`; a misspelt key in it is refused by name.
+#[test]
+fn config_file_is_applied_between_preset_and_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("pm.hdf5");
+    let d = data.to_str().unwrap();
+    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "2000", "--out", d]).status.success());
+    let file = dir.path().join("c.toml");
+    std::fs::write(&file, "steps = 150\neval_episodes = 1\n[gciql]\ngoal_dims = 2\n").unwrap();
+    let run = dir.path().join("run");
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--config", file.to_str().unwrap(), "--set", "steps=120", "--out", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(cfg.contains("steps = 120") && cfg.contains("goal_dims = 2") && cfg.contains("eval_episodes = 1") && cfg.contains("value_hidden = [128, 128]"), "{cfg}");
+    std::fs::write(&file, "[gciql]\ngoal_dimz = 2\n").unwrap();
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--config", file.to_str().unwrap(), "--out", dir.path().join("r2").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("c.toml") && stderr(&o).contains("goal_dimz"), "{}", stderr(&o));
+}

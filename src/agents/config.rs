@@ -375,6 +375,19 @@ impl TrainConfig {
     }
 }
 
+/// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
+pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => t.iter().for_each(|(k, v)| walk(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
+            other => out.push((prefix.to_string(), other.to_string())),
+        }
+    }
+    let mut out = Vec::new();
+    walk("", v, &mut out);
+    out
+}
+
 /// A copy of any serialisable configuration with `key=value` overrides applied (TOML paths and
 /// literals, as `--set` takes them); unknown keys are refused by name.
 pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overrides: &[String]) -> Result<T, String> {

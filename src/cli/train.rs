@@ -6,7 +6,7 @@ use anyhow::Context;
 use candle_core::Device;
 use clap::Args;
 
-use tempdata::agents::config::Preset;
+use tempdata::agents::config::{toml_leaves, Preset};
 use tempdata::agents::{AgentKind, TrainConfig};
 use tempdata::train::{self, RunDir, TrainOptions};
 
@@ -55,7 +55,7 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     if let Some(path) = &args.config {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let table: toml::Table = toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-        let flat = flatten("", &toml::Value::Table(table));
+        let flat: Vec<String> = toml_leaves(&toml::Value::Table(table)).into_iter().map(|(k, v)| format!("{k}={v}")).collect();
         cfg.apply_overrides(&flat).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     }
     cfg.apply_overrides(&args.run.overrides).map_err(UsageError)?;
@@ -68,14 +68,6 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     }
     cfg.validate().map_err(UsageError)?;
     Ok(cfg)
-}
-
-/// `a.b = v` lines for every leaf of a TOML table.
-fn flatten(prefix: &str, v: &toml::Value) -> Vec<String> {
-    match v {
-        toml::Value::Table(t) => t.iter().flat_map(|(k, v)| flatten(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v)).collect(),
-        other => vec![format!("{prefix}={other}")],
-    }
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {

@@ -57,15 +57,8 @@ pub fn steps_done(run: &PlannedRun) -> u64 {
 
 /// The keys whose values differ between two configurations (`a.b` paths).
 fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
-    fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
-        match v {
-            toml::Value::Table(t) => t.iter().for_each(|(k, v)| leaves(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
-            other => out.push((prefix.to_string(), other.to_string())),
-        }
-    }
-    let (mut la, mut lb) = (Vec::new(), Vec::new());
-    leaves("", &toml::Value::try_from(a).expect("invariant: configs serialise"), &mut la);
-    leaves("", &toml::Value::try_from(b).expect("invariant: configs serialise"), &mut lb);
+    let leaves = |c: &TrainConfig| crate::agents::config::toml_leaves(&toml::Value::try_from(c).expect("invariant: configs serialise"));
+    let (la, lb) = (leaves(a), leaves(b));
     la.iter().filter(|x| !lb.contains(x)).map(|(k, _)| k.clone()).collect()
 }
 
