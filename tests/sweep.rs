@@ -141,6 +141,11 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
     let r = tempdata(&["sweep", f, "--out", o, "--task", "0"]);
     assert!(!r.status.success());
     assert!(text(&r).contains("batch_size"), "{}", text(&r));
+    // A run process started by the sweep before the edit carries the old plan's fingerprint and
+    // refuses, whatever its index now names.
+    let r = tempdata(&["sweep", f, "--out", o, "--task", "1", "--plan", "0000000000000000"]);
+    assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+    assert!(text(&r).contains("changed since this sweep started"), "{}", text(&r));
 }
 
 /// Killing the whole sweep mid-run and starting it again resumes each run from its checkpoint;

@@ -43,6 +43,10 @@ pub struct SweepArgs {
     /// Run only the run with this index (what the pool and each Slurm array task execute).
     #[arg(long, value_name = "INDEX")]
     task: Option<usize>,
+    /// With --task: the plan fingerprint of the sweep that started this run (refused if the
+    /// sweep file now expands differently).
+    #[arg(long, requires = "task", hide = true)]
+    plan: Option<String>,
     /// No progress bars.
     #[arg(long, short)]
     quiet: bool,
@@ -56,6 +60,12 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         return Err(UsageError("--threads and --jobs must be at least 1".into()).into());
     }
     if let Some(index) = args.task {
+        if let Some(expected) = &args.plan {
+            let now = plan.fingerprint();
+            if *expected != now {
+                return Err(UsageError(format!("--task {index}: {} changed since this sweep started (plan {expected}, now {now}); let the running sweep finish or stop it before editing the file, then run the sweep again", args.file.display())).into());
+            }
+        }
         return run_one(&plan, index, args.threads);
     }
     let pending: Vec<&PlannedRun> = plan.runs.iter().filter(|r| sweep::state(&plan, r) != RunState::Finished).collect();
@@ -213,6 +223,8 @@ fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, 
                 .arg(&plan.out)
                 .arg("--task")
                 .arg(run.index.to_string())
+                .arg("--plan")
+                .arg(plan.fingerprint())
                 .arg("--threads")
                 .arg(threads.to_string())
                 .env("RAYON_NUM_THREADS", threads.to_string())
@@ -280,6 +292,7 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
         tasks: pending.iter().map(|r| r.index).collect(),
         threads: args.threads,
         max_parallel: args.jobs,
+        plan: plan.fingerprint(),
     };
     let script = job.script();
     if args.dry_run {

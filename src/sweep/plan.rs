@@ -158,6 +158,21 @@ pub struct Plan {
     pub runs: Vec<PlannedRun>,
 }
 
+impl Plan {
+    /// A digest of the expanded runs (index, name, updates, resolved config). Run processes get
+    /// the parent's, so a sweep file edited while its sweep runs cannot shift `--task I` onto
+    /// another run: the child refuses instead.
+    pub fn fingerprint(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        for r in &self.runs {
+            let cfg = toml::to_string(&r.cfg).expect("invariant: configs serialise");
+            h.update(format!("{} {} {}\n{cfg}\n", r.index, r.name(), r.updates).as_bytes());
+        }
+        h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+    }
+}
+
 /// A sweep file that cannot be expanded, with the reason.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {why}")]

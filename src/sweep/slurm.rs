@@ -18,6 +18,8 @@ pub struct ArrayJob {
     pub threads: usize,
     /// At most this many tasks at once (`%N`), if set.
     pub max_parallel: Option<usize>,
+    /// The plan's fingerprint: a task refuses to run if the sweep file changed after submission.
+    pub plan: String,
 }
 
 /// `0-3,7,9-10`: Slurm's array syntax for a sorted list of indices.
@@ -59,7 +61,7 @@ impl ArrayJob {
              #SBATCH --open-mode=append\n\
              set -euo pipefail\n\
              export RAYON_NUM_THREADS={threads}\n\
-             exec {binary} sweep {file} --out {out} --task \"$SLURM_ARRAY_TASK_ID\" --threads {threads}\n",
+             exec {binary} sweep {file} --out {out} --task \"$SLURM_ARRAY_TASK_ID\" --plan {plan} --threads {threads}\n",
             name = self.name,
             array = array_ranges(&self.tasks),
             threads = self.threads,
@@ -67,6 +69,7 @@ impl ArrayJob {
             binary = quoted(&self.binary),
             file = quoted(&self.sweep_file),
             out = quoted(&self.out),
+            plan = self.plan,
         )
     }
 }
@@ -130,6 +133,7 @@ mod tests {
             tasks: vec![0, 1, 4],
             threads: 2,
             max_parallel: Some(8),
+            plan: "0123abcd".into(),
         };
         let s = job.script();
         assert!(s.starts_with("#!/bin/bash\n"), "{s}");
@@ -137,6 +141,6 @@ mod tests {
         assert!(s.contains("#SBATCH --job-name=tempdata-long_horizon\n"), "{s}");
         assert!(s.contains("#SBATCH --cpus-per-task=2\n"), "{s}");
         assert!(s.contains("#SBATCH --output=/shared/out/slurm/%A_%a.log\n"), "{s}");
-        assert!(s.contains("exec '/opt/tempdata' sweep '/s/it'\\''s.toml' --out '/shared/out' --task \"$SLURM_ARRAY_TASK_ID\" --threads 2\n"), "{s}");
+        assert!(s.contains("exec '/opt/tempdata' sweep '/s/it'\\''s.toml' --out '/shared/out' --task \"$SLURM_ARRAY_TASK_ID\" --plan 0123abcd --threads 2\n"), "{s}");
     }
 }
