@@ -118,6 +118,13 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     assert_eq!(std::fs::read_to_string(run.join("eval.json")).unwrap(), trained, "an untrained evaluation is not the run's result");
     let again = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--untrained", "--json"]);
     assert_eq!(stdout(&again), stdout(&o), "the untrained agent is the run's seed, every time");
+    // A smaller evaluation does not replace a bigger one unless asked; zero episodes is refused.
+    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--seed", "3"]);
+    assert!(o.status.success() && stderr(&o).contains("not saved"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(run.join("eval.json")).unwrap(), trained);
+    assert!(tempdata(&["eval", "--run", rs, "--episodes", "1", "--seed", "3", "--replace"]).status.success());
+    assert!(std::fs::read_to_string(run.join("eval.json")).unwrap().contains("\"episodes\": 1"));
+    assert_eq!(tempdata(&["eval", "--run", rs, "--episodes", "0"]).status.code(), Some(2));
 }
 
 #[test]

@@ -352,28 +352,68 @@ impl TrainConfig {
     /// Checks values that would make training meaningless or crash.
     pub fn validate(&self) -> Result<(), String> {
         let t = &self.tempdata;
-        let checks: [(bool, String); 10] = [
-            (self.batch_size > 0, "batch_size must be positive".into()),
-            (self.steps > 0, "steps must be positive".into()),
-            (self.lr > 0.0 && self.lr.is_finite(), format!("lr must be positive, got {}", self.lr)),
-            ((0.0..=1.0).contains(&self.tau), format!("tau must be in [0, 1], got {}", self.tau)),
-            (!self.value_hidden.is_empty() && !self.actor_hidden.is_empty(), "hidden layer lists must not be empty".into()),
-            ((0.0..1.0).contains(&t.expectile) && (0.0..1.0).contains(&t.skill_expectile) && (0.0..1.0).contains(&self.gciql.expectile), "expectiles must be in [0, 1)".into()),
-            (t.rollout_length > 0 && (0.0..=1.0).contains(&t.rollout_percent), "rollout_length must be positive and rollout_percent in [0, 1]".into()),
-            (t.skill_dim > 0, "skill_dim must be positive".into()),
-            (self.eval_episodes > 0, "eval_episodes must be positive".into()),
-            ((0.0..=1.0).contains(&self.p_aug), format!("p_aug must be in [0, 1], got {}", self.p_aug)),
+        let g = &self.gciql;
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        let open_unit = |x: f64| x > 0.0 && x < 1.0;
+        let discount = |x: f64| x > 0.0 && x <= 1.0;
+        let non_negative = |x: f64| x >= 0.0 && x.is_finite();
+        let widths = |w: &[usize]| !w.is_empty() && w.len() <= MAX_LAYERS && w.iter().all(|&n| (1..=MAX_WIDTH).contains(&n));
+        let widths_rule = format!("1 to {MAX_LAYERS} layers of 1 to {MAX_WIDTH} units");
+        // (holds, key, the rule, the value): every key with its range, checked before anything
+        // is allocated.
+        let checks: Vec<(bool, &str, String, String)> = vec![
+            ((1..=MAX_BATCH).contains(&self.batch_size), "batch_size", format!("1 to {MAX_BATCH}"), self.batch_size.to_string()),
+            ((1..=MAX_UPDATES).contains(&self.steps), "steps", format!("1 to {MAX_UPDATES}"), self.steps.to_string()),
+            (self.lr > 0.0 && self.lr <= 1.0, "lr", "in (0, 1]".into(), self.lr.to_string()),
+            (unit(self.tau), "tau", "in [0, 1]".into(), self.tau.to_string()),
+            (widths(&self.value_hidden), "value_hidden", widths_rule.clone(), format!("{:?}", self.value_hidden)),
+            (widths(&self.actor_hidden), "actor_hidden", widths_rule, format!("{:?}", self.actor_hidden)),
+            ((1..=MAX_EPISODES).contains(&self.eval_episodes), "eval_episodes", format!("1 to {MAX_EPISODES}"), self.eval_episodes.to_string()),
+            (self.checkpoint_interval > 0, "checkpoint_interval", "at least 1".into(), self.checkpoint_interval.to_string()),
+            (self.log_interval > 0, "log_interval", "at least 1".into(), self.log_interval.to_string()),
+            (unit(self.p_aug), "p_aug", "in [0, 1]".into(), self.p_aug.to_string()),
+            (discount(g.discount), "gciql.discount", "in (0, 1]".into(), g.discount.to_string()),
+            (open_unit(g.expectile), "gciql.expectile", "in (0, 1)".into(), g.expectile.to_string()),
+            (non_negative(g.temperature), "gciql.temperature", "finite and at least 0".into(), g.temperature.to_string()),
+            (unit(g.actor_p_randomgoal), "gciql.actor_p_randomgoal", "in [0, 1]".into(), g.actor_p_randomgoal.to_string()),
+            (g.goal_dims <= 64, "gciql.goal_dims", "0 (the whole goal) or a column count up to 64".into(), g.goal_dims.to_string()),
+            (t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES, "tempdata.repr_steps/model_steps", format!("0 to {MAX_UPDATES}"), format!("{}/{}", t.repr_steps, t.model_steps)),
+            ((1..=MAX_SKILL_DIM).contains(&t.skill_dim), "tempdata.skill_dim", format!("1 to {MAX_SKILL_DIM}"), t.skill_dim.to_string()),
+            (discount(t.discount), "tempdata.discount", "in (0, 1]".into(), t.discount.to_string()),
+            (open_unit(t.expectile), "tempdata.expectile", "in (0, 1)".into(), t.expectile.to_string()),
+            (non_negative(t.smoothing_coef), "tempdata.smoothing_coef", "finite and at least 0".into(), t.smoothing_coef.to_string()),
+            (non_negative(t.smoothing_threshold), "tempdata.smoothing_threshold", "finite and at least 0".into(), t.smoothing_threshold.to_string()),
+            (non_negative(t.recon_coef), "tempdata.recon_coef", "finite and at least 0".into(), t.recon_coef.to_string()),
+            (open_unit(t.skill_expectile), "tempdata.skill_expectile", "in (0, 1)".into(), t.skill_expectile.to_string()),
+            (non_negative(t.skill_temperature), "tempdata.skill_temperature", "finite and at least 0".into(), t.skill_temperature.to_string()),
+            (discount(t.skill_discount), "tempdata.skill_discount", "in (0, 1]".into(), t.skill_discount.to_string()),
+            ((1..=MAX_ROLLOUT_LENGTH).contains(&t.rollout_length), "tempdata.rollout_length", format!("1 to {MAX_ROLLOUT_LENGTH}"), t.rollout_length.to_string()),
+            (unit(t.rollout_percent) && t.rollout_percent < 1.0, "tempdata.rollout_percent", "in [0, 1)".into(), t.rollout_percent.to_string()),
+            (unit(t.rollout_start), "tempdata.rollout_start", "in [0, 1]".into(), t.rollout_start.to_string()),
+            (t.rollout_every > 0.0 && t.rollout_every <= 1.0, "tempdata.rollout_every", "in (0, 1]".into(), t.rollout_every.to_string()),
+            (non_negative(t.rollout_fraction) && t.rollout_fraction <= 10.0, "tempdata.rollout_fraction", "in [0, 10]".into(), t.rollout_fraction.to_string()),
+            (non_negative(t.rollout_temperature), "tempdata.rollout_temperature", "finite and at least 0".into(), t.rollout_temperature.to_string()),
         ];
-        if let Some((_, msg)) = checks.iter().find(|(ok, _)| !ok) {
-            return Err(msg.clone());
+        if let Some((_, key, rule, value)) = checks.iter().find(|c| !c.0) {
+            return Err(format!("{key} = {value}: must be {rule}"));
         }
-        if self.gciql.goal_dims > 0 && self.encoder.is_some() {
+        if g.goal_dims > 0 && self.encoder.is_some() {
             return Err("gciql.goal_dims selects state columns; pixel goals are images (set it to 0)".into());
         }
-        t.goals.validate()?;
-        self.gciql.goals.validate()
+        t.goals.validate().map_err(|e| format!("tempdata.goals: {e}"))?;
+        g.goals.validate().map_err(|e| format!("gciql.goals: {e}"))
     }
 }
+
+/// Upper bounds of the sizes a configuration may ask for: far above any published setting, low
+/// enough that a typo fails here instead of in an allocation of terabytes.
+const MAX_BATCH: usize = 65_536;
+const MAX_WIDTH: usize = 8_192;
+const MAX_LAYERS: usize = 16;
+const MAX_UPDATES: u64 = 100_000_000;
+const MAX_EPISODES: usize = 100_000;
+const MAX_SKILL_DIM: usize = 4_096;
+const MAX_ROLLOUT_LENGTH: usize = 100;
 
 /// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
@@ -417,6 +457,37 @@ pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overr
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_out_of_range_value_is_refused_by_key() {
+        let base = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
+        base.validate().unwrap();
+        let cases = [
+            ("value_hidden=[0]", "value_hidden"),
+            ("actor_hidden=[0, 0]", "actor_hidden"),
+            ("value_hidden=[100000, 100000]", "value_hidden"),
+            ("batch_size=100000000", "batch_size"),
+            ("tempdata.skill_dim=1000000", "tempdata.skill_dim"),
+            ("tempdata.rollout_length=100000", "tempdata.rollout_length"),
+            ("tempdata.discount=1.5", "tempdata.discount"),
+            ("gciql.discount=0", "gciql.discount"),
+            ("tempdata.smoothing_coef=-1", "tempdata.smoothing_coef"),
+            ("tempdata.rollout_percent=1.5", "tempdata.rollout_percent"),
+            ("tempdata.rollout_every=0", "tempdata.rollout_every"),
+            ("checkpoint_interval=0", "checkpoint_interval"),
+            ("log_interval=0", "log_interval"),
+            ("gciql.actor_p_randomgoal=2", "gciql.actor_p_randomgoal"),
+            ("tempdata.skill_temperature=-3", "tempdata.skill_temperature"),
+            ("lr=0", "lr"),
+            ("tempdata.goals.p_randomgoal=0.9", "tempdata.goals"),
+        ];
+        for (set, key) in cases {
+            let mut c = base.clone();
+            c.apply_overrides(&[set.to_string()]).unwrap();
+            let e = c.validate().expect_err(set);
+            assert!(e.starts_with(key), "{set}: {e}");
+        }
+    }
+
     use super::*;
 
     #[test]

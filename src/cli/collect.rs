@@ -95,6 +95,10 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
             return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
         }
     }
+    // Rows are held in memory until the file is written: 16 floats of state columns a row,
+    // plus the image when rendering.
+    let row_bytes = 16 * 4 + args.pixels.map_or(0, |side| 3 * side * side) as u64;
+    super::check_memory(&format!("--steps {}", args.steps), args.steps as u64 * row_bytes)?;
     let mut cfg = Maze2dConfig::new(variant, args.steps, args.seed);
     cfg.action_noise = args.action_noise.unwrap_or(0.0);
 

@@ -26,6 +26,9 @@ pub struct EvalArgs {
     /// Evaluation seed (episode starts and goals).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Overwrite eval.json even when it holds an evaluation of more episodes than this one.
+    #[arg(long)]
+    replace: bool,
     /// Aim every episode at this x-y (e.g. `4,0`) instead of the environment's goal; the
     /// summary is then not written to the run's eval.json.
     #[arg(long, value_parser = parse_xy)]
@@ -55,6 +58,9 @@ pub struct EvalArgs {
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if !(1..=100_000).contains(&args.episodes) {
+        return Err(UsageError(format!("--episodes {}: must be 1 to 100000", args.episodes)).into());
+    }
     let run = RunDir(args.run.clone());
     let (cfg, agent, data, step) = if args.untrained {
         let (cfg, agent, data) = train::load_run_untrained(&run, &Device::Cpu)?;
@@ -88,9 +94,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.goal.is_none() && args.element.is_none() && !args.untrained {
         // A sweep run's eval.json is its held-out result, which reports read: only the sweep's
         // own evaluation plan may replace it.
-        match tempdata::sweep::manifest::read(&run.0.join("manifest.json")) {
-            Some(m) if (m.eval.episodes, m.eval.seed) != (args.episodes, args.seed) => {
+        let held = std::fs::read_to_string(run.eval()).ok().and_then(|t| serde_json::from_str::<tempdata::eval::EvalSummary>(&t).ok());
+        match (tempdata::sweep::manifest::read(&run.0.join("manifest.json")), held) {
+            (Some(m), _) if (m.eval.episodes, m.eval.seed) != (args.episodes, args.seed) => {
                 eprintln!("not saved: eval.json keeps the sweep's held-out evaluation ({} episodes, seed {})", m.eval.episodes, m.eval.seed)
+            }
+            (_, Some(h)) if h.episodes > args.episodes && !args.replace => {
+                eprintln!("not saved: eval.json keeps its {}-episode evaluation (--replace overwrites it)", h.episodes)
             }
             _ => train::write_atomic(&run.eval(), text.as_bytes())?,
         }

@@ -109,8 +109,8 @@ pub struct ManArgs {
 
 /// Runs one parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    if cli.threads == Some(0) {
-        return Err(UsageError("--threads must be at least 1".into()).into());
+    if let Some(n) = cli.threads.filter(|&n| n == 0 || n > MAX_THREADS) {
+        return Err(UsageError(format!("--threads {n}: must be 1 to {MAX_THREADS}")).into());
     }
     if let Command::Sweep(mut a) = cli.command {
         // The sweep hands its runs the threads; the parent itself computes nothing.
@@ -142,6 +142,19 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Man(a) => write_man_pages(&a.out),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
+    }
+}
+
+/// More worker threads than any machine tempdata runs on has cores.
+const MAX_THREADS: usize = 1024;
+
+/// Refuses work whose memory would not fit: `bytes` against the memory available now
+/// (/proc/meminfo), so a typo fails at once instead of in an allocation minutes later.
+pub fn check_memory(what: &str, bytes: u64) -> Result<(), UsageError> {
+    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| t.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<u64>().ok())).map(|kb| kb * 1024);
+    match available {
+        Some(free) if bytes > free => Err(UsageError(format!("{what} needs about {:.1} GiB of memory; {:.1} GiB are available", bytes as f64 / (1u64 << 30) as f64, free as f64 / (1u64 << 30) as f64))),
+        _ => Ok(()),
     }
 }
 

@@ -47,8 +47,10 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
             let noise: Vec<f32> = (0..b * a_dim).map(|_| StandardNormal.sample(&mut r)).collect();
             let noise = (Tensor::from_vec(noise, (b, a_dim), dev)?.broadcast_mul(&std)? * cfg.rollout_temperature)?;
             let a = (mean + noise)?.clamp(-1.0, 1.0)?;
-            latent = nets.dynamics.mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?;
-            let decoded = nets.decoder.forward(&latent)?;
+            // Detached: nothing is learned through a rollout, and a chain of graphs grows with its
+            // length.
+            latent = nets.dynamics.mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?.detach();
+            let decoded = nets.decoder.forward(&latent)?.detach();
             let s_next = if pixels { (decoded * 255.0)?.clamp(0.0, 255.0)?.round()? } else { decoded };
             let (so, ao, no) = (to_matrix(&s)?, to_matrix(&a)?, to_matrix(&s_next)?);
             if pixels {
