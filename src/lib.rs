@@ -12,6 +12,7 @@ pub mod agents;
 pub mod envs;
 pub mod eval;
 pub mod expert;
+pub mod leftovers;
 pub mod nn;
 pub mod render;
 pub mod report;
@@ -24,7 +25,7 @@ pub mod train;
 /// benches). A pixel batch allocates blocks of 10–80 MB per layer and update (image rows, conv
 /// patches, their gradients); glibc serves every block above 32 MB with a fresh `mmap`, so each
 /// update faulted its pages in again and spent more time in the kernel than computing. mimalloc
-/// reuses them: `tempdata bench train --pixels` ran 2–3× more updates/s (README "Benchmarks").
+/// reuses them: `tempdata bench train --pixels` ran 2–3× more updates/s (docs/performance.md).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -106,6 +106,15 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     // Resuming the finished run does nothing and says so.
     let o = tempdata(&["train", "--resume", rs]);
     assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    // Killed between a checkpoint write's two renames, with a dead writer's temporaries left:
+    // resume brings the checkpoint back and cleans up.
+    std::fs::rename(run.join("checkpoint"), run.join("checkpoint.old")).unwrap();
+    std::fs::create_dir_all(run.join(".checkpoint.tmp-999999999")).unwrap();
+    std::fs::write(run.join("eval.tmp-999999999"), b"{").unwrap();
+    let o = tempdata(&["train", "--resume", rs]);
+    assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(), ckpt);
+    assert!(!run.join("checkpoint.old").exists() && !run.join(".checkpoint.tmp-999999999").exists() && !run.join("eval.tmp-999999999").exists());
     let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let trained = std::fs::read_to_string(run.join("eval.json")).unwrap();

@@ -227,6 +227,9 @@ impl D4rlFile {
             fs::create_dir_all(dir).map_err(io)?;
         }
         let tmp = temp_path(path);
+        // An earlier write of this file killed midway left its temporary beside it.
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        crate::leftovers::remove_stale_temps(path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")), &format!(".{name}.tmp-"));
         let result = self.write_to(&tmp);
         let result = result.and_then(|()| fs::rename(&tmp, path).map_err(io));
         if result.is_err() {

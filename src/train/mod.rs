@@ -198,6 +198,10 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
 
     let mut start = 0;
     if opts.resume {
+        // A writer killed mid-checkpoint leaves a temporary folder, or the previous checkpoint
+        // moved aside with the new one not yet in place.
+        crate::leftovers::recover_dir(&run.checkpoint()).map_err(io(&run.checkpoint()))?;
+        crate::leftovers::remove_stale_temps(&run.0, "");
         if let Some(step) = run.checkpoint_step()? {
             agent.load(&run.checkpoint())?;
             start = step;
