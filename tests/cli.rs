@@ -106,6 +106,13 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     // Resuming the finished run does nothing and says so.
     let o = tempdata(&["train", "--resume", rs]);
     assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    // Settings that a resume or a --set cannot apply are refused by name, not ignored.
+    let o = tempdata(&["train", "--resume", rs, "--set", "steps=400"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--set cannot apply"), "{}", stderr(&o));
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--set", "env=antmaze-umaze", "--out", dir.path().join("r3").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("env is set by --env"), "{}", stderr(&o));
     // Killed between a checkpoint write's two renames, with a dead writer's temporaries left:
     // resume brings the checkpoint back and cleans up.
     std::fs::rename(run.join("checkpoint"), run.join("checkpoint.old")).unwrap();

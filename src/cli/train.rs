@@ -58,6 +58,10 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         let flat: Vec<String> = toml_leaves(&toml::Value::Table(table)).into_iter().map(|(k, v)| format!("{k}={v}")).collect();
         cfg.apply_overrides(&flat).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     }
+    if let Some(o) = args.run.overrides.iter().find(|o| ["env", "dataset", "agent", "seed"].contains(&o.split('=').next().unwrap_or("").trim())) {
+        let key = o.split('=').next().unwrap_or("").trim();
+        return Err(UsageError(format!("--set {o}: {key} is set by --{key}")).into());
+    }
     cfg.apply_overrides(&args.run.overrides).map_err(UsageError)?;
     cfg.env = env;
     cfg.agent = args.agent;
@@ -73,6 +77,11 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (run, cfg, resume) = match &args.run.resume {
         Some(dir) => {
+            // A resumed run trains with its own config.toml; settings given now would be ignored.
+            let given: Vec<&str> = [("--env", args.env.is_some()), ("--dataset", args.dataset.is_some()), ("--config", args.config.is_some()), ("--seed", args.seed.is_some()), ("--set", !args.run.overrides.is_empty())].into_iter().filter(|(_, g)| *g).map(|(n, _)| n).collect();
+            if !given.is_empty() {
+                return Err(UsageError(format!("--resume continues {} with its own config.toml; {} cannot apply (start a new run with --out, or edit nothing)", dir.display(), given.join(", "))).into());
+            }
             let run = RunDir(dir.clone());
             (run.clone(), run.read_config()?, true)
         }
