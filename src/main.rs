@@ -6,18 +6,37 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// What std's `print!` panics with when stdout cannot be written (a full disk, a closed pipe).
+const STDOUT_FAILURE: &str = "failed printing to stdout";
+
 fn main() -> ExitCode {
-    // Die quietly when the reader of stdout goes away (`tempdata runs | head`), as Unix tools
-    // do, instead of panicking in println!. SAFETY: set before any other thread exists.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
+    // A stdout that cannot take the output is not a bug: a reader that went away
+    // (`tempdata runs | head`) ends the command quietly with success, as ripgrep does, and a full
+    // disk (`> /dev/full`) is an error to report. The panic message stays for real bugs.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !panic_text(info.payload()).is_some_and(|t| t.starts_with(STDOUT_FAILURE)) {
+            default_hook(info);
+        }
+    }));
     let args = cli::Cli::parse();
-    match cli::run(args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(err) => {
+    match std::panic::catch_unwind(|| cli::run(args)) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(err)) => {
             eprintln!("error: {err:#}");
             ExitCode::from(cli::exit_code(&err) as u8)
         }
+        Err(payload) => match panic_text(payload.as_ref()) {
+            Some(t) if t.starts_with(STDOUT_FAILURE) && t.contains("Broken pipe") => ExitCode::SUCCESS,
+            Some(t) if t.starts_with(STDOUT_FAILURE) => {
+                eprintln!("error: writing the output: {}", t.trim_start_matches(STDOUT_FAILURE).trim_start_matches(':').trim());
+                ExitCode::from(tempdata::EXIT_FAILURE as u8)
+            }
+            _ => ExitCode::from(101),
+        },
     }
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
+    payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied())
 }

@@ -432,3 +432,21 @@ fn config_file_is_applied_between_preset_and_set() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("c.toml") && stderr(&o).contains("goal_dimz"), "{}", stderr(&o));
 }
+
+/// Output that cannot be written is not a crash: a full disk is an error (exit 1) that says so,
+/// and a reader that stops early ends the command quietly with success.
+#[test]
+fn output_errors_are_reported_not_panics() {
+    for args in [&["envs", "--json"][..], &["completions", "zsh"][..]] {
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).stdout(full).output().unwrap();
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("No space left on device") && !stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+        // A pipe whose reader has gone: the first write fails with EPIPE.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+    }
+}

@@ -136,12 +136,23 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Runs(a) => runs::run(a),
         Command::Doctor(a) => doctor::run(a),
         Command::Completions(a) => {
-            clap_complete::generate(a.shell, &mut <Cli as clap::CommandFactory>::command(), "tempdata", &mut std::io::stdout());
-            Ok(())
+            let mut script = Vec::new();
+            clap_complete::generate(a.shell, &mut <Cli as clap::CommandFactory>::command(), "tempdata", &mut script);
+            write_stdout(&script)
         }
         Command::Man(a) => write_man_pages(&a.out),
         Command::Bench(c) => bench::run(c),
         Command::Quickstart(a) => quickstart::run(a),
+    }
+}
+
+/// Writes `bytes` to stdout; a reader that went away is not an error (as with println!, main).
+fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(anyhow::Error::new(e).context("writing the output")),
+        _ => Ok(()),
     }
 }
 
