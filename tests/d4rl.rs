@@ -301,3 +301,37 @@ fn h5dump_reads_our_files() {
     }
     assert!(text.contains("( 8, 4 )"), "observations shape:\n{text}");
 }
+
+/// A header that declares far more data than the file holds is refused before any allocation,
+/// uncompressed or compressed; a hard-link cycle in the groups ends the key listing with an error.
+#[test]
+fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let huge = |name: &str, compressed: bool| {
+        raw_file(dir.path(), name, |f| {
+            let b = f.new_dataset::<f32>().shape((2_000_000_000, 4));
+            let b = if compressed { b.chunk((1024, 4)).deflate(4) } else { b };
+            b.create("observations").unwrap();
+            put2(f, "actions", 5, 2, 0.0);
+            put1(f, "rewards", 5);
+            put1(f, "terminals", 5);
+        })
+    };
+    for (name, compressed) in [("plain.hdf5", false), ("deflated.hdf5", true)] {
+        let path = huge(name, compressed);
+        assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20, "the file itself is small");
+        let e = read_err(&path);
+        assert!(matches!(&e, DataError::Shape { key, .. } if key == "observations"), "{name}: {e}");
+        assert!(e.to_string().contains("bytes declared"), "{e}");
+    }
+    let path = raw_file(dir.path(), "cycle.hdf5", |f| {
+        put2(f, "observations", 5, 4, 0.0);
+        put2(f, "actions", 5, 2, 0.0);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+        f.create_group("g1").unwrap();
+        f.link_hard("/", "g1/back").unwrap();
+    });
+    let e = read_err(&path);
+    assert!(e.to_string().contains("link cycle"), "{e}");
+}

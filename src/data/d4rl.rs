@@ -148,7 +148,7 @@ impl D4rlFile {
 
         let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, pixels: pixels.map(Arc::new), ..Default::default() };
         let mut keys = Vec::new();
-        collect_dataset_keys(&file, "", &mut keys).map_err(|e| DataError::hdf5(path, "listing datasets", e))?;
+        collect_dataset_keys(&file, "", &mut keys).map_err(|message| DataError::Hdf5 { path: path.to_path_buf(), context: "listing datasets".into(), message })?;
         for key in keys.into_iter().filter(|k| !KNOWN_KEYS.contains(&k.as_str())) {
             match r.extra(&key)? {
                 Some(x) => out.extra.push(x),
@@ -335,13 +335,28 @@ fn check_signature(path: &Path) -> Result<(), DataError> {
     Err(DataError::NotHdf5 { path: path.to_path_buf() })
 }
 
-fn collect_dataset_keys(group: &hdf5::Group, prefix: &str, out: &mut Vec<String>) -> hdf5::Result<()> {
-    for name in group.member_names()? {
+/// How far a compressed dataset may expand beyond the file's size (deflated images: about 5).
+const MAX_COMPRESSION: u64 = 1000;
+/// No dataset of a benchmark file needs more memory than this (a 4M-row AntMaze file is 1 GB).
+const MAX_DATASET_BYTES: u64 = 64 << 30;
+/// Group nesting and key count beyond any D4RL file; a hard-link cycle (`g/back -> /`) would
+/// otherwise list keys until memory runs out.
+const MAX_GROUP_DEPTH: usize = 16;
+const MAX_KEYS: usize = 10_000;
+
+fn collect_dataset_keys(group: &hdf5::Group, prefix: &str, out: &mut Vec<String>) -> Result<(), String> {
+    if prefix.matches('/').count() >= MAX_GROUP_DEPTH {
+        return Err(format!("groups nest deeper than {MAX_GROUP_DEPTH} levels at {prefix} (a link cycle?)"));
+    }
+    for name in group.member_names().map_err(|e| e.to_string())? {
         let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
         if let Ok(sub) = group.group(&name) {
             collect_dataset_keys(&sub, &full, out)?;
         } else {
             out.push(full);
+        }
+        if out.len() > MAX_KEYS {
+            return Err(format!("more than {MAX_KEYS} datasets (a link cycle?)"));
         }
     }
     Ok(())
@@ -379,7 +394,27 @@ impl Reader<'_> {
         }
         let ds = self.file.dataset(key).map_err(|e| DataError::hdf5(self.path, format!("opening dataset {key}"), e))?;
         let ty = ds.dtype().and_then(|t| t.to_descriptor()).map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
+        self.check_declared_size(key, &ds, &ty)?;
         Ok(Some((ds, ty)))
+    }
+
+    /// Refuses a dataset whose declared shape could not come from this file before anything is
+    /// allocated for it: a damaged or hostile header can declare billions of rows in a file of a
+    /// few kilobytes. Uncompressed data must fit in the file; compressed data may expand at most
+    /// [`MAX_COMPRESSION`] times.
+    fn check_declared_size(&self, key: &str, ds: &hdf5::Dataset, ty: &TypeDescriptor) -> Result<(), DataError> {
+        let shape = ds.shape();
+        let too_big = |what: String| DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape: shape.clone(), expected: what };
+        let elements = shape.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d as u64)).ok_or_else(|| too_big("a size that fits in 64 bits".into()))?;
+        // Read as f32, or kept at up to 8 bytes an element: the larger bounds the memory.
+        let bytes = elements.saturating_mul(ty.size().max(4) as u64);
+        let file_len = fs::metadata(self.path).map(|m| m.len()).unwrap_or(0);
+        let stored_limit = if ds.filters().is_empty() { file_len } else { file_len.saturating_mul(MAX_COMPRESSION) };
+        let declared = elements.saturating_mul(ty.size() as u64);
+        if declared > stored_limit || bytes > MAX_DATASET_BYTES {
+            return Err(too_big(format!("at most what a {file_len}-byte file can hold ({declared} bytes declared{})", if ds.filters().is_empty() { ", uncompressed" } else { ", compressed" })));
+        }
+        Ok(())
     }
 
     fn wrong_type(&self, key: &str, found: &TypeDescriptor, expected: &str) -> DataError {
