@@ -19,6 +19,10 @@ fn main() -> ExitCode {
             default_hook(info);
         }
     }));
+    // Dataset reads first run in a child, so a file that crashes libhdf5 is an error message.
+    if let Ok(exe) = std::env::current_exe() {
+        tempdata::data::d4rl::set_crash_guard(exe, vec!["dataset".into(), "read-check".into()]);
+    }
     let args = cli::Cli::parse();
     match std::panic::catch_unwind(|| cli::run(args)) {
         Ok(Ok(())) => ExitCode::SUCCESS,

@@ -450,3 +450,24 @@ fn output_errors_are_reported_not_panics() {
         assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
     }
 }
+
+/// Every file of the damaged-file corpus (tests/corpus) is a clear error with exit 3, never a
+/// crash, however libhdf5 takes it.
+#[test]
+fn damaged_files_in_the_corpus_are_errors_not_crashes() {
+    use std::os::unix::process::ExitStatusExt;
+    let corpus = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
+    let mut files: Vec<_> = std::fs::read_dir(&corpus).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "hdf5")).collect();
+    files.sort();
+    assert!(files.len() >= 4);
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    for f in files {
+        for args in [vec!["dataset", "info", f.to_str().unwrap(), "--env", "pointmaze-umaze"], vec!["train", "--env", "pointmaze-umaze", "--dataset", f.to_str().unwrap(), "--force", "--out", run.to_str().unwrap()]] {
+            let o = tempdata(&args);
+            assert_eq!(o.status.signal(), None, "{}: killed by a signal", f.display());
+            assert_eq!(o.status.code(), Some(3), "{}: {}", f.display(), stderr(&o));
+            assert!(stderr(&o).contains(f.file_name().unwrap().to_str().unwrap()) && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+        }
+    }
+}

@@ -24,6 +24,9 @@ pub enum DatasetCommand {
     /// is the visual benchmark's: for the kitchen, distance 1.86, lookat (−0.3, 0.5, 2.0), azimuth 90,
     /// elevation −60.
     Render(RenderArgs),
+    /// Read a file and exit 0, or print why not (the crash guard's child; see D4rlFile::read).
+    #[command(hide = true)]
+    ReadCheck { file: PathBuf },
 }
 
 #[derive(Debug, Args)]
@@ -70,6 +73,7 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {
         DatasetCommand::Info(a) => info(a),
         DatasetCommand::Render(a) => render(a),
+        DatasetCommand::ReadCheck { file } => D4rlFile::read(&file).map(|_| ()).map_err(Into::into),
     }
 }
 

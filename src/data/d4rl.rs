@@ -95,8 +95,17 @@ impl D4rlFile {
         self.len() == 0
     }
 
-    /// Reads and validates a D4RL file.
+    /// Reads and validates a D4RL file. With a [`crash guard`](set_crash_guard) set, the file is
+    /// first read once in a child process, so a file that crashes the HDF5 library is reported
+    /// instead of taking this process down.
     pub fn read(path: &Path) -> Result<D4rlFile, DataError> {
+        check_signature(path)?;
+        guarded_trial_read(path)?;
+        Self::read_unguarded(path)
+    }
+
+    /// [`D4rlFile::read`] in this process only.
+    pub fn read_unguarded(path: &Path) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
         let file = hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
         close_on_exec(&file).map_err(|message| DataError::Hdf5 { path: path.to_path_buf(), context: "opening the file".into(), message })?;
@@ -315,6 +324,40 @@ fn extra_len(v: &ExtraValues) -> usize {
 pub(crate) fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "dataset".into());
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// The command that reads a file in a child process: the `tempdata` binary and the arguments
+/// before the path (`dataset read-check`). Unset (tests, other programs): no child.
+static CRASH_GUARD: std::sync::OnceLock<(PathBuf, Vec<String>)> = std::sync::OnceLock::new();
+/// Set in the child, so it reads without spawning another.
+const GUARD_CHILD_ENV: &str = "TEMPDATA_HDF5_GUARD_CHILD";
+
+/// libhdf5 1.10 can crash (SIGSEGV in `H5Dopen2`) on files whose object headers are damaged,
+/// which no check before the open can rule out. With a guard set, every read runs first in
+/// `program args... PATH`, which must read the file with [`D4rlFile::read`] and exit 0, or print
+/// the error and exit non-zero; a child killed by a signal becomes [`DataError::Crashed`].
+pub fn set_crash_guard(program: PathBuf, args: Vec<String>) {
+    let _ = CRASH_GUARD.set((program, args));
+}
+
+fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
+    let Some((program, args)) = CRASH_GUARD.get() else { return Ok(()) };
+    if std::env::var_os(GUARD_CHILD_ENV).is_some() {
+        return Ok(());
+    }
+    let out = std::process::Command::new(program)
+        .args(args)
+        .arg(path)
+        .env(GUARD_CHILD_ENV, "1")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|source| DataError::Io { path: program.clone(), source })?;
+    use std::os::unix::process::ExitStatusExt;
+    match out.status.signal() {
+        Some(sig) => Err(DataError::Crashed { path: path.to_path_buf(), how: format!("signal {sig}{}", if sig == libc::SIGSEGV { ", a segmentation fault" } else { "" }) }),
+        // The child's own error is found again by the read that follows, with its typed value.
+        None => Ok(()),
+    }
 }
 
 /// HDF5 files start with an 8-byte signature at offset 0, 512, 1024, 2048, ... (after an

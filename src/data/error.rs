@@ -11,6 +11,8 @@ pub enum DataError {
     NotHdf5 { path: PathBuf },
     #[error("{path}: HDF5 error while {context}: {message}")]
     Hdf5 { path: PathBuf, context: String, message: String },
+    #[error("{path}: the HDF5 library crashed reading this file ({how}): its headers are damaged")]
+    Crashed { path: PathBuf, how: String },
     #[error("{path}: missing required dataset {key:?} (a D4RL file has observations, actions, rewards, terminals)")]
     MissingKey { path: PathBuf, key: String },
     #[error("{path}: dataset {key:?} has type {found}, expected {expected}")]
