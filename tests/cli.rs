@@ -471,3 +471,44 @@ fn damaged_files_in_the_corpus_are_errors_not_crashes() {
         }
     }
 }
+
+/// A bounded fuzz of the loader: seeded single-byte flips anywhere in a small valid file, and
+/// truncations. Each damaged copy goes through `dataset info` under a 2 GiB address-space limit:
+/// no signal, no panic, no hang, only success or exit 3.
+#[test]
+fn damaged_copies_of_a_valid_file_never_crash_the_loader() {
+    use rand::{Rng, SeedableRng};
+    use std::os::unix::process::{CommandExt, ExitStatusExt};
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("base.hdf5");
+    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "600", "--seed", "3", "--quiet", "--out", base.to_str().unwrap()]).status.success());
+    let bytes = std::fs::read(&base).unwrap();
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    let mut outcomes = std::collections::BTreeMap::new();
+    for i in 0..160 {
+        let mut b = bytes.clone();
+        if i % 16 == 15 {
+            b.truncate(r.random_range(0..bytes.len()));
+        } else {
+            let at = r.random_range(0..bytes.len());
+            b[at] ^= r.random_range(1..=255u8);
+        }
+        let path = dir.path().join("damaged.hdf5");
+        std::fs::write(&path, &b).unwrap();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_tempdata"));
+        cmd.args(["dataset", "info", path.to_str().unwrap(), "--env", "pointmaze-umaze"]);
+        // SAFETY: setrlimit is async-signal-safe; it limits only the child about to exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                let limit = libc::rlimit { rlim_cur: 2 << 30, rlim_max: 2 << 30 };
+                libc::setrlimit(libc::RLIMIT_AS, &limit);
+                Ok(())
+            });
+        }
+        let o = cmd.output().unwrap();
+        assert_eq!(o.status.signal(), None, "copy {i} killed by a signal: {}", stderr(&o));
+        assert!(matches!(o.status.code(), Some(0) | Some(3)), "copy {i}: exit {:?}: {}", o.status.code(), stderr(&o));
+        *outcomes.entry(o.status.code().unwrap()).or_insert(0) += 1;
+    }
+    assert!(outcomes.get(&3).copied().unwrap_or(0) >= 10, "the damage is found, not read past: {outcomes:?}");
+}
