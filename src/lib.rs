@@ -29,6 +29,33 @@ pub mod train;
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// What kind of failure an error is: each subsystem's error says so with a `kind()` method, and
+/// the binary maps kinds to exit statuses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// An impossible option or value (exit 2).
+    Usage,
+    /// An input file that is missing, malformed or does not fit (exit 3).
+    BadInput,
+    /// The simulator failed (exit 4).
+    Simulator,
+    /// Writing output failed: disk full, permissions (exit 1).
+    Io,
+    /// Anything else, a bug included (exit 1).
+    Internal,
+}
+
+impl ErrorKind {
+    pub fn exit_code(self) -> i32 {
+        match self {
+            ErrorKind::Usage => EXIT_USAGE,
+            ErrorKind::BadInput => EXIT_BAD_INPUT,
+            ErrorKind::Simulator => EXIT_SIM,
+            ErrorKind::Io | ErrorKind::Internal => EXIT_FAILURE,
+        }
+    }
+}
+
 /// Exit status for a run that failed for a reason other than those below.
 pub const EXIT_FAILURE: i32 = 1;
 /// Exit status for bad command-line usage (clap's own convention).

@@ -512,3 +512,34 @@ fn damaged_copies_of_a_valid_file_never_crash_the_loader() {
     }
     assert!(outcomes.get(&3).copied().unwrap_or(0) >= 10, "the damage is found, not read past: {outcomes:?}");
 }
+
+/// Exit codes follow the kind of failure: a folder that is not a run is bad input (3), a
+/// made-up D4RL id bad usage (2), an unwritable output and a diverged training failures (1).
+#[test]
+fn exit_codes_follow_the_kind_of_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tempdata(&["eval", "--run", dir.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a run folder"), "{}", stderr(&o));
+    for made_up in ["maze2d-umaze-v9", "antmaze-ultra-play-v2", "pointmaze-umaze-v1"] {
+        let o = tempdata(&["envs", "--json"]);
+        assert!(o.status.success());
+        let o = tempdata(&["collect", "--env", made_up, "--steps", "10", "--out", dir.path().join("x.hdf5").to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{made_up}: {}", stderr(&o));
+    }
+    let data = dir.path().join("pm.hdf5");
+    let d = data.to_str().unwrap();
+    assert!(tempdata(&["collect", "--env", "maze2d-umaze-v1", "--steps", "2000", "--out", d]).status.success(), "a real D4RL id is an alias");
+    // Writing into a folder that cannot exist: an output failure, not a bad input.
+    let o = tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "100", "--out", data.join("below-a-file.hdf5").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot write"), "{}", stderr(&o));
+    // Values near f32::MAX make the losses overflow: the run says where it diverged.
+    let mut f = tempdata::data::D4rlFile::read(&data).unwrap();
+    f.observations.data.iter_mut().step_by(7).for_each(|v| *v = 3e38);
+    let huge = dir.path().join("huge.hdf5");
+    f.write(&huge).unwrap();
+    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", huge.to_str().unwrap(), "--agent", "gcbc", "--set", "steps=300", "--set", "log_interval=50", "--out", dir.path().join("run").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("training diverged at update"), "{}", stderr(&o));
+}

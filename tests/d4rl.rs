@@ -335,3 +335,31 @@ fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
     let e = read_err(&path);
     assert!(e.to_string().contains("link cycle"), "{e}");
 }
+
+/// HDF5 half floats (which the bindings cannot read) are named as such, with the fix.
+#[test]
+fn float16_data_is_named_with_the_fix() {
+    use hdf5_sys::{h5d, h5p, h5s, h5t};
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "f16.hdf5", |f| {
+        put2(f, "actions", 5, 2, 0.0);
+        put1(f, "rewards", 5);
+        put1(f, "terminals", 5);
+        // SAFETY: plain HDF5 C calls on ids we own; the library is initialised by File::create.
+        unsafe {
+            let t = h5t::H5Tcopy(*h5t::H5T_IEEE_F32LE);
+            assert!(h5t::H5Tset_fields(t, 15, 10, 5, 0, 10) >= 0 && h5t::H5Tset_precision(t, 16) >= 0 && h5t::H5Tset_size(t, 2) >= 0 && h5t::H5Tset_ebias(t, 15) >= 0);
+            let dims = [5u64, 4];
+            let space = h5s::H5Screate_simple(2, dims.as_ptr(), std::ptr::null());
+            let name = std::ffi::CString::new("observations").unwrap();
+            let ds = h5d::H5Dcreate2(f.id(), name.as_ptr(), t, space, h5p::H5P_DEFAULT, h5p::H5P_DEFAULT, h5p::H5P_DEFAULT);
+            assert!(ds >= 0);
+            h5d::H5Dclose(ds);
+            h5s::H5Sclose(space);
+            h5t::H5Tclose(t);
+        }
+    });
+    let e = read_err(&path);
+    assert!(matches!(&e, DataError::WrongDtype { key, found, .. } if key == "observations" && found == "float16"), "{e}");
+    assert!(e.to_string().contains("float32"), "{e}");
+}

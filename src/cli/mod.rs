@@ -25,8 +25,10 @@ use clap::{Parser, Subcommand};
 
 use tempdata::data::DataError;
 use tempdata::envs::EnvError;
+use tempdata::eval::EvalError;
 use tempdata::sim::SimError;
 use tempdata::train::TrainError;
+use tempdata::ErrorKind;
 
 /// tempdata: offline goal-conditioned RL on MuJoCo, in one binary.
 ///
@@ -196,46 +198,35 @@ fn write_man_pages(out: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Maps an error to the documented exit status by the first typed error in its chain.
-pub fn exit_code(err: &anyhow::Error) -> i32 {
+/// The kind of the first typed error in an error's chain (each subsystem's error knows its own).
+pub fn error_kind(err: &anyhow::Error) -> ErrorKind {
+    use tempdata::expert::ExpertError;
+    use tempdata::render::video::VideoError;
+    use tempdata::sim::RenderError;
     for cause in err.chain() {
-        if cause.downcast_ref::<DataError>().is_some() {
-            return tempdata::EXIT_BAD_INPUT;
-        }
-        if cause.downcast_ref::<SimError>().is_some() {
-            return tempdata::EXIT_SIM;
-        }
-        if let Some(e) = cause.downcast_ref::<EnvError>() {
-            return match e {
-                EnvError::Sim(_) => tempdata::EXIT_SIM,
-                EnvError::Unknown { .. } => tempdata::EXIT_USAGE,
-                _ => tempdata::EXIT_FAILURE,
-            };
-        }
-        if let Some(e) = cause.downcast_ref::<TrainError>() {
-            return match e {
-                TrainError::Data(_) | TrainError::Resume { .. } => tempdata::EXIT_BAD_INPUT,
-                TrainError::Env(EnvError::Sim(_)) => tempdata::EXIT_SIM,
-                TrainError::Env(EnvError::Unknown { .. }) | TrainError::Config(_) => tempdata::EXIT_USAGE,
-                _ => tempdata::EXIT_FAILURE,
-            };
-        }
-        if let Some(e) = cause.downcast_ref::<tempdata::expert::ExpertError>() {
-            return match e {
-                tempdata::expert::ExpertError::Env(EnvError::Sim(_)) => tempdata::EXIT_SIM,
-                tempdata::expert::ExpertError::UnknownRobot(_) => tempdata::EXIT_USAGE,
-                tempdata::expert::ExpertError::Run { .. } | tempdata::expert::ExpertError::Io { .. } => tempdata::EXIT_BAD_INPUT,
-                _ => tempdata::EXIT_FAILURE,
-            };
-        }
-        if cause.downcast_ref::<tempdata::sweep::PlanError>().is_some() {
-            return tempdata::EXIT_USAGE;
-        }
-        if cause.downcast_ref::<UsageError>().is_some() {
-            return tempdata::EXIT_USAGE;
+        let kind = cause
+            .downcast_ref::<TrainError>()
+            .map(TrainError::kind)
+            .or_else(|| cause.downcast_ref::<DataError>().map(DataError::kind))
+            .or_else(|| cause.downcast_ref::<EnvError>().map(EnvError::kind))
+            .or_else(|| cause.downcast_ref::<SimError>().map(SimError::kind))
+            .or_else(|| cause.downcast_ref::<EvalError>().map(EvalError::kind))
+            .or_else(|| cause.downcast_ref::<RenderError>().map(RenderError::kind))
+            .or_else(|| cause.downcast_ref::<VideoError>().map(VideoError::kind))
+            .or_else(|| cause.downcast_ref::<ExpertError>().map(ExpertError::kind))
+            .or_else(|| cause.downcast_ref::<tempdata::sweep::PlanError>().map(|_| ErrorKind::Usage))
+            .or_else(|| cause.downcast_ref::<UsageError>().map(|_| ErrorKind::Usage))
+            .or_else(|| cause.downcast_ref::<std::io::Error>().map(|_| ErrorKind::Io));
+        if let Some(k) = kind {
+            return k;
         }
     }
-    tempdata::EXIT_FAILURE
+    ErrorKind::Internal
+}
+
+/// Maps an error to the documented exit status through its kind.
+pub fn exit_code(err: &anyhow::Error) -> i32 {
+    error_kind(err).exit_code()
 }
 
 /// An argument value that parsed but makes no sense (exit code 2).

@@ -231,7 +231,7 @@ impl D4rlFile {
             context: "checking the dataset before writing".into(),
             message: what,
         })?;
-        let io = |source| DataError::Io { path: path.to_path_buf(), source };
+        let io = |e: std::io::Error| DataError::Write { path: path.to_path_buf(), why: e.to_string() };
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             fs::create_dir_all(dir).map_err(io)?;
         }
@@ -239,7 +239,11 @@ impl D4rlFile {
         // An earlier write of this file killed midway left its temporary beside it.
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         crate::leftovers::remove_stale_temps(path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")), &format!(".{name}.tmp-"));
-        let result = self.write_to(&tmp);
+        // Anything failing here is the output's fault (disk, permissions), not the data's.
+        let result = self.write_to(&tmp).map_err(|e| match e {
+            DataError::Hdf5 { path, context, message } => DataError::Write { path, why: format!("{context}: {message}") },
+            other => other,
+        });
         let result = result.and_then(|()| fs::rename(&tmp, path).map_err(io));
         if result.is_err() {
             let _ = fs::remove_file(&tmp);
@@ -436,7 +440,13 @@ impl Reader<'_> {
             return Ok(None);
         }
         let ds = self.file.dataset(key).map_err(|e| DataError::hdf5(self.path, format!("opening dataset {key}"), e))?;
-        let ty = ds.dtype().and_then(|t| t.to_descriptor()).map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
+        let dtype = ds.dtype().map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
+        let ty = match dtype.to_descriptor() {
+            Ok(ty) => ty,
+            // HDF5 has half floats; the Rust bindings (and tempdata) have no f16 type.
+            Err(_) if dtype.size() == 2 => return Err(DataError::WrongDtype { path: self.path.to_path_buf(), key: key.into(), found: "float16".into(), expected: "float32 or float64 (convert with h5py: f[key].astype('f4'))".into() }),
+            Err(e) => return Err(DataError::hdf5(self.path, format!("reading the type of {key}"), e)),
+        };
         self.check_declared_size(key, &ds, &ty)?;
         Ok(Some((ds, ty)))
     }

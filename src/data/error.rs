@@ -7,6 +7,8 @@ use std::path::PathBuf;
 pub enum DataError {
     #[error("{path}: cannot read file: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write: {why}")]
+    Write { path: PathBuf, why: String },
     #[error("{path}: not an HDF5 file (no HDF5 signature found)")]
     NotHdf5 { path: PathBuf },
     #[error("{path}: HDF5 error while {context}: {message}")]
@@ -30,6 +32,13 @@ pub enum DataError {
 }
 
 impl DataError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        match self {
+            DataError::Write { .. } => crate::ErrorKind::Io,
+            _ => crate::ErrorKind::BadInput,
+        }
+    }
+
     pub(crate) fn hdf5(path: &std::path::Path, context: impl Into<String>, err: hdf5::Error) -> DataError {
         DataError::Hdf5 { path: path.to_path_buf(), context: context.into(), message: err.to_string() }
     }

@@ -88,7 +88,11 @@ impl Summary {
 
     /// Adds the checks against an environment (`path` only labels the mismatch message).
     pub fn check_env(&mut self, file: &D4rlFile, path: &std::path::Path, spec: &EnvSpec, maze: Option<&Maze>) {
-        let mismatch = file.check_env(path, spec).err().map(|e| e.to_string());
+        // Only what differs: the caller's message names the file and the environment.
+        let mismatch = file.check_env(path, spec).err().map(|e| match e {
+            crate::data::DataError::EnvMismatch { what, .. } => what,
+            other => other.to_string(),
+        });
         let coverage = maze.filter(|_| mismatch.is_none()).map(|m| maze_coverage(file, m));
         self.env = Some(EnvCheck {
             env: spec.name.clone(),

@@ -101,6 +101,18 @@ pub enum EnvError {
     Sim(#[from] SimError),
 }
 
+impl EnvError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        use crate::ErrorKind as K;
+        match self {
+            EnvError::Unknown { .. } | EnvError::BadGoal { .. } | EnvError::NotAMaze { .. } => K::Usage,
+            EnvError::Sim(e) => e.kind(),
+            EnvError::Controller { .. } => K::BadInput,
+            _ => K::Internal,
+        }
+    }
+}
+
 /// A goal-conditioned environment. Reset with a seed, then step until `terminated || truncated`.
 pub trait Env: Send {
     fn spec(&self) -> &EnvSpec;
@@ -207,6 +219,11 @@ impl EnvId {
     pub fn parse(name: &str) -> Result<EnvId, EnvError> {
         let lower = name.trim().to_ascii_lowercase();
         let canonical = canonical_name(&lower);
+        // A D4RL id must be one D4RL (or HIQL's AntMaze-Ultra) registers: `maze2d-umaze-v9` is a
+        // typo, not an alias.
+        if canonical != lower && !is_d4rl_id(&lower) {
+            return Err(EnvError::Unknown { name: name.to_string(), known: EnvId::all().iter().map(|id| id.name().to_string()).collect() });
+        }
         EnvId::all().into_iter().find(|id| id.name() == canonical).ok_or_else(|| EnvError::Unknown {
             name: name.to_string(),
             known: EnvId::all().iter().map(|id| id.name().to_string()).collect(),
@@ -221,6 +238,28 @@ fn canonical_name(name: &str) -> String {
     let mut parts: Vec<&str> = name.split('-').collect();
     parts.retain(|p| !matches!(*p, "play" | "diverse" | "sparse" | "dense") && !is_version(p));
     parts.join("-")
+}
+
+/// The D4RL ids (and dataset file stems) of the benchmarks tempdata re-creates.
+fn is_d4rl_id(name: &str) -> bool {
+    // The version may be left out (`antmaze-umaze-diverse`); a given one must exist.
+    let (stem, version) = match name.rsplit_once("-v") {
+        Some((stem, v)) if v.chars().all(|c| c.is_ascii_digit()) && !v.is_empty() => (stem, Some(v)),
+        _ => (name, None),
+    };
+    let maze2d = ["umaze", "medium", "large"].iter().any(|m| [format!("maze2d-{m}"), format!("maze2d-{m}-dense"), format!("maze2d-{m}-sparse")].contains(&stem.to_string()));
+    let antmaze = stem == "antmaze-umaze"
+        || stem == "antmaze-umaze-diverse"
+        || ["medium", "large"].iter().any(|m| [format!("antmaze-{m}-play"), format!("antmaze-{m}-diverse")].contains(&stem.to_string()));
+    let ultra = stem == "antmaze-ultra-play" || stem == "antmaze-ultra-diverse";
+    let kitchen = stem == "kitchen-partial" || stem == "kitchen-mixed";
+    match version {
+        None => maze2d || antmaze || ultra || kitchen,
+        Some("0" | "1") if maze2d => true,
+        Some("0" | "1" | "2") if antmaze => true,
+        Some("0") if ultra || kitchen => true,
+        _ => false,
+    }
 }
 
 fn is_version(part: &str) -> bool {

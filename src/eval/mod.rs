@@ -67,6 +67,15 @@ pub enum EvalError {
     Policy(String),
 }
 
+impl EvalError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        match self {
+            EvalError::Env(e) => e.kind(),
+            EvalError::Policy(_) => crate::ErrorKind::Internal,
+        }
+    }
+}
+
 /// A batched policy: observations and goals in, actions out (rows aligned).
 pub type Policy<'a> = dyn FnMut(&Matrix, &Matrix) -> Result<Matrix, String> + 'a;
 

@@ -87,6 +87,19 @@ pub enum ExpertError {
     Io { path: PathBuf, source: std::io::Error },
 }
 
+impl ExpertError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        use crate::ErrorKind as K;
+        match self {
+            ExpertError::UnknownRobot(_) => K::Usage,
+            ExpertError::Run { .. } | ExpertError::Io { .. } => K::BadInput,
+            ExpertError::Env(e) => e.kind(),
+            ExpertError::Train(e) => e.kind(),
+            ExpertError::Nn(_) => K::Internal,
+        }
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExpertError + '_ {
     move |source| ExpertError::Io { path: path.to_path_buf(), source }
 }

@@ -41,6 +41,15 @@ pub enum VideoError {
     Io { path: PathBuf, source: std::io::Error },
 }
 
+impl VideoError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        match self {
+            VideoError::Io { .. } => crate::ErrorKind::Io,
+            _ => crate::ErrorKind::Internal,
+        }
+    }
+}
+
 /// What a decoded video holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VideoInfo {

@@ -27,3 +27,12 @@ pub enum SimError {
     #[error("MuJoCo could not allocate {what}")]
     Alloc { what: &'static str },
 }
+
+impl SimError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        match self {
+            SimError::Io { .. } | SimError::Load { .. } => crate::ErrorKind::BadInput,
+            _ => crate::ErrorKind::Simulator,
+        }
+    }
+}

@@ -74,6 +74,16 @@ pub enum RenderError {
     Sim(#[from] SimError),
 }
 
+impl RenderError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        match self {
+            RenderError::TooLarge { .. } | RenderError::Empty { .. } => crate::ErrorKind::Usage,
+            RenderError::Sim(e) => e.kind(),
+            RenderError::Context | RenderError::MakeCurrent => crate::ErrorKind::Internal,
+        }
+    }
+}
+
 /// An off-screen renderer for one model.
 pub struct Renderer {
     gl: NonNull<c_void>,

@@ -37,16 +37,35 @@ pub enum TrainError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Eval(#[from] EvalError),
-    #[error("network error: {0}")]
+    #[error("tensor computation: {0}")]
     Nn(#[from] candle_core::Error),
+    #[error("{path}: checkpoint: {why}")]
+    Checkpoint { path: PathBuf, why: String },
+    #[error("training diverged at update {step}: non-finite {metrics} (check the dataset's values and the learning rate)")]
+    Diverged { step: u64, metrics: String },
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("invalid configuration: {0}")]
     Config(String),
     #[error("distance probe failed: {0}")]
     Probe(String),
-    #[error("{path}: cannot resume: {why}")]
+    #[error("{path}: {why}")]
     Resume { path: PathBuf, why: String },
+}
+
+impl TrainError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        use crate::ErrorKind as K;
+        match self {
+            TrainError::Data(e) => e.kind(),
+            TrainError::Env(e) => e.kind(),
+            TrainError::Eval(e) => e.kind(),
+            TrainError::Nn(_) | TrainError::Diverged { .. } => K::Internal,
+            TrainError::Io { .. } | TrainError::Checkpoint { .. } => K::Io,
+            TrainError::Config(_) | TrainError::Probe(_) => K::Usage,
+            TrainError::Resume { .. } => K::BadInput,
+        }
+    }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
@@ -99,7 +118,7 @@ impl RunDir {
             return Ok(None);
         }
         let text = fs::read_to_string(&path).map_err(io(&path))?;
-        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume { path, why: e.to_string() })?;
+        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume { path, why: format!("the checkpoint state does not parse: {e}") })?;
         Ok(Some(s.step))
     }
 }
@@ -203,7 +222,7 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
         crate::leftovers::recover_dir(&run.checkpoint()).map_err(io(&run.checkpoint()))?;
         crate::leftovers::remove_stale_temps(&run.0, "");
         if let Some(step) = run.checkpoint_step()? {
-            agent.load(&run.checkpoint())?;
+            agent.load(&run.checkpoint()).map_err(|e| TrainError::Resume { path: run.checkpoint(), why: format!("the checkpoint cannot be read: {e}") })?;
             start = step;
         }
         truncate_metrics(run, start)?;
@@ -224,7 +243,7 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
         let done = step + 1;
         if metrics.iter().any(|(_, v)| !v.is_finite()) {
             let bad: Vec<String> = metrics.iter().filter(|(_, v)| !v.is_finite()).map(|(k, _)| k.clone()).collect();
-            return Err(TrainError::Config(format!("training diverged at update {done}: non-finite {}", bad.join(", "))));
+            return Err(TrainError::Diverged { step: done, metrics: bad.join(", ") });
         }
         if done % cfg.log_interval.max(1) == 0 || done == total {
             log.write(done, phase, &metrics, started.elapsed().as_secs_f64())?;
@@ -254,9 +273,12 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
 
 /// Loads the agent of a finished (or checkpointed) run for evaluation.
 pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData, u64), TrainError> {
+    if !run.config().exists() {
+        return Err(TrainError::Resume { path: run.0.clone(), why: "not a run folder (no config.toml; `tempdata train --out` makes one)".into() });
+    }
     let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume { path: run.checkpoint(), why: "the run has no checkpoint yet".into() })?;
     let (cfg, mut agent, data) = load_run_untrained(run, device)?;
-    agent.load(&run.checkpoint())?;
+    agent.load(&run.checkpoint()).map_err(|e| TrainError::Resume { path: run.checkpoint(), why: format!("the checkpoint cannot be read: {e}") })?;
     Ok((cfg, agent, data, step))
 }
 
@@ -272,7 +294,7 @@ pub fn load_run_untrained(run: &RunDir, device: &Device) -> Result<(TrainConfig,
 
 fn save_checkpoint(run: &RunDir, agent: &dyn Agent, step: u64, cfg: &TrainConfig) -> Result<(), TrainError> {
     write_dir_atomic(&run.checkpoint(), |tmp| {
-        agent.save(tmp)?;
+        agent.save(tmp).map_err(|e| TrainError::Checkpoint { path: tmp.to_path_buf(), why: format!("writing: {e}") })?;
         let state = CheckpointState { step, agent: cfg.agent.name().into() };
         fs::write(tmp.join("state.json"), serde_json::to_string(&state).expect("invariant: state serialises")).map_err(io(tmp))?;
         Ok(())
