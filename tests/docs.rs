@@ -46,7 +46,8 @@ fn shell_blocks(text: &str) -> Vec<(String, Vec<String>)> {
 
 /// The same command at a size a test can afford: fewer collected steps, updates and episodes.
 fn small(cmd: &str) -> Vec<String> {
-    let mut args: Vec<String> = cmd.split_whitespace().map(String::from).collect();
+    // Words as the shell splits these simple lines: on spaces, with quotes around one word.
+    let mut args: Vec<String> = cmd.split_whitespace().map(|w| w.trim_matches('"').to_string()).collect();
     for i in 1..args.len() {
         let cap = match args[i - 1].as_str() {
             "--steps" => Some(3000),
@@ -57,8 +58,13 @@ fn small(cmd: &str) -> Vec<String> {
         if let (Some(cap), Ok(n)) = (cap, args[i].parse::<u64>()) {
             args[i] = n.min(cap).to_string();
         }
-        if args[i - 1] == "--set" && args[i].starts_with("steps=") {
-            args[i] = "steps=200".into();
+        // Every update count (`steps=`, `tempdata.repr_steps=`, `tempdata.model_steps=`).
+        if args[i - 1] == "--set" {
+            if let Some((key, value)) = args[i].split_once('=') {
+                if (key == "steps" || key.ends_with("_steps")) && value.parse::<u64>().is_ok() {
+                    args[i] = format!("{key}=200");
+                }
+            }
         }
     }
     args
@@ -128,6 +134,7 @@ fn shell_blocks_are_read_as_commands() {
     let md = "text\n```sh runnable\ntempdata a --x 1 \\\n    --y 2   # note\n# only a comment\n```\n```toml\nx = 1\n```\n";
     assert_eq!(shell_blocks(md), vec![("sh runnable".to_string(), vec!["tempdata a --x 1 --y 2".to_string()])]);
     assert_eq!(small("tempdata collect --steps 200000 --set steps=5000 --episodes 50"), ["tempdata", "collect", "--steps", "3000", "--set", "steps=200", "--episodes", "2"]);
+    assert_eq!(small("tempdata train --set tempdata.repr_steps=30000 --goals \"6,6;1,1\""), ["tempdata", "train", "--set", "tempdata.repr_steps=200", "--goals", "6,6;1,1"]);
 }
 
 /// Every committed suite is a sweep file that expands (the ones too big to run here included).
