@@ -17,9 +17,7 @@ fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=MUJOCO_LIB_DIR");
 
-    let include_dir = env::var_os("MUJOCO_INCLUDE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/usr/include"));
+    let include_dir = env::var_os("MUJOCO_INCLUDE_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/include"));
     if !include_dir.join("mujoco/mujoco.h").exists() {
         // A panic in build.rs is how cargo reports a build-script failure; the message is the point.
         panic!("{HEADER_HINT}");
@@ -49,18 +47,14 @@ fn main() {
         .derive_default(true)
         .layout_tests(false)
         .generate()
-        .unwrap_or_else(|e| {
-            panic!("bindgen failed on the MuJoCo headers ({e}). bindgen needs libclang: sudo apt-get install libclang-dev")
-        });
+        .unwrap_or_else(|e| panic!("bindgen failed on the MuJoCo headers ({e}). bindgen needs libclang: sudo apt-get install libclang-dev"));
     bindings.write_to_file(&out).expect("write MuJoCo bindings to OUT_DIR");
 }
 
 /// Records the commit being built as `TEMPDATA_GIT_COMMIT` (run manifests carry it), rerunning
 /// when HEAD or the branch it names moves; `unknown` outside a git checkout.
 fn git_commit() {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success()).map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
+    let run = |args: &[&str]| std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success()).map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
     let mut commit = run(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
     // A build of edited sources is not the commit: say so (the sources are watched below).
     if run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()) {

@@ -6,9 +6,9 @@
 //! [`render`] (videos, pixel observations, figures) → [`sweep`] / [`report`] (seeds, budgets,
 //! statistics) → `cli` (the `tempdata` commands, in the binary).
 
+pub mod agents;
 pub mod collect;
 pub mod data;
-pub mod agents;
 pub mod envs;
 pub mod eval;
 pub mod expert;

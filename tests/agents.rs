@@ -91,9 +91,7 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         let bytes = |d: &Path| std::fs::read(d.join("checkpoint/params.safetensors")).unwrap();
         assert_eq!(bytes(&split), bytes(&whole), "{}: final weights differ", kind.name());
         // The metrics of the resumed run are those of the uninterrupted one (wall time aside).
-        let strip = |d: &Path| -> Vec<String> {
-            std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(String::from).collect()
-        };
+        let strip = |d: &Path| -> Vec<String> { std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(String::from).collect() };
         assert_eq!(strip(&split), strip(&whole), "{}", kind.name());
     }
 }

@@ -155,7 +155,6 @@ fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
     }
 }
 
-
 /// `bench train --pixels` times the visual kitchen's settings (conv encoder, batch 256) on
 /// 64×64 images; without it the rows say no encoder.
 #[test]
@@ -252,7 +251,24 @@ fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
     assert!(o.status.success(), "{}", stderr(&o));
     let run = dir.path().join("run");
     let rs = run.to_str().unwrap();
-    let tiny = ["--set", "steps=10", "--set", "tempdata.repr_steps=2", "--set", "tempdata.model_steps=2", "--set", "batch_size=4", "--set", "value_hidden=[16,16]", "--set", "actor_hidden=[16,16]", "--set", "tempdata.rollout_fraction=0.01", "--set", "eval_episodes=1"];
+    let tiny = [
+        "--set",
+        "steps=10",
+        "--set",
+        "tempdata.repr_steps=2",
+        "--set",
+        "tempdata.model_steps=2",
+        "--set",
+        "batch_size=4",
+        "--set",
+        "value_hidden=[16,16]",
+        "--set",
+        "actor_hidden=[16,16]",
+        "--set",
+        "tempdata.rollout_fraction=0.01",
+        "--set",
+        "eval_episodes=1",
+    ];
     let args = [&["train", "--env", "visual-kitchen-partial", "--dataset", f, "--agent", "tempdata", "--preset", "quick", "--out", rs][..], &tiny[..]].concat();
     let o = tempdata(&args);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -280,7 +296,25 @@ fn runs_lists_each_run_folder_with_its_state() {
     let d = data.to_str().unwrap();
     assert!(tempdata(&["--threads", "1", "collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
     let done = runs.join("done");
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--set", "steps=200", "--set", "eval_episodes=2", "--set", "eval_interval=100", "--out", done.to_str().unwrap()]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--agent",
+        "gcbc",
+        "--preset",
+        "quick",
+        "--set",
+        "steps=200",
+        "--set",
+        "eval_episodes=2",
+        "--set",
+        "eval_interval=100",
+        "--out",
+        done.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // The same run with a longer schedule: its checkpoint is short of the end.
     let partial = runs.join("nested/partial");
@@ -373,7 +407,25 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
     assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
     for (agent, seed) in [("gcbc", "1"), ("gcbc", "2"), ("gciql", "1")] {
         let out = runs.join(format!("{agent}-{seed}"));
-        let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", agent, "--preset", "quick", "--seed", seed, "--set", "steps=200", "--set", "eval_episodes=2", "--out", out.to_str().unwrap()]);
+        let o = tempdata(&[
+            "train",
+            "--env",
+            "pointmaze-umaze",
+            "--dataset",
+            d,
+            "--agent",
+            agent,
+            "--preset",
+            "quick",
+            "--seed",
+            seed,
+            "--set",
+            "steps=200",
+            "--set",
+            "eval_episodes=2",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let a = runs.join("gcbc-1");
@@ -423,7 +475,23 @@ fn config_file_is_applied_between_preset_and_set() {
     let file = dir.path().join("c.toml");
     std::fs::write(&file, "steps = 150\neval_episodes = 1\n[gciql]\ngoal_dims = 2\n").unwrap();
     let run = dir.path().join("run");
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--config", file.to_str().unwrap(), "--set", "steps=120", "--out", run.to_str().unwrap()]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--agent",
+        "gcbc",
+        "--preset",
+        "quick",
+        "--config",
+        file.to_str().unwrap(),
+        "--set",
+        "steps=120",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(cfg.contains("steps = 120") && cfg.contains("goal_dims = 2") && cfg.contains("eval_episodes = 1") && cfg.contains("value_hidden = [128, 128]"), "{cfg}");
@@ -463,7 +531,10 @@ fn damaged_files_in_the_corpus_are_errors_not_crashes() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     for f in files {
-        for args in [vec!["dataset", "info", f.to_str().unwrap(), "--env", "pointmaze-umaze"], vec!["train", "--env", "pointmaze-umaze", "--dataset", f.to_str().unwrap(), "--force", "--out", run.to_str().unwrap()]] {
+        for args in [
+            vec!["dataset", "info", f.to_str().unwrap(), "--env", "pointmaze-umaze"],
+            vec!["train", "--env", "pointmaze-umaze", "--dataset", f.to_str().unwrap(), "--force", "--out", run.to_str().unwrap()],
+        ] {
             let o = tempdata(&args);
             assert_eq!(o.status.signal(), None, "{}: killed by a signal", f.display());
             assert_eq!(o.status.code(), Some(3), "{}: {}", f.display(), stderr(&o));
@@ -539,7 +610,21 @@ fn exit_codes_follow_the_kind_of_failure() {
     f.observations.data.iter_mut().step_by(7).for_each(|v| *v = 3e38);
     let huge = dir.path().join("huge.hdf5");
     f.write(&huge).unwrap();
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", huge.to_str().unwrap(), "--agent", "gcbc", "--set", "steps=300", "--set", "log_interval=50", "--out", dir.path().join("run").to_str().unwrap()]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        huge.to_str().unwrap(),
+        "--agent",
+        "gcbc",
+        "--set",
+        "steps=300",
+        "--set",
+        "log_interval=50",
+        "--out",
+        dir.path().join("run").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("training diverged at update"), "{}", stderr(&o));
 }

@@ -65,7 +65,11 @@ fn noisy_collection_reaches_its_targets() {
         assert_eq!(checked, stats.solved, "every solved segment ends on its target");
         // Actions respect the bounds, the walls hold, every open cell is visited.
         assert!(file.actions.data.iter().all(|a| a.abs() <= 1.0));
-        let env = envs::make_maze(match variant { PointMazeVariant::UMaze => "pointmaze-umaze", _ => "pointmaze-medium" }).unwrap();
+        let env = envs::make_maze(match variant {
+            PointMazeVariant::UMaze => "pointmaze-umaze",
+            _ => "pointmaze-medium",
+        })
+        .unwrap();
         let maze = env.maze();
         let mut seen = std::collections::HashSet::new();
         for i in 0..file.len() {

@@ -202,7 +202,11 @@ fn evaluation_is_identical_on_any_thread_count() {
         assert_eq!(many.successes, one.successes, "{threads} threads");
         assert_eq!(many.final_distances, one.final_distances, "{threads} threads");
     }
-    assert_ne!(evaluate(1).final_distances, tempdata::eval::evaluate(&factory, &mut tempdata::eval::random_policy(&factory, 5), None, 20, 1).unwrap().final_distances, "another policy seed must differ");
+    assert_ne!(
+        evaluate(1).final_distances,
+        tempdata::eval::evaluate(&factory, &mut tempdata::eval::random_policy(&factory, 5), None, 20, 1).unwrap().final_distances,
+        "another policy seed must differ"
+    );
 }
 
 #[test]

@@ -190,7 +190,11 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
         let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
         let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
         let after = completed(out.agent.as_ref(), PER_GOAL);
-        eprintln!("kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, training {:.0} s, at {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
+        eprintln!(
+            "kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, training {:.0} s, at {:.0} s)",
+            out.wall_s,
+            clock.elapsed().as_secs_f64()
+        );
         let (b, a): (usize, usize) = (before.iter().sum(), after.iter().sum());
         assert!(a >= MIN_SUBTASKS, "trained completed {a} subtasks over {} episodes: {after:?}", 4 * PER_GOAL);
         // The untrained count scaled to the trained episode count.

@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 
 use tempdata::collect::{collect_maze2d, Maze2dConfig};
 use tempdata::data::D4rlFile;
-use tempdata::envs::{Env, MazeEnv, EnvFactory, PointMazeVariant};
+use tempdata::envs::{Env, EnvFactory, MazeEnv, PointMazeVariant};
 use tempdata::render::pixels::{render_dataset, CameraChoice, PixelEnv};
 use tempdata::render::{self, read_video, Camera, Frame, RenderError, Renderer, View};
 use tempdata::sim::SimState;
@@ -264,9 +264,26 @@ fn eval_videos_heatmap_and_curves_from_a_trained_run() {
     for seed in ["0", "1"] {
         let run = dir.path().join(format!("gciql-{seed}"));
         let o = tempdata(&[
-            "train", "--env", "pointmaze-umaze", "--dataset", data.to_str().unwrap(), "--agent", "gciql", "--seed", seed,
-            "--set", "steps=300", "--set", "eval_interval=150", "--set", "eval_episodes=4", "--set", "log_interval=50",
-            "--out", run.to_str().unwrap(), "-q",
+            "train",
+            "--env",
+            "pointmaze-umaze",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--agent",
+            "gciql",
+            "--seed",
+            seed,
+            "--set",
+            "steps=300",
+            "--set",
+            "eval_interval=150",
+            "--set",
+            "eval_episodes=4",
+            "--set",
+            "log_interval=50",
+            "--out",
+            run.to_str().unwrap(),
+            "-q",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
         runs.push(run);
@@ -306,7 +323,22 @@ fn eval_videos_heatmap_and_curves_from_a_trained_run() {
     }
     // GCBC learns no distance: the heatmap says so instead of drawing nonsense.
     let gcbc = dir.path().join("gcbc");
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", data.to_str().unwrap(), "--agent", "gcbc", "--set", "steps=20", "--set", "eval_episodes=1", "--out", gcbc.to_str().unwrap(), "-q"]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--agent",
+        "gcbc",
+        "--set",
+        "steps=20",
+        "--set",
+        "eval_episodes=1",
+        "--out",
+        gcbc.to_str().unwrap(),
+        "-q",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = tempdata(&["heatmap", "--run", gcbc.to_str().unwrap()]);
     assert!(!o.status.success());

@@ -186,7 +186,6 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
     assert!(manifest(&killed.join(RUNS[1]))["attempts"].as_u64().unwrap() >= 2);
 }
 
-
 /// `sweep --slurm` submits a job array to a real cluster (scripts/slurm-local.sh starts one;
 /// `.ci/run` does so in CI) and follows it to the end; the runs are byte-identical to the
 /// local pool's. Without a cluster the test says so and passes, except in CI, where it fails.

@@ -115,10 +115,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     }
     println!("{:<18} {:>7} {:>5} {:>14} {:>12} {:>14} {:>9}", "env", "threads", "skip", "bare mj_step/s", "env step/s", "env mj_step/s", "overhead");
     for r in &results {
-        println!(
-            "{:<18} {:>7} {:>5} {:>14.0} {:>12.0} {:>14.0} {:>8.1}%",
-            r.env, r.threads, r.frame_skip, r.bare_mj_steps_per_s, r.env_steps_per_s, r.env_mj_steps_per_s, r.overhead_percent
-        );
+        println!("{:<18} {:>7} {:>5} {:>14.0} {:>12.0} {:>14.0} {:>8.1}%", r.env, r.threads, r.frame_skip, r.bare_mj_steps_per_s, r.env_steps_per_s, r.env_mj_steps_per_s, r.overhead_percent);
     }
     Ok(())
 }
@@ -132,25 +129,13 @@ fn measure(factory: &EnvFactory, threads: usize, seconds: f64) -> anyhow::Result
     let mut best_bare = 0.0f64;
     let mut best_env = 0.0f64;
     for _ in 0..3 {
-        let bare: Vec<f64> = pool.install(|| {
-            (0..threads).into_par_iter().map(|_| bare_rate(factory, &actions, frame_skip, seconds)).collect::<anyhow::Result<_>>()
-        })?;
-        let env: Vec<f64> = pool.install(|| {
-            (0..threads).into_par_iter().map(|_| env_rate(factory, &actions, seconds)).collect::<anyhow::Result<_>>()
-        })?;
+        let bare: Vec<f64> = pool.install(|| (0..threads).into_par_iter().map(|_| bare_rate(factory, &actions, frame_skip, seconds)).collect::<anyhow::Result<_>>())?;
+        let env: Vec<f64> = pool.install(|| (0..threads).into_par_iter().map(|_| env_rate(factory, &actions, seconds)).collect::<anyhow::Result<_>>())?;
         best_bare = best_bare.max(bare.iter().sum());
         best_env = best_env.max(env.iter().sum());
     }
     let env_mj = best_env * frame_skip as f64;
-    Ok(EnvBench {
-        env: spec.name,
-        frame_skip,
-        threads,
-        bare_mj_steps_per_s: best_bare,
-        env_steps_per_s: best_env,
-        env_mj_steps_per_s: env_mj,
-        overhead_percent: 100.0 * (best_bare / env_mj - 1.0),
-    })
+    Ok(EnvBench { env: spec.name, frame_skip, threads, bare_mj_steps_per_s: best_bare, env_steps_per_s: best_env, env_mj_steps_per_s: env_mj, overhead_percent: 100.0 * (best_bare / env_mj - 1.0) })
 }
 
 /// Episodes in each measurement loop start from these env reset seeds, in turn.
@@ -162,7 +147,12 @@ const EPISODE_STEPS: usize = 100;
 /// loop's episodes: same start states, same actions, same episode length.
 fn bare_rate(factory: &EnvFactory, actions: &[Vec<f32>], frame_skip: usize, seconds: f64) -> anyhow::Result<f64> {
     let mut env = factory.make()?;
-    let starts: Vec<_> = (0..RESET_SEEDS).map(|seed| { env.reset(seed); env.sim_state() }).collect();
+    let starts: Vec<_> = (0..RESET_SEEDS)
+        .map(|seed| {
+            env.reset(seed);
+            env.sim_state()
+        })
+        .collect();
     let model = factory.model().clone();
     let scale: Vec<f64> = model.ctrl_ranges().iter().map(|&(_, hi)| if hi.is_finite() { hi } else { 1.0 }).collect();
     let mut data = Data::new(model)?;

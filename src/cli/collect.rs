@@ -7,12 +7,12 @@ use anyhow::Context;
 use clap::Args;
 
 use tempdata::collect::{collect_antmaze, collect_maze2d, AntMazeConfig, AntMazeKind, Maze2dConfig};
-use tempdata::data::Matrix;
-use tempdata::envs::AntMazeVariant;
-use tempdata::render::heatmap::{coverage_panel, draw_value_maps};
 use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+use tempdata::data::Matrix;
 use tempdata::envs::kitchen::KitchenVariant;
+use tempdata::envs::AntMazeVariant;
 use tempdata::envs::{EnvFactory, EnvId};
+use tempdata::render::heatmap::{coverage_panel, draw_value_maps};
 use tempdata::render::pixels::{render_dataset, CameraChoice};
 
 use super::progress;
@@ -72,7 +72,20 @@ pub struct CollectArgs {
 impl CollectArgs {
     /// The arguments of a default collection run (for `quickstart`).
     pub fn new(env: &str, steps: usize, seed: u64, out: PathBuf) -> CollectArgs {
-        CollectArgs { env: env.into(), steps, seed, out, action_noise: None, kind: AntMazeKind::Diverse, trajectories: 999, demos: 400, controller: PathBuf::from(DEFAULT_CONTROLLER), pixels: None, pixel_camera: "overview".into(), quiet: false }
+        CollectArgs {
+            env: env.into(),
+            steps,
+            seed,
+            out,
+            action_noise: None,
+            kind: AntMazeKind::Diverse,
+            trajectories: 999,
+            demos: 400,
+            controller: PathBuf::from(DEFAULT_CONTROLLER),
+            pixels: None,
+            pixel_camera: "overview".into(),
+            quiet: false,
+        }
     }
 }
 

@@ -120,11 +120,7 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     }
     // A file that does not fit the environment is bad input for it, whatever the format says.
     if let Some(mismatch) = summary.env.as_ref().and_then(|e| e.mismatch.clone()) {
-        anyhow::bail!(tempdata::data::DataError::EnvMismatch {
-            path: args.file.clone(),
-            env: summary.env.as_ref().map(|e| e.env.clone()).unwrap_or_default(),
-            what: mismatch,
-        });
+        anyhow::bail!(tempdata::data::DataError::EnvMismatch { path: args.file.clone(), env: summary.env.as_ref().map(|e| e.env.clone()).unwrap_or_default(), what: mismatch });
     }
     Ok(())
 }
@@ -133,10 +129,7 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
     println!("file           {}", path.display());
     println!("rows           {}", s.rows);
     println!("transitions    {}  (rows flagged timeouts and the last row start no transition)", s.transitions);
-    println!(
-        "trajectories   {}  (length min {} / mean {:.1} / max {})",
-        s.trajectories, s.trajectory_length_min, s.trajectory_length_mean, s.trajectory_length_max
-    );
+    println!("trajectories   {}  (length min {} / mean {:.1} / max {})", s.trajectories, s.trajectory_length_min, s.trajectory_length_mean, s.trajectory_length_max);
     println!("observations   {} dims", s.obs_dim);
     println!("actions        {} dims, values in [{:.3}, {:.3}]", s.act_dim, s.action_min, s.action_max);
     println!("rewards        sum {:.1}, {} nonzero", s.reward_sum, s.reward_nonzero);

@@ -49,10 +49,7 @@ pub fn heatmap(args: HeatmapArgs) -> anyhow::Result<()> {
             g
         }
     };
-    let grids = goals
-        .iter()
-        .map(|&g| distance_grid(agent.as_ref(), env.as_mut(), &data.reference, g, args.per_cell))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let grids = goals.iter().map(|&g| distance_grid(agent.as_ref(), env.as_mut(), &data.reference, g, args.per_cell)).collect::<anyhow::Result<Vec<_>>>()?;
     let out = args.out.unwrap_or_else(|| run.0.join("heatmap.png"));
     let title = format!("{} on {}, {step} updates: learned distance to goal (bright = near)", cfg.agent.name(), cfg.env);
     draw_heatmaps(&out, &grids, &title)?;

@@ -16,8 +16,8 @@ mod progress;
 mod quickstart;
 mod render;
 mod report;
-mod runs;
 mod run_args;
+mod runs;
 mod sweep;
 mod train;
 
@@ -164,9 +164,14 @@ const MAX_THREADS: usize = 1024;
 /// Refuses work whose memory would not fit: `bytes` against the memory available now
 /// (/proc/meminfo), so a typo fails at once instead of in an allocation minutes later.
 pub fn check_memory(what: &str, bytes: u64) -> Result<(), UsageError> {
-    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| t.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<u64>().ok())).map(|kb| kb * 1024);
+    let available = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<u64>().ok()))
+        .map(|kb| kb * 1024);
     match available {
-        Some(free) if bytes > free => Err(UsageError(format!("{what} needs about {:.1} GiB of memory; {:.1} GiB are available", bytes as f64 / (1u64 << 30) as f64, free as f64 / (1u64 << 30) as f64))),
+        Some(free) if bytes > free => {
+            Err(UsageError(format!("{what} needs about {:.1} GiB of memory; {:.1} GiB are available", bytes as f64 / (1u64 << 30) as f64, free as f64 / (1u64 << 30) as f64)))
+        }
         _ => Ok(()),
     }
 }

@@ -77,7 +77,9 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     }
     let found = report::collect_runs(&args.runs)?;
     if found.runs.is_empty() {
-        return Err(UsageError(format!("no evaluated run folders under {} ({} unfinished)", args.runs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "), found.unfinished.len())).into());
+        return Err(
+            UsageError(format!("no evaluated run folders under {} ({} unfinished)", args.runs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "), found.unfinished.len())).into()
+        );
     }
     let b = Bootstrap { resamples: args.resamples, confidence: 0.95, seed: args.bootstrap_seed };
     let r = report::analyse(&found.runs, &args.order, b);

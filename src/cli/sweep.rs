@@ -63,7 +63,11 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         if let Some(expected) = &args.plan {
             let now = plan.fingerprint();
             if *expected != now {
-                return Err(UsageError(format!("--task {index}: {} changed since this sweep started (plan {expected}, now {now}); let the running sweep finish or stop it before editing the file, then run the sweep again", args.file.display())).into());
+                return Err(UsageError(format!(
+                    "--task {index}: {} changed since this sweep started (plan {expected}, now {now}); let the running sweep finish or stop it before editing the file, then run the sweep again",
+                    args.file.display()
+                ))
+                .into());
             }
         }
         return run_one(&plan, index, args.threads);
@@ -78,7 +82,12 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             };
             println!("{:>4}  {}  {} updates  {state}", r.index, r.name(), r.updates);
         }
-        println!("{} runs, {} to do; datasets: {}", plan.runs.len(), pending.len(), plan.datasets.iter().map(|d| format!("{} ({})", d.name, if d.path.exists() { "present" } else { "to collect" })).collect::<Vec<_>>().join(", "));
+        println!(
+            "{} runs, {} to do; datasets: {}",
+            plan.runs.len(),
+            pending.len(),
+            plan.datasets.iter().map(|d| format!("{} ({})", d.name, if d.path.exists() { "present" } else { "to collect" })).collect::<Vec<_>>().join(", ")
+        );
         return Ok(());
     }
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

@@ -78,9 +78,16 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (run, cfg, resume) = match &args.run.resume {
         Some(dir) => {
             // A resumed run trains with its own config.toml; settings given now would be ignored.
-            let given: Vec<&str> = [("--env", args.env.is_some()), ("--dataset", args.dataset.is_some()), ("--config", args.config.is_some()), ("--seed", args.seed.is_some()), ("--set", !args.run.overrides.is_empty())].into_iter().filter(|(_, g)| *g).map(|(n, _)| n).collect();
+            let given: Vec<&str> =
+                [("--env", args.env.is_some()), ("--dataset", args.dataset.is_some()), ("--config", args.config.is_some()), ("--seed", args.seed.is_some()), ("--set", !args.run.overrides.is_empty())]
+                    .into_iter()
+                    .filter(|(_, g)| *g)
+                    .map(|(n, _)| n)
+                    .collect();
             if !given.is_empty() {
-                return Err(UsageError(format!("--resume continues {} with its own config.toml; {} cannot apply (start a new run with --out, or edit nothing)", dir.display(), given.join(", "))).into());
+                return Err(
+                    UsageError(format!("--resume continues {} with its own config.toml; {} cannot apply (start a new run with --out, or edit nothing)", dir.display(), given.join(", "))).into()
+                );
             }
             let run = RunDir(dir.clone());
             (run.clone(), run.read_config()?, true)

@@ -62,7 +62,11 @@ fn rotation_error(current: &Matrix3<f64>, desired: &Matrix3<f64>) -> Vector3<f64
 
 fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     let n = v.norm();
-    if n > max { v * (max / n) } else { v }
+    if n > max {
+        v * (max / n)
+    } else {
+        v
+    }
 }
 
 /// The env action that moves the gripper toward `target`.

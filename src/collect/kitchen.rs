@@ -62,26 +62,14 @@ pub struct KitchenCollectStats {
 /// the goal wants that is not done yet). With freely shuffled orders the first move from the
 /// reset pose is a seven-way choice that a goal cannot settle, and a unimodal policy trained
 /// on it averages the seven reaches into none.
-pub const DEMO_ORDER: [Element; 7] = [
-    Element::Microwave,
-    Element::Kettle,
-    Element::BottomBurner,
-    Element::TopBurner,
-    Element::LightSwitch,
-    Element::SlideCabinet,
-    Element::HingeCabinet,
-];
+pub const DEMO_ORDER: [Element; 7] = [Element::Microwave, Element::Kettle, Element::BottomBurner, Element::TopBurner, Element::LightSwitch, Element::SlideCabinet, Element::HingeCabinet];
 
 /// The four subtasks demonstration `index` performs, in [`DEMO_ORDER`].
 pub fn demo_sequence(cfg: &KitchenCollectConfig, index: u64) -> Vec<Element> {
     let mut r = rng::stream(cfg.seed, "kitchen-sequence", index);
     let tasks = cfg.variant.tasks();
     loop {
-        let chosen: Vec<Element> = if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) {
-            tasks.to_vec()
-        } else {
-            Element::ALL.choose_multiple(&mut r, 4).copied().collect()
-        };
+        let chosen: Vec<Element> = if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) { tasks.to_vec() } else { Element::ALL.choose_multiple(&mut r, 4).copied().collect() };
         let seq: Vec<Element> = DEMO_ORDER.iter().copied().filter(|e| chosen.contains(e)).collect();
         let is_target_set = tasks.iter().all(|t| seq.contains(t));
         // Mixed never holds the whole target set; partial keeps it only in its target share.

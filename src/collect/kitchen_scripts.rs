@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::arm::{action_toward, rotation, GripTarget, Gains};
+use super::arm::{action_toward, rotation, Gains, GripTarget};
 use std::sync::Arc;
 
 use crate::envs::kitchen::{self, Element, Kitchen, KitchenStep, KitchenVariant, INIT_QPOS};
@@ -173,8 +173,10 @@ fn flip_light(front: Matrix3<f64>) -> Vec<Phase> {
     vec![
         phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: site(env, "light_site") + side + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: CLOSED }),
         phase("reach", Until::Settled(0.01), 12, move |env| GripTarget { pos: site(env, "light_site") + side, rot: front, finger: CLOSED }),
-        phase("push", Until::Passed { index: 17, value: -0.69 + DONE_MARGIN }, 80, move |env| {
-            GripTarget { pos: site(env, "light_site") + side - Vector3::new(LIGHT_PUSH, 0.0, 0.0), rot: front, finger: CLOSED }
+        phase("push", Until::Passed { index: 17, value: -0.69 + DONE_MARGIN }, 80, move |env| GripTarget {
+            pos: site(env, "light_site") + side - Vector3::new(LIGHT_PUSH, 0.0, 0.0),
+            rot: front,
+            finger: CLOSED,
         }),
         phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: site(env, "light_site") + Vector3::new(0.03, -0.15, 0.0), rot: front, finger: CLOSED }),
     ]
@@ -320,7 +322,11 @@ pub fn run_script(
                 Until::Steps(k) => n >= k,
                 Until::Passed { index, value } => {
                     let q = env.data().qpos()[index];
-                    if value < start[index] { q <= value } else { q >= value }
+                    if value < start[index] {
+                        q <= value
+                    } else {
+                        q >= value
+                    }
                 }
                 Until::Posed { q, tol } => (0..7).all(|i| (env.data().qpos()[i] - q[i]).abs() < tol),
             };

@@ -63,13 +63,8 @@ struct Shard {
 pub fn collect_maze2d(cfg: &Maze2dConfig, progress: &(dyn Fn(u64) + Sync)) -> Result<(D4rlFile, Maze2dStats), EnvError> {
     let model = Arc::new(PointMaze::compile(cfg.variant)?);
     let shard_steps = cfg.shard_steps.max(1);
-    let lens: Vec<usize> =
-        (0..cfg.steps.div_ceil(shard_steps)).map(|k| shard_steps.min(cfg.steps - k * shard_steps)).collect();
-    let shards: Vec<Shard> = lens
-        .par_iter()
-        .enumerate()
-        .map(|(k, &len)| run_shard(cfg, model.clone(), k as u64, len, progress))
-        .collect::<Result<_, _>>()?;
+    let lens: Vec<usize> = (0..cfg.steps.div_ceil(shard_steps)).map(|k| shard_steps.min(cfg.steps - k * shard_steps)).collect();
+    let shards: Vec<Shard> = lens.par_iter().enumerate().map(|(k, &len)| run_shard(cfg, model.clone(), k as u64, len, progress)).collect::<Result<_, _>>()?;
 
     let mut out = empty_file(0);
     let mut stats = Maze2dStats::default();

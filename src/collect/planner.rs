@@ -33,7 +33,11 @@ pub fn plan_cells(grid: &Grid, start: (usize, usize), target: (usize, usize)) ->
     let open = grid.open_cells();
     let next_of = |cell: (usize, usize), m: (i64, i64)| -> (usize, usize) {
         let (r, c) = (cell.0 as i64 + m.0, cell.1 as i64 + m.1);
-        if grid.get(r, c).is_open() { (r as usize, c as usize) } else { cell }
+        if grid.get(r, c).is_open() {
+            (r as usize, c as usize)
+        } else {
+            cell
+        }
     };
     let mut value = vec![0.0f64; grid.rows() * cols];
     let mut q = vec![[0.0f64; 5]; grid.rows() * cols];
@@ -105,11 +109,8 @@ impl WaypointController {
 
     fn replan(&mut self, pos: [f64; 2], target: [f64; 2], rng: &mut Rng) {
         let cells = plan_cells(&self.grid, self.gridify(pos), self.gridify(target));
-        let mut waypoints: Vec<[f64; 2]> = cells
-            .iter()
-            .take(cells.len().saturating_sub(1))
-            .map(|&(r, c)| [r as f64 - rng.random::<f64>() * WAYPOINT_JITTER, c as f64 - rng.random::<f64>() * WAYPOINT_JITTER])
-            .collect();
+        let mut waypoints: Vec<[f64; 2]> =
+            cells.iter().take(cells.len().saturating_sub(1)).map(|&(r, c)| [r as f64 - rng.random::<f64>() * WAYPOINT_JITTER, c as f64 - rng.random::<f64>() * WAYPOINT_JITTER]).collect();
         waypoints.push(target);
         self.waypoints = waypoints;
         self.index = 0;

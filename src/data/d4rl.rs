@@ -20,8 +20,7 @@ use super::matrix::Matrix;
 use crate::envs::EnvSpec;
 
 /// The keys the reader interprets; everything else is an [`ExtraArray`].
-const KNOWN_KEYS: [&str; 9] =
-    ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel", PIXELS_KEY];
+const KNOWN_KEYS: [&str; 9] = ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel", PIXELS_KEY];
 
 /// Where rendered observations live: `(N, height, width, 3)` uint8, beside the state observations.
 pub const PIXELS_KEY: &str = "pixels";
@@ -226,11 +225,7 @@ impl D4rlFile {
     /// Writes the file atomically: to a temporary file beside `path`, renamed into place only
     /// once complete, so an interrupted write never leaves a half-written dataset.
     pub fn write(&self, path: &Path) -> Result<(), DataError> {
-        self.check_consistent().map_err(|what| DataError::Hdf5 {
-            path: path.to_path_buf(),
-            context: "checking the dataset before writing".into(),
-            message: what,
-        })?;
+        self.check_consistent().map_err(|what| DataError::Hdf5 { path: path.to_path_buf(), context: "checking the dataset before writing".into(), message: what })?;
         let io = |e: std::io::Error| DataError::Write { path: path.to_path_buf(), why: e.to_string() };
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             fs::create_dir_all(dir).map_err(io)?;
@@ -259,12 +254,10 @@ impl D4rlFile {
             let view = ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
             file.new_dataset_builder().with_data(view).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
         };
-        let put_vec = |key: &str, v: &[f32]| -> Result<(), DataError> {
-            file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
-        };
-        let put_flags = |key: &str, v: &[bool]| -> Result<(), DataError> {
-            file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
-        };
+        let put_vec =
+            |key: &str, v: &[f32]| -> Result<(), DataError> { file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e)) };
+        let put_flags =
+            |key: &str, v: &[bool]| -> Result<(), DataError> { file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e)) };
         put_matrix("observations", &self.observations)?;
         put_matrix("actions", &self.actions)?;
         put_vec("rewards", &self.rewards)?;
@@ -285,12 +278,7 @@ impl D4rlFile {
             let view = ndarray::ArrayView4::from_shape((p.rows, p.height, p.width, 3), &p.data).expect("invariant: checked by check_consistent");
             // Images compress well and are read in batches: chunks of 256 frames, deflate level 4.
             let chunk = (p.rows.clamp(1, 256), p.height, p.width, 3);
-            file.new_dataset_builder()
-                .chunk(chunk)
-                .deflate(4)
-                .with_data(view)
-                .create(PIXELS_KEY)
-                .map_err(|e| err(&format!("writing {PIXELS_KEY}"), e))?;
+            file.new_dataset_builder().chunk(chunk).deflate(4).with_data(view).create(PIXELS_KEY).map_err(|e| err(&format!("writing {PIXELS_KEY}"), e))?;
         }
         for x in &self.extra {
             ensure_groups(&file, &x.key).map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
@@ -444,7 +432,14 @@ impl Reader<'_> {
         let ty = match dtype.to_descriptor() {
             Ok(ty) => ty,
             // HDF5 has half floats; the Rust bindings (and tempdata) have no f16 type.
-            Err(_) if dtype.size() == 2 => return Err(DataError::WrongDtype { path: self.path.to_path_buf(), key: key.into(), found: "float16".into(), expected: "float32 or float64 (convert with h5py: f[key].astype('f4'))".into() }),
+            Err(_) if dtype.size() == 2 => {
+                return Err(DataError::WrongDtype {
+                    path: self.path.to_path_buf(),
+                    key: key.into(),
+                    found: "float16".into(),
+                    expected: "float32 or float64 (convert with h5py: f[key].astype('f4'))".into(),
+                })
+            }
             Err(e) => return Err(DataError::hdf5(self.path, format!("reading the type of {key}"), e)),
         };
         self.check_declared_size(key, &ds, &ty)?;
@@ -476,15 +471,8 @@ impl Reader<'_> {
 
     fn read_f32(&self, key: &str, ds: &hdf5::Dataset, ty: &TypeDescriptor) -> Result<Vec<f32>, DataError> {
         match ty {
-            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => {
-                ds.read_raw::<f32>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))
-            }
-            TypeDescriptor::Boolean => Ok(ds
-                .read_raw::<bool>()
-                .map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))?
-                .into_iter()
-                .map(|b| b as u8 as f32)
-                .collect()),
+            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => ds.read_raw::<f32>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e)),
+            TypeDescriptor::Boolean => Ok(ds.read_raw::<bool>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))?.into_iter().map(|b| b as u8 as f32).collect()),
             other => Err(self.wrong_type(key, other, "a numeric type (float, integer or bool)")),
         }
     }
@@ -495,9 +483,7 @@ impl Reader<'_> {
         let shape = ds.shape();
         let (rows, cols) = match shape.as_slice() {
             [r, c] => (*r, *c),
-            _ => {
-                return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "2 dimensions (rows, columns)".into() })
-            }
+            _ => return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "2 dimensions (rows, columns)".into() }),
         };
         if !matches!(ty, TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_)) {
             return Err(self.wrong_type(key, &ty, "float"));

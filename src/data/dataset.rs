@@ -59,28 +59,14 @@ impl Dataset {
             }
         }
         let m = keep.len();
-        let dones: Vec<bool> = (0..m)
-            .map(|i| i + 1 == m || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS)
-            .collect();
+        let dones: Vec<bool> = (0..m).map(|i| i + 1 == m || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS).collect();
         let mut out = Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals);
-        out.frames = file.pixels.as_ref().map(|p| Frames {
-            pixels: p.clone(),
-            obs_rows: keep.iter().map(|&i| i as u32).collect(),
-            next_rows: keep.iter().map(|&i| i as u32 + 1).collect(),
-        });
+        out.frames = file.pixels.as_ref().map(|p| Frames { pixels: p.clone(), obs_rows: keep.iter().map(|&i| i as u32).collect(), next_rows: keep.iter().map(|&i| i as u32 + 1).collect() });
         out
     }
 
     /// Builds a dataset from transitions whose trajectory ends are already known.
-    pub fn assemble(
-        observations: Matrix,
-        next_observations: Matrix,
-        actions: Matrix,
-        rewards: Vec<f32>,
-        terminals: Vec<bool>,
-        dones: Vec<bool>,
-        goals: Option<Matrix>,
-    ) -> Dataset {
+    pub fn assemble(observations: Matrix, next_observations: Matrix, actions: Matrix, rewards: Vec<f32>, terminals: Vec<bool>, dones: Vec<bool>, goals: Option<Matrix>) -> Dataset {
         let mut trajectories = Vec::new();
         let mut traj_index = Vec::with_capacity(dones.len());
         let mut start = 0;

@@ -3,11 +3,11 @@
 
 pub mod d4rl;
 pub mod dataset;
+mod error;
 pub mod frames;
 pub mod hdf5_fd;
-pub mod sampler;
-mod error;
 mod matrix;
+pub mod sampler;
 pub mod summary;
 
 pub use d4rl::{D4rlFile, ExtraArray, ExtraValues, Pixels, PIXELS_KEY};

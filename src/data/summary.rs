@@ -94,39 +94,29 @@ impl Summary {
             other => other.to_string(),
         });
         let coverage = maze.filter(|_| mismatch.is_none()).map(|m| maze_coverage(file, m));
-        self.env = Some(EnvCheck {
-            env: spec.name.clone(),
-            actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 },
-            mismatch,
-            coverage,
-        });
+        self.env = Some(EnvCheck { env: spec.name.clone(), actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 }, mismatch, coverage });
     }
 }
 
 fn maze_coverage(file: &D4rlFile, maze: &Maze) -> MazeCoverage {
-        let open = maze.grid.open_cells();
-        let mut visited = vec![false; maze.grid.rows() * maze.grid.cols()];
-        let mut in_walls = 0;
-        for i in 0..file.len() {
-            let o = file.observations.row(i);
-            match maze.cell_at([o[0] as f64, o[1] as f64]) {
-                Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
-                _ => in_walls += 1,
+    let open = maze.grid.open_cells();
+    let mut visited = vec![false; maze.grid.rows() * maze.grid.cols()];
+    let mut in_walls = 0;
+    for i in 0..file.len() {
+        let o = file.observations.row(i);
+        match maze.cell_at([o[0] as f64, o[1] as f64]) {
+            Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
+            _ => in_walls += 1,
+        }
+    }
+    let targeted = file.goals.as_ref().filter(|g| g.cols == 2).map(|g| {
+        let mut hit = vec![false; visited.len()];
+        for i in 0..g.rows {
+            if let Some((r, c)) = maze.cell_at([g.row(i)[0] as f64, g.row(i)[1] as f64]) {
+                hit[r * maze.grid.cols() + c] = true;
             }
         }
-        let targeted = file.goals.as_ref().filter(|g| g.cols == 2).map(|g| {
-            let mut hit = vec![false; visited.len()];
-            for i in 0..g.rows {
-                if let Some((r, c)) = maze.cell_at([g.row(i)[0] as f64, g.row(i)[1] as f64]) {
-                    hit[r * maze.grid.cols() + c] = true;
-                }
-            }
-            open.iter().filter(|&&(r, c)| hit[r * maze.grid.cols() + c]).count()
-        });
-        MazeCoverage {
-            open_cells: open.len(),
-            cells_visited: open.iter().filter(|&&(r, c)| visited[r * maze.grid.cols() + c]).count(),
-            cells_targeted: targeted,
-            positions_in_walls: in_walls,
-        }
+        open.iter().filter(|&&(r, c)| hit[r * maze.grid.cols() + c]).count()
+    });
+    MazeCoverage { open_cells: open.len(), cells_visited: open.iter().filter(|&&(r, c)| visited[r * maze.grid.cols() + c]).count(), cells_targeted: targeted, positions_in_walls: in_walls }
 }

@@ -40,8 +40,7 @@ pub enum AntMazeVariant {
 }
 
 impl AntMazeVariant {
-    pub const ALL: [AntMazeVariant; 4] =
-        [AntMazeVariant::UMaze, AntMazeVariant::Medium, AntMazeVariant::Large, AntMazeVariant::Ultra];
+    pub const ALL: [AntMazeVariant; 4] = [AntMazeVariant::UMaze, AntMazeVariant::Medium, AntMazeVariant::Large, AntMazeVariant::Ultra];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -167,10 +166,7 @@ pub fn mjcf(variant: AntMazeVariant) -> String {
     let z = MAZE_HEIGHT / 2.0 * MAZE_SCALE;
     for (i, j) in maze.grid.cells_where(|c| c == Cell::Wall) {
         let [x, y] = maze.cell_center((i, j));
-        let _ = writeln!(
-            walls,
-            r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#
-        );
+        let _ = writeln!(walls, r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#);
     }
     ANT_XML.replace(WALL_MARKER, &walls).replace(r#"model="antmaze""#, &format!(r#"model="{}""#, variant.name()))
 }
@@ -294,15 +290,7 @@ impl Env for AntMaze {
         self.steps += 1;
         let distance = xy_distance(self.position_xy(), self.goal);
         let success = distance <= SUCCESS_RADIUS;
-        Ok(Step {
-            obs: self.observation(),
-            reward: success as u8 as f32,
-            success,
-            distance,
-            subtasks: None,
-            terminated: success,
-            truncated: self.steps >= self.spec.max_episode_steps,
-        })
+        Ok(Step { obs: self.observation(), reward: success as u8 as f32, success, distance, subtasks: None, terminated: success, truncated: self.steps >= self.spec.max_episode_steps })
     }
 
     fn observation(&self) -> Vec<f32> {

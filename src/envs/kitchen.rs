@@ -29,10 +29,35 @@ pub const NV: usize = 29;
 
 /// D4RL's hard-coded reset pose (`init_qpos`); there is no reset noise.
 pub const INIT_QPOS: [f64; NQ] = [
-    1.48388023e-01, -1.76848573, 1.84390296, -2.47685760, 2.60252026e-01, 7.12533105e-01, 1.59515394, 4.79267505e-02,
-    3.71350919e-02, -2.66279850e-04, -5.18043486e-05, 3.12877220e-05, -4.51199853e-05, -3.90842156e-06, -4.22629655e-05,
-    6.28065475e-05, 4.04984708e-05, 4.62730939e-04, -2.26906415e-04, -4.65501369e-04, -6.44129196e-03, -1.77048263e-03,
-    1.08009684e-03, -2.69397440e-01, 3.50383255e-01, 1.61944683, 1.00618764, 4.06395120e-03, -6.62095997e-03,
+    1.48388023e-01,
+    -1.76848573,
+    1.84390296,
+    -2.47685760,
+    2.60252026e-01,
+    7.12533105e-01,
+    1.59515394,
+    4.79267505e-02,
+    3.71350919e-02,
+    -2.66279850e-04,
+    -5.18043486e-05,
+    3.12877220e-05,
+    -4.51199853e-05,
+    -3.90842156e-06,
+    -4.22629655e-05,
+    6.28065475e-05,
+    4.04984708e-05,
+    4.62730939e-04,
+    -2.26906415e-04,
+    -4.65501369e-04,
+    -6.44129196e-03,
+    -1.77048263e-03,
+    1.08009684e-03,
+    -2.69397440e-01,
+    3.50383255e-01,
+    1.61944683,
+    1.00618764,
+    4.06395120e-03,
+    -6.62095997e-03,
     -2.68278933e-04,
 ];
 
@@ -77,15 +102,7 @@ pub enum Element {
 }
 
 impl Element {
-    pub const ALL: [Element; 7] = [
-        Element::BottomBurner,
-        Element::TopBurner,
-        Element::LightSwitch,
-        Element::SlideCabinet,
-        Element::HingeCabinet,
-        Element::Microwave,
-        Element::Kettle,
-    ];
+    pub const ALL: [Element; 7] = [Element::BottomBurner, Element::TopBurner, Element::LightSwitch, Element::SlideCabinet, Element::HingeCabinet, Element::Microwave, Element::Kettle];
 
     /// D4RL's name (`OBS_ELEMENT_INDICES` keys).
     pub fn name(self) -> &'static str {
@@ -159,10 +176,7 @@ impl Element {
 pub fn compile() -> Result<Arc<Model>, SimError> {
     let model = Model::from_xml_str("kitchen.xml", KITCHEN_XML)?;
     if model.nq() != NQ || model.nv() != NV || model.nu() != ROBOT_DOF {
-        return Err(SimError::Load {
-            source_name: "kitchen.xml".into(),
-            message: format!("nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}", model.nq(), model.nv(), model.nu()),
-        });
+        return Err(SimError::Load { source_name: "kitchen.xml".into(), message: format!("nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}", model.nq(), model.nv(), model.nu()) });
     }
     Ok(Arc::new(model))
 }
@@ -175,15 +189,13 @@ pub fn site(data: &Data, name: &str) -> Result<[f64; 3], SimError> {
 /// Position-actuator gains, in actuator order (arm joints 1-7, fingers).
 pub const KP: [f64; ROBOT_DOF] = [870.0, 870.0, 870.0, 870.0, 120.0, 120.0, 120.0, 500.0, 500.0];
 /// Arm joint ranges (the Panda's, as in chain0.xml).
-pub const ARM_RANGE: [(f64, f64); 7] =
-    [(-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.4), (-2.8973, 2.8973), (-1.6573, 2.1127), (-2.8973, 2.8973)];
+pub const ARM_RANGE: [(f64, f64); 7] = [(-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.4), (-2.8973, 2.8973), (-1.6573, 2.1127), (-2.8973, 2.8973)];
 /// Velocity command scale: joint velocity = 2·a (`act_mid + a·act_amp`).
 pub const VELOCITY_SCALE: f64 = 2.0;
 /// Seconds per env step (40 × 0.002).
 pub const CONTROL_DT: f64 = 0.08;
 /// Position targets are clipped to these (D4RL `pos_bound`; note q5's is [0, 3.8]).
-pub const POS_BOUND: [(f64, f64); ROBOT_DOF] =
-    [(-2.9, 2.9), (-1.8, 1.8), (-2.9, 2.9), (-3.1, 0.0), (-2.9, 2.9), (0.0, 3.8), (-2.9, 2.9), (0.0, 0.04), (0.0, 0.04)];
+pub const POS_BOUND: [(f64, f64); ROBOT_DOF] = [(-2.9, 2.9), (-1.8, 1.8), (-2.9, 2.9), (-3.1, 0.0), (-2.9, 2.9), (0.0, 3.8), (-2.9, 2.9), (0.0, 0.04), (0.0, 0.04)];
 /// Half-widths of the uniform observation noise on each qpos entry (robot ±0.01, objects from
 /// `franka_config.xml` × 0.1).
 pub const OBS_NOISE: [f64; NQ] = [
@@ -193,7 +205,7 @@ pub const OBS_NOISE: [f64; NQ] = [
     0.0005, 0.0005, 0.0005, // light switch, light, slide door
     0.01, 0.01, 0.01, // hinge doors, microwave
     0.0005, 0.0005, 0.0005, // kettle x y z
-    0.01, 0.01, 0.01, // kettle qw qx qy
+    0.01, 0.01, 0.01,   // kettle qw qx qy
     0.0005, // kettle qz
 ];
 
@@ -211,8 +223,7 @@ pub const VISUAL_SIDE: usize = 64;
 
 /// The robot half of the state the pixel benchmark's goal image is rendered from: HILP's fixed
 /// example dataset state (benchmarks.md §2.4). Its object half is replaced by the task goal.
-pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] =
-    [-2.340_378, -1.305_392_4, 1.102_118, -1.861_301_9, 0.150_870_37, 1.768_780_9, 1.252_577_9, 0.029_698_312, 0.030_899_283];
+pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] = [-2.340_378, -1.305_392_4, 1.102_118, -1.861_301_9, 0.150_870_37, 1.768_780_9, 1.252_577_9, 0.029_698_312, 0.030_899_283];
 
 impl KitchenVariant {
     pub const ALL: [KitchenVariant; 2] = [KitchenVariant::Partial, KitchenVariant::Mixed];
@@ -362,13 +373,7 @@ impl Kitchen {
         let observed = self.observed;
         self.pending.retain(|e| !e.is_complete(&observed));
         let terminated = self.pending.is_empty();
-        Ok(KitchenStep {
-            obs: self.observation(),
-            reward: (before - self.pending.len()) as f32,
-            completed: 4 - self.pending.len(),
-            terminated,
-            truncated: !terminated && self.steps >= EPISODE_STEPS,
-        })
+        Ok(KitchenStep { obs: self.observation(), reward: (before - self.pending.len()) as f32, completed: 4 - self.pending.len(), terminated, truncated: !terminated && self.steps >= EPISODE_STEPS })
     }
 
     /// D4RL's `Robot_VelAct`: target = last observed robot qpos + 2·clip(a)·0.08, clipped to

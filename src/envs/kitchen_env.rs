@@ -50,15 +50,7 @@ impl Env for KitchenEnv {
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
         let s = self.kitchen.step(action)?;
-        Ok(Step {
-            obs: agent_view(s.obs),
-            reward: s.reward,
-            success: s.terminated,
-            distance: self.goal_distance(),
-            subtasks: Some(s.completed),
-            terminated: s.terminated,
-            truncated: s.truncated,
-        })
+        Ok(Step { obs: agent_view(s.obs), reward: s.reward, success: s.terminated, distance: self.goal_distance(), subtasks: Some(s.completed), terminated: s.terminated, truncated: s.truncated })
     }
 
     fn observation(&self) -> Vec<f32> {

@@ -8,8 +8,7 @@ pub const POINT_UMAZE: &str = "#####/#GOO#/###O#/#OOO#/#####";
 /// maze2d `MEDIUM_MAZE`.
 pub const POINT_MEDIUM: &str = "########/#OO##OO#/#OO#OOO#/##OOO###/#OO#OOO#/#O#OO#O#/#OOO#OG#/########";
 /// maze2d `LARGE_MAZE`.
-pub const POINT_LARGE: &str =
-    "############/#OOOO#OOOOO#/#O##O#O#O#O#/#OOOOOO#OOO#/#O####O###O#/#OO#O#OOOOO#/##O#O#O#O###/#OO#OOO#OGO#/############";
+pub const POINT_LARGE: &str = "############/#OOOO#OOOOO#/#O##O#O#O#O#/#OOOOOO#OOO#/#O####O###O#/#OO#O#OOOOO#/##O#O#O#O###/#OO#OOO#OGO#/############";
 
 /// AntMaze `U_MAZE` (= `U_MAZE_TEST`).
 pub const ANT_UMAZE: &str = "#####/#R..#/###.#/#G..#/#####";

@@ -79,10 +79,7 @@ impl Grid {
 
     /// Every `(row, col)` whose cell satisfies `pred`, in row-major order.
     pub fn cells_where(&self, pred: impl Fn(Cell) -> bool) -> Vec<(usize, usize)> {
-        (0..self.rows)
-            .flat_map(|r| (0..self.cols).map(move |c| (r, c)))
-            .filter(|&(r, c)| pred(self.cells[r * self.cols + c]))
-            .collect()
+        (0..self.rows).flat_map(|r| (0..self.cols).map(move |c| (r, c))).filter(|&(r, c)| pred(self.cells[r * self.cols + c])).collect()
     }
 
     /// All cells the robot can occupy.
@@ -104,10 +101,7 @@ impl Grid {
     /// D4RL's AntMaze planner expands its BFS in this order, which decides ties.
     pub fn neighbours(&self, (r, c): (usize, usize)) -> impl Iterator<Item = (usize, usize)> + '_ {
         let (r, c) = (r as i64, c as i64);
-        [(r, c - 1), (r, c + 1), (r - 1, c), (r + 1, c)]
-            .into_iter()
-            .filter(move |&(rr, cc)| self.get(rr, cc).is_open())
-            .map(|(rr, cc)| (rr as usize, cc as usize))
+        [(r, c - 1), (r, c + 1), (r - 1, c), (r + 1, c)].into_iter().filter(move |&(rr, cc)| self.get(rr, cc).is_open()).map(|(rr, cc)| (rr as usize, cc as usize))
     }
 
     /// Shortest-path step counts from `from` to every cell (`None` where unreachable or wall).

@@ -224,10 +224,7 @@ impl EnvId {
         if canonical != lower && !is_d4rl_id(&lower) {
             return Err(EnvError::Unknown { name: name.to_string(), known: EnvId::all().iter().map(|id| id.name().to_string()).collect() });
         }
-        EnvId::all().into_iter().find(|id| id.name() == canonical).ok_or_else(|| EnvError::Unknown {
-            name: name.to_string(),
-            known: EnvId::all().iter().map(|id| id.name().to_string()).collect(),
-        })
+        EnvId::all().into_iter().find(|id| id.name() == canonical).ok_or_else(|| EnvError::Unknown { name: name.to_string(), known: EnvId::all().iter().map(|id| id.name().to_string()).collect() })
     }
 }
 
@@ -248,9 +245,8 @@ fn is_d4rl_id(name: &str) -> bool {
         _ => (name, None),
     };
     let maze2d = ["umaze", "medium", "large"].iter().any(|m| [format!("maze2d-{m}"), format!("maze2d-{m}-dense"), format!("maze2d-{m}-sparse")].contains(&stem.to_string()));
-    let antmaze = stem == "antmaze-umaze"
-        || stem == "antmaze-umaze-diverse"
-        || ["medium", "large"].iter().any(|m| [format!("antmaze-{m}-play"), format!("antmaze-{m}-diverse")].contains(&stem.to_string()));
+    let antmaze =
+        stem == "antmaze-umaze" || stem == "antmaze-umaze-diverse" || ["medium", "large"].iter().any(|m| [format!("antmaze-{m}-play"), format!("antmaze-{m}-diverse")].contains(&stem.to_string()));
     let ultra = stem == "antmaze-ultra-play" || stem == "antmaze-ultra-diverse";
     let kitchen = stem == "kitchen-partial" || stem == "kitchen-mixed";
     match version {

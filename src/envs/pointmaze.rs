@@ -87,12 +87,7 @@ pub fn mjcf(variant: PointMazeVariant) -> String {
     let mut walls = String::new();
     for (w, h) in maze.grid.cells_where(|c| c == Cell::Wall) {
         // D4RL places the wall of cell (w, h) at (w + 1, h + 1) and the particle body at (1.2, 1.2).
-        let _ = writeln!(
-            walls,
-            r#"    <geom name="wall_{w}_{h}" type="box" pos="{} {} 0" size="0.5 0.5 0.2" material="wall"/>"#,
-            w + 1,
-            h + 1
-        );
+        let _ = writeln!(walls, r#"    <geom name="wall_{w}_{h}" type="box" pos="{} {} 0" size="0.5 0.5 0.2" material="wall"/>"#, w + 1, h + 1);
     }
     format!(
         r#"<mujoco model="{name}">
@@ -229,15 +224,7 @@ impl Env for PointMaze {
         self.steps += 1;
         let distance = xy_distance(self.position_xy(), self.goal);
         let success = distance <= SUCCESS_RADIUS;
-        Ok(Step {
-            obs: self.observation(),
-            reward: success as u8 as f32,
-            success,
-            distance,
-            subtasks: None,
-            terminated: false,
-            truncated: self.steps >= self.spec.max_episode_steps,
-        })
+        Ok(Step { obs: self.observation(), reward: success as u8 as f32, success, distance, subtasks: None, terminated: false, truncated: self.steps >= self.spec.max_episode_steps })
     }
 
     fn observation(&self) -> Vec<f32> {

@@ -44,13 +44,7 @@ pub struct EvalSummary {
 impl EvalSummary {
     /// One line for people: success rate, final distance and (kitchen) subtasks completed.
     pub fn headline(&self) -> String {
-        let mut s = format!(
-            "success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}",
-            100.0 * self.success_rate,
-            100.0 * self.stderr,
-            self.episodes,
-            self.mean_final_distance
-        );
+        let mut s = format!("success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}", 100.0 * self.success_rate, 100.0 * self.stderr, self.episodes, self.mean_final_distance);
         if let Some(m) = self.mean_subtasks {
             s += &format!(", mean subtasks completed {m:.2} of 4");
         }
@@ -103,7 +97,15 @@ pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option
 /// [`evaluate`], also recording the states of the first `record` episodes (recording changes
 /// nothing about the episodes themselves), and with `goal`, every episode aims at that x-y
 /// instead of the environment's own goal draw (starts are unchanged).
-pub fn evaluate_recorded(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64, record: usize, goal: Option<[f64; 2]>) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
+pub fn evaluate_recorded(
+    factory: &EnvFactory,
+    policy: &mut Policy<'_>,
+    reference: Option<&[f32]>,
+    episodes: usize,
+    seed: u64,
+    record: usize,
+    goal: Option<[f64; 2]>,
+) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
     struct Episode {
         env: Box<dyn Env>,
         /// What the policy sees: the state observation, or its image on a pixel benchmark.

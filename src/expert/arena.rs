@@ -9,8 +9,8 @@ use std::sync::Arc;
 use rand::Rng as _;
 use rand_distr::StandardNormal;
 
-pub use crate::envs::antmaze::{controller_input, scaled_direction};
 use crate::envs::antmaze::{arena_mjcf, CTRL_SCALE, FRAME_SKIP, SUCCESS_RADIUS};
+pub use crate::envs::antmaze::{controller_input, scaled_direction};
 use crate::envs::EnvError;
 use crate::rng::{self, Rng};
 use crate::sim::{Data, Model, SimState};

@@ -57,7 +57,13 @@ impl Replay {
 
     /// `n` transitions drawn uniformly with replacement.
     pub fn sample(&self, n: usize, rng: &mut Rng) -> SacBatch {
-        let mut b = SacBatch { obs: Matrix::with_cols(self.obs_dim), actions: Matrix::with_cols(self.act_dim), rewards: Vec::with_capacity(n), next_obs: Matrix::with_cols(self.obs_dim), dones: Vec::with_capacity(n) };
+        let mut b = SacBatch {
+            obs: Matrix::with_cols(self.obs_dim),
+            actions: Matrix::with_cols(self.act_dim),
+            rewards: Vec::with_capacity(n),
+            next_obs: Matrix::with_cols(self.obs_dim),
+            dones: Vec::with_capacity(n),
+        };
         for _ in 0..n {
             let i = rng.random_range(0..self.len);
             b.obs.push_row(&self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);

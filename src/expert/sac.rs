@@ -65,9 +65,8 @@ impl Sac {
     pub fn new(cfg: &SacConfig, obs_dim: usize, act_dim: usize, seed: u64, device: &Device) -> candle_core::Result<Sac> {
         let mut store = ParamStore::new(device.clone(), rng::stream_seed(seed, "sac-init", 0));
         let actor = Mlp::new(&mut store, "actor", MlpConfig::relu(obs_dim, &[cfg.hidden.as_slice(), &[2 * act_dim]].concat(), false))?;
-        let critics = (0..2)
-            .map(|i| Mlp::new(&mut store, &format!("critic{i}"), MlpConfig::relu(obs_dim + act_dim, &[cfg.hidden.as_slice(), &[1]].concat(), false)))
-            .collect::<candle_core::Result<Vec<_>>>()?;
+        let critics =
+            (0..2).map(|i| Mlp::new(&mut store, &format!("critic{i}"), MlpConfig::relu(obs_dim + act_dim, &[cfg.hidden.as_slice(), &[1]].concat(), false))).collect::<candle_core::Result<Vec<_>>>()?;
         let log_alpha = store.constant("log_alpha", 1, cfg.initial_log_alpha as f32)?;
         let mut target = HashMap::new();
         for i in 0..2 {

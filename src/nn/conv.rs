@@ -98,7 +98,6 @@ fn lookup<'a>(params: &'a HashMap<String, Tensor>, name: &str) -> candle_core::R
     params.get(name).ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
 }
 
-
 /// One IMPALA stack: conv, pool, residual block.
 #[derive(Clone)]
 struct ImpalaStack {

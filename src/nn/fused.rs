@@ -231,7 +231,6 @@ pub fn bias_gelu_layer_norm(h: &Tensor, b: &Tensor, scale: &Tensor, beta: &Tenso
     h.contiguous()?.apply_op2(&params, BiasGeluLayerNorm)
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -126,11 +126,7 @@ impl Mlp {
         for (i, &w) in cfg.widths.iter().enumerate() {
             layers.push(Dense::new(store, &format!("{name}.layer{i}"), input, w, 1.0)?);
             let activated = i + 1 < cfg.widths.len() || cfg.activate_final;
-            norms.push(if activated && cfg.layer_norm {
-                Some((store.constant(&format!("{name}.norm{i}.scale"), w, 1.0)?, store.constant(&format!("{name}.norm{i}.bias"), w, 0.0)?))
-            } else {
-                None
-            });
+            norms.push(if activated && cfg.layer_norm { Some((store.constant(&format!("{name}.norm{i}.scale"), w, 1.0)?, store.constant(&format!("{name}.norm{i}.bias"), w, 0.0)?)) } else { None });
             input = w;
         }
         Ok(Mlp { name: name.into(), cfg, layers, norms })

@@ -12,9 +12,9 @@ mod decoder;
 mod fused;
 mod gaussian;
 mod inplace;
-mod simd;
 mod layers;
 mod patches;
+mod simd;
 mod store;
 
 pub use adam::{Adam, AdamConfig};
@@ -22,8 +22,8 @@ pub use conv::{EncoderKind, ImageShape, PixelEncoder};
 pub use decoder::PixelDecoder;
 pub use fused::bias_gelu_layer_norm;
 pub use gaussian::GaussianHead;
-pub use patches::{bias_gelu, patches, Window};
 pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
+pub use patches::{bias_gelu, patches, Window};
 pub use store::{load_targets, polyak_update, ParamStore};
 
 /// Errors of the network code (candle errors carry their own text).

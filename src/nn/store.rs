@@ -32,11 +32,7 @@ impl ParamStore {
 
     /// The parameters whose name starts with `prefix.` (or equals `prefix`).
     pub fn params_under(&self, prefix: &str) -> Vec<(String, Var)> {
-        self.params
-            .iter()
-            .filter(|(n, _)| n == prefix || n.starts_with(&format!("{prefix}.")))
-            .cloned()
-            .collect()
+        self.params.iter().filter(|(n, _)| n == prefix || n.starts_with(&format!("{prefix}."))).cloned().collect()
     }
 
     /// Number of scalar parameters.

@@ -147,13 +147,7 @@ where
         let dx = g.xs.get(1).map_or(1.0, |x1| x1 - g.xs[0]);
         let x_range = (g.xs[0] - dx / 2.0)..(g.xs[g.xs.len() - 1] + dx / 2.0);
         let y_range = (g.ys[0] - dx / 2.0)..(g.ys[g.ys.len() - 1] + dx / 2.0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(&g.caption, ("sans-serif", 14))
-            .margin(6)
-            .x_label_area_size(30)
-            .y_label_area_size(36)
-            .build_cartesian_2d(x_range, y_range)
-            .map_err(e)?;
+        let mut chart = ChartBuilder::on(panel).caption(&g.caption, ("sans-serif", 14)).margin(6).x_label_area_size(30).y_label_area_size(36).build_cartesian_2d(x_range, y_range).map_err(e)?;
         chart.configure_mesh().disable_mesh().x_desc("x").y_desc("y").x_labels(5).y_labels(5).draw().map_err(e)?;
         let nx = g.xs.len();
         let cells = g.values.iter().enumerate().map(|(k, v)| {

@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-pub use crate::sim::{Camera, Frame, RenderError, Renderer};
 use crate::envs::{Env, EnvFactory, Maze};
 use crate::sim::SimState;
+pub use crate::sim::{Camera, Frame, RenderError, Renderer};
 pub use video::{read_video, write_video, VideoFormat};
 
 /// Which way a preset camera looks at a maze environment.

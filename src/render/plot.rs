@@ -14,14 +14,16 @@ use crate::train::RunDir;
 
 /// Where a TrueType font is looked for (plotters needs one to lay out text); Debian's
 /// `fonts-dejavu-core` provides the first. `TEMPDATA_FONT` overrides.
-const FONT_CANDIDATES: [&str; 3] =
-    ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"];
+const FONT_CANDIDATES: [&str; 3] = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"];
 
 /// The font figures are lettered with: `TEMPDATA_FONT`, else the first candidate present.
 pub fn find_font() -> Result<PathBuf, String> {
     let candidates: Vec<PathBuf> = std::env::var_os("TEMPDATA_FONT").map(PathBuf::from).into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from)).collect();
     candidates.iter().find(|p| p.exists()).cloned().ok_or_else(|| {
-        format!("no TrueType font found for figure text (looked at {}); install fonts-dejavu-core (`make deps`) or set TEMPDATA_FONT", candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))
+        format!(
+            "no TrueType font found for figure text (looked at {}); install fonts-dejavu-core (`make deps`) or set TEMPDATA_FONT",
+            candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        )
     })
 }
 
@@ -134,7 +136,12 @@ pub fn plot_runs(runs: &[RunCurves], metrics: &[String], stem: &Path) -> anyhow:
 
 /// Draws one figure into `stem.png` and `stem.svg` (each written whole, then renamed): `draw`
 /// and `draw_svg` are the same drawing for the two backends. Returns the paths.
-pub fn write_png_and_svg(stem: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>, draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<Vec<PathBuf>> {
+pub fn write_png_and_svg(
+    stem: &Path,
+    size: (u32, u32),
+    draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<Vec<PathBuf>> {
     ensure_font()?;
     let png = stem.with_extension("png");
     let tmp = stem.with_extension("tmp.png");
@@ -184,13 +191,8 @@ where
             (y_lo, y_hi) = (0.0, 1.0);
         }
         let pad = ((y_hi - y_lo) * 0.05).max(1e-6);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(metric, ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0u64..x_max, (y_lo - pad)..(y_hi + pad))
-            .map_err(e)?;
+        let mut chart =
+            ChartBuilder::on(panel).caption(metric, ("sans-serif", 16)).margin(8).x_label_area_size(36).y_label_area_size(56).build_cartesian_2d(0u64..x_max, (y_lo - pad)..(y_hi + pad)).map_err(e)?;
         chart.configure_mesh().x_desc("update").y_desc(metric.rsplit('/').next().unwrap_or(metric)).x_labels(5).y_labels(5).draw().map_err(e)?;
         for b in &bands {
             let colour = Palette99::pick(labels.iter().position(|l| *l == b.label).unwrap_or(0)).to_rgba();

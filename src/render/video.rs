@@ -113,11 +113,7 @@ fn write_mp4(path: &Path, frames: &[Frame], fps: f64) -> Result<(), VideoError> 
     let (w, h) = (frames[0].width + frames[0].width % 2, frames[0].height + frames[0].height % 2);
     // Constant quality, no rate control: a rate-controlled encoder must be allowed to drop
     // frames, and a policy video must keep every step.
-    let config = EncoderConfig::new()
-        .rate_control_mode(RateControlMode::Off)
-        .qp(QpRange::new(20, 26))
-        .max_frame_rate(FrameRate::from_hz(fps as f32))
-        .skip_frames(false);
+    let config = EncoderConfig::new().rate_control_mode(RateControlMode::Off).qp(QpRange::new(20, 26)).max_frame_rate(FrameRate::from_hz(fps as f32)).skip_frames(false);
     let mut encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| codec(path, format!("H.264 encoder: {e}")))?;
     let file = File::create(path).map_err(|source| VideoError::Io { path: path.to_path_buf(), source })?;
     let mp4_config = mp4::Mp4Config {
@@ -205,11 +201,7 @@ pub fn read_mp4(path: &Path) -> Result<(VideoInfo, Vec<Frame>), VideoError> {
     let bytes = fs::read(path).map_err(|source| VideoError::Io { path: path.to_path_buf(), source })?;
     let size = bytes.len() as u64;
     let mut reader = mp4::Mp4Reader::read_header(Cursor::new(bytes), size).map_err(|e| codec(path, e))?;
-    let track = reader
-        .tracks()
-        .values()
-        .find(|t| matches!(t.media_type(), Ok(mp4::MediaType::H264)))
-        .ok_or_else(|| codec(path, "no H.264 video track"))?;
+    let track = reader.tracks().values().find(|t| matches!(t.media_type(), Ok(mp4::MediaType::H264))).ok_or_else(|| codec(path, "no H.264 video track"))?;
     let (id, w, h, count, fps) = (track.track_id(), track.width() as usize, track.height() as usize, track.sample_count(), track.frame_rate());
     let mut params = Vec::new();
     for ps in [track.sequence_parameter_set().map_err(|e| codec(path, e))?, track.picture_parameter_set().map_err(|e| codec(path, e))?] {

@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{Found, Report};
-use crate::render::plot::{write_png_and_svg, plot_runs, read_run};
+use crate::render::plot::{plot_runs, read_run, write_png_and_svg};
 
 fn colour(i: usize) -> RGBAColor {
     Palette99::pick(i).to_rgba()
@@ -64,7 +64,11 @@ where
     // Method i sits at y = n − 1 − i, so the first method is on top.
     let name_at = |v: &f64| {
         let i = n as f64 - 1.0 - v;
-        if (i - i.round()).abs() < 1e-6 && i >= 0.0 { names.get(i.round() as usize).cloned().unwrap_or_default() } else { String::new() }
+        if (i - i.round()).abs() < 1e-6 && i >= 0.0 {
+            names.get(i.round() as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
     };
     chart.configure_mesh().x_desc("IQM score").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&name_at).y_labels(2 * n + 1).disable_y_mesh().draw().map_err(e)?;
     for (i, (_, iv, _)) in r.aggregate.iter().enumerate() {

@@ -32,7 +32,11 @@ pub fn write_page(out: &Path, title: &str, markdown: &str, found: &Found) -> any
                 section.push_str("</tbody></table>\n");
             }
             task = Some(&run.task);
-            let _ = writeln!(section, "<h3>{}</h3>\n<table class=\"runs\"><thead><tr><th>method</th><th>seed</th><th>score</th><th>updates</th><th>CPU s</th><th>files</th><th>heatmaps and videos</th></tr></thead><tbody>", esc(&run.task));
+            let _ = writeln!(
+                section,
+                "<h3>{}</h3>\n<table class=\"runs\"><thead><tr><th>method</th><th>seed</th><th>score</th><th>updates</th><th>CPU s</th><th>files</th><th>heatmaps and videos</th></tr></thead><tbody>",
+                esc(&run.task)
+            );
         }
         let rel = Path::new("runs").join(slug(&run.task)).join(slug(&run.method)).join(format!("seed-{}", run.seed));
         let copied = copy_artefacts(&run.path, &out.join(&rel)).with_context(|| format!("copying the files of {}", run.path.display()))?;

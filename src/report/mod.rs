@@ -192,17 +192,29 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
         }
         let budgets: BTreeSet<u64> = cells.iter().filter(|c| &c.task == t).flat_map(|c| c.updates.iter().copied()).collect();
         if budgets.len() > 1 {
-            warnings.push(format!("{t}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget", budgets.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")));
+            warnings.push(format!(
+                "{t}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget",
+                budgets.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")
+            ));
         }
     }
     for c in &cells {
         if c.scores.len() < 3 {
-            warnings.push(format!("{} / {}: {} — fewer than 3 training seeds, not a comparison", c.task, c.method, if c.scores.len() == 1 { "a single seed".to_string() } else { format!("{} seeds", c.scores.len()) }));
+            warnings.push(format!(
+                "{} / {}: {} — fewer than 3 training seeds, not a comparison",
+                c.task,
+                c.method,
+                if c.scores.len() == 1 { "a single seed".to_string() } else { format!("{} seeds", c.scores.len()) }
+            ));
         }
     }
     let on_training_seed: Vec<String> = runs.iter().filter(|r| r.eval_seed == r.seed).map(|r| r.path.display().to_string()).collect();
     if !on_training_seed.is_empty() {
-        warnings.push(format!("{} run(s) were evaluated on their own training seed (e.g. {}); evaluate on a held-out seed (`tempdata eval --seed`, or a sweep's eval.seed)", on_training_seed.len(), on_training_seed[0]));
+        warnings.push(format!(
+            "{} run(s) were evaluated on their own training seed (e.g. {}); evaluate on a held-out seed (`tempdata eval --seed`, or a sweep's eval.seed)",
+            on_training_seed.len(),
+            on_training_seed[0]
+        ));
     }
     let episodes: BTreeSet<usize> = runs.iter().map(|r| r.episodes).collect();
     if episodes.len() > 1 {
@@ -297,7 +309,11 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
                 .iter()
                 .map(|m| {
                     let rho: Vec<f64> = found.runs.iter().filter(|x| &x.task == t && &x.method == *m).filter_map(|x| x.distance_rho).collect();
-                    if rho.is_empty() { "–".into() } else { format!("{:.3} ± {:.3} n={}", stats::mean(&rho), 2.0 * stats::std_dev(&rho), rho.len()) }
+                    if rho.is_empty() {
+                        "–".into()
+                    } else {
+                        format!("{:.3} ± {:.3} n={}", stats::mean(&rho), 2.0 * stats::std_dev(&rho), rho.len())
+                    }
                 })
                 .collect();
             if row.iter().any(|c| c != "–") {
@@ -317,11 +333,8 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
         let _ = writeln!(s, "| | {} |", r.methods.join(" | "));
         let _ = writeln!(s, "|---|{}", "---|".repeat(r.methods.len()));
         for x in &r.methods {
-            let row: Vec<String> = r
-                .methods
-                .iter()
-                .map(|y| r.improvement.iter().find(|(a, b, _)| a == x && b == y).map_or("–".into(), |(_, _, i)| format!("{:.2} [{:.2}, {:.2}]", i.point, i.low, i.high)))
-                .collect();
+            let row: Vec<String> =
+                r.methods.iter().map(|y| r.improvement.iter().find(|(a, b, _)| a == x && b == y).map_or("–".into(), |(_, _, i)| format!("{:.2} [{:.2}, {:.2}]", i.point, i.low, i.high))).collect();
             let _ = writeln!(s, "| {x} | {} |", row.join(" | "));
         }
     }
@@ -365,11 +378,39 @@ pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
     for x in &found.runs {
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
         let rho = x.distance_rho.map_or(String::new(), |v| format!("{v:.4}"));
-        let _ = writeln!(runs, "{},{},{},{},{},{},{},{},{},{},{rho},{}", csv_field(&x.task), csv_field(&x.method), csv_field(&x.env), x.seed, x.score, x.episodes, x.eval_seed, x.updates, opt(x.wall_s), opt(x.cpu_s), csv_field(&x.path.display().to_string()));
+        let _ = writeln!(
+            runs,
+            "{},{},{},{},{},{},{},{},{},{},{rho},{}",
+            csv_field(&x.task),
+            csv_field(&x.method),
+            csv_field(&x.env),
+            x.seed,
+            x.score,
+            x.episodes,
+            x.eval_seed,
+            x.updates,
+            opt(x.wall_s),
+            opt(x.cpu_s),
+            csv_field(&x.path.display().to_string())
+        );
     }
     let mut cells = String::from("task,method,seeds,mean,std,mean_minus_2std,mean_plus_2std,iqm,iqm_low,iqm_high,updates\n");
     for c in &r.cells {
-        let _ = writeln!(cells, "{},{},{},{},{},{},{},{},{},{},{}", csv_field(&c.task), csv_field(&c.method), c.scores.len(), c.mean, c.std, c.mean - 2.0 * c.std, c.mean + 2.0 * c.std, c.iqm.point, c.iqm.low, c.iqm.high, c.updates.iter().map(u64::to_string).collect::<Vec<_>>().join(" "));
+        let _ = writeln!(
+            cells,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            csv_field(&c.task),
+            csv_field(&c.method),
+            c.scores.len(),
+            c.mean,
+            c.std,
+            c.mean - 2.0 * c.std,
+            c.mean + 2.0 * c.std,
+            c.iqm.point,
+            c.iqm.low,
+            c.iqm.high,
+            c.updates.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")
+        );
     }
     let mut agg = String::from("method,tasks,iqm,iqm_low,iqm_high,mean\n");
     for (m, i, mean) in &r.aggregate {
@@ -396,7 +437,20 @@ mod tests {
     use super::*;
 
     fn run(task: &str, method: &str, seed: u64, score: f64, updates: u64) -> RunResult {
-        RunResult { path: format!("/r/{task}/{method}/{seed}").into(), task: task.into(), method: method.into(), env: task.into(), seed, score, episodes: 50, eval_seed: 99, updates, wall_s: None, cpu_s: None, distance_rho: None }
+        RunResult {
+            path: format!("/r/{task}/{method}/{seed}").into(),
+            task: task.into(),
+            method: method.into(),
+            env: task.into(),
+            seed,
+            score,
+            episodes: 50,
+            eval_seed: 99,
+            updates,
+            wall_s: None,
+            cpu_s: None,
+            distance_rho: None,
+        }
     }
 
     /// The table worked by hand: a has 20/40/60 on t1 (mean 40, σ 20) and 100/100/100 on t2;

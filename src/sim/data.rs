@@ -50,12 +50,24 @@ macro_rules! array_accessors {
     )*};
 }
 
-fn nq(m: &ffi::mjModel) -> usize { m.nq as usize }
-fn nv(m: &ffi::mjModel) -> usize { m.nv as usize }
-fn nu(m: &ffi::mjModel) -> usize { m.nu as usize }
-fn na(m: &ffi::mjModel) -> usize { m.na as usize }
-fn mocap3(m: &ffi::mjModel) -> usize { 3 * m.nmocap as usize }
-fn mocap4(m: &ffi::mjModel) -> usize { 4 * m.nmocap as usize }
+fn nq(m: &ffi::mjModel) -> usize {
+    m.nq as usize
+}
+fn nv(m: &ffi::mjModel) -> usize {
+    m.nv as usize
+}
+fn nu(m: &ffi::mjModel) -> usize {
+    m.nu as usize
+}
+fn na(m: &ffi::mjModel) -> usize {
+    m.na as usize
+}
+fn mocap3(m: &ffi::mjModel) -> usize {
+    3 * m.nmocap as usize
+}
+fn mocap4(m: &ffi::mjModel) -> usize {
+    4 * m.nmocap as usize
+}
 
 impl Data {
     /// Allocates a fresh state at the model's reference pose.
@@ -198,7 +210,12 @@ impl Data {
     pub fn contact_pairs(&self) -> Vec<(usize, usize)> {
         let d = self.raw();
         // SAFETY: contact holds ncon valid entries after forward / step.
-        (0..d.ncon as usize).map(|i| unsafe { let c = &*d.contact.add(i); (c.geom1 as usize, c.geom2 as usize) }).collect()
+        (0..d.ncon as usize)
+            .map(|i| unsafe {
+                let c = &*d.contact.add(i);
+                (c.geom1 as usize, c.geom2 as usize)
+            })
+            .collect()
     }
 
     /// Copies out the full state.

@@ -99,10 +99,7 @@ impl Model {
         install_message_handlers();
         const VFS_NAME: &CStr = c"model.xml";
         let vfs = VfsBox::new()?;
-        let len = c_int::try_from(xml.len()).map_err(|_| SimError::Load {
-            source_name: name.to_string(),
-            message: format!("MJCF text is too large ({} bytes)", xml.len()),
-        })?;
+        let len = c_int::try_from(xml.len()).map_err(|_| SimError::Load { source_name: name.to_string(), message: format!("MJCF text is too large ({} bytes)", xml.len()) })?;
         // SAFETY: the VFS is initialised (VfsBox::new) and lives until the end of this function;
         // the file slot is allocated with exactly `len` bytes before we copy into it.
         let raw = unsafe {
@@ -125,10 +122,7 @@ impl Model {
             return Err(SimError::Io { path: path.to_path_buf(), source });
         }
         let name = path.display().to_string();
-        let cpath = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| SimError::Load {
-            source_name: name.clone(),
-            message: "path contains a NUL byte".into(),
-        })?;
+        let cpath = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| SimError::Load { source_name: name.clone(), message: "path contains a NUL byte".into() })?;
         // SAFETY: a null VFS makes MuJoCo read from disk; cpath outlives the call.
         let ptr = unsafe { load_xml(&cpath, std::ptr::null(), &name)? };
         Ok(Model { ptr, source_name: name })
@@ -206,9 +200,7 @@ impl Model {
         let id = self.id(ObjectKind::Joint, name)?;
         let m = self.raw();
         // SAFETY: id < njnt, so the per-joint arrays are in bounds.
-        let (ty, qpos_adr, dof_adr) = unsafe {
-            (*m.jnt_type.add(id), *m.jnt_qposadr.add(id), *m.jnt_dofadr.add(id))
-        };
+        let (ty, qpos_adr, dof_adr) = unsafe { (*m.jnt_type.add(id), *m.jnt_qposadr.add(id), *m.jnt_dofadr.add(id)) };
         let kind = match ty as u32 {
             ffi::mjtJoint_::mjJNT_FREE => JointKind::Free,
             ffi::mjtJoint_::mjJNT_BALL => JointKind::Ball,
@@ -258,12 +250,7 @@ impl Drop for Model {
 
 impl std::fmt::Debug for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Model")
-            .field("source", &self.source_name)
-            .field("nq", &self.nq())
-            .field("nv", &self.nv())
-            .field("nu", &self.nu())
-            .finish()
+        f.debug_struct("Model").field("source", &self.source_name).field("nq", &self.nq()).field("nv", &self.nv()).field("nu", &self.nu()).finish()
     }
 }
 
@@ -271,19 +258,12 @@ impl std::fmt::Debug for Model {
 ///
 /// # Safety
 /// `vfs` must be null or point to an initialised VFS that outlives the call.
-unsafe fn load_xml(
-    file: &CStr,
-    vfs: *const ffi::mjVFS,
-    source_name: &str,
-) -> Result<NonNull<ffi::mjModel>, SimError> {
+unsafe fn load_xml(file: &CStr, vfs: *const ffi::mjVFS, source_name: &str) -> Result<NonNull<ffi::mjModel>, SimError> {
     let mut err = vec![0 as c_char; ERROR_BUFFER];
     let ptr = ffi::mj_loadXML(file.as_ptr(), vfs, err.as_mut_ptr(), ERROR_BUFFER as c_int);
     NonNull::new(ptr).ok_or_else(|| {
         let message = CStr::from_ptr(err.as_ptr()).to_string_lossy().trim().to_string();
-        SimError::Load {
-            source_name: source_name.to_string(),
-            message: if message.is_empty() { "unknown error".into() } else { message },
-        }
+        SimError::Load { source_name: source_name.to_string(), message: if message.is_empty() { "unknown error".into() } else { message } }
     })
 }
 

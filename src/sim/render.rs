@@ -169,25 +169,10 @@ impl Renderer {
             if OSMesaMakeCurrent(self.gl.as_ptr(), self._gl_buffer.as_ptr() as *mut c_void, GL_UNSIGNED_BYTE, DUMMY_BUFFER_SIDE as c_int, DUMMY_BUFFER_SIDE as c_int) == 0 {
                 return Err(RenderError::MakeCurrent);
             }
-            ffi::mjv_updateScene(
-                model.as_ptr(),
-                self.data.as_mut_ptr(),
-                &*self.option,
-                std::ptr::null(),
-                &mut cam,
-                ffi::mjtCatBit_::mjCAT_ALL as c_int,
-                &mut *self.scene,
-            );
+            ffi::mjv_updateScene(model.as_ptr(), self.data.as_mut_ptr(), &*self.option, std::ptr::null(), &mut cam, ffi::mjtCatBit_::mjCAT_ALL as c_int, &mut *self.scene);
             ffi::mjr_render(viewport, &mut *self.scene, &*self.context);
             if let Some(text) = &text {
-                ffi::mjr_overlay(
-                    ffi::mjtFont_::mjFONT_NORMAL as c_int,
-                    ffi::mjtGridPos_::mjGRID_TOPLEFT as c_int,
-                    viewport,
-                    text.as_ptr(),
-                    std::ptr::null(),
-                    &*self.context,
-                );
+                ffi::mjr_overlay(ffi::mjtFont_::mjFONT_NORMAL as c_int, ffi::mjtGridPos_::mjGRID_TOPLEFT as c_int, viewport, text.as_ptr(), std::ptr::null(), &*self.context);
             }
             ffi::mjr_readPixels(rgb.as_mut_ptr(), std::ptr::null_mut(), viewport, &*self.context);
         }

@@ -91,7 +91,10 @@ pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn
     let mut m = Manifest {
         tempdata_version: env!("CARGO_PKG_VERSION").into(),
         git_commit: manifest::GIT_COMMIT.into(),
-        mujoco_version: { let v = crate::sim::mujoco_version(); format!("{}.{}.{}", v / 100, v / 10 % 10, v % 10) },
+        mujoco_version: {
+            let v = crate::sim::mujoco_version();
+            format!("{}.{}.{}", v / 100, v / 10 % 10, v % 10)
+        },
         host: manifest::host_name(),
         cpu: CpuInfo::detect(),
         threads,
@@ -116,7 +119,10 @@ pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn
     };
     if let Some(p) = &previous {
         if p.dataset.sha256 != m.dataset.sha256 {
-            return Err(TrainError::Resume { path: manifest_path(&run.dir), why: format!("the dataset {} changed since this run started (SHA-256 {} then, {} now)", m.dataset.path, p.dataset.sha256, m.dataset.sha256) });
+            return Err(TrainError::Resume {
+                path: manifest_path(&run.dir),
+                why: format!("the dataset {} changed since this run started (SHA-256 {} then, {} now)", m.dataset.path, p.dataset.sha256, m.dataset.sha256),
+            });
         }
     }
     write_manifest(&run.dir, &m)?;

@@ -142,11 +142,23 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
     if let Some(side) = factory.spec().pixels {
         match dataset.frames.as_ref().map(|f| (f.pixels.height, f.pixels.width)) {
             None => {
-                let what = format!("the file has no {:?} images, and {} observes {side}x{side} renders: add them with `tempdata dataset render {} --env {} --out FILE`", crate::data::PIXELS_KEY, factory.spec().name, path.display(), factory.spec().name);
+                let what = format!(
+                    "the file has no {:?} images, and {} observes {side}x{side} renders: add them with `tempdata dataset render {} --env {} --out FILE`",
+                    crate::data::PIXELS_KEY,
+                    factory.spec().name,
+                    path.display(),
+                    factory.spec().name
+                );
                 return Err(DataError::EnvMismatch { path: path.to_path_buf(), env: factory.spec().name.clone(), what }.into());
             }
             Some((h, w)) if (h, w) != (side, side) => {
-                return Err(DataError::Shape { path: path.to_path_buf(), key: crate::data::PIXELS_KEY.into(), shape: vec![h, w, 3], expected: format!("{side}x{side}x3 images for {}", factory.spec().name) }.into())
+                return Err(DataError::Shape {
+                    path: path.to_path_buf(),
+                    key: crate::data::PIXELS_KEY.into(),
+                    shape: vec![h, w, 3],
+                    expected: format!("{side}x{side}x3 images for {}", factory.spec().name),
+                }
+                .into())
             }
             Some(_) => {}
         }
@@ -168,7 +180,15 @@ pub fn evaluate_agent(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32]
 }
 
 /// [`evaluate_agent`], also recording the states of the first `record` episodes (for videos).
-pub fn evaluate_agent_recorded(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64, record: usize, goal: Option<[f64; 2]>) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
+pub fn evaluate_agent_recorded(
+    agent: &dyn Agent,
+    factory: &EnvFactory,
+    reference: &[f32],
+    episodes: usize,
+    seed: u64,
+    record: usize,
+    goal: Option<[f64; 2]>,
+) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
     let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
     Ok(eval::evaluate_recorded(factory, &mut policy, Some(reference), episodes, seed, record, goal)?)
 }
@@ -381,11 +401,7 @@ impl MetricsLog {
     }
 
     fn write_eval(&mut self, step: u64, e: &EvalSummary) -> Result<(), TrainError> {
-        let mut m = vec![
-            ("eval/success_rate".to_string(), e.success_rate),
-            ("eval/stderr".to_string(), e.stderr),
-            ("eval/mean_final_distance".to_string(), e.mean_final_distance),
-        ];
+        let mut m = vec![("eval/success_rate".to_string(), e.success_rate), ("eval/stderr".to_string(), e.stderr), ("eval/mean_final_distance".to_string(), e.mean_final_distance)];
         if let Some(s) = e.mean_subtasks {
             m.push(("eval/mean_subtasks".to_string(), s));
         }

@@ -112,7 +112,9 @@ impl RolloutBuffer {
     pub fn save(&self, path: &Path, device: &Device) -> candle_core::Result<()> {
         let f32s = |m: &Matrix| Tensor::from_slice(&m.data, m.data.len(), device);
         let map: HashMap<String, Tensor> = match self {
-            RolloutBuffer::States(b) => [("observations", f32s(&b.observations)?), ("actions", f32s(&b.actions)?), ("next_observations", f32s(&b.next_observations)?)].into_iter().map(|(k, t)| (k.to_string(), t)).collect(),
+            RolloutBuffer::States(b) => {
+                [("observations", f32s(&b.observations)?), ("actions", f32s(&b.actions)?), ("next_observations", f32s(&b.next_observations)?)].into_iter().map(|(k, t)| (k.to_string(), t)).collect()
+            }
             RolloutBuffer::Images { frames, actions } => [
                 ("pixels", Tensor::from_slice(&frames.pixels.data, frames.pixels.data.len(), device)?),
                 ("obs_rows", Tensor::from_slice(&frames.obs_rows, frames.obs_rows.len(), device)?),

@@ -27,7 +27,14 @@ pub struct Batch {
 /// Phase 1 (`repr_update`): the expectile double-V loss toward the shortest-path distance, plus
 /// the transition-level term keeping consecutive latents within d0. `success` is 1 where the goal
 /// `g` is the state itself.
-pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, (s, s2, g): (&Tensor, &Tensor, &Tensor), success: &[f32], dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+pub fn repr_loss(
+    nets: &Networks,
+    target: &HashMap<String, Tensor>,
+    cfg: &TempdataConfig,
+    (s, s2, g): (&Tensor, &Tensor, &Tensor),
+    success: &[f32],
+    dev: &Device,
+) -> candle_core::Result<(Tensor, Metrics)> {
     let success = Tensor::from_slice(success, success.len(), dev)?;
     let mask = success.affine(-1.0, 1.0)?;
     let reward = success.affine(1.0, -1.0)?;
@@ -36,9 +43,7 @@ pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Tempda
     let bsz = s.dim(0)?;
     // One forward per network over the stacked rows [s; s′; g] (bigger matmuls, fewer ops).
     let stacked = Tensor::cat(&[s, s2, g], 0)?;
-    let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-        Ok((t.narrow(0, 0, bsz)?, t.narrow(0, bsz, bsz)?, t.narrow(0, 2 * bsz, bsz)?))
-    };
+    let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> { Ok((t.narrow(0, 0, bsz)?, t.narrow(0, bsz, bsz)?, t.narrow(0, 2 * bsz, bsz)?)) };
     // Target values: the target copy holds detached tensors, so nothing here carries gradient.
     let mut tn = Vec::new();
     let mut tc = Vec::new();
@@ -72,12 +77,8 @@ pub fn repr_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Tempda
         SmoothingForm::BatchFrobenius => ((diff.sqr()?.sum_all()? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?,
     };
     let loss = (&value_loss + (&smoothing * cfg.smoothing_coef)?)?;
-    let metrics = vec![
-        ("repr/value_loss".into(), scalar(&value_loss)?),
-        ("repr/smoothing".into(), scalar(&smoothing)?),
-        ("repr/v_mean".into(), v_mean),
-        ("repr/adv_mean".into(), scalar(&adv.mean_all()?)?),
-    ];
+    let metrics =
+        vec![("repr/value_loss".into(), scalar(&value_loss)?), ("repr/smoothing".into(), scalar(&smoothing)?), ("repr/v_mean".into(), v_mean), ("repr/adv_mean".into(), scalar(&adv.mean_all()?)?)];
     Ok((loss, metrics))
 }
 
@@ -101,12 +102,8 @@ pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Batch) -> candle_co
     let rms = |t: Tensor| -> candle_core::Result<f64> { Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt()) };
     let next_error = rms((&predicted - &next_target)?)?;
     let step_size = rms((&next_target - &recon_target)?)?;
-    let metrics = vec![
-        ("model/decoder_mse".into(), scalar(&decoder_loss)?),
-        ("model/dynamics_nll".into(), scalar(&nll)?),
-        ("model/next_state_rmse".into(), next_error),
-        ("model/step_rms".into(), step_size),
-    ];
+    let metrics =
+        vec![("model/decoder_mse".into(), scalar(&decoder_loss)?), ("model/dynamics_nll".into(), scalar(&nll)?), ("model/next_state_rmse".into(), next_error), ("model/step_rms".into(), step_size)];
     Ok((loss, metrics))
 }
 

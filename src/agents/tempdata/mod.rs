@@ -311,9 +311,7 @@ impl Agent for TempData {
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
-        let members = (0..2)
-            .map(|i| (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?.sqr()?.sum(D::Minus1)?.sqrt())
-            .collect::<candle_core::Result<Vec<_>>>()?;
+        let members = (0..2).map(|i| (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?.sqr()?.sum(D::Minus1)?.sqrt()).collect::<candle_core::Result<Vec<_>>>()?;
         Ok(Some(Tensor::stack(&members, 0)?.mean(0)?.to_vec1::<f32>()?))
     }
 
