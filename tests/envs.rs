@@ -1,5 +1,5 @@
 //! Every environment's dimensions, bounds, start, goal, success rule and episode handling,
-//! checked against the D4RL facts in shared/spec/benchmarks.md.
+//! checked against the D4RL sources' facts (`d4rl/locomotion`, `d4rl/pointmaze`).
 
 use tempdata::envs::{self, Env, EnvError, EnvFactory, EnvId};
 

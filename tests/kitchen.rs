@@ -1,5 +1,5 @@
 //! The kitchen model and environment: D4RL's qpos layout, the measured reset geometry
-//! (benchmarks.md §7), a scene that rests, and D4RL's step, noise and reward semantics.
+//! (D4RL's kitchen XML), a scene that rests, and D4RL's step, noise and reward semantics.
 
 use tempdata::envs::kitchen::{self, Element, Kitchen, KitchenVariant, EPISODE_STEPS, INIT_QPOS, NQ, QPOS_JOINTS};
 use tempdata::sim::Data;
@@ -32,7 +32,7 @@ fn qpos_layout_is_d4rls() {
 }
 
 /// Every subtask's contact point where the original model has it (measured in MuJoCo on the
-/// D4RL XML; benchmarks.md §7.4-7.5), so a policy or script aims at the same places.
+/// D4RL XML), so a policy or script aims at the same places.
 #[test]
 fn reset_geometry_matches_the_measured_sites() {
     let d = at_reset();

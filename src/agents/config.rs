@@ -106,7 +106,7 @@ pub enum SmoothingForm {
 }
 
 /// TempDATA knobs. Defaults are the correct reading of the paper; each `reference_*` switch
-/// reproduces one quirk of the released code (algorithm.md Flags).
+/// reproduces one quirk of the released code (docs/configuration.md lists them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TempdataConfig {
@@ -501,7 +501,7 @@ mod tests {
         assert!(c.apply_overrides(&["steps=many".into()]).is_err());
     }
 
-    /// HIQL's GC-IQL values per family (algorithm.md): kitchen 0.7 / β 1 at every preset size,
+    /// HIQL's GC-IQL values per family (HIQL `README.md` run commands): kitchen 0.7 / β 1 at every preset size,
     /// antmaze-large 0.9 / β 3.
     #[test]
     fn presets_carry_each_familys_gciql_values() {

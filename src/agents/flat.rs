@@ -1,4 +1,4 @@
-//! The flat goal-conditioned baselines, as HIQL's code defines them (algorithm.md §8):
+//! The flat goal-conditioned baselines, as HIQL's code defines them (seohongpark/HIQL `src/agents/hiql.py`, `main.py`):
 //!
 //! - **GC-IQL**: a two-member goal-conditioned value V(s, g) (LayerNorm MLPs on concat(s, g))
 //!   trained with the expectile double-V loss and a target copy; an AWR actor π(a | s, g_a) with

@@ -1,4 +1,4 @@
-//! D4RL's AntMaze collection (`generate_ant_maze_datasets.py`, benchmarks.md §1.6): a waypoint
+//! D4RL's AntMaze collection (D4RL `scripts/generation/generate_ant_maze_datasets.py`): a waypoint
 //! planner over the maze's cell graph steers a low-level goal-reaching controller; Gaussian
 //! action noise 0.2; 1001-row episodes with a new start and target after each; rewards and
 //! terminals relabelled sparsely against the evaluation target.

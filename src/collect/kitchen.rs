@@ -3,7 +3,7 @@
 //! D4RL's kitchen data are teleoperated demonstrations of four subtasks in a row. Ours are the
 //! subtask scripts of [`super::kitchen_scripts`] chained, four subtasks each in one fixed order
 //! ([`DEMO_ORDER`]), with Gaussian noise on every action, so the two datasets have D4RL's
-//! structure (benchmarks.md §2.3):
+//! structure (D4RL `scripts/generation/generate_kitchen_datasets.py`):
 //! - `partial`: a share of the demonstrations performs exactly the four target subtasks; the
 //!   rest perform other four-subtask sets;
 //! - `mixed`: no demonstration performs all four target subtasks; every target subtask appears

@@ -1,5 +1,5 @@
 //! D4RL's maze2d dataset procedure (`scripts/generation/generate_maze2d_datasets.py`,
-//! benchmarks.md §3): one long run of the PD waypoint controller toward random targets, with
+//! D4RL `scripts/generation/generate_maze2d_datasets.py`): one long run of the PD waypoint controller toward random targets, with
 //! Gaussian action noise; the particle is never reset, a new target is drawn whenever the
 //! controller reports the target solved or `max_episode_steps` pass.
 //!

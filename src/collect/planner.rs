@@ -1,5 +1,5 @@
 //! D4RL maze2d's waypoint planner and PD controller (`d4rl/pointmaze/waypoint_controller.py`,
-//! benchmarks.md §3), rewritten from the description.
+//! D4RL `d4rl/pointmaze/waypoint_controller.py`), rewritten from the description.
 //!
 //! Planning runs Q-iteration on the maze grid (moves noop / up / down / left / right, each
 //! replaced by a random legal move with probability 0.2), rolls the greedy policy out to a

@@ -1,6 +1,6 @@
 //! The D4RL HDF5 format: read, validate, write.
 //!
-//! Layout (benchmarks.md §1.7): `observations (N, obs_dim)`, `actions (N, act_dim)`, `rewards (N,)`,
+//! Layout (D4RL's files, `d4rl/offline_env.py` `get_dataset`): `observations (N, obs_dim)`, `actions (N, act_dim)`, `rewards (N,)`,
 //! `terminals (N,)`, optional `timeouts (N,)`, optional `infos/goal (N, 2)`, `infos/qpos`,
 //! `infos/qvel`. Any other numeric dataset is carried along unchanged, so reading a file and
 //! writing it back loses nothing. Floats of any width are read as `f32`; flags may be stored as

@@ -1,6 +1,6 @@
 //! The in-memory transition dataset that agents sample from.
 //!
-//! Built from a D4RL file the way HIQL/HILP/TempDATA build theirs (benchmarks.md §1.7):
+//! Built from a D4RL file the way HIQL/HILP/TempDATA build theirs (HIQL `src/d4rl_utils.py`, `src/gc_dataset.py`):
 //! `d4rl.qlearning_dataset` pairs row i with row i + 1 and drops rows flagged `timeouts`, then a
 //! trajectory ends wherever the next transition does not start where this one ended
 //! (‖obs[i+1] − next_obs[i]‖ > 1e-6), and at the last transition. This one rule splits maze2d,

@@ -1,5 +1,5 @@
 //! Rendered observations of a dataset's transitions, and the random-crop augmentation of the
-//! pixel benchmarks (HILP/TempDATA `GCDataset`, algorithm.md §4 item 7).
+//! pixel benchmarks (HILP/TempDATA `GCDataset`).
 //!
 //! Images stay as the file's uint8 bytes, shared and never copied per transition: each
 //! transition stores the file rows of its observation and next observation. A batch is

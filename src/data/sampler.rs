@@ -1,5 +1,5 @@
 //! Goal-conditioned batches with hindsight relabelling (TempDATA/HIQL `GCDataset`,
-//! algorithm.md §4), and uniform transition batches for the rollout buffer.
+//! TempDATA `src/dataset_utils.py`), and uniform transition batches for the rollout buffer.
 //!
 //! For each sampled transition i the goal is, by the configured mix: i itself ("current"), a
 //! state of the same trajectory a geometric number of steps ahead ("future", capped at the

@@ -2,7 +2,7 @@
 //!
 //! Observation 29 = qpos (15) ++ qvel (14), x-y included, no goal appended (D4RL `eval=True`).
 //! Action 8 in [-1, 1], ctrl = 30·a. Maze cells are 4 m; the world origin is the reset cell.
-//! Facts: benchmarks.md §1.
+//! Facts: D4RL `d4rl/locomotion/` (`ant.py`, `maze_env.py`, `assets/ant.xml`).
 
 use std::fmt::Write as _;
 use std::sync::Arc;

@@ -4,7 +4,7 @@
 //! per env step). Action in [-1, 1]^9 is a joint-velocity command (2·a rad/s) turned into a
 //! position target from the last *observed* (noisy) robot qpos, as D4RL's `Robot_VelAct`.
 //! Observation 60 = noisy robot qpos (9) ++ noisy object qpos (21) ++ the task's goal vector (30).
-//! Facts: benchmarks.md §2 and §7.
+//! Facts: D4RL `d4rl/kitchen/` (`kitchen_multitask_v0.py`, the adept_envs Franka and kitchen XML).
 
 use std::sync::Arc;
 
@@ -222,7 +222,7 @@ pub enum KitchenVariant {
 pub const VISUAL_SIDE: usize = 64;
 
 /// The robot half of the state the pixel benchmark's goal image is rendered from: HILP's fixed
-/// example dataset state (benchmarks.md §2.4). Its object half is replaced by the task goal.
+/// example dataset state (HILP `src/d4rl_utils.py`). Its object half is replaced by the task goal.
 pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] = [-2.340_378, -1.305_392_4, 1.102_118, -1.861_301_9, 0.150_870_37, 1.768_780_9, 1.252_577_9, 0.029_698_312, 0.030_899_283];
 
 impl KitchenVariant {
@@ -244,7 +244,7 @@ impl KitchenVariant {
     }
 
     /// The pixel benchmark: the same task, episode and dataset layout, observed as 64×64×3
-    /// renders (benchmarks.md §2.4).
+    /// renders (HILP `dataset_render.py`).
     pub fn visual_spec(self) -> EnvSpec {
         EnvSpec { name: self.visual_name().into(), pixels: Some(VISUAL_SIDE), ..self.spec() }
     }

@@ -1,4 +1,4 @@
-//! The kitchen behind the [`Env`] trait, as HIQL/HILP/TempDATA see it (benchmarks.md §2.3):
+//! The kitchen behind the [`Env`] trait, as HIQL/HILP/TempDATA see it (D4RL `d4rl/kitchen/kitchen_envs.py`; HIQL `src/d4rl_utils.py`):
 //! observations cut to the 30 robot and object coordinates (the env's goal half is dropped), the
 //! goal observation = the dataset's first robot pose with the task's object goals, success = all
 //! four task elements done, and the count of elements done reported with every step.

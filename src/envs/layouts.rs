@@ -1,5 +1,5 @@
 //! The maze layouts of D4RL (maze2d and AntMaze) and of AntMaze-Ultra (TAP / HIQL), as grids.
-//! Source of every map: shared/spec/benchmarks.md §1.2 and §3.
+//! Source of every map: D4RL `d4rl/locomotion/maze_env.py` and `d4rl/pointmaze/maze_model.py`; the ultra maze from HIQL's `d4rl_ext`.
 
 use super::maze::{Cell, Grid};
 

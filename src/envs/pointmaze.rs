@@ -1,7 +1,7 @@
 //! `pointmaze-{umaze,medium,large}`: the D4RL maze2d point mass (`maze2d-*-v1`).
 //!
 //! A 0.1 m sphere on two slide joints, driven by two force motors (gear 100); observation
-//! (x, y, vx, vy) in qpos coordinates, action in [-1, 1]^2. Facts: benchmarks.md §3.
+//! (x, y, vx, vy) in qpos coordinates, action in [-1, 1]^2. Facts: D4RL `d4rl/pointmaze/maze_model.py`.
 
 use std::fmt::Write as _;
 use std::sync::Arc;

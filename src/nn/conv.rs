@@ -1,4 +1,4 @@
-//! Convolutional encoders for pixel observations (algorithm.md, pixel variant):
+//! Convolutional encoders for pixel observations (TempDATA `jaxrl_m/vision/VisualEncoders.py`; HILP's `impala_small`):
 //!
 //! - [`EncoderKind::Conv`], the reference `VisualEncoder`: /255, then Conv 32 → 64 → 128 (3×3,
 //!   stride 2, `SAME`, GELU after each), flatten, Dense 1024 with no activation. 64×64 becomes

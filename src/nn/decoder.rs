@@ -1,4 +1,4 @@
-//! The reference `VisualDecoder` (algorithm.md, pixel variant): a latent back to an image.
+//! The reference `VisualDecoder` (TempDATA `jaxrl_m/vision/VisualEncoders.py`): a latent back to an image.
 //!
 //! LN-MLP (hidden widths, final layer activated) → Dense to a (H/16)×(W/16)×128 grid → GELU →
 //! four transposed convolutions (128, 64, 32, 3 channels; 3×3, stride 2, GELU between) → tanh.

@@ -2,7 +2,7 @@
 //!
 //! candle's stock ops make this block slow on CPU: its GELU calls scalar libm `tanhf` per
 //! element, and the primitive-op LayerNorm builds a dozen graph nodes whose backward passes each
-//! allocate (engineering.md measured 20% of GEMM peak). Here the forward and backward of
+//! allocate (measured at 20% of GEMM peak on the development machine). Here the forward and backward of
 //! `y = LN(gelu(h + b))·scale + beta` (with the dense layer's bias b) are single passes over the rows, parallel across cores, with a
 //! branch-free rational tanh.
 //!

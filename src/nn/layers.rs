@@ -2,7 +2,7 @@
 //! and LayerNorm MLPs (Dense → GELU → LayerNorm; values, critics, phi, decoder).
 //!
 //! LayerNorm is written from differentiable primitives: candle's own `layer_norm` has no
-//! backward pass, which would silently stop every gradient below it (engineering.md).
+//! backward pass, which would silently stop every gradient below it (candle-nn 0.11 `ops::layer_norm`).
 
 use std::collections::HashMap;
 

@@ -47,7 +47,7 @@ pub fn camera_for(env: &dyn Env, view: View) -> Camera {
     }
 }
 
-/// D4RL's kitchen `render('rgb_array')` pose (benchmarks.md §2.4).
+/// D4RL's kitchen `render('rgb_array')` pose (HILP `dataset_render.py`).
 pub const KITCHEN_OVERVIEW: Camera = Camera::Free { lookat: [-0.2, 0.5, 2.0], distance: 2.2, azimuth: 70.0, elevation: -35.0 };
 /// The pixel-kitchen observation camera of HILP/TempDATA's `dataset_render.py`.
 pub const KITCHEN_PIXEL_CAMERA: Camera = Camera::Free { lookat: [-0.3, 0.5, 2.0], distance: 1.86, azimuth: 90.0, elevation: -60.0 };

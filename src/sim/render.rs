@@ -128,7 +128,7 @@ impl Renderer {
             (scene, context, option)
         };
         // Shadows and reflections cost 10-40x on the software rasteriser and add nothing to a
-        // policy video (engineering.md).
+        // policy video (measured with `tempdata bench render`).
         scene.flags[ffi::mjtRndFlag_::mjRND_SHADOW as usize] = 0;
         scene.flags[ffi::mjtRndFlag_::mjRND_REFLECTION as usize] = 0;
         option.flags[ffi::mjtVisFlag_::mjVIS_STATIC as usize] = 1;

@@ -1,4 +1,4 @@
-//! TempDATA (algorithm.md §2–§7): a temporal-distance representation phi, a decoder h and a
+//! TempDATA (the paper; reference code DongsuLeeTech/TempDATA `src/agents/TempDATA.py`): a temporal-distance representation phi, a decoder h and a
 //! latent Gaussian dynamics model zeta, and a skill-conditioned IQL + AWR policy trained on the
 //! offline data augmented with model rollouts decoded back to states.
 //!

@@ -1,7 +1,7 @@
 //! TempDATA's networks and how each one reads its inputs.
 //!
 //! On state observations every network takes the concatenation of its inputs, as in the
-//! reference. On pixels (algorithm.md, pixel variant) phi, the skill value, each critic and the
+//! reference. On pixels (TempDATA `jaxrl_m/vision/VisualEncoders.py`) phi, the skill value, each critic and the
 //! actor have an encoder of their own in front, and the skill (and the critic's action) enter as
 //! extra image channels broadcast over the image (`unsqueeze_context`). The dynamics model works
 //! in latent space and has no encoder; the decoder draws images.

@@ -1,10 +1,10 @@
-//! Model rollouts (`sample_rollout`, algorithm.md §5): from dataset states, follow the skill
+//! Model rollouts (TempDATA `src/agents/TempDATA.py`, `sample_rollout`): from dataset states, follow the skill
 //! actor for `rollout_length` steps in latent space with the dynamics mean, decoding each latent
 //! back to a state. The latent chain is not re-encoded from decoded states.
 //!
 //! On pixels the decoder draws image / 255, so each decoded image is multiplied by 255 once and
 //! rounded to bytes. The reference multiplies by 255 on every step, the 0–255 start image
-//! included (algorithm.md §5 Flags); that is a bug, not a choice, and is not reproduced.
+//! included (`sample_rollout`); that is a bug, not a choice, and is not reproduced.
 
 use candle_core::{Tensor, D};
 use rand::Rng as _;
