@@ -1,5 +1,5 @@
 <!-- tempdata's AntMaze ant, written from the numbers of D4RL's locomotion/assets/ant.xml
-     (shared/spec/benchmarks.md §1.1). Maze walls are inserted at MAZE_WALLS from the layout grid. -->
+     (d4rl/locomotion/assets/ant.xml). Maze walls are inserted at MAZE_WALLS from the layout grid. -->
 <mujoco model="antmaze">
   <compiler angle="degree" coordinate="local" inertiafromgeom="true"/>
   <option timestep="0.02" integrator="RK4"/>

@@ -1,6 +1,6 @@
 <!--
   tempdata's Franka Kitchen: a 9-DoF Franka-like arm in front of the D4RL kitchen layout, built
-  from primitives only. Written from the published numbers in shared/spec/benchmarks.md §2.1 and §7
+  from primitives only. Written from the published numbers of D4RL's kitchen model (adept_envs franka and kitchen XML)
   (joint anchors, axes, ranges, damping, masses, actuator gains, collision boxes in world
   coordinates at reset); every static part is a world geom at its measured world position.
   qpos order (nq 30, nv 29): arm 0-6, fingers 7-8, knob/burner pairs 9-16, light switch 17-18,
