@@ -3,7 +3,24 @@
 use std::process::{Command, Output};
 
 fn tempdata(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).output().expect("run tempdata")
+    output(Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args))
+}
+
+/// Runs a command to its end with its output captured, spawned under [`hdf5_in_process`].
+fn output(cmd: &mut Command) -> Output {
+    let child = {
+        // Not while this process has an HDF5 file open without its close-on-exec mark yet.
+        let _g = hdf5_in_process();
+        cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect("start the command")
+    };
+    child.wait_with_output().expect("run the command")
+}
+
+/// Held while a test opens or writes an HDF5 file in this process, and while it spawns a child:
+/// a child spawned in between would inherit the open descriptor and HDF5's lock on the file.
+fn hdf5_in_process() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn stdout(o: &Output) -> String {
@@ -451,7 +468,7 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
     };
     let url = format!("file://{}", rep.join("index.html").display());
     let flags = ["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000", "--autoplay-policy=no-user-gesture-required"];
-    let o = Command::new(chromium).args(flags).args(["--enable-logging=stderr", "--v=0", "--dump-dom", &url]).output().unwrap();
+    let o = output(Command::new(chromium).args(flags).args(["--enable-logging=stderr", "--v=0", "--dump-dom", &url]));
     assert!(o.status.success(), "{}", stderr(&o));
     let console: Vec<String> = stderr(&o).lines().filter(|l| l.contains("CONSOLE")).map(String::from).collect();
     assert!(console.is_empty(), "console messages: {console:?}");
@@ -460,7 +477,7 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
     assert!(video[..video.find('>').unwrap()].contains("data-ready=\"1\""), "the video never reached HAVE_ENOUGH_DATA: {}", &video[..video.find('>').unwrap()]);
     assert!(dom.contains(&format!("{gcbc_mean:.1} ±")), "the table holds the report's gcbc mean {gcbc_mean:.1}");
     let shot = dir.path().join("page.png");
-    let o = Command::new(chromium).args(flags).args(["--window-size=1200,1600", &format!("--screenshot={}", shot.display()), &url]).output().unwrap();
+    let o = output(Command::new(chromium).args(flags).args(["--window-size=1200,1600", &format!("--screenshot={}", shot.display()), &url]));
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::read(&shot).unwrap().starts_with(b"\x89PNG"), "a screenshot was taken");
 }
@@ -576,7 +593,7 @@ fn damaged_copies_of_a_valid_file_never_crash_the_loader() {
                 Ok(())
             });
         }
-        let o = cmd.output().unwrap();
+        let o = output(&mut cmd);
         assert_eq!(o.status.signal(), None, "copy {i} killed by a signal: {}", stderr(&o));
         assert!(matches!(o.status.code(), Some(0) | Some(3)), "copy {i}: exit {:?}: {}", o.status.code(), stderr(&o));
         *outcomes.entry(o.status.code().unwrap()).or_insert(0) += 1;
@@ -606,10 +623,13 @@ fn exit_codes_follow_the_kind_of_failure() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("cannot write"), "{}", stderr(&o));
     // Values near f32::MAX make the losses overflow: the run says where it diverged.
-    let mut f = tempdata::data::D4rlFile::read(&data).unwrap();
-    f.observations.data.iter_mut().step_by(7).for_each(|v| *v = 3e38);
     let huge = dir.path().join("huge.hdf5");
-    f.write(&huge).unwrap();
+    {
+        let _g = hdf5_in_process();
+        let mut f = tempdata::data::D4rlFile::read(&data).unwrap();
+        f.observations.data.iter_mut().step_by(7).for_each(|v| *v = 3e38);
+        f.write(&huge).unwrap();
+    }
     let o = tempdata(&[
         "train",
         "--env",

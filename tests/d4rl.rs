@@ -29,6 +29,15 @@ fn sample(n: usize) -> D4rlFile {
 }
 
 /// Writes a file whose datasets are given by `build`, bypassing tempdata's writer.
+/// The tests of this file run one at a time. HDF5 opens files without `O_CLOEXEC`, and a child
+/// that a test spawns (h5dump, sleep) in the instant between another test's open and its
+/// close-on-exec mark inherits that descriptor and HDF5's lock with it. Serialising them takes
+/// 0.2 s.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn raw_file(dir: &Path, name: &str, build: impl FnOnce(&hdf5::File)) -> PathBuf {
     let path = dir.join(name);
     let f = hdf5::File::create(&path).unwrap();
@@ -57,6 +66,7 @@ fn valid(f: &hdf5::File, n: usize) {
 
 #[test]
 fn round_trip_keeps_every_key() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sub/dir/data.hdf5");
     let mut original = sample(50);
@@ -76,6 +86,7 @@ fn round_trip_keeps_every_key() {
 
 #[test]
 fn a_child_started_while_a_file_is_open_does_not_keep_it_locked() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("open.hdf5");
     let f = hdf5::File::create(&path).unwrap();
@@ -95,6 +106,7 @@ fn a_child_started_while_a_file_is_open_does_not_keep_it_locked() {
 
 #[test]
 fn float64_data_and_float_flags_are_accepted() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "f64.hdf5", |f| {
         f.new_dataset_builder().with_data(&Array2::<f64>::from_elem((6, 4), 0.25)).create("observations").unwrap();
@@ -116,6 +128,7 @@ fn read_err(path: &Path) -> DataError {
 
 #[test]
 fn missing_key_is_named() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "nokey.hdf5", |f| {
         put2(f, "observations", 5, 4, 0.0);
@@ -129,6 +142,7 @@ fn missing_key_is_named() {
 
 #[test]
 fn wrong_dtype_is_named() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "dtype.hdf5", |f| {
         put2(f, "observations", 3, 4, 0.0);
@@ -144,6 +158,7 @@ fn wrong_dtype_is_named() {
 
 #[test]
 fn bad_pixel_arrays_are_named() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let as_float = raw_file(dir.path(), "pxf.hdf5", |f| {
         valid(f, 3);
@@ -167,6 +182,7 @@ fn bad_pixel_arrays_are_named() {
 
 #[test]
 fn bad_shapes_and_lengths_are_named() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let flat = raw_file(dir.path(), "flat.hdf5", |f| {
         put1(f, "observations", 5);
@@ -197,6 +213,7 @@ fn bad_shapes_and_lengths_are_named() {
 
 #[test]
 fn non_finite_values_are_located() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "nan.hdf5", |f| {
         let mut obs = Array2::<f32>::zeros((5, 4));
@@ -220,6 +237,7 @@ fn non_finite_values_are_located() {
 
 #[test]
 fn empty_and_non_hdf5_files_are_explained() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let empty = raw_file(dir.path(), "empty.hdf5", |f| valid(f, 0));
     assert!(matches!(read_err(&empty), DataError::Empty { .. }));
@@ -242,6 +260,7 @@ fn empty_and_non_hdf5_files_are_explained() {
 
 #[test]
 fn env_mismatch_names_the_dimension() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("pm.hdf5");
     sample(20).write(&path).unwrap();
@@ -255,6 +274,7 @@ fn env_mismatch_names_the_dimension() {
 
 #[test]
 fn failed_write_leaves_no_file_behind() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let target = dir.path().join("taken");
     std::fs::create_dir(&target).unwrap();
@@ -274,6 +294,7 @@ fn failed_write_leaves_no_file_behind() {
 
 #[test]
 fn dataset_from_file_drops_timeout_rows() {
+    let _serial = serial();
     // 52 rows: timeouts on rows 6, 13, ..., 48, then two more transitions (49, 50).
     let f = sample(52);
     let d = Dataset::from_d4rl(&f);
@@ -290,6 +311,7 @@ fn dataset_from_file_drops_timeout_rows() {
 
 #[test]
 fn h5dump_reads_our_files() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dump.hdf5");
     sample(8).write(&path).unwrap();
@@ -306,6 +328,7 @@ fn h5dump_reads_our_files() {
 /// uncompressed or compressed; a hard-link cycle in the groups ends the key listing with an error.
 #[test]
 fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let huge = |name: &str, compressed: bool| {
         raw_file(dir.path(), name, |f| {
@@ -339,6 +362,7 @@ fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
 /// HDF5 half floats (which the bindings cannot read) are named as such, with the fix.
 #[test]
 fn float16_data_is_named_with_the_fix() {
+    let _serial = serial();
     use hdf5_sys::{h5d, h5p, h5s, h5t};
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "f16.hdf5", |f| {
