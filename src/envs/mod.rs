@@ -239,6 +239,8 @@ fn canonical_name(name: &str) -> String {
 
 /// The D4RL ids (and dataset file stems) of the benchmarks tempdata re-creates.
 fn is_d4rl_id(name: &str) -> bool {
+    // HILP's pixel Kitchen takes the state ids with a `visual-` prefix.
+    let name = name.strip_prefix("visual-").filter(|rest| rest.starts_with("kitchen-")).unwrap_or(name);
     // The version may be left out (`antmaze-umaze-diverse`); a given one must exist.
     let (stem, version) = match name.rsplit_once("-v") {
         Some((stem, v)) if v.chars().all(|c| c.is_ascii_digit()) && !v.is_empty() => (stem, Some(v)),
