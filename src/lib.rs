@@ -5,18 +5,25 @@
 //! [`collect`] (dataset generators) → [`nn`] / [`agents`] / [`train`] / [`eval`] (learning) →
 //! [`render`] (videos, pixel observations, figures) → [`sweep`] / [`report`] (seeds, budgets,
 //! statistics) → `cli` (the `tempdata` commands, in the binary).
+//!
+//! `unsafe` code is refused everywhere but in [`sim`] (the MuJoCo and OpenGL calls) and the SIMD
+//! dispatch of `nn::simd` (which allows it for the feature-enabled builds it generates).
+#![deny(unsafe_code)]
 
 pub mod agents;
+pub mod choice;
 pub mod collect;
 pub mod data;
 pub mod envs;
 pub mod eval;
 pub mod expert;
-pub mod leftovers;
+pub mod fsx;
 pub mod nn;
 pub mod render;
 pub mod report;
 pub mod rng;
+pub mod run;
+#[allow(unsafe_code)]
 pub mod sim;
 pub mod sweep;
 pub mod train;

@@ -1,4 +1,5 @@
 //! The `tempdata` command: parse arguments, run, turn errors into text and exit codes.
+#![deny(unsafe_code)]
 
 mod cli;
 
@@ -31,9 +32,16 @@ fn main() -> ExitCode {
             ExitCode::from(cli::exit_code(&err) as u8)
         }
         Err(payload) => match panic_text(payload.as_ref()) {
-            Some(t) if t.starts_with(STDOUT_FAILURE) && t.contains("Broken pipe") => ExitCode::SUCCESS,
+            Some(t) if t.starts_with(STDOUT_FAILURE) && t.contains("Broken pipe") => {
+                ExitCode::SUCCESS
+            }
             Some(t) if t.starts_with(STDOUT_FAILURE) => {
-                eprintln!("error: writing the output: {}", t.trim_start_matches(STDOUT_FAILURE).trim_start_matches(':').trim());
+                eprintln!(
+                    "error: writing the output: {}",
+                    t.trim_start_matches(STDOUT_FAILURE)
+                        .trim_start_matches(':')
+                        .trim()
+                );
                 ExitCode::from(tempdata::EXIT_FAILURE as u8)
             }
             _ => ExitCode::from(101),
@@ -42,5 +50,8 @@ fn main() -> ExitCode {
 }
 
 fn panic_text(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
-    payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied())
+    payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())
 }

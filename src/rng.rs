@@ -20,7 +20,9 @@ fn mix(mut z: u64) -> u64 {
 
 /// FNV-1a hash of a stream name (stable across Rust versions, unlike `DefaultHasher`).
 fn name_hash(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// The seed of stream `name` (optionally sub-indexed, e.g. per worker or per episode).
@@ -40,8 +42,14 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_independent() {
-        let a: Vec<u64> = (0..4).map(|_| 0).map(|_| stream(7, "env", 0).random()).collect();
-        assert!(a.windows(2).all(|w| w[0] == w[1]), "same seed and name must give the same numbers");
+        let a: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .map(|_| stream(7, "env", 0).random())
+            .collect();
+        assert!(
+            a.windows(2).all(|w| w[0] == w[1]),
+            "same seed and name must give the same numbers"
+        );
         let x: u64 = stream(7, "env", 0).random();
         let y: u64 = stream(7, "data", 0).random();
         let z: u64 = stream(7, "env", 1).random();

@@ -14,7 +14,11 @@ use tempdata::train::{self, RunDir, TrainOptions};
 
 fn dataset(dir: &Path) -> String {
     let path = dir.join("pm.hdf5");
-    let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 6_000, 4), &|_| {}).unwrap();
+    let (file, _) = collect_maze2d(
+        &Maze2dConfig::new(PointMazeVariant::UMaze, 6_000, 4),
+        &|_| {},
+    )
+    .unwrap();
     file.write(&path).unwrap();
     path.display().to_string()
 }
@@ -37,15 +41,36 @@ fn tiny(agent: AgentKind, data: &str) -> TrainConfig {
     c
 }
 
-fn run(dir: &Path, cfg: &TrainConfig, resume: bool, stop_after: Option<u64>) -> Box<dyn agents::Agent> {
+fn run(
+    dir: &Path,
+    cfg: &TrainConfig,
+    resume: bool,
+    stop_after: Option<u64>,
+) -> Box<dyn agents::Agent> {
     let mut quiet = |_: train::Progress<'_>| {};
-    let opts = TrainOptions { device: Device::Cpu, resume, stop_after, skip_final_eval: true, progress: &mut quiet };
-    train::train(&RunDir(dir.to_path_buf()), cfg, opts).unwrap().agent
+    let opts = TrainOptions {
+        device: Device::Cpu,
+        resume,
+        stop_after,
+        skip_final_eval: true,
+        progress: &mut quiet,
+    };
+    train::train(&RunDir(dir.to_path_buf()), cfg, opts)
+        .unwrap()
+        .agent
 }
 
 fn probe(agent: &dyn agents::Agent) -> Matrix {
-    let obs = Matrix::new(3, 4, vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0, 2.0, 1.0, -1.0, 0.5]);
-    let goals = Matrix::new(3, 4, vec![1.0, 1.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0]);
+    let obs = Matrix::new(
+        3,
+        4,
+        vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0, 2.0, 1.0, -1.0, 0.5],
+    );
+    let goals = Matrix::new(
+        3,
+        4,
+        vec![1.0, 1.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0],
+    );
     agent.act(&obs, &goals).unwrap()
 }
 
@@ -59,11 +84,21 @@ fn save_load_gives_identical_actions() {
         let trained = run(&out, &cfg, false, None);
         let (_, loaded, _, step) = train::load_run(&RunDir(out.clone()), &Device::Cpu).unwrap();
         assert_eq!(step, trained.total_steps());
-        assert_eq!(probe(trained.as_ref()), probe(loaded.as_ref()), "{}", kind.name());
+        assert_eq!(
+            probe(trained.as_ref()),
+            probe(loaded.as_ref()),
+            "{}",
+            kind.name()
+        );
         assert!(probe(loaded.as_ref()).data.iter().all(|a| a.abs() <= 1.0));
         // A fresh agent acts differently: training changed the weights.
         let fresh = agents::build(&cfg, loaded_dataset(&data), &Device::Cpu).unwrap();
-        assert_ne!(probe(fresh.as_ref()), probe(loaded.as_ref()), "{}", kind.name());
+        assert_ne!(
+            probe(fresh.as_ref()),
+            probe(loaded.as_ref()),
+            "{}",
+            kind.name()
+        );
     }
 }
 
@@ -76,7 +111,10 @@ fn loaded_dataset(path: &str) -> Arc<tempdata::data::Dataset> {
 fn resumed_runs_end_identical_to_uninterrupted_ones() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset(dir.path());
-    for (kind, stops) in [(AgentKind::Tempdata, vec![12, 60]), (AgentKind::Gciql, vec![17])] {
+    for (kind, stops) in [
+        (AgentKind::Tempdata, vec![12, 60]),
+        (AgentKind::Gciql, vec![17]),
+    ] {
         let cfg = tiny(kind, &data);
         let whole = dir.path().join(format!("{}-whole", kind.name()));
         let reference = probe(run(&whole, &cfg, false, None).as_ref());
@@ -89,9 +127,20 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         let resumed = run(&split, &cfg, true, None);
         assert_eq!(probe(resumed.as_ref()), reference, "{}", kind.name());
         let bytes = |d: &Path| std::fs::read(d.join("checkpoint/params.safetensors")).unwrap();
-        assert_eq!(bytes(&split), bytes(&whole), "{}: final weights differ", kind.name());
+        assert_eq!(
+            bytes(&split),
+            bytes(&whole),
+            "{}: final weights differ",
+            kind.name()
+        );
         // The metrics of the resumed run are those of the uninterrupted one (wall time aside).
-        let strip = |d: &Path| -> Vec<String> { std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(String::from).collect() };
+        let strip = |d: &Path| -> Vec<String> {
+            std::fs::read_to_string(d.join("metrics.csv"))
+                .unwrap()
+                .lines()
+                .map(String::from)
+                .collect()
+        };
         assert_eq!(strip(&split), strip(&whole), "{}", kind.name());
     }
 }
@@ -144,7 +193,11 @@ fn reference_quirk_switches_run_and_change_results() {
         let text = std::fs::read_to_string(out.join("config.toml")).unwrap();
         let (key, value) = q.split_once('=').unwrap();
         let key = key.rsplit('.').next().unwrap();
-        assert!(text.lines().any(|l| l.starts_with(key) && l.contains(value.trim_matches('"'))), "{q} not in config.toml");
+        assert!(
+            text.lines()
+                .any(|l| l.starts_with(key) && l.contains(value.trim_matches('"'))),
+            "{q} not in config.toml"
+        );
     }
 }
 
@@ -161,11 +214,17 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
         for dims in [0, 2] {
             let mut cfg = tiny(kind, &data);
             cfg.gciql.goal_dims = dims;
-            let agent = run(&dir.path().join(format!("{}-{dims}", kind.name())), &cfg, false, None);
+            let agent = run(
+                &dir.path().join(format!("{}-{dims}", kind.name())),
+                &cfg,
+                false,
+                None,
+            );
             let same = agent.act(&obs, &still).unwrap() == agent.act(&obs, &moving).unwrap();
             assert_eq!(same, dims == 2, "{} goal_dims {dims}", kind.name());
             if kind == AgentKind::Gciql {
-                let same_v = agent.distance(&obs, &still).unwrap() == agent.distance(&obs, &moving).unwrap();
+                let same_v =
+                    agent.distance(&obs, &still).unwrap() == agent.distance(&obs, &moving).unwrap();
                 assert_eq!(same_v, dims == 2, "value, goal_dims {dims}");
             }
         }
@@ -173,7 +232,19 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
     let mut cfg = tiny(AgentKind::Gcbc, &data);
     cfg.gciql.goal_dims = 5;
     let mut quiet = |_: train::Progress<'_>| {};
-    let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
-    let err = train::train(&RunDir(dir.path().join("bad")), &cfg, opts).err().expect("5 goal columns of 4").to_string();
-    assert!(err.contains("goal_dims = 5") && err.contains("4 columns"), "{err}");
+    let opts = TrainOptions {
+        device: Device::Cpu,
+        resume: false,
+        stop_after: None,
+        skip_final_eval: true,
+        progress: &mut quiet,
+    };
+    let err = train::train(&RunDir(dir.path().join("bad")), &cfg, opts)
+        .err()
+        .expect("5 goal columns of 4")
+        .to_string();
+    assert!(
+        err.contains("goal_dims = 5") && err.contains("4 columns"),
+        "{err}"
+    );
 }

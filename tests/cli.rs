@@ -11,7 +11,10 @@ fn output(cmd: &mut Command) -> Output {
     let child = {
         // Not while this process has an HDF5 file open without its close-on-exec mark yet.
         let _g = hdf5_in_process();
-        cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect("start the command")
+        cmd.stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start the command")
     };
     child.wait_with_output().expect("run the command")
 }
@@ -34,7 +37,15 @@ fn stderr(o: &Output) -> String {
 fn envs_lists_every_environment() {
     let o = tempdata(&["envs"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for name in ["pointmaze-umaze", "pointmaze-large", "antmaze-umaze", "antmaze-ultra", "kitchen-partial", "kitchen-mixed", "visual-kitchen-mixed"] {
+    for name in [
+        "pointmaze-umaze",
+        "pointmaze-large",
+        "antmaze-umaze",
+        "antmaze-ultra",
+        "kitchen-partial",
+        "kitchen-mixed",
+        "visual-kitchen-mixed",
+    ] {
         assert!(stdout(&o).contains(name), "{name} missing:\n{}", stdout(&o));
     }
     let o = tempdata(&["envs", "--json"]);
@@ -43,9 +54,15 @@ fn envs_lists_every_environment() {
     assert_eq!(rows[3]["name"], "antmaze-umaze");
     assert_eq!(rows[3]["obs_dim"], 29);
     assert_eq!(rows[8]["name"], "kitchen-mixed");
-    assert_eq!((rows[8]["obs_dim"].as_u64(), rows[8]["maze_cells"].as_str()), (Some(30), Some("-")));
+    assert_eq!(
+        (rows[8]["obs_dim"].as_u64(), rows[8]["maze_cells"].as_str()),
+        (Some(30), Some("-"))
+    );
     assert!(rows[8]["pixels"].is_null());
-    assert_eq!((rows[10]["name"].as_str(), rows[10]["pixels"].as_u64()), (Some("visual-kitchen-mixed"), Some(64)));
+    assert_eq!(
+        (rows[10]["name"].as_str(), rows[10]["pixels"].as_u64()),
+        (Some("visual-kitchen-mixed"), Some(64))
+    );
 }
 
 #[test]
@@ -53,7 +70,17 @@ fn collect_then_info_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("pm.hdf5");
     let f = file.to_str().unwrap();
-    let o = tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "5000", "--seed", "2", "--out", f]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "5000",
+        "--seed",
+        "2",
+        "--out",
+        f,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("wrote 5000 rows"), "{}", stderr(&o));
     assert!(stdout(&o).is_empty(), "collect keeps stdout clean");
@@ -71,7 +98,11 @@ fn collect_then_info_round_trip() {
     // The same file checked against the ant is bad input: exit code 3, reason on stderr.
     let o = tempdata(&["dataset", "info", f, "--env", "antmaze-umaze"]);
     assert_eq!(o.status.code(), Some(3));
-    assert!(stderr(&o).contains("observations have 4 columns"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("observations have 4 columns"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -81,23 +112,67 @@ fn bad_input_gets_a_clear_error_and_exit_code() {
     std::fs::write(&junk, "not hdf5").unwrap();
     let o = tempdata(&["dataset", "info", junk.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(3));
-    assert!(stderr(&o).contains("junk.hdf5") && stderr(&o).contains("not an HDF5 file"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("junk.hdf5") && stderr(&o).contains("not an HDF5 file"),
+        "{}",
+        stderr(&o)
+    );
 
-    let o = tempdata(&["collect", "--env", "pointmaze-huge", "--steps", "10", "--out", "x.hdf5"]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-huge",
+        "--steps",
+        "10",
+        "--out",
+        "x.hdf5",
+    ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("pointmaze-huge") && stderr(&o).contains("pointmaze-umaze"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("pointmaze-huge") && stderr(&o).contains("pointmaze-umaze"),
+        "{}",
+        stderr(&o)
+    );
 
     let out = dir.path().join("ant.hdf5");
-    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--controller", "no/such/actor.safetensors", "--out", out.to_str().unwrap()]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "antmaze-umaze",
+        "--controller",
+        "no/such/actor.safetensors",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("no/such/actor.safetensors") && stderr(&o).contains("expert train"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no/such/actor.safetensors") && stderr(&o).contains("expert train"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!out.exists());
 
     // With the committed controller, one AntMaze episode: 1001 rows and a coverage image.
-    let o = tempdata(&["collect", "--env", "antmaze-umaze", "--trajectories", "1", "--seed", "2", "--out", out.to_str().unwrap()]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "antmaze-umaze",
+        "--trajectories",
+        "1",
+        "--seed",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("wrote 1001 rows (1 episodes)"), "{}", stderr(&o));
-    assert!(std::fs::read(out.with_extension("coverage.png")).unwrap().starts_with(b"\x89PNG"));
+    assert!(
+        stderr(&o).contains("wrote 1001 rows (1 episodes)"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(std::fs::read(out.with_extension("coverage.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
 
     let o = tempdata(&["collect", "--env", "pointmaze-umaze"]);
     assert_eq!(o.status.code(), Some(2), "missing --out is a usage error");
@@ -111,23 +186,82 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     let data = dir.path().join("pm.hdf5");
     let run = dir.path().join("run");
     let (d, rs) = (data.to_str().unwrap(), run.to_str().unwrap());
-    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--preset", "quick", "--set", "steps=200", "--set", "eval_episodes=2", "--out", rs]);
+    assert!(tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "3000",
+        "--out",
+        d
+    ])
+    .status
+    .success());
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--agent",
+        "gcbc",
+        "--preset",
+        "quick",
+        "--set",
+        "steps=200",
+        "--set",
+        "eval_episodes=2",
+        "--out",
+        rs,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // The same --out again would delete the run: refused unless --force, nothing touched.
     let ckpt = std::fs::read(run.join("checkpoint/params.safetensors")).unwrap();
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--set", "steps=20", "--out", rs]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--agent",
+        "gcbc",
+        "--set",
+        "steps=20",
+        "--out",
+        rs,
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("already holds a run") && stderr(&o).contains("--force"), "{}", stderr(&o));
-    assert_eq!(std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(), ckpt);
+    assert!(
+        stderr(&o).contains("already holds a run") && stderr(&o).contains("--force"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(),
+        ckpt
+    );
     // Resuming the finished run does nothing and says so.
     let o = tempdata(&["train", "--resume", rs]);
-    assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    assert!(
+        o.status.success() && stderr(&o).contains("nothing to do"),
+        "{}",
+        stderr(&o)
+    );
     // Settings that a resume or a --set cannot apply are refused by name, not ignored.
     let o = tempdata(&["train", "--resume", rs, "--set", "steps=400"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--set cannot apply"), "{}", stderr(&o));
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--set", "env=antmaze-umaze", "--out", dir.path().join("r3").to_str().unwrap()]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--set",
+        "env=antmaze-umaze",
+        "--out",
+        dir.path().join("r3").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("env is set by --env"), "{}", stderr(&o));
     // Killed between a checkpoint write's two renames, with a dead writer's temporaries left:
@@ -136,39 +270,133 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     std::fs::create_dir_all(run.join(".checkpoint.tmp-999999999")).unwrap();
     std::fs::write(run.join("eval.tmp-999999999"), b"{").unwrap();
     let o = tempdata(&["train", "--resume", rs]);
-    assert!(o.status.success() && stderr(&o).contains("nothing to do"), "{}", stderr(&o));
-    assert_eq!(std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(), ckpt);
-    assert!(!run.join("checkpoint.old").exists() && !run.join(".checkpoint.tmp-999999999").exists() && !run.join("eval.tmp-999999999").exists());
-    let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--json"]);
+    assert!(
+        o.status.success() && stderr(&o).contains("nothing to do"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read(run.join("checkpoint/params.safetensors")).unwrap(),
+        ckpt
+    );
+    assert!(
+        !run.join("checkpoint.old").exists()
+            && !run.join(".checkpoint.tmp-999999999").exists()
+            && !run.join("eval.tmp-999999999").exists()
+    );
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let trained = std::fs::read_to_string(run.join("eval.json")).unwrap();
     let t: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    let o = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--untrained", "--json"]);
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--untrained",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let u: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!((&u["episodes"], &u["seed"]), (&t["episodes"], &t["seed"]));
-    assert_ne!(u["final_distances"], t["final_distances"], "200 updates must change where the episodes end");
-    assert_eq!(std::fs::read_to_string(run.join("eval.json")).unwrap(), trained, "an untrained evaluation is not the run's result");
-    let again = tempdata(&["eval", "--run", rs, "--episodes", "2", "--seed", "3", "--untrained", "--json"]);
-    assert_eq!(stdout(&again), stdout(&o), "the untrained agent is the run's seed, every time");
+    assert_ne!(
+        u["final_distances"], t["final_distances"],
+        "200 updates must change where the episodes end"
+    );
+    assert_eq!(
+        std::fs::read_to_string(run.join("eval.json")).unwrap(),
+        trained,
+        "an untrained evaluation is not the run's result"
+    );
+    let again = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--untrained",
+        "--json",
+    ]);
+    assert_eq!(
+        stdout(&again),
+        stdout(&o),
+        "the untrained agent is the run's seed, every time"
+    );
     // A smaller evaluation does not replace a bigger one unless asked; zero episodes is refused.
     let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--seed", "3"]);
-    assert!(o.status.success() && stderr(&o).contains("not saved"), "{}", stderr(&o));
-    assert_eq!(std::fs::read_to_string(run.join("eval.json")).unwrap(), trained);
-    assert!(tempdata(&["eval", "--run", rs, "--episodes", "1", "--seed", "3", "--replace"]).status.success());
-    assert!(std::fs::read_to_string(run.join("eval.json")).unwrap().contains("\"episodes\": 1"));
-    assert_eq!(tempdata(&["eval", "--run", rs, "--episodes", "0"]).status.code(), Some(2));
+    assert!(
+        o.status.success() && stderr(&o).contains("not saved"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read_to_string(run.join("eval.json")).unwrap(),
+        trained
+    );
+    assert!(tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "1",
+        "--seed",
+        "3",
+        "--replace"
+    ])
+    .status
+    .success());
+    assert!(std::fs::read_to_string(run.join("eval.json"))
+        .unwrap()
+        .contains("\"episodes\": 1"));
+    assert_eq!(
+        tempdata(&["eval", "--run", rs, "--episodes", "0"])
+            .status
+            .code(),
+        Some(2)
+    );
 }
 
 #[test]
 fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
-    let o = tempdata(&["bench", "encoder", "--batch", "2", "--batches", "1", "--json"]);
+    let o = tempdata(&[
+        "bench",
+        "encoder",
+        "--batch",
+        "2",
+        "--batches",
+        "1",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    let names: Vec<&str> = rows.as_array().unwrap().iter().map(|r| r["encoder"].as_str().unwrap()).collect();
+    let names: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["encoder"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["Conv", "ImpalaSmall", "Conv (candle conv2d)"]);
     for r in rows.as_array().unwrap() {
-        assert!(r["train_images_per_s"].as_f64().unwrap() > 0.0 && r["forward_images_per_s"].as_f64().unwrap() >= r["train_images_per_s"].as_f64().unwrap() * 0.5, "{r}");
+        assert!(
+            r["train_images_per_s"].as_f64().unwrap() > 0.0
+                && r["forward_images_per_s"].as_f64().unwrap()
+                    >= r["train_images_per_s"].as_f64().unwrap() * 0.5,
+            "{r}"
+        );
     }
 }
 
@@ -177,24 +405,57 @@ fn bench_encoder_reports_every_encoder_and_the_candle_reference() {
 #[test]
 fn bench_train_measures_pixel_updates_with_the_visual_settings() {
     let rows = |extra: &[&str]| -> Vec<serde_json::Value> {
-        let mut args = vec!["bench", "train", "--updates", "1", "--sizes", "quick", "--agents", "gcbc", "--json"];
+        let mut args = vec![
+            "bench",
+            "train",
+            "--updates",
+            "1",
+            "--sizes",
+            "quick",
+            "--agents",
+            "gcbc",
+            "--json",
+        ];
         args.extend_from_slice(extra);
         let o = tempdata(&args);
         assert!(o.status.success(), "{}", stderr(&o));
-        serde_json::from_str::<serde_json::Value>(&stdout(&o)).unwrap().as_array().unwrap().clone()
+        serde_json::from_str::<serde_json::Value>(&stdout(&o))
+            .unwrap()
+            .as_array()
+            .unwrap()
+            .clone()
     };
     let pixels = rows(&["--pixels"]);
     assert_eq!(pixels.len(), 1, "{pixels:?}");
     let r = &pixels[0];
-    assert_eq!((r["agent"].as_str(), r["encoder"].as_str(), r["batch"].as_u64()), (Some("gcbc"), Some("conv"), Some(256)), "{r}");
+    assert_eq!(
+        (
+            r["agent"].as_str(),
+            r["encoder"].as_str(),
+            r["batch"].as_u64()
+        ),
+        (Some("gcbc"), Some("conv"), Some(256)),
+        "{r}"
+    );
     assert!(r["updates_per_s"].as_f64().unwrap() > 0.0, "{r}");
     let state = rows(&[]);
     assert!(state[0]["encoder"].is_null(), "{:?}", state[0]);
-    assert!(state[0]["updates_per_s"].as_f64().unwrap() > r["updates_per_s"].as_f64().unwrap(), "a state update must be cheaper than a pixel one");
+    assert!(
+        state[0]["updates_per_s"].as_f64().unwrap() > r["updates_per_s"].as_f64().unwrap(),
+        "a state update must be cheaper than a pixel one"
+    );
 }
 #[test]
 fn bench_reports_both_loops() {
-    let o = tempdata(&["bench", "env", "--env", "pointmaze-umaze", "--seconds", "0.05", "--json"]);
+    let o = tempdata(&[
+        "bench",
+        "env",
+        "--env",
+        "pointmaze-umaze",
+        "--seconds",
+        "0.05",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     let r = &rows[0];
@@ -207,10 +468,30 @@ fn kitchen_collection_writes_a_demonstration_file() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("kitchen-partial.hdf5");
     let f = file.to_str().unwrap();
-    let o = tempdata(&["collect", "--env", "kitchen-partial-v0", "--demos", "0", "--out", f]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "kitchen-partial-v0",
+        "--demos",
+        "0",
+        "--out",
+        f,
+    ]);
     assert_eq!(o.status.code(), Some(2), "--demos 0 is bad usage");
     assert!(stderr(&o).contains("--demos"), "{}", stderr(&o));
-    let o = tempdata(&["collect", "--env", "kitchen-partial", "--demos", "1", "--seed", "1", "--action-noise", "0", "--out", f]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "kitchen-partial",
+        "--demos",
+        "1",
+        "--seed",
+        "1",
+        "--action-noise",
+        "0",
+        "--out",
+        f,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("(1 demonstrations)"), "{}", stderr(&o));
     let o = tempdata(&["dataset", "info", f, "--json"]);
@@ -223,34 +504,106 @@ fn kitchen_collection_writes_a_demonstration_file() {
     // The pixel dataset: the same rows, each rendered from its observation.
     let rendered = dir.path().join("visual.hdf5");
     let r = rendered.to_str().unwrap();
-    let o = tempdata(&["dataset", "render", f, "--env", "kitchen-partial", "--camera", "sideways", "--out", r]);
-    assert_eq!(o.status.code(), Some(2), "a bad camera is bad usage: {}", stderr(&o));
+    let o = tempdata(&[
+        "dataset",
+        "render",
+        f,
+        "--env",
+        "kitchen-partial",
+        "--camera",
+        "sideways",
+        "--out",
+        r,
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a bad camera is bad usage: {}",
+        stderr(&o)
+    );
     assert!(stderr(&o).contains("sideways"), "{}", stderr(&o));
     assert!(!rendered.exists(), "a refused render must not leave a file");
-    let o = tempdata(&["dataset", "render", f, "--env", "kitchen-partial", "--side", "16", "--out", r]);
+    let o = tempdata(&[
+        "dataset",
+        "render",
+        f,
+        "--env",
+        "kitchen-partial",
+        "--side",
+        "16",
+        "--out",
+        r,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = tempdata(&["dataset", "info", r, "--json"]);
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["pixels"], serde_json::json!([16, 16, 3]));
     assert_eq!(v["rows"], s["rows"]);
-    let px = tempdata::data::D4rlFile::read(&rendered).unwrap().pixels.unwrap();
+    let px = tempdata::data::D4rlFile::read(&rendered)
+        .unwrap()
+        .pixels
+        .unwrap();
     let (first, last) = (px.image(0), px.image(px.rows - 1));
     let changed = first.iter().zip(last).filter(|(a, b)| a != b).count();
-    assert!(changed > 10, "the first and last frames of a demonstration differ in only {changed} bytes");
+    assert!(
+        changed > 10,
+        "the first and last frames of a demonstration differ in only {changed} bytes"
+    );
 
     // A tiny run, evaluated toward one element's goal (not written to eval.json).
     let run = dir.path().join("run");
     let rs = run.to_str().unwrap();
-    let o = tempdata(&["train", "--env", "kitchen-partial", "--dataset", f, "--agent", "gcbc", "--preset", "quick", "--set", "steps=3", "--set", "eval_episodes=1", "--out", rs]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "kitchen-partial",
+        "--dataset",
+        f,
+        "--agent",
+        "gcbc",
+        "--preset",
+        "quick",
+        "--set",
+        "steps=3",
+        "--set",
+        "eval_episodes=1",
+        "--out",
+        rs,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     std::fs::remove_file(run.join("eval.json")).unwrap();
-    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--element", "light-switch", "--json"]);
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "1",
+        "--element",
+        "light-switch",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(e["subtasks"].as_array().map(|a| a.len()), Some(1));
-    assert!(!run.join("eval.json").exists(), "a single-element evaluation is not the run's result");
-    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--element", "light-switch", "--untrained"]);
-    assert!(o.status.success() && stdout(&o).contains("(gcbc untrained)"), "{}", stdout(&o));
+    assert!(
+        !run.join("eval.json").exists(),
+        "a single-element evaluation is not the run's result"
+    );
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "1",
+        "--element",
+        "light-switch",
+        "--untrained",
+    ]);
+    assert!(
+        o.status.success() && stdout(&o).contains("(gcbc untrained)"),
+        "{}",
+        stdout(&o)
+    );
     assert!(!run.join("eval.json").exists());
     let o = tempdata(&["eval", "--run", rs, "--element", "oven"]);
     assert_eq!(o.status.code(), Some(2));
@@ -264,7 +617,17 @@ fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("visual-kitchen-partial.hdf5");
     let f = file.to_str().unwrap();
-    let o = tempdata(&["collect", "--env", "visual-kitchen-partial", "--demos", "1", "--seed", "2", "--out", f]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "visual-kitchen-partial",
+        "--demos",
+        "1",
+        "--seed",
+        "2",
+        "--out",
+        f,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let run = dir.path().join("run");
     let rs = run.to_str().unwrap();
@@ -286,20 +649,58 @@ fn visual_kitchen_pipeline_runs_tempdata_on_pixels() {
         "--set",
         "eval_episodes=1",
     ];
-    let args = [&["train", "--env", "visual-kitchen-partial", "--dataset", f, "--agent", "tempdata", "--preset", "quick", "--out", rs][..], &tiny[..]].concat();
+    let args = [
+        &[
+            "train",
+            "--env",
+            "visual-kitchen-partial",
+            "--dataset",
+            f,
+            "--agent",
+            "tempdata",
+            "--preset",
+            "quick",
+            "--out",
+            rs,
+        ][..],
+        &tiny[..],
+    ]
+    .concat();
     let o = tempdata(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("encoder = \"conv\""), "{config}");
     let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    let buffer = metrics.lines().rfind(|l| l.contains("rollout/buffer_size")).unwrap();
-    assert!(buffer.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0, "no image rollouts were added: {buffer}");
-    let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
-    assert_eq!((e["env"].as_str(), e["mean_length"].as_f64()), (Some("visual-kitchen-partial"), Some(280.0)));
+    let buffer = metrics
+        .lines()
+        .rfind(|l| l.contains("rollout/buffer_size"))
+        .unwrap();
+    assert!(
+        buffer.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0,
+        "no image rollouts were added: {buffer}"
+    );
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(
+        (e["env"].as_str(), e["mean_length"].as_f64()),
+        (Some("visual-kitchen-partial"), Some(280.0))
+    );
     let videos = dir.path().join("videos");
-    let o = tempdata(&["eval", "--run", rs, "--episodes", "1", "--video", videos.to_str().unwrap()]);
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--episodes",
+        "1",
+        "--video",
+        videos.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let mp4: Vec<_> = std::fs::read_dir(&videos).unwrap().filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "mp4")).collect();
+    let mp4: Vec<_> = std::fs::read_dir(&videos)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "mp4"))
+        .collect();
     assert_eq!(mp4.len(), 1, "one video per episode");
     assert!(mp4[0].metadata().unwrap().len() > 1000);
 }
@@ -311,7 +712,19 @@ fn runs_lists_each_run_folder_with_its_state() {
     let data = dir.path().join("pm.hdf5");
     let runs = dir.path().join("runs");
     let d = data.to_str().unwrap();
-    assert!(tempdata(&["--threads", "1", "collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
+    assert!(tempdata(&[
+        "--threads",
+        "1",
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "3000",
+        "--out",
+        d
+    ])
+    .status
+    .success());
     let done = runs.join("done");
     let o = tempdata(&[
         "train",
@@ -339,7 +752,9 @@ fn runs_lists_each_run_folder_with_its_state() {
     for f in ["config.toml", "metrics.jsonl"] {
         std::fs::copy(done.join(f), partial.join(f)).unwrap();
     }
-    let cfg = std::fs::read_to_string(partial.join("config.toml")).unwrap().replace("steps = 200", "steps = 900");
+    let cfg = std::fs::read_to_string(partial.join("config.toml"))
+        .unwrap()
+        .replace("steps = 200", "steps = 900");
     std::fs::write(partial.join("config.toml"), cfg).unwrap();
     copy_dir(&done.join("checkpoint"), &partial.join("checkpoint"));
     std::fs::create_dir_all(runs.join("broken")).unwrap();
@@ -348,19 +763,51 @@ fn runs_lists_each_run_folder_with_its_state() {
     let o = tempdata(&["runs", runs.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
-    let by_name = |n: &str| rows.iter().find(|r| r["path"].as_str().unwrap().ends_with(n)).unwrap_or_else(|| panic!("{n} missing: {rows:?}"));
+    let by_name = |n: &str| {
+        rows.iter()
+            .find(|r| r["path"].as_str().unwrap().ends_with(n))
+            .unwrap_or_else(|| panic!("{n} missing: {rows:?}"))
+    };
     assert_eq!(rows.len(), 3);
     let r = by_name("done");
-    assert_eq!((r["state"].as_str(), r["agent"].as_str(), r["step"].as_u64(), r["total"].as_u64()), (Some("finished"), Some("gcbc"), Some(200), Some(200)));
-    assert!(r["success"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{r}");
+    assert_eq!(
+        (
+            r["state"].as_str(),
+            r["agent"].as_str(),
+            r["step"].as_u64(),
+            r["total"].as_u64()
+        ),
+        (Some("finished"), Some("gcbc"), Some(200), Some(200))
+    );
+    assert!(
+        r["success"]
+            .as_f64()
+            .is_some_and(|s| (0.0..=1.0).contains(&s)),
+        "{r}"
+    );
     let r = by_name("partial");
-    assert_eq!((r["state"].as_str(), r["saved"].as_u64(), r["total"].as_u64()), (Some("partial"), Some(200), Some(900)));
+    assert_eq!(
+        (
+            r["state"].as_str(),
+            r["saved"].as_u64(),
+            r["total"].as_u64()
+        ),
+        (Some("partial"), Some(200), Some(900))
+    );
     let r = by_name("broken");
     assert_eq!(r["state"].as_str(), Some("broken"));
     assert!(r["error"].as_str().unwrap().contains("config.toml"), "{r}");
     let table = stdout(&tempdata(&["runs", runs.to_str().unwrap()]));
-    assert!(table.contains("3 runs: 1 finished, 1 running or stopped, 1 unreadable"), "{table}");
-    assert!(table.lines().any(|l| l.starts_with("nested/partial") && l.contains("200 / 900")), "{table}");
+    assert!(
+        table.contains("3 runs: 1 finished, 1 running or stopped, 1 unreadable"),
+        "{table}"
+    );
+    assert!(
+        table
+            .lines()
+            .any(|l| l.starts_with("nested/partial") && l.contains("200 / 900")),
+        "{table}"
+    );
 }
 
 fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
@@ -378,18 +825,53 @@ fn doctor_checks_the_machine() {
     assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
     let checks: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
     let names: Vec<&str> = checks.iter().map(|c| c["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["mujoco", "rendering", "hdf5", "cpu", "threads", "disk", "font", "gpu", "slurm"]);
-    let level = |n: &str| checks.iter().find(|c| c["name"] == n).unwrap()["level"].as_str().unwrap().to_string();
+    assert_eq!(
+        names,
+        [
+            "mujoco",
+            "rendering",
+            "hdf5",
+            "cpu",
+            "threads",
+            "disk",
+            "font",
+            "gpu",
+            "slurm"
+        ]
+    );
+    let level = |n: &str| {
+        checks.iter().find(|c| c["name"] == n).unwrap()["level"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
     for n in ["mujoco", "rendering", "hdf5", "font"] {
         assert_eq!(level(n), "ok", "{checks:?}");
     }
-    let detail = |n: &str| checks.iter().find(|c| c["name"] == n).unwrap()["detail"].as_str().unwrap().to_string();
-    assert!(detail("mujoco").starts_with("2.2.2 (") && detail("mujoco").contains("libmujoco"), "{}", detail("mujoco"));
-    assert!(detail("threads").contains("1 worker threads"), "--threads reaches the pool: {}", detail("threads"));
+    let detail = |n: &str| {
+        checks.iter().find(|c| c["name"] == n).unwrap()["detail"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert!(
+        detail("mujoco").starts_with("2.2.2 (") && detail("mujoco").contains("libmujoco"),
+        "{}",
+        detail("mujoco")
+    );
+    assert!(
+        detail("threads").contains("1 worker threads"),
+        "--threads reaches the pool: {}",
+        detail("threads")
+    );
     // A folder that does not exist: the disk check warns and says what to pass.
     let o = tempdata(&["doctor", "--dir", "/nonexistent/runs"]);
     assert!(o.status.success());
-    assert!(stdout(&o).lines().any(|l| l.starts_with("warn  disk")), "{}", stdout(&o));
+    assert!(
+        stdout(&o).lines().any(|l| l.starts_with("warn  disk")),
+        "{}",
+        stdout(&o)
+    );
     let o = tempdata(&["--threads", "0", "doctor"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
@@ -399,18 +881,38 @@ fn doctor_checks_the_machine() {
 fn completions_and_man_pages_cover_every_command() {
     let bash = stdout(&tempdata(&["completions", "bash"]));
     let zsh = stdout(&tempdata(&["completions", "zsh"]));
-    assert!(zsh.starts_with("#compdef tempdata"), "{}", &zsh[..zsh.len().min(80)]);
+    assert!(
+        zsh.starts_with("#compdef tempdata"),
+        "{}",
+        &zsh[..zsh.len().min(80)]
+    );
     let dir = tempfile::tempdir().unwrap();
     let o = tempdata(&["man", "--out", dir.path().to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     for cmd in ["collect", "train", "sweep", "report", "runs", "doctor"] {
-        assert!(bash.contains(cmd) && zsh.contains(cmd), "{cmd} missing from the completions");
+        assert!(
+            bash.contains(cmd) && zsh.contains(cmd),
+            "{cmd} missing from the completions"
+        );
         let page = std::fs::read_to_string(dir.path().join(format!("tempdata-{cmd}.1"))).unwrap();
-        assert!(page.starts_with(".ie") || page.starts_with(".TH"), "{cmd}: {}", &page[..page.len().min(60)]);
+        assert!(
+            page.starts_with(".ie") || page.starts_with(".TH"),
+            "{cmd}: {}",
+            &page[..page.len().min(60)]
+        );
         assert!(page.contains(&format!("tempdata\\-{cmd}")), "{cmd}");
     }
-    assert!(std::fs::read_to_string(dir.path().join("tempdata.1")).unwrap().contains("sweep"));
-    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| e.unwrap().path().extension().is_some_and(|x| x == "1")), "no temp files left");
+    assert!(std::fs::read_to_string(dir.path().join("tempdata.1"))
+        .unwrap()
+        .contains("sweep"));
+    assert!(
+        std::fs::read_dir(dir.path()).unwrap().all(|e| e
+            .unwrap()
+            .path()
+            .extension()
+            .is_some_and(|x| x == "1")),
+        "no temp files left"
+    );
 }
 
 /// `report --html` is a page a real browser loads without console errors, with the report's
@@ -421,7 +923,17 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
     let data = dir.path().join("pm.hdf5");
     let runs = dir.path().join("runs");
     let d = data.to_str().unwrap();
-    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "3000", "--out", d]).status.success());
+    assert!(tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "3000",
+        "--out",
+        d
+    ])
+    .status
+    .success());
     for (agent, seed) in [("gcbc", "1"), ("gcbc", "2"), ("gciql", "1")] {
         let out = runs.join(format!("{agent}-{seed}"));
         let o = tempdata(&[
@@ -446,40 +958,124 @@ fn html_report_loads_in_a_browser_with_playable_videos() {
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let a = runs.join("gcbc-1");
-    let o = tempdata(&["eval", "--run", a.to_str().unwrap(), "--episodes", "2", "--seed", "4", "--video", a.join("videos").to_str().unwrap(), "--video-episodes", "1", "--size", "96x96"]);
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        a.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--seed",
+        "4",
+        "--video",
+        a.join("videos").to_str().unwrap(),
+        "--video-episodes",
+        "1",
+        "--size",
+        "96x96",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(tempdata(&["heatmap", "--run", runs.join("gciql-1").to_str().unwrap(), "--per-cell", "1"]).status.success());
+    assert!(tempdata(&[
+        "heatmap",
+        "--run",
+        runs.join("gciql-1").to_str().unwrap(),
+        "--per-cell",
+        "1"
+    ])
+    .status
+    .success());
     let rep = dir.path().join("report");
-    let o = tempdata(&["report", runs.to_str().unwrap(), "--out", rep.to_str().unwrap(), "--html", "--resamples", "200"]);
+    let o = tempdata(&[
+        "report",
+        runs.to_str().unwrap(),
+        "--out",
+        rep.to_str().unwrap(),
+        "--html",
+        "--resamples",
+        "200",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
     // Every linked file was copied beside the page.
-    for href in page.split("href=\"").skip(1).chain(page.split("src=\"").skip(1)).map(|s| &s[..s.find('"').unwrap()]) {
+    for href in page
+        .split("href=\"")
+        .skip(1)
+        .chain(page.split("src=\"").skip(1))
+        .map(|s| &s[..s.find('"').unwrap()])
+    {
         assert!(rep.join(href).is_file(), "{href} is linked but missing");
     }
-    assert!(page.contains("<video") && page.contains("heatmap.png") && page.contains("config.toml"), "video, heatmap and config linked");
+    assert!(
+        page.contains("<video") && page.contains("heatmap.png") && page.contains("config.toml"),
+        "video, heatmap and config linked"
+    );
     let cells = std::fs::read_to_string(rep.join("cells.csv")).unwrap();
-    let gcbc_mean: f64 = cells.lines().find(|l| l.contains(",gcbc,")).and_then(|l| l.split(',').nth(3)).unwrap().parse().unwrap();
+    let gcbc_mean: f64 = cells
+        .lines()
+        .find(|l| l.contains(",gcbc,"))
+        .and_then(|l| l.split(',').nth(3))
+        .unwrap()
+        .parse()
+        .unwrap();
 
-    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())) else {
-        assert!(std::env::var_os("CI").is_none(), "CI must check the page in a real browser (apt-get install chromium)");
+    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+    else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must check the page in a real browser (apt-get install chromium)"
+        );
         eprintln!("no chromium: the browser half of this test is skipped");
         return;
     };
     let url = format!("file://{}", rep.join("index.html").display());
-    let flags = ["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000", "--autoplay-policy=no-user-gesture-required"];
-    let o = output(Command::new(chromium).args(flags).args(["--enable-logging=stderr", "--v=0", "--dump-dom", &url]));
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--virtual-time-budget=10000",
+        "--autoplay-policy=no-user-gesture-required",
+    ];
+    let o = output(Command::new(chromium).args(flags).args([
+        "--enable-logging=stderr",
+        "--v=0",
+        "--dump-dom",
+        &url,
+    ]));
     assert!(o.status.success(), "{}", stderr(&o));
-    let console: Vec<String> = stderr(&o).lines().filter(|l| l.contains("CONSOLE")).map(String::from).collect();
+    let console: Vec<String> = stderr(&o)
+        .lines()
+        .filter(|l| l.contains("CONSOLE"))
+        .map(String::from)
+        .collect();
     assert!(console.is_empty(), "console messages: {console:?}");
     let dom = stdout(&o);
     let video = &dom[dom.find("<video").expect("video element")..];
-    assert!(video[..video.find('>').unwrap()].contains("data-ready=\"1\""), "the video never reached HAVE_ENOUGH_DATA: {}", &video[..video.find('>').unwrap()]);
-    assert!(dom.contains(&format!("{gcbc_mean:.1} ±")), "the table holds the report's gcbc mean {gcbc_mean:.1}");
+    assert!(
+        video[..video.find('>').unwrap()].contains("data-ready=\"1\""),
+        "the video never reached HAVE_ENOUGH_DATA: {}",
+        &video[..video.find('>').unwrap()]
+    );
+    assert!(
+        dom.contains(&format!("{gcbc_mean:.1} ±")),
+        "the table holds the report's gcbc mean {gcbc_mean:.1}"
+    );
     let shot = dir.path().join("page.png");
-    let o = output(Command::new(chromium).args(flags).args(["--window-size=1200,1600", &format!("--screenshot={}", shot.display()), &url]));
+    let o = output(Command::new(chromium).args(flags).args([
+        "--window-size=1200,1600",
+        &format!("--screenshot={}", shot.display()),
+        &url,
+    ]));
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read(&shot).unwrap().starts_with(b"\x89PNG"), "a screenshot was taken");
+    assert!(
+        std::fs::read(&shot).unwrap().starts_with(b"\x89PNG"),
+        "a screenshot was taken"
+    );
 }
 
 /// `--config FILE` sits between the preset and `--set`; a misspelt key in it is refused by name.
@@ -488,9 +1084,23 @@ fn config_file_is_applied_between_preset_and_set() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("pm.hdf5");
     let d = data.to_str().unwrap();
-    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "2000", "--out", d]).status.success());
+    assert!(tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "2000",
+        "--out",
+        d
+    ])
+    .status
+    .success());
     let file = dir.path().join("c.toml");
-    std::fs::write(&file, "steps = 150\neval_episodes = 1\n[gciql]\ngoal_dims = 2\n").unwrap();
+    std::fs::write(
+        &file,
+        "steps = 150\neval_episodes = 1\n[gciql]\ngoal_dims = 2\n",
+    )
+    .unwrap();
     let run = dir.path().join("run");
     let o = tempdata(&[
         "train",
@@ -511,11 +1121,33 @@ fn config_file_is_applied_between_preset_and_set() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
-    assert!(cfg.contains("steps = 120") && cfg.contains("goal_dims = 2") && cfg.contains("eval_episodes = 1") && cfg.contains("value_hidden = [128, 128]"), "{cfg}");
+    assert!(
+        cfg.contains("steps = 120")
+            && cfg.contains("goal_dims = 2")
+            && cfg.contains("eval_episodes = 1")
+            && cfg.contains("value_hidden = [128, 128]"),
+        "{cfg}"
+    );
     std::fs::write(&file, "[gciql]\ngoal_dimz = 2\n").unwrap();
-    let o = tempdata(&["train", "--env", "pointmaze-umaze", "--dataset", d, "--agent", "gcbc", "--config", file.to_str().unwrap(), "--out", dir.path().join("r2").to_str().unwrap()]);
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        d,
+        "--agent",
+        "gcbc",
+        "--config",
+        file.to_str().unwrap(),
+        "--out",
+        dir.path().join("r2").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("c.toml") && stderr(&o).contains("goal_dimz"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("c.toml") && stderr(&o).contains("goal_dimz"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// Output that cannot be written is not a crash: a full disk is an error (exit 1) that says so,
@@ -523,12 +1155,28 @@ fn config_file_is_applied_between_preset_and_set() {
 #[test]
 fn output_errors_are_reported_not_panics() {
     for args in [&["envs", "--json"][..], &["completions", "zsh"][..]] {
-        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).stdout(full).output().unwrap();
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(args)
+            .stdout(full)
+            .output()
+            .unwrap();
         assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains("No space left on device") && !stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("No space left on device") && !stderr(&o).contains("panicked"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
         // A pipe whose reader has gone: the first write fails with EPIPE.
-        let mut child = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(args).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
         drop(child.stdout.take());
         let o = child.wait_with_output().unwrap();
         assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
@@ -542,20 +1190,49 @@ fn output_errors_are_reported_not_panics() {
 fn damaged_files_in_the_corpus_are_errors_not_crashes() {
     use std::os::unix::process::ExitStatusExt;
     let corpus = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
-    let mut files: Vec<_> = std::fs::read_dir(&corpus).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "hdf5")).collect();
+    let mut files: Vec<_> = std::fs::read_dir(&corpus)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "hdf5"))
+        .collect();
     files.sort();
     assert!(files.len() >= 4);
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     for f in files {
         for args in [
-            vec!["dataset", "info", f.to_str().unwrap(), "--env", "pointmaze-umaze"],
-            vec!["train", "--env", "pointmaze-umaze", "--dataset", f.to_str().unwrap(), "--force", "--out", run.to_str().unwrap()],
+            vec![
+                "dataset",
+                "info",
+                f.to_str().unwrap(),
+                "--env",
+                "pointmaze-umaze",
+            ],
+            vec![
+                "train",
+                "--env",
+                "pointmaze-umaze",
+                "--dataset",
+                f.to_str().unwrap(),
+                "--force",
+                "--out",
+                run.to_str().unwrap(),
+            ],
         ] {
             let o = tempdata(&args);
-            assert_eq!(o.status.signal(), None, "{}: killed by a signal", f.display());
+            assert_eq!(
+                o.status.signal(),
+                None,
+                "{}: killed by a signal",
+                f.display()
+            );
             assert_eq!(o.status.code(), Some(3), "{}: {}", f.display(), stderr(&o));
-            assert!(stderr(&o).contains(f.file_name().unwrap().to_str().unwrap()) && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+            assert!(
+                stderr(&o).contains(f.file_name().unwrap().to_str().unwrap())
+                    && !stderr(&o).contains("panicked"),
+                "{}",
+                stderr(&o)
+            );
         }
     }
 }
@@ -569,7 +1246,20 @@ fn damaged_copies_of_a_valid_file_never_crash_the_loader() {
     use std::os::unix::process::{CommandExt, ExitStatusExt};
     let dir = tempfile::tempdir().unwrap();
     let base = dir.path().join("base.hdf5");
-    assert!(tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "600", "--seed", "3", "--quiet", "--out", base.to_str().unwrap()]).status.success());
+    assert!(tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "600",
+        "--seed",
+        "3",
+        "--quiet",
+        "--out",
+        base.to_str().unwrap()
+    ])
+    .status
+    .success());
     let bytes = std::fs::read(&base).unwrap();
     let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     let mut outcomes = std::collections::BTreeMap::new();
@@ -584,21 +1274,43 @@ fn damaged_copies_of_a_valid_file_never_crash_the_loader() {
         let path = dir.path().join("damaged.hdf5");
         std::fs::write(&path, &b).unwrap();
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_tempdata"));
-        cmd.args(["dataset", "info", path.to_str().unwrap(), "--env", "pointmaze-umaze"]);
+        cmd.args([
+            "dataset",
+            "info",
+            path.to_str().unwrap(),
+            "--env",
+            "pointmaze-umaze",
+        ]);
         // SAFETY: setrlimit is async-signal-safe; it limits only the child about to exec.
         unsafe {
             cmd.pre_exec(|| {
-                let limit = libc::rlimit { rlim_cur: 2 << 30, rlim_max: 2 << 30 };
+                let limit = libc::rlimit {
+                    rlim_cur: 2 << 30,
+                    rlim_max: 2 << 30,
+                };
                 libc::setrlimit(libc::RLIMIT_AS, &limit);
                 Ok(())
             });
         }
         let o = output(&mut cmd);
-        assert_eq!(o.status.signal(), None, "copy {i} killed by a signal: {}", stderr(&o));
-        assert!(matches!(o.status.code(), Some(0) | Some(3)), "copy {i}: exit {:?}: {}", o.status.code(), stderr(&o));
+        assert_eq!(
+            o.status.signal(),
+            None,
+            "copy {i} killed by a signal: {}",
+            stderr(&o)
+        );
+        assert!(
+            matches!(o.status.code(), Some(0) | Some(3)),
+            "copy {i}: exit {:?}: {}",
+            o.status.code(),
+            stderr(&o)
+        );
         *outcomes.entry(o.status.code().unwrap()).or_insert(0) += 1;
     }
-    assert!(outcomes.get(&3).copied().unwrap_or(0) >= 10, "the damage is found, not read past: {outcomes:?}");
+    assert!(
+        outcomes.get(&3).copied().unwrap_or(0) >= 10,
+        "the damage is found, not read past: {outcomes:?}"
+    );
 }
 
 /// Exit codes follow the kind of failure: a folder that is not a run is bad input (3), a
@@ -609,17 +1321,50 @@ fn exit_codes_follow_the_kind_of_failure() {
     let o = tempdata(&["eval", "--run", dir.path().to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("not a run folder"), "{}", stderr(&o));
-    for made_up in ["maze2d-umaze-v9", "antmaze-ultra-play-v2", "pointmaze-umaze-v1"] {
+    for made_up in [
+        "maze2d-umaze-v9",
+        "antmaze-ultra-play-v2",
+        "pointmaze-umaze-v1",
+    ] {
         let o = tempdata(&["envs", "--json"]);
         assert!(o.status.success());
-        let o = tempdata(&["collect", "--env", made_up, "--steps", "10", "--out", dir.path().join("x.hdf5").to_str().unwrap()]);
+        let o = tempdata(&[
+            "collect",
+            "--env",
+            made_up,
+            "--steps",
+            "10",
+            "--out",
+            dir.path().join("x.hdf5").to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "{made_up}: {}", stderr(&o));
     }
     let data = dir.path().join("pm.hdf5");
     let d = data.to_str().unwrap();
-    assert!(tempdata(&["collect", "--env", "maze2d-umaze-v1", "--steps", "2000", "--out", d]).status.success(), "a real D4RL id is an alias");
+    assert!(
+        tempdata(&[
+            "collect",
+            "--env",
+            "maze2d-umaze-v1",
+            "--steps",
+            "2000",
+            "--out",
+            d
+        ])
+        .status
+        .success(),
+        "a real D4RL id is an alias"
+    );
     // Writing into a folder that cannot exist: an output failure, not a bad input.
-    let o = tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "100", "--out", data.join("below-a-file.hdf5").to_str().unwrap()]);
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "100",
+        "--out",
+        data.join("below-a-file.hdf5").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("cannot write"), "{}", stderr(&o));
     // Values near f32::MAX make the losses overflow: the run says where it diverged.
@@ -627,7 +1372,11 @@ fn exit_codes_follow_the_kind_of_failure() {
     {
         let _g = hdf5_in_process();
         let mut f = tempdata::data::D4rlFile::read(&data).unwrap();
-        f.observations.data.iter_mut().step_by(7).for_each(|v| *v = 3e38);
+        f.observations
+            .data
+            .iter_mut()
+            .step_by(7)
+            .for_each(|v| *v = 3e38);
         f.write(&huge).unwrap();
     }
     let o = tempdata(&[
@@ -646,5 +1395,9 @@ fn exit_codes_follow_the_kind_of_failure() {
         dir.path().join("run").to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("training diverged at update"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("training diverged at update"),
+        "{}",
+        stderr(&o)
+    );
 }

@@ -20,9 +20,21 @@ fn sample(n: usize) -> D4rlFile {
         qvel: Some(Matrix::new(n, 2, vec![-0.5; n * 2])),
         pixels: None,
         extra: vec![
-            ExtraArray { key: "infos/action_log_probs".into(), shape: vec![n], values: ExtraValues::F64((0..n).map(|i| -(i as f64)).collect()) },
-            ExtraArray { key: "metadata/algorithm_seed".into(), shape: vec![1], values: ExtraValues::I64(vec![42]) },
-            ExtraArray { key: "infos/flags".into(), shape: vec![n, 2], values: ExtraValues::Bool((0..2 * n).map(|i| i % 2 == 0).collect()) },
+            ExtraArray {
+                key: "infos/action_log_probs".into(),
+                shape: vec![n],
+                values: ExtraValues::F64((0..n).map(|i| -(i as f64)).collect()),
+            },
+            ExtraArray {
+                key: "metadata/algorithm_seed".into(),
+                shape: vec![1],
+                values: ExtraValues::I64(vec![42]),
+            },
+            ExtraArray {
+                key: "infos/flags".into(),
+                shape: vec![n, 2],
+                values: ExtraValues::Bool((0..2 * n).map(|i| i % 2 == 0).collect()),
+            },
         ],
         skipped_keys: vec![],
     }
@@ -43,25 +55,34 @@ fn raw_file(dir: &Path, name: &str, build: impl FnOnce(&hdf5::File)) -> PathBuf 
     let f = hdf5::File::create(&path).unwrap();
     // Without this, `h5dump_reads_our_files` spawning h5dump meanwhile hands the child this
     // descriptor and its lock, and the read below fails with "unable to lock file".
-    close_on_exec(&f).unwrap();
+    close_on_exec(&path).unwrap();
     build(&f);
     f.close().unwrap();
     path
 }
 
 fn put2(f: &hdf5::File, key: &str, rows: usize, cols: usize, v: f32) {
-    f.new_dataset_builder().with_data(&Array2::<f32>::from_elem((rows, cols), v)).create(key).unwrap();
+    f.new_dataset_builder()
+        .with_data(&Array2::<f32>::from_elem((rows, cols), v))
+        .create(key)
+        .unwrap();
 }
 
 fn put1(f: &hdf5::File, key: &str, n: usize) {
-    f.new_dataset_builder().with_data(&Array1::<f32>::zeros(n)).create(key).unwrap();
+    f.new_dataset_builder()
+        .with_data(&Array1::<f32>::zeros(n))
+        .create(key)
+        .unwrap();
 }
 
 fn valid(f: &hdf5::File, n: usize) {
     put2(f, "observations", n, 4, 0.5);
     put2(f, "actions", n, 2, 0.0);
     put1(f, "rewards", n);
-    f.new_dataset_builder().with_data(&Array1::from_elem(n, false)).create("terminals").unwrap();
+    f.new_dataset_builder()
+        .with_data(&Array1::from_elem(n, false))
+        .create("terminals")
+        .unwrap();
 }
 
 #[test]
@@ -80,7 +101,10 @@ fn round_trip_keeps_every_key() {
     back.write(&copy).unwrap();
     assert_eq!(D4rlFile::read(&copy).unwrap(), original);
     // No temporary file is left beside the result.
-    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(leftovers, vec![std::ffi::OsString::from("data.hdf5")]);
 }
 
@@ -90,9 +114,12 @@ fn a_child_started_while_a_file_is_open_does_not_keep_it_locked() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("open.hdf5");
     let f = hdf5::File::create(&path).unwrap();
-    close_on_exec(&f).unwrap();
+    close_on_exec(&path).unwrap();
     // The child outlives the handle; had it inherited the descriptor, it would hold HDF5's lock.
-    let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+    let mut child = std::process::Command::new("sleep")
+        .arg("30")
+        .spawn()
+        .unwrap();
     put2(&f, "observations", 4, 3, 1.0);
     put2(&f, "actions", 4, 2, 0.0);
     put1(&f, "rewards", 4);
@@ -109,17 +136,34 @@ fn float64_data_and_float_flags_are_accepted() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let path = raw_file(dir.path(), "f64.hdf5", |f| {
-        f.new_dataset_builder().with_data(&Array2::<f64>::from_elem((6, 4), 0.25)).create("observations").unwrap();
-        f.new_dataset_builder().with_data(&Array2::<f64>::from_elem((6, 2), -0.5)).create("actions").unwrap();
-        f.new_dataset_builder().with_data(&Array1::<f64>::from_elem(6, 1.0)).create("rewards").unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array2::<f64>::from_elem((6, 4), 0.25))
+            .create("observations")
+            .unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array2::<f64>::from_elem((6, 2), -0.5))
+            .create("actions")
+            .unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array1::<f64>::from_elem(6, 1.0))
+            .create("rewards")
+            .unwrap();
         // D4RL's relabel scripts store terminals as float; (N, 1) columns also occur.
-        f.new_dataset_builder().with_data(&Array2::<f64>::from_shape_fn((6, 1), |(i, _)| (i == 2) as u8 as f64)).create("terminals").unwrap();
-        f.new_dataset_builder().with_data(&Array1::<u8>::from_shape_fn(6, |i| (i == 5) as u8)).create("timeouts").unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array2::<f64>::from_shape_fn((6, 1), |(i, _)| {
+                (i == 2) as u8 as f64
+            }))
+            .create("terminals")
+            .unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array1::<u8>::from_shape_fn(6, |i| (i == 5) as u8))
+            .create("timeouts")
+            .unwrap();
     });
     let d = D4rlFile::read(&path).unwrap();
     assert_eq!(d.observations.row(3), &[0.25; 4]);
     assert_eq!(d.terminals, vec![false, false, true, false, false, false]);
-    assert_eq!(d.timeouts.unwrap()[5], true);
+    assert!(d.timeouts.unwrap()[5]);
 }
 
 fn read_err(path: &Path) -> DataError {
@@ -136,7 +180,10 @@ fn missing_key_is_named() {
         put1(f, "rewards", 5);
     });
     let e = read_err(&path);
-    assert!(matches!(&e, DataError::MissingKey { key, .. } if key == "terminals"), "{e}");
+    assert!(
+        matches!(&e, DataError::MissingKey { key, .. } if key == "terminals"),
+        "{e}"
+    );
     assert!(e.to_string().contains("nokey.hdf5"));
 }
 
@@ -147,12 +194,18 @@ fn wrong_dtype_is_named() {
     let path = raw_file(dir.path(), "dtype.hdf5", |f| {
         put2(f, "observations", 3, 4, 0.0);
         let s: hdf5::types::VarLenUnicode = "left".parse().unwrap();
-        f.new_dataset_builder().with_data(&Array2::from_elem((3, 2), s)).create("actions").unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array2::from_elem((3, 2), s))
+            .create("actions")
+            .unwrap();
         put1(f, "rewards", 3);
         put1(f, "terminals", 3);
     });
     let e = read_err(&path);
-    assert!(matches!(&e, DataError::WrongDtype { key, .. } if key == "actions"), "{e}");
+    assert!(
+        matches!(&e, DataError::WrongDtype { key, .. } if key == "actions"),
+        "{e}"
+    );
     assert!(e.to_string().contains("dtype.hdf5"), "{e}");
 }
 
@@ -162,22 +215,40 @@ fn bad_pixel_arrays_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let as_float = raw_file(dir.path(), "pxf.hdf5", |f| {
         valid(f, 3);
-        f.new_dataset_builder().with_data(&ndarray::Array4::<f32>::zeros((3, 4, 4, 3))).create("pixels").unwrap();
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array4::<f32>::zeros((3, 4, 4, 3)))
+            .create("pixels")
+            .unwrap();
     });
     let e = read_err(&as_float);
-    assert!(matches!(&e, DataError::WrongDtype { key, .. } if key == "pixels"), "{e}");
+    assert!(
+        matches!(&e, DataError::WrongDtype { key, .. } if key == "pixels"),
+        "{e}"
+    );
     let no_channels = raw_file(dir.path(), "pxs.hdf5", |f| {
         valid(f, 3);
-        f.new_dataset_builder().with_data(&ndarray::Array3::<u8>::zeros((3, 4, 4))).create("pixels").unwrap();
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array3::<u8>::zeros((3, 4, 4)))
+            .create("pixels")
+            .unwrap();
     });
     let e = read_err(&no_channels);
-    assert!(matches!(&e, DataError::Shape { key, .. } if key == "pixels"), "{e}");
+    assert!(
+        matches!(&e, DataError::Shape { key, .. } if key == "pixels"),
+        "{e}"
+    );
     let short = raw_file(dir.path(), "pxn.hdf5", |f| {
         valid(f, 3);
-        f.new_dataset_builder().with_data(&ndarray::Array4::<u8>::zeros((2, 4, 4, 3))).create("pixels").unwrap();
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array4::<u8>::zeros((2, 4, 4, 3)))
+            .create("pixels")
+            .unwrap();
     });
     let e = read_err(&short);
-    assert!(matches!(&e, DataError::LengthMismatch { key, .. } if key == "pixels"), "{e}");
+    assert!(
+        matches!(&e, DataError::LengthMismatch { key, .. } if key == "pixels"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -191,7 +262,10 @@ fn bad_shapes_and_lengths_are_named() {
         put1(f, "terminals", 5);
     });
     let e = read_err(&flat);
-    assert!(matches!(&e, DataError::Shape { key, shape, .. } if key == "observations" && shape == &vec![5]), "{e}");
+    assert!(
+        matches!(&e, DataError::Shape { key, shape, .. } if key == "observations" && shape == &vec![5]),
+        "{e}"
+    );
 
     let short = raw_file(dir.path(), "short.hdf5", |f| {
         put2(f, "observations", 5, 4, 0.0);
@@ -200,7 +274,10 @@ fn bad_shapes_and_lengths_are_named() {
         put1(f, "terminals", 5);
     });
     let e = read_err(&short);
-    assert!(matches!(&e, DataError::LengthMismatch { key, len: 4, expected: 5, .. } if key == "actions"), "{e}");
+    assert!(
+        matches!(&e, DataError::LengthMismatch { key, len: 4, expected: 5, .. } if key == "actions"),
+        "{e}"
+    );
 
     let short_goal = raw_file(dir.path(), "goal.hdf5", |f| {
         valid(f, 5);
@@ -208,7 +285,10 @@ fn bad_shapes_and_lengths_are_named() {
         put2(f, "infos/goal", 3, 2, 0.0);
     });
     let e = read_err(&short_goal);
-    assert!(matches!(&e, DataError::LengthMismatch { key, .. } if key == "infos/goal"), "{e}");
+    assert!(
+        matches!(&e, DataError::LengthMismatch { key, .. } if key == "infos/goal"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -218,13 +298,19 @@ fn non_finite_values_are_located() {
     let path = raw_file(dir.path(), "nan.hdf5", |f| {
         let mut obs = Array2::<f32>::zeros((5, 4));
         obs[(3, 2)] = f32::NAN;
-        f.new_dataset_builder().with_data(&obs).create("observations").unwrap();
+        f.new_dataset_builder()
+            .with_data(&obs)
+            .create("observations")
+            .unwrap();
         put2(f, "actions", 5, 2, 0.0);
         put1(f, "rewards", 5);
         put1(f, "terminals", 5);
     });
     let e = read_err(&path);
-    assert!(matches!(&e, DataError::NonFinite { key, row: 3, col: 2, .. } if key == "observations"), "{e}");
+    assert!(
+        matches!(&e, DataError::NonFinite { key, row: 3, col: 2, .. } if key == "observations"),
+        "{e}"
+    );
 
     let inf = raw_file(dir.path(), "inf.hdf5", |f| {
         put2(f, "observations", 5, 4, 0.0);
@@ -243,12 +329,17 @@ fn empty_and_non_hdf5_files_are_explained() {
     assert!(matches!(read_err(&empty), DataError::Empty { .. }));
 
     let nothing = raw_file(dir.path(), "nothing.hdf5", |_| {});
-    assert!(matches!(read_err(&nothing), DataError::MissingKey { key, .. } if key == "observations"));
+    assert!(
+        matches!(read_err(&nothing), DataError::MissingKey { key, .. } if key == "observations")
+    );
 
     let text = dir.path().join("notes.hdf5");
     std::fs::write(&text, "this is not an HDF5 file\n").unwrap();
     let e = read_err(&text);
-    assert!(matches!(e, DataError::NotHdf5 { .. }) && e.to_string().contains("notes.hdf5"), "{e}");
+    assert!(
+        matches!(e, DataError::NotHdf5 { .. }) && e.to_string().contains("notes.hdf5"),
+        "{e}"
+    );
 
     let zero = dir.path().join("zero.hdf5");
     std::fs::write(&zero, "").unwrap();
@@ -269,7 +360,10 @@ fn env_mismatch_names_the_dimension() {
     f.check_env(&path, pm.spec()).unwrap();
     let ant = EnvFactory::new("antmaze-umaze").unwrap();
     let e = f.check_env(&path, ant.spec()).unwrap_err();
-    assert!(e.to_string().contains("observations have 4 columns") && e.to_string().contains("29"), "{e}");
+    assert!(
+        e.to_string().contains("observations have 4 columns") && e.to_string().contains("29"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -282,7 +376,10 @@ fn failed_write_leaves_no_file_behind() {
     // Renaming a file over a non-empty directory fails: the directory and its content survive.
     assert!(sample(10).write(&target).is_err());
     assert!(target.join("keep").exists());
-    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
     assert_eq!(names, vec!["taken".to_string()], "no temporary file left");
 
     let mut bad = sample(10);
@@ -298,13 +395,20 @@ fn dataset_from_file_drops_timeout_rows() {
     // 52 rows: timeouts on rows 6, 13, ..., 48, then two more transitions (49, 50).
     let f = sample(52);
     let d = Dataset::from_d4rl(&f);
-    let timeouts = f.timeouts.as_ref().unwrap()[..51].iter().filter(|&&t| t).count();
+    let timeouts = f.timeouts.as_ref().unwrap()[..51]
+        .iter()
+        .filter(|&&t| t)
+        .count();
     assert_eq!(timeouts, 7);
     assert_eq!(d.len(), 51 - timeouts);
     assert_eq!(d.trajectories().len(), timeouts + 1);
     for t in d.trajectories() {
         for i in t.start..t.end - 1 {
-            assert_eq!(d.next_observations.row(i), d.observations.row(i + 1), "trajectories are continuous");
+            assert_eq!(
+                d.next_observations.row(i),
+                d.observations.row(i + 1),
+                "trajectories are continuous"
+            );
         }
     }
 }
@@ -315,11 +419,31 @@ fn h5dump_reads_our_files() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dump.hdf5");
     sample(8).write(&path).unwrap();
-    let out = std::process::Command::new("h5dump").arg("-H").arg(&path).output().expect("h5dump (Debian hdf5-tools) is installed by `make deps`");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = std::process::Command::new("h5dump")
+        .arg("-H")
+        .arg(&path)
+        .output()
+        .expect("h5dump (Debian hdf5-tools) is installed by `make deps`");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
-    for key in ["observations", "actions", "rewards", "terminals", "timeouts", "goal", "qpos", "qvel"] {
-        assert!(text.contains(&format!("DATASET \"{key}\"")), "h5dump lacks {key}:\n{text}");
+    for key in [
+        "observations",
+        "actions",
+        "rewards",
+        "terminals",
+        "timeouts",
+        "goal",
+        "qpos",
+        "qvel",
+    ] {
+        assert!(
+            text.contains(&format!("DATASET \"{key}\"")),
+            "h5dump lacks {key}:\n{text}"
+        );
     }
     assert!(text.contains("( 8, 4 )"), "observations shape:\n{text}");
 }
@@ -333,7 +457,11 @@ fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
     let huge = |name: &str, compressed: bool| {
         raw_file(dir.path(), name, |f| {
             let b = f.new_dataset::<f32>().shape((2_000_000_000, 4));
-            let b = if compressed { b.chunk((1024, 4)).deflate(4) } else { b };
+            let b = if compressed {
+                b.chunk((1024, 4)).deflate(4)
+            } else {
+                b
+            };
             b.create("observations").unwrap();
             put2(f, "actions", 5, 2, 0.0);
             put1(f, "rewards", 5);
@@ -342,9 +470,15 @@ fn declared_sizes_beyond_the_file_and_link_cycles_are_refused() {
     };
     for (name, compressed) in [("plain.hdf5", false), ("deflated.hdf5", true)] {
         let path = huge(name, compressed);
-        assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20, "the file itself is small");
+        assert!(
+            std::fs::metadata(&path).unwrap().len() < 1 << 20,
+            "the file itself is small"
+        );
         let e = read_err(&path);
-        assert!(matches!(&e, DataError::Shape { key, .. } if key == "observations"), "{name}: {e}");
+        assert!(
+            matches!(&e, DataError::Shape { key, .. } if key == "observations"),
+            "{name}: {e}"
+        );
         assert!(e.to_string().contains("bytes declared"), "{e}");
     }
     let path = raw_file(dir.path(), "cycle.hdf5", |f| {
@@ -372,11 +506,24 @@ fn float16_data_is_named_with_the_fix() {
         // SAFETY: plain HDF5 C calls on ids we own; the library is initialised by File::create.
         unsafe {
             let t = h5t::H5Tcopy(*h5t::H5T_IEEE_F32LE);
-            assert!(h5t::H5Tset_fields(t, 15, 10, 5, 0, 10) >= 0 && h5t::H5Tset_precision(t, 16) >= 0 && h5t::H5Tset_size(t, 2) >= 0 && h5t::H5Tset_ebias(t, 15) >= 0);
+            assert!(
+                h5t::H5Tset_fields(t, 15, 10, 5, 0, 10) >= 0
+                    && h5t::H5Tset_precision(t, 16) >= 0
+                    && h5t::H5Tset_size(t, 2) >= 0
+                    && h5t::H5Tset_ebias(t, 15) >= 0
+            );
             let dims = [5u64, 4];
             let space = h5s::H5Screate_simple(2, dims.as_ptr(), std::ptr::null());
             let name = std::ffi::CString::new("observations").unwrap();
-            let ds = h5d::H5Dcreate2(f.id(), name.as_ptr(), t, space, h5p::H5P_DEFAULT, h5p::H5P_DEFAULT, h5p::H5P_DEFAULT);
+            let ds = h5d::H5Dcreate2(
+                f.id(),
+                name.as_ptr(),
+                t,
+                space,
+                h5p::H5P_DEFAULT,
+                h5p::H5P_DEFAULT,
+                h5p::H5P_DEFAULT,
+            );
             assert!(ds >= 0);
             h5d::H5Dclose(ds);
             h5s::H5Sclose(space);
@@ -384,6 +531,9 @@ fn float16_data_is_named_with_the_fix() {
         }
     });
     let e = read_err(&path);
-    assert!(matches!(&e, DataError::WrongDtype { key, found, .. } if key == "observations" && found == "float16"), "{e}");
+    assert!(
+        matches!(&e, DataError::WrongDtype { key, found, .. } if key == "observations" && found == "float16"),
+        "{e}"
+    );
     assert!(e.to_string().contains("float32"), "{e}");
 }

@@ -7,7 +7,11 @@ use std::process::Command;
 fn doc_files() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = vec![root.join("README.md"), root.join("ARCHITECTURE.md")];
-    let mut docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "md")).collect();
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "md"))
+        .collect();
     docs.sort();
     files.extend(docs);
     files
@@ -29,8 +33,14 @@ fn shell_blocks(text: &str) -> Vec<(String, Vec<String>)> {
             }
             continue;
         }
-        let Some((_, cmds)) = current.as_mut() else { continue };
-        let code = if line.trim_start().starts_with('#') { "" } else { line.split(" #").next().unwrap_or("").trim_end() };
+        let Some((_, cmds)) = current.as_mut() else {
+            continue;
+        };
+        let code = if line.trim_start().starts_with('#') {
+            ""
+        } else {
+            line.split(" #").next().unwrap_or("").trim_end()
+        };
         if let Some(head) = code.strip_suffix('\\') {
             pending.push_str(head);
             continue;
@@ -41,13 +51,18 @@ fn shell_blocks(text: &str) -> Vec<(String, Vec<String>)> {
         }
         pending.clear();
     }
-    out.into_iter().filter(|(info, _)| info.starts_with("sh")).collect()
+    out.into_iter()
+        .filter(|(info, _)| info.starts_with("sh"))
+        .collect()
 }
 
 /// The same command at a size a test can afford: fewer collected steps, updates and episodes.
 fn small(cmd: &str) -> Vec<String> {
     // Words as the shell splits these simple lines: on spaces, with quotes around one word.
-    let mut args: Vec<String> = cmd.split_whitespace().map(|w| w.trim_matches('"').to_string()).collect();
+    let mut args: Vec<String> = cmd
+        .split_whitespace()
+        .map(|w| w.trim_matches('"').to_string())
+        .collect();
     for i in 1..args.len() {
         let cap = match args[i - 1].as_str() {
             "--steps" => Some(3000),
@@ -82,32 +97,76 @@ fn runnable_blocks_run() {
             }
             for cmd in cmds {
                 let args = small(&cmd);
-                assert_eq!(args[0], "tempdata", "{}: runnable blocks hold tempdata commands: {cmd}", file.display());
-                let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(&args[1..]).current_dir(dir.path()).env("RAYON_NUM_THREADS", "1").output().unwrap();
-                assert!(o.status.success(), "{}: `{}` failed:\n{}", file.display(), args.join(" "), String::from_utf8_lossy(&o.stderr));
+                assert_eq!(
+                    args[0],
+                    "tempdata",
+                    "{}: runnable blocks hold tempdata commands: {cmd}",
+                    file.display()
+                );
+                let o = Command::new(env!("CARGO_BIN_EXE_tempdata"))
+                    .args(&args[1..])
+                    .current_dir(dir.path())
+                    .env("RAYON_NUM_THREADS", "1")
+                    .output()
+                    .unwrap();
+                assert!(
+                    o.status.success(),
+                    "{}: `{}` failed:\n{}",
+                    file.display(),
+                    args.join(" "),
+                    String::from_utf8_lossy(&o.stderr)
+                );
                 ran += 1;
             }
         }
     }
-    assert!(ran >= 8, "the README's tour is runnable ({ran} commands ran)");
-    assert!(dir.path().join("runs/tour/gciql/heatmap.png").is_file() && dir.path().join("runs/tour/curves.png").is_file());
-    let videos = std::fs::read_dir(dir.path().join("runs/tour/gciql/videos")).unwrap().count();
+    assert!(
+        ran >= 8,
+        "the README's tour is runnable ({ran} commands ran)"
+    );
+    assert!(
+        dir.path().join("runs/tour/gciql/heatmap.png").is_file()
+            && dir.path().join("runs/tour/curves.png").is_file()
+    );
+    let videos = std::fs::read_dir(dir.path().join("runs/tour/gciql/videos"))
+        .unwrap()
+        .count();
     assert_eq!(videos, 1, "the tour's evaluation wrote its video");
 }
 
 #[test]
 fn every_documented_command_exists() {
-    let help = Command::new(env!("CARGO_BIN_EXE_tempdata")).arg("--help").output().unwrap();
+    let help = Command::new(env!("CARGO_BIN_EXE_tempdata"))
+        .arg("--help")
+        .output()
+        .unwrap();
     let help = String::from_utf8_lossy(&help.stdout).into_owned();
-    let commands: Vec<&str> = help.lines().skip_while(|l| !l.starts_with("Commands:")).skip(1).take_while(|l| l.starts_with("  ")).filter_map(|l| l.split_whitespace().next()).collect();
-    assert!(commands.contains(&"sweep") && commands.contains(&"doctor"), "{help}");
+    let commands: Vec<&str> = help
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert!(
+        commands.contains(&"sweep") && commands.contains(&"doctor"),
+        "{help}"
+    );
     for file in doc_files() {
         let text = std::fs::read_to_string(&file).unwrap();
         for (_, cmds) in shell_blocks(&text) {
             for cmd in cmds.iter().filter(|c| c.starts_with("tempdata ")) {
                 let sub = cmd.split_whitespace().nth(1).unwrap();
-                let sub = if sub == "--threads" { cmd.split_whitespace().nth(3).unwrap() } else { sub };
-                assert!(commands.contains(&sub), "{}: `{cmd}` names no command ({commands:?})", file.display());
+                let sub = if sub == "--threads" {
+                    cmd.split_whitespace().nth(3).unwrap()
+                } else {
+                    sub
+                };
+                assert!(
+                    commands.contains(&sub),
+                    "{}: `{cmd}` names no command ({commands:?})",
+                    file.display()
+                );
             }
         }
     }
@@ -121,10 +180,18 @@ fn relative_links_point_at_files() {
         for part in text.split("](").skip(1) {
             let Some(end) = part.find(')') else { continue };
             let target = part[..end].split('#').next().unwrap();
-            if target.is_empty() || target.contains("://") || target.starts_with("mailto:") || target.contains(' ') {
+            if target.is_empty()
+                || target.contains("://")
+                || target.starts_with("mailto:")
+                || target.contains(' ')
+            {
                 continue;
             }
-            assert!(base.join(target).exists(), "{}: link to {target} points at nothing", file.display());
+            assert!(
+                base.join(target).exists(),
+                "{}: link to {target} points at nothing",
+                file.display()
+            );
         }
     }
 }
@@ -132,9 +199,37 @@ fn relative_links_point_at_files() {
 #[test]
 fn shell_blocks_are_read_as_commands() {
     let md = "text\n```sh runnable\ntempdata a --x 1 \\\n    --y 2   # note\n# only a comment\n```\n```toml\nx = 1\n```\n";
-    assert_eq!(shell_blocks(md), vec![("sh runnable".to_string(), vec!["tempdata a --x 1 --y 2".to_string()])]);
-    assert_eq!(small("tempdata collect --steps 200000 --set steps=5000 --episodes 50"), ["tempdata", "collect", "--steps", "3000", "--set", "steps=200", "--episodes", "2"]);
-    assert_eq!(small("tempdata train --set tempdata.repr_steps=30000 --goals \"6,6;1,1\""), ["tempdata", "train", "--set", "tempdata.repr_steps=200", "--goals", "6,6;1,1"]);
+    assert_eq!(
+        shell_blocks(md),
+        vec![(
+            "sh runnable".to_string(),
+            vec!["tempdata a --x 1 --y 2".to_string()]
+        )]
+    );
+    assert_eq!(
+        small("tempdata collect --steps 200000 --set steps=5000 --episodes 50"),
+        [
+            "tempdata",
+            "collect",
+            "--steps",
+            "3000",
+            "--set",
+            "steps=200",
+            "--episodes",
+            "2"
+        ]
+    );
+    assert_eq!(
+        small("tempdata train --set tempdata.repr_steps=30000 --goals \"6,6;1,1\""),
+        [
+            "tempdata",
+            "train",
+            "--set",
+            "tempdata.repr_steps=200",
+            "--goals",
+            "6,6;1,1"
+        ]
+    );
 }
 
 /// Every committed suite is a sweep file that expands (the ones too big to run here included).
@@ -142,13 +237,31 @@ fn shell_blocks_are_read_as_commands() {
 fn committed_suites_expand() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    let mut suites: Vec<PathBuf> = std::fs::read_dir(root.join("suites")).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut suites: Vec<PathBuf> = std::fs::read_dir(root.join("suites"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     suites.sort();
     assert!(suites.len() >= 4, "{suites:?}");
     for s in suites {
         let out = dir.path().join(s.file_stem().unwrap());
-        let o = Command::new(env!("CARGO_BIN_EXE_tempdata")).args(["sweep", s.to_str().unwrap(), "--out", out.to_str().unwrap(), "--dry-run"]).output().unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args([
+                "sweep",
+                s.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--dry-run",
+            ])
+            .output()
+            .unwrap();
         let text = String::from_utf8_lossy(&o.stdout);
-        assert!(o.status.success() && text.contains(" runs, "), "{}: {}{}", s.display(), text, String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success() && text.contains(" runs, "),
+            "{}: {}{}",
+            s.display(),
+            text,
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
 }

@@ -42,7 +42,11 @@ fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
 /// the same on any thread count: the kernels' determinism tests, and
 /// `evaluation_is_identical_on_any_thread_count` in tests/envs.rs.
 fn on_one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(f)
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(f)
 }
 
 /// Collects the 200k-step pointmaze-umaze dataset (under a second), trains `kind` with the quick
@@ -52,41 +56,96 @@ fn pointmaze_quick_training_beats_untrained_and_random(kind: AgentKind, min: f64
         let clock = std::time::Instant::now();
         let dir = tempfile::tempdir().unwrap();
         let data = dir.path().join("pointmaze-umaze.hdf5");
-        let (file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 200_000, 0), &|_| {}).unwrap();
+        let (file, _) = collect_maze2d(
+            &Maze2dConfig::new(PointMazeVariant::UMaze, 200_000, 0),
+            &|_| {},
+        )
+        .unwrap();
         file.write(&data).unwrap();
         let factory = EnvFactory::new("pointmaze-umaze").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
 
         let mut random = eval::random_policy(&factory, 0);
-        let random_rate = eval::evaluate(&factory, &mut random, Some(&loaded.reference), EPISODES, EVAL_SEED).unwrap().success_rate;
+        let random_rate = eval::evaluate(
+            &factory,
+            &mut random,
+            Some(&loaded.reference),
+            EPISODES,
+            EVAL_SEED,
+        )
+        .unwrap()
+        .success_rate;
         let cfg = quick(kind, &data);
         let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
-        let before = train::evaluate_agent(untrained.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
+        let before = train::evaluate_agent(
+            untrained.as_ref(),
+            &factory,
+            &loaded.reference,
+            EPISODES,
+            EVAL_SEED,
+        )
+        .unwrap()
+        .success_rate;
         let mut quiet = |_: train::Progress<'_>| {};
-        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let opts = TrainOptions {
+            device: Device::Cpu,
+            resume: false,
+            stop_after: None,
+            skip_final_eval: true,
+            progress: &mut quiet,
+        };
         let out = train::train(&RunDir(dir.path().join(kind.name())), &cfg, opts).unwrap();
-        let after = train::evaluate_agent(out.agent.as_ref(), &factory, &loaded.reference, EPISODES, EVAL_SEED).unwrap().success_rate;
+        let after = train::evaluate_agent(
+            out.agent.as_ref(),
+            &factory,
+            &loaded.reference,
+            EPISODES,
+            EVAL_SEED,
+        )
+        .unwrap()
+        .success_rate;
         let name = kind.name();
         eprintln!("pointmaze-umaze {name}: untrained {before:.2}, trained {after:.2}, random {random_rate:.2} (training {:.0} s, test {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
-        assert!(after >= min, "{name} reached {after:.2} < {min} (untrained {before:.2}, random {random_rate:.2})");
-        assert!(after >= before + margin, "{name} trained {after:.2} is not far above untrained {before:.2}");
-        assert!(after >= random_rate + MARGIN_OVER_RANDOM, "{name} trained {after:.2} vs random {random_rate:.2}");
+        assert!(
+            after >= min,
+            "{name} reached {after:.2} < {min} (untrained {before:.2}, random {random_rate:.2})"
+        );
+        assert!(
+            after >= before + margin,
+            "{name} trained {after:.2} is not far above untrained {before:.2}"
+        );
+        assert!(
+            after >= random_rate + MARGIN_OVER_RANDOM,
+            "{name} trained {after:.2} vs random {random_rate:.2}"
+        );
     })
 }
 
 #[test]
 fn pointmaze_tempdata_quick_training_beats_untrained_and_random_policies() {
-    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Tempdata, TEMPDATA_MIN, TEMPDATA_MARGIN_OVER_UNTRAINED);
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Tempdata,
+        TEMPDATA_MIN,
+        TEMPDATA_MARGIN_OVER_UNTRAINED,
+    );
 }
 
 #[test]
 fn pointmaze_gciql_quick_training_beats_untrained_and_random_policies() {
-    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Gciql, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED);
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Gciql,
+        BASELINE_MIN,
+        BASELINE_MARGIN_OVER_UNTRAINED,
+    );
 }
 
 #[test]
 fn pointmaze_gcbc_quick_training_beats_untrained_and_random_policies() {
-    pointmaze_quick_training_beats_untrained_and_random(AgentKind::Gcbc, BASELINE_MIN, BASELINE_MARGIN_OVER_UNTRAINED);
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Gcbc,
+        BASELINE_MIN,
+        BASELINE_MARGIN_OVER_UNTRAINED,
+    );
 }
 
 /// Issue 5's CI check at small size: 100 antmaze-umaze-diverse episodes collected in the test by
@@ -110,30 +169,70 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
         let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ant_expert.safetensors");
         let sac = tempdata::expert::load_controller(&weights).unwrap();
         let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
-        let (file, stats) = collect_antmaze(&AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 100, 3), &controller, &|_| {}).unwrap();
-        assert!(stats.targets_reached >= 60, "the collector's episodes reached only {} of 100 targets", stats.targets_reached);
+        let (file, stats) = collect_antmaze(
+            &AntMazeConfig::new(AntMazeVariant::UMaze, AntMazeKind::Diverse, 100, 3),
+            &controller,
+            &|_| {},
+        )
+        .unwrap();
+        assert!(
+            stats.targets_reached >= 60,
+            "the collector's episodes reached only {} of 100 targets",
+            stats.targets_reached
+        );
         file.write(&data).unwrap();
-        eprintln!("antmaze collected at {:.0} s", clock.elapsed().as_secs_f64());
+        eprintln!(
+            "antmaze collected at {:.0} s",
+            clock.elapsed().as_secs_f64()
+        );
 
         let factory = EnvFactory::new("antmaze-umaze").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
         let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Gciql, "antmaze-umaze");
         cfg.dataset = data.display().to_string();
         let rate = |agent: &dyn agents::Agent| {
-            let (s, _) = train::evaluate_agent_recorded(agent, &factory, &loaded.reference, EPISODES, EVAL_SEED, 0, Some(NEAR_GOAL)).unwrap();
+            let (s, _) = train::evaluate_agent_recorded(
+                agent,
+                &factory,
+                &loaded.reference,
+                EPISODES,
+                EVAL_SEED,
+                0,
+                Some(NEAR_GOAL),
+            )
+            .unwrap();
             (s.success_rate, s.mean_final_distance)
         };
         let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
         let before = rate(untrained.as_ref());
-        eprintln!("antmaze untrained evaluated at {:.0} s", clock.elapsed().as_secs_f64());
+        eprintln!(
+            "antmaze untrained evaluated at {:.0} s",
+            clock.elapsed().as_secs_f64()
+        );
         let mut quiet = |_: train::Progress<'_>| {};
-        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let opts = TrainOptions {
+            device: Device::Cpu,
+            resume: false,
+            stop_after: None,
+            skip_final_eval: true,
+            progress: &mut quiet,
+        };
         let out = train::train(&RunDir(dir.path().join("gciql")), &cfg, opts).unwrap();
         let after = rate(out.agent.as_ref());
         eprintln!("antmaze-umaze gciql toward {NEAR_GOAL:?}: untrained {before:?}, trained {after:?} (training {:.0} s, at {:.0} s)", out.wall_s, clock.elapsed().as_secs_f64());
         assert!(after.0 >= MIN, "trained success {:.2} < {MIN}", after.0);
-        assert!(after.0 >= before.0 + MARGIN_OVER_UNTRAINED, "trained {:.2} is not far above untrained {:.2}", after.0, before.0);
-        assert!(after.1 < before.1, "trained final distance {:.2} vs untrained {:.2}", after.1, before.1);
+        assert!(
+            after.0 >= before.0 + MARGIN_OVER_UNTRAINED,
+            "trained {:.2} is not far above untrained {:.2}",
+            after.0,
+            before.0
+        );
+        assert!(
+            after.1 < before.1,
+            "trained final distance {:.2} vs untrained {:.2}",
+            after.1,
+            before.1
+        );
     })
 }
 
@@ -157,10 +256,22 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
         let clock = std::time::Instant::now();
         let dir = tempfile::tempdir().unwrap();
         let data = dir.path().join("kitchen-mixed.hdf5");
-        let (file, stats) = collect_kitchen(&KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0), &|_| {}).unwrap();
-        assert!(stats.subtasks_completed * 10 >= stats.subtasks_attempted * 8, "the scripts completed only {} of {} subtasks", stats.subtasks_completed, stats.subtasks_attempted);
+        let (file, stats) = collect_kitchen(
+            &KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0),
+            &|_| {},
+        )
+        .unwrap();
+        assert!(
+            stats.subtasks_completed * 10 >= stats.subtasks_attempted * 8,
+            "the scripts completed only {} of {} subtasks",
+            stats.subtasks_completed,
+            stats.subtasks_attempted
+        );
         file.write(&data).unwrap();
-        eprintln!("kitchen collected at {:.0} s", clock.elapsed().as_secs_f64());
+        eprintln!(
+            "kitchen collected at {:.0} s",
+            clock.elapsed().as_secs_f64()
+        );
         let factory = EnvFactory::new("kitchen-mixed").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
         let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
@@ -175,19 +286,39 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
                 .map(|&element: &Element| {
                     let goal = element.alone_goal(Some(&loaded.reference));
                     let mut policy = |o: &Matrix, _: &Matrix| {
-                        let g = Matrix::new(o.rows, NQ, (0..o.rows).flat_map(|_| goal.clone()).collect());
+                        let g = Matrix::new(
+                            o.rows,
+                            NQ,
+                            (0..o.rows).flat_map(|_| goal.clone()).collect(),
+                        );
                         agent.act(o, &g).map_err(|e| e.to_string())
                     };
-                    let s = eval::evaluate(&factory, &mut policy, Some(&loaded.reference), episodes, EVAL_SEED).unwrap();
+                    let s = eval::evaluate(
+                        &factory,
+                        &mut policy,
+                        Some(&loaded.reference),
+                        episodes,
+                        EVAL_SEED,
+                    )
+                    .unwrap();
                     s.subtasks.unwrap().iter().sum()
                 })
                 .collect()
         };
         let untrained = agents::build(&cfg, loaded.dataset.clone(), &Device::Cpu).unwrap();
         let before = completed(untrained.as_ref(), UNTRAINED_PER_GOAL);
-        eprintln!("kitchen untrained evaluated at {:.0} s", clock.elapsed().as_secs_f64());
+        eprintln!(
+            "kitchen untrained evaluated at {:.0} s",
+            clock.elapsed().as_secs_f64()
+        );
         let mut quiet = |_: train::Progress<'_>| {};
-        let opts = TrainOptions { device: Device::Cpu, resume: false, stop_after: None, skip_final_eval: true, progress: &mut quiet };
+        let opts = TrainOptions {
+            device: Device::Cpu,
+            resume: false,
+            stop_after: None,
+            skip_final_eval: true,
+            progress: &mut quiet,
+        };
         let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
         let after = completed(out.agent.as_ref(), PER_GOAL);
         eprintln!(
@@ -196,9 +327,17 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
             clock.elapsed().as_secs_f64()
         );
         let (b, a): (usize, usize) = (before.iter().sum(), after.iter().sum());
-        assert!(a >= MIN_SUBTASKS, "trained completed {a} subtasks over {} episodes: {after:?}", 4 * PER_GOAL);
+        assert!(
+            a >= MIN_SUBTASKS,
+            "trained completed {a} subtasks over {} episodes: {after:?}",
+            4 * PER_GOAL
+        );
         // The untrained count scaled to the trained episode count.
         let b_scaled = b * PER_GOAL / UNTRAINED_PER_GOAL;
-        assert!(a >= b_scaled + MIN_SUBTASKS / 2, "trained {a} subtasks is not above untrained {b} (×{})", PER_GOAL / UNTRAINED_PER_GOAL);
+        assert!(
+            a >= b_scaled + MIN_SUBTASKS / 2,
+            "trained {a} subtasks is not above untrained {b} (×{})",
+            PER_GOAL / UNTRAINED_PER_GOAL
+        );
     })
 }

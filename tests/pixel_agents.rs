@@ -17,9 +17,19 @@ use tempdata::render::pixels::{render_dataset, CameraChoice};
 use tempdata::render::View;
 
 fn pixel_dataset() -> Arc<Dataset> {
-    let (mut file, _) = collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 600, 4), &|_| {}).unwrap();
+    let (mut file, _) =
+        collect_maze2d(&Maze2dConfig::new(PointMazeVariant::UMaze, 600, 4), &|_| {}).unwrap();
     let factory = EnvFactory::new("pointmaze-umaze").unwrap();
-    file.pixels = Some(Arc::new(render_dataset(&factory, &file, &CameraChoice::Preset(View::Overview), 16, &|_| {}).unwrap()));
+    file.pixels = Some(Arc::new(
+        render_dataset(
+            &factory,
+            &file,
+            &CameraChoice::Preset(View::Overview),
+            16,
+            &|_| {},
+        )
+        .unwrap(),
+    ));
     Arc::new(Dataset::from_d4rl(&file))
 }
 
@@ -41,7 +51,12 @@ fn tiny(agent: AgentKind) -> TrainConfig {
 /// Observation and goal images of a few dataset rows.
 fn probe(agent: &dyn Agent, data: &Dataset) -> Matrix {
     let f = data.frames.as_ref().unwrap();
-    agent.act(&f.gather(&[0, 100, 400], None), &f.gather(&[50, 500, 10], None)).unwrap()
+    agent
+        .act(
+            &f.gather(&[0, 100, 400], None),
+            &f.gather(&[50, 500, 10], None),
+        )
+        .unwrap()
 }
 
 fn params(agent: &dyn Agent, dir: &Path) -> HashMap<String, Tensor> {
@@ -55,7 +70,14 @@ fn changed(a: &HashMap<String, Tensor>, b: &HashMap<String, Tensor>) -> Vec<Stri
     let mut out: Vec<String> = a
         .iter()
         .filter(|(k, v)| {
-            let d = (*v - &b[*k]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let d = (*v - &b[*k])
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
             d > 0.0
         })
         .map(|(k, _)| k.clone())
@@ -71,37 +93,72 @@ fn each_tempdata_phase_trains_its_own_networks_and_encoders() {
     let cfg = tiny(AgentKind::Tempdata);
     let mut agent = TempData::new(&cfg, data.clone(), &Device::Cpu).unwrap();
     let before_any = params(&agent, &dir.path().join("p0"));
-    assert!(before_any.keys().any(|k| k.starts_with("phi0.encoder.conv0")), "phi has its own encoder");
-    assert!(before_any.contains_key("decoder.deconv3.kernel"), "the decoder draws images");
-    assert!(!before_any.keys().any(|k| k.starts_with("dynamics.encoder")), "the dynamics model works in latent space");
+    assert!(
+        before_any
+            .keys()
+            .any(|k| k.starts_with("phi0.encoder.conv0")),
+        "phi has its own encoder"
+    );
+    assert!(
+        before_any.contains_key("decoder.deconv3.kernel"),
+        "the decoder draws images"
+    );
+    assert!(
+        !before_any.keys().any(|k| k.starts_with("dynamics.encoder")),
+        "the dynamics model works in latent space"
+    );
     // Skill (8) and action (2) channels widen the first convolutions: 3·3·(3 + context) rows.
-    assert_eq!(before_any["actor.encoder.conv0.kernel"].dims(), &[9 * (3 + 8), 32]);
-    assert_eq!(before_any["critic0.encoder.conv0.kernel"].dims(), &[9 * (3 + 8 + 2), 32]);
+    assert_eq!(
+        before_any["actor.encoder.conv0.kernel"].dims(),
+        &[9 * (3 + 8), 32]
+    );
+    assert_eq!(
+        before_any["critic0.encoder.conv0.kernel"].dims(),
+        &[9 * (3 + 8 + 2), 32]
+    );
 
     let mut snapshots = vec![before_any];
     for (steps, label) in [(0..4, "repr"), (4..8, "model"), (8..18, "policy")] {
         for step in steps {
             assert_eq!(agent.phase(step), label);
             let m = agent.train_step(step).unwrap();
-            assert!(m.iter().all(|(_, v)| v.is_finite()), "{label} step {step}: {m:?}");
+            assert!(
+                m.iter().all(|(_, v)| v.is_finite()),
+                "{label} step {step}: {m:?}"
+            );
         }
         snapshots.push(params(&agent, &dir.path().join(label)));
     }
     assert_eq!(agent.total_steps(), 18);
     let roots = |names: &[String]| -> Vec<String> {
-        let mut r: Vec<String> = names.iter().map(|n| n.split('.').next().unwrap().to_string()).collect();
+        let mut r: Vec<String> = names
+            .iter()
+            .map(|n| n.split('.').next().unwrap().to_string())
+            .collect();
         r.dedup();
         r
     };
     let repr = changed(&snapshots[0], &snapshots[1]);
     assert_eq!(roots(&repr), ["phi0", "phi1"], "{repr:?}");
-    assert!(repr.iter().any(|n| n.starts_with("phi1.encoder.conv0")), "the encoders learn in the repr phase");
+    assert!(
+        repr.iter().any(|n| n.starts_with("phi1.encoder.conv0")),
+        "the encoders learn in the repr phase"
+    );
     let model = changed(&snapshots[1], &snapshots[2]);
     assert_eq!(roots(&model), ["decoder", "dynamics"], "{model:?}");
     let policy = changed(&snapshots[2], &snapshots[3]);
-    assert_eq!(roots(&policy), ["actor", "critic0", "critic1", "skill_value"], "{policy:?}");
+    assert_eq!(
+        roots(&policy),
+        ["actor", "critic0", "critic1", "skill_value"],
+        "{policy:?}"
+    );
     for net in ["actor", "critic0", "critic1", "skill_value"] {
-        assert!(policy.iter().any(|n| n.starts_with(&format!("{net}.encoder.conv0"))), "{net}'s encoder is not trained");
+        assert!(
+            policy
+                .iter()
+                .any(|n| n.starts_with(&format!("{net}.encoder.conv0"))),
+            "{net}'s encoder is not trained"
+        );
     }
 }
 
@@ -131,7 +188,10 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     // step over the chains), and it is a decoded image, not a copy of the dataset image.
     let chains = per_add / 3;
     assert_eq!(frames.obs_rows[chains], frames.next_rows[0]);
-    let (start, decoded) = (frames.pixels.image(frames.obs_rows[0] as usize), frames.pixels.image(frames.next_rows[0] as usize));
+    let (start, decoded) = (
+        frames.pixels.image(frames.obs_rows[0] as usize),
+        frames.pixels.image(frames.next_rows[0] as usize),
+    );
     assert_ne!(start, decoded);
 
     let trained = probe(&agent, &data);
@@ -140,11 +200,23 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     std::fs::create_dir_all(&ckpt).unwrap();
     agent.save(&ckpt).unwrap();
     let mut loaded = TempData::new(&cfg, data.clone(), &Device::Cpu).unwrap();
-    assert_ne!(probe(&loaded, &data), trained, "a fresh agent acts differently");
+    assert_ne!(
+        probe(&loaded, &data),
+        trained,
+        "a fresh agent acts differently"
+    );
     loaded.load(&ckpt).unwrap();
     assert_eq!(probe(&loaded, &data), trained);
     let (f2, a2) = loaded.image_rollouts().unwrap();
-    assert_eq!((&f2.pixels.data, &f2.obs_rows, &f2.next_rows, a2), (&frames.pixels.data, &frames.obs_rows, &frames.next_rows, actions));
+    assert_eq!(
+        (&f2.pixels.data, &f2.obs_rows, &f2.next_rows, a2),
+        (
+            &frames.pixels.data,
+            &frames.obs_rows,
+            &frames.next_rows,
+            actions
+        )
+    );
     // The same seed trains the same agent.
     let mut again = TempData::new(&cfg, data.clone(), &Device::Cpu).unwrap();
     for step in 0..again.total_steps() {

@@ -22,16 +22,26 @@ fn drive(data: &mut Data, start: usize, n: usize) -> Vec<f64> {
 
 #[test]
 fn bad_xml_reports_mujocos_own_message() {
-    let err = Model::from_xml_str("broken", "<mujoco><worldbody><bogus/></worldbody></mujoco>").unwrap_err();
+    let err = Model::from_xml_str("broken", "<mujoco><worldbody><bogus/></worldbody></mujoco>")
+        .unwrap_err();
     let text = err.to_string();
     assert!(matches!(err, SimError::Load { .. }), "{err:?}");
-    assert!(text.contains("broken") && text.to_lowercase().contains("unrecognized"), "{text}");
+    assert!(
+        text.contains("broken") && text.to_lowercase().contains("unrecognized"),
+        "{text}"
+    );
 
     let err = Model::from_xml_str("unclosed", "<mujoco><worldbody>").unwrap_err();
-    assert!(matches!(err, SimError::Load { ref message, .. } if !message.is_empty()), "{err:?}");
+    assert!(
+        matches!(err, SimError::Load { ref message, .. } if !message.is_empty()),
+        "{err:?}"
+    );
 
     let err = Model::from_xml_file(std::path::Path::new("/nonexistent/model.xml")).unwrap_err();
-    assert!(matches!(err, SimError::Io { .. }) && err.to_string().contains("/nonexistent/model.xml"), "{err}");
+    assert!(
+        matches!(err, SimError::Io { .. }) && err.to_string().contains("/nonexistent/model.xml"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -49,21 +59,44 @@ fn named_lookup_matches_the_d4rl_ant_layout() {
     let m = ant();
     assert_eq!((m.nq(), m.nv(), m.nu()), (15, 14, 8));
     let root = m.joint("root").unwrap();
-    assert_eq!((root.kind, root.qpos_adr, root.dof_adr, root.qpos_len()), (JointKind::Free, 0, 0, 7));
+    assert_eq!(
+        (root.kind, root.qpos_adr, root.dof_adr, root.qpos_len()),
+        (JointKind::Free, 0, 0, 7)
+    );
     // qpos order hip_1, ankle_1, ..., hip_4, ankle_4 after the 7 free-joint coordinates.
-    for (k, name) in ["hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3", "hip_4", "ankle_4"].iter().enumerate() {
+    for (k, name) in [
+        "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3", "hip_4", "ankle_4",
+    ]
+    .iter()
+    .enumerate()
+    {
         let j = m.joint(name).unwrap();
-        assert_eq!((j.kind, j.qpos_adr, j.dof_adr), (JointKind::Hinge, 7 + k, 6 + k), "{name}");
+        assert_eq!(
+            (j.kind, j.qpos_adr, j.dof_adr),
+            (JointKind::Hinge, 7 + k, 6 + k),
+            "{name}"
+        );
     }
     // D4RL's actuator order: hip_4, ankle_4, hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
-    let order: Vec<String> = (0..8).map(|a| m.name_of(ObjectKind::Joint, m.actuator_joint(a).unwrap()).unwrap()).collect();
-    assert_eq!(order, ["hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3"]);
+    let order: Vec<String> = (0..8)
+        .map(|a| {
+            m.name_of(ObjectKind::Joint, m.actuator_joint(a).unwrap())
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(
+        order,
+        ["hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3"]
+    );
     assert!(m.ctrl_ranges().iter().all(|&r| r == (-30.0, 30.0)));
     assert!(m.id(ObjectKind::Body, "torso").is_ok());
     assert!(m.id(ObjectKind::Geom, "block_0_0").is_ok());
     assert!(m.id(ObjectKind::Site, "goal").is_ok());
     let err = m.id(ObjectKind::Joint, "hip_9").unwrap_err();
-    assert!(matches!(err, SimError::UnknownName { kind: "joint", .. }) && err.to_string().contains("hip_9"));
+    assert!(
+        matches!(err, SimError::UnknownName { kind: "joint", .. })
+            && err.to_string().contains("hip_9")
+    );
     assert!((m.timestep() - 0.02).abs() < 1e-12);
 }
 
@@ -90,10 +123,24 @@ fn bad_state_is_rejected_and_leaves_data_untouched() {
     let before = d.state();
     let mut wrong = before.clone();
     wrong.qvel.pop();
-    assert!(matches!(d.set_state(&wrong), Err(SimError::StateShape { field: "qvel", expected: 14, got: 13 })));
+    assert!(matches!(
+        d.set_state(&wrong),
+        Err(SimError::StateShape {
+            field: "qvel",
+            expected: 14,
+            got: 13
+        })
+    ));
     let mut nan = before.clone();
     nan.qpos[3] = f64::NAN;
-    assert!(matches!(d.set_state(&nan), Err(SimError::NonFinite { field: "qpos", index: 3, .. })));
+    assert!(matches!(
+        d.set_state(&nan),
+        Err(SimError::NonFinite {
+            field: "qpos",
+            index: 3,
+            ..
+        })
+    ));
     assert_eq!(d.state(), before);
 }
 

@@ -31,11 +31,19 @@ set = ["tempdata.repr_steps=300", "tempdata.model_steps=100", "tempdata.skill_di
 "#;
 
 fn tempdata(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).stdin(Stdio::null()).output().expect("run tempdata")
+    Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run tempdata")
 }
 
 fn text(o: &Output) -> String {
-    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn write_sweep(dir: &Path) -> PathBuf {
@@ -44,22 +52,44 @@ fn write_sweep(dir: &Path) -> PathBuf {
     file
 }
 
-const RUNS: [&str; 4] = ["pointmaze-umaze/gcbc/quick/seed-5", "pointmaze-umaze/tempdata/quick/seed-5", "pointmaze-umaze/gcbc/quick/seed-6", "pointmaze-umaze/tempdata/quick/seed-6"];
+const RUNS: [&str; 4] = [
+    "pointmaze-umaze/gcbc/quick/seed-5",
+    "pointmaze-umaze/tempdata/quick/seed-5",
+    "pointmaze-umaze/gcbc/quick/seed-6",
+    "pointmaze-umaze/tempdata/quick/seed-6",
+];
 
 /// Every file of a run that must not depend on how it was run: weights, optimiser state,
 /// evaluation, configuration, metrics without wall-clock times.
 fn run_fingerprint(run: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = Vec::new();
     for name in ["eval.json", "metrics.csv"] {
-        out.push((name.to_string(), std::fs::read(run.join(name)).unwrap_or_else(|e| panic!("{}: {e}", run.join(name).display()))));
+        out.push((
+            name.to_string(),
+            std::fs::read(run.join(name))
+                .unwrap_or_else(|e| panic!("{}: {e}", run.join(name).display())),
+        ));
     }
     // The configuration apart from the dataset's path, which names the sweep folder.
     let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
-    out.push(("config.toml".into(), cfg.lines().filter(|l| !l.starts_with("dataset = ")).collect::<Vec<_>>().join("\n").into_bytes()));
-    let mut ckpt: Vec<PathBuf> = std::fs::read_dir(run.join("checkpoint")).unwrap().map(|e| e.unwrap().path()).collect();
+    out.push((
+        "config.toml".into(),
+        cfg.lines()
+            .filter(|l| !l.starts_with("dataset = "))
+            .collect::<Vec<_>>()
+            .join("\n")
+            .into_bytes(),
+    ));
+    let mut ckpt: Vec<PathBuf> = std::fs::read_dir(run.join("checkpoint"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     ckpt.sort();
     for p in ckpt {
-        out.push((p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()));
+        out.push((
+            p.file_name().unwrap().to_string_lossy().into_owned(),
+            std::fs::read(&p).unwrap(),
+        ));
     }
     out
 }
@@ -99,53 +129,136 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
         assert_eq!(m["mujoco_version"], "2.2.2");
         assert_eq!(m["dataset"]["sha256"].as_str().unwrap().len(), 64);
         assert!(m["cpu_s"].as_f64().unwrap() > 0.0 && m["wall_s"].as_f64().unwrap() > 0.0);
-        let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
-        assert_eq!((e["seed"].as_u64(), e["episodes"].as_u64()), (Some(31337), Some(8)), "held-out evaluation: {run}");
+        let e: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
+        assert_eq!(
+            (e["seed"].as_u64(), e["episodes"].as_u64()),
+            (Some(31337), Some(8)),
+            "held-out evaluation: {run}"
+        );
     }
     let t = out.join(RUNS[1]);
     let cfg = std::fs::read_to_string(t.join("config.toml")).unwrap();
-    assert!(cfg.contains("steps = 800") && cfg.contains("repr_steps = 300") && cfg.contains("model_steps = 100"), "TempDATA's phases share the budget:\n{cfg}");
+    assert!(
+        cfg.contains("steps = 800")
+            && cfg.contains("repr_steps = 300")
+            && cfg.contains("model_steps = 100"),
+        "TempDATA's phases share the budget:\n{cfg}"
+    );
 
     let before = std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap();
     let r = tempdata(&["sweep", f, "--out", o]);
     assert!(r.status.success(), "{}", text(&r));
     assert!(text(&r).contains("all 4 runs finished"), "{}", text(&r));
-    assert_eq!(std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(), before);
+    assert_eq!(
+        std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(),
+        before
+    );
     // Evaluating a sweep run another way (here for videos) keeps its held-out result.
-    let r = tempdata(&["eval", "--run", out.join(RUNS[0]).to_str().unwrap(), "--episodes", "2", "--seed", "5"]);
-    assert!(r.status.success() && text(&r).contains("not saved"), "{}", text(&r));
-    assert_eq!(std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(), before);
+    let r = tempdata(&[
+        "eval",
+        "--run",
+        out.join(RUNS[0]).to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    assert!(
+        r.status.success() && text(&r).contains("not saved"),
+        "{}",
+        text(&r)
+    );
+    assert_eq!(
+        std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(),
+        before
+    );
 
     let rep = dir.path().join("report");
-    let r = tempdata(&["report", o, "--out", rep.to_str().unwrap(), "--order", "tempdata,gcbc", "--resamples", "500"]);
+    let r = tempdata(&[
+        "report",
+        o,
+        "--out",
+        rep.to_str().unwrap(),
+        "--order",
+        "tempdata,gcbc",
+        "--resamples",
+        "500",
+    ]);
     assert!(r.status.success(), "{}", text(&r));
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     assert!(md.contains("| task | updates | tempdata | gcbc |"), "{md}");
     assert!(md.contains("| pointmaze-umaze | 1200 |"), "{md}");
     assert!(md.contains("evaluation seed 31337"), "{md}");
-    assert!(md.contains("2 seeds — fewer than 3 training seeds"), "two seeds are called what they are:\n{md}");
+    assert!(
+        md.contains("2 seeds — fewer than 3 training seeds"),
+        "two seeds are called what they are:\n{md}"
+    );
     let runs_csv = std::fs::read_to_string(rep.join("runs.csv")).unwrap();
     assert_eq!(runs_csv.lines().count(), 5, "{runs_csv}");
-    for fig in ["profile.png", "profile.svg", "aggregate.png", "aggregate.svg", "curves-pointmaze-umaze.png"] {
-        assert!(std::fs::metadata(rep.join(fig)).map(|m| m.len() > 1000).unwrap_or(false), "{fig} missing");
+    for fig in [
+        "profile.png",
+        "profile.svg",
+        "aggregate.png",
+        "aggregate.svg",
+        "curves-pointmaze-umaze.png",
+    ] {
+        assert!(
+            std::fs::metadata(rep.join(fig))
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{fig} missing"
+        );
     }
     // Scores in the CSV are the runs' held-out success rates × 100.
-    let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join(RUNS[0]).join("eval.json")).unwrap()).unwrap();
+    let e: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join(RUNS[0]).join("eval.json")).unwrap(),
+    )
+    .unwrap();
     let score = 100.0 * e["success_rate"].as_f64().unwrap();
-    assert!(runs_csv.lines().any(|l| l.starts_with("pointmaze-umaze,gcbc,pointmaze-umaze,5,") && l.split(',').nth(4).unwrap().parse::<f64>().unwrap() == score), "{runs_csv}");
+    assert!(
+        runs_csv
+            .lines()
+            .any(|l| l.starts_with("pointmaze-umaze,gcbc,pointmaze-umaze,5,")
+                && l.split(',').nth(4).unwrap().parse::<f64>().unwrap() == score),
+        "{runs_csv}"
+    );
 
     // A changed setting of a started run is refused by name instead of mixing configurations.
-    std::fs::write(&file, SWEEP.replace("\"batch_size=64\"", "\"batch_size=32\"")).unwrap();
+    std::fs::write(
+        &file,
+        SWEEP.replace("\"batch_size=64\"", "\"batch_size=32\""),
+    )
+    .unwrap();
     let m0 = out.join(RUNS[0]).join("manifest.json");
-    std::fs::write(&m0, std::fs::read_to_string(&m0).unwrap().replace("\"finished\": true", "\"finished\": false")).unwrap();
+    std::fs::write(
+        &m0,
+        std::fs::read_to_string(&m0)
+            .unwrap()
+            .replace("\"finished\": true", "\"finished\": false"),
+    )
+    .unwrap();
     let r = tempdata(&["sweep", f, "--out", o, "--task", "0"]);
     assert!(!r.status.success());
     assert!(text(&r).contains("batch_size"), "{}", text(&r));
     // A run process started by the sweep before the edit carries the old plan's fingerprint and
     // refuses, whatever its index now names.
-    let r = tempdata(&["sweep", f, "--out", o, "--task", "1", "--plan", "0000000000000000"]);
+    let r = tempdata(&[
+        "sweep",
+        f,
+        "--out",
+        o,
+        "--task",
+        "1",
+        "--plan",
+        "0000000000000000",
+    ]);
     assert_eq!(r.status.code(), Some(2), "{}", text(&r));
-    assert!(text(&r).contains("changed since this sweep started"), "{}", text(&r));
+    assert!(
+        text(&r).contains("changed since this sweep started"),
+        "{}",
+        text(&r)
+    );
 }
 
 /// Killing the whole sweep mid-run and starting it again resumes each run from its checkpoint;
@@ -162,9 +275,30 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
     let killed = dir.path().join("killed");
     let k = killed.to_str().unwrap();
     // The dataset first, so the kill lands in training.
-    let r = tempdata(&["collect", "--env", "pointmaze-umaze", "--steps", "20000", "--seed", "9", "--quiet", "--out", killed.join("datasets/pointmaze-umaze.hdf5").to_str().unwrap()]);
+    let r = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "20000",
+        "--seed",
+        "9",
+        "--quiet",
+        "--out",
+        killed
+            .join("datasets/pointmaze-umaze.hdf5")
+            .to_str()
+            .unwrap(),
+    ]);
     assert!(r.status.success(), "{}", text(&r));
-    let mut child = Command::new(BIN).args(["sweep", f, "--out", k, "--jobs", "1"]).process_group(0).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut child = Command::new(BIN)
+        .args(["sweep", f, "--out", k, "--jobs", "1"])
+        .process_group(0)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     let ckpt = killed.join(RUNS[1]).join("checkpoint/state.json");
     let start = Instant::now();
     while !ckpt.exists() && start.elapsed() < Duration::from_secs(120) {
@@ -177,13 +311,21 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
     // SAFETY: killpg only sends a signal, to the process group the child leads.
     assert_eq!(unsafe { libc::killpg(pgid, libc::SIGKILL) }, 0);
     let _ = child.wait();
-    assert!(!killed.join(RUNS[1]).join("eval.json").exists(), "killed before the end");
+    assert!(
+        !killed.join(RUNS[1]).join("eval.json").exists(),
+        "killed before the end"
+    );
 
     let r = tempdata(&["sweep", f, "--out", k, "--jobs", "1"]);
     assert!(r.status.success(), "{}", text(&r));
     assert!(text(&r).contains("resuming at"), "{}", text(&r));
     assert_same_runs(&clean, &killed, "resumed");
-    assert!(manifest(&killed.join(RUNS[1]))["attempts"].as_u64().unwrap() >= 2);
+    assert!(
+        manifest(&killed.join(RUNS[1]))["attempts"]
+            .as_u64()
+            .unwrap()
+            >= 2
+    );
 }
 
 /// `sweep --slurm` submits a job array to a real cluster (scripts/slurm-local.sh starts one;
@@ -191,7 +333,11 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
 /// local pool's. Without a cluster the test says so and passes, except in CI, where it fails.
 #[test]
 fn a_slurm_sweep_gives_the_local_results() {
-    let has_cluster = std::env::var_os("SLURM_CONF").is_some() && Command::new("sinfo").arg("-h").output().is_ok_and(|o| o.status.success());
+    let has_cluster = std::env::var_os("SLURM_CONF").is_some()
+        && Command::new("sinfo")
+            .arg("-h")
+            .output()
+            .is_ok_and(|o| o.status.success());
     if !has_cluster {
         assert!(std::env::var_os("CI").is_none(), "CI must run this against a real Slurm (set SLURM_CONF; scripts/slurm-local.sh start DIR)");
         eprintln!("skipped: no Slurm cluster (SLURM_CONF unset or sinfo failing); start one with scripts/slurm-local.sh start DIR");
@@ -204,17 +350,36 @@ fn a_slurm_sweep_gives_the_local_results() {
     let r = tempdata(&["sweep", f, "--out", local.to_str().unwrap(), "--jobs", "2"]);
     assert!(r.status.success(), "{}", text(&r));
 
-    let r = tempdata(&["sweep", f, "--out", cluster.to_str().unwrap(), "--slurm", "--dry-run"]);
+    let r = tempdata(&[
+        "sweep",
+        f,
+        "--out",
+        cluster.to_str().unwrap(),
+        "--slurm",
+        "--dry-run",
+    ]);
     assert!(r.status.success(), "{}", text(&r));
-    assert!(String::from_utf8_lossy(&r.stdout).contains("#SBATCH --array=0-3\n"), "{}", text(&r));
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains("#SBATCH --array=0-3\n"),
+        "{}",
+        text(&r)
+    );
 
     let r = tempdata(&["sweep", f, "--out", cluster.to_str().unwrap(), "--slurm"]);
     assert!(r.status.success(), "{}", text(&r));
     assert!(text(&r).contains("submitted job array"), "{}", text(&r));
     assert!(text(&r).contains("4 of 4 finished"), "{}", text(&r));
-    let logs: Vec<PathBuf> = std::fs::read_dir(cluster.join("slurm")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "log")).collect();
+    let logs: Vec<PathBuf> = std::fs::read_dir(cluster.join("slurm"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "log"))
+        .collect();
     assert_eq!(logs.len(), 4, "one log per array task: {logs:?}");
     assert_same_runs(&local, &cluster, "Slurm");
     let r = tempdata(&["sweep", f, "--out", cluster.to_str().unwrap(), "--slurm"]);
-    assert!(r.status.success() && text(&r).contains("all 4 runs finished"), "nothing left to submit: {}", text(&r));
+    assert!(
+        r.status.success() && text(&r).contains("all 4 runs finished"),
+        "nothing left to submit: {}",
+        text(&r)
+    );
 }

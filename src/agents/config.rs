@@ -8,7 +8,7 @@ use crate::data::GoalMix;
 use crate::nn::EncoderKind;
 
 /// Which agent to train.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AgentKind {
     /// TempDATA: temporal-distance autoencoder, latent dynamics, skill policy on augmented data.
@@ -21,13 +21,15 @@ pub enum AgentKind {
 
 impl AgentKind {
     pub fn name(self) -> &'static str {
-        match self {
-            AgentKind::Tempdata => "tempdata",
-            AgentKind::Gciql => "gciql",
-            AgentKind::Gcbc => "gcbc",
-        }
+        crate::choice::Choice::name(self)
     }
 }
+
+crate::choice::impl_choice!(AgentKind {
+    Tempdata => "tempdata", "TempDATA: temporal-distance autoencoder, latent dynamics, skill policy on augmented data";
+    Gciql => "gciql", "goal-conditioned IQL (HIQL's flat V-only variant) with an AWR actor";
+    Gcbc => "gcbc", "goal-conditioned behaviour cloning";
+});
 
 /// Everything a training run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,7 +93,14 @@ pub struct GcIqlConfig {
 
 impl Default for GcIqlConfig {
     fn default() -> Self {
-        GcIqlConfig { discount: 0.99, expectile: 0.9, temperature: 3.0, goals: GoalMix::HIQL, actor_p_randomgoal: 0.3, goal_dims: 0 }
+        GcIqlConfig {
+            discount: 0.99,
+            expectile: 0.9,
+            temperature: 3.0,
+            goals: GoalMix::HIQL,
+            actor_p_randomgoal: 0.3,
+            goal_dims: 0,
+        }
     }
 }
 
@@ -236,13 +245,15 @@ mod encoder_name {
         match Named::deserialize(d)? {
             Named::Kind(k) => Ok(Some(k)),
             Named::Other(s) if s == "none" => Ok(None),
-            Named::Other(s) => Err(serde::de::Error::custom(format!("unknown encoder {s:?}: expected none, conv or impala_small"))),
+            Named::Other(s) => Err(serde::de::Error::custom(format!(
+                "unknown encoder {s:?}: expected none, conv or impala_small"
+            ))),
         }
     }
 }
 
 /// A named starting point for a configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
     /// The reference hyper-parameters of the paper / HIQL for the environment family.
     Paper,
@@ -255,23 +266,29 @@ pub enum Preset {
 
 impl Preset {
     pub fn name(self) -> &'static str {
-        match self {
-            Preset::Paper => "paper",
-            Preset::Quick => "quick",
-            Preset::Cpu => "cpu",
-        }
+        crate::choice::Choice::name(self)
     }
 
     /// The preset of a name (`paper`, `quick`, `cpu`), as sweep files spell it.
     pub fn parse(name: &str) -> Option<Preset> {
-        [Preset::Paper, Preset::Quick, Preset::Cpu].into_iter().find(|p| p.name() == name)
+        <Preset as crate::choice::Choice>::from_name(name)
     }
 }
+
+crate::choice::impl_choice!(Preset {
+    Paper => "paper", "the reference hyper-parameters of the paper / HIQL for the environment family";
+    Quick => "quick", "small networks and few updates: minutes on a 2-core CPU";
+    Cpu => "cpu", "mid-size networks and enough updates for AntMaze: about an hour on one core";
+});
 
 impl TrainConfig {
     /// The preset configuration of `agent` on `env`.
     pub fn preset(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
-        let mut c = TrainConfig { agent, env: env.into(), ..Default::default() };
+        let mut c = TrainConfig {
+            agent,
+            env: env.into(),
+            ..Default::default()
+        };
         let antmaze = env.starts_with("antmaze");
         if antmaze {
             // HIQL antmaze-large GC-IQL: expectile 0.9, β 3; actor 256×2 for the baselines.
@@ -330,7 +347,15 @@ impl TrainConfig {
 
     /// Two-layer networks of `width`, batch 256, the given update counts (policy phase / flat
     /// agents, phi, model), checkpoint and log intervals, and no evaluation during training.
-    fn shrink(&mut self, width: usize, steps: u64, repr_steps: u64, model_steps: u64, checkpoint_interval: u64, log_interval: u64) {
+    fn shrink(
+        &mut self,
+        width: usize,
+        steps: u64,
+        repr_steps: u64,
+        model_steps: u64,
+        checkpoint_interval: u64,
+        log_interval: u64,
+    ) {
         self.value_hidden = vec![width, width];
         self.actor_hidden = vec![width, width];
         self.batch_size = 256;
@@ -357,50 +382,214 @@ impl TrainConfig {
         let open_unit = |x: f64| x > 0.0 && x < 1.0;
         let discount = |x: f64| x > 0.0 && x <= 1.0;
         let non_negative = |x: f64| x >= 0.0 && x.is_finite();
-        let widths = |w: &[usize]| !w.is_empty() && w.len() <= MAX_LAYERS && w.iter().all(|&n| (1..=MAX_WIDTH).contains(&n));
+        let widths = |w: &[usize]| {
+            !w.is_empty()
+                && w.len() <= MAX_LAYERS
+                && w.iter().all(|&n| (1..=MAX_WIDTH).contains(&n))
+        };
         let widths_rule = format!("1 to {MAX_LAYERS} layers of 1 to {MAX_WIDTH} units");
         // (holds, key, the rule, the value): every key with its range, checked before anything
         // is allocated.
         let checks: Vec<(bool, &str, String, String)> = vec![
-            ((1..=MAX_BATCH).contains(&self.batch_size), "batch_size", format!("1 to {MAX_BATCH}"), self.batch_size.to_string()),
-            ((1..=MAX_UPDATES).contains(&self.steps), "steps", format!("1 to {MAX_UPDATES}"), self.steps.to_string()),
-            (self.lr > 0.0 && self.lr <= 1.0, "lr", "in (0, 1]".into(), self.lr.to_string()),
-            (unit(self.tau), "tau", "in [0, 1]".into(), self.tau.to_string()),
-            (widths(&self.value_hidden), "value_hidden", widths_rule.clone(), format!("{:?}", self.value_hidden)),
-            (widths(&self.actor_hidden), "actor_hidden", widths_rule, format!("{:?}", self.actor_hidden)),
-            ((1..=MAX_EPISODES).contains(&self.eval_episodes), "eval_episodes", format!("1 to {MAX_EPISODES}"), self.eval_episodes.to_string()),
-            (self.checkpoint_interval > 0, "checkpoint_interval", "at least 1".into(), self.checkpoint_interval.to_string()),
-            (self.log_interval > 0, "log_interval", "at least 1".into(), self.log_interval.to_string()),
-            (unit(self.p_aug), "p_aug", "in [0, 1]".into(), self.p_aug.to_string()),
-            (discount(g.discount), "gciql.discount", "in (0, 1]".into(), g.discount.to_string()),
-            (open_unit(g.expectile), "gciql.expectile", "in (0, 1)".into(), g.expectile.to_string()),
-            (non_negative(g.temperature), "gciql.temperature", "finite and at least 0".into(), g.temperature.to_string()),
-            (unit(g.actor_p_randomgoal), "gciql.actor_p_randomgoal", "in [0, 1]".into(), g.actor_p_randomgoal.to_string()),
-            (g.goal_dims <= 64, "gciql.goal_dims", "0 (the whole goal) or a column count up to 64".into(), g.goal_dims.to_string()),
-            (t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES, "tempdata.repr_steps/model_steps", format!("0 to {MAX_UPDATES}"), format!("{}/{}", t.repr_steps, t.model_steps)),
-            ((1..=MAX_SKILL_DIM).contains(&t.skill_dim), "tempdata.skill_dim", format!("1 to {MAX_SKILL_DIM}"), t.skill_dim.to_string()),
-            (discount(t.discount), "tempdata.discount", "in (0, 1]".into(), t.discount.to_string()),
-            (open_unit(t.expectile), "tempdata.expectile", "in (0, 1)".into(), t.expectile.to_string()),
-            (non_negative(t.smoothing_coef), "tempdata.smoothing_coef", "finite and at least 0".into(), t.smoothing_coef.to_string()),
-            (non_negative(t.smoothing_threshold), "tempdata.smoothing_threshold", "finite and at least 0".into(), t.smoothing_threshold.to_string()),
-            (non_negative(t.recon_coef), "tempdata.recon_coef", "finite and at least 0".into(), t.recon_coef.to_string()),
-            (open_unit(t.skill_expectile), "tempdata.skill_expectile", "in (0, 1)".into(), t.skill_expectile.to_string()),
-            (non_negative(t.skill_temperature), "tempdata.skill_temperature", "finite and at least 0".into(), t.skill_temperature.to_string()),
-            (discount(t.skill_discount), "tempdata.skill_discount", "in (0, 1]".into(), t.skill_discount.to_string()),
-            ((1..=MAX_ROLLOUT_LENGTH).contains(&t.rollout_length), "tempdata.rollout_length", format!("1 to {MAX_ROLLOUT_LENGTH}"), t.rollout_length.to_string()),
-            (unit(t.rollout_percent) && t.rollout_percent < 1.0, "tempdata.rollout_percent", "in [0, 1)".into(), t.rollout_percent.to_string()),
-            (unit(t.rollout_start), "tempdata.rollout_start", "in [0, 1]".into(), t.rollout_start.to_string()),
-            (t.rollout_every > 0.0 && t.rollout_every <= 1.0, "tempdata.rollout_every", "in (0, 1]".into(), t.rollout_every.to_string()),
-            (non_negative(t.rollout_fraction) && t.rollout_fraction <= 10.0, "tempdata.rollout_fraction", "in [0, 10]".into(), t.rollout_fraction.to_string()),
-            (non_negative(t.rollout_temperature), "tempdata.rollout_temperature", "finite and at least 0".into(), t.rollout_temperature.to_string()),
+            (
+                (1..=MAX_BATCH).contains(&self.batch_size),
+                "batch_size",
+                format!("1 to {MAX_BATCH}"),
+                self.batch_size.to_string(),
+            ),
+            (
+                (1..=MAX_UPDATES).contains(&self.steps),
+                "steps",
+                format!("1 to {MAX_UPDATES}"),
+                self.steps.to_string(),
+            ),
+            (
+                self.lr > 0.0 && self.lr <= 1.0,
+                "lr",
+                "in (0, 1]".into(),
+                self.lr.to_string(),
+            ),
+            (
+                unit(self.tau),
+                "tau",
+                "in [0, 1]".into(),
+                self.tau.to_string(),
+            ),
+            (
+                widths(&self.value_hidden),
+                "value_hidden",
+                widths_rule.clone(),
+                format!("{:?}", self.value_hidden),
+            ),
+            (
+                widths(&self.actor_hidden),
+                "actor_hidden",
+                widths_rule,
+                format!("{:?}", self.actor_hidden),
+            ),
+            (
+                (1..=MAX_EPISODES).contains(&self.eval_episodes),
+                "eval_episodes",
+                format!("1 to {MAX_EPISODES}"),
+                self.eval_episodes.to_string(),
+            ),
+            (
+                self.checkpoint_interval > 0,
+                "checkpoint_interval",
+                "at least 1".into(),
+                self.checkpoint_interval.to_string(),
+            ),
+            (
+                self.log_interval > 0,
+                "log_interval",
+                "at least 1".into(),
+                self.log_interval.to_string(),
+            ),
+            (
+                unit(self.p_aug),
+                "p_aug",
+                "in [0, 1]".into(),
+                self.p_aug.to_string(),
+            ),
+            (
+                discount(g.discount),
+                "gciql.discount",
+                "in (0, 1]".into(),
+                g.discount.to_string(),
+            ),
+            (
+                open_unit(g.expectile),
+                "gciql.expectile",
+                "in (0, 1)".into(),
+                g.expectile.to_string(),
+            ),
+            (
+                non_negative(g.temperature),
+                "gciql.temperature",
+                "finite and at least 0".into(),
+                g.temperature.to_string(),
+            ),
+            (
+                unit(g.actor_p_randomgoal),
+                "gciql.actor_p_randomgoal",
+                "in [0, 1]".into(),
+                g.actor_p_randomgoal.to_string(),
+            ),
+            (
+                g.goal_dims <= 64,
+                "gciql.goal_dims",
+                "0 (the whole goal) or a column count up to 64".into(),
+                g.goal_dims.to_string(),
+            ),
+            (
+                t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES,
+                "tempdata.repr_steps/model_steps",
+                format!("0 to {MAX_UPDATES}"),
+                format!("{}/{}", t.repr_steps, t.model_steps),
+            ),
+            (
+                (1..=MAX_SKILL_DIM).contains(&t.skill_dim),
+                "tempdata.skill_dim",
+                format!("1 to {MAX_SKILL_DIM}"),
+                t.skill_dim.to_string(),
+            ),
+            (
+                discount(t.discount),
+                "tempdata.discount",
+                "in (0, 1]".into(),
+                t.discount.to_string(),
+            ),
+            (
+                open_unit(t.expectile),
+                "tempdata.expectile",
+                "in (0, 1)".into(),
+                t.expectile.to_string(),
+            ),
+            (
+                non_negative(t.smoothing_coef),
+                "tempdata.smoothing_coef",
+                "finite and at least 0".into(),
+                t.smoothing_coef.to_string(),
+            ),
+            (
+                non_negative(t.smoothing_threshold),
+                "tempdata.smoothing_threshold",
+                "finite and at least 0".into(),
+                t.smoothing_threshold.to_string(),
+            ),
+            (
+                non_negative(t.recon_coef),
+                "tempdata.recon_coef",
+                "finite and at least 0".into(),
+                t.recon_coef.to_string(),
+            ),
+            (
+                open_unit(t.skill_expectile),
+                "tempdata.skill_expectile",
+                "in (0, 1)".into(),
+                t.skill_expectile.to_string(),
+            ),
+            (
+                non_negative(t.skill_temperature),
+                "tempdata.skill_temperature",
+                "finite and at least 0".into(),
+                t.skill_temperature.to_string(),
+            ),
+            (
+                discount(t.skill_discount),
+                "tempdata.skill_discount",
+                "in (0, 1]".into(),
+                t.skill_discount.to_string(),
+            ),
+            (
+                (1..=MAX_ROLLOUT_LENGTH).contains(&t.rollout_length),
+                "tempdata.rollout_length",
+                format!("1 to {MAX_ROLLOUT_LENGTH}"),
+                t.rollout_length.to_string(),
+            ),
+            (
+                unit(t.rollout_percent) && t.rollout_percent < 1.0,
+                "tempdata.rollout_percent",
+                "in [0, 1)".into(),
+                t.rollout_percent.to_string(),
+            ),
+            (
+                unit(t.rollout_start),
+                "tempdata.rollout_start",
+                "in [0, 1]".into(),
+                t.rollout_start.to_string(),
+            ),
+            (
+                t.rollout_every > 0.0 && t.rollout_every <= 1.0,
+                "tempdata.rollout_every",
+                "in (0, 1]".into(),
+                t.rollout_every.to_string(),
+            ),
+            (
+                non_negative(t.rollout_fraction) && t.rollout_fraction <= 10.0,
+                "tempdata.rollout_fraction",
+                "in [0, 10]".into(),
+                t.rollout_fraction.to_string(),
+            ),
+            (
+                non_negative(t.rollout_temperature),
+                "tempdata.rollout_temperature",
+                "finite and at least 0".into(),
+                t.rollout_temperature.to_string(),
+            ),
         ];
         if let Some((_, key, rule, value)) = checks.iter().find(|c| !c.0) {
             return Err(format!("{key} = {value}: must be {rule}"));
         }
         if g.goal_dims > 0 && self.encoder.is_some() {
-            return Err("gciql.goal_dims selects state columns; pixel goals are images (set it to 0)".into());
+            return Err(
+                "gciql.goal_dims selects state columns; pixel goals are images (set it to 0)"
+                    .into(),
+            );
         }
-        t.goals.validate().map_err(|e| format!("tempdata.goals: {e}"))?;
+        t.goals
+            .validate()
+            .map_err(|e| format!("tempdata.goals: {e}"))?;
         g.goals.validate().map_err(|e| format!("gciql.goals: {e}"))
     }
 }
@@ -419,7 +608,17 @@ const MAX_ROLLOUT_LENGTH: usize = 100;
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
     fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
         match v {
-            toml::Value::Table(t) => t.iter().for_each(|(k, v)| walk(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
+            toml::Value::Table(t) => t.iter().for_each(|(k, v)| {
+                walk(
+                    &if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    },
+                    v,
+                    out,
+                )
+            }),
             other => out.push((prefix.to_string(), other.to_string())),
         }
     }
@@ -430,10 +629,15 @@ pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
 
 /// A copy of any serialisable configuration with `key=value` overrides applied (TOML paths and
 /// literals, as `--set` takes them); unknown keys are refused by name.
-pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overrides: &[String]) -> Result<T, String> {
+pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(
+    cfg: &T,
+    overrides: &[String],
+) -> Result<T, String> {
     let mut doc: toml::Value = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
     for o in overrides {
-        let (key, raw) = o.split_once('=').ok_or_else(|| format!("override {o:?} is not key=value"))?;
+        let (key, raw) = o
+            .split_once('=')
+            .ok_or_else(|| format!("override {o:?} is not key=value"))?;
         let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
             Ok(mut t) => t.remove("v").expect("invariant: parsed key v"),
             Err(_) => toml::Value::String(raw.to_string()),
@@ -441,7 +645,9 @@ pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overr
         let mut slot = &mut doc;
         let parts: Vec<&str> = key.trim().split('.').collect();
         for (i, part) in parts.iter().enumerate() {
-            let table = slot.as_table_mut().ok_or_else(|| format!("override {key}: {part} is not a section"))?;
+            let table = slot
+                .as_table_mut()
+                .ok_or_else(|| format!("override {key}: {part} is not a section"))?;
             if !table.contains_key(*part) {
                 return Err(format!("unknown configuration key {key:?}"));
             }
@@ -452,7 +658,8 @@ pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(cfg: &T, overr
             slot = table.get_mut(*part).expect("invariant: checked above");
         }
     }
-    doc.try_into().map_err(|e: toml::de::Error| format!("invalid override: {e}"))
+    doc.try_into()
+        .map_err(|e: toml::de::Error| format!("invalid override: {e}"))
 }
 
 #[cfg(test)]
@@ -476,7 +683,10 @@ mod tests {
             ("checkpoint_interval=0", "checkpoint_interval"),
             ("log_interval=0", "log_interval"),
             ("gciql.actor_p_randomgoal=2", "gciql.actor_p_randomgoal"),
-            ("tempdata.skill_temperature=-3", "tempdata.skill_temperature"),
+            (
+                "tempdata.skill_temperature=-3",
+                "tempdata.skill_temperature",
+            ),
             ("lr=0", "lr"),
             ("tempdata.goals.p_randomgoal=0.9", "tempdata.goals"),
         ];
@@ -493,11 +703,19 @@ mod tests {
     #[test]
     fn overrides_reach_nested_keys_and_reject_unknown_ones() {
         let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
-        c.apply_overrides(&["tempdata.rollout_length=5".into(), "value_hidden=[64, 64]".into(), "env=antmaze-umaze".into()]).unwrap();
+        c.apply_overrides(&[
+            "tempdata.rollout_length=5".into(),
+            "value_hidden=[64, 64]".into(),
+            "env=antmaze-umaze".into(),
+        ])
+        .unwrap();
         assert_eq!(c.tempdata.rollout_length, 5);
         assert_eq!(c.value_hidden, vec![64, 64]);
         assert_eq!(c.env, "antmaze-umaze");
-        assert!(c.apply_overrides(&["tempdata.rollout_lenght=5".into()]).unwrap_err().contains("rollout_lenght"));
+        assert!(c
+            .apply_overrides(&["tempdata.rollout_lenght=5".into()])
+            .unwrap_err()
+            .contains("rollout_lenght"));
         assert!(c.apply_overrides(&["steps=many".into()]).is_err());
     }
 
@@ -507,7 +725,11 @@ mod tests {
     fn presets_carry_each_familys_gciql_values() {
         for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
             let k = TrainConfig::preset(preset, AgentKind::Gciql, "kitchen-mixed");
-            assert_eq!((k.gciql.expectile, k.gciql.temperature), (0.7, 1.0), "{preset:?}");
+            assert_eq!(
+                (k.gciql.expectile, k.gciql.temperature),
+                (0.7, 1.0),
+                "{preset:?}"
+            );
         }
         let a = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
         assert_eq!((a.gciql.expectile, a.gciql.temperature), (0.9, 3.0));
@@ -518,11 +740,24 @@ mod tests {
     #[test]
     fn pixel_presets_name_their_encoder() {
         let mut v = TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "visual-kitchen-mixed");
-        assert_eq!((v.encoder, v.p_aug, v.batch_size), (Some(EncoderKind::Conv), 0.5, 256));
+        assert_eq!(
+            (v.encoder, v.p_aug, v.batch_size),
+            (Some(EncoderKind::Conv), 0.5, 256)
+        );
         let t = TrainConfig::preset(Preset::Paper, AgentKind::Tempdata, "visual-kitchen-mixed");
-        assert_eq!((t.encoder, t.batch_size, t.tempdata.rollout_fraction), (Some(EncoderKind::Conv), 256, 0.1));
-        assert_eq!((v.gciql.expectile, v.steps), (0.7, 500_000), "the kitchen's values carry over");
-        assert_eq!(TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder, None);
+        assert_eq!(
+            (t.encoder, t.batch_size, t.tempdata.rollout_fraction),
+            (Some(EncoderKind::Conv), 256, 0.1)
+        );
+        assert_eq!(
+            (v.gciql.expectile, v.steps),
+            (0.7, 500_000),
+            "the kitchen's values carry over"
+        );
+        assert_eq!(
+            TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder,
+            None
+        );
         let text = toml::to_string(&v).unwrap();
         assert!(text.contains("encoder = \"conv\""), "{text}");
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), v);

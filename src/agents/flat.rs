@@ -23,7 +23,10 @@ use super::config::{AgentKind, GcIqlConfig, TrainConfig};
 use super::losses::{awr_weight, expectile_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelEncoder};
+use crate::nn::{
+    load_targets, polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig,
+    ParamStore, PixelEncoder,
+};
 use crate::rng;
 
 /// GC-IQL or GCBC.
@@ -53,34 +56,79 @@ struct Encoders {
 }
 
 impl FlatAgent {
-    pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<FlatAgent> {
+    pub fn new(
+        cfg: &TrainConfig,
+        data: Arc<Dataset>,
+        device: &Device,
+    ) -> candle_core::Result<FlatAgent> {
         let (o, a) = (data.obs_dim(), data.act_dim());
         if cfg.gciql.goal_dims > o {
-            return Err(candle_core::Error::Msg(format!("gciql.goal_dims = {} but observations have {o} columns", cfg.gciql.goal_dims)));
+            return Err(candle_core::Error::Msg(format!(
+                "gciql.goal_dims = {} but observations have {o} columns",
+                cfg.gciql.goal_dims
+            )));
         }
         let mut store = ParamStore::new(device.clone(), cfg.seed);
         let members = if cfg.agent == AgentKind::Gciql { 2 } else { 0 };
         let encoders = match cfg.encoder {
             None => None,
             Some(kind) => {
-                let frames = data.frames.as_ref().ok_or_else(|| super::missing_pixels(kind))?;
+                let frames = data
+                    .frames
+                    .as_ref()
+                    .ok_or_else(|| super::missing_pixels(kind))?;
                 let p = &frames.pixels;
                 // Observation and goal images side by side as channels.
-                let pair = ImageShape { height: p.height, width: p.width, channels: 6 };
-                let values = (0..members).map(|i| PixelEncoder::new(&mut store, &format!("value{i}.encoder"), kind, pair, 0)).collect::<candle_core::Result<_>>()?;
+                let pair = ImageShape {
+                    height: p.height,
+                    width: p.width,
+                    channels: 6,
+                };
+                let values = (0..members)
+                    .map(|i| {
+                        PixelEncoder::new(&mut store, &format!("value{i}.encoder"), kind, pair, 0)
+                    })
+                    .collect::<candle_core::Result<_>>()?;
                 let actor = PixelEncoder::new(&mut store, "actor.encoder", kind, pair, 0)?;
-                Some(Encoders { image: ImageShape { channels: 3, ..pair }, values, actor })
+                Some(Encoders {
+                    image: ImageShape {
+                        channels: 3,
+                        ..pair
+                    },
+                    values,
+                    actor,
+                })
             }
         };
-        let goal_in = if cfg.gciql.goal_dims > 0 { cfg.gciql.goal_dims } else { o };
-        let value_in = encoders.as_ref().map_or(o + goal_in, |e| e.actor.output_dim());
-        let values: Vec<Mlp> = (0..members).map(|i| Mlp::new(&mut store, &format!("value{i}"), MlpConfig::layer_norm(value_in, &cfg.value_hidden, 1))).collect::<candle_core::Result<_>>()?;
+        let goal_in = if cfg.gciql.goal_dims > 0 {
+            cfg.gciql.goal_dims
+        } else {
+            o
+        };
+        let value_in = encoders
+            .as_ref()
+            .map_or(o + goal_in, |e| e.actor.output_dim());
+        let values: Vec<Mlp> = (0..members)
+            .map(|i| {
+                Mlp::new(
+                    &mut store,
+                    &format!("value{i}"),
+                    MlpConfig::layer_norm(value_in, &cfg.value_hidden, 1),
+                )
+            })
+            .collect::<candle_core::Result<_>>()?;
         let actor = GaussianHead::new(&mut store, "actor", value_in, &cfg.actor_hidden, a, -5.0)?;
         let mut target = HashMap::new();
         for i in 0..values.len() {
             target.extend(store.snapshot(&format!("value{i}"))?);
         }
-        let opt = Adam::new(store.params().to_vec(), AdamConfig { lr: cfg.lr, ..Default::default() })?;
+        let opt = Adam::new(
+            store.params().to_vec(),
+            AdamConfig {
+                lr: cfg.lr,
+                ..Default::default()
+            },
+        )?;
         Ok(FlatAgent {
             kind: cfg.agent,
             cfg: cfg.gciql.clone(),
@@ -105,18 +153,27 @@ impl FlatAgent {
     /// the two images stacked as six channels (row-major HWC, so a channel concat per pixel).
     fn join(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
         match &self.encoders {
-            None if self.cfg.goal_dims > 0 => Tensor::cat(&[s, &g.narrow(D::Minus1, 0, self.cfg.goal_dims)?], D::Minus1),
+            None if self.cfg.goal_dims > 0 => Tensor::cat(
+                &[s, &g.narrow(D::Minus1, 0, self.cfg.goal_dims)?],
+                D::Minus1,
+            ),
             None => Tensor::cat(&[s, g], D::Minus1),
             Some(e) => {
                 let (b, im) = (s.dim(0)?, e.image);
                 let hw = (b, im.height, im.width, 3);
-                Tensor::cat(&[&s.reshape(hw)?, &g.reshape(hw)?], D::Minus1)?.reshape((b, im.height * im.width * 6))
+                Tensor::cat(&[&s.reshape(hw)?, &g.reshape(hw)?], D::Minus1)?
+                    .reshape((b, im.height * im.width * 6))
             }
         }
     }
 
     /// Value member `i`'s input features (its encoder's output on pixels).
-    fn value_features(&self, i: usize, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    fn value_features(
+        &self,
+        i: usize,
+        x: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
         match (&self.encoders, params) {
             (None, _) => Ok(x.clone()),
             (Some(e), None) => e.values[i].forward(x, None),
@@ -136,12 +193,33 @@ impl FlatAgent {
     /// per batch).
     fn batch_inputs(&self, b: &GoalBatch, step: u64) -> candle_core::Result<[Tensor; 4]> {
         let dev = &self.device;
-        let Some(frames) = self.data.frames.as_ref().filter(|_| self.encoders.is_some()) else {
-            return Ok([to_tensor(&b.observations, dev)?, to_tensor(&b.next_observations, dev)?, to_tensor(&b.goals, dev)?, to_tensor(&b.actor_goals, dev)?]);
+        let Some(frames) = self
+            .data
+            .frames
+            .as_ref()
+            .filter(|_| self.encoders.is_some())
+        else {
+            return Ok([
+                to_tensor(&b.observations, dev)?,
+                to_tensor(&b.next_observations, dev)?,
+                to_tensor(&b.goals, dev)?,
+                to_tensor(&b.actor_goals, dev)?,
+            ]);
         };
-        let shifts = crop_shifts(self.p_aug, b.indices.len(), &mut rng::stream(self.seed, "crop", step));
-        let images = |idx: &[usize], next: bool| to_tensor(&frames.transition_images(idx, next, shifts.as_deref()), dev);
-        Ok([images(&b.indices, false)?, images(&b.indices, true)?, images(&b.goal_indices, false)?, images(&b.actor_goal_indices, false)?])
+        let shifts = crop_shifts(
+            self.p_aug,
+            b.indices.len(),
+            &mut rng::stream(self.seed, "crop", step),
+        );
+        let images = |idx: &[usize], next: bool| {
+            to_tensor(&frames.transition_images(idx, next, shifts.as_deref()), dev)
+        };
+        Ok([
+            images(&b.indices, false)?,
+            images(&b.indices, true)?,
+            images(&b.goal_indices, false)?,
+            images(&b.actor_goal_indices, false)?,
+        ])
     }
 
     /// V_i(s, g) for each member, online (`target = None`) or from the target copy.
@@ -154,7 +232,14 @@ impl FlatAgent {
             .iter()
             .enumerate()
             .map(|(i, v)| {
-                let out = if target { v.forward_with(&self.value_features(i, &x, Some(&self.target))?, &self.target) } else { v.forward(&self.value_features(i, &x, None)?) };
+                let out = if target {
+                    v.forward_with(
+                        &self.value_features(i, &x, Some(&self.target))?,
+                        &self.target,
+                    )
+                } else {
+                    v.forward(&self.value_features(i, &x, None)?)
+                };
                 out?.squeeze(D::Minus1)
             })
             .collect()
@@ -172,7 +257,13 @@ impl Agent for FlatAgent {
 
     fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
-        let b = sample_goal_batch(&self.data, &self.cfg.goals, self.cfg.actor_p_randomgoal, self.batch_size, &mut r);
+        let b = sample_goal_batch(
+            &self.data,
+            &self.cfg.goals,
+            self.cfg.actor_p_randomgoal,
+            self.batch_size,
+            &mut r,
+        );
         let dev = &self.device;
         let [s, s2, g, ga] = self.batch_inputs(&b, step)?;
         let a = to_tensor(&b.actions, dev)?;
@@ -187,9 +278,19 @@ impl Agent for FlatAgent {
             let gamma = self.cfg.discount;
             let bsz = b.observations.rows;
             // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
-            let tv = self.value(&Tensor::cat(&[&s2, &s], 0)?, &Tensor::cat(&[&g, &g], 0)?, true)?;
-            let tn: Vec<Tensor> = tv.iter().map(|t| t.narrow(0, 0, bsz)).collect::<candle_core::Result<_>>()?;
-            let tc: Vec<Tensor> = tv.iter().map(|t| t.narrow(0, bsz, bsz)).collect::<candle_core::Result<_>>()?;
+            let tv = self.value(
+                &Tensor::cat(&[&s2, &s], 0)?,
+                &Tensor::cat(&[&g, &g], 0)?,
+                true,
+            )?;
+            let tn: Vec<Tensor> = tv
+                .iter()
+                .map(|t| t.narrow(0, 0, bsz))
+                .collect::<candle_core::Result<_>>()?;
+            let tc: Vec<Tensor> = tv
+                .iter()
+                .map(|t| t.narrow(0, bsz, bsz))
+                .collect::<candle_core::Result<_>>()?;
             let next_v = tn[0].minimum(&tn[1])?;
             let q = (&reward + (&mask * gamma)?.mul(&next_v)?)?;
             let v_mean = ((&tc[0] + &tc[1])? * 0.5)?;
@@ -198,15 +299,20 @@ impl Agent for FlatAgent {
             let mut value_loss = Tensor::zeros((), candle_core::DType::F32, dev)?;
             for i in 0..2 {
                 let qi = (&reward + (&mask * gamma)?.mul(&tn[i])?)?;
-                value_loss = (value_loss + expectile_loss(&adv, &(qi - &online[i])?, self.cfg.expectile)?)?;
+                value_loss =
+                    (value_loss + expectile_loss(&adv, &(qi - &online[i])?, self.cfg.expectile)?)?;
             }
             // The actor's advantage from the current value, as a constant: a graph-free forward
             // over the stacked rows [(s′, g_a); (s, g_a)].
-            let current: HashMap<String, Tensor> = (0..2).flat_map(|i| self.store.detached(&format!("value{i}"))).collect();
+            let current: HashMap<String, Tensor> = (0..2)
+                .flat_map(|i| self.store.detached(&format!("value{i}")))
+                .collect();
             let x = Tensor::cat(&[&self.join(&s2, &ga)?, &self.join(&s, &ga)?], 0)?;
             let mut adv_a = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
             for (i, v) in self.values.iter().enumerate() {
-                let out = v.forward_with(&self.value_features(i, &x, Some(&current))?, &current)?.squeeze(D::Minus1)?;
+                let out = v
+                    .forward_with(&self.value_features(i, &x, Some(&current))?, &current)?
+                    .squeeze(D::Minus1)?;
                 adv_a = (adv_a + (out.narrow(0, 0, bsz)? - out.narrow(0, bsz, bsz)?)?)?;
             }
             let adv_a = (adv_a * 0.5)?;
@@ -230,7 +336,10 @@ impl Agent for FlatAgent {
     }
 
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
-        let x = self.actor_features(&self.join(&to_tensor(obs, &self.device)?, &to_tensor(goals, &self.device)?)?)?;
+        let x = self.actor_features(&self.join(
+            &to_tensor(obs, &self.device)?,
+            &to_tensor(goals, &self.device)?,
+        )?)?;
         to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
     }
 
@@ -238,7 +347,11 @@ impl Agent for FlatAgent {
         if self.values.is_empty() {
             return Ok(None);
         }
-        let v = self.value(&to_tensor(obs, &self.device)?, &to_tensor(goals, &self.device)?, false)?;
+        let v = self.value(
+            &to_tensor(obs, &self.device)?,
+            &to_tensor(goals, &self.device)?,
+            false,
+        )?;
         let mean = (Tensor::stack(&v, 0)?.mean(0)? * -1.0)?;
         Ok(Some(mean.to_vec1::<f32>()?))
     }
@@ -251,7 +364,11 @@ impl Agent for FlatAgent {
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
         self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(&mut self.target, &dir.join("target.safetensors"), &self.device)?;
+        load_targets(
+            &mut self.target,
+            &dir.join("target.safetensors"),
+            &self.device,
+        )?;
         self.opt.load(&dir.join("optimizer.safetensors"))
     }
 

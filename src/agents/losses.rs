@@ -33,9 +33,17 @@ mod tests {
         let adv = Tensor::new(&[1.0f32, -2.0, 0.0, 3.0], &d).unwrap();
         let diff = Tensor::new(&[0.5f32, -1.0, 2.0, 1.0], &d).unwrap();
         // τ = 0.9: weights 0.9, 0.1, 0.9, 0.9; squares 0.25, 1, 4, 1 → (0.225 + 0.1 + 3.6 + 0.9) / 4.
-        let l = expectile_loss(&adv, &diff, 0.9).unwrap().to_scalar::<f32>().unwrap();
+        let l = expectile_loss(&adv, &diff, 0.9)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!((l - 1.20625).abs() < 1e-6, "{l}");
-        let w = awr_weight(&Tensor::new(&[0.0f32, 1.0, 10.0], &d).unwrap(), 1.0).unwrap().to_vec1::<f32>().unwrap();
-        assert!((w[0] - 1.0).abs() < 1e-6 && (w[1] - std::f32::consts::E).abs() < 1e-5 && w[2] == 100.0);
+        let w = awr_weight(&Tensor::new(&[0.0f32, 1.0, 10.0], &d).unwrap(), 1.0)
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert!(
+            (w[0] - 1.0).abs() < 1e-6 && (w[1] - std::f32::consts::E).abs() < 1e-5 && w[2] == 100.0
+        );
     }
 }

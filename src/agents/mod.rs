@@ -61,7 +61,11 @@ pub trait Agent: Send {
 }
 
 /// Builds the agent that `cfg.agent` names.
-pub fn build(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<Box<dyn Agent>> {
+pub fn build(
+    cfg: &TrainConfig,
+    data: Arc<Dataset>,
+    device: &Device,
+) -> candle_core::Result<Box<dyn Agent>> {
     Ok(match cfg.agent {
         AgentKind::Tempdata => Box::new(TempData::new(cfg, data, device)?),
         AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),

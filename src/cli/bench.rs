@@ -40,10 +40,10 @@ pub struct TrainBenchArgs {
     #[arg(long, default_value_t = 8)]
     act_dim: usize,
     /// Agents to measure.
-    #[arg(long, value_enum, num_args = 1.., default_values_t = [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc])]
+    #[arg(long, value_parser = super::choice::<AgentKind>(), num_args = 1.., default_values = ["tempdata", "gciql", "gcbc"])]
     agents: Vec<AgentKind>,
     /// Network sizes to measure.
-    #[arg(long, value_enum, num_args = 1.., default_values_t = [Preset::Paper, Preset::Quick])]
+    #[arg(long, value_parser = super::choice::<Preset>(), num_args = 1.., default_values = ["paper", "quick"])]
     sizes: Vec<Preset>,
     /// Measure on 64×64×3 images with the `visual-kitchen` settings (its encoder, random crops,
     /// batch 256), to size a pixel run; pair with a small `--updates`.
@@ -113,9 +113,21 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());
     }
-    println!("{:<18} {:>7} {:>5} {:>14} {:>12} {:>14} {:>9}", "env", "threads", "skip", "bare mj_step/s", "env step/s", "env mj_step/s", "overhead");
+    println!(
+        "{:<18} {:>7} {:>5} {:>14} {:>12} {:>14} {:>9}",
+        "env", "threads", "skip", "bare mj_step/s", "env step/s", "env mj_step/s", "overhead"
+    );
     for r in &results {
-        println!("{:<18} {:>7} {:>5} {:>14.0} {:>12.0} {:>14.0} {:>8.1}%", r.env, r.threads, r.frame_skip, r.bare_mj_steps_per_s, r.env_steps_per_s, r.env_mj_steps_per_s, r.overhead_percent);
+        println!(
+            "{:<18} {:>7} {:>5} {:>14.0} {:>12.0} {:>14.0} {:>8.1}%",
+            r.env,
+            r.threads,
+            r.frame_skip,
+            r.bare_mj_steps_per_s,
+            r.env_steps_per_s,
+            r.env_mj_steps_per_s,
+            r.overhead_percent
+        );
     }
     Ok(())
 }
@@ -124,18 +136,44 @@ fn measure(factory: &EnvFactory, threads: usize, seconds: f64) -> anyhow::Result
     let spec = factory.spec().clone();
     let frame_skip = (spec.control_dt / factory.model().timestep()).round() as usize;
     let mut r = rng::stream(0, "bench", 0);
-    let actions: Vec<Vec<f32>> = (0..1024).map(|_| (0..spec.act_dim).map(|_| r.random_range(-1.0..1.0)).collect()).collect();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let actions: Vec<Vec<f32>> = (0..1024)
+        .map(|_| {
+            (0..spec.act_dim)
+                .map(|_| r.random_range(-1.0..1.0))
+                .collect()
+        })
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     let mut best_bare = 0.0f64;
     let mut best_env = 0.0f64;
     for _ in 0..3 {
-        let bare: Vec<f64> = pool.install(|| (0..threads).into_par_iter().map(|_| bare_rate(factory, &actions, frame_skip, seconds)).collect::<anyhow::Result<_>>())?;
-        let env: Vec<f64> = pool.install(|| (0..threads).into_par_iter().map(|_| env_rate(factory, &actions, seconds)).collect::<anyhow::Result<_>>())?;
+        let bare: Vec<f64> = pool.install(|| {
+            (0..threads)
+                .into_par_iter()
+                .map(|_| bare_rate(factory, &actions, frame_skip, seconds))
+                .collect::<anyhow::Result<_>>()
+        })?;
+        let env: Vec<f64> = pool.install(|| {
+            (0..threads)
+                .into_par_iter()
+                .map(|_| env_rate(factory, &actions, seconds))
+                .collect::<anyhow::Result<_>>()
+        })?;
         best_bare = best_bare.max(bare.iter().sum());
         best_env = best_env.max(env.iter().sum());
     }
     let env_mj = best_env * frame_skip as f64;
-    Ok(EnvBench { env: spec.name, frame_skip, threads, bare_mj_steps_per_s: best_bare, env_steps_per_s: best_env, env_mj_steps_per_s: env_mj, overhead_percent: 100.0 * (best_bare / env_mj - 1.0) })
+    Ok(EnvBench {
+        env: spec.name,
+        frame_skip,
+        threads,
+        bare_mj_steps_per_s: best_bare,
+        env_steps_per_s: best_env,
+        env_mj_steps_per_s: env_mj,
+        overhead_percent: 100.0 * (best_bare / env_mj - 1.0),
+    })
 }
 
 /// Episodes in each measurement loop start from these env reset seeds, in turn.
@@ -145,8 +183,13 @@ const EPISODE_STEPS: usize = 100;
 
 /// Physics steps per second of `ctrl = a·ctrl_hi; mj_step × frame_skip`, replaying the env
 /// loop's episodes: same start states, same actions, same episode length.
-fn bare_rate(factory: &EnvFactory, actions: &[Vec<f32>], frame_skip: usize, seconds: f64) -> anyhow::Result<f64> {
-    let mut env = factory.make()?;
+fn bare_rate(
+    factory: &EnvFactory,
+    actions: &[Vec<f32>],
+    frame_skip: usize,
+    seconds: f64,
+) -> anyhow::Result<f64> {
+    let mut env = factory.make_state()?;
     let starts: Vec<_> = (0..RESET_SEEDS)
         .map(|seed| {
             env.reset(seed);
@@ -154,7 +197,11 @@ fn bare_rate(factory: &EnvFactory, actions: &[Vec<f32>], frame_skip: usize, seco
         })
         .collect();
     let model = factory.model().clone();
-    let scale: Vec<f64> = model.ctrl_ranges().iter().map(|&(_, hi)| if hi.is_finite() { hi } else { 1.0 }).collect();
+    let scale: Vec<f64> = model
+        .ctrl_ranges()
+        .iter()
+        .map(|&(_, hi)| if hi.is_finite() { hi } else { 1.0 })
+        .collect();
     let mut data = Data::new(model)?;
     let (mut steps, start) = (0usize, Instant::now());
     let mut episode = 0usize;
@@ -176,7 +223,7 @@ fn bare_rate(factory: &EnvFactory, actions: &[Vec<f32>], frame_skip: usize, seco
 
 /// Env steps per second of `Env::step` over the same episodes as [`bare_rate`].
 fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], seconds: f64) -> anyhow::Result<f64> {
-    let mut env = factory.make()?;
+    let mut env = factory.make_state()?;
     let (mut steps, start) = (0usize, Instant::now());
     let mut episode = 0u64;
     while start.elapsed().as_secs_f64() < seconds {
@@ -197,7 +244,11 @@ fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], seconds: f64) -> anyhow:
 fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset {
     use tempdata::data::{Dataset, Matrix};
     let mut r = rng::stream(0, "bench-data", 0);
-    let (mut o, mut n, mut a) = (Matrix::with_cols(obs_dim), Matrix::with_cols(obs_dim), Matrix::with_cols(act_dim));
+    let (mut o, mut n, mut a) = (
+        Matrix::with_cols(obs_dim),
+        Matrix::with_cols(obs_dim),
+        Matrix::with_cols(act_dim),
+    );
     let mut dones = Vec::new();
     for _ in 0..20 {
         let mut s: Vec<f32> = (0..obs_dim).map(|_| r.random_range(-1.0..1.0)).collect();
@@ -205,7 +256,11 @@ fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset 
             let next: Vec<f32> = s.iter().map(|x| x + r.random_range(-0.05..0.05)).collect();
             o.push_row(&s);
             n.push_row(&next);
-            a.push_row(&(0..act_dim).map(|_| r.random_range(-1.0..1.0)).collect::<Vec<f32>>());
+            a.push_row(
+                &(0..act_dim)
+                    .map(|_| r.random_range(-1.0..1.0))
+                    .collect::<Vec<f32>>(),
+            );
             dones.push(t == 499);
             s = next;
         }
@@ -223,9 +278,22 @@ fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempdata::data::D
     let mut bytes = vec![0u8; rows * 64 * 64 * 3];
     rng::stream(0, "bench-pixels", 0).fill_bytes(&mut bytes);
     data.frames = Some(Frames {
-        pixels: std::sync::Arc::new(Pixels { rows, height: 64, width: 64, data: bytes }),
+        pixels: std::sync::Arc::new(Pixels {
+            rows,
+            height: 64,
+            width: 64,
+            data: bytes,
+        }),
         obs_rows: (0..rows as u32).collect(),
-        next_rows: (0..rows).map(|i| if data.dones[i] { i as u32 } else { i as u32 + 1 }).collect(),
+        next_rows: (0..rows)
+            .map(|i| {
+                if data.dones[i] {
+                    i as u32
+                } else {
+                    i as u32 + 1
+                }
+            })
+            .collect(),
     });
     data
 }
@@ -233,9 +301,17 @@ fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempdata::data::D
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     use tempdata::agents::{self, TrainConfig};
     let data = synthetic_dataset(args.obs_dim, args.act_dim);
-    let data = std::sync::Arc::new(if args.pixels { with_synthetic_pixels(data) } else { data });
+    let data = std::sync::Arc::new(if args.pixels {
+        with_synthetic_pixels(data)
+    } else {
+        data
+    });
     // The pixel presets are the visual kitchen's (encoder, crops, batch 256).
-    let env = if args.pixels { "visual-kitchen-mixed" } else { "antmaze-umaze" };
+    let env = if args.pixels {
+        "visual-kitchen-mixed"
+    } else {
+        "antmaze-umaze"
+    };
     let mut results = Vec::new();
     for &preset in &args.sizes {
         let size = preset.name();
@@ -251,7 +327,9 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
             let mut step = 0;
             while step < agent.total_steps() {
                 let phase = agent.phase(step);
-                let end = (step..agent.total_steps()).find(|&s| agent.phase(s) != phase).unwrap_or(agent.total_steps());
+                let end = (step..agent.total_steps())
+                    .find(|&s| agent.phase(s) != phase)
+                    .unwrap_or(agent.total_steps());
                 for s in step..step + 2 {
                     agent.train_step(s)?;
                 }
@@ -260,7 +338,11 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
                     agent.train_step(s)?;
                 }
                 let rate = (end - step - 2) as f64 / t.elapsed().as_secs_f64();
-                let hidden = if phase == "policy" && kind != AgentKind::Tempdata { &cfg.actor_hidden } else { &cfg.value_hidden };
+                let hidden = if phase == "policy" && kind != AgentKind::Tempdata {
+                    &cfg.actor_hidden
+                } else {
+                    &cfg.value_hidden
+                };
                 results.push(TrainBench {
                     agent: kind.name().into(),
                     phase: phase.into(),
@@ -278,10 +360,25 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());
     }
-    println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10}", "agent", "phase", "size", "hidden", "encoder", "batch", "updates/s");
+    println!(
+        "{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10}",
+        "agent", "phase", "size", "hidden", "encoder", "batch", "updates/s"
+    );
     for r in &results {
-        let encoder = r.encoder.map_or_else(|| "-".to_string(), |e| serde_json::to_value(e).expect("invariant: a unit enum serialises").as_str().unwrap_or("?").to_string());
-        println!("{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10.2}", r.agent, r.phase, r.size, r.hidden, encoder, r.batch, r.updates_per_s);
+        let encoder = r.encoder.map_or_else(
+            || "-".to_string(),
+            |e| {
+                serde_json::to_value(e)
+                    .expect("invariant: a unit enum serialises")
+                    .as_str()
+                    .unwrap_or("?")
+                    .to_string()
+            },
+        );
+        println!(
+            "{:<9} {:<7} {:<6} {:<16} {:<12} {:>6} {:>10.2}",
+            r.agent, r.phase, r.size, r.hidden, encoder, r.batch, r.updates_per_s
+        );
     }
     Ok(())
 }

@@ -6,7 +6,9 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use tempdata::collect::{collect_antmaze, collect_maze2d, AntMazeConfig, AntMazeKind, Maze2dConfig};
+use tempdata::collect::{
+    collect_antmaze, collect_maze2d, AntMazeConfig, AntMazeKind, Maze2dConfig,
+};
 use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
 use tempdata::data::Matrix;
 use tempdata::envs::kitchen::KitchenVariant;
@@ -29,7 +31,7 @@ pub struct CollectArgs {
     #[arg(long)]
     env: String,
     /// AntMaze: play (hand-picked goal cells; umaze: fixed start) or diverse (any cell).
-    #[arg(long, value_enum, default_value_t = AntMazeKind::Diverse)]
+    #[arg(long, value_parser = super::choice::<AntMazeKind>(), default_value = "diverse")]
     kind: AntMazeKind,
     /// AntMaze: collection episodes of 1001 rows (D4RL files hold 999).
     #[arg(long, default_value_t = 999)]
@@ -91,7 +93,10 @@ impl CollectArgs {
 
 pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if let Some(n) = args.action_noise.filter(|n| !(n.is_finite() && *n >= 0.0)) {
-        return Err(UsageError(format!("--action-noise must be a finite number >= 0, got {n}")).into());
+        return Err(UsageError(format!(
+            "--action-noise must be a finite number >= 0, got {n}"
+        ))
+        .into());
     }
     let variant = match EnvId::parse(&args.env)? {
         EnvId::Point(v) => v,
@@ -100,18 +105,27 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         EnvId::VisualKitchen(v) => return collect_kitchen_demos(&args, v, true),
     };
     if args.steps < 2 {
-        return Err(UsageError(format!("--steps {} is too small: a dataset needs at least 2 rows", args.steps)).into());
+        return Err(UsageError(format!(
+            "--steps {} is too small: a dataset needs at least 2 rows",
+            args.steps
+        ))
+        .into());
     }
     let camera = CameraChoice::parse(&args.pixel_camera).map_err(UsageError)?;
     if let Some(side) = args.pixels {
         if !(8..=1024).contains(&side) {
-            return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
+            return Err(
+                UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into(),
+            );
         }
     }
     // Rows are held in memory until the file is written: 16 floats of state columns a row,
     // plus the image when rendering.
     let row_bytes = 16 * 4 + args.pixels.map_or(0, |side| 3 * side * side) as u64;
-    super::check_memory(&format!("--steps {}", args.steps), args.steps as u64 * row_bytes)?;
+    super::check_memory(
+        &format!("--steps {}", args.steps),
+        args.steps as u64 * row_bytes,
+    )?;
     let mut cfg = Maze2dConfig::new(variant, args.steps, args.seed);
     cfg.action_noise = args.action_noise.unwrap_or(0.0);
 
@@ -122,10 +136,14 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
     if let Some(side) = args.pixels {
         let factory = EnvFactory::from_id(EnvId::Point(variant))?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
-        file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?));
+        file.pixels = Some(std::sync::Arc::new(
+            render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
+                .context("rendering pixel observations")?,
+        ));
         bar.finish_and_clear();
     }
-    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    file.write(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
         eprintln!(
             "wrote {} rows to {} in {:.1} s: {} target segments, {} reached ({:.1}%), {} timed out",
@@ -143,15 +161,25 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
 
 /// Kitchen demonstrations; `visual` (or `--pixels`) also renders every row, by default with the
 /// pixel benchmark's camera at 64×64.
-fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant, visual: bool) -> anyhow::Result<()> {
+fn collect_kitchen_demos(
+    args: &CollectArgs,
+    variant: KitchenVariant,
+    visual: bool,
+) -> anyhow::Result<()> {
     if args.demos == 0 {
         return Err(UsageError("--demos must be at least 1".into()).into());
     }
-    let side = args.pixels.or(visual.then_some(tempdata::envs::kitchen::VISUAL_SIDE));
+    let side = args
+        .pixels
+        .or(visual.then_some(tempdata::envs::kitchen::VISUAL_SIDE));
     if let Some(side) = side.filter(|s| !(8..=1024).contains(s)) {
         return Err(UsageError(format!("--pixels {side}: the image side must be 8..=1024")).into());
     }
-    let camera = if visual && args.pixel_camera == "overview" { CameraChoice::Preset(tempdata::render::View::Follow) } else { CameraChoice::parse(&args.pixel_camera).map_err(UsageError)? };
+    let camera = if visual && args.pixel_camera == "overview" {
+        CameraChoice::Preset(tempdata::render::View::Follow)
+    } else {
+        CameraChoice::parse(&args.pixel_camera).map_err(UsageError)?
+    };
     let mut cfg = KitchenCollectConfig::new(variant, args.demos, args.seed);
     if let Some(n) = args.action_noise {
         cfg.action_noise = n;
@@ -163,10 +191,14 @@ fn collect_kitchen_demos(args: &CollectArgs, variant: KitchenVariant, visual: bo
     if let Some(side) = side {
         let factory = EnvFactory::from_id(EnvId::Kitchen(variant))?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
-        file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n)).context("rendering pixel observations")?));
+        file.pixels = Some(std::sync::Arc::new(
+            render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
+                .context("rendering pixel observations")?,
+        ));
         bar.finish_and_clear();
     }
-    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    file.write(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
         eprintln!(
             "wrote {} rows ({} demonstrations) to {} in {:.1} s: {} of {} scripted subtasks completed, {} demonstrations end with all four task elements done",
@@ -194,23 +226,44 @@ fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()
         ))
         .into());
     }
-    let sac = tempdata::expert::load_controller(&args.controller).with_context(|| format!("loading the controller {}", args.controller.display()))?;
+    let sac = tempdata::expert::load_controller(&args.controller)
+        .with_context(|| format!("loading the controller {}", args.controller.display()))?;
     let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let mut cfg = AntMazeConfig::new(variant, args.kind, args.trajectories, args.seed);
     if let Some(n) = args.action_noise {
         cfg.action_noise = n;
     }
     let started = Instant::now();
-    let bar = progress::bar((args.trajectories * (cfg.episode_steps + 1)) as u64, "collect", args.quiet);
-    let (file, stats) = collect_antmaze(&cfg, &controller, &|n| bar.inc(n)).context("collecting")?;
+    let bar = progress::bar(
+        (args.trajectories * (cfg.episode_steps + 1)) as u64,
+        "collect",
+        args.quiet,
+    );
+    let (file, stats) =
+        collect_antmaze(&cfg, &controller, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
-    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    file.write(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     let maze = variant.maze();
     let coverage = args.out.with_extension("coverage.png");
-    let xy = (0..file.len()).map(|i| [file.observations.row(i)[0] as f64, file.observations.row(i)[1] as f64]);
-    let caption = format!("{} {:?}: {} rows, log(1 + rows) per bin", variant.name(), args.kind, file.len());
+    let xy = (0..file.len()).map(|i| {
+        [
+            file.observations.row(i)[0] as f64,
+            file.observations.row(i)[1] as f64,
+        ]
+    });
+    let caption = format!(
+        "{} {:?}: {} rows, log(1 + rows) per bin",
+        variant.name(),
+        args.kind,
+        file.len()
+    );
     let panel = coverage_panel(&maze, xy, 4, caption);
-    draw_value_maps(&coverage, &[panel], &format!("Where the data went: {}", args.out.display()))?;
+    draw_value_maps(
+        &coverage,
+        &[panel],
+        &format!("Where the data went: {}", args.out.display()),
+    )?;
     if !args.quiet {
         eprintln!(
             "wrote {} rows ({} episodes) to {} in {:.1} s: {} of {} targets reached, mean final distance {:.2}; coverage image {}",

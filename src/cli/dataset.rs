@@ -65,7 +65,11 @@ pub struct InfoArgs {
 
 impl InfoArgs {
     pub fn new(file: PathBuf, env: Option<String>) -> InfoArgs {
-        InfoArgs { file, env, json: false }
+        InfoArgs {
+            file,
+            env,
+            json: false,
+        }
     }
 }
 
@@ -80,7 +84,11 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
 fn render(args: RenderArgs) -> anyhow::Result<()> {
     let camera = CameraChoice::parse(&args.camera).map_err(UsageError)?;
     if !(8..=1024).contains(&args.side) {
-        return Err(UsageError(format!("--side {}: the image side must be 8..=1024", args.side)).into());
+        return Err(UsageError(format!(
+            "--side {}: the image side must be 8..=1024",
+            args.side
+        ))
+        .into());
     }
     let factory = EnvFactory::new(&args.env)?;
     let mut file = D4rlFile::read(&args.file)?;
@@ -95,11 +103,22 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     }
     let started = std::time::Instant::now();
     let bar = progress::bar(file.len() as u64, "render", args.quiet);
-    file.pixels = Some(std::sync::Arc::new(render_dataset(&factory, &file, &camera, args.side, &|n| bar.inc(n)).context("rendering")?));
+    file.pixels = Some(std::sync::Arc::new(
+        render_dataset(&factory, &file, &camera, args.side, &|n| bar.inc(n))
+            .context("rendering")?,
+    ));
     bar.finish_and_clear();
-    file.write(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    file.write(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
-        eprintln!("rendered {} rows at {}x{} into {} in {:.1} s", file.len(), args.side, args.side, args.out.display(), started.elapsed().as_secs_f64());
+        eprintln!(
+            "rendered {} rows at {}x{} into {} in {:.1} s",
+            file.len(),
+            args.side,
+            args.side,
+            args.out.display(),
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }
@@ -110,8 +129,13 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     let mut summary = Summary::new(&file, &data);
     if let Some(name) = &args.env {
         let factory = EnvFactory::new(name)?;
-        let env = factory.make().context("making the environment")?;
-        summary.check_env(&file, &args.file, factory.spec(), env.as_maze().map(|m| m.maze()));
+        let env = factory.make_state().context("making the environment")?;
+        summary.check_env(
+            &file,
+            &args.file,
+            factory.spec(),
+            env.as_maze().map(|m| m.maze()),
+        );
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -120,7 +144,15 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     }
     // A file that does not fit the environment is bad input for it, whatever the format says.
     if let Some(mismatch) = summary.env.as_ref().and_then(|e| e.mismatch.clone()) {
-        anyhow::bail!(tempdata::data::DataError::EnvMismatch { path: args.file.clone(), env: summary.env.as_ref().map(|e| e.env.clone()).unwrap_or_default(), what: mismatch });
+        anyhow::bail!(tempdata::data::DataError::EnvMismatch {
+            path: args.file.clone(),
+            env: summary
+                .env
+                .as_ref()
+                .map(|e| e.env.clone())
+                .unwrap_or_default(),
+            what: mismatch
+        });
     }
     Ok(())
 }
@@ -128,18 +160,33 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
 fn print_summary(path: &std::path::Path, s: &Summary) {
     println!("file           {}", path.display());
     println!("rows           {}", s.rows);
-    println!("transitions    {}  (rows flagged timeouts and the last row start no transition)", s.transitions);
-    println!("trajectories   {}  (length min {} / mean {:.1} / max {})", s.trajectories, s.trajectory_length_min, s.trajectory_length_mean, s.trajectory_length_max);
+    println!(
+        "transitions    {}  (rows flagged timeouts and the last row start no transition)",
+        s.transitions
+    );
+    println!(
+        "trajectories   {}  (length min {} / mean {:.1} / max {})",
+        s.trajectories, s.trajectory_length_min, s.trajectory_length_mean, s.trajectory_length_max
+    );
     println!("observations   {} dims", s.obs_dim);
-    println!("actions        {} dims, values in [{:.3}, {:.3}]", s.act_dim, s.action_min, s.action_max);
-    println!("rewards        sum {:.1}, {} nonzero", s.reward_sum, s.reward_nonzero);
+    println!(
+        "actions        {} dims, values in [{:.3}, {:.3}]",
+        s.act_dim, s.action_min, s.action_max
+    );
+    println!(
+        "rewards        sum {:.1}, {} nonzero",
+        s.reward_sum, s.reward_nonzero
+    );
     println!("terminals      {}", s.terminals);
     match s.timeouts {
         Some(t) => println!("timeouts       {t}"),
         None => println!("timeouts       (no key: trajectories split by observation jumps only)"),
     }
     println!("infos/goal     {}", if s.has_goals { "yes" } else { "no" });
-    println!("infos/qpos,qvel {}", if s.has_sim_state { "yes" } else { "no" });
+    println!(
+        "infos/qpos,qvel {}",
+        if s.has_sim_state { "yes" } else { "no" }
+    );
     match s.pixels {
         Some([h, w, c]) => println!("pixels         {h}x{w}x{c} uint8 per row"),
         None => println!("pixels         no"),
@@ -148,7 +195,10 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
         println!("other keys     {}", s.extra_keys.join(", "));
     }
     if !s.skipped_keys.is_empty() {
-        println!("not numeric    {} (not kept when copying)", s.skipped_keys.join(", "));
+        println!(
+            "not numeric    {} (not kept when copying)",
+            s.skipped_keys.join(", ")
+        );
     }
     if let Some(e) = &s.env {
         println!("--- check against {} ---", e.env);
@@ -156,13 +206,32 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
             Some(m) => println!("MISMATCH       {m}"),
             None => {
                 println!("dimensions     ok");
-                println!("actions        {} entries outside the bounds{}", e.actions_out_of_bounds, if e.actions_out_of_bounds > 0 { " (clipped when used)" } else { "" });
-                if let Some(c) = &e.coverage {
-                    println!("maze coverage  {}/{} open cells visited ({:.0}%)", c.cells_visited, c.open_cells, 100.0 * c.cells_visited as f64 / c.open_cells.max(1) as f64);
-                    if let Some(t) = c.cells_targeted {
-                        println!("goal coverage  {}/{} open cells used as targets", t, c.open_cells);
+                println!(
+                    "actions        {} entries outside the bounds{}",
+                    e.actions_out_of_bounds,
+                    if e.actions_out_of_bounds > 0 {
+                        " (clipped when used)"
+                    } else {
+                        ""
                     }
-                    println!("in walls       {} observations outside the open cells", c.positions_in_walls);
+                );
+                if let Some(c) = &e.coverage {
+                    println!(
+                        "maze coverage  {}/{} open cells visited ({:.0}%)",
+                        c.cells_visited,
+                        c.open_cells,
+                        100.0 * c.cells_visited as f64 / c.open_cells.max(1) as f64
+                    );
+                    if let Some(t) = c.cells_targeted {
+                        println!(
+                            "goal coverage  {}/{} open cells used as targets",
+                            t, c.open_cells
+                        );
+                    }
+                    println!(
+                        "in walls       {} observations outside the open cells",
+                        c.positions_in_walls
+                    );
                 }
             }
         }

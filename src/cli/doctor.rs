@@ -39,11 +39,21 @@ struct Check {
 }
 
 fn ok(name: &'static str, detail: String) -> Check {
-    Check { name, level: Level::Ok, detail, fix: None }
+    Check {
+        name,
+        level: Level::Ok,
+        detail,
+        fix: None,
+    }
 }
 
 fn not_ok(name: &'static str, level: Level, detail: String, fix: &str) -> Check {
-    Check { name, level, detail, fix: Some(fix.to_string()) }
+    Check {
+        name,
+        level,
+        detail,
+        fix: Some(fix.to_string()),
+    }
 }
 
 /// The MuJoCo release tempdata's datasets and tests are pinned to (bit-for-bit results need it).
@@ -53,7 +63,17 @@ const DISK_WARN_BYTES: u64 = 5 << 30;
 const DISK_FAIL_BYTES: u64 = 200 << 20;
 
 pub fn run(args: DoctorArgs) -> anyhow::Result<()> {
-    let checks = vec![mujoco(), rendering(), hdf5(), cpu(), threads(), disk(&args.dir), font(), gpu(), slurm()];
+    let checks = vec![
+        mujoco(),
+        rendering(),
+        hdf5(),
+        cpu(),
+        threads(),
+        disk(&args.dir),
+        font(),
+        gpu(),
+        slurm(),
+    ];
     if args.json {
         println!("{}", serde_json::to_string_pretty(&checks)?);
     } else {
@@ -69,7 +89,11 @@ pub fn run(args: DoctorArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let failed: Vec<&str> = checks.iter().filter(|c| c.level == Level::Fail).map(|c| c.name).collect();
+    let failed: Vec<&str> = checks
+        .iter()
+        .filter(|c| c.level == Level::Fail)
+        .map(|c| c.name)
+        .collect();
     anyhow::ensure!(failed.is_empty(), "doctor: {} failed", failed.join(", "));
     Ok(())
 }
@@ -81,8 +105,13 @@ fn version_text(v: i32) -> String {
 fn mujoco() -> Check {
     let linked = sim::mujoco_version();
     let header = sim::HEADER_VERSION as i32;
-    let path = sim::mujoco_library_path().map_or("path unknown".to_string(), |p| p.display().to_string());
-    let detail = format!("{} ({path}; headers {})", version_text(linked), version_text(header));
+    let path =
+        sim::mujoco_library_path().map_or("path unknown".to_string(), |p| p.display().to_string());
+    let detail = format!(
+        "{} ({path}; headers {})",
+        version_text(linked),
+        version_text(header)
+    );
     if linked != header {
         not_ok("mujoco", Level::Fail, detail, "the library and the headers tempdata was built with differ: rebuild (`cargo build --release`) against the installed libmujoco-dev")
     } else if linked != MUJOCO_PINNED {
@@ -107,17 +136,37 @@ fn rendering() -> Check {
         Ok((start.elapsed().as_secs_f64() * 1e3, colours.len()))
     })();
     match result {
-        Ok((ms, colours)) if colours > 1 => ok("rendering", format!("OSMesa off-screen: a 64x64 frame in {ms:.0} ms")),
-        Ok(_) => not_ok("rendering", Level::Fail, "OSMesa rendered a blank frame".into(), fix),
+        Ok((ms, colours)) if colours > 1 => ok(
+            "rendering",
+            format!("OSMesa off-screen: a 64x64 frame in {ms:.0} ms"),
+        ),
+        Ok(_) => not_ok(
+            "rendering",
+            Level::Fail,
+            "OSMesa rendered a blank frame".into(),
+            fix,
+        ),
         Err(e) => not_ok("rendering", Level::Fail, format!("{e:#}"), fix),
     }
 }
 
 fn hdf5() -> Check {
     let (a, b, c) = hdf5::library_version();
-    let detail = format!("HDF5 {a}.{b}.{c}{}", if hdf5::is_library_threadsafe() { " (thread-safe build)" } else { "" });
+    let detail = format!(
+        "HDF5 {a}.{b}.{c}{}",
+        if hdf5::is_library_threadsafe() {
+            " (thread-safe build)"
+        } else {
+            ""
+        }
+    );
     if (a, b) < (1, 10) {
-        not_ok("hdf5", Level::Warn, detail, "D4RL files are written by HDF5 1.10+; install libhdf5-dev from Debian bookworm")
+        not_ok(
+            "hdf5",
+            Level::Warn,
+            detail,
+            "D4RL files are written by HDF5 1.10+; install libhdf5-dev from Debian bookworm",
+        )
     } else {
         ok("hdf5", detail)
     }
@@ -126,7 +175,12 @@ fn hdf5() -> Check {
 fn cpu() -> Check {
     let model = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_string()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
         .unwrap_or_else(|| std::env::consts::ARCH.to_string());
     #[cfg(target_arch = "x86_64")]
     {
@@ -137,7 +191,10 @@ fn cpu() -> Check {
             "avx512vl" => std::arch::is_x86_feature_detected!("avx512vl"),
             _ => false,
         };
-        let features: Vec<&str> = ["avx2", "fma", "avx512f", "avx512vl"].into_iter().filter(|f| has(f)).collect();
+        let features: Vec<&str> = ["avx2", "fma", "avx512f", "avx512vl"]
+            .into_iter()
+            .filter(|f| has(f))
+            .collect();
         let kernels = if has("avx512f") && has("avx512vl") {
             "AVX-512 matrix and update kernels"
         } else if has("avx2") && has("fma") {
@@ -145,14 +202,31 @@ fn cpu() -> Check {
         } else {
             "scalar kernels"
         };
-        let detail = format!("{model}; {}; {kernels}", if features.is_empty() { "no AVX2/FMA/AVX-512".to_string() } else { features.join(" ") });
+        let detail = format!(
+            "{model}; {}; {kernels}",
+            if features.is_empty() {
+                "no AVX2/FMA/AVX-512".to_string()
+            } else {
+                features.join(" ")
+            }
+        );
         if !(has("avx2") && has("fma")) {
-            return not_ok("cpu", Level::Warn, detail, "without AVX2+FMA training runs several times slower; results stay the same");
+            return not_ok(
+                "cpu",
+                Level::Warn,
+                detail,
+                "without AVX2+FMA training runs several times slower; results stay the same",
+            );
         }
         ok("cpu", detail)
     }
     #[cfg(not(target_arch = "x86_64"))]
-    not_ok("cpu", Level::Warn, format!("{model}; not x86-64: portable kernels"), "tempdata is measured on x86-64; other architectures run the portable code paths")
+    not_ok(
+        "cpu",
+        Level::Warn,
+        format!("{model}; not x86-64: portable kernels"),
+        "tempdata is measured on x86-64; other architectures run the portable code paths",
+    )
 }
 
 fn threads() -> Check {
@@ -170,9 +244,18 @@ fn threads() -> Check {
 fn disk(dir: &Path) -> Check {
     let fix = "free space or point --out at a bigger disk: a 2M-row maze dataset is ~110 MB, an AntMaze one ~250 MB, each run folder a few MB";
     let Some(free) = free_bytes(dir) else {
-        return not_ok("disk", Level::Warn, format!("{}: cannot read the free space", dir.display()), "pass --dir with an existing folder");
+        return not_ok(
+            "disk",
+            Level::Warn,
+            format!("{}: cannot read the free space", dir.display()),
+            "pass --dir with an existing folder",
+        );
     };
-    let detail = format!("{:.1} GiB free in {}", free as f64 / (1u64 << 30) as f64, dir.display());
+    let detail = format!(
+        "{:.1} GiB free in {}",
+        free as f64 / (1u64 << 30) as f64,
+        dir.display()
+    );
     if free < DISK_FAIL_BYTES {
         not_ok("disk", Level::Fail, detail, fix)
     } else if free < DISK_WARN_BYTES {
@@ -183,11 +266,8 @@ fn disk(dir: &Path) -> Check {
 }
 
 fn free_bytes(dir: &Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
-    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
-    // SAFETY: statvfs writes into the struct we own; the path is NUL-terminated.
-    (unsafe { libc::statvfs(path.as_ptr(), &mut st) } == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+    let st = nix::sys::statvfs::statvfs(dir).ok()?;
+    Some(st.blocks_available() as u64 * st.fragment_size() as u64)
 }
 
 fn font() -> Check {
@@ -198,15 +278,32 @@ fn font() -> Check {
 }
 
 fn gpu() -> Check {
-    let nvidia = Path::new("/proc/driver/nvidia/gpus").is_dir() || Path::new("/dev/nvidia0").exists();
-    ok("gpu", if nvidia { "an NVIDIA GPU is present; tempdata computes on the CPU and does not use it".into() } else { "none (not needed: tempdata computes on the CPU)".into() })
+    let nvidia =
+        Path::new("/proc/driver/nvidia/gpus").is_dir() || Path::new("/dev/nvidia0").exists();
+    ok(
+        "gpu",
+        if nvidia {
+            "an NVIDIA GPU is present; tempdata computes on the CPU and does not use it".into()
+        } else {
+            "none (not needed: tempdata computes on the CPU)".into()
+        },
+    )
 }
 
 fn slurm() -> Check {
-    let on_path = |name: &str| std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()));
+    let on_path = |name: &str| {
+        std::env::var_os("PATH")
+            .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()))
+    };
     if on_path("sbatch") && on_path("squeue") {
-        ok("slurm", "sbatch and squeue found (`sweep --slurm` can submit)".into())
+        ok(
+            "slurm",
+            "sbatch and squeue found (`sweep --slurm` can submit)".into(),
+        )
     } else {
-        ok("slurm", "not installed (only `sweep --slurm` needs sbatch and squeue)".into())
+        ok(
+            "slurm",
+            "not installed (only `sweep --slurm` needs sbatch and squeue)".into(),
+        )
     }
 }

@@ -33,8 +33,10 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
     for id in EnvId::all() {
         let f = EnvFactory::from_id(id)?;
         let s = f.spec();
-        let env = f.make()?;
-        let maze = env.as_maze().map_or("-".to_string(), |m| format!("{}x{}", m.maze().grid.rows(), m.maze().grid.cols()));
+        let env = f.make_state()?;
+        let maze = env.as_maze().map_or("-".to_string(), |m| {
+            format!("{}x{}", m.maze().grid.rows(), m.maze().grid.cols())
+        });
         rows.push(EnvRow {
             name: s.name.clone(),
             d4rl_id: s.d4rl_id.clone(),
@@ -52,13 +54,17 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
     }
-    println!("{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}", "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze");
+    println!(
+        "{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
+        "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze"
+    );
     for r in rows {
         println!(
             "{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
             r.name,
             r.d4rl_id,
-            r.pixels.map_or(r.obs_dim.to_string(), |p| format!("{p}x{p}x3")),
+            r.pixels
+                .map_or(r.obs_dim.to_string(), |p| format!("{p}x{p}x3")),
             r.act_dim,
             format!("[{},{}]", r.action_low, r.action_high),
             r.max_episode_steps,

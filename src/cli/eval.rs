@@ -9,7 +9,6 @@ use tempdata::data::Matrix;
 use tempdata::envs::kitchen::Element;
 use tempdata::envs::EnvFactory;
 use tempdata::render;
-use tempdata::render::pixels::PixelView;
 use tempdata::train::{self, RunDir};
 
 use super::render::{clips_from_recordings, VideoArgs};
@@ -59,7 +58,9 @@ pub struct EvalArgs {
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if !(1..=100_000).contains(&args.episodes) {
-        return Err(UsageError(format!("--episodes {}: must be 1 to 100000", args.episodes)).into());
+        return Err(
+            UsageError(format!("--episodes {}: must be 1 to 100000", args.episodes)).into(),
+        );
     }
     let run = RunDir(args.run.clone());
     let (cfg, agent, data, step) = if args.untrained {
@@ -69,40 +70,68 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         train::load_run(&run, &Device::Cpu)?
     };
     let factory = EnvFactory::new(&cfg.env)?;
-    let record = if args.video.is_some() { args.video_episodes.unwrap_or(args.episodes).min(args.episodes) } else { 0 };
+    let record = if args.video.is_some() {
+        args.video_episodes
+            .unwrap_or(args.episodes)
+            .min(args.episodes)
+    } else {
+        0
+    };
     let opts = args.look.options(&factory)?;
     let (summary, recordings) = match args.element {
-        None => train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, args.episodes, args.seed, record, args.goal)?,
+        None => train::evaluate_agent_recorded(
+            agent.as_ref(),
+            &factory,
+            &data.reference,
+            args.episodes,
+            args.seed,
+            record,
+            args.goal,
+        )?,
         Some(element) => {
             if !factory.spec().name.contains("kitchen") {
-                return Err(UsageError(format!("--element is for the kitchen; {} has no task elements", factory.spec().name)).into());
+                return Err(UsageError(format!(
+                    "--element is for the kitchen; {} has no task elements",
+                    factory.spec().name
+                ))
+                .into());
             }
             let state_goal = element.alone_goal(Some(&data.reference));
             // On the pixel benchmark the goal is that state rendered.
-            let goal = match PixelView::of(&factory)? {
-                Some(view) => view.render(&factory.make()?.state_from_observation(&state_goal)?)?,
-                None => state_goal,
-            };
+            let goal = factory.make()?.view_of(&state_goal)?;
             let mut policy = |obs: &Matrix, _: &Matrix| {
                 let goals = Matrix::new(obs.rows, goal.len(), goal.repeat(obs.rows));
                 agent.act(obs, &goals).map_err(|e| e.to_string())
             };
-            tempdata::eval::evaluate_recorded(&factory, &mut policy, Some(&data.reference), args.episodes, args.seed, record, None)?
+            tempdata::eval::evaluate_recorded(
+                &factory,
+                &mut policy,
+                Some(&data.reference),
+                args.episodes,
+                args.seed,
+                record,
+                None,
+            )?
         }
     };
     let text = serde_json::to_string_pretty(&summary)?;
     if args.goal.is_none() && args.element.is_none() && !args.untrained {
         // A sweep run's eval.json is its held-out result, which reports read: only the sweep's
         // own evaluation plan may replace it.
-        let held = std::fs::read_to_string(run.eval()).ok().and_then(|t| serde_json::from_str::<tempdata::eval::EvalSummary>(&t).ok());
-        match (tempdata::sweep::manifest::read(&run.0.join("manifest.json")), held) {
+        let held = std::fs::read_to_string(run.eval())
+            .ok()
+            .and_then(|t| serde_json::from_str::<tempdata::eval::EvalSummary>(&t).ok());
+        match (
+            tempdata::sweep::manifest::read(&run.0.join("manifest.json")),
+            held,
+        ) {
             (Some(m), _) if (m.eval.episodes, m.eval.seed) != (args.episodes, args.seed) => {
                 eprintln!("not saved: eval.json keeps the sweep's held-out evaluation ({} episodes, seed {})", m.eval.episodes, m.eval.seed)
             }
             (_, Some(h)) if h.episodes > args.episodes && !args.replace => {
                 eprintln!("not saved: eval.json keeps its {}-episode evaluation (--replace overwrites it)", h.episodes)
             }
-            _ => train::write_atomic(&run.eval(), text.as_bytes())?,
+            _ => tempdata::fsx::write_bytes(&run.eval(), text.as_bytes())?,
         }
     }
     let videos = match &args.video {
@@ -112,8 +141,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{text}");
     } else {
-        let when = if args.untrained { "untrained".to_string() } else { format!("after {step} updates") };
-        println!("{} ({} {when}): {}", cfg.env, cfg.agent.name(), summary.headline());
+        let when = if args.untrained {
+            "untrained".to_string()
+        } else {
+            format!("after {step} updates")
+        };
+        println!(
+            "{} ({} {when}): {}",
+            cfg.env,
+            cfg.agent.name(),
+            summary.headline()
+        );
     }
     if let Some(dir) = &args.video {
         // On stderr so that --json output stays one JSON document.
@@ -123,7 +161,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 fn parse_element(text: &str) -> Result<Element, String> {
-    Element::parse(text).ok_or_else(|| format!("{text:?}: expected one of {}", Element::ALL.map(|e| e.name().replace(' ', "-")).join(", ")))
+    Element::parse(text).ok_or_else(|| {
+        format!(
+            "{text:?}: expected one of {}",
+            Element::ALL.map(|e| e.name().replace(' ', "-")).join(", ")
+        )
+    })
 }
 
 /// `x,y` in world units.

@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 use tempdata::agents::config::with_overrides;
 use tempdata::data::Matrix;
 use tempdata::expert::{self, arena, ExpertConfig, ExpertOptions, ExpertRun};
-use tempdata::train::write_atomic;
+use tempdata::fsx::write_bytes;
 
 use super::run_args::RunArgs;
 use super::{progress, UsageError};
@@ -70,8 +70,14 @@ fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
             (run, cfg, true)
         }
         None => {
-            let out = args.run.out.clone().ok_or_else(|| UsageError("expert train needs --out RUN (or --resume RUN)".into()))?;
-            let mut cfg = ExpertConfig { robot: args.robot.clone(), seed: args.seed, ..Default::default() };
+            let out = args.run.out.clone().ok_or_else(|| {
+                UsageError("expert train needs --out RUN (or --resume RUN)".into())
+            })?;
+            let mut cfg = ExpertConfig {
+                robot: args.robot.clone(),
+                seed: args.seed,
+                ..Default::default()
+            };
             cfg = with_overrides(&cfg, &args.run.overrides).map_err(UsageError)?;
             (ExpertRun::new(out), cfg, false)
         }
@@ -80,10 +86,12 @@ fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
         cfg.steps = s;
     }
     if resume && cfg.steps != run.read_config()?.steps {
-        write_atomic(&run.config(), toml::to_string(&cfg)?.as_bytes())?;
+        write_bytes(&run.config(), toml::to_string(&cfg)?.as_bytes())?;
     }
     if cfg.steps == 0 || cfg.sac.batch_size == 0 || cfg.episode_steps == 0 {
-        return Err(UsageError("steps, sac.batch_size and episode_steps must be positive".into()).into());
+        return Err(
+            UsageError("steps, sac.batch_size and episode_steps must be positive".into()).into(),
+        );
     }
     let bar = progress::bar(cfg.steps, "expert", args.run.quiet);
     let on_step = |step: u64, msg: &str| {
@@ -92,29 +100,69 @@ fn train(args: ExpertTrainArgs) -> anyhow::Result<()> {
             bar.set_message(msg.to_string());
         }
     };
-    let outcome = expert::train_expert(&run, &cfg, resume, ExpertOptions { on_step: &on_step, stop_after: None }).context("training the expert")?;
+    let outcome = expert::train_expert(
+        &run,
+        &cfg,
+        resume,
+        ExpertOptions {
+            on_step: &on_step,
+            stop_after: None,
+        },
+    )
+    .context("training the expert")?;
     bar.finish_and_clear();
-    let rate = outcome.eval.as_ref().map_or("no evaluation".to_string(), |e| format!("success rate {:.1}% ± {:.1} over {} trials", 100.0 * e.success_rate, 100.0 * e.stderr, e.trials));
-    eprintln!("{} steps in {:.0} s; {rate}; controller in {}", outcome.steps, outcome.wall_s, run.actor().display());
+    let rate = outcome
+        .eval
+        .as_ref()
+        .map_or("no evaluation".to_string(), |e| {
+            format!(
+                "success rate {:.1}% ± {:.1} over {} trials",
+                100.0 * e.success_rate,
+                100.0 * e.stderr,
+                e.trials
+            )
+        });
+    eprintln!(
+        "{} steps in {:.0} s; {rate}; controller in {}",
+        outcome.steps,
+        outcome.wall_s,
+        run.actor().display()
+    );
     Ok(())
 }
 
 fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
     if args.robot != "ant" {
-        return Err(UsageError(format!("--robot {}: only ant has an expert so far", args.robot)).into());
+        return Err(UsageError(format!(
+            "--robot {}: only ant has an expert so far",
+            args.robot
+        ))
+        .into());
     }
     let weights = match (&args.run, &args.weights) {
         (Some(dir), _) => ExpertRun::new(dir.clone()).actor(),
         (None, Some(w)) => w.clone(),
-        (None, None) if std::path::Path::new(super::collect::DEFAULT_CONTROLLER).exists() => PathBuf::from(super::collect::DEFAULT_CONTROLLER),
-        (None, None) => return Err(UsageError(format!("expert eval needs --run RUN or --weights FILE (no committed controller at {})", super::collect::DEFAULT_CONTROLLER)).into()),
+        (None, None) if std::path::Path::new(super::collect::DEFAULT_CONTROLLER).exists() => {
+            PathBuf::from(super::collect::DEFAULT_CONTROLLER)
+        }
+        (None, None) => {
+            return Err(UsageError(format!(
+                "expert eval needs --run RUN or --weights FILE (no committed controller at {})",
+                super::collect::DEFAULT_CONTROLLER
+            ))
+            .into())
+        }
     };
-    let sac = expert::load_controller(&weights).with_context(|| format!("loading the controller {}", weights.display()))?;
+    let sac = expert::load_controller(&weights)
+        .with_context(|| format!("loading the controller {}", weights.display()))?;
     let model = arena::compile()?;
     let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let e = expert::evaluate(&model, &mut policy, args.trials, args.seed)?;
     if let Some(dir) = &args.run {
-        write_atomic(&ExpertRun::new(dir.clone()).eval(), serde_json::to_string_pretty(&e)?.as_bytes())?;
+        write_bytes(
+            &ExpertRun::new(dir.clone()).eval(),
+            serde_json::to_string_pretty(&e)?.as_bytes(),
+        )?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);

@@ -43,17 +43,41 @@ pub fn heatmap(args: HeatmapArgs) -> anyhow::Result<()> {
             let mut g = vec![goal];
             if let Some(from) = maze.cell_at(goal) {
                 let dist = maze.grid.bfs_distances(from);
-                let far = maze.grid.open_cells().into_iter().max_by_key(|&(r, c)| dist[r * maze.grid.cols() + c].unwrap_or(0));
+                let far = maze
+                    .grid
+                    .open_cells()
+                    .into_iter()
+                    .max_by_key(|&(r, c)| dist[r * maze.grid.cols() + c].unwrap_or(0));
                 g.extend(far.filter(|&c| c != from).map(|c| maze.cell_center(c)));
             }
             g
         }
     };
-    let grids = goals.iter().map(|&g| distance_grid(agent.as_ref(), env.as_mut(), &data.reference, g, args.per_cell)).collect::<anyhow::Result<Vec<_>>>()?;
+    let grids = goals
+        .iter()
+        .map(|&g| {
+            distance_grid(
+                agent.as_ref(),
+                env.as_mut(),
+                &data.reference,
+                g,
+                args.per_cell,
+            )
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let out = args.out.unwrap_or_else(|| run.0.join("heatmap.png"));
-    let title = format!("{} on {}, {step} updates: learned distance to goal (bright = near)", cfg.agent.name(), cfg.env);
+    let title = format!(
+        "{} on {}, {step} updates: learned distance to goal (bright = near)",
+        cfg.agent.name(),
+        cfg.env
+    );
     draw_heatmaps(&out, &grids, &title)?;
-    println!("wrote {} ({} panels, {} points each)", out.display(), grids.len(), grids[0].values.iter().flatten().count());
+    println!(
+        "wrote {} ({} panels, {} points each)",
+        out.display(),
+        grids.len(),
+        grids[0].values.iter().flatten().count()
+    );
     Ok(())
 }
 
@@ -71,14 +95,31 @@ pub struct PlotArgs {
 }
 
 pub fn plot(args: PlotArgs) -> anyhow::Result<()> {
-    let runs = args.runs.iter().map(|r| read_run(r)).collect::<anyhow::Result<Vec<_>>>()?;
-    let metrics = if args.metrics.is_empty() { default_metrics(&runs) } else { args.metrics.clone() };
+    let runs = args
+        .runs
+        .iter()
+        .map(|r| read_run(r))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let metrics = if args.metrics.is_empty() {
+        default_metrics(&runs)
+    } else {
+        args.metrics.clone()
+    };
     for m in &metrics {
         if !runs.iter().any(|r| r.series.contains_key(m)) {
             return Err(UsageError(format!("--metrics {m}: no run logged it")).into());
         }
     }
     let paths = plot_runs(&runs, &metrics, &args.out).context("drawing the learning curves")?;
-    println!("wrote {} ({} metrics, {} runs)", paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "), metrics.len(), runs.len());
+    println!(
+        "wrote {} ({} metrics, {} runs)",
+        paths
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        metrics.len(),
+        runs.len()
+    );
     Ok(())
 }

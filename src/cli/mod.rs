@@ -139,7 +139,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Doctor(a) => doctor::run(a),
         Command::Completions(a) => {
             let mut script = Vec::new();
-            clap_complete::generate(a.shell, &mut <Cli as clap::CommandFactory>::command(), "tempdata", &mut script);
+            clap_complete::generate(
+                a.shell,
+                &mut <Cli as clap::CommandFactory>::command(),
+                "tempdata",
+                &mut script,
+            );
             write_stdout(&script)
         }
         Command::Man(a) => write_man_pages(&a.out),
@@ -153,7 +158,9 @@ fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(bytes).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(anyhow::Error::new(e).context("writing the output")),
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(anyhow::Error::new(e).context("writing the output"))
+        }
         _ => Ok(()),
     }
 }
@@ -163,15 +170,34 @@ const MAX_THREADS: usize = 1024;
 
 /// Refuses work whose memory would not fit: `bytes` against the memory available now
 /// (/proc/meminfo), so a typo fails at once instead of in an allocation minutes later.
+/// The command-line parser of a named library choice: its names as clap's possible values (help,
+/// completions, "did you mean"), each with its one-line meaning.
+pub fn choice<T: tempdata::choice::Choice>() -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser as _};
+    PossibleValuesParser::new(
+        T::ALL
+            .iter()
+            .map(|c| PossibleValue::new(c.name()).help(c.help())),
+    )
+    .map(|name| T::from_name(&name).expect("invariant: clap accepted one of the names"))
+}
+
 pub fn check_memory(what: &str, bytes: u64) -> Result<(), UsageError> {
     let available = std::fs::read_to_string("/proc/meminfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<u64>().ok()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
         .map(|kb| kb * 1024);
     match available {
-        Some(free) if bytes > free => {
-            Err(UsageError(format!("{what} needs about {:.1} GiB of memory; {:.1} GiB are available", bytes as f64 / (1u64 << 30) as f64, free as f64 / (1u64 << 30) as f64)))
-        }
+        Some(free) if bytes > free => Err(UsageError(format!(
+            "{what} needs about {:.1} GiB of memory; {:.1} GiB are available",
+            bytes as f64 / (1u64 << 30) as f64,
+            free as f64 / (1u64 << 30) as f64
+        ))),
         _ => Ok(()),
     }
 }
@@ -181,7 +207,10 @@ pub fn check_memory(what: &str, bytes: u64) -> Result<(), UsageError> {
 pub fn set_threads(n: usize) -> anyhow::Result<()> {
     // Still one thread here: nothing else reads the environment concurrently.
     std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| anyhow::anyhow!("configuring {n} worker threads: {e}"))
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .map_err(|e| anyhow::anyhow!("configuring {n} worker threads: {e}"))
 }
 
 /// Writes `tempdata.1` and `tempdata-<command>.1` for every command, each through a temp file.
@@ -191,13 +220,19 @@ fn write_man_pages(out: &std::path::Path) -> anyhow::Result<()> {
     let root = <Cli as clap::CommandFactory>::command();
     let mut pages = vec![("tempdata".to_string(), root.clone())];
     for sub in root.get_subcommands() {
-        pages.push((format!("tempdata-{}", sub.get_name()), sub.clone().name(format!("tempdata-{}", sub.get_name()))));
+        pages.push((
+            format!("tempdata-{}", sub.get_name()),
+            sub.clone().name(format!("tempdata-{}", sub.get_name())),
+        ));
     }
     for (name, cmd) in pages {
         let mut text = Vec::new();
-        clap_mangen::Man::new(cmd).render(&mut text).with_context(|| format!("rendering the man page of {name}"))?;
+        clap_mangen::Man::new(cmd)
+            .render(&mut text)
+            .with_context(|| format!("rendering the man page of {name}"))?;
         let path = out.join(format!("{name}.1"));
-        tempdata::train::write_atomic(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+        tempdata::fsx::write_bytes(&path, &text)
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     println!("man pages in {}", out.display());
     Ok(())
@@ -219,9 +254,17 @@ pub fn error_kind(err: &anyhow::Error) -> ErrorKind {
             .or_else(|| cause.downcast_ref::<RenderError>().map(RenderError::kind))
             .or_else(|| cause.downcast_ref::<VideoError>().map(VideoError::kind))
             .or_else(|| cause.downcast_ref::<ExpertError>().map(ExpertError::kind))
-            .or_else(|| cause.downcast_ref::<tempdata::sweep::PlanError>().map(|_| ErrorKind::Usage))
+            .or_else(|| {
+                cause
+                    .downcast_ref::<tempdata::sweep::PlanError>()
+                    .map(|_| ErrorKind::Usage)
+            })
             .or_else(|| cause.downcast_ref::<UsageError>().map(|_| ErrorKind::Usage))
-            .or_else(|| cause.downcast_ref::<std::io::Error>().map(|_| ErrorKind::Io));
+            .or_else(|| {
+                cause
+                    .downcast_ref::<std::io::Error>()
+                    .map(|_| ErrorKind::Io)
+            });
         if let Some(k) = kind {
             return k;
         }

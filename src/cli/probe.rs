@@ -32,11 +32,18 @@ pub fn run(args: ProbeArgs) -> anyhow::Result<()> {
     }
     let dir = RunDir(args.run.clone());
     let (cfg, agent, data, step) = train::load_run(&dir, &Device::Cpu)?;
-    let mut env = EnvFactory::new(&cfg.env)?.make_maze().context("the probe ranks maze distances")?;
+    let mut env = EnvFactory::new(&cfg.env)?
+        .make_maze()
+        .context("the probe ranks maze distances")?;
     let p = probe_distance(agent.as_ref(), env.as_mut(), &data.reference, args.per_cell)?
-        .ok_or_else(|| UsageError(format!("{} learns no distance (GCBC has no value function); probe a tempdata or gciql run", cfg.agent.name())))?;
+        .ok_or_else(|| {
+            UsageError(format!(
+                "{} learns no distance (GCBC has no value function); probe a tempdata or gciql run",
+                cfg.agent.name()
+            ))
+        })?;
     let text = serde_json::to_string_pretty(&p)?;
-    train::write_atomic(&dir.0.join("probe.json"), text.as_bytes())?;
+    tempdata::fsx::write_bytes(&dir.0.join("probe.json"), text.as_bytes())?;
     if args.json {
         println!("{text}");
     } else {

@@ -23,19 +23,40 @@ pub struct QuickstartArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Agent to train.
-    #[arg(long, value_enum, default_value_t = AgentKind::Tempdata)]
+    #[arg(long, value_parser = super::choice::<AgentKind>(), default_value = "tempdata")]
     agent: AgentKind,
 }
 
 pub fn run(args: QuickstartArgs) -> anyhow::Result<()> {
     let file = args.out.join("pointmaze-umaze.hdf5");
-    eprintln!("[1/3] collecting {} steps of pointmaze-umaze into {}", args.steps, file.display());
-    collect::run(CollectArgs::new("pointmaze-umaze", args.steps, args.seed, file.clone()))?;
+    eprintln!(
+        "[1/3] collecting {} steps of pointmaze-umaze into {}",
+        args.steps,
+        file.display()
+    );
+    collect::run(CollectArgs::new(
+        "pointmaze-umaze",
+        args.steps,
+        args.seed,
+        file.clone(),
+    ))?;
     eprintln!("[2/3] dataset summary");
-    dataset::run(DatasetCommand::Info(InfoArgs::new(file.clone(), Some("pointmaze-umaze".into()))))?;
+    dataset::run(DatasetCommand::Info(InfoArgs::new(
+        file.clone(),
+        Some("pointmaze-umaze".into()),
+    )))?;
     let run_dir = args.out.join(args.agent.name());
-    eprintln!("[3/3] training {} (quick preset) and evaluating 50 episodes", args.agent.name());
-    train::run(TrainArgs::new("pointmaze-umaze", file, args.agent, args.seed, run_dir.clone()))?;
+    eprintln!(
+        "[3/3] training {} (quick preset) and evaluating 50 episodes",
+        args.agent.name()
+    );
+    train::run(TrainArgs::new(
+        "pointmaze-umaze",
+        file,
+        args.agent,
+        args.seed,
+        run_dir.clone(),
+    ))?;
     let summary = std::fs::read_to_string(run_dir.join("eval.json"))?;
     let v: serde_json::Value = serde_json::from_str(&summary)?;
     println!(

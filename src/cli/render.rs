@@ -22,13 +22,13 @@ pub struct VideoArgs {
     #[arg(long, default_value = "480x480", value_parser = parse_size)]
     pub size: (usize, usize),
     /// Video container: mp4 (H.264) or gif.
-    #[arg(long, value_enum, default_value_t = VideoFormat::Mp4)]
+    #[arg(long, value_parser = super::choice::<VideoFormat>(), default_value = "mp4")]
     pub format: VideoFormat,
     /// Frames per second (default: real time, 1 / the env's control period).
     #[arg(long)]
     pub fps: Option<f64>,
     /// Camera: overview (whole maze from above), follow (behind the robot).
-    #[arg(long, value_enum, default_value_t = View::Overview)]
+    #[arg(long, value_parser = super::choice::<View>(), default_value = "overview")]
     pub view: View,
 }
 
@@ -38,7 +38,12 @@ impl VideoArgs {
         if !(fps.is_finite() && fps > 0.0) {
             return Err(UsageError(format!("--fps {fps}: must be a positive number")).into());
         }
-        Ok(VideoOptions { size: self.size, format: self.format, fps, view: self.view })
+        Ok(VideoOptions {
+            size: self.size,
+            format: self.format,
+            fps,
+            view: self.view,
+        })
     }
 }
 
@@ -46,7 +51,10 @@ impl VideoArgs {
 pub fn parse_size(text: &str) -> Result<(usize, usize), String> {
     let bad = || format!("size {text:?}: expected WIDTHxHEIGHT, e.g. 480x480");
     let (w, h) = match text.split_once(['x', 'X']) {
-        Some((w, h)) => (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?),
+        Some((w, h)) => (
+            w.trim().parse().map_err(|_| bad())?,
+            h.trim().parse().map_err(|_| bad())?,
+        ),
         None => {
             let s = text.trim().parse().map_err(|_| bad())?;
             (s, s)
@@ -87,14 +95,20 @@ pub struct RenderArgs {
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let factory = EnvFactory::new(&args.env)?;
-    let mut env = factory.make()?;
+    let mut env = factory.make_state()?;
     let states = match &args.dataset {
         Some(path) => trajectory_states(&factory, env.as_mut(), path, args.trajectory, args.steps)?,
         None => random_states(&factory, env.as_mut(), args.seed, args.steps)?,
     };
-    let ext = args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = args
+        .out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let camera = match &args.camera {
-        Some(c) => CameraChoice::parse(c).map_err(UsageError)?.camera(env.as_ref()),
+        Some(c) => CameraChoice::parse(c)
+            .map_err(UsageError)?
+            .camera(env.as_ref()),
         None => render::camera_for(env.as_ref(), args.video.view),
     };
     let what = match &args.dataset {
@@ -103,45 +117,91 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     };
     match ext.as_deref() {
         Some("png") => {
-            let frame = render::render_states(&factory, &states[..1], &camera, args.video.size, &|_| None)?.remove(0);
+            let frame =
+                render::render_states(&factory, &states[..1], &camera, args.video.size, &|_| None)?
+                    .remove(0);
             write_png(&args.out, &frame)?;
-            println!("wrote {} ({}x{}, first state of {what})", args.out.display(), frame.width, frame.height);
+            println!(
+                "wrote {} ({}x{}, first state of {what})",
+                args.out.display(),
+                frame.width,
+                frame.height
+            );
         }
         Some(e @ ("mp4" | "gif")) => {
             let mut opts = args.video.options(&factory)?;
-            opts.format = if e == "gif" { VideoFormat::Gif } else { VideoFormat::Mp4 };
-            let overlay = |i: usize| (opts.size.1 >= render::MIN_OVERLAY_HEIGHT).then(|| format!("step {i}"));
+            opts.format = if e == "gif" {
+                VideoFormat::Gif
+            } else {
+                VideoFormat::Mp4
+            };
+            let overlay =
+                |i: usize| (opts.size.1 >= render::MIN_OVERLAY_HEIGHT).then(|| format!("step {i}"));
             let frames = render::render_states(&factory, &states, &camera, opts.size, &overlay)?;
             render::write_video(&args.out, &frames, opts.fps, opts.format)?;
-            println!("wrote {} ({} frames, {}x{}, {:.0} fps; {what})", args.out.display(), frames.len(), opts.size.0, opts.size.1, opts.fps);
+            println!(
+                "wrote {} ({} frames, {}x{}, {:.0} fps; {what})",
+                args.out.display(),
+                frames.len(),
+                opts.size.0,
+                opts.size.1,
+                opts.fps
+            );
         }
-        _ => return Err(UsageError(format!("--out {}: the name must end in .mp4, .gif or .png", args.out.display())).into()),
+        _ => {
+            return Err(UsageError(format!(
+                "--out {}: the name must end in .mp4, .gif or .png",
+                args.out.display()
+            ))
+            .into())
+        }
     }
     Ok(())
 }
 
-fn trajectory_states(factory: &EnvFactory, env: &mut dyn Env, path: &Path, index: usize, steps: Option<usize>) -> anyhow::Result<Vec<SimState>> {
+fn trajectory_states(
+    factory: &EnvFactory,
+    env: &mut dyn Env,
+    path: &Path,
+    index: usize,
+    steps: Option<usize>,
+) -> anyhow::Result<Vec<SimState>> {
     let file = D4rlFile::read(path)?;
     file.check_env(path, factory.spec())?;
     let data = Dataset::from_d4rl(&file);
     let trajs = data.trajectories();
     let Some(range) = trajs.get(index).cloned() else {
-        bail!(UsageError(format!("--trajectory {index}: {} has {} trajectories (0..{})", path.display(), trajs.len(), trajs.len())));
+        bail!(UsageError(format!(
+            "--trajectory {index}: {} has {} trajectories (0..{})",
+            path.display(),
+            trajs.len(),
+            trajs.len()
+        )));
     };
     let end = steps.map_or(range.end, |s| range.end.min(range.start + s));
     let mut states = Vec::with_capacity(end - range.start + 1);
     for i in range.start..end {
         // The marker shows the row's collection target when the file stores one.
-        if let (Some(g), Some(maze_env)) = (data.goals.as_ref().map(|g| g.row(i)), env.as_maze_mut()) {
+        if let (Some(g), Some(maze_env)) =
+            (data.goals.as_ref().map(|g| g.row(i)), env.as_maze_mut())
+        {
             let _ = maze_env.set_goal_xy([g[0] as f64, g[1] as f64]);
         }
-        states.push(env.state_from_observation(data.observations.row(i)).with_context(|| format!("{} row {i}", path.display()))?);
+        states.push(
+            env.state_from_observation(data.observations.row(i))
+                .with_context(|| format!("{} row {i}", path.display()))?,
+        );
     }
     states.push(env.state_from_observation(data.next_observations.row(end - 1))?);
     Ok(states)
 }
 
-fn random_states(factory: &EnvFactory, env: &mut dyn Env, seed: u64, steps: Option<usize>) -> anyhow::Result<Vec<SimState>> {
+fn random_states(
+    factory: &EnvFactory,
+    env: &mut dyn Env,
+    seed: u64,
+    steps: Option<usize>,
+) -> anyhow::Result<Vec<SimState>> {
     let mut policy = random_policy(factory, seed);
     let obs = env.reset(seed);
     let mut states = vec![env.sim_state()];
@@ -161,7 +221,14 @@ fn random_states(factory: &EnvFactory, env: &mut dyn Env, seed: u64, steps: Opti
 
 /// Clips for `eval --video`: kept here so the eval command stays short.
 pub fn clips_from_recordings(recordings: Vec<tempdata::eval::Recording>) -> Vec<EpisodeClip> {
-    recordings.into_iter().map(|r| EpisodeClip { index: r.episode, states: r.states, success: r.success }).collect()
+    recordings
+        .into_iter()
+        .map(|r| EpisodeClip {
+            index: r.episode,
+            states: r.states,
+            success: r.success,
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -52,7 +52,9 @@ const END: &str = "<!-- report:end -->";
 /// down and its figure links prefixed by `figures` (the report folder as seen from `doc`).
 fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
     let (Some(b), Some(e)) = (doc.find(BEGIN), doc.find(END)) else {
-        return Err(format!("the file has no {BEGIN} ... {END} lines to put the report between"));
+        return Err(format!(
+            "the file has no {BEGIN} ... {END} lines to put the report between"
+        ));
     };
     if e < b {
         return Err(format!("{END} comes before {BEGIN}"));
@@ -60,9 +62,15 @@ fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
     let body: String = report
         .lines()
         .map(|l| {
-            let l = if l.starts_with('#') { format!("#{l}") } else { l.to_string() };
+            let l = if l.starts_with('#') {
+                format!("#{l}")
+            } else {
+                l.to_string()
+            };
             match (l.strip_prefix("!["), l.find("](")) {
-                (Some(_), Some(i)) if !l[i + 2..].starts_with('/') => format!("{}]({figures}/{}", &l[..i], &l[i + 2..]),
+                (Some(_), Some(i)) if !l[i + 2..].starts_with('/') => {
+                    format!("{}]({figures}/{}", &l[..i], &l[i + 2..])
+                }
                 _ => l,
             }
         })
@@ -73,35 +81,62 @@ fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     if args.resamples < 100 {
-        return Err(UsageError(format!("--resamples {}: at least 100 are needed for a 95% interval", args.resamples)).into());
+        return Err(UsageError(format!(
+            "--resamples {}: at least 100 are needed for a 95% interval",
+            args.resamples
+        ))
+        .into());
     }
     let found = report::collect_runs(&args.runs)?;
     if found.runs.is_empty() {
-        return Err(
-            UsageError(format!("no evaluated run folders under {} ({} unfinished)", args.runs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "), found.unfinished.len())).into()
-        );
+        return Err(UsageError(format!(
+            "no evaluated run folders under {} ({} unfinished)",
+            args.runs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            found.unfinished.len()
+        ))
+        .into());
     }
-    let b = Bootstrap { resamples: args.resamples, confidence: 0.95, seed: args.bootstrap_seed };
+    let b = Bootstrap {
+        resamples: args.resamples,
+        confidence: 0.95,
+        seed: args.bootstrap_seed,
+    };
     let r = report::analyse(&found.runs, &args.order, b);
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let figs = figures::write_all(&r, &found, &args.out)?;
     for (name, text) in report::csv_tables(&r, &found) {
-        tempdata::train::write_atomic(&args.out.join(name), text.as_bytes())?;
+        tempdata::fsx::write_bytes(&args.out.join(name), text.as_bytes())?;
     }
     let md = report::markdown(&r, &found, &args.title, &figs);
-    tempdata::train::write_atomic(&args.out.join("report.md"), md.as_bytes())?;
+    tempdata::fsx::write_bytes(&args.out.join("report.md"), md.as_bytes())?;
     if let Some(readme) = &args.readme {
-        let doc = std::fs::read_to_string(readme).with_context(|| format!("reading {}", readme.display()))?;
-        let base = readme.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        let doc = std::fs::read_to_string(readme)
+            .with_context(|| format!("reading {}", readme.display()))?;
+        let base = readme
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
         let out_abs = std::path::absolute(&args.out)?;
         let base_abs = std::path::absolute(base)?;
-        let figures = out_abs.strip_prefix(&base_abs).map_or(out_abs.display().to_string(), |p| p.display().to_string());
-        let new = embed(&doc, &md, &figures).map_err(|e| UsageError(format!("--readme {}: {e}", readme.display())))?;
-        tempdata::train::write_atomic(readme, new.as_bytes())?;
+        let figures = out_abs
+            .strip_prefix(&base_abs)
+            .map_or(out_abs.display().to_string(), |p| p.display().to_string());
+        let new = embed(&doc, &md, &figures)
+            .map_err(|e| UsageError(format!("--readme {}: {e}", readme.display())))?;
+        tempdata::fsx::write_bytes(readme, new.as_bytes())?;
         eprintln!("put the report into {}", readme.display());
     }
     print!("{md}");
-    eprintln!("wrote {} (report.md, runs.csv, cells.csv, aggregate.csv, improvement.csv, {} figures)", args.out.display(), figs.len());
+    eprintln!(
+        "wrote {} (report.md, runs.csv, cells.csv, aggregate.csv, improvement.csv, {} figures)",
+        args.out.display(),
+        figs.len()
+    );
     if args.html || args.serve.is_some() {
         let page = report::html::write_page(&args.out, &args.title, &md, &found)?;
         eprintln!("wrote {}", page.display());
@@ -118,7 +153,8 @@ mod tests {
 
     #[test]
     fn embed_replaces_only_the_marked_section() {
-        let doc = "# Tool\n\n## Results\n<!-- report:begin -->\nold\n<!-- report:end -->\n\n## After\n";
+        let doc =
+            "# Tool\n\n## Results\n<!-- report:begin -->\nold\n<!-- report:end -->\n\n## After\n";
         let report = "# Title\n\n## Per task\n| a |\n![Profile](profile.png)\n";
         let out = embed(doc, report, "docs/results").unwrap();
         assert_eq!(out, "# Tool\n\n## Results\n<!-- report:begin -->\n## Title\n\n### Per task\n| a |\n![Profile](docs/results/profile.png)\n<!-- report:end -->\n\n## After\n");

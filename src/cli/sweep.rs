@@ -54,7 +54,10 @@ pub struct SweepArgs {
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     let file = sweep::read(&args.file)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&file.name));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&file.name));
     let plan = sweep::expand(&args.file, &file, &out)?;
     if args.threads == 0 || args.jobs == Some(0) {
         return Err(UsageError("--threads and --jobs must be at least 1".into()).into());
@@ -72,27 +75,59 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         }
         return run_one(&plan, index, args.threads);
     }
-    let pending: Vec<&PlannedRun> = plan.runs.iter().filter(|r| sweep::state(&plan, r) != RunState::Finished).collect();
+    let pending: Vec<&PlannedRun> = plan
+        .runs
+        .iter()
+        .filter(|r| sweep::state(&plan, r) != RunState::Finished)
+        .collect();
     if args.dry_run && !args.slurm {
         for r in &plan.runs {
             let state = match sweep::state(&plan, r) {
                 RunState::New => "new".to_string(),
-                RunState::Started => format!("started ({} of {} updates)", sweep::steps_done(r), r.updates),
+                RunState::Started => format!(
+                    "started ({} of {} updates)",
+                    sweep::steps_done(r),
+                    r.updates
+                ),
                 RunState::Finished => "finished".to_string(),
             };
-            println!("{:>4}  {}  {} updates  {state}", r.index, r.name(), r.updates);
+            println!(
+                "{:>4}  {}  {} updates  {state}",
+                r.index,
+                r.name(),
+                r.updates
+            );
         }
         println!(
             "{} runs, {} to do; datasets: {}",
             plan.runs.len(),
             pending.len(),
-            plan.datasets.iter().map(|d| format!("{} ({})", d.name, if d.path.exists() { "present" } else { "to collect" })).collect::<Vec<_>>().join(", ")
+            plan.datasets
+                .iter()
+                .map(|d| format!(
+                    "{} ({})",
+                    d.name,
+                    if d.path.exists() {
+                        "present"
+                    } else {
+                        "to collect"
+                    }
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         return Ok(());
     }
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if pending.is_empty() {
-        eprintln!("sweep {}: all {} runs finished (in {})", plan.name, plan.runs.len(), plan.out.display());
+        eprintln!(
+            "sweep {}: all {} runs finished (in {})",
+            plan.name,
+            plan.runs.len(),
+            plan.out.display()
+        );
         return Ok(());
     }
     if !args.dry_run {
@@ -106,9 +141,22 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 
 /// One run in this process (`--task I`).
 fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
-    let run = plan.runs.get(index).ok_or_else(|| UsageError(format!("--task {index}: the sweep has runs 0 to {}", plan.runs.len() - 1)))?;
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().context("configuring worker threads")?;
-    eprintln!("run {index}: {} ({} updates) in {}", run.name(), run.updates, run.dir.display());
+    let run = plan.runs.get(index).ok_or_else(|| {
+        UsageError(format!(
+            "--task {index}: the sweep has runs 0 to {}",
+            plan.runs.len() - 1
+        ))
+    })?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .context("configuring worker threads")?;
+    eprintln!(
+        "run {index}: {} ({} updates) in {}",
+        run.name(),
+        run.updates,
+        run.dir.display()
+    );
     match sweep::execute(plan, run, threads, &mut |_, _| {})? {
         Some(e) => eprintln!("run {index}: {}", e.headline()),
         None => eprintln!("run {index}: already finished"),
@@ -125,15 +173,42 @@ fn collect_datasets(plan: &Plan, threads: usize) -> anyhow::Result<()> {
             continue;
         }
         let Some(flags) = &d.collect else {
-            return Err(tempdata::data::DataError::Io { path: d.path.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "the sweep's dataset file does not exist") }.into());
+            return Err(tempdata::data::DataError::Io {
+                path: d.path.clone(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "the sweep's dataset file does not exist",
+                ),
+            }
+            .into());
         };
-        eprintln!("collecting dataset {} ({}) into {}", d.name, flags.join(" "), d.path.display());
+        eprintln!(
+            "collecting dataset {} ({}) into {}",
+            d.name,
+            flags.join(" "),
+            d.path.display()
+        );
         let started = Instant::now();
-        let status = Command::new(&exe).arg("collect").args(flags).arg("--threads").arg(threads.to_string()).arg("--out").arg(&d.path).status().context("starting tempdata collect")?;
+        let status = Command::new(&exe)
+            .arg("collect")
+            .args(flags)
+            .arg("--threads")
+            .arg(threads.to_string())
+            .arg("--out")
+            .arg(&d.path)
+            .status()
+            .context("starting tempdata collect")?;
         if !status.success() {
-            anyhow::bail!("collecting dataset {} failed ({status}); fix the sweep's dataset.collect flags", d.name);
+            anyhow::bail!(
+                "collecting dataset {} failed ({status}); fix the sweep's dataset.collect flags",
+                d.name
+            );
         }
-        eprintln!("collected {} in {:.0} s", d.name, started.elapsed().as_secs_f64());
+        eprintln!(
+            "collected {} in {:.0} s",
+            d.name,
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }
@@ -148,21 +223,37 @@ struct Display {
 impl Display {
     fn new(total_updates: u64, done: u64, quiet: bool) -> Display {
         if quiet || !std::io::stderr().is_terminal() {
-            return Display { multi: None, total: ProgressBar::hidden() };
+            return Display {
+                multi: None,
+                total: ProgressBar::hidden(),
+            };
         }
         let multi = MultiProgress::new();
         let total = multi.add(ProgressBar::new(total_updates));
-        total.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {percent:>3}% of updates (eta {eta})").expect("invariant: template").progress_chars("=> "));
+        total.set_style(
+            ProgressStyle::with_template(
+                "{msg:>24} [{bar:40}] {percent:>3}% of updates (eta {eta})",
+            )
+            .expect("invariant: template")
+            .progress_chars("=> "),
+        );
         total.set_position(done);
         total.set_message("sweep");
-        Display { multi: Some(multi), total }
+        Display {
+            multi: Some(multi),
+            total,
+        }
     }
 
     fn job(&self, run: &PlannedRun) -> ProgressBar {
         match &self.multi {
             Some(m) => {
                 let bar = m.insert_before(&self.total, ProgressBar::new(run.updates));
-                bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ({per_sec})").expect("invariant: template").progress_chars("=> "));
+                bar.set_style(
+                    ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ({per_sec})")
+                        .expect("invariant: template")
+                        .progress_chars("=> "),
+                );
                 bar.set_message(short(&run.name(), 24));
                 bar
             }
@@ -185,28 +276,64 @@ fn short(s: &str, n: usize) -> String {
     if chars.len() <= n {
         s.to_string()
     } else {
-        format!("…{}", chars[chars.len() - (n - 1)..].iter().collect::<String>())
+        format!(
+            "…{}",
+            chars[chars.len() - (n - 1)..].iter().collect::<String>()
+        )
     }
 }
 
 /// The final line of a run: its held-out success rate, or where its log is.
 fn outcome_line(plan: &Plan, run: &PlannedRun, log: &Path, secs: f64) -> (bool, String) {
     if sweep::state(plan, run) == RunState::Finished {
-        let e: Option<tempdata::eval::EvalSummary> = std::fs::read_to_string(run.dir.join("eval.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+        let e: Option<tempdata::eval::EvalSummary> =
+            std::fs::read_to_string(run.dir.join("eval.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
         let what = e.map_or("evaluated".to_string(), |e| e.headline());
-        (true, format!("done   {} in {secs:.0} s: {what}", run.name()))
+        (
+            true,
+            format!("done   {} in {secs:.0} s: {what}", run.name()),
+        )
     } else {
-        let error = tempdata::sweep::manifest::read(&run.dir.join("manifest.json")).and_then(|m| m.error).unwrap_or_else(|| "stopped".into());
-        (false, format!("FAILED {} after {secs:.0} s: {error} (log: {})", run.name(), log.display()))
+        let error = tempdata::sweep::manifest::read(&run.dir.join("manifest.json"))
+            .and_then(|m| m.error)
+            .unwrap_or_else(|| "stopped".into());
+        (
+            false,
+            format!(
+                "FAILED {} after {secs:.0} s: {error} (log: {})",
+                run.name(),
+                log.display()
+            ),
+        )
     }
 }
 
-fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, quiet: bool) -> anyhow::Result<()> {
+fn run_local(
+    plan: &Plan,
+    pending: &[&PlannedRun],
+    jobs: usize,
+    threads: usize,
+    quiet: bool,
+) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("locating the tempdata binary")?;
     let total: u64 = plan.runs.iter().map(|r| r.updates).sum();
-    let done_before: u64 = plan.runs.iter().filter(|r| !pending.iter().any(|p| p.index == r.index)).map(|r| r.updates).sum::<u64>() + pending.iter().map(|r| sweep::steps_done(r)).sum::<u64>();
+    let done_before: u64 = plan
+        .runs
+        .iter()
+        .filter(|r| !pending.iter().any(|p| p.index == r.index))
+        .map(|r| r.updates)
+        .sum::<u64>()
+        + pending.iter().map(|r| sweep::steps_done(r)).sum::<u64>();
     let display = Display::new(total, done_before, quiet);
-    display.line(format!("sweep {}: {} of {} runs to do, {jobs} at a time with {threads} thread(s) each, in {}", plan.name, pending.len(), plan.runs.len(), plan.out.display()));
+    display.line(format!(
+        "sweep {}: {} of {} runs to do, {jobs} at a time with {threads} thread(s) each, in {}",
+        plan.name,
+        pending.len(),
+        plan.runs.len(),
+        plan.out.display()
+    ));
     struct Job<'a> {
         run: &'a PlannedRun,
         child: Child,
@@ -218,13 +345,19 @@ fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, 
     let mut queue = pending.iter().copied();
     let mut running: Vec<Job<'_>> = Vec::new();
     let (mut ok, mut failed) = (0usize, Vec::new());
-    let mut finished_updates = done_before - pending.iter().map(|r| sweep::steps_done(r)).sum::<u64>();
+    let mut finished_updates =
+        done_before - pending.iter().map(|r| sweep::steps_done(r)).sum::<u64>();
     loop {
         while running.len() < jobs {
             let Some(run) = queue.next() else { break };
-            std::fs::create_dir_all(&run.dir).with_context(|| format!("creating {}", run.dir.display()))?;
+            std::fs::create_dir_all(&run.dir)
+                .with_context(|| format!("creating {}", run.dir.display()))?;
             let log = run.dir.join("sweep.log");
-            let file = std::fs::OpenOptions::new().create(true).append(true).open(&log).with_context(|| format!("opening {}", log.display()))?;
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+                .with_context(|| format!("opening {}", log.display()))?;
             let child = Command::new(&exe)
                 .arg("sweep")
                 .arg(&plan.file)
@@ -245,8 +378,24 @@ fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, 
             let bar = display.job(run);
             let base = sweep::steps_done(run);
             bar.set_position(base);
-            display.line(format!("start  {} ({} updates{})", run.name(), run.updates, if base > 0 { format!(", resuming at {base}") } else { String::new() }));
-            running.push(Job { run, child, bar, started: Instant::now(), log, base });
+            display.line(format!(
+                "start  {} ({} updates{})",
+                run.name(),
+                run.updates,
+                if base > 0 {
+                    format!(", resuming at {base}")
+                } else {
+                    String::new()
+                }
+            ));
+            running.push(Job {
+                run,
+                child,
+                bar,
+                started: Instant::now(),
+                log,
+                base,
+            });
         }
         if running.is_empty() {
             break;
@@ -260,7 +409,8 @@ fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, 
                 Some(_) => {
                     let job = running.remove(i);
                     job.bar.finish_and_clear();
-                    let (success, line) = outcome_line(plan, job.run, &job.log, job.started.elapsed().as_secs_f64());
+                    let (success, line) =
+                        outcome_line(plan, job.run, &job.log, job.started.elapsed().as_secs_f64());
                     display.line(line);
                     if success {
                         ok += 1;
@@ -284,10 +434,18 @@ fn run_local(plan: &Plan, pending: &[&PlannedRun], jobs: usize, threads: usize, 
 }
 
 fn finish(plan: &Plan, ok: usize, failed: &[String]) -> anyhow::Result<()> {
-    let finished = plan.runs.iter().filter(|r| sweep::state(plan, r) == RunState::Finished).count();
+    let finished = plan
+        .runs
+        .iter()
+        .filter(|r| sweep::state(plan, r) == RunState::Finished)
+        .count();
     eprintln!("sweep {}: {ok} runs done now, {finished} of {} finished in all; report: tempdata report {} --out {}", plan.name, plan.runs.len(), plan.out.display(), plan.out.join("report").display());
     if !failed.is_empty() {
-        anyhow::bail!("{} run(s) failed: {} (run the sweep again to resume them after fixing the cause)", failed.len(), failed.join(", "));
+        anyhow::bail!(
+            "{} run(s) failed: {} (run the sweep again to resume them after fixing the cause)",
+            failed.len(),
+            failed.join(", ")
+        );
     }
     Ok(())
 }
@@ -310,11 +468,19 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
     }
     let dir = plan.out.join("slurm");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
     let path = dir.join(format!("sweep-{stamp}.sbatch"));
-    tempdata::train::write_atomic(&path, script.as_bytes())?;
+    tempdata::fsx::write_bytes(&path, script.as_bytes())?;
     let id = slurm::submit(&path, &args.slurm_args)?;
-    eprintln!("sweep {}: submitted job array {id} ({} tasks: {}) from {}", plan.name, pending.len(), slurm::array_ranges(&job.tasks), path.display());
+    eprintln!(
+        "sweep {}: submitted job array {id} ({} tasks: {}) from {}",
+        plan.name,
+        pending.len(),
+        slurm::array_ranges(&job.tasks),
+        path.display()
+    );
     let total: u64 = pending.iter().map(|r| r.updates).sum();
     let display = Display::new(total, 0, args.quiet);
     let mut reported = vec![false; pending.len()];
@@ -325,7 +491,11 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
         let mut done_updates = 0;
         for (i, r) in pending.iter().enumerate() {
             let finished = sweep::state(plan, r) == RunState::Finished;
-            done_updates += if finished { r.updates } else { sweep::steps_done(r) };
+            done_updates += if finished {
+                r.updates
+            } else {
+                sweep::steps_done(r)
+            };
             if finished && !reported[i] {
                 reported[i] = true;
                 ok += 1;
@@ -341,7 +511,15 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
     display.total.finish_and_clear();
     for (i, r) in pending.iter().enumerate() {
         if !reported[i] {
-            display.line(outcome_line(plan, r, &dir.join(format!("{id}_{}.log", r.index)), started.elapsed().as_secs_f64()).1);
+            display.line(
+                outcome_line(
+                    plan,
+                    r,
+                    &dir.join(format!("{id}_{}.log", r.index)),
+                    started.elapsed().as_secs_f64(),
+                )
+                .1,
+            );
             failed.push(r.name());
         }
     }

@@ -23,11 +23,11 @@ pub struct TrainArgs {
     #[arg(long, required_unless_present = "resume")]
     dataset: Option<PathBuf>,
     /// Agent to train.
-    #[arg(long, value_enum, default_value_t = AgentKind::Tempdata)]
+    #[arg(long, value_parser = super::choice::<AgentKind>(), default_value = "tempdata")]
     agent: AgentKind,
     /// Starting hyper-parameters: `paper` (the reference values), `quick` (minutes on 2 cores) or
     /// `cpu` (256x2 networks, 60k updates per phase: about an hour per AntMaze run on one core).
-    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    #[arg(long, value_parser = super::choice::<Preset>(), default_value = "quick")]
     preset: Preset,
     /// TOML file with settings on top of the preset (any subset of the keys in config.toml).
     #[arg(long)]
@@ -43,30 +43,66 @@ pub struct TrainArgs {
 
 impl TrainArgs {
     /// Arguments of a default training run (for `quickstart`).
-    pub fn new(env: &str, dataset: PathBuf, agent: AgentKind, seed: u64, out: PathBuf) -> TrainArgs {
-        TrainArgs { env: Some(env.into()), dataset: Some(dataset), agent, preset: Preset::Quick, config: None, seed: Some(seed), force: true, run: RunArgs { out: Some(out), ..RunArgs::default() } }
+    pub fn new(
+        env: &str,
+        dataset: PathBuf,
+        agent: AgentKind,
+        seed: u64,
+        out: PathBuf,
+    ) -> TrainArgs {
+        TrainArgs {
+            env: Some(env.into()),
+            dataset: Some(dataset),
+            agent,
+            preset: Preset::Quick,
+            config: None,
+            seed: Some(seed),
+            force: true,
+            run: RunArgs {
+                out: Some(out),
+                ..RunArgs::default()
+            },
+        }
     }
 }
 
 /// Builds the configuration: preset, then the TOML file, then `--set`.
 fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let env = args.env.clone().expect("invariant: clap requires --env without --resume");
+    let env = args
+        .env
+        .clone()
+        .expect("invariant: clap requires --env without --resume");
     let mut cfg = TrainConfig::preset(args.preset, args.agent, &env);
     if let Some(path) = &args.config {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let table: toml::Table = toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-        let flat: Vec<String> = toml_leaves(&toml::Value::Table(table)).into_iter().map(|(k, v)| format!("{k}={v}")).collect();
-        cfg.apply_overrides(&flat).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let table: toml::Table =
+            toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+        let flat: Vec<String> = toml_leaves(&toml::Value::Table(table))
+            .into_iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        cfg.apply_overrides(&flat)
+            .map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     }
-    if let Some(o) = args.run.overrides.iter().find(|o| ["env", "dataset", "agent", "seed"].contains(&o.split('=').next().unwrap_or("").trim())) {
+    if let Some(o) = args.run.overrides.iter().find(|o| {
+        ["env", "dataset", "agent", "seed"].contains(&o.split('=').next().unwrap_or("").trim())
+    }) {
         let key = o.split('=').next().unwrap_or("").trim();
         return Err(UsageError(format!("--set {o}: {key} is set by --{key}")).into());
     }
-    cfg.apply_overrides(&args.run.overrides).map_err(UsageError)?;
+    cfg.apply_overrides(&args.run.overrides)
+        .map_err(UsageError)?;
     cfg.env = env;
     cfg.agent = args.agent;
-    let dataset = args.dataset.clone().expect("invariant: clap requires --dataset without --resume");
-    cfg.dataset = std::fs::canonicalize(&dataset).unwrap_or(dataset).display().to_string();
+    let dataset = args
+        .dataset
+        .clone()
+        .expect("invariant: clap requires --dataset without --resume");
+    cfg.dataset = std::fs::canonicalize(&dataset)
+        .unwrap_or(dataset)
+        .display()
+        .to_string();
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
@@ -78,12 +114,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (run, cfg, resume) = match &args.run.resume {
         Some(dir) => {
             // A resumed run trains with its own config.toml; settings given now would be ignored.
-            let given: Vec<&str> =
-                [("--env", args.env.is_some()), ("--dataset", args.dataset.is_some()), ("--config", args.config.is_some()), ("--seed", args.seed.is_some()), ("--set", !args.run.overrides.is_empty())]
-                    .into_iter()
-                    .filter(|(_, g)| *g)
-                    .map(|(n, _)| n)
-                    .collect();
+            let given: Vec<&str> = [
+                ("--env", args.env.is_some()),
+                ("--dataset", args.dataset.is_some()),
+                ("--config", args.config.is_some()),
+                ("--seed", args.seed.is_some()),
+                ("--set", !args.run.overrides.is_empty()),
+            ]
+            .into_iter()
+            .filter(|(_, g)| *g)
+            .map(|(n, _)| n)
+            .collect();
             if !given.is_empty() {
                 return Err(
                     UsageError(format!("--resume continues {} with its own config.toml; {} cannot apply (start a new run with --out, or edit nothing)", dir.display(), given.join(", "))).into()
@@ -93,7 +134,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             (run.clone(), run.read_config()?, true)
         }
         None => {
-            let out = args.run.out.clone().ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
+            let out = args
+                .run
+                .out
+                .clone()
+                .ok_or_else(|| UsageError("--out RUN_FOLDER is required".into()))?;
             let run = RunDir(out);
             if run.config().exists() && !args.force {
                 return Err(UsageError(format!("{} already holds a run: continue it with --resume {0}, or start it anew (deleting its checkpoint and metrics) with --force", run.0.display())).into());
@@ -109,17 +154,48 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         bar.set_position(p.step);
         if last_report.elapsed().as_millis() > 250 {
-            let shown: Vec<String> = p.metrics.iter().filter(|(k, _)| k.ends_with("loss") || k.ends_with("mse") || k.ends_with("nll")).take(3).map(|(k, v)| format!("{k} {v:.3}")).collect();
+            let shown: Vec<String> = p
+                .metrics
+                .iter()
+                .filter(|(k, _)| k.ends_with("loss") || k.ends_with("mse") || k.ends_with("nll"))
+                .take(3)
+                .map(|(k, v)| format!("{k} {v:.3}"))
+                .collect();
             bar.set_message(format!("{} {}", p.phase, shown.join(" ")));
             last_report = std::time::Instant::now();
         }
     };
-    eprintln!("training {} on {} ({}) into {}", cfg.agent.name(), cfg.env, cfg.dataset, run.0.display());
-    let outcome = train::train(&run, &cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
+    eprintln!(
+        "training {} on {} ({}) into {}",
+        cfg.agent.name(),
+        cfg.env,
+        cfg.dataset,
+        run.0.display()
+    );
+    let outcome = train::train(
+        &run,
+        &cfg,
+        TrainOptions {
+            device: Device::Cpu,
+            resume,
+            stop_after: None,
+            skip_final_eval: false,
+            progress: &mut on_progress,
+        },
+    )?;
     bar.finish_and_clear();
     match &outcome.eval {
-        Some(e) => eprintln!("{} updates in {:.0} s; {}", outcome.steps, outcome.wall_s, e.headline()),
-        None if resume => eprintln!("nothing to do: the run had finished its {} updates and been evaluated ({})", outcome.steps, run.eval().display()),
+        Some(e) => eprintln!(
+            "{} updates in {:.0} s; {}",
+            outcome.steps,
+            outcome.wall_s,
+            e.headline()
+        ),
+        None if resume => eprintln!(
+            "nothing to do: the run had finished its {} updates and been evaluated ({})",
+            outcome.steps,
+            run.eval().display()
+        ),
         None => {}
     }
     Ok(())

@@ -12,17 +12,24 @@ use rayon::prelude::*;
 
 use crate::data::{D4rlFile, Matrix};
 use crate::envs::antmaze::{controller_input, MAZE_SCALE};
-use crate::envs::{AntMaze, AntMazeVariant, Cell, Env, EnvError, EnvFactory, EnvId, Grid, Maze, MazeEnv};
+use crate::envs::{
+    AntMaze, AntMazeVariant, Cell, Env, EnvError, EnvFactory, EnvId, Grid, Maze, MazeEnv,
+};
 use crate::rng::{self, Rng};
 
 /// Which D4RL dataset family to reproduce.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum AntMazeKind {
     /// Targets among the generation map's hand-picked G cells (`antmaze-umaze-v2`: fixed start too).
     Play,
     /// Targets among all free cells, random starts.
     Diverse,
 }
+
+crate::choice::impl_choice!(AntMazeKind {
+    Play => "play", "targets among the generation map's hand-picked cells (umaze: fixed start too)";
+    Diverse => "diverse", "targets among all free cells, random starts";
+});
 
 /// A batched deterministic controller: rows of 29 inputs (see [`controller_input`]) → 8 actions.
 pub type Controller<'a> = dyn Fn(&Matrix) -> Result<Matrix, String> + Sync + 'a;
@@ -40,8 +47,20 @@ pub struct AntMazeConfig {
 }
 
 impl AntMazeConfig {
-    pub fn new(variant: AntMazeVariant, kind: AntMazeKind, trajectories: usize, seed: u64) -> AntMazeConfig {
-        AntMazeConfig { variant, kind, trajectories, episode_steps: 1000, action_noise: 0.2, seed }
+    pub fn new(
+        variant: AntMazeVariant,
+        kind: AntMazeKind,
+        trajectories: usize,
+        seed: u64,
+    ) -> AntMazeConfig {
+        AntMazeConfig {
+            variant,
+            kind,
+            trajectories,
+            episode_steps: 1000,
+            action_noise: 0.2,
+            seed,
+        }
     }
 
     /// D4RL's plain umaze dataset has a fixed start; every other one starts anywhere.
@@ -63,15 +82,26 @@ pub struct AntMazeStats {
 
 /// D4RL `_xy_to_rowcol` (a floor, not a rounding; ultra shifted back by S/8).
 pub fn xy_to_rowcol(variant: AntMazeVariant, xy: [f64; 2]) -> (usize, usize) {
-    let shift = if variant == AntMazeVariant::Ultra { 0.125 * MAZE_SCALE } else { 0.0 };
+    let shift = if variant == AntMazeVariant::Ultra {
+        0.125 * MAZE_SCALE
+    } else {
+        0.0
+    };
     let (x, y) = ((xy[0] + shift).max(1e-4), (xy[1] + shift).max(1e-4));
-    ((1.0 + y / MAZE_SCALE) as usize, (1.0 + x / MAZE_SCALE) as usize)
+    (
+        (1.0 + y / MAZE_SCALE) as usize,
+        (1.0 + x / MAZE_SCALE) as usize,
+    )
 }
 
 /// The next cell on a shortest path from `robot` to `target`: BFS outward from the target with
 /// D4RL's neighbour order (left, right, down, up); the cell from which the robot's cell was
 /// reached. `None` when the robot's cell is the target's or unreachable.
-pub fn next_cell(grid: &Grid, robot: (usize, usize), target: (usize, usize)) -> Option<(usize, usize)> {
+pub fn next_cell(
+    grid: &Grid,
+    robot: (usize, usize),
+    target: (usize, usize),
+) -> Option<(usize, usize)> {
     if robot == target {
         return None;
     }
@@ -96,7 +126,11 @@ pub fn next_cell(grid: &Grid, robot: (usize, usize), target: (usize, usize)) -> 
 }
 
 /// Runs the collection. `controller` must be usable from several threads at once.
-pub fn collect_antmaze(cfg: &AntMazeConfig, controller: &Controller<'_>, progress: &(dyn Fn(u64) + Sync)) -> Result<(D4rlFile, AntMazeStats), EnvError> {
+pub fn collect_antmaze(
+    cfg: &AntMazeConfig,
+    controller: &Controller<'_>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(D4rlFile, AntMazeStats), EnvError> {
     let factory = EnvFactory::from_id(EnvId::Ant(cfg.variant))?;
     let maze = cfg.variant.maze();
     let generation = cfg.variant.generation_grid();
@@ -106,11 +140,22 @@ pub fn collect_antmaze(cfg: &AntMazeConfig, controller: &Controller<'_>, progres
     };
     let start_cells = generation.cells_where(|c| c == Cell::Free || c == Cell::Reset);
     // The relabelling target: one draw of the evaluation target, as D4RL's relabel script made.
-    let eval_target = cfg.variant.sample_eval_target(&maze, &mut rng::stream(cfg.seed, "antmaze-relabel-target", 0));
+    let eval_target = cfg.variant.sample_eval_target(
+        &maze,
+        &mut rng::stream(cfg.seed, "antmaze-relabel-target", 0),
+    );
     let episodes: Vec<(Episode, bool, f64)> = (0..cfg.trajectories)
         .into_par_iter()
         .map(|e| {
-            let out = run_episode(cfg, &factory, &maze, &target_cells, &start_cells, controller, e as u64);
+            let out = run_episode(
+                cfg,
+                &factory,
+                &maze,
+                &target_cells,
+                &start_cells,
+                controller,
+                e as u64,
+            );
             progress((cfg.episode_steps + 1) as u64);
             out
         })
@@ -124,7 +169,10 @@ pub fn collect_antmaze(cfg: &AntMazeConfig, controller: &Controller<'_>, progres
         timeouts: Some(Vec::new()),
         ..Default::default()
     };
-    let mut stats = AntMazeStats { episodes: episodes.len(), ..Default::default() };
+    let mut stats = AntMazeStats {
+        episodes: episodes.len(),
+        ..Default::default()
+    };
     for (ep, reached, final_distance) in &episodes {
         stats.targets_reached += *reached as usize;
         stats.mean_final_distance += final_distance / episodes.len().max(1) as f64;
@@ -135,7 +183,10 @@ pub fn collect_antmaze(cfg: &AntMazeConfig, controller: &Controller<'_>, progres
             file.goals.as_mut().expect("set above").push_row(&ep.target);
             file.qpos.as_mut().expect("set above").push_row(&o[..15]);
             file.qvel.as_mut().expect("set above").push_row(&o[15..]);
-            file.timeouts.as_mut().expect("set above").push(i + 1 == ep.obs.rows);
+            file.timeouts
+                .as_mut()
+                .expect("set above")
+                .push(i + 1 == ep.obs.rows);
         }
     }
     // Sparse relabel: reward[t] = terminal[t] = 1 when obs[t + 1] is within 0.5 of the eval
@@ -145,7 +196,9 @@ pub fn collect_antmaze(cfg: &AntMazeConfig, controller: &Controller<'_>, progres
         .map(|t| {
             let near = t + 1 < n && {
                 let o = file.observations.row(t + 1);
-                ((o[0] as f64 - eval_target[0]).powi(2) + (o[1] as f64 - eval_target[1]).powi(2)).sqrt() <= 0.5
+                ((o[0] as f64 - eval_target[0]).powi(2) + (o[1] as f64 - eval_target[1]).powi(2))
+                    .sqrt()
+                    <= 0.5
             };
             near as u8 as f32
         })
@@ -178,7 +231,10 @@ fn run_episode(
         // D4RL _get_reset_location: a free or R cell, its xy plus U[0, 0.5)·0.5·S = U[0, S/4) per axis, clipped at 0.
         let cell = start_cells[r.random_range(0..start_cells.len())];
         let base = cfg.variant.rowcol_to_xy(maze, cell, None);
-        let xy = [(base[0] + r.random_range(0.0..0.25 * MAZE_SCALE)).max(0.0), (base[1] + r.random_range(0.0..0.25 * MAZE_SCALE)).max(0.0)];
+        let xy = [
+            (base[0] + r.random_range(0.0..0.25 * MAZE_SCALE)).max(0.0),
+            (base[1] + r.random_range(0.0..0.25 * MAZE_SCALE)).max(0.0),
+        ];
         env.reset_at(reset_seed, xy)
     } else {
         env.reset(reset_seed)
@@ -187,24 +243,45 @@ fn run_episode(
     let target = cfg.variant.rowcol_to_xy(maze, target_cell, Some(&mut r));
     // The marker shows the collection target in renders of the data.
     let _ = env.set_goal_xy(target);
-    let mut ep = Episode { obs: Matrix::with_cols(29), actions: Matrix::with_cols(8), target: [target[0] as f32, target[1] as f32] };
+    let mut ep = Episode {
+        obs: Matrix::with_cols(29),
+        actions: Matrix::with_cols(8),
+        target: [target[0] as f32, target[1] as f32],
+    };
     let mut reached = false;
     for _ in 0..=cfg.episode_steps {
         let xy = [obs[0] as f64, obs[1] as f64];
-        let waypoint = match next_cell(&maze.grid, xy_to_rowcol(cfg.variant, xy), xy_to_rowcol(cfg.variant, target)) {
-            Some(cell) if cell != xy_to_rowcol(cfg.variant, target) => cfg.variant.rowcol_to_xy(maze, cell, Some(&mut r)),
+        let waypoint = match next_cell(
+            &maze.grid,
+            xy_to_rowcol(cfg.variant, xy),
+            xy_to_rowcol(cfg.variant, target),
+        ) {
+            Some(cell) if cell != xy_to_rowcol(cfg.variant, target) => {
+                cfg.variant.rowcol_to_xy(maze, cell, Some(&mut r))
+            }
             _ => target,
         };
         let input = controller_input(&obs, waypoint);
-        let mean = controller(&Matrix::new(1, input.len(), input)).map_err(|why| EnvError::Controller { why })?;
-        let action: Vec<f32> = mean.row(0).iter().map(|&a| (a as f64 + cfg.action_noise * r.sample::<f64, _>(StandardNormal)).clamp(-1.0, 1.0) as f32).collect();
+        let mean = controller(&Matrix::new(1, input.len(), input))
+            .map_err(|why| EnvError::Controller { why })?;
+        let action: Vec<f32> = mean
+            .row(0)
+            .iter()
+            .map(|&a| {
+                (a as f64 + cfg.action_noise * r.sample::<f64, _>(StandardNormal)).clamp(-1.0, 1.0)
+                    as f32
+            })
+            .collect();
         ep.obs.push_row(&obs);
         ep.actions.push_row(&action);
         let s = env.step(&action)?;
-        reached |= ((s.obs[0] as f64 - target[0]).powi(2) + (s.obs[1] as f64 - target[1]).powi(2)).sqrt() <= 0.5;
+        reached |= ((s.obs[0] as f64 - target[0]).powi(2) + (s.obs[1] as f64 - target[1]).powi(2))
+            .sqrt()
+            <= 0.5;
         obs = s.obs;
     }
-    let final_distance = ((obs[0] as f64 - target[0]).powi(2) + (obs[1] as f64 - target[1]).powi(2)).sqrt();
+    let final_distance =
+        ((obs[0] as f64 - target[0]).powi(2) + (obs[1] as f64 - target[1]).powi(2)).sqrt();
     Ok((ep, reached, final_distance))
 }
 
@@ -218,7 +295,11 @@ mod tests {
         assert_eq!(xy_to_rowcol(AntMazeVariant::UMaze, [0.0, 0.0]), (1, 1));
         assert_eq!(xy_to_rowcol(AntMazeVariant::UMaze, [3.9, 0.1]), (1, 1));
         assert_eq!(xy_to_rowcol(AntMazeVariant::UMaze, [4.1, 8.2]), (3, 2));
-        assert_eq!(xy_to_rowcol(AntMazeVariant::UMaze, [-3.0, -3.0]), (1, 1), "clipped at 1e-4");
+        assert_eq!(
+            xy_to_rowcol(AntMazeVariant::UMaze, [-3.0, -3.0]),
+            (1, 1),
+            "clipped at 1e-4"
+        );
     }
 
     #[test]
@@ -231,7 +312,10 @@ mod tests {
             cell = n;
             path.push(cell);
         }
-        assert_eq!(path, vec![(1, 1), (1, 2), (1, 3), (2, 3), (3, 3), (3, 2), (3, 1)]);
+        assert_eq!(
+            path,
+            vec![(1, 1), (1, 2), (1, 3), (2, 3), (3, 3), (3, 2), (3, 1)]
+        );
         assert_eq!(next_cell(&grid, (3, 1), (3, 1)), None);
     }
 }

@@ -7,7 +7,9 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use crate::envs::kitchen::{Kitchen, ARM_RANGE, CONTROL_DT, INIT_QPOS, KP, ROBOT_DOF, VELOCITY_SCALE};
+use crate::envs::kitchen::{
+    Kitchen, ARM_RANGE, CONTROL_DT, INIT_QPOS, KP, ROBOT_DOF, VELOCITY_SCALE,
+};
 use crate::sim::ObjectKind;
 
 /// Where the gripper should be.
@@ -38,7 +40,14 @@ pub struct Gains {
 
 impl Default for Gains {
     fn default() -> Self {
-        Gains { position: 8.0, max_speed: 0.6, rotation: 6.0, max_turn: 2.0, damping: 0.05, posture: 0.0 }
+        Gains {
+            position: 8.0,
+            max_speed: 0.6,
+            rotation: 6.0,
+            max_turn: 2.0,
+            damping: 0.05,
+            posture: 0.0,
+        }
     }
 }
 
@@ -52,12 +61,18 @@ pub fn grip_pose(env: &Kitchen) -> (Vector3<f64>, Matrix3<f64>) {
 }
 
 fn grip_site(env: &Kitchen) -> usize {
-    env.data().model().id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip")
+    env.data()
+        .model()
+        .id(ObjectKind::Site, "grip")
+        .expect("invariant: kitchen.xml defines site grip")
 }
 
 /// Orientation error as a rotation vector (small-angle): ½ Σ cᵢ × dᵢ over the axes.
 fn rotation_error(current: &Matrix3<f64>, desired: &Matrix3<f64>) -> Vector3<f64> {
-    (0..3).map(|c| current.column(c).cross(&desired.column(c))).fold(Vector3::zeros(), |a, b| a + b) * 0.5
+    (0..3)
+        .map(|c| current.column(c).cross(&desired.column(c)))
+        .fold(Vector3::zeros(), |a, b| a + b)
+        * 0.5
 }
 
 fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -73,13 +88,22 @@ fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
 pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [f32; ROBOT_DOF] {
     let (pos, rot) = grip_pose(env);
     let v = clamp_norm((target.pos - pos) * gains.position, gains.max_speed);
-    let w = clamp_norm(rotation_error(&rot, &target.rot) * gains.rotation, gains.max_turn);
+    let w = clamp_norm(
+        rotation_error(&rot, &target.rot) * gains.rotation,
+        gains.max_turn,
+    );
     let twist = SVector::<f64, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
 
     let site = grip_site(env);
     let (jacp, jacr) = env.data_mut().site_jacobian(site);
     let nv = jacp.len() / 3;
-    let full = SMatrix::<f64, 6, 7>::from_fn(|r, c| if r < 3 { jacp[r * nv + c] } else { jacr[(r - 3) * nv + c] });
+    let full = SMatrix::<f64, 6, 7>::from_fn(|r, c| {
+        if r < 3 {
+            jacp[r * nv + c]
+        } else {
+            jacr[(r - 3) * nv + c]
+        }
+    });
     let q = env.data().qpos();
     let rest = SVector::<f64, 7>::from_fn(|i, _| (INIT_QPOS[i] - q[i]) * gains.posture);
     // Joints at a limit that the solution would push further are taken out and the rest re-solved.
@@ -91,7 +115,9 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
             jac.column_mut(c).fill(0.0);
         }
         let jjt = jac * jac.transpose() + SMatrix::<f64, 6, 6>::identity() * gains.damping.powi(2);
-        let solve = jjt.cholesky().expect("invariant: J Jᵀ + λ²I is positive definite");
+        let solve = jjt
+            .cholesky()
+            .expect("invariant: J Jᵀ + λ²I is positive definite");
         dq = jac.transpose() * solve.solve(&twist);
         if gains.posture != 0.0 {
             // Null-space posture term: (I − J⁺J) k (q_rest − q).
@@ -105,7 +131,9 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
         for i in 0..7 {
             let (lo, hi) = ARM_RANGE[i];
             let next = q[i] + dq[i] * CONTROL_DT;
-            if !locked[i] && ((next < lo + 0.01 && dq[i] < 0.0) || (next > hi - 0.01 && dq[i] > 0.0)) {
+            if !locked[i]
+                && ((next < lo + 0.01 && dq[i] < 0.0) || (next > hi - 0.01 && dq[i] > 0.0))
+            {
                 locked[i] = true;
                 changed = true;
             }
@@ -127,9 +155,17 @@ pub fn action_toward(env: &mut Kitchen, target: &GripTarget, gains: &Gains) -> [
 /// the servo's sag under gravity (bias force / kp), and the fingers at `finger`; and expresses
 /// those targets the way the env forms them: from the *observed* qpos plus 2·a·0.08.
 fn servo_action(env: &Kitchen, step: impl Fn(usize) -> f64, finger: f64) -> [f32; ROBOT_DOF] {
-    let (q, bias, observed) = (env.data().qpos(), env.data().qfrc_bias(), env.observed_qpos());
+    let (q, bias, observed) = (
+        env.data().qpos(),
+        env.data().qfrc_bias(),
+        env.observed_qpos(),
+    );
     std::array::from_fn(|i| {
-        let wanted = if i < 7 { q[i] + step(i) + bias[i] / KP[i] } else { finger };
+        let wanted = if i < 7 {
+            q[i] + step(i) + bias[i] / KP[i]
+        } else {
+            finger
+        };
         ((wanted - observed[i]) / (VELOCITY_SCALE * CONTROL_DT)).clamp(-1.0, 1.0) as f32
     })
 }
@@ -141,7 +177,16 @@ pub fn rotation(axis: Vector3<f64>, angle: f64) -> Matrix3<f64> {
 
 /// The env action that moves the arm's joints toward `q_target` (at most `max_step` rad per env
 /// step per joint, gravity sag compensated) and the fingers to `finger`.
-pub fn joint_action_toward(env: &Kitchen, q_target: &[f64; 7], finger: f64, max_step: f64) -> [f32; ROBOT_DOF] {
+pub fn joint_action_toward(
+    env: &Kitchen,
+    q_target: &[f64; 7],
+    finger: f64,
+    max_step: f64,
+) -> [f32; ROBOT_DOF] {
     let q = env.data().qpos();
-    servo_action(env, |i| (q_target[i] - q[i]).clamp(-max_step, max_step), finger)
+    servo_action(
+        env,
+        |i| (q_target[i] - q[i]).clamp(-max_step, max_step),
+        finger,
+    )
 }

@@ -38,7 +38,13 @@ pub struct KitchenCollectConfig {
 
 impl KitchenCollectConfig {
     pub fn new(variant: KitchenVariant, demos: usize, seed: u64) -> KitchenCollectConfig {
-        KitchenCollectConfig { variant, demos, seed, action_noise: 0.03, target_share: 0.25 }
+        KitchenCollectConfig {
+            variant,
+            demos,
+            seed,
+            action_noise: 0.03,
+            target_share: 0.25,
+        }
     }
 }
 
@@ -62,15 +68,32 @@ pub struct KitchenCollectStats {
 /// the goal wants that is not done yet). With freely shuffled orders the first move from the
 /// reset pose is a seven-way choice that a goal cannot settle, and a unimodal policy trained
 /// on it averages the seven reaches into none.
-pub const DEMO_ORDER: [Element; 7] = [Element::Microwave, Element::Kettle, Element::BottomBurner, Element::TopBurner, Element::LightSwitch, Element::SlideCabinet, Element::HingeCabinet];
+pub const DEMO_ORDER: [Element; 7] = [
+    Element::Microwave,
+    Element::Kettle,
+    Element::BottomBurner,
+    Element::TopBurner,
+    Element::LightSwitch,
+    Element::SlideCabinet,
+    Element::HingeCabinet,
+];
 
 /// The four subtasks demonstration `index` performs, in [`DEMO_ORDER`].
 pub fn demo_sequence(cfg: &KitchenCollectConfig, index: u64) -> Vec<Element> {
     let mut r = rng::stream(cfg.seed, "kitchen-sequence", index);
     let tasks = cfg.variant.tasks();
     loop {
-        let chosen: Vec<Element> = if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) { tasks.to_vec() } else { Element::ALL.choose_multiple(&mut r, 4).copied().collect() };
-        let seq: Vec<Element> = DEMO_ORDER.iter().copied().filter(|e| chosen.contains(e)).collect();
+        let chosen: Vec<Element> =
+            if cfg.variant == KitchenVariant::Partial && r.random_bool(cfg.target_share) {
+                tasks.to_vec()
+            } else {
+                Element::ALL.choose_multiple(&mut r, 4).copied().collect()
+            };
+        let seq: Vec<Element> = DEMO_ORDER
+            .iter()
+            .copied()
+            .filter(|e| chosen.contains(e))
+            .collect();
         let is_target_set = tasks.iter().all(|t| seq.contains(t));
         // Mixed never holds the whole target set; partial keeps it only in its target share.
         if cfg.variant == KitchenVariant::Partial || !is_target_set {
@@ -87,16 +110,32 @@ struct Demo {
     outcomes: Vec<ScriptOutcome>,
 }
 
-fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model>, scripts: &Scripts, index: u64) -> Result<Demo, EnvError> {
+fn run_demo(
+    cfg: &KitchenCollectConfig,
+    model: &std::sync::Arc<crate::sim::Model>,
+    scripts: &Scripts,
+    index: u64,
+) -> Result<Demo, EnvError> {
     let mut env = Kitchen::new(model.clone(), cfg.variant)?;
     env.reset(rng::stream_seed(cfg.seed, "kitchen-demo", index));
     let mut noise_rng = rng::stream(cfg.seed, "kitchen-action-noise", index);
-    let noise = Normal::new(0.0, cfg.action_noise.max(0.0)).expect("invariant: finite non-negative std");
-    let mut demo = Demo { obs: Matrix::with_cols(60), actions: Matrix::with_cols(9), qpos: Matrix::with_cols(NQ), qvel: Matrix::with_cols(NV), outcomes: vec![] };
+    let noise =
+        Normal::new(0.0, cfg.action_noise.max(0.0)).expect("invariant: finite non-negative std");
+    let mut demo = Demo {
+        obs: Matrix::with_cols(60),
+        actions: Matrix::with_cols(9),
+        qpos: Matrix::with_cols(NQ),
+        qvel: Matrix::with_cols(NV),
+        outcomes: vec![],
+    };
     // Each row pairs a state with the action taken in it.
     let state = |env: &Kitchen| {
         let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        (env.observation(), f(env.data().qpos()), f(env.data().qvel()))
+        (
+            env.observation(),
+            f(env.data().qpos()),
+            f(env.data().qvel()),
+        )
     };
     let mut before = state(&env);
     for element in demo_sequence(cfg, index) {
@@ -123,7 +162,10 @@ fn run_demo(cfg: &KitchenCollectConfig, model: &std::sync::Arc<crate::sim::Model
 }
 
 /// Collects `cfg.demos` demonstrations in parallel (the file does not depend on the thread count).
-pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Sync)) -> Result<(D4rlFile, KitchenCollectStats), EnvError> {
+pub fn collect_kitchen(
+    cfg: &KitchenCollectConfig,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(D4rlFile, KitchenCollectStats), EnvError> {
     let model = kitchen::compile()?;
     let scripts = Scripts::new(&model)?;
     let demos: Vec<Demo> = (0..cfg.demos as u64)
@@ -144,7 +186,10 @@ pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Syn
         timeouts: Some(Vec::new()),
         ..Default::default()
     };
-    let mut stats = KitchenCollectStats { demos: demos.len(), ..Default::default() };
+    let mut stats = KitchenCollectStats {
+        demos: demos.len(),
+        ..Default::default()
+    };
     for d in &demos {
         stats.subtasks_attempted += d.outcomes.len();
         stats.subtasks_completed += d.outcomes.iter().filter(|o| o.done).count();
@@ -152,13 +197,23 @@ pub fn collect_kitchen(cfg: &KitchenCollectConfig, progress: &(dyn Fn(u64) + Syn
         for i in 0..d.obs.rows {
             let o = d.obs.row(i);
             let q: Vec<f64> = o[..NQ].iter().map(|&v| v as f64).collect();
-            file.rewards.push(tasks.iter().filter(|e| e.is_complete(&q)).count() as f32);
+            file.rewards
+                .push(tasks.iter().filter(|e| e.is_complete(&q)).count() as f32);
             file.terminals.push(i + 1 == d.obs.rows);
-            file.timeouts.as_mut().expect("set above").push(i + 1 == d.obs.rows);
+            file.timeouts
+                .as_mut()
+                .expect("set above")
+                .push(i + 1 == d.obs.rows);
             file.observations.push_row(o);
             file.actions.push_row(d.actions.row(i));
-            file.qpos.as_mut().expect("set above").push_row(d.qpos.row(i));
-            file.qvel.as_mut().expect("set above").push_row(d.qvel.row(i));
+            file.qpos
+                .as_mut()
+                .expect("set above")
+                .push_row(d.qpos.row(i));
+            file.qvel
+                .as_mut()
+                .expect("set above")
+                .push_row(d.qvel.row(i));
         }
         if let Some(last) = d.obs.rows.checked_sub(1) {
             let q: Vec<f64> = d.obs.row(last)[..NQ].iter().map(|&v| v as f64).collect();

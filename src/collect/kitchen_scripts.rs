@@ -54,12 +54,23 @@ struct Phase {
     max_steps: usize,
 }
 
-fn phase(name: &'static str, until: Until, max_steps: usize, target: impl Fn(&Kitchen) -> GripTarget + Send + Sync + 'static) -> Phase {
-    Phase { name, target: Box::new(target), until, max_steps }
+fn phase(
+    name: &'static str,
+    until: Until,
+    max_steps: usize,
+    target: impl Fn(&Kitchen) -> GripTarget + Send + Sync + 'static,
+) -> Phase {
+    Phase {
+        name,
+        target: Box::new(target),
+        until,
+        max_steps,
+    }
 }
 
 fn site(env: &Kitchen, name: &str) -> Vector3<f64> {
-    let p = kitchen::site(env.data(), name).expect("invariant: kitchen.xml defines the subtask sites");
+    let p =
+        kitchen::site(env.data(), name).expect("invariant: kitchen.xml defines the subtask sites");
     Vector3::new(p[0], p[1], p[2])
 }
 
@@ -69,10 +80,13 @@ fn front_orientation(model: &Arc<Model>) -> Matrix3<f64> {
     let mut d = Data::new(model.clone()).expect("invariant: the kitchen model allocates");
     d.qpos_mut().copy_from_slice(&INIT_QPOS);
     d.forward();
-    let id = model.id(ObjectKind::Site, "grip").expect("invariant: kitchen.xml defines site grip");
+    let id = model
+        .id(ObjectKind::Site, "grip")
+        .expect("invariant: kitchen.xml defines site grip");
     let r0 = Matrix3::from_row_slice(&d.site_xmat(id));
     let approach: Vector3<f64> = r0.column(2).into();
-    let align = nalgebra::Rotation3::rotation_between(&approach, &Vector3::y()).expect("invariant: approach is not -y at reset");
+    let align = nalgebra::Rotation3::rotation_between(&approach, &Vector3::y())
+        .expect("invariant: approach is not -y at reset");
     align.matrix() * r0
 }
 
@@ -88,7 +102,17 @@ fn rz(angle: f64) -> Matrix3<f64> {
 /// is led `lead` rad ahead of the door's angle along the arc (more is faster; the hinge door's
 /// wide hooked grip loses the handle beyond 0.1).
 #[allow(clippy::too_many_arguments)]
-fn swing_door(front: Matrix3<f64>, handle: &'static str, hinge: [f64; 2], index: usize, base_yaw: f64, open: f64, wrap: f64, follow: f64, lead: f64) -> Vec<Phase> {
+fn swing_door(
+    front: Matrix3<f64>,
+    handle: &'static str,
+    hinge: [f64; 2],
+    index: usize,
+    base_yaw: f64,
+    open: f64,
+    wrap: f64,
+    follow: f64,
+    lead: f64,
+) -> Vec<Phase> {
     let sign = open.signum();
     // Outward normal of the door face (toward the robot), at door angle q.
     let normal = move |q: f64| rz(base_yaw + q) * Vector3::new(0.0, -1.0, 0.0);
@@ -107,56 +131,166 @@ fn swing_door(front: Matrix3<f64>, handle: &'static str, hinge: [f64; 2], index:
     vec![
         phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| {
             let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle) + normal(q) * 0.12, rot: facing(q), finger: OPEN }
+            GripTarget {
+                pos: site(env, handle) + normal(q) * 0.12,
+                rot: facing(q),
+                finger: OPEN,
+            }
         }),
         phase("reach", Until::Settled(0.01), 25, move |env| {
             let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
+            GripTarget {
+                pos: site(env, handle),
+                rot: facing(q),
+                finger: OPEN,
+            }
         }),
-        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| {
-            let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle), rot: facing(q), finger: CLOSED }
-        }),
+        phase(
+            "grasp",
+            Until::Steps(GRASP_STEPS),
+            GRASP_STEPS,
+            move |env| {
+                let q = env.data().qpos()[index];
+                GripTarget {
+                    pos: site(env, handle),
+                    rot: facing(q),
+                    finger: CLOSED,
+                }
+            },
+        ),
         phase("wrap", Until::Steps(5), 5, move |env| {
             let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle), rot: rz(wrap) * facing(q), finger: CLOSED }
+            GripTarget {
+                pos: site(env, handle),
+                rot: rz(wrap) * facing(q),
+                finger: CLOSED,
+            }
         }),
-        phase("swing", Until::Passed { index, value: open - DONE_MARGIN * sign }, 150, move |env| {
-            let q = env.data().qpos()[index];
-            let lead = if sign < 0.0 { (q - lead).max(open) } else { (q + lead).min(open) };
-            GripTarget { pos: at_angle(env, lead), rot: rz(wrap) * facing(follow * lead), finger: CLOSED }
-        }),
-        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| {
-            let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle), rot: facing(q), finger: OPEN }
-        }),
-        phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| {
-            let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, handle) + normal(q) * 0.15, rot: facing(q), finger: OPEN }
-        }),
+        phase(
+            "swing",
+            Until::Passed {
+                index,
+                value: open - DONE_MARGIN * sign,
+            },
+            150,
+            move |env| {
+                let q = env.data().qpos()[index];
+                let lead = if sign < 0.0 {
+                    (q - lead).max(open)
+                } else {
+                    (q + lead).min(open)
+                };
+                GripTarget {
+                    pos: at_angle(env, lead),
+                    rot: rz(wrap) * facing(follow * lead),
+                    finger: CLOSED,
+                }
+            },
+        ),
+        phase(
+            "release",
+            Until::Steps(RELEASE_STEPS),
+            RELEASE_STEPS,
+            move |env| {
+                let q = env.data().qpos()[index];
+                GripTarget {
+                    pos: site(env, handle),
+                    rot: facing(q),
+                    finger: OPEN,
+                }
+            },
+        ),
+        phase(
+            "retreat",
+            Until::Steps(RETREAT_STEPS),
+            RETREAT_STEPS,
+            move |env| {
+                let q = env.data().qpos()[index];
+                GripTarget {
+                    pos: site(env, handle) + normal(q) * 0.15,
+                    rot: facing(q),
+                    finger: OPEN,
+                }
+            },
+        ),
     ]
 }
 
 /// Grasp a knob's pointer bar and turn the wrist about the knob's axis (−y) to `turn` (< 0).
 /// `tilt` pitches the approach down (< 0) where a level approach would need the wrist past its
 /// limit (the bottom knobs).
-fn turn_knob(front: Matrix3<f64>, knob: &'static str, index: usize, turn: f64, tilt: f64) -> Vec<Phase> {
+fn turn_knob(
+    front: Matrix3<f64>,
+    knob: &'static str,
+    index: usize,
+    turn: f64,
+    tilt: f64,
+) -> Vec<Phase> {
     let front = rotation(Vector3::x(), tilt) * front;
     let ahead = Vector3::new(0.0, -0.005, 0.0);
     let twist = move |q: f64| rotation(Vector3::y(), -q) * front;
     vec![
-        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
-        phase("reach", Until::Settled(0.012), 25, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: OPEN }),
-        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| GripTarget { pos: site(env, knob) + ahead, rot: front, finger: CLOSED }),
-        phase("turn", Until::Passed { index, value: KNOB_DONE }, 80, move |env| {
-            let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, knob) + ahead, rot: twist((q - 0.3).max(turn)), finger: CLOSED }
+        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| {
+            GripTarget {
+                pos: site(env, knob) + Vector3::new(0.0, -0.12, 0.0),
+                rot: front,
+                finger: OPEN,
+            }
         }),
-        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| {
-            let q = env.data().qpos()[index];
-            GripTarget { pos: site(env, knob) + ahead, rot: twist(q), finger: OPEN }
+        phase("reach", Until::Settled(0.012), 25, move |env| GripTarget {
+            pos: site(env, knob) + ahead,
+            rot: front,
+            finger: OPEN,
         }),
-        phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: site(env, knob) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
+        phase(
+            "grasp",
+            Until::Steps(GRASP_STEPS),
+            GRASP_STEPS,
+            move |env| GripTarget {
+                pos: site(env, knob) + ahead,
+                rot: front,
+                finger: CLOSED,
+            },
+        ),
+        phase(
+            "turn",
+            Until::Passed {
+                index,
+                value: KNOB_DONE,
+            },
+            80,
+            move |env| {
+                let q = env.data().qpos()[index];
+                GripTarget {
+                    pos: site(env, knob) + ahead,
+                    rot: twist((q - 0.3).max(turn)),
+                    finger: CLOSED,
+                }
+            },
+        ),
+        phase(
+            "release",
+            Until::Steps(RELEASE_STEPS),
+            RELEASE_STEPS,
+            move |env| {
+                let q = env.data().qpos()[index];
+                GripTarget {
+                    pos: site(env, knob) + ahead,
+                    rot: twist(q),
+                    finger: OPEN,
+                }
+            },
+        ),
+        phase(
+            "retreat",
+            Until::Steps(RETREAT_STEPS),
+            RETREAT_STEPS,
+            move |env| GripTarget {
+                pos: site(env, knob) + Vector3::new(0.0, -0.15, 0.0),
+                rot: front,
+                finger: OPEN,
+            },
+        ),
     ]
 }
 
@@ -171,14 +305,41 @@ const LIGHT_PUSH: f64 = 0.10;
 fn flip_light(front: Matrix3<f64>) -> Vec<Phase> {
     let side = Vector3::new(0.045, 0.0, 0.0);
     vec![
-        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: site(env, "light_site") + side + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: CLOSED }),
-        phase("reach", Until::Settled(0.01), 12, move |env| GripTarget { pos: site(env, "light_site") + side, rot: front, finger: CLOSED }),
-        phase("push", Until::Passed { index: 17, value: -0.69 + DONE_MARGIN }, 80, move |env| GripTarget {
-            pos: site(env, "light_site") + side - Vector3::new(LIGHT_PUSH, 0.0, 0.0),
+        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| {
+            GripTarget {
+                pos: site(env, "light_site") + side + Vector3::new(0.0, -0.12, 0.0),
+                rot: front,
+                finger: CLOSED,
+            }
+        }),
+        phase("reach", Until::Settled(0.01), 12, move |env| GripTarget {
+            pos: site(env, "light_site") + side,
             rot: front,
             finger: CLOSED,
         }),
-        phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: site(env, "light_site") + Vector3::new(0.03, -0.15, 0.0), rot: front, finger: CLOSED }),
+        phase(
+            "push",
+            Until::Passed {
+                index: 17,
+                value: -0.69 + DONE_MARGIN,
+            },
+            80,
+            move |env| GripTarget {
+                pos: site(env, "light_site") + side - Vector3::new(LIGHT_PUSH, 0.0, 0.0),
+                rot: front,
+                finger: CLOSED,
+            },
+        ),
+        phase(
+            "retreat",
+            Until::Steps(RETREAT_STEPS),
+            RETREAT_STEPS,
+            move |env| GripTarget {
+                pos: site(env, "light_site") + Vector3::new(0.03, -0.15, 0.0),
+                rot: front,
+                finger: CLOSED,
+            },
+        ),
     ]
 }
 
@@ -186,15 +347,64 @@ fn flip_light(front: Matrix3<f64>) -> Vec<Phase> {
 fn slide_cabinet(front: Matrix3<f64>) -> Vec<Phase> {
     let h = |env: &Kitchen| site(env, "slide_site");
     vec![
-        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.12, 0.0), rot: front, finger: OPEN }),
-        phase("reach", Until::Settled(0.012), 25, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
-        phase("grasp", Until::Steps(GRASP_STEPS), GRASP_STEPS, move |env| GripTarget { pos: h(env), rot: front, finger: CLOSED }),
-        phase("slide", Until::Passed { index: 19, value: 0.37 - DONE_MARGIN }, 120, move |env| {
-            let p = h(env);
-            GripTarget { pos: Vector3::new((p.x + 0.08).min(0.312), p.y, p.z), rot: front, finger: CLOSED }
+        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| {
+            GripTarget {
+                pos: h(env) + Vector3::new(0.0, -0.12, 0.0),
+                rot: front,
+                finger: OPEN,
+            }
         }),
-        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| GripTarget { pos: h(env), rot: front, finger: OPEN }),
-        phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: h(env) + Vector3::new(0.0, -0.15, 0.0), rot: front, finger: OPEN }),
+        phase("reach", Until::Settled(0.012), 25, move |env| GripTarget {
+            pos: h(env),
+            rot: front,
+            finger: OPEN,
+        }),
+        phase(
+            "grasp",
+            Until::Steps(GRASP_STEPS),
+            GRASP_STEPS,
+            move |env| GripTarget {
+                pos: h(env),
+                rot: front,
+                finger: CLOSED,
+            },
+        ),
+        phase(
+            "slide",
+            Until::Passed {
+                index: 19,
+                value: 0.37 - DONE_MARGIN,
+            },
+            120,
+            move |env| {
+                let p = h(env);
+                GripTarget {
+                    pos: Vector3::new((p.x + 0.08).min(0.312), p.y, p.z),
+                    rot: front,
+                    finger: CLOSED,
+                }
+            },
+        ),
+        phase(
+            "release",
+            Until::Steps(RELEASE_STEPS),
+            RELEASE_STEPS,
+            move |env| GripTarget {
+                pos: h(env),
+                rot: front,
+                finger: OPEN,
+            },
+        ),
+        phase(
+            "retreat",
+            Until::Steps(RETREAT_STEPS),
+            RETREAT_STEPS,
+            move |env| GripTarget {
+                pos: h(env) + Vector3::new(0.0, -0.15, 0.0),
+                rot: front,
+                finger: OPEN,
+            },
+        ),
     ]
 }
 
@@ -207,18 +417,66 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
     let goal_bar = Vector3::new(-0.23, 0.75, 1.62 + 0.259);
     let lift = Vector3::new(0.0, 0.0, 0.06);
     vec![
-        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.0), rot: rolled, finger: OPEN }),
-        phase("reach", Until::Settled(0.008), 40, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
-        phase("grasp", Until::Steps(10), 10, move |env| GripTarget { pos: bar(env), rot: rolled, finger: CLOSED }),
-        phase("lift", Until::Reached(0.015), 60, move |env| GripTarget { pos: bar(env).xy().push(goal_bar.z) + lift, rot: rolled, finger: CLOSED }),
-        phase("carry", Until::Reached(0.03), 150, move |_| GripTarget { pos: goal_bar + lift, rot: rolled, finger: CLOSED }),
+        phase("approach", Until::Reached(APPROACH_TOL), 80, move |env| {
+            GripTarget {
+                pos: bar(env) + Vector3::new(0.0, -0.15, 0.0),
+                rot: rolled,
+                finger: OPEN,
+            }
+        }),
+        phase("reach", Until::Settled(0.008), 40, move |env| GripTarget {
+            pos: bar(env),
+            rot: rolled,
+            finger: OPEN,
+        }),
+        phase("grasp", Until::Steps(10), 10, move |env| GripTarget {
+            pos: bar(env),
+            rot: rolled,
+            finger: CLOSED,
+        }),
+        phase("lift", Until::Reached(0.015), 60, move |env| GripTarget {
+            pos: bar(env).xy().push(goal_bar.z) + lift,
+            rot: rolled,
+            finger: CLOSED,
+        }),
+        phase("carry", Until::Reached(0.03), 150, move |_| GripTarget {
+            pos: goal_bar + lift,
+            rot: rolled,
+            finger: CLOSED,
+        }),
         // At the far burner the arm is near its reach: lower as far as it goes, then let go.
-        phase("lower", Until::Steps(12), 12, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, 0.0, 0.004), rot: rolled, finger: CLOSED }),
-        phase("release", Until::Steps(RELEASE_STEPS), RELEASE_STEPS, move |env| GripTarget { pos: bar(env), rot: rolled, finger: OPEN }),
-        phase("retreat", Until::Steps(RETREAT_STEPS), RETREAT_STEPS, move |env| GripTarget { pos: bar(env) + Vector3::new(0.0, -0.15, 0.03), rot: rolled, finger: OPEN }),
+        phase("lower", Until::Steps(12), 12, move |_| GripTarget {
+            pos: goal_bar + Vector3::new(0.0, 0.0, 0.004),
+            rot: rolled,
+            finger: CLOSED,
+        }),
+        phase(
+            "release",
+            Until::Steps(RELEASE_STEPS),
+            RELEASE_STEPS,
+            move |env| GripTarget {
+                pos: bar(env),
+                rot: rolled,
+                finger: OPEN,
+            },
+        ),
+        phase(
+            "retreat",
+            Until::Steps(RETREAT_STEPS),
+            RETREAT_STEPS,
+            move |env| GripTarget {
+                pos: bar(env) + Vector3::new(0.0, -0.15, 0.03),
+                rot: rolled,
+                finger: OPEN,
+            },
+        ),
         // Back out of the kettle's way: the next subtask's joint-space move to its ready posture
         // would otherwise sweep the hand through the kettle.
-        phase("clear", Until::Settled(0.03), 25, move |_| GripTarget { pos: goal_bar + Vector3::new(0.0, -0.3, 0.03), rot: rolled, finger: OPEN }),
+        phase("clear", Until::Settled(0.03), 25, move |_| GripTarget {
+            pos: goal_bar + Vector3::new(0.0, -0.3, 0.03),
+            rot: rolled,
+            finger: OPEN,
+        }),
     ]
 }
 
@@ -237,11 +495,15 @@ impl Scripts {
         for element in Element::ALL {
             let mut env = Kitchen::new(model.clone(), KitchenVariant::Mixed)?;
             env.reset(0);
-            let approach = subtask(element, front).into_iter().next().expect("invariant: every subtask starts with its approach");
+            let approach = subtask(element, front)
+                .into_iter()
+                .next()
+                .expect("invariant: every subtask starts with its approach");
             let gains = Gains::default();
             for _ in 0..approach.max_steps {
                 let target = (approach.target)(&env);
-                if matches!(approach.until, Until::Reached(tol) if (super::arm::grip_pose(&env).0 - target.pos).norm() < tol) {
+                if matches!(approach.until, Until::Reached(tol) if (super::arm::grip_pose(&env).0 - target.pos).norm() < tol)
+                {
                     break;
                 }
                 let action = action_toward(&mut env, &target, &gains);
@@ -253,7 +515,11 @@ impl Scripts {
     }
 
     fn ready_pose(&self, element: Element) -> [f64; 7] {
-        self.ready.iter().find(|(e, _)| *e == element).expect("invariant: a ready pose per element").1
+        self.ready
+            .iter()
+            .find(|(e, _)| *e == element)
+            .expect("invariant: a ready pose per element")
+            .1
     }
 
     /// The phases that perform `element` from wherever the arm is: a joint-space move to the
@@ -262,12 +528,24 @@ impl Scripts {
     fn phases(&self, element: Element) -> Vec<Phase> {
         let q = self.ready_pose(element);
         let front = self.front;
-        let hold = move |env: &Kitchen| GripTarget { pos: super::arm::grip_pose(env).0, rot: front, finger: OPEN };
+        let hold = move |env: &Kitchen| GripTarget {
+            pos: super::arm::grip_pose(env).0,
+            rot: front,
+            finger: OPEN,
+        };
         let mut phases = Vec::new();
         if element == Element::SlideCabinet {
             // The straight joint path to the slide door's handle sweeps the hand into the hinge
             // cabinet's right door: home first, then the Cartesian approach.
-            phases.push(phase("home", Until::Posed { q: std::array::from_fn(|i| INIT_QPOS[i]), tol: READY_TOL }, 60, hold));
+            phases.push(phase(
+                "home",
+                Until::Posed {
+                    q: std::array::from_fn(|i| INIT_QPOS[i]),
+                    tol: READY_TOL,
+                },
+                60,
+                hold,
+            ));
         } else {
             phases.push(phase("ready", Until::Posed { q, tol: READY_TOL }, 60, hold));
         }
@@ -278,8 +556,28 @@ impl Scripts {
 
 fn subtask(element: Element, front: Matrix3<f64>) -> Vec<Phase> {
     match element {
-        Element::Microwave => swing_door(front, "microhandle_site", [-1.128, 0.455], 22, 0.3, -0.85, 0.0, 0.0, 0.2),
-        Element::HingeCabinet => swing_door(front, "hinge_site2", [-0.224, 0.710], 21, 0.0, 1.5, -0.9, 1.0, 0.1),
+        Element::Microwave => swing_door(
+            front,
+            "microhandle_site",
+            [-1.128, 0.455],
+            22,
+            0.3,
+            -0.85,
+            0.0,
+            0.0,
+            0.2,
+        ),
+        Element::HingeCabinet => swing_door(
+            front,
+            "hinge_site2",
+            [-0.224, 0.710],
+            21,
+            0.0,
+            1.5,
+            -0.9,
+            1.0,
+            0.1,
+        ),
         Element::BottomBurner => turn_knob(front, "knob2_site", 11, -0.95, -0.15),
         Element::TopBurner => turn_knob(front, "knob4_site", 15, -0.95, 0.0),
         Element::LightSwitch => flip_light(front),
@@ -318,7 +616,9 @@ pub fn run_script(
         for n in 0..ph.max_steps {
             let target = (ph.target)(env);
             let over = match ph.until {
-                Until::Reached(tol) | Until::Settled(tol) => (super::arm::grip_pose(env).0 - target.pos).norm() < tol,
+                Until::Reached(tol) | Until::Settled(tol) => {
+                    (super::arm::grip_pose(env).0 - target.pos).norm() < tol
+                }
                 Until::Steps(k) => n >= k,
                 Until::Passed { index, value } => {
                     let q = env.data().qpos()[index];
@@ -328,7 +628,9 @@ pub fn run_script(
                         q >= value
                     }
                 }
-                Until::Posed { q, tol } => (0..7).all(|i| (env.data().qpos()[i] - q[i]).abs() < tol),
+                Until::Posed { q, tol } => {
+                    (0..7).all(|i| (env.data().qpos()[i] - q[i]).abs() < tol)
+                }
             };
             if over {
                 continue 'phases;
@@ -344,11 +646,19 @@ pub fn run_script(
         }
         // A posture or a final reach that runs out of steps still leaves the hand where the
         // next phase can work from; the other conditions are the subtask's progress.
-        if !matches!(ph.until, Until::Steps(_) | Until::Settled(_) | Until::Posed { .. }) {
+        if !matches!(
+            ph.until,
+            Until::Steps(_) | Until::Settled(_) | Until::Posed { .. }
+        ) {
             stalled = Some(ph.name);
             break;
         }
     }
     let done = element.is_complete(env.data().qpos());
-    Ok(ScriptOutcome { element, done, steps, stalled })
+    Ok(ScriptOutcome {
+        element,
+        done,
+        steps,
+        stalled,
+    })
 }

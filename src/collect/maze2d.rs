@@ -36,7 +36,13 @@ pub struct Maze2dConfig {
 
 impl Maze2dConfig {
     pub fn new(variant: PointMazeVariant, steps: usize, seed: u64) -> Maze2dConfig {
-        Maze2dConfig { variant, steps, seed, action_noise: 0.0, shard_steps: 50_000 }
+        Maze2dConfig {
+            variant,
+            steps,
+            seed,
+            action_noise: 0.0,
+            shard_steps: 50_000,
+        }
     }
 }
 
@@ -60,11 +66,20 @@ struct Shard {
 }
 
 /// Collects a maze2d dataset. `progress` is called with the number of new rows as shards advance.
-pub fn collect_maze2d(cfg: &Maze2dConfig, progress: &(dyn Fn(u64) + Sync)) -> Result<(D4rlFile, Maze2dStats), EnvError> {
+pub fn collect_maze2d(
+    cfg: &Maze2dConfig,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(D4rlFile, Maze2dStats), EnvError> {
     let model = Arc::new(PointMaze::compile(cfg.variant)?);
     let shard_steps = cfg.shard_steps.max(1);
-    let lens: Vec<usize> = (0..cfg.steps.div_ceil(shard_steps)).map(|k| shard_steps.min(cfg.steps - k * shard_steps)).collect();
-    let shards: Vec<Shard> = lens.par_iter().enumerate().map(|(k, &len)| run_shard(cfg, model.clone(), k as u64, len, progress)).collect::<Result<_, _>>()?;
+    let lens: Vec<usize> = (0..cfg.steps.div_ceil(shard_steps))
+        .map(|k| shard_steps.min(cfg.steps - k * shard_steps))
+        .collect();
+    let shards: Vec<Shard> = lens
+        .par_iter()
+        .enumerate()
+        .map(|(k, &len)| run_shard(cfg, model.clone(), k as u64, len, progress))
+        .collect::<Result<_, _>>()?;
 
     let mut out = empty_file(0);
     let mut stats = Maze2dStats::default();
@@ -79,7 +94,11 @@ pub fn collect_maze2d(cfg: &Maze2dConfig, progress: &(dyn Fn(u64) + Sync)) -> Re
 }
 
 fn empty_file(capacity: usize) -> D4rlFile {
-    let m = |cols| Matrix { rows: 0, cols, data: Vec::with_capacity(capacity * cols) };
+    let m = |cols| Matrix {
+        rows: 0,
+        cols,
+        data: Vec::with_capacity(capacity * cols),
+    };
     D4rlFile {
         observations: m(4),
         actions: m(2),
@@ -98,7 +117,11 @@ fn append(out: &mut D4rlFile, s: &D4rlFile) {
     out.actions.extend(&s.actions);
     out.rewards.extend_from_slice(&s.rewards);
     out.terminals.extend_from_slice(&s.terminals);
-    let pairs = [(&mut out.goals, &s.goals), (&mut out.qpos, &s.qpos), (&mut out.qvel, &s.qvel)];
+    let pairs = [
+        (&mut out.goals, &s.goals),
+        (&mut out.qpos, &s.qpos),
+        (&mut out.qvel, &s.qvel),
+    ];
     for (dst, src) in pairs {
         if let (Some(d), Some(s)) = (dst.as_mut(), src.as_ref()) {
             d.extend(s);
@@ -109,7 +132,13 @@ fn append(out: &mut D4rlFile, s: &D4rlFile) {
     }
 }
 
-fn run_shard(cfg: &Maze2dConfig, model: Arc<Model>, shard: u64, len: usize, progress: &(dyn Fn(u64) + Sync)) -> Result<Shard, EnvError> {
+fn run_shard(
+    cfg: &Maze2dConfig,
+    model: Arc<Model>,
+    shard: u64,
+    len: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Shard, EnvError> {
     let mut env = PointMaze::new(cfg.variant, model)?;
     let mut rng = rng::stream(cfg.seed, "collect-maze2d", shard);
     let eval_target = env.goal_xy();
@@ -121,17 +150,26 @@ fn run_shard(cfg: &Maze2dConfig, model: Arc<Model>, shard: u64, len: usize, prog
     env.reset(rng.random());
     let draw_target = |rng: &mut rng::Rng| {
         let c = locations[rng.random_range(0..locations.len())];
-        [c[0] + rng.random_range(-0.1..0.1), c[1] + rng.random_range(-0.1..0.1)]
+        [
+            c[0] + rng.random_range(-0.1..0.1),
+            c[1] + rng.random_range(-0.1..0.1),
+        ]
     };
     let mut target = draw_target(&mut rng);
     env.set_goal_xy(target)?;
 
     let mut f = empty_file(len);
-    let mut stats = Maze2dStats { segments: 1, ..Default::default() };
+    let mut stats = Maze2dStats {
+        segments: 1,
+        ..Default::default()
+    };
     let (mut ts, mut reported) = (0usize, 0usize);
     for i in 0..len {
         let obs = env.observation();
-        let (pos, vel) = ([obs[0] as f64, obs[1] as f64], [obs[2] as f64, obs[3] as f64]);
+        let (pos, vel) = (
+            [obs[0] as f64, obs[1] as f64],
+            [obs[2] as f64, obs[3] as f64],
+        );
         let (mut act, solved) = controller.action(pos, vel, target, &mut rng);
         for a in &mut act {
             *a = (*a + cfg.action_noise * rng.sample::<f64, _>(StandardNormal)).clamp(-1.0, 1.0);
@@ -142,14 +180,28 @@ fn run_shard(cfg: &Maze2dConfig, model: Arc<Model>, shard: u64, len: usize, prog
         f.observations.push_row(&obs);
         f.actions.push_row(&[act[0] as f32, act[1] as f32]);
         // relabel_maze2d_rewards (sparse): from the fixed eval target and obs[t].
-        let reward = (((pos[0] - eval_target[0]).powi(2) + (pos[1] - eval_target[1]).powi(2)).sqrt() <= 0.5) as u8 as f32;
+        let reward = (((pos[0] - eval_target[0]).powi(2) + (pos[1] - eval_target[1]).powi(2))
+            .sqrt()
+            <= 0.5) as u8 as f32;
         f.rewards.push(reward);
         f.terminals.push(done);
-        f.timeouts.as_mut().expect("invariant: collector files have timeouts").push(done || last);
-        f.goals.as_mut().expect("invariant: goals").push_row(&[target[0] as f32, target[1] as f32]);
+        f.timeouts
+            .as_mut()
+            .expect("invariant: collector files have timeouts")
+            .push(done || last);
+        f.goals
+            .as_mut()
+            .expect("invariant: goals")
+            .push_row(&[target[0] as f32, target[1] as f32]);
         let state = env.sim_state();
-        f.qpos.as_mut().expect("invariant: qpos").push_row(&[state.qpos[0] as f32, state.qpos[1] as f32]);
-        f.qvel.as_mut().expect("invariant: qvel").push_row(&[state.qvel[0] as f32, state.qvel[1] as f32]);
+        f.qpos
+            .as_mut()
+            .expect("invariant: qpos")
+            .push_row(&[state.qpos[0] as f32, state.qpos[1] as f32]);
+        f.qvel
+            .as_mut()
+            .expect("invariant: qvel")
+            .push_row(&[state.qvel[0] as f32, state.qvel[1] as f32]);
 
         env.step(&[act[0] as f32, act[1] as f32])?;
         ts += 1;

@@ -27,7 +27,11 @@ const MOVES: [(i64, i64); 5] = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)];
 
 /// Plans a cell path from `start` to `target` with noisy-transition Q-iteration and a greedy
 /// rollout. The path excludes `start` and ends at `target` (empty if they coincide).
-pub fn plan_cells(grid: &Grid, start: (usize, usize), target: (usize, usize)) -> Vec<(usize, usize)> {
+pub fn plan_cells(
+    grid: &Grid,
+    start: (usize, usize),
+    target: (usize, usize),
+) -> Vec<(usize, usize)> {
     let cols = grid.cols();
     let idx = |(r, c): (usize, usize)| r * cols + c;
     let open = grid.open_cells();
@@ -45,7 +49,8 @@ pub fn plan_cells(grid: &Grid, start: (usize, usize), target: (usize, usize)) ->
         for &cell in &open {
             // Legal moves from here, for the random-move branch of the transition model.
             let legal: Vec<(usize, usize)> = MOVES.iter().map(|&m| next_of(cell, m)).collect();
-            let mean_random = legal.iter().map(|&n| value[idx(n)]).sum::<f64>() / legal.len() as f64;
+            let mean_random =
+                legal.iter().map(|&n| value[idx(n)]).sum::<f64>() / legal.len() as f64;
             let reward = if cell == target { 1.0 } else { 0.0 };
             for (a, &n) in legal.iter().enumerate() {
                 let expected = (1.0 - MOVE_NOISE) * value[idx(n)] + MOVE_NOISE * mean_random;
@@ -53,7 +58,10 @@ pub fn plan_cells(grid: &Grid, start: (usize, usize), target: (usize, usize)) ->
             }
         }
         for &cell in &open {
-            value[idx(cell)] = q[idx(cell)].iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            value[idx(cell)] = q[idx(cell)]
+                .iter()
+                .cloned()
+                .fold(f64::NEG_INFINITY, f64::max);
         }
     }
     let mut path = Vec::new();
@@ -87,7 +95,14 @@ pub struct WaypointController {
 
 impl WaypointController {
     pub fn new(grid: Grid) -> WaypointController {
-        WaypointController { grid, target: [0.0; 2], target_cell: None, waypoints: Vec::new(), index: 0, prev_pos: None }
+        WaypointController {
+            grid,
+            target: [0.0; 2],
+            target_cell: None,
+            waypoints: Vec::new(),
+            index: 0,
+            prev_pos: None,
+        }
     }
 
     /// The waypoints of the current plan (the last one is the exact target).
@@ -109,8 +124,16 @@ impl WaypointController {
 
     fn replan(&mut self, pos: [f64; 2], target: [f64; 2], rng: &mut Rng) {
         let cells = plan_cells(&self.grid, self.gridify(pos), self.gridify(target));
-        let mut waypoints: Vec<[f64; 2]> =
-            cells.iter().take(cells.len().saturating_sub(1)).map(|&(r, c)| [r as f64 - rng.random::<f64>() * WAYPOINT_JITTER, c as f64 - rng.random::<f64>() * WAYPOINT_JITTER]).collect();
+        let mut waypoints: Vec<[f64; 2]> = cells
+            .iter()
+            .take(cells.len().saturating_sub(1))
+            .map(|&(r, c)| {
+                [
+                    r as f64 - rng.random::<f64>() * WAYPOINT_JITTER,
+                    c as f64 - rng.random::<f64>() * WAYPOINT_JITTER,
+                ]
+            })
+            .collect();
         waypoints.push(target);
         self.waypoints = waypoints;
         self.index = 0;
@@ -120,18 +143,32 @@ impl WaypointController {
 
     /// One control: the clipped PD action toward the current waypoint, and whether the task is
     /// solved (at the target and nearly still).
-    pub fn action(&mut self, pos: [f64; 2], vel: [f64; 2], target: [f64; 2], rng: &mut Rng) -> ([f64; 2], bool) {
+    pub fn action(
+        &mut self,
+        pos: [f64; 2],
+        vel: [f64; 2],
+        target: [f64; 2],
+        rng: &mut Rng,
+    ) -> ([f64; 2], bool) {
         if self.target_cell != Some(self.gridify(target)) || self.target != target {
             self.replan(pos, target, rng);
         }
         let moved = self.prev_pos.map_or(f64::INFINITY, |p| dist(p, pos));
         let solved = dist(pos, self.target) < SOLVE_THRESH && moved < VEL_THRESH;
-        let waypoint = if solved { self.target } else { self.waypoints[self.index] };
+        let waypoint = if solved {
+            self.target
+        } else {
+            self.waypoints[self.index]
+        };
         let mut action = [0.0; 2];
         for k in 0..2 {
             action[k] = (P_GAIN * (waypoint[k] - pos[k]) + D_GAIN * vel[k]).clamp(-1.0, 1.0);
         }
-        if !solved && dist(pos, waypoint) < SOLVE_THRESH && moved < VEL_THRESH && self.index + 1 < self.waypoints.len() {
+        if !solved
+            && dist(pos, waypoint) < SOLVE_THRESH
+            && moved < VEL_THRESH
+            && self.index + 1 < self.waypoints.len()
+        {
             self.index += 1;
         }
         self.prev_pos = Some(pos);
@@ -158,7 +195,11 @@ mod tests {
         let mut prev = start;
         for &cell in &path {
             assert!(g.get(cell.0 as i64, cell.1 as i64).is_open());
-            assert_eq!(prev.0.abs_diff(cell.0) + prev.1.abs_diff(cell.1), 1, "{prev:?} -> {cell:?}");
+            assert_eq!(
+                prev.0.abs_diff(cell.0) + prev.1.abs_diff(cell.1),
+                1,
+                "{prev:?} -> {cell:?}"
+            );
             prev = cell;
         }
         assert!(plan_cells(&g, target, target).is_empty());

@@ -20,7 +20,17 @@ use super::matrix::Matrix;
 use crate::envs::EnvSpec;
 
 /// The keys the reader interprets; everything else is an [`ExtraArray`].
-const KNOWN_KEYS: [&str; 9] = ["observations", "actions", "rewards", "terminals", "timeouts", "infos/goal", "infos/qpos", "infos/qvel", PIXELS_KEY];
+const KNOWN_KEYS: [&str; 9] = [
+    "observations",
+    "actions",
+    "rewards",
+    "terminals",
+    "timeouts",
+    "infos/goal",
+    "infos/qpos",
+    "infos/qvel",
+    PIXELS_KEY,
+];
 
 /// Where rendered observations live: `(N, height, width, 3)` uint8, beside the state observations.
 pub const PIXELS_KEY: &str = "pixels";
@@ -106,18 +116,29 @@ impl D4rlFile {
     /// [`D4rlFile::read`] in this process only.
     pub fn read_unguarded(path: &Path) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
-        let file = hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
-        close_on_exec(&file).map_err(|message| DataError::Hdf5 { path: path.to_path_buf(), context: "opening the file".into(), message })?;
+        let file =
+            hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
+        close_on_exec(path).map_err(|message| DataError::Hdf5 {
+            path: path.to_path_buf(),
+            context: "opening the file".into(),
+            message,
+        })?;
         let r = Reader { file: &file, path };
 
-        let observations = r.matrix("observations")?.ok_or_else(|| r.missing("observations"))?;
+        let observations = r
+            .matrix("observations")?
+            .ok_or_else(|| r.missing("observations"))?;
         let n = observations.rows;
         if n == 0 {
-            return Err(DataError::Empty { path: path.to_path_buf() });
+            return Err(DataError::Empty {
+                path: path.to_path_buf(),
+            });
         }
         let actions = r.matrix("actions")?.ok_or_else(|| r.missing("actions"))?;
         let rewards = r.vector("rewards")?.ok_or_else(|| r.missing("rewards"))?;
-        let terminals = r.flags("terminals")?.ok_or_else(|| r.missing("terminals"))?;
+        let terminals = r
+            .flags("terminals")?
+            .ok_or_else(|| r.missing("terminals"))?;
         let timeouts = r.flags("timeouts")?;
         let goals = r.matrix("infos/goal")?;
         let qpos = r.matrix("infos/qpos")?;
@@ -128,7 +149,12 @@ impl D4rlFile {
             if len == n {
                 Ok(())
             } else {
-                Err(DataError::LengthMismatch { path: path.to_path_buf(), key: key.into(), len, expected: n })
+                Err(DataError::LengthMismatch {
+                    path: path.to_path_buf(),
+                    key: key.into(),
+                    len,
+                    expected: n,
+                })
             }
         };
         rows("actions", actions.rows)?;
@@ -137,7 +163,11 @@ impl D4rlFile {
         if let Some(t) = &timeouts {
             rows("timeouts", t.len())?;
         }
-        for (key, m) in [("infos/goal", &goals), ("infos/qpos", &qpos), ("infos/qvel", &qvel)] {
+        for (key, m) in [
+            ("infos/goal", &goals),
+            ("infos/qpos", &qpos),
+            ("infos/qvel", &qvel),
+        ] {
             if let Some(m) = m {
                 rows(key, m.rows)?;
             }
@@ -145,19 +175,55 @@ impl D4rlFile {
         if let Some(p) = &pixels {
             rows(PIXELS_KEY, p.rows)?;
         }
-        for (key, m) in [("observations", Some(&observations)), ("actions", Some(&actions)), ("infos/goal", goals.as_ref()), ("infos/qpos", qpos.as_ref()), ("infos/qvel", qvel.as_ref())] {
+        for (key, m) in [
+            ("observations", Some(&observations)),
+            ("actions", Some(&actions)),
+            ("infos/goal", goals.as_ref()),
+            ("infos/qpos", qpos.as_ref()),
+            ("infos/qvel", qvel.as_ref()),
+        ] {
             if let Some((row, col, value)) = m.and_then(Matrix::find_non_finite) {
-                return Err(DataError::NonFinite { path: path.to_path_buf(), key: key.into(), row, col, value: value as f64 });
+                return Err(DataError::NonFinite {
+                    path: path.to_path_buf(),
+                    key: key.into(),
+                    row,
+                    col,
+                    value: value as f64,
+                });
             }
         }
         if let Some(row) = rewards.iter().position(|v| !v.is_finite()) {
-            return Err(DataError::NonFinite { path: path.to_path_buf(), key: "rewards".into(), row, col: 0, value: rewards[row] as f64 });
+            return Err(DataError::NonFinite {
+                path: path.to_path_buf(),
+                key: "rewards".into(),
+                row,
+                col: 0,
+                value: rewards[row] as f64,
+            });
         }
 
-        let mut out = D4rlFile { observations, actions, rewards, terminals, timeouts, goals, qpos, qvel, pixels: pixels.map(Arc::new), ..Default::default() };
+        let mut out = D4rlFile {
+            observations,
+            actions,
+            rewards,
+            terminals,
+            timeouts,
+            goals,
+            qpos,
+            qvel,
+            pixels: pixels.map(Arc::new),
+            ..Default::default()
+        };
         let mut keys = Vec::new();
-        collect_dataset_keys(&file, "", &mut keys).map_err(|message| DataError::Hdf5 { path: path.to_path_buf(), context: "listing datasets".into(), message })?;
-        for key in keys.into_iter().filter(|k| !KNOWN_KEYS.contains(&k.as_str())) {
+        collect_dataset_keys(&file, "", &mut keys).map_err(|message| DataError::Hdf5 {
+            path: path.to_path_buf(),
+            context: "listing datasets".into(),
+            message,
+        })?;
+        for key in keys
+            .into_iter()
+            .filter(|k| !KNOWN_KEYS.contains(&k.as_str()))
+        {
             match r.extra(&key)? {
                 Some(x) => out.extra.push(x),
                 None => out.skipped_keys.push(key),
@@ -170,18 +236,33 @@ impl D4rlFile {
     /// in memory before they are written).
     pub fn check_consistent(&self) -> Result<(), String> {
         let n = self.len();
-        let mut lens = vec![("actions", self.actions.rows), ("rewards", self.rewards.len()), ("terminals", self.terminals.len())];
+        let mut lens = vec![
+            ("actions", self.actions.rows),
+            ("rewards", self.rewards.len()),
+            ("terminals", self.terminals.len()),
+        ];
         if let Some(t) = &self.timeouts {
             lens.push(("timeouts", t.len()));
         }
-        for (key, m) in [("infos/goal", &self.goals), ("infos/qpos", &self.qpos), ("infos/qvel", &self.qvel)] {
+        for (key, m) in [
+            ("infos/goal", &self.goals),
+            ("infos/qpos", &self.qpos),
+            ("infos/qvel", &self.qvel),
+        ] {
             if let Some(m) = m {
                 lens.push((key, m.rows));
             }
         }
         if let Some(p) = &self.pixels {
             if p.data.len() != p.rows * p.height * p.width * 3 {
-                return Err(format!("pixels hold {} bytes, {} rows of {}x{}x3 need {}", p.data.len(), p.rows, p.height, p.width, p.rows * p.height * p.width * 3));
+                return Err(format!(
+                    "pixels hold {} bytes, {} rows of {}x{}x3 need {}",
+                    p.data.len(),
+                    p.rows,
+                    p.height,
+                    p.width,
+                    p.rows * p.height * p.width * 3
+                ));
             }
             lens.push((PIXELS_KEY, p.rows));
         }
@@ -195,16 +276,29 @@ impl D4rlFile {
     /// Action values outside the bounds are not an error (they are clipped when used); see
     /// [`D4rlFile::actions_out_of_bounds`].
     pub fn check_env(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
-        let mismatch = |what: String| DataError::EnvMismatch { path: path.to_path_buf(), env: spec.name.clone(), what };
+        let mismatch = |what: String| DataError::EnvMismatch {
+            path: path.to_path_buf(),
+            env: spec.name.clone(),
+            what,
+        };
         if self.observations.cols != spec.dataset_obs_dim {
-            return Err(mismatch(format!("observations have {} columns, the environment's datasets store {}", self.observations.cols, spec.dataset_obs_dim)));
+            return Err(mismatch(format!(
+                "observations have {} columns, the environment's datasets store {}",
+                self.observations.cols, spec.dataset_obs_dim
+            )));
         }
         if self.actions.cols != spec.act_dim {
-            return Err(mismatch(format!("actions have {} columns, the environment takes {}", self.actions.cols, spec.act_dim)));
+            return Err(mismatch(format!(
+                "actions have {} columns, the environment takes {}",
+                self.actions.cols, spec.act_dim
+            )));
         }
         if let Some(g) = &self.goals {
             if g.cols != 2 {
-                return Err(mismatch(format!("infos/goal has {} columns, expected 2 (goal x, y)", g.cols)));
+                return Err(mismatch(format!(
+                    "infos/goal has {} columns, expected 2 (goal x, y)",
+                    g.cols
+                )));
             }
         }
         Ok(())
@@ -225,39 +319,63 @@ impl D4rlFile {
     /// Writes the file atomically: to a temporary file beside `path`, renamed into place only
     /// once complete, so an interrupted write never leaves a half-written dataset.
     pub fn write(&self, path: &Path) -> Result<(), DataError> {
-        self.check_consistent().map_err(|what| DataError::Hdf5 { path: path.to_path_buf(), context: "checking the dataset before writing".into(), message: what })?;
-        let io = |e: std::io::Error| DataError::Write { path: path.to_path_buf(), why: e.to_string() };
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            fs::create_dir_all(dir).map_err(io)?;
-        }
-        let tmp = temp_path(path);
-        // An earlier write of this file killed midway left its temporary beside it.
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        crate::leftovers::remove_stale_temps(path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")), &format!(".{name}.tmp-"));
+        self.check_consistent().map_err(|what| DataError::Hdf5 {
+            path: path.to_path_buf(),
+            context: "checking the dataset before writing".into(),
+            message: what,
+        })?;
+        let io = |e: std::io::Error| DataError::Write {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        };
         // Anything failing here is the output's fault (disk, permissions), not the data's.
-        let result = self.write_to(&tmp).map_err(|e| match e {
-            DataError::Hdf5 { path, context, message } => DataError::Write { path, why: format!("{context}: {message}") },
-            other => other,
-        });
-        let result = result.and_then(|()| fs::rename(&tmp, path).map_err(io));
-        if result.is_err() {
-            let _ = fs::remove_file(&tmp);
-        }
-        result
+        let write = |tmp: &Path| {
+            self.write_to(tmp).map_err(|e| match e {
+                DataError::Hdf5 {
+                    path,
+                    context,
+                    message,
+                } => DataError::Write {
+                    path,
+                    why: format!("{context}: {message}"),
+                },
+                other => other,
+            })
+        };
+        crate::fsx::write_file(path, write, io)
     }
 
     fn write_to(&self, tmp: &Path) -> Result<(), DataError> {
         let err = |ctx: &str, e: hdf5::Error| DataError::hdf5(tmp, ctx, e);
         let file = hdf5::File::create(tmp).map_err(|e| err("creating the file", e))?;
-        close_on_exec(&file).map_err(|message| DataError::Hdf5 { path: tmp.to_path_buf(), context: "creating the file".into(), message })?;
+        close_on_exec(tmp).map_err(|message| DataError::Hdf5 {
+            path: tmp.to_path_buf(),
+            context: "creating the file".into(),
+            message,
+        })?;
         let put_matrix = |key: &str, m: &Matrix| -> Result<(), DataError> {
-            let view = ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
-            file.new_dataset_builder().with_data(view).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e))
+            let view =
+                ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
+            file.new_dataset_builder()
+                .with_data(view)
+                .create(key)
+                .map(|_| ())
+                .map_err(|e| err(&format!("writing {key}"), e))
         };
-        let put_vec =
-            |key: &str, v: &[f32]| -> Result<(), DataError> { file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e)) };
-        let put_flags =
-            |key: &str, v: &[bool]| -> Result<(), DataError> { file.new_dataset_builder().with_data(ArrayView1::from(v)).create(key).map(|_| ()).map_err(|e| err(&format!("writing {key}"), e)) };
+        let put_vec = |key: &str, v: &[f32]| -> Result<(), DataError> {
+            file.new_dataset_builder()
+                .with_data(ArrayView1::from(v))
+                .create(key)
+                .map(|_| ())
+                .map_err(|e| err(&format!("writing {key}"), e))
+        };
+        let put_flags = |key: &str, v: &[bool]| -> Result<(), DataError> {
+            file.new_dataset_builder()
+                .with_data(ArrayView1::from(v))
+                .create(key)
+                .map(|_| ())
+                .map_err(|e| err(&format!("writing {key}"), e))
+        };
         put_matrix("observations", &self.observations)?;
         put_matrix("actions", &self.actions)?;
         put_vec("rewards", &self.rewards)?;
@@ -265,30 +383,60 @@ impl D4rlFile {
         if let Some(t) = &self.timeouts {
             put_flags("timeouts", t)?;
         }
-        let has_infos = self.goals.is_some() || self.qpos.is_some() || self.qvel.is_some() || self.extra.iter().any(|x| x.key.starts_with("infos/"));
+        let has_infos = self.goals.is_some()
+            || self.qpos.is_some()
+            || self.qvel.is_some()
+            || self.extra.iter().any(|x| x.key.starts_with("infos/"));
         if has_infos {
-            file.create_group("infos").map_err(|e| err("creating group infos", e))?;
+            file.create_group("infos")
+                .map_err(|e| err("creating group infos", e))?;
         }
-        for (key, m) in [("infos/goal", &self.goals), ("infos/qpos", &self.qpos), ("infos/qvel", &self.qvel)] {
+        for (key, m) in [
+            ("infos/goal", &self.goals),
+            ("infos/qpos", &self.qpos),
+            ("infos/qvel", &self.qvel),
+        ] {
             if let Some(m) = m {
                 put_matrix(key, m)?;
             }
         }
         if let Some(p) = &self.pixels {
-            let view = ndarray::ArrayView4::from_shape((p.rows, p.height, p.width, 3), &p.data).expect("invariant: checked by check_consistent");
+            let view = ndarray::ArrayView4::from_shape((p.rows, p.height, p.width, 3), &p.data)
+                .expect("invariant: checked by check_consistent");
             // Images compress well and are read in batches: chunks of 256 frames, deflate level 4.
             let chunk = (p.rows.clamp(1, 256), p.height, p.width, 3);
-            file.new_dataset_builder().chunk(chunk).deflate(4).with_data(view).create(PIXELS_KEY).map_err(|e| err(&format!("writing {PIXELS_KEY}"), e))?;
+            file.new_dataset_builder()
+                .chunk(chunk)
+                .deflate(4)
+                .with_data(view)
+                .create(PIXELS_KEY)
+                .map_err(|e| err(&format!("writing {PIXELS_KEY}"), e))?;
         }
         for x in &self.extra {
-            ensure_groups(&file, &x.key).map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
+            ensure_groups(&file, &x.key)
+                .map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
             let shape = IxDyn(&x.shape);
             let res = match &x.values {
-                ExtraValues::F32(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
-                ExtraValues::F64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
-                ExtraValues::I64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
-                ExtraValues::U64(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
-                ExtraValues::Bool(v) => file.new_dataset_builder().with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?).create(x.key.as_str()),
+                ExtraValues::F32(v) => file
+                    .new_dataset_builder()
+                    .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
+                    .create(x.key.as_str()),
+                ExtraValues::F64(v) => file
+                    .new_dataset_builder()
+                    .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
+                    .create(x.key.as_str()),
+                ExtraValues::I64(v) => file
+                    .new_dataset_builder()
+                    .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
+                    .create(x.key.as_str()),
+                ExtraValues::U64(v) => file
+                    .new_dataset_builder()
+                    .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
+                    .create(x.key.as_str()),
+                ExtraValues::Bool(v) => file
+                    .new_dataset_builder()
+                    .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
+                    .create(x.key.as_str()),
             };
             res.map_err(|e| err(&format!("writing {}", x.key), e))?;
         }
@@ -299,7 +447,12 @@ impl D4rlFile {
 }
 
 fn shape_err(path: &Path, x: &ExtraArray, e: ndarray::ShapeError) -> DataError {
-    DataError::Shape { path: path.to_path_buf(), key: x.key.clone(), shape: x.shape.clone(), expected: format!("a shape matching its {} values ({e})", extra_len(&x.values)) }
+    DataError::Shape {
+        path: path.to_path_buf(),
+        key: x.key.clone(),
+        shape: x.shape.clone(),
+        expected: format!("a shape matching its {} values ({e})", extra_len(&x.values)),
+    }
 }
 
 fn extra_len(v: &ExtraValues) -> usize {
@@ -310,12 +463,6 @@ fn extra_len(v: &ExtraValues) -> usize {
         ExtraValues::U64(v) => v.len(),
         ExtraValues::Bool(v) => v.len(),
     }
-}
-
-/// `dir/.name.tmp-PID`: same folder (so the rename is atomic), hidden, unique per process.
-pub(crate) fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "dataset".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// The command that reads a file in a child process: the `tempdata` binary and the arguments
@@ -333,7 +480,9 @@ pub fn set_crash_guard(program: PathBuf, args: Vec<String>) {
 }
 
 fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
-    let Some((program, args)) = CRASH_GUARD.get() else { return Ok(()) };
+    let Some((program, args)) = CRASH_GUARD.get() else {
+        return Ok(());
+    };
     if std::env::var_os(GUARD_CHILD_ENV).is_some() {
         return Ok(());
     }
@@ -343,10 +492,23 @@ fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
         .env(GUARD_CHILD_ENV, "1")
         .stdin(std::process::Stdio::null())
         .output()
-        .map_err(|source| DataError::Io { path: program.clone(), source })?;
+        .map_err(|source| DataError::Io {
+            path: program.clone(),
+            source,
+        })?;
     use std::os::unix::process::ExitStatusExt;
     match out.status.signal() {
-        Some(sig) => Err(DataError::Crashed { path: path.to_path_buf(), how: format!("signal {sig}{}", if sig == libc::SIGSEGV { ", a segmentation fault" } else { "" }) }),
+        Some(sig) => Err(DataError::Crashed {
+            path: path.to_path_buf(),
+            how: format!(
+                "signal {sig}{}",
+                if sig == libc::SIGSEGV {
+                    ", a segmentation fault"
+                } else {
+                    ""
+                }
+            ),
+        }),
         // The child's own error is found again by the read that follows, with its typed value.
         None => Ok(()),
     }
@@ -356,10 +518,16 @@ fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
 /// optional user block). Checking it first turns "not HDF5" into a clear message.
 fn check_signature(path: &Path) -> Result<(), DataError> {
     const SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
-    let io = |source| DataError::Io { path: path.to_path_buf(), source };
+    let io = |source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let mut f = fs::File::open(path).map_err(io)?;
     let mut head = Vec::new();
-    f.by_ref().take(1 << 16).read_to_end(&mut head).map_err(io)?;
+    f.by_ref()
+        .take(1 << 16)
+        .read_to_end(&mut head)
+        .map_err(io)?;
     let mut offset = 0usize;
     while offset + 8 <= head.len() {
         if head[offset..offset + 8] == SIGNATURE {
@@ -367,7 +535,9 @@ fn check_signature(path: &Path) -> Result<(), DataError> {
         }
         offset = if offset == 0 { 512 } else { offset * 2 };
     }
-    Err(DataError::NotHdf5 { path: path.to_path_buf() })
+    Err(DataError::NotHdf5 {
+        path: path.to_path_buf(),
+    })
 }
 
 /// How far a compressed dataset may expand beyond the file's size (deflated images: about 5).
@@ -379,12 +549,22 @@ const MAX_DATASET_BYTES: u64 = 64 << 30;
 const MAX_GROUP_DEPTH: usize = 16;
 const MAX_KEYS: usize = 10_000;
 
-fn collect_dataset_keys(group: &hdf5::Group, prefix: &str, out: &mut Vec<String>) -> Result<(), String> {
+fn collect_dataset_keys(
+    group: &hdf5::Group,
+    prefix: &str,
+    out: &mut Vec<String>,
+) -> Result<(), String> {
     if prefix.matches('/').count() >= MAX_GROUP_DEPTH {
-        return Err(format!("groups nest deeper than {MAX_GROUP_DEPTH} levels at {prefix} (a link cycle?)"));
+        return Err(format!(
+            "groups nest deeper than {MAX_GROUP_DEPTH} levels at {prefix} (a link cycle?)"
+        ));
     }
     for name in group.member_names().map_err(|e| e.to_string())? {
-        let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
+        let full = if prefix.is_empty() {
+            name.clone()
+        } else {
+            format!("{prefix}/{name}")
+        };
         if let Ok(sub) = group.group(&name) {
             collect_dataset_keys(&sub, &full, out)?;
         } else {
@@ -420,15 +600,23 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn missing(&self, key: &str) -> DataError {
-        DataError::MissingKey { path: self.path.to_path_buf(), key: key.into() }
+        DataError::MissingKey {
+            path: self.path.to_path_buf(),
+            key: key.into(),
+        }
     }
 
     fn open(&self, key: &str) -> Result<Option<(hdf5::Dataset, TypeDescriptor)>, DataError> {
         if !self.file.link_exists(key) {
             return Ok(None);
         }
-        let ds = self.file.dataset(key).map_err(|e| DataError::hdf5(self.path, format!("opening dataset {key}"), e))?;
-        let dtype = ds.dtype().map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
+        let ds = self
+            .file
+            .dataset(key)
+            .map_err(|e| DataError::hdf5(self.path, format!("opening dataset {key}"), e))?;
+        let dtype = ds
+            .dtype()
+            .map_err(|e| DataError::hdf5(self.path, format!("reading the type of {key}"), e))?;
         let ty = match dtype.to_descriptor() {
             Ok(ty) => ty,
             // HDF5 has half floats; the Rust bindings (and tempdata) have no f16 type.
@@ -440,7 +628,13 @@ impl Reader<'_> {
                     expected: "float32 or float64 (convert with h5py: f[key].astype('f4'))".into(),
                 })
             }
-            Err(e) => return Err(DataError::hdf5(self.path, format!("reading the type of {key}"), e)),
+            Err(e) => {
+                return Err(DataError::hdf5(
+                    self.path,
+                    format!("reading the type of {key}"),
+                    e,
+                ))
+            }
         };
         self.check_declared_size(key, &ds, &ty)?;
         Ok(Some((ds, ty)))
@@ -450,42 +644,96 @@ impl Reader<'_> {
     /// allocated for it: a damaged or hostile header can declare billions of rows in a file of a
     /// few kilobytes. Uncompressed data must fit in the file; compressed data may expand at most
     /// [`MAX_COMPRESSION`] times.
-    fn check_declared_size(&self, key: &str, ds: &hdf5::Dataset, ty: &TypeDescriptor) -> Result<(), DataError> {
+    fn check_declared_size(
+        &self,
+        key: &str,
+        ds: &hdf5::Dataset,
+        ty: &TypeDescriptor,
+    ) -> Result<(), DataError> {
         let shape = ds.shape();
-        let too_big = |what: String| DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape: shape.clone(), expected: what };
-        let elements = shape.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d as u64)).ok_or_else(|| too_big("a size that fits in 64 bits".into()))?;
+        let too_big = |what: String| DataError::Shape {
+            path: self.path.to_path_buf(),
+            key: key.into(),
+            shape: shape.clone(),
+            expected: what,
+        };
+        let elements = shape
+            .iter()
+            .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
+            .ok_or_else(|| too_big("a size that fits in 64 bits".into()))?;
         // Read as f32, or kept at up to 8 bytes an element: the larger bounds the memory.
         let bytes = elements.saturating_mul(ty.size().max(4) as u64);
         let file_len = fs::metadata(self.path).map(|m| m.len()).unwrap_or(0);
-        let stored_limit = if ds.filters().is_empty() { file_len } else { file_len.saturating_mul(MAX_COMPRESSION) };
+        let stored_limit = if ds.filters().is_empty() {
+            file_len
+        } else {
+            file_len.saturating_mul(MAX_COMPRESSION)
+        };
         let declared = elements.saturating_mul(ty.size() as u64);
         if declared > stored_limit || bytes > MAX_DATASET_BYTES {
-            return Err(too_big(format!("at most what a {file_len}-byte file can hold ({declared} bytes declared{})", if ds.filters().is_empty() { ", uncompressed" } else { ", compressed" })));
+            return Err(too_big(format!(
+                "at most what a {file_len}-byte file can hold ({declared} bytes declared{})",
+                if ds.filters().is_empty() {
+                    ", uncompressed"
+                } else {
+                    ", compressed"
+                }
+            )));
         }
         Ok(())
     }
 
     fn wrong_type(&self, key: &str, found: &TypeDescriptor, expected: &str) -> DataError {
-        DataError::WrongDtype { path: self.path.to_path_buf(), key: key.into(), found: found.to_string(), expected: expected.into() }
+        DataError::WrongDtype {
+            path: self.path.to_path_buf(),
+            key: key.into(),
+            found: found.to_string(),
+            expected: expected.into(),
+        }
     }
 
-    fn read_f32(&self, key: &str, ds: &hdf5::Dataset, ty: &TypeDescriptor) -> Result<Vec<f32>, DataError> {
+    fn read_f32(
+        &self,
+        key: &str,
+        ds: &hdf5::Dataset,
+        ty: &TypeDescriptor,
+    ) -> Result<Vec<f32>, DataError> {
         match ty {
-            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => ds.read_raw::<f32>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e)),
-            TypeDescriptor::Boolean => Ok(ds.read_raw::<bool>().map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))?.into_iter().map(|b| b as u8 as f32).collect()),
+            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => {
+                ds.read_raw::<f32>()
+                    .map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))
+            }
+            TypeDescriptor::Boolean => Ok(ds
+                .read_raw::<bool>()
+                .map_err(|e| DataError::hdf5(self.path, format!("reading {key}"), e))?
+                .into_iter()
+                .map(|b| b as u8 as f32)
+                .collect()),
             other => Err(self.wrong_type(key, other, "a numeric type (float, integer or bool)")),
         }
     }
 
     /// A 2-D numeric dataset as an f32 matrix (1-D datasets count as one column).
     fn matrix(&self, key: &str) -> Result<Option<Matrix>, DataError> {
-        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let Some((ds, ty)) = self.open(key)? else {
+            return Ok(None);
+        };
         let shape = ds.shape();
         let (rows, cols) = match shape.as_slice() {
             [r, c] => (*r, *c),
-            _ => return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "2 dimensions (rows, columns)".into() }),
+            _ => {
+                return Err(DataError::Shape {
+                    path: self.path.to_path_buf(),
+                    key: key.into(),
+                    shape,
+                    expected: "2 dimensions (rows, columns)".into(),
+                })
+            }
         };
-        if !matches!(ty, TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_)) {
+        if !matches!(
+            ty,
+            TypeDescriptor::Float(_) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_)
+        ) {
             return Err(self.wrong_type(key, &ty, "float"));
         }
         Ok(Some(Matrix::new(rows, cols, self.read_f32(key, &ds, &ty)?)))
@@ -493,44 +741,75 @@ impl Reader<'_> {
 
     /// A per-row scalar: shape (N,) or (N, 1).
     fn vector(&self, key: &str) -> Result<Option<Vec<f32>>, DataError> {
-        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let Some((ds, ty)) = self.open(key)? else {
+            return Ok(None);
+        };
         let shape = ds.shape();
         if !(shape.len() == 1 || (shape.len() == 2 && shape[1] == 1)) {
-            return Err(DataError::Shape { path: self.path.to_path_buf(), key: key.into(), shape, expected: "(N,) or (N, 1)".into() });
+            return Err(DataError::Shape {
+                path: self.path.to_path_buf(),
+                key: key.into(),
+                shape,
+                expected: "(N,) or (N, 1)".into(),
+            });
         }
         Ok(Some(self.read_f32(key, &ds, &ty)?))
     }
 
     fn flags(&self, key: &str) -> Result<Option<Vec<bool>>, DataError> {
-        Ok(self.vector(key)?.map(|v| v.into_iter().map(|x| x != 0.0).collect()))
+        Ok(self
+            .vector(key)?
+            .map(|v| v.into_iter().map(|x| x != 0.0).collect()))
     }
 
     /// The rendered observations: `(N, H, W, 3)` uint8.
     fn pixels(&self) -> Result<Option<Pixels>, DataError> {
-        let Some((ds, ty)) = self.open(PIXELS_KEY)? else { return Ok(None) };
+        let Some((ds, ty)) = self.open(PIXELS_KEY)? else {
+            return Ok(None);
+        };
         let shape = ds.shape();
         let [rows, height, width, 3] = shape.as_slice() else {
-            return Err(DataError::Shape { path: self.path.to_path_buf(), key: PIXELS_KEY.into(), shape, expected: "(N, height, width, 3)".into() });
+            return Err(DataError::Shape {
+                path: self.path.to_path_buf(),
+                key: PIXELS_KEY.into(),
+                shape,
+                expected: "(N, height, width, 3)".into(),
+            });
         };
         if ty != TypeDescriptor::Unsigned(hdf5::types::IntSize::U1) {
             return Err(self.wrong_type(PIXELS_KEY, &ty, "uint8"));
         }
-        let data = ds.read_raw::<u8>().map_err(|e| DataError::hdf5(self.path, format!("reading {PIXELS_KEY}"), e))?;
-        Ok(Some(Pixels { rows: *rows, height: *height, width: *width, data }))
+        let data = ds
+            .read_raw::<u8>()
+            .map_err(|e| DataError::hdf5(self.path, format!("reading {PIXELS_KEY}"), e))?;
+        Ok(Some(Pixels {
+            rows: *rows,
+            height: *height,
+            width: *width,
+            data,
+        }))
     }
 
     /// Any other dataset, kept verbatim if numeric; `None` for types we do not carry.
     fn extra(&self, key: &str) -> Result<Option<ExtraArray>, DataError> {
-        let Some((ds, ty)) = self.open(key)? else { return Ok(None) };
+        let Some((ds, ty)) = self.open(key)? else {
+            return Ok(None);
+        };
         let e = |err| DataError::hdf5(self.path, format!("reading {key}"), err);
         let values = match ty {
-            TypeDescriptor::Float(hdf5::types::FloatSize::U4) => ExtraValues::F32(ds.read_raw().map_err(e)?),
+            TypeDescriptor::Float(hdf5::types::FloatSize::U4) => {
+                ExtraValues::F32(ds.read_raw().map_err(e)?)
+            }
             TypeDescriptor::Float(_) => ExtraValues::F64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Integer(_) => ExtraValues::I64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Unsigned(_) => ExtraValues::U64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Boolean => ExtraValues::Bool(ds.read_raw().map_err(e)?),
             _ => return Ok(None),
         };
-        Ok(Some(ExtraArray { key: key.into(), shape: ds.shape(), values }))
+        Ok(Some(ExtraArray {
+            key: key.into(),
+            shape: ds.shape(),
+            values,
+        }))
     }
 }

@@ -47,7 +47,10 @@ impl Dataset {
         let mut next_observations = Matrix::with_cols(obs_dim);
         let mut actions = Matrix::with_cols(file.actions.cols);
         let mut goals = file.goals.as_ref().map(|g| Matrix::with_cols(g.cols));
-        let (mut rewards, mut terminals) = (Vec::with_capacity(keep.len()), Vec::with_capacity(keep.len()));
+        let (mut rewards, mut terminals) = (
+            Vec::with_capacity(keep.len()),
+            Vec::with_capacity(keep.len()),
+        );
         for &i in &keep {
             observations.push_row(file.observations.row(i));
             next_observations.push_row(file.observations.row(i + 1));
@@ -59,14 +62,39 @@ impl Dataset {
             }
         }
         let m = keep.len();
-        let dones: Vec<bool> = (0..m).map(|i| i + 1 == m || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS).collect();
-        let mut out = Dataset::assemble(observations, next_observations, actions, rewards, terminals, dones, goals);
-        out.frames = file.pixels.as_ref().map(|p| Frames { pixels: p.clone(), obs_rows: keep.iter().map(|&i| i as u32).collect(), next_rows: keep.iter().map(|&i| i as u32 + 1).collect() });
+        let dones: Vec<bool> = (0..m)
+            .map(|i| {
+                i + 1 == m
+                    || l2(observations.row(i + 1), next_observations.row(i)) > DISCONTINUITY_EPS
+            })
+            .collect();
+        let mut out = Dataset::assemble(
+            observations,
+            next_observations,
+            actions,
+            rewards,
+            terminals,
+            dones,
+            goals,
+        );
+        out.frames = file.pixels.as_ref().map(|p| Frames {
+            pixels: p.clone(),
+            obs_rows: keep.iter().map(|&i| i as u32).collect(),
+            next_rows: keep.iter().map(|&i| i as u32 + 1).collect(),
+        });
         out
     }
 
     /// Builds a dataset from transitions whose trajectory ends are already known.
-    pub fn assemble(observations: Matrix, next_observations: Matrix, actions: Matrix, rewards: Vec<f32>, terminals: Vec<bool>, dones: Vec<bool>, goals: Option<Matrix>) -> Dataset {
+    pub fn assemble(
+        observations: Matrix,
+        next_observations: Matrix,
+        actions: Matrix,
+        rewards: Vec<f32>,
+        terminals: Vec<bool>,
+        dones: Vec<bool>,
+        goals: Option<Matrix>,
+    ) -> Dataset {
         let mut trajectories = Vec::new();
         let mut traj_index = Vec::with_capacity(dones.len());
         let mut start = 0;
@@ -80,7 +108,18 @@ impl Dataset {
         if start < dones.len() {
             trajectories.push(start..dones.len());
         }
-        Dataset { observations, next_observations, actions, rewards, terminals, dones, goals, frames: None, traj_index, trajectories }
+        Dataset {
+            observations,
+            next_observations,
+            actions,
+            rewards,
+            terminals,
+            dones,
+            goals,
+            frames: None,
+            traj_index,
+            trajectories,
+        }
     }
 
     /// HIQL's `get_dataset(filter_terminals=True)` (used for the kitchen): drops every transition
@@ -95,7 +134,10 @@ impl Dataset {
             keep.iter().for_each(|&i| out.push_row(m.row(i)));
             out
         };
-        let dones = keep.iter().map(|&i| self.dones[i] || (i + 1 < n && self.terminals[i + 1])).collect();
+        let dones = keep
+            .iter()
+            .map(|&i| self.dones[i] || (i + 1 < n && self.terminals[i + 1]))
+            .collect();
         let mut out = Dataset::assemble(
             pick(&self.observations),
             pick(&self.next_observations),
@@ -113,7 +155,9 @@ impl Dataset {
     pub fn truncate_observations(&mut self, cols: usize) {
         for m in [&mut self.observations, &mut self.next_observations] {
             if cols < m.cols {
-                let data = (0..m.rows).flat_map(|i| m.row(i)[..cols].to_vec()).collect();
+                let data = (0..m.rows)
+                    .flat_map(|i| m.row(i)[..cols].to_vec())
+                    .collect();
                 *m = Matrix::new(m.rows, cols, data);
             }
         }
@@ -153,7 +197,11 @@ impl Dataset {
 }
 
 fn l2(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f32>()
+        .sqrt()
 }
 
 #[cfg(test)]
@@ -197,7 +245,11 @@ mod tests {
         // Transitions 0..8 minus the terminal one 3→10 (row 8 pairs with nothing).
         assert_eq!(d.len(), 7);
         assert_eq!(d.trajectories(), &[0..3, 3..7]);
-        assert_eq!(d.next_observations.row(2), &[3.0], "the demo's last kept transition ends at its terminal row");
+        assert_eq!(
+            d.next_observations.row(2),
+            &[3.0],
+            "the demo's last kept transition ends at its terminal row"
+        );
         assert_eq!(d.observations.row(3), &[10.0]);
         assert!(d.terminals.iter().all(|&t| !t));
     }
@@ -214,6 +266,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::single_range_in_vec_init)] // one trajectory: a slice of one range
     fn without_timeouts_rows_chain_into_one_trajectory() {
         let mut f = file();
         f.timeouts = None;

@@ -36,13 +36,21 @@ impl Frames {
 
     /// The frames of the transitions `keep`, in that order.
     pub fn pick(&self, keep: &[usize]) -> Frames {
-        Frames { pixels: self.pixels.clone(), obs_rows: keep.iter().map(|&i| self.obs_rows[i]).collect(), next_rows: keep.iter().map(|&i| self.next_rows[i]).collect() }
+        Frames {
+            pixels: self.pixels.clone(),
+            obs_rows: keep.iter().map(|&i| self.obs_rows[i]).collect(),
+            next_rows: keep.iter().map(|&i| self.next_rows[i]).collect(),
+        }
     }
 
     /// The observation (or, with `next`, next-observation) images of transitions `idx`, cropped
     /// by `shifts` as [`Self::gather`] does.
     pub fn transition_images(&self, idx: &[usize], next: bool, shifts: Option<&[Shift]>) -> Matrix {
-        let rows = if next { &self.next_rows } else { &self.obs_rows };
+        let rows = if next {
+            &self.next_rows
+        } else {
+            &self.obs_rows
+        };
         self.gather(&idx.iter().map(|&i| rows[i]).collect::<Vec<_>>(), shifts)
     }
 
@@ -81,7 +89,11 @@ pub fn crop_shifts(p_aug: f64, batch: usize, rng: &mut Rng) -> Option<Vec<Shift>
         return None;
     }
     let span = 2 * CROP_PAD as u8 + 1;
-    Some((0..batch).map(|_| (rng.random_range(0..span), rng.random_range(0..span))).collect())
+    Some(
+        (0..batch)
+            .map(|_| (rng.random_range(0..span), rng.random_range(0..span)))
+            .collect(),
+    )
 }
 
 #[cfg(test)]
@@ -99,7 +111,16 @@ mod tests {
                 }
             }
         }
-        Frames { pixels: Arc::new(Pixels { rows: 2, height: h, width: w, data }), obs_rows: vec![0, 1], next_rows: vec![1, 1] }
+        Frames {
+            pixels: Arc::new(Pixels {
+                rows: 2,
+                height: h,
+                width: w,
+                data,
+            }),
+            obs_rows: vec![0, 1],
+            next_rows: vec![1, 1],
+        }
     }
 
     fn red(m: &Matrix, b: usize, y: usize, x: usize) -> f32 {
@@ -133,12 +154,19 @@ mod tests {
     #[test]
     fn crop_offsets_come_per_batch_with_probability_p_aug() {
         let mut r = crate::rng::stream(0, "test", 0);
-        let draws: Vec<Option<Vec<Shift>>> = (0..400).map(|_| crop_shifts(0.5, 8, &mut r)).collect();
+        let draws: Vec<Option<Vec<Shift>>> =
+            (0..400).map(|_| crop_shifts(0.5, 8, &mut r)).collect();
         let augmented = draws.iter().filter(|d| d.is_some()).count();
-        assert!((150..250).contains(&augmented), "{augmented} of 400 batches augmented at p 0.5");
+        assert!(
+            (150..250).contains(&augmented),
+            "{augmented} of 400 batches augmented at p 0.5"
+        );
         let all: Vec<Shift> = draws.into_iter().flatten().flatten().collect();
         assert!(all.iter().all(|&(y, x)| y <= 6 && x <= 6));
-        assert!(all.contains(&(0, 0)) && all.contains(&(6, 6)), "the extreme offsets occur");
+        assert!(
+            all.contains(&(0, 0)) && all.contains(&(6, 6)),
+            "the extreme offsets occur"
+        );
         assert!(crop_shifts(0.0, 8, &mut r).is_none());
     }
 }

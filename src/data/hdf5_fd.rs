@@ -4,27 +4,38 @@
 //! the next open in this process fails with "unable to lock file, errno = 11". Marking the
 //! descriptor close-on-exec right after the open keeps the lock in this process only.
 
-use hdf5_sys::h5f::H5Fget_vfd_handle;
-use hdf5_sys::h5p::H5P_DEFAULT;
+use std::path::Path;
 
-/// Marks the descriptor behind `file` close-on-exec. Only the POSIX driver (`sec2`, the default)
-/// hands out a plain descriptor; files on other drivers are left as they are.
-pub fn close_on_exec(file: &hdf5::File) -> Result<(), String> {
-    let driver = file.access_plist().map_err(|e| e.to_string())?.driver();
-    if !matches!(driver, hdf5::file::FileDriver::Sec2) {
-        return Ok(());
-    }
-    let mut handle: *mut std::ffi::c_void = std::ptr::null_mut();
-    // SAFETY: `file.id()` is a live file id; for the sec2 driver HDF5 writes a pointer to the
-    // driver's `int fd` into `handle`, valid while the file is open (we use it at once).
-    let status = hdf5::sync::sync(|| unsafe { H5Fget_vfd_handle(file.id(), H5P_DEFAULT, &mut handle) });
-    if status < 0 || handle.is_null() {
-        return Err("H5Fget_vfd_handle failed".into());
-    }
-    let fd = unsafe { *(handle as *const libc::c_int) };
-    let flags = unsafe { libc::fcntl(fd, libc::F_GETFD) };
-    if flags < 0 || unsafe { libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC) } < 0 {
-        return Err(format!("fcntl(FD_CLOEXEC) on descriptor {fd}: {}", std::io::Error::last_os_error()));
+use nix::fcntl::{fcntl, FcntlArg, FdFlag};
+
+/// Marks every descriptor of this process open on `path` close-on-exec (the HDF5 file just
+/// opened or created there). The descriptors are found through `/proc/self/fd`, so no HDF5
+/// internals are touched; standard input, output and error are never changed. (A driver that
+/// keeps no descriptor, such as HDF5's in-memory `core`, leaves nothing to mark.)
+pub fn close_on_exec(path: &Path) -> Result<(), String> {
+    let target = path
+        .canonicalize()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let entries = std::fs::read_dir("/proc/self/fd").map_err(|e| format!("/proc/self/fd: {e}"))?;
+    for entry in entries.filter_map(|e| e.ok()) {
+        let Some(fd) = entry
+            .file_name()
+            .to_str()
+            .and_then(|n| n.parse::<i32>().ok())
+            .filter(|&fd| fd > 2)
+        else {
+            continue;
+        };
+        if std::fs::read_link(entry.path()).ok().as_deref() != Some(target.as_path()) {
+            continue;
+        }
+        let flags = fcntl(fd, FcntlArg::F_GETFD)
+            .map_err(|e| format!("fcntl(F_GETFD) on descriptor {fd}: {e}"))?;
+        fcntl(
+            fd,
+            FcntlArg::F_SETFD(FdFlag::from_bits_truncate(flags) | FdFlag::FD_CLOEXEC),
+        )
+        .map_err(|e| format!("fcntl(FD_CLOEXEC) on descriptor {fd}: {e}"))?;
     }
     Ok(())
 }

@@ -28,18 +28,33 @@ pub struct GoalMix {
 
 impl GoalMix {
     /// TempDATA / HILP: 0 / 0.625 / 0.375.
-    pub const TEMPDATA: GoalMix = GoalMix { p_currgoal: 0.0, p_trajgoal: 0.625, p_randomgoal: 0.375, discount: 0.99 };
+    pub const TEMPDATA: GoalMix = GoalMix {
+        p_currgoal: 0.0,
+        p_trajgoal: 0.625,
+        p_randomgoal: 0.375,
+        discount: 0.99,
+    };
     /// HIQL (and its GC-IQL / GCBC): 0.2 / 0.5 / 0.3.
-    pub const HIQL: GoalMix = GoalMix { p_currgoal: 0.2, p_trajgoal: 0.5, p_randomgoal: 0.3, discount: 0.99 };
+    pub const HIQL: GoalMix = GoalMix {
+        p_currgoal: 0.2,
+        p_trajgoal: 0.5,
+        p_randomgoal: 0.3,
+        discount: 0.99,
+    };
 
     /// Checks that the probabilities are valid and sum to one.
     pub fn validate(&self) -> Result<(), String> {
         let ps = [self.p_currgoal, self.p_trajgoal, self.p_randomgoal];
-        if ps.iter().any(|p| !(0.0..=1.0).contains(p)) || (ps.iter().sum::<f64>() - 1.0).abs() > 1e-6 {
+        if ps.iter().any(|p| !(0.0..=1.0).contains(p))
+            || (ps.iter().sum::<f64>() - 1.0).abs() > 1e-6
+        {
             return Err(format!("goal probabilities must be in [0, 1] and sum to 1, got current {} + trajectory {} + random {}", ps[0], ps[1], ps[2]));
         }
         if !(0.0..1.0).contains(&self.discount) {
-            return Err(format!("goal discount must be in [0, 1), got {}", self.discount));
+            return Err(format!(
+                "goal discount must be in [0, 1), got {}",
+                self.discount
+            ));
         }
         Ok(())
     }
@@ -71,7 +86,13 @@ fn geometric_offset(rng: &mut Rng, discount: f64) -> usize {
 }
 
 /// Samples a goal-conditioned batch.
-pub fn sample_goal_batch(data: &Dataset, mix: &GoalMix, actor_p_randomgoal: f64, batch: usize, rng: &mut Rng) -> GoalBatch {
+pub fn sample_goal_batch(
+    data: &Dataset,
+    mix: &GoalMix,
+    actor_p_randomgoal: f64,
+    batch: usize,
+    rng: &mut Rng,
+) -> GoalBatch {
     let n = data.len();
     let d = data.obs_dim();
     let mut out = GoalBatch {
@@ -85,13 +106,21 @@ pub fn sample_goal_batch(data: &Dataset, mix: &GoalMix, actor_p_randomgoal: f64,
         actor_goals: Matrix::with_cols(d),
         actor_goal_indices: Vec::with_capacity(batch),
     };
-    let p_traj_given_not_curr = if mix.p_currgoal < 1.0 { mix.p_trajgoal / (1.0 - mix.p_currgoal) } else { 0.0 };
+    let p_traj_given_not_curr = if mix.p_currgoal < 1.0 {
+        mix.p_trajgoal / (1.0 - mix.p_currgoal)
+    } else {
+        0.0
+    };
     for _ in 0..batch {
         let i = rng.random_range(0..n);
         let last = data.trajectory_end(i);
         let random_goal = rng.random_range(0..n);
         let future = (i + geometric_offset(rng, mix.discount)).min(last);
-        let mut g = if rng.random::<f64>() < p_traj_given_not_curr { future } else { random_goal };
+        let mut g = if rng.random::<f64>() < p_traj_given_not_curr {
+            future
+        } else {
+            random_goal
+        };
         if rng.random::<f64>() < mix.p_currgoal {
             g = i;
         }
@@ -99,11 +128,16 @@ pub fn sample_goal_batch(data: &Dataset, mix: &GoalMix, actor_p_randomgoal: f64,
         let lo = (i + 1).min(last);
         let uniform_future = lo + ((last - lo) as f64 * rng.random::<f64>()).round() as usize;
         let actor_random = rng.random_range(0..n);
-        let ag = if rng.random::<f64>() < actor_p_randomgoal { actor_random } else { uniform_future };
+        let ag = if rng.random::<f64>() < actor_p_randomgoal {
+            actor_random
+        } else {
+            uniform_future
+        };
 
         out.indices.push(i);
         out.observations.push_row(data.observations.row(i));
-        out.next_observations.push_row(data.next_observations.row(i));
+        out.next_observations
+            .push_row(data.next_observations.row(i));
         out.actions.push_row(data.actions.row(i));
         out.goal_indices.push(g);
         out.goals.push_row(data.observations.row(g));
@@ -124,7 +158,11 @@ pub struct Transitions {
 
 impl Transitions {
     pub fn new(obs_dim: usize, act_dim: usize) -> Transitions {
-        Transitions { observations: Matrix::with_cols(obs_dim), actions: Matrix::with_cols(act_dim), next_observations: Matrix::with_cols(obs_dim) }
+        Transitions {
+            observations: Matrix::with_cols(obs_dim),
+            actions: Matrix::with_cols(act_dim),
+            next_observations: Matrix::with_cols(obs_dim),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -152,7 +190,11 @@ impl Transitions {
         let mut out = Transitions::new(self.observations.cols, self.actions.cols);
         for _ in 0..batch {
             let i = rng.random_range(0..self.len());
-            out.push(self.observations.row(i), self.actions.row(i), self.next_observations.row(i));
+            out.push(
+                self.observations.row(i),
+                self.actions.row(i),
+                self.next_observations.row(i),
+            );
         }
         out
     }
@@ -161,7 +203,11 @@ impl Transitions {
     pub fn from_dataset(data: &Dataset, indices: &[usize]) -> Transitions {
         let mut out = Transitions::new(data.obs_dim(), data.act_dim());
         for &i in indices {
-            out.push(data.observations.row(i), data.actions.row(i), data.next_observations.row(i));
+            out.push(
+                data.observations.row(i),
+                data.actions.row(i),
+                data.next_observations.row(i),
+            );
         }
         out
     }
@@ -174,7 +220,11 @@ mod tests {
 
     /// 10 trajectories of 100 steps each; observation = [trajectory, step].
     fn data() -> Dataset {
-        let (mut o, mut n, mut a) = (Matrix::with_cols(2), Matrix::with_cols(2), Matrix::with_cols(1));
+        let (mut o, mut n, mut a) = (
+            Matrix::with_cols(2),
+            Matrix::with_cols(2),
+            Matrix::with_cols(1),
+        );
         let mut dones = Vec::new();
         for t in 0..10 {
             for s in 0..100 {
@@ -220,16 +270,31 @@ mod tests {
     fn future_goals_are_later_in_the_same_trajectory_and_capped() {
         let d = data();
         let mut r = rng::stream(1, "test", 0);
-        let mix = GoalMix { p_currgoal: 0.0, p_trajgoal: 1.0, p_randomgoal: 0.0, discount: 0.99 };
+        let mix = GoalMix {
+            p_currgoal: 0.0,
+            p_trajgoal: 1.0,
+            p_randomgoal: 0.0,
+            discount: 0.99,
+        };
         let b = sample_goal_batch(&d, &mix, 0.0, 5_000, &mut r);
         let mut offsets = Vec::new();
         for k in 0..b.indices.len() {
             let (i, g) = (b.indices[k], b.goal_indices[k]);
             let traj = d.trajectory_of(i);
-            assert!(traj.contains(&g) && g >= i, "goal {g} of {i} outside {traj:?}");
-            assert!(g > i || i == traj.end - 1, "a future goal is strictly later unless i is last");
+            assert!(
+                traj.contains(&g) && g >= i,
+                "goal {g} of {i} outside {traj:?}"
+            );
+            assert!(
+                g > i || i == traj.end - 1,
+                "a future goal is strictly later unless i is last"
+            );
             let ag = b.actor_goals.row(k);
-            assert_eq!(ag[0], d.observations.row(i)[0], "actor goal in the same trajectory");
+            assert_eq!(
+                ag[0],
+                d.observations.row(i)[0],
+                "actor goal in the same trajectory"
+            );
             assert!(ag[1] >= d.observations.row(i)[1]);
             if g < traj.end - 1 {
                 offsets.push((g - i) as f64);
@@ -243,8 +308,20 @@ mod tests {
 
     #[test]
     fn invalid_mixes_are_rejected() {
-        assert!(GoalMix { p_currgoal: 0.5, p_trajgoal: 0.6, p_randomgoal: 0.0, discount: 0.99 }.validate().is_err());
-        assert!(GoalMix { discount: 1.0, ..GoalMix::HIQL }.validate().is_err());
+        assert!(GoalMix {
+            p_currgoal: 0.5,
+            p_trajgoal: 0.6,
+            p_randomgoal: 0.0,
+            discount: 0.99
+        }
+        .validate()
+        .is_err());
+        assert!(GoalMix {
+            discount: 1.0,
+            ..GoalMix::HIQL
+        }
+        .validate()
+        .is_err());
         GoalMix::TEMPDATA.validate().unwrap();
     }
 }

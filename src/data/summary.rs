@@ -61,13 +61,23 @@ pub struct MazeCoverage {
 impl Summary {
     pub fn new(file: &D4rlFile, data: &Dataset) -> Summary {
         let lens: Vec<usize> = data.trajectories().iter().map(|r| r.len()).collect();
-        let (amin, amax) = file.actions.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &a| (lo.min(a), hi.max(a)));
+        let (amin, amax) = file
+            .actions
+            .data
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &a| {
+                (lo.min(a), hi.max(a))
+            });
         Summary {
             rows: file.len(),
             transitions: data.len(),
             trajectories: lens.len(),
             trajectory_length_min: lens.iter().copied().min().unwrap_or(0),
-            trajectory_length_mean: if lens.is_empty() { 0.0 } else { lens.iter().sum::<usize>() as f64 / lens.len() as f64 },
+            trajectory_length_mean: if lens.is_empty() {
+                0.0
+            } else {
+                lens.iter().sum::<usize>() as f64 / lens.len() as f64
+            },
             trajectory_length_max: lens.iter().copied().max().unwrap_or(0),
             obs_dim: file.observations.cols,
             act_dim: file.actions.cols,
@@ -76,7 +86,10 @@ impl Summary {
             reward_sum: file.rewards.iter().map(|&r| r as f64).sum(),
             reward_nonzero: file.rewards.iter().filter(|&&r| r != 0.0).count(),
             terminals: file.terminals.iter().filter(|&&t| t).count(),
-            timeouts: file.timeouts.as_ref().map(|t| t.iter().filter(|&&x| x).count()),
+            timeouts: file
+                .timeouts
+                .as_ref()
+                .map(|t| t.iter().filter(|&&x| x).count()),
             has_goals: file.goals.is_some(),
             has_sim_state: file.qpos.is_some() && file.qvel.is_some(),
             pixels: file.pixels.as_ref().map(|p| [p.height, p.width, 3]),
@@ -87,14 +100,31 @@ impl Summary {
     }
 
     /// Adds the checks against an environment (`path` only labels the mismatch message).
-    pub fn check_env(&mut self, file: &D4rlFile, path: &std::path::Path, spec: &EnvSpec, maze: Option<&Maze>) {
+    pub fn check_env(
+        &mut self,
+        file: &D4rlFile,
+        path: &std::path::Path,
+        spec: &EnvSpec,
+        maze: Option<&Maze>,
+    ) {
         // Only what differs: the caller's message names the file and the environment.
         let mismatch = file.check_env(path, spec).err().map(|e| match e {
             crate::data::DataError::EnvMismatch { what, .. } => what,
             other => other.to_string(),
         });
-        let coverage = maze.filter(|_| mismatch.is_none()).map(|m| maze_coverage(file, m));
-        self.env = Some(EnvCheck { env: spec.name.clone(), actions_out_of_bounds: if mismatch.is_none() { file.actions_out_of_bounds(spec) } else { 0 }, mismatch, coverage });
+        let coverage = maze
+            .filter(|_| mismatch.is_none())
+            .map(|m| maze_coverage(file, m));
+        self.env = Some(EnvCheck {
+            env: spec.name.clone(),
+            actions_out_of_bounds: if mismatch.is_none() {
+                file.actions_out_of_bounds(spec)
+            } else {
+                0
+            },
+            mismatch,
+            coverage,
+        });
     }
 }
 
@@ -105,7 +135,9 @@ fn maze_coverage(file: &D4rlFile, maze: &Maze) -> MazeCoverage {
     for i in 0..file.len() {
         let o = file.observations.row(i);
         match maze.cell_at([o[0] as f64, o[1] as f64]) {
-            Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => visited[r * maze.grid.cols() + c] = true,
+            Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => {
+                visited[r * maze.grid.cols() + c] = true
+            }
             _ => in_walls += 1,
         }
     }
@@ -116,7 +148,17 @@ fn maze_coverage(file: &D4rlFile, maze: &Maze) -> MazeCoverage {
                 hit[r * maze.grid.cols() + c] = true;
             }
         }
-        open.iter().filter(|&&(r, c)| hit[r * maze.grid.cols() + c]).count()
+        open.iter()
+            .filter(|&&(r, c)| hit[r * maze.grid.cols() + c])
+            .count()
     });
-    MazeCoverage { open_cells: open.len(), cells_visited: open.iter().filter(|&&(r, c)| visited[r * maze.grid.cols() + c]).count(), cells_targeted: targeted, positions_in_walls: in_walls }
+    MazeCoverage {
+        open_cells: open.len(),
+        cells_visited: open
+            .iter()
+            .filter(|&&(r, c)| visited[r * maze.grid.cols() + c])
+            .count(),
+        cells_targeted: targeted,
+        positions_in_walls: in_walls,
+    }
 }

@@ -12,9 +12,10 @@ use rand_distr::StandardNormal;
 
 use super::layouts;
 use super::maze::{Cell, Grid, Maze, MazeFrame};
-use super::{clip_action, xy_distance, Env, EnvError, EnvSpec, MazeEnv, Step};
+use super::maze_task::{MazeRobot, MazeTask};
+use super::{Env, EnvError, EnvSpec};
 use crate::rng::{self, Rng};
-use crate::sim::{Data, Model, SimState};
+use crate::sim::{Data, Model, SimError};
 
 /// Our ant MJCF; walls are spliced in at the marker.
 const ANT_XML: &str = include_str!("../../assets/ant.xml");
@@ -40,7 +41,12 @@ pub enum AntMazeVariant {
 }
 
 impl AntMazeVariant {
-    pub const ALL: [AntMazeVariant; 4] = [AntMazeVariant::UMaze, AntMazeVariant::Medium, AntMazeVariant::Large, AntMazeVariant::Ultra];
+    pub const ALL: [AntMazeVariant; 4] = [
+        AntMazeVariant::UMaze,
+        AntMazeVariant::Medium,
+        AntMazeVariant::Large,
+        AntMazeVariant::Ultra,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -79,8 +85,16 @@ impl AntMazeVariant {
 
     pub fn maze(self) -> Maze {
         let grid = self.test_grid();
-        let (r, c) = grid.reset_cell().expect("invariant: every AntMaze layout has an R cell");
-        Maze { grid, frame: MazeFrame::Ant { scale: MAZE_SCALE, torso: [c as f64 * MAZE_SCALE, r as f64 * MAZE_SCALE] } }
+        let (r, c) = grid
+            .reset_cell()
+            .expect("invariant: every AntMaze layout has an R cell");
+        Maze {
+            grid,
+            frame: MazeFrame::Ant {
+                scale: MAZE_SCALE,
+                torso: [c as f64 * MAZE_SCALE, r as f64 * MAZE_SCALE],
+            },
+        }
     }
 
     pub fn max_episode_steps(self) -> usize {
@@ -115,12 +129,25 @@ impl AntMazeVariant {
 
     /// D4RL `_rowcol_to_xy`: the cell's corner-based coordinates, optionally with the collection
     /// noise (U[0, S/4) per axis for v2; U[−S/8, S/8) and a −S/8 shift for ultra).
-    pub fn rowcol_to_xy(self, maze: &Maze, (r, c): (usize, usize), rng: Option<&mut Rng>) -> [f64; 2] {
+    pub fn rowcol_to_xy(
+        self,
+        maze: &Maze,
+        (r, c): (usize, usize),
+        rng: Option<&mut Rng>,
+    ) -> [f64; 2] {
         let base = maze.cell_center((r, c));
-        let shift = if self.is_ultra() { -0.125 * MAZE_SCALE } else { 0.0 };
+        let shift = if self.is_ultra() {
+            -0.125 * MAZE_SCALE
+        } else {
+            0.0
+        };
         let mut xy = [base[0] + shift, base[1] + shift];
         if let Some(rng) = rng {
-            let (lo, hi) = if self.is_ultra() { (-0.125 * MAZE_SCALE, 0.125 * MAZE_SCALE) } else { (0.0, 0.25 * MAZE_SCALE) };
+            let (lo, hi) = if self.is_ultra() {
+                (-0.125 * MAZE_SCALE, 0.125 * MAZE_SCALE)
+            } else {
+                (0.0, 0.25 * MAZE_SCALE)
+            };
             xy[0] += rng.random_range(lo..hi);
             xy[1] += rng.random_range(lo..hi);
         }
@@ -132,7 +159,10 @@ impl AntMazeVariant {
     pub fn sample_eval_target(self, maze: &Maze, rng: &mut Rng) -> [f64; 2] {
         let cell = maze.grid.goal_cells()[0];
         let xy = self.rowcol_to_xy(maze, cell, Some(rng));
-        let extra = [rng.random_range(0.0..0.125 * MAZE_SCALE), rng.random_range(0.0..0.125 * MAZE_SCALE)];
+        let extra = [
+            rng.random_range(0.0..0.125 * MAZE_SCALE),
+            rng.random_range(0.0..0.125 * MAZE_SCALE),
+        ];
         [(xy[0] + extra[0]).max(0.0), (xy[1] + extra[1]).max(0.0)]
     }
 }
@@ -154,7 +184,9 @@ pub fn controller_input(obs29: &[f32], target: [f64; 2]) -> Vec<f32> {
 /// The MJCF of the ant alone on an open floor (no walls): where the low-level walking
 /// controller is trained and measured.
 pub fn arena_mjcf() -> String {
-    ANT_XML.replace(WALL_MARKER, "").replace(r#"model="antmaze""#, r#"model="ant-arena""#)
+    ANT_XML
+        .replace(WALL_MARKER, "")
+        .replace(r#"model="antmaze""#, r#"model="ant-arena""#)
 }
 
 /// The MJCF of an AntMaze environment: our ant plus one 4×4×2 m box per wall cell, placed as D4RL
@@ -166,29 +198,62 @@ pub fn mjcf(variant: AntMazeVariant) -> String {
     let z = MAZE_HEIGHT / 2.0 * MAZE_SCALE;
     for (i, j) in maze.grid.cells_where(|c| c == Cell::Wall) {
         let [x, y] = maze.cell_center((i, j));
-        let _ = writeln!(walls, r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#);
+        let _ = writeln!(
+            walls,
+            r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#
+        );
     }
-    ANT_XML.replace(WALL_MARKER, &walls).replace(r#"model="antmaze""#, &format!(r#"model="{}""#, variant.name()))
+    ANT_XML.replace(WALL_MARKER, &walls).replace(
+        r#"model="antmaze""#,
+        &format!(r#"model="{}""#, variant.name()),
+    )
+}
+
+/// The D4RL ant: `AntEnv.reset_model`'s start, 30× motor scaling and five physics steps per
+/// action.
+pub struct AntRobot {
+    variant: AntMazeVariant,
+    /// Ultra (v0) draws its target once per environment and keeps it; v2 redraws on every reset.
+    fixed_goal: Option<[f64; 2]>,
 }
 
 /// An AntMaze environment instance.
-pub struct AntMaze {
-    variant: AntMazeVariant,
-    spec: EnvSpec,
-    maze: Maze,
-    data: Data,
-    rng: Rng,
-    goal: [f64; 2],
-    /// Ultra (v0) draws its target once per environment and keeps it; v2 redraws on every reset.
-    fixed_goal: Option<[f64; 2]>,
-    /// The state right after `mj_resetData`, restored on every reset.
-    initial: SimState,
-    steps: usize,
-    started: bool,
-    ctrl: [f64; 8],
+pub type AntMaze = MazeTask<AntRobot>;
+
+impl MazeRobot for AntRobot {
+    const RESET_STREAM: &'static str = "antmaze-reset";
+
+    fn start(&mut self, data: &mut Data, maze: &Maze, rng: &mut Rng) -> Option<[f64; 2]> {
+        // D4RL AntEnv.reset_model: qpos0 + U(−0.1, 0.1) on all 15 coordinates (the quaternion is
+        // not renormalised, as in the source) and 0.1·N(0, 1) on all 14 velocities.
+        for q in data.qpos_mut() {
+            *q += rng.random_range(-0.1..0.1);
+        }
+        for v in data.qvel_mut() {
+            *v = 0.1 * rng.sample::<f64, _>(StandardNormal);
+        }
+        Some(
+            self.fixed_goal
+                .unwrap_or_else(|| self.variant.sample_eval_target(maze, rng)),
+        )
+    }
+
+    fn advance(&self, data: &mut Data, action: &[f64]) -> Result<(), SimError> {
+        for (c, a) in data.ctrl_mut().iter_mut().zip(action) {
+            *c = CTRL_SCALE * a;
+        }
+        for _ in 0..FRAME_SKIP {
+            data.step()?;
+        }
+        Ok(())
+    }
+
+    fn marker(&self, goal: [f64; 2]) -> [f64; 3] {
+        [goal[0], goal[1], 0.5]
+    }
 }
 
-impl AntMaze {
+impl MazeTask<AntRobot> {
     /// Compiles the variant's model.
     pub fn compile(variant: AntMazeVariant) -> Result<Model, EnvError> {
         Ok(Model::from_xml_str(variant.name(), &mjcf(variant))?)
@@ -199,44 +264,24 @@ impl AntMaze {
         let maze = variant.maze();
         // D4RL ultra draws its target once in the constructor from numpy's global RNG; we draw it
         // from a fixed stream so every process (and every parallel worker) sees the same target.
-        let fixed_goal = variant.is_ultra().then(|| variant.sample_eval_target(&maze, &mut rng::stream(0, "antmaze-ultra-target", 0)));
-        let goal = fixed_goal.unwrap_or_else(|| {
-            let cell = maze.grid.goal_cells()[0];
-            maze.cell_center(cell)
+        let fixed_goal = variant.is_ultra().then(|| {
+            variant.sample_eval_target(&maze, &mut rng::stream(0, "antmaze-ultra-target", 0))
         });
-        let mut env = AntMaze {
-            variant,
-            spec: variant.spec(),
+        let goal = fixed_goal.unwrap_or_else(|| maze.cell_center(maze.grid.goal_cells()[0]));
+        MazeTask::with_robot(
+            AntRobot {
+                variant,
+                fixed_goal,
+            },
+            variant.spec(),
             maze,
-            initial: SimState::default(),
-            data: Data::new(model)?,
-            rng: rng::stream(0, "antmaze-reset", 0),
             goal,
-            fixed_goal,
-            steps: 0,
-            started: false,
-            ctrl: [0.0; 8],
-        };
-        env.initial = env.data.state();
-        env.place_marker();
-        Ok(env)
+            model,
+        )
     }
 
     pub fn variant(&self) -> AntMazeVariant {
-        self.variant
-    }
-
-    fn place_marker(&mut self) {
-        let pos = [self.goal[0], self.goal[1], 0.5];
-        self.data.mocap_pos_mut().copy_from_slice(&pos);
-    }
-
-    /// The nominal rest pose as an observation: qpos0 (torso at (0, 0, 0.75), identity
-    /// orientation, joints at 0) and zero velocity.
-    pub fn rest_observation(&self) -> Vec<f32> {
-        let mut obs: Vec<f32> = self.data.model().qpos0().iter().map(|&q| q as f32).collect();
-        obs.resize(29, 0.0);
-        obs
+        self.robot.variant
     }
 
     /// Starts an episode with the torso moved to `xy` (D4RL's multi-start collection reset).
@@ -245,117 +290,5 @@ impl AntMaze {
         self.data.qpos_mut()[..2].copy_from_slice(&xy);
         self.data.forward();
         self.observation()
-    }
-}
-
-impl Env for AntMaze {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
-    }
-
-    fn reset(&mut self, seed: u64) -> Vec<f32> {
-        self.rng = rng::stream(seed, "antmaze-reset", 0);
-        self.data.write_state(&self.initial).expect("invariant: the initial state fits its model");
-        // D4RL AntEnv.reset_model: qpos0 + U(−0.1, 0.1) on all 15 coordinates (the quaternion is
-        // not renormalised, as in the source) and 0.1·N(0, 1) on all 14 velocities.
-        let rng = &mut self.rng;
-        for q in self.data.qpos_mut() {
-            *q += rng.random_range(-0.1..0.1);
-        }
-        for v in self.data.qvel_mut() {
-            *v = 0.1 * rng.sample::<f64, _>(StandardNormal);
-        }
-        self.goal = match self.fixed_goal {
-            Some(g) => g,
-            None => self.variant.sample_eval_target(&self.maze, &mut self.rng),
-        };
-        self.place_marker();
-        self.data.forward();
-        self.steps = 0;
-        self.started = true;
-        self.observation()
-    }
-
-    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
-        if !self.started {
-            return Err(EnvError::NotReset { env: self.spec.name.clone() });
-        }
-        clip_action(&self.spec, action, &mut self.ctrl)?;
-        for (c, a) in self.data.ctrl_mut().iter_mut().zip(self.ctrl) {
-            *c = CTRL_SCALE * a;
-        }
-        for _ in 0..FRAME_SKIP {
-            self.data.step()?;
-        }
-        self.steps += 1;
-        let distance = xy_distance(self.position_xy(), self.goal);
-        let success = distance <= SUCCESS_RADIUS;
-        Ok(Step { obs: self.observation(), reward: success as u8 as f32, success, distance, subtasks: None, terminated: success, truncated: self.steps >= self.spec.max_episode_steps })
-    }
-
-    fn observation(&self) -> Vec<f32> {
-        let mut obs = Vec::with_capacity(29);
-        obs.extend(self.data.qpos().iter().map(|&q| q as f32));
-        obs.extend(self.data.qvel().iter().map(|&v| v as f32));
-        obs
-    }
-
-    fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
-        let mut g = reference.map_or_else(|| self.rest_observation(), |r| r.to_vec());
-        g.resize(29, 0.0);
-        g[0] = self.goal[0] as f32;
-        g[1] = self.goal[1] as f32;
-        g
-    }
-
-    fn elapsed_steps(&self) -> usize {
-        self.steps
-    }
-
-    fn sim_state(&self) -> SimState {
-        self.data.state()
-    }
-
-    fn set_sim_state(&mut self, state: &SimState) -> Result<(), EnvError> {
-        self.data.set_state(state)?;
-        self.started = true;
-        Ok(())
-    }
-
-    fn goal_distance(&self) -> f64 {
-        xy_distance(self.position_xy(), self.goal)
-    }
-
-    fn as_maze(&self) -> Option<&dyn MazeEnv> {
-        Some(self)
-    }
-
-    fn as_maze_mut(&mut self) -> Option<&mut dyn MazeEnv> {
-        Some(self)
-    }
-}
-
-impl MazeEnv for AntMaze {
-    fn goal_xy(&self) -> [f64; 2] {
-        self.goal
-    }
-
-    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError> {
-        let open = self.maze.cell_at(goal).is_some_and(|(r, c)| self.maze.grid.get(r as i64, c as i64).is_open());
-        if !open || !goal.iter().all(|g| g.is_finite()) {
-            return Err(EnvError::BadGoal { env: self.spec.name.clone(), goal });
-        }
-        self.goal = goal;
-        self.place_marker();
-        Ok(())
-    }
-
-    fn position_xy(&self) -> [f64; 2] {
-        let q = self.data.qpos();
-        [q[0], q[1]]
-    }
-
-    fn maze(&self) -> &Maze {
-        &self.maze
     }
 }

@@ -12,7 +12,7 @@ use rand::Rng as _;
 
 use super::{EnvError, EnvSpec};
 use crate::rng;
-use crate::sim::{Data, Model, ObjectKind, SimError, SimState};
+use crate::sim::{Camera, Data, Model, ObjectKind, SimError, SimState};
 
 /// Our kitchen MJCF.
 pub const KITCHEN_XML: &str = include_str!("../../assets/kitchen.xml");
@@ -102,7 +102,15 @@ pub enum Element {
 }
 
 impl Element {
-    pub const ALL: [Element; 7] = [Element::BottomBurner, Element::TopBurner, Element::LightSwitch, Element::SlideCabinet, Element::HingeCabinet, Element::Microwave, Element::Kettle];
+    pub const ALL: [Element; 7] = [
+        Element::BottomBurner,
+        Element::TopBurner,
+        Element::LightSwitch,
+        Element::SlideCabinet,
+        Element::HingeCabinet,
+        Element::Microwave,
+        Element::Kettle,
+    ];
 
     /// D4RL's name (`OBS_ELEMENT_INDICES` keys).
     pub fn name(self) -> &'static str {
@@ -164,7 +172,12 @@ impl Element {
 
     /// L2 distance of the element's part of a 30-dim qpos vector from its goal.
     pub fn distance(self, qpos: &[f64]) -> f64 {
-        self.indices().iter().zip(self.goal()).map(|(&i, g)| (qpos[i] - g).powi(2)).sum::<f64>().sqrt()
+        self.indices()
+            .iter()
+            .zip(self.goal())
+            .map(|(&i, g)| (qpos[i] - g).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 
     pub fn is_complete(self, qpos: &[f64]) -> bool {
@@ -176,7 +189,15 @@ impl Element {
 pub fn compile() -> Result<Arc<Model>, SimError> {
     let model = Model::from_xml_str("kitchen.xml", KITCHEN_XML)?;
     if model.nq() != NQ || model.nv() != NV || model.nu() != ROBOT_DOF {
-        return Err(SimError::Load { source_name: "kitchen.xml".into(), message: format!("nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}", model.nq(), model.nv(), model.nu()) });
+        return Err(SimError::Load {
+            source_name: "kitchen.xml".into(),
+            message: format!(
+                "nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}",
+                model.nq(),
+                model.nv(),
+                model.nu()
+            ),
+        });
     }
     Ok(Arc::new(model))
 }
@@ -187,15 +208,35 @@ pub fn site(data: &Data, name: &str) -> Result<[f64; 3], SimError> {
 }
 
 /// Position-actuator gains, in actuator order (arm joints 1-7, fingers).
-pub const KP: [f64; ROBOT_DOF] = [870.0, 870.0, 870.0, 870.0, 120.0, 120.0, 120.0, 500.0, 500.0];
+pub const KP: [f64; ROBOT_DOF] = [
+    870.0, 870.0, 870.0, 870.0, 120.0, 120.0, 120.0, 500.0, 500.0,
+];
 /// Arm joint ranges (the Panda's, as in chain0.xml).
-pub const ARM_RANGE: [(f64, f64); 7] = [(-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.4), (-2.8973, 2.8973), (-1.6573, 2.1127), (-2.8973, 2.8973)];
+pub const ARM_RANGE: [(f64, f64); 7] = [
+    (-2.8973, 2.8973),
+    (-1.7628, 1.7628),
+    (-2.8973, 2.8973),
+    (-3.0718, -0.4),
+    (-2.8973, 2.8973),
+    (-1.6573, 2.1127),
+    (-2.8973, 2.8973),
+];
 /// Velocity command scale: joint velocity = 2·a (`act_mid + a·act_amp`).
 pub const VELOCITY_SCALE: f64 = 2.0;
 /// Seconds per env step (40 × 0.002).
 pub const CONTROL_DT: f64 = 0.08;
 /// Position targets are clipped to these (D4RL `pos_bound`; note q5's is [0, 3.8]).
-pub const POS_BOUND: [(f64, f64); ROBOT_DOF] = [(-2.9, 2.9), (-1.8, 1.8), (-2.9, 2.9), (-3.1, 0.0), (-2.9, 2.9), (0.0, 3.8), (-2.9, 2.9), (0.0, 0.04), (0.0, 0.04)];
+pub const POS_BOUND: [(f64, f64); ROBOT_DOF] = [
+    (-2.9, 2.9),
+    (-1.8, 1.8),
+    (-2.9, 2.9),
+    (-3.1, 0.0),
+    (-2.9, 2.9),
+    (0.0, 3.8),
+    (-2.9, 2.9),
+    (0.0, 0.04),
+    (0.0, 0.04),
+];
 /// Half-widths of the uniform observation noise on each qpos entry (robot ±0.01, objects from
 /// `franka_config.xml` × 0.1).
 pub const OBS_NOISE: [f64; NQ] = [
@@ -220,10 +261,27 @@ pub enum KitchenVariant {
 
 /// Side of the pixel Kitchen's square images.
 pub const VISUAL_SIDE: usize = 64;
+/// The pixel benchmark's observation camera (HILP/TempDATA `dataset_render.py`).
+pub const PIXEL_CAMERA: Camera = Camera::Free {
+    lookat: [-0.3, 0.5, 2.0],
+    distance: 1.86,
+    azimuth: 90.0,
+    elevation: -60.0,
+};
 
 /// The robot half of the state the pixel benchmark's goal image is rendered from: HILP's fixed
 /// example dataset state (HILP `src/d4rl_utils.py`). Its object half is replaced by the task goal.
-pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] = [-2.340_378, -1.305_392_4, 1.102_118, -1.861_301_9, 0.150_870_37, 1.768_780_9, 1.252_577_9, 0.029_698_312, 0.030_899_283];
+pub const VISUAL_GOAL_ROBOT: [f64; ROBOT_DOF] = [
+    -2.340_378,
+    -1.305_392_4,
+    1.102_118,
+    -1.861_301_9,
+    0.150_870_37,
+    1.768_780_9,
+    1.252_577_9,
+    0.029_698_312,
+    0.030_899_283,
+];
 
 impl KitchenVariant {
     pub const ALL: [KitchenVariant; 2] = [KitchenVariant::Partial, KitchenVariant::Mixed];
@@ -246,7 +304,11 @@ impl KitchenVariant {
     /// The pixel benchmark: the same task, episode and dataset layout, observed as 64×64×3
     /// renders (HILP `dataset_render.py`).
     pub fn visual_spec(self) -> EnvSpec {
-        EnvSpec { name: self.visual_name().into(), pixels: Some(VISUAL_SIDE), ..self.spec() }
+        EnvSpec {
+            name: self.visual_name().into(),
+            pixels: Some(VISUAL_SIDE),
+            ..self.spec()
+        }
     }
 
     /// `kitchen-partial`, `kitchen-mixed`, or their D4RL ids (`kitchen-mixed-v0`).
@@ -259,8 +321,18 @@ impl KitchenVariant {
     /// The four task elements, in D4RL's `TASK_ELEMENTS` order.
     pub fn tasks(self) -> [Element; 4] {
         match self {
-            KitchenVariant::Partial => [Element::Microwave, Element::Kettle, Element::LightSwitch, Element::SlideCabinet],
-            KitchenVariant::Mixed => [Element::Microwave, Element::Kettle, Element::BottomBurner, Element::LightSwitch],
+            KitchenVariant::Partial => [
+                Element::Microwave,
+                Element::Kettle,
+                Element::LightSwitch,
+                Element::SlideCabinet,
+            ],
+            KitchenVariant::Mixed => [
+                Element::Microwave,
+                Element::Kettle,
+                Element::BottomBurner,
+                Element::LightSwitch,
+            ],
         }
     }
 
@@ -285,7 +357,11 @@ impl KitchenVariant {
 
     /// L2 distance of a 30-dim qpos from the task goal over the four task elements' coordinates.
     pub fn task_distance(self, qpos: &[f64]) -> f64 {
-        self.tasks().iter().map(|e| e.distance(qpos).powi(2)).sum::<f64>().sqrt()
+        self.tasks()
+            .iter()
+            .map(|e| e.distance(qpos).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// The 30-dim goal vector: zero except at the task elements' indices.
@@ -329,7 +405,15 @@ pub struct Kitchen {
 
 impl Kitchen {
     pub fn new(model: Arc<Model>, variant: KitchenVariant) -> Result<Kitchen, SimError> {
-        Ok(Kitchen { variant, data: Data::new(model)?, rng: rng::stream(0, "kitchen-noise", 0), observed: INIT_QPOS, pending: vec![], steps: 0, started: false })
+        Ok(Kitchen {
+            variant,
+            data: Data::new(model)?,
+            rng: rng::stream(0, "kitchen-noise", 0),
+            observed: INIT_QPOS,
+            pending: vec![],
+            steps: 0,
+            started: false,
+        })
     }
 
     pub fn variant(&self) -> KitchenVariant {
@@ -341,7 +425,9 @@ impl Kitchen {
         self.data.reset();
         self.data.qpos_mut().copy_from_slice(&INIT_QPOS);
         self.data.qvel_mut().fill(0.0);
-        self.data.ctrl_mut().copy_from_slice(&INIT_QPOS[..ROBOT_DOF]);
+        self.data
+            .ctrl_mut()
+            .copy_from_slice(&INIT_QPOS[..ROBOT_DOF]);
         self.data.forward();
         self.rng = rng::stream(seed, "kitchen-noise", 0);
         self.pending = self.variant.tasks().to_vec();
@@ -354,10 +440,16 @@ impl Kitchen {
     /// Applies a velocity command and simulates one env step (40 physics steps).
     pub fn step(&mut self, action: &[f32]) -> Result<KitchenStep, EnvError> {
         if !self.started {
-            return Err(EnvError::NotReset { env: self.variant.name().into() });
+            return Err(EnvError::NotReset {
+                env: self.variant.name().into(),
+            });
         }
         if action.len() != ROBOT_DOF {
-            return Err(EnvError::ActionShape { env: self.variant.name().into(), expected: ROBOT_DOF, got: action.len() });
+            return Err(EnvError::ActionShape {
+                env: self.variant.name().into(),
+                expected: ROBOT_DOF,
+                got: action.len(),
+            });
         }
         if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
             return Err(EnvError::NonFiniteAction { index, value });
@@ -373,7 +465,13 @@ impl Kitchen {
         let observed = self.observed;
         self.pending.retain(|e| !e.is_complete(&observed));
         let terminated = self.pending.is_empty();
-        Ok(KitchenStep { obs: self.observation(), reward: (before - self.pending.len()) as f32, completed: 4 - self.pending.len(), terminated, truncated: !terminated && self.steps >= EPISODE_STEPS })
+        Ok(KitchenStep {
+            obs: self.observation(),
+            reward: (before - self.pending.len()) as f32,
+            completed: 4 - self.pending.len(),
+            terminated,
+            truncated: !terminated && self.steps >= EPISODE_STEPS,
+        })
     }
 
     /// D4RL's `Robot_VelAct`: target = last observed robot qpos + 2·clip(a)·0.08, clipped to
@@ -395,7 +493,11 @@ impl Kitchen {
 
     /// The current 60-dim observation: noisy qpos (30) ++ the goal vector (30).
     pub fn observation(&self) -> Vec<f32> {
-        self.observed.iter().chain(self.variant.goal_vector().iter()).map(|&v| v as f32).collect()
+        self.observed
+            .iter()
+            .chain(self.variant.goal_vector().iter())
+            .map(|&v| v as f32)
+            .collect()
     }
 
     /// Puts the simulator in `state`; the next position target starts from its (noise-free)

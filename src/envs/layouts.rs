@@ -6,14 +6,16 @@ use super::maze::{Cell, Grid};
 /// maze2d `U_MAZE` (rows are D4RL's `w`, columns its `h`).
 pub const POINT_UMAZE: &str = "#####/#GOO#/###O#/#OOO#/#####";
 /// maze2d `MEDIUM_MAZE`.
-pub const POINT_MEDIUM: &str = "########/#OO##OO#/#OO#OOO#/##OOO###/#OO#OOO#/#O#OO#O#/#OOO#OG#/########";
+pub const POINT_MEDIUM: &str =
+    "########/#OO##OO#/#OO#OOO#/##OOO###/#OO#OOO#/#O#OO#O#/#OOO#OG#/########";
 /// maze2d `LARGE_MAZE`.
 pub const POINT_LARGE: &str = "############/#OOOO#OOOOO#/#O##O#O#O#O#/#OOOOOO#OOO#/#O####O###O#/#OO#O#OOOOO#/##O#O#O#O###/#OO#OOO#OGO#/############";
 
 /// AntMaze `U_MAZE` (= `U_MAZE_TEST`).
 pub const ANT_UMAZE: &str = "#####/#R..#/###.#/#G..#/#####";
 /// AntMaze `BIG_MAZE`, the data-generation map of antmaze-medium (three G cells).
-pub const ANT_MEDIUM: &str = "########/#R.##..#/#..#..G#/##...###/#..#...#/#G#..#.#/#...#G.#/########";
+pub const ANT_MEDIUM: &str =
+    "########/#R.##..#/#..#..G#/##...###/#..#...#/#G#..#.#/#...#G.#/########";
 /// AntMaze `HARDEST_MAZE`, the data-generation map of antmaze-large (seven G cells).
 pub const ANT_LARGE: &str = "############/#R...#G....#/#.##.#.#.#.#/#....G.#..G#/#.####.###.#/#.G#.#.....#/##.#.#.#.###/#..#G.G#.G.#/############";
 /// `ULTRA_MAZE`, the data-generation map of antmaze-ultra (21 G cells; the bottom border has gaps
@@ -71,15 +73,30 @@ mod tests {
         let (u, ut) = (grid(ANT_ULTRA), grid(ANT_ULTRA_TEST));
         for r in 0..11 {
             for c in 0..16 {
-                assert_eq!(u.get(r, c).is_open(), ut.get(r, c).is_open(), "cell ({r},{c})");
+                assert_eq!(
+                    u.get(r, c).is_open(),
+                    ut.get(r, c).is_open(),
+                    "cell ({r},{c})"
+                );
             }
         }
         // Every open cell of every maze is reachable from every other.
-        for text in [ANT_UMAZE, ANT_MEDIUM, ANT_LARGE, ANT_ULTRA_TEST, POINT_UMAZE, POINT_MEDIUM, POINT_LARGE] {
+        for text in [
+            ANT_UMAZE,
+            ANT_MEDIUM,
+            ANT_LARGE,
+            ANT_ULTRA_TEST,
+            POINT_UMAZE,
+            POINT_MEDIUM,
+            POINT_LARGE,
+        ] {
             let g = grid(text);
             let open = g.open_cells();
             let d = g.bfs_distances(open[0]);
-            assert!(open.iter().all(|&(r, c)| d[r * g.cols() + c].is_some()), "{text}");
+            assert!(
+                open.iter().all(|&(r, c)| d[r * g.cols() + c].is_some()),
+                "{text}"
+            );
         }
     }
 }

@@ -46,7 +46,9 @@ impl Grid {
                         '.' | 'O' | '0' => Ok(Cell::Free),
                         'R' | 'r' => Ok(Cell::Reset),
                         'G' | 'g' => Ok(Cell::Goal),
-                        other => Err(format!("unknown maze character {other:?} at row {row}, column {col}")),
+                        other => Err(format!(
+                            "unknown maze character {other:?} at row {row}, column {col}"
+                        )),
                     })
                     .collect()
             })
@@ -56,9 +58,16 @@ impl Grid {
             return Err("maze layout is empty".into());
         }
         if let Some((row, l)) = lines.iter().enumerate().find(|(_, l)| l.len() != cols) {
-            return Err(format!("maze row {row} has {} cells, row 0 has {cols}", l.len()));
+            return Err(format!(
+                "maze row {row} has {} cells, row 0 has {cols}",
+                l.len()
+            ));
         }
-        Ok(Grid { rows: lines.len(), cols, cells: lines.concat() })
+        Ok(Grid {
+            rows: lines.len(),
+            cols,
+            cells: lines.concat(),
+        })
     }
 
     pub fn rows(&self) -> usize {
@@ -79,7 +88,10 @@ impl Grid {
 
     /// Every `(row, col)` whose cell satisfies `pred`, in row-major order.
     pub fn cells_where(&self, pred: impl Fn(Cell) -> bool) -> Vec<(usize, usize)> {
-        (0..self.rows).flat_map(|r| (0..self.cols).map(move |c| (r, c))).filter(|&(r, c)| pred(self.cells[r * self.cols + c])).collect()
+        (0..self.rows)
+            .flat_map(|r| (0..self.cols).map(move |c| (r, c)))
+            .filter(|&(r, c)| pred(self.cells[r * self.cols + c]))
+            .collect()
     }
 
     /// All cells the robot can occupy.
@@ -101,7 +113,10 @@ impl Grid {
     /// D4RL's AntMaze planner expands its BFS in this order, which decides ties.
     pub fn neighbours(&self, (r, c): (usize, usize)) -> impl Iterator<Item = (usize, usize)> + '_ {
         let (r, c) = (r as i64, c as i64);
-        [(r, c - 1), (r, c + 1), (r - 1, c), (r + 1, c)].into_iter().filter(move |&(rr, cc)| self.get(rr, cc).is_open()).map(|(rr, cc)| (rr as usize, cc as usize))
+        [(r, c - 1), (r, c + 1), (r - 1, c), (r + 1, c)]
+            .into_iter()
+            .filter(move |&(rr, cc)| self.get(rr, cc).is_open())
+            .map(|(rr, cc)| (rr as usize, cc as usize))
     }
 
     /// Shortest-path step counts from `from` to every cell (`None` where unreachable or wall).
@@ -113,7 +128,8 @@ impl Grid {
         let mut queue = VecDeque::from([from]);
         dist[from.0 * self.cols + from.1] = Some(0);
         while let Some(cell) = queue.pop_front() {
-            let d = dist[cell.0 * self.cols + cell.1].expect("invariant: queued cells have a distance");
+            let d =
+                dist[cell.0 * self.cols + cell.1].expect("invariant: queued cells have a distance");
             for n in self.neighbours(cell) {
                 let slot = &mut dist[n.0 * self.cols + n.1];
                 if slot.is_none() {
@@ -162,7 +178,9 @@ impl Maze {
     pub fn cell_center(&self, (r, c): (usize, usize)) -> [f64; 2] {
         match self.frame {
             MazeFrame::Point => [r as f64 - 0.2, c as f64 - 0.2],
-            MazeFrame::Ant { scale, torso } => [c as f64 * scale - torso[0], r as f64 * scale - torso[1]],
+            MazeFrame::Ant { scale, torso } => {
+                [c as f64 * scale - torso[0], r as f64 * scale - torso[1]]
+            }
         }
     }
 
@@ -180,16 +198,25 @@ impl Maze {
         let a = self.cell_center((0, 0));
         let b = self.cell_center((self.grid.rows() - 1, self.grid.cols() - 1));
         let half = self.cell_size() / 2.0;
-        ([a[0].min(b[0]) - half, a[1].min(b[1]) - half], [a[0].max(b[0]) + half, a[1].max(b[1]) + half])
+        (
+            [a[0].min(b[0]) - half, a[1].min(b[1]) - half],
+            [a[0].max(b[0]) + half, a[1].max(b[1]) + half],
+        )
     }
 
     /// The cell whose square contains `xy` (nearest centre), if it lies inside the grid.
     pub fn cell_at(&self, xy: [f64; 2]) -> Option<(usize, usize)> {
         let (r, c) = match self.frame {
             MazeFrame::Point => ((xy[0] + 0.2).round(), (xy[1] + 0.2).round()),
-            MazeFrame::Ant { scale, torso } => (((xy[1] + torso[1]) / scale).round(), ((xy[0] + torso[0]) / scale).round()),
+            MazeFrame::Ant { scale, torso } => (
+                ((xy[1] + torso[1]) / scale).round(),
+                ((xy[0] + torso[0]) / scale).round(),
+            ),
         };
-        let inside = r >= 0.0 && c >= 0.0 && (r as usize) < self.grid.rows() && (c as usize) < self.grid.cols();
+        let inside = r >= 0.0
+            && c >= 0.0
+            && (r as usize) < self.grid.rows()
+            && (c as usize) < self.grid.cols();
         inside.then_some((r as usize, c as usize))
     }
 }
@@ -219,7 +246,13 @@ mod tests {
 
     #[test]
     fn ant_frame_round_trips_cells() {
-        let m = Maze { grid: Grid::parse(U).unwrap(), frame: MazeFrame::Ant { scale: 4.0, torso: [4.0, 4.0] } };
+        let m = Maze {
+            grid: Grid::parse(U).unwrap(),
+            frame: MazeFrame::Ant {
+                scale: 4.0,
+                torso: [4.0, 4.0],
+            },
+        };
         assert_eq!(m.cell_center((3, 1)), [0.0, 8.0]);
         for cell in m.grid.open_cells() {
             assert_eq!(m.cell_at(m.cell_center(cell)), Some(cell));

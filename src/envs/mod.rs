@@ -10,15 +10,19 @@ pub mod kitchen;
 mod kitchen_env;
 pub mod layouts;
 pub mod maze;
+mod maze_task;
+pub mod pixels;
 mod pointmaze;
 
 use std::sync::Arc;
 
-pub use antmaze::{AntMaze, AntMazeVariant};
+pub use antmaze::{AntMaze, AntMazeVariant, AntRobot};
 pub use kitchen::KitchenVariant;
 pub use kitchen_env::KitchenEnv;
 pub use maze::{Cell, Grid, Maze, MazeFrame};
-pub use pointmaze::{PointMaze, PointMazeVariant};
+pub use maze_task::{MazeRobot, MazeTask};
+pub use pixels::{PixelEnv, PixelView};
+pub use pointmaze::{PointMaze, PointMazeVariant, PointRobot};
 
 use crate::sim::{Model, SimError, SimState};
 
@@ -29,7 +33,8 @@ pub struct EnvSpec {
     pub name: String,
     /// The D4RL environment id it reproduces.
     pub d4rl_id: String,
-    /// Width of the observations the environment returns and the agents see.
+    /// Width of the state observations: what the environment's state rows hold (and, on state
+    /// benchmarks, what the agents see; [`EnvSpec::observation_len`]).
     pub obs_dim: usize,
     /// Width of the observations its D4RL files store: the kitchen files keep the 30-dim task goal
     /// in every row after the 30 the agents see (HIQL/TempDATA cut them to `[:30]`).
@@ -53,6 +58,13 @@ pub struct EnvSpec {
     /// Pixel benchmarks: the side of the square RGB images the agents see instead of the state
     /// (observations and goal), rendered with the benchmark's camera. `None`: state observations.
     pub pixels: Option<usize>,
+}
+
+impl EnvSpec {
+    /// Width of what the agents see: the state, or on a pixel benchmark its `side·side·3` image.
+    pub fn observation_len(&self) -> usize {
+        self.pixels.map_or(self.obs_dim, |side| side * side * 3)
+    }
 }
 
 /// What one env step returns.
@@ -82,13 +94,23 @@ pub enum EnvError {
     #[error("unknown environment {name:?}; known: {}", known.join(", "))]
     Unknown { name: String, known: Vec<String> },
     #[error("action has {got} dimensions, {env} takes {expected}")]
-    ActionShape { env: String, expected: usize, got: usize },
+    ActionShape {
+        env: String,
+        expected: usize,
+        got: usize,
+    },
     #[error("action[{index}] is {value}: NaN or infinite actions are not simulated")]
     NonFiniteAction { index: usize, value: f32 },
     #[error("{env}: step() called before reset()")]
     NotReset { env: String },
-    #[error("{env}: observation has {got} values, at least {expected} (qpos then qvel) are needed")]
-    ObsShape { env: String, expected: usize, got: usize },
+    #[error(
+        "{env}: observation has {got} values, at least {expected} (qpos then qvel) are needed"
+    )]
+    ObsShape {
+        env: String,
+        expected: usize,
+        got: usize,
+    },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
     #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
@@ -105,7 +127,9 @@ impl EnvError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;
         match self {
-            EnvError::Unknown { .. } | EnvError::BadGoal { .. } | EnvError::NotAMaze { .. } => K::Usage,
+            EnvError::Unknown { .. } | EnvError::BadGoal { .. } | EnvError::NotAMaze { .. } => {
+                K::Usage
+            }
             EnvError::Sim(e) => e.kind(),
             EnvError::Controller { .. } => K::BadInput,
             _ => K::Internal,
@@ -133,6 +157,12 @@ pub trait Env: Send {
     /// reference's robot pose with the task's object goals (kitchen).
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32>;
 
+    /// What the agents see of a goal given as a state observation (e.g. one task element's goal):
+    /// the observation itself, or on a pixel benchmark its render.
+    fn view_of(&self, state_obs: &[f32]) -> Result<Vec<f32>, EnvError> {
+        Ok(state_obs.to_vec())
+    }
+
     /// How far the current state is from the goal, in the units of [`Step::distance`].
     fn goal_distance(&self) -> f64;
 
@@ -152,10 +182,20 @@ pub trait Env: Send {
         let mut s = self.sim_state();
         let (nq, nv) = (s.qpos.len(), s.qvel.len());
         if obs.len() < nq + nv {
-            return Err(EnvError::ObsShape { env: self.spec().name.clone(), expected: nq + nv, got: obs.len() });
+            return Err(EnvError::ObsShape {
+                env: self.spec().name.clone(),
+                expected: nq + nv,
+                got: obs.len(),
+            });
         }
-        s.qpos.iter_mut().zip(&obs[..nq]).for_each(|(q, &o)| *q = o as f64);
-        s.qvel.iter_mut().zip(&obs[nq..nq + nv]).for_each(|(q, &o)| *q = o as f64);
+        s.qpos
+            .iter_mut()
+            .zip(&obs[..nq])
+            .for_each(|(q, &o)| *q = o as f64);
+        s.qvel
+            .iter_mut()
+            .zip(&obs[nq..nq + nv])
+            .for_each(|(q, &o)| *q = o as f64);
         Ok(s)
     }
 
@@ -197,7 +237,10 @@ pub enum EnvId {
 impl EnvId {
     /// All environments, in the order `tempdata envs` lists them.
     pub fn all() -> Vec<EnvId> {
-        let mut v: Vec<EnvId> = PointMazeVariant::ALL.iter().map(|&p| EnvId::Point(p)).collect();
+        let mut v: Vec<EnvId> = PointMazeVariant::ALL
+            .iter()
+            .map(|&p| EnvId::Point(p))
+            .collect();
         v.extend(AntMazeVariant::ALL.iter().map(|&a| EnvId::Ant(a)));
         v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::Kitchen(k)));
         v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::VisualKitchen(k)));
@@ -222,16 +265,34 @@ impl EnvId {
         // A D4RL id must be one D4RL (or HIQL's AntMaze-Ultra) registers: `maze2d-umaze-v9` is a
         // typo, not an alias.
         if canonical != lower && !is_d4rl_id(&lower) {
-            return Err(EnvError::Unknown { name: name.to_string(), known: EnvId::all().iter().map(|id| id.name().to_string()).collect() });
+            return Err(EnvError::Unknown {
+                name: name.to_string(),
+                known: EnvId::all()
+                    .iter()
+                    .map(|id| id.name().to_string())
+                    .collect(),
+            });
         }
-        EnvId::all().into_iter().find(|id| id.name() == canonical).ok_or_else(|| EnvError::Unknown { name: name.to_string(), known: EnvId::all().iter().map(|id| id.name().to_string()).collect() })
+        EnvId::all()
+            .into_iter()
+            .find(|id| id.name() == canonical)
+            .ok_or_else(|| EnvError::Unknown {
+                name: name.to_string(),
+                known: EnvId::all()
+                    .iter()
+                    .map(|id| id.name().to_string())
+                    .collect(),
+            })
     }
 }
 
 /// Strips D4RL dataset suffixes: `antmaze-large-play-v2` → `antmaze-large`,
 /// `maze2d-medium-v1` → `pointmaze-medium`.
 fn canonical_name(name: &str) -> String {
-    let name = name.strip_prefix("maze2d-").map(|rest| format!("pointmaze-{rest}")).unwrap_or(name.to_string());
+    let name = name
+        .strip_prefix("maze2d-")
+        .map(|rest| format!("pointmaze-{rest}"))
+        .unwrap_or(name.to_string());
     let mut parts: Vec<&str> = name.split('-').collect();
     parts.retain(|p| !matches!(*p, "play" | "diverse" | "sparse" | "dense") && !is_version(p));
     parts.join("-")
@@ -240,15 +301,31 @@ fn canonical_name(name: &str) -> String {
 /// The D4RL ids (and dataset file stems) of the benchmarks tempdata re-creates.
 fn is_d4rl_id(name: &str) -> bool {
     // HILP's pixel Kitchen takes the state ids with a `visual-` prefix.
-    let name = name.strip_prefix("visual-").filter(|rest| rest.starts_with("kitchen-")).unwrap_or(name);
+    let name = name
+        .strip_prefix("visual-")
+        .filter(|rest| rest.starts_with("kitchen-"))
+        .unwrap_or(name);
     // The version may be left out (`antmaze-umaze-diverse`); a given one must exist.
     let (stem, version) = match name.rsplit_once("-v") {
-        Some((stem, v)) if v.chars().all(|c| c.is_ascii_digit()) && !v.is_empty() => (stem, Some(v)),
+        Some((stem, v)) if v.chars().all(|c| c.is_ascii_digit()) && !v.is_empty() => {
+            (stem, Some(v))
+        }
         _ => (name, None),
     };
-    let maze2d = ["umaze", "medium", "large"].iter().any(|m| [format!("maze2d-{m}"), format!("maze2d-{m}-dense"), format!("maze2d-{m}-sparse")].contains(&stem.to_string()));
-    let antmaze =
-        stem == "antmaze-umaze" || stem == "antmaze-umaze-diverse" || ["medium", "large"].iter().any(|m| [format!("antmaze-{m}-play"), format!("antmaze-{m}-diverse")].contains(&stem.to_string()));
+    let maze2d = ["umaze", "medium", "large"].iter().any(|m| {
+        [
+            format!("maze2d-{m}"),
+            format!("maze2d-{m}-dense"),
+            format!("maze2d-{m}-sparse"),
+        ]
+        .contains(&stem.to_string())
+    });
+    let antmaze = stem == "antmaze-umaze"
+        || stem == "antmaze-umaze-diverse"
+        || ["medium", "large"].iter().any(|m| {
+            [format!("antmaze-{m}-play"), format!("antmaze-{m}-diverse")]
+                .contains(&stem.to_string())
+        });
     let ultra = stem == "antmaze-ultra-play" || stem == "antmaze-ultra-diverse";
     let kitchen = stem == "kitchen-partial" || stem == "kitchen-mixed";
     match version {
@@ -299,8 +376,22 @@ impl EnvFactory {
         &self.model
     }
 
-    /// A new, independent instance (needs `reset` before `step`).
+    /// A new, independent instance (needs `reset` before `step`) that observes what the agents
+    /// see: the state, or on a pixel benchmark renders ([`PixelEnv`]).
     pub fn make(&self) -> Result<Box<dyn Env>, EnvError> {
+        let env = self.make_state()?;
+        Ok(match (self.id, self.spec.pixels) {
+            (EnvId::VisualKitchen(_), Some(side)) => Box::new(PixelEnv::new(
+                env,
+                PixelView::new(self.model.clone(), kitchen::PIXEL_CAMERA, side),
+            )?),
+            _ => env,
+        })
+    }
+
+    /// A new instance observing the state even on a pixel benchmark (collection, replays, and the
+    /// state rows the images are rendered from).
+    pub fn make_state(&self) -> Result<Box<dyn Env>, EnvError> {
         Ok(match self.id {
             EnvId::Kitchen(v) => Box::new(KitchenEnv::new(v, self.model.clone())?),
             EnvId::VisualKitchen(v) => Box::new(KitchenEnv::visual(v, self.model.clone())?),
@@ -313,7 +404,11 @@ impl EnvFactory {
         Ok(match self.id {
             EnvId::Point(v) => Box::new(PointMaze::new(v, self.model.clone())?),
             EnvId::Ant(v) => Box::new(AntMaze::new(v, self.model.clone())?),
-            EnvId::Kitchen(_) | EnvId::VisualKitchen(_) => return Err(EnvError::NotAMaze { env: self.spec.name.clone() }),
+            EnvId::Kitchen(_) | EnvId::VisualKitchen(_) => {
+                return Err(EnvError::NotAMaze {
+                    env: self.spec.name.clone(),
+                })
+            }
         })
     }
 }
@@ -331,7 +426,11 @@ pub fn make_maze(name: &str) -> Result<Box<dyn MazeEnv>, EnvError> {
 /// Checks an action's length and finiteness and clips it into `[low, high]`.
 pub(crate) fn clip_action(spec: &EnvSpec, action: &[f32], out: &mut [f64]) -> Result<(), EnvError> {
     if action.len() != spec.act_dim {
-        return Err(EnvError::ActionShape { env: spec.name.clone(), expected: spec.act_dim, got: action.len() });
+        return Err(EnvError::ActionShape {
+            env: spec.name.clone(),
+            expected: spec.act_dim,
+            got: action.len(),
+        });
     }
     for (i, &a) in action.iter().enumerate() {
         if !a.is_finite() {
@@ -353,12 +452,30 @@ mod tests {
 
     #[test]
     fn d4rl_ids_resolve() {
-        assert_eq!(EnvId::parse("antmaze-medium-diverse-v2").unwrap().name(), "antmaze-medium");
-        assert_eq!(EnvId::parse("antmaze-ultra-play-v0").unwrap().name(), "antmaze-ultra");
-        assert_eq!(EnvId::parse("maze2d-large-v1").unwrap().name(), "pointmaze-large");
-        assert_eq!(EnvId::parse("PointMaze-UMaze").unwrap().name(), "pointmaze-umaze");
-        assert_eq!(EnvId::parse("kitchen-mixed-v0").unwrap().name(), "kitchen-mixed");
+        assert_eq!(
+            EnvId::parse("antmaze-medium-diverse-v2").unwrap().name(),
+            "antmaze-medium"
+        );
+        assert_eq!(
+            EnvId::parse("antmaze-ultra-play-v0").unwrap().name(),
+            "antmaze-ultra"
+        );
+        assert_eq!(
+            EnvId::parse("maze2d-large-v1").unwrap().name(),
+            "pointmaze-large"
+        );
+        assert_eq!(
+            EnvId::parse("PointMaze-UMaze").unwrap().name(),
+            "pointmaze-umaze"
+        );
+        assert_eq!(
+            EnvId::parse("kitchen-mixed-v0").unwrap().name(),
+            "kitchen-mixed"
+        );
         let err = EnvId::parse("antmaze-huge").unwrap_err().to_string();
-        assert!(err.contains("antmaze-huge") && err.contains("antmaze-umaze"), "{err}");
+        assert!(
+            err.contains("antmaze-huge") && err.contains("antmaze-umaze"),
+            "{err}"
+        );
     }
 }

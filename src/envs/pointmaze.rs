@@ -11,9 +11,10 @@ use rand_distr::StandardNormal;
 
 use super::layouts;
 use super::maze::{Cell, Maze, MazeFrame};
-use super::{clip_action, xy_distance, Env, EnvError, EnvSpec, MazeEnv, Step};
-use crate::rng::{self, Rng};
-use crate::sim::{Data, Model, SimState};
+use super::maze_task::{MazeRobot, MazeTask};
+use super::{EnvError, EnvSpec};
+use crate::rng::Rng;
+use crate::sim::{Data, Model, SimError};
 
 /// The three maze2d layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,7 +30,11 @@ const MAX_SPEED: f64 = 5.0;
 const SUCCESS_RADIUS: f64 = 0.5;
 
 impl PointMazeVariant {
-    pub const ALL: [PointMazeVariant; 3] = [PointMazeVariant::UMaze, PointMazeVariant::Medium, PointMazeVariant::Large];
+    pub const ALL: [PointMazeVariant; 3] = [
+        PointMazeVariant::UMaze,
+        PointMazeVariant::Medium,
+        PointMazeVariant::Large,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -49,7 +54,10 @@ impl PointMazeVariant {
 
     /// The maze with its coordinate frame.
     pub fn maze(self) -> Maze {
-        Maze { grid: layouts::grid(self.layout()), frame: MazeFrame::Point }
+        Maze {
+            grid: layouts::grid(self.layout()),
+            frame: MazeFrame::Point,
+        }
     }
 
     /// The D4RL time limit (`maze2d-*-v1`).
@@ -87,7 +95,12 @@ pub fn mjcf(variant: PointMazeVariant) -> String {
     let mut walls = String::new();
     for (w, h) in maze.grid.cells_where(|c| c == Cell::Wall) {
         // D4RL places the wall of cell (w, h) at (w + 1, h + 1) and the particle body at (1.2, 1.2).
-        let _ = writeln!(walls, r#"    <geom name="wall_{w}_{h}" type="box" pos="{} {} 0" size="0.5 0.5 0.2" material="wall"/>"#, w + 1, h + 1);
+        let _ = writeln!(
+            walls,
+            r#"    <geom name="wall_{w}_{h}" type="box" pos="{} {} 0" size="0.5 0.5 0.2" material="wall"/>"#,
+            w + 1,
+            h + 1
+        );
     }
     format!(
         r#"<mujoco model="{name}">
@@ -125,169 +138,93 @@ pub fn mjcf(variant: PointMazeVariant) -> String {
     )
 }
 
-/// A maze2d environment instance.
-pub struct PointMaze {
+/// The maze2d point mass: D4RL's `reset_model` start, its velocity clip and one Euler step per
+/// action.
+pub struct PointRobot {
     variant: PointMazeVariant,
-    spec: EnvSpec,
-    maze: Maze,
-    data: Data,
-    rng: Rng,
-    goal: [f64; 2],
-    /// The state right after `mj_resetData`, restored on every reset.
-    initial: SimState,
-    steps: usize,
-    started: bool,
-    ctrl: [f64; 2],
 }
 
-impl PointMaze {
+/// A maze2d environment instance.
+pub type PointMaze = MazeTask<PointRobot>;
+
+impl MazeRobot for PointRobot {
+    const RESET_STREAM: &'static str = "pointmaze-reset";
+
+    fn start(&mut self, data: &mut Data, maze: &Maze, rng: &mut Rng) -> Option<[f64; 2]> {
+        // D4RL reset_model: a uniform EMPTY/GOAL cell, ±0.1 position noise, 0.1·N(0,1) velocity.
+        let cells = open_locations(maze);
+        let cell = cells[rng.random_range(0..cells.len())];
+        let xy = [
+            cell[0] + rng.random_range(-0.1..0.1),
+            cell[1] + rng.random_range(-0.1..0.1),
+        ];
+        let vel = [
+            0.1 * rng.sample::<f64, _>(StandardNormal),
+            0.1 * rng.sample::<f64, _>(StandardNormal),
+        ];
+        data.qpos_mut().copy_from_slice(&xy);
+        data.qvel_mut().copy_from_slice(&vel);
+        None
+    }
+
+    fn advance(&self, data: &mut Data, action: &[f64]) -> Result<(), SimError> {
+        for v in data.qvel_mut() {
+            *v = v.clamp(-MAX_SPEED, MAX_SPEED);
+        }
+        data.ctrl_mut().copy_from_slice(action);
+        data.step()
+    }
+
+    fn marker(&self, goal: [f64; 2]) -> [f64; 3] {
+        // World position = qpos + the particle body's (1.2, 1.2) offset.
+        [goal[0] + 1.2, goal[1] + 1.2, 0.0]
+    }
+}
+
+/// Every cell D4RL may reset to or pick as a random target (EMPTY ∪ GOAL), in qpos coordinates.
+fn open_locations(maze: &Maze) -> Vec<[f64; 2]> {
+    maze.grid
+        .open_cells()
+        .into_iter()
+        .map(|(w, h)| [w as f64, h as f64])
+        .collect()
+}
+
+impl MazeTask<PointRobot> {
     /// Compiles the variant's model.
     pub fn compile(variant: PointMazeVariant) -> Result<Model, EnvError> {
         Ok(Model::from_xml_str(variant.name(), &mjcf(variant))?)
     }
 
-    /// An instance on a model from [`PointMaze::compile`].
+    /// An instance on a model from [`PointMaze::compile`], the goal at the layout's G cell.
     pub fn new(variant: PointMazeVariant, model: Arc<Model>) -> Result<PointMaze, EnvError> {
         let maze = variant.maze();
         let goal_cell = maze.grid.goal_cells()[0];
-        let mut env = PointMaze {
-            variant,
-            spec: variant.spec(),
-            goal: [goal_cell.0 as f64, goal_cell.1 as f64],
+        MazeTask::with_robot(
+            PointRobot { variant },
+            variant.spec(),
             maze,
-            initial: SimState::default(),
-            data: Data::new(model)?,
-            rng: rng::stream(0, "pointmaze-reset", 0),
-            steps: 0,
-            started: false,
-            ctrl: [0.0; 2],
-        };
-        env.initial = env.data.state();
-        env.place_marker();
-        Ok(env)
+            [goal_cell.0 as f64, goal_cell.1 as f64],
+            model,
+        )
     }
 
     pub fn variant(&self) -> PointMazeVariant {
-        self.variant
+        self.robot.variant
     }
 
     /// Every cell D4RL may reset to or pick as a random target (EMPTY ∪ GOAL), in qpos coordinates.
     pub fn reset_locations(&self) -> Vec<[f64; 2]> {
-        self.maze.grid.open_cells().into_iter().map(|(w, h)| [w as f64, h as f64]).collect()
+        open_locations(&self.maze)
     }
 
     /// Puts the particle at `xy` with velocity `vel` and starts a new episode there (the goal is
     /// kept). Used by the collector, which never resets between targets.
     pub fn reset_to(&mut self, xy: [f64; 2], vel: [f64; 2]) {
-        self.data.write_state(&self.initial).expect("invariant: the initial state fits its model");
-        self.data.qpos_mut().copy_from_slice(&xy);
-        self.data.qvel_mut().copy_from_slice(&vel);
-        self.place_marker();
-        self.data.forward();
-        self.steps = 0;
-        self.started = true;
-    }
-
-    fn place_marker(&mut self) {
-        // World position = qpos + the particle body's (1.2, 1.2) offset.
-        let pos = [self.goal[0] + 1.2, self.goal[1] + 1.2, 0.0];
-        self.data.mocap_pos_mut().copy_from_slice(&pos);
-    }
-}
-
-impl Env for PointMaze {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
-    }
-
-    fn reset(&mut self, seed: u64) -> Vec<f32> {
-        self.rng = rng::stream(seed, "pointmaze-reset", 0);
-        // D4RL reset_model: a uniform EMPTY/GOAL cell, ±0.1 position noise, 0.1·N(0,1) velocity.
-        let cells = self.reset_locations();
-        let cell = cells[self.rng.random_range(0..cells.len())];
-        let xy = [cell[0] + self.rng.random_range(-0.1..0.1), cell[1] + self.rng.random_range(-0.1..0.1)];
-        let vel = [0.1 * self.rng.sample::<f64, _>(StandardNormal), 0.1 * self.rng.sample::<f64, _>(StandardNormal)];
-        self.reset_to(xy, vel);
-        self.observation()
-    }
-
-    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
-        if !self.started {
-            return Err(EnvError::NotReset { env: self.spec.name.clone() });
-        }
-        clip_action(&self.spec, action, &mut self.ctrl)?;
-        for v in self.data.qvel_mut() {
-            *v = v.clamp(-MAX_SPEED, MAX_SPEED);
-        }
-        self.data.ctrl_mut().copy_from_slice(&self.ctrl);
-        self.data.step()?;
-        self.steps += 1;
-        let distance = xy_distance(self.position_xy(), self.goal);
-        let success = distance <= SUCCESS_RADIUS;
-        Ok(Step { obs: self.observation(), reward: success as u8 as f32, success, distance, subtasks: None, terminated: false, truncated: self.steps >= self.spec.max_episode_steps })
-    }
-
-    fn observation(&self) -> Vec<f32> {
-        let (q, v) = (self.data.qpos(), self.data.qvel());
-        vec![q[0] as f32, q[1] as f32, v[0] as f32, v[1] as f32]
-    }
-
-    fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
-        let mut g = reference.map_or(vec![0.0; 4], |r| r.to_vec());
-        g.resize(4, 0.0);
-        g[0] = self.goal[0] as f32;
-        g[1] = self.goal[1] as f32;
-        g
-    }
-
-    fn elapsed_steps(&self) -> usize {
-        self.steps
-    }
-
-    fn sim_state(&self) -> SimState {
-        self.data.state()
-    }
-
-    fn set_sim_state(&mut self, state: &SimState) -> Result<(), EnvError> {
-        self.data.set_state(state)?;
-        self.started = true;
-        Ok(())
-    }
-
-    fn goal_distance(&self) -> f64 {
-        xy_distance(self.position_xy(), self.goal)
-    }
-
-    fn as_maze(&self) -> Option<&dyn MazeEnv> {
-        Some(self)
-    }
-
-    fn as_maze_mut(&mut self) -> Option<&mut dyn MazeEnv> {
-        Some(self)
-    }
-}
-
-impl MazeEnv for PointMaze {
-    fn goal_xy(&self) -> [f64; 2] {
-        self.goal
-    }
-
-    fn set_goal_xy(&mut self, goal: [f64; 2]) -> Result<(), EnvError> {
-        let open = self.maze.cell_at(goal).is_some_and(|(r, c)| self.maze.grid.get(r as i64, c as i64).is_open());
-        if !open || !goal.iter().all(|g| g.is_finite()) {
-            return Err(EnvError::BadGoal { env: self.spec.name.clone(), goal });
-        }
-        self.goal = goal;
-        self.place_marker();
-        Ok(())
-    }
-
-    fn position_xy(&self) -> [f64; 2] {
-        let q = self.data.qpos();
-        [q[0], q[1]]
-    }
-
-    fn maze(&self) -> &Maze {
-        &self.maze
+        self.begin_episode(|data, _, _, _| {
+            data.qpos_mut().copy_from_slice(&xy);
+            data.qvel_mut().copy_from_slice(&vel);
+            None
+        });
     }
 }

@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::Matrix;
 use crate::envs::{Env, EnvError, EnvFactory};
-use crate::render::pixels::PixelView;
 use crate::rng;
 use crate::sim::SimState;
 
@@ -44,7 +43,13 @@ pub struct EvalSummary {
 impl EvalSummary {
     /// One line for people: success rate, final distance and (kitchen) subtasks completed.
     pub fn headline(&self) -> String {
-        let mut s = format!("success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}", 100.0 * self.success_rate, 100.0 * self.stderr, self.episodes, self.mean_final_distance);
+        let mut s = format!(
+            "success rate {:.1}% ± {:.1} over {} episodes, mean final distance {:.2}",
+            100.0 * self.success_rate,
+            100.0 * self.stderr,
+            self.episodes,
+            self.mean_final_distance
+        );
         if let Some(m) = self.mean_subtasks {
             s += &format!(", mean subtasks completed {m:.2} of 4");
         }
@@ -88,9 +93,15 @@ pub struct Recording {
 }
 
 /// Runs `episodes` episodes with `policy`. `reference` is the observation whose non-position
-/// dimensions fill the goal observation (HIQL: the dataset's first observation). On a pixel
-/// benchmark (`spec.pixels`) the policy sees renders of the state and of the goal instead.
-pub fn evaluate(factory: &EnvFactory, policy: &mut Policy<'_>, reference: Option<&[f32]>, episodes: usize, seed: u64) -> Result<EvalSummary, EvalError> {
+/// dimensions fill the goal observation (HIQL: the dataset's first observation). The policy sees
+/// what the environment observes: on a pixel benchmark, renders of the state and of the goal.
+pub fn evaluate(
+    factory: &EnvFactory,
+    policy: &mut Policy<'_>,
+    reference: Option<&[f32]>,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalSummary, EvalError> {
     Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0, None)?.0)
 }
 
@@ -118,28 +129,39 @@ pub fn evaluate_recorded(
         live: bool,
         recording: Option<Recording>,
     }
-    let view = PixelView::of(factory)?;
     let mut eps: Vec<Episode> = (0..episodes)
         .map(|i| -> Result<Episode, EnvError> {
             let mut env = factory.make()?;
             let mut obs = env.reset(episode_seed(seed, i));
             if let Some(g) = goal {
                 let name = env.spec().name.clone();
-                env.as_maze_mut().ok_or(EnvError::NotAMaze { env: name })?.set_goal_xy(g)?;
+                env.as_maze_mut()
+                    .ok_or(EnvError::NotAMaze { env: name })?
+                    .set_goal_xy(g)?;
+                // A render shows the goal marker where it now is.
+                obs = env.observation();
             }
-            let goal = match &view {
-                Some(v) => {
-                    obs = v.observe(env.as_ref())?;
-                    v.goal(env.as_ref(), reference)?
-                }
-                None => env.goal_observation(reference),
-            };
+            let goal = env.goal_observation(reference);
             let distance = env.goal_distance();
-            let recording = (i < record).then(|| Recording { episode: i, states: vec![env.sim_state()], success: vec![false] });
-            Ok(Episode { env, obs, goal, success: false, distance, subtasks: None, length: 0, live: true, recording })
+            let recording = (i < record).then(|| Recording {
+                episode: i,
+                states: vec![env.sim_state()],
+                success: vec![false],
+            });
+            Ok(Episode {
+                env,
+                obs,
+                goal,
+                success: false,
+                distance,
+                subtasks: None,
+                length: 0,
+                live: true,
+                recording,
+            })
         })
         .collect::<Result<_, _>>()?;
-    let obs_dim = view.as_ref().map_or(factory.spec().obs_dim, |v| v.len());
+    let obs_dim = factory.spec().observation_len();
     loop {
         let live: Vec<usize> = (0..eps.len()).filter(|&i| eps[i].live).collect();
         if live.is_empty() {
@@ -153,7 +175,11 @@ pub fn evaluate_recorded(
         }
         let actions = policy(&obs, &goals).map_err(EvalError::Policy)?;
         if actions.rows != live.len() {
-            return Err(EvalError::Policy(format!("policy returned {} actions for {} observations", actions.rows, live.len())));
+            return Err(EvalError::Policy(format!(
+                "policy returned {} actions for {} observations",
+                actions.rows,
+                live.len()
+            )));
         }
         let mut live_eps: Vec<(&mut Episode, &[f32])> = Vec::with_capacity(live.len());
         let mut k = 0;
@@ -164,23 +190,22 @@ pub fn evaluate_recorded(
                 k += 1;
             }
         }
-        live_eps.par_iter_mut().try_for_each(|(e, a)| -> Result<(), EnvError> {
-            let s = e.env.step(a)?;
-            e.success |= s.success;
-            e.distance = s.distance;
-            e.subtasks = s.subtasks;
-            e.length += 1;
-            e.obs = match &view {
-                Some(v) => v.observe(e.env.as_ref())?,
-                None => s.obs,
-            };
-            e.live = !(s.terminated || s.truncated);
-            if let Some(r) = &mut e.recording {
-                r.states.push(e.env.sim_state());
-                r.success.push(s.success);
-            }
-            Ok(())
-        })?;
+        live_eps
+            .par_iter_mut()
+            .try_for_each(|(e, a)| -> Result<(), EnvError> {
+                let s = e.env.step(a)?;
+                e.success |= s.success;
+                e.distance = s.distance;
+                e.subtasks = s.subtasks;
+                e.length += 1;
+                e.obs = s.obs;
+                e.live = !(s.terminated || s.truncated);
+                if let Some(r) = &mut e.recording {
+                    r.states.push(e.env.sim_state());
+                    r.success.push(s.success);
+                }
+                Ok(())
+            })?;
     }
     let n = episodes.max(1) as f64;
     let recordings = eps.iter_mut().filter_map(|e| e.recording.take()).collect();
@@ -197,7 +222,9 @@ pub fn evaluate_recorded(
         mean_length: eps.iter().map(|e| e.length as f64).sum::<f64>() / n,
         successes,
         final_distances: eps.iter().map(|e| e.distance).collect(),
-        mean_subtasks: subtasks.as_ref().map(|s| s.iter().sum::<usize>() as f64 / n),
+        mean_subtasks: subtasks
+            .as_ref()
+            .map(|s| s.iter().sum::<usize>() as f64 / n),
         subtasks,
         goal,
     };
@@ -205,11 +232,20 @@ pub fn evaluate_recorded(
 }
 
 /// A policy of uniformly random actions in the environment's bounds (a floor for comparisons).
-pub fn random_policy(factory: &EnvFactory, seed: u64) -> impl FnMut(&Matrix, &Matrix) -> Result<Matrix, String> {
+pub fn random_policy(
+    factory: &EnvFactory,
+    seed: u64,
+) -> impl FnMut(&Matrix, &Matrix) -> Result<Matrix, String> {
     let spec = factory.spec().clone();
     let mut r = rng::stream(seed, "random-policy", 0);
     move |obs: &Matrix, _goals: &Matrix| {
-        let data = (0..obs.rows * spec.act_dim).map(|k| r.random_range(spec.action_low[k % spec.act_dim]..=spec.action_high[k % spec.act_dim])).collect();
+        let data = (0..obs.rows * spec.act_dim)
+            .map(|k| {
+                r.random_range(
+                    spec.action_low[k % spec.act_dim]..=spec.action_high[k % spec.act_dim],
+                )
+            })
+            .collect();
         Ok(Matrix::new(obs.rows, spec.act_dim, data))
     }
 }

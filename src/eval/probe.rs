@@ -62,7 +62,12 @@ pub fn spearman(a: &[f64], b: &[f64]) -> f64 {
 /// Probes `agent`'s distance on `env`'s maze with `per_cell`² states per open cell; `None` for
 /// an agent that learns no distance (GCBC). Observations are `reference` with x-y replaced, as
 /// in the heatmap.
-pub fn probe_distance(agent: &dyn Agent, env: &mut dyn MazeEnv, reference: &[f32], per_cell: usize) -> anyhow::Result<Option<DistanceProbe>> {
+pub fn probe_distance(
+    agent: &dyn Agent,
+    env: &mut dyn MazeEnv,
+    reference: &[f32],
+    per_cell: usize,
+) -> anyhow::Result<Option<DistanceProbe>> {
     anyhow::ensure!(per_cell >= 1, "per_cell must be at least 1");
     let maze = env.maze().clone();
     let cells = maze.grid.open_cells();
@@ -88,7 +93,9 @@ pub fn probe_distance(agent: &dyn Agent, env: &mut dyn MazeEnv, reference: &[f32
         let mut goals = Matrix::with_cols(reference.len());
         let mut t = Vec::new();
         for (xy, cell) in &states {
-            let Some(d) = steps[cell.0 * maze.grid.cols() + cell.1] else { continue };
+            let Some(d) = steps[cell.0 * maze.grid.cols() + cell.1] else {
+                continue;
+            };
             let mut o = reference.to_vec();
             o[0] = xy[0] as f32;
             o[1] = xy[1] as f32;
@@ -96,7 +103,9 @@ pub fn probe_distance(agent: &dyn Agent, env: &mut dyn MazeEnv, reference: &[f32
             goals.push_row(&goal_obs);
             t.push(d as f64);
         }
-        let Some(d) = agent.distance(&obs, &goals)? else { return Ok(None) };
+        let Some(d) = agent.distance(&obs, &goals)? else {
+            return Ok(None);
+        };
         let d: Vec<f64> = d.into_iter().map(f64::from).collect();
         let rho = spearman(&d, &t);
         if rho.is_finite() {
@@ -106,7 +115,10 @@ pub fn probe_distance(agent: &dyn Agent, env: &mut dyn MazeEnv, reference: &[f32
         learned.extend(d);
         truth.extend(t);
     }
-    anyhow::ensure!(!per_goal.is_empty(), "the maze has too few open cells to rank distances");
+    anyhow::ensure!(
+        !per_goal.is_empty(),
+        "the maze has too few open cells to rank distances"
+    );
     Ok(Some(DistanceProbe {
         spearman: spearman(&learned, &truth),
         spearman_per_goal: per_goal.iter().sum::<f64>() / per_goal.len() as f64,

@@ -58,13 +58,21 @@ impl Arena {
     pub fn new(model: Arc<Model>) -> Result<Arena, EnvError> {
         let data = Data::new(model)?;
         let initial = data.state();
-        Ok(Arena { data, initial, target: [0.0; 2], rng: rng::stream(0, "arena", 0), steps: 0 })
+        Ok(Arena {
+            data,
+            initial,
+            target: [0.0; 2],
+            rng: rng::stream(0, "arena", 0),
+            steps: 0,
+        })
     }
 
     /// D4RL's reset noise (qpos0 + U(−0.1, 0.1), velocities 0.1·N(0, 1)) and a fresh target.
     pub fn reset(&mut self, seed: u64) {
         self.rng = rng::stream(seed, "arena", 0);
-        self.data.write_state(&self.initial).expect("invariant: the initial state fits its model");
+        self.data
+            .write_state(&self.initial)
+            .expect("invariant: the initial state fits its model");
         for q in self.data.qpos_mut() {
             *q += self.rng.random_range(-0.1..0.1);
         }
@@ -101,7 +109,12 @@ impl Arena {
 
     /// The AntMaze-layout observation (qpos then qvel, 29 values).
     pub fn observation(&self) -> Vec<f32> {
-        self.data.qpos().iter().chain(self.data.qvel()).map(|&v| v as f32).collect()
+        self.data
+            .qpos()
+            .iter()
+            .chain(self.data.qvel())
+            .map(|&v| v as f32)
+            .collect()
     }
 
     /// The controller's input for the current state and target.
@@ -123,7 +136,11 @@ impl Arena {
     /// plus 0.05 while upright — progress dominates, the cost keeps the gait smooth.
     pub fn step(&mut self, action: &[f32]) -> Result<ArenaStep, EnvError> {
         if action.len() != ACT_DIM {
-            return Err(EnvError::ActionShape { env: "ant-arena".into(), expected: ACT_DIM, got: action.len() });
+            return Err(EnvError::ActionShape {
+                env: "ant-arena".into(),
+                expected: ACT_DIM,
+                got: action.len(),
+            });
         }
         if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
             return Err(EnvError::NonFiniteAction { index, value });
@@ -142,7 +159,13 @@ impl Arena {
         let distance = self.distance();
         let z = self.data.qpos()[2];
         let fallen = !(HEALTHY_Z.0..=HEALTHY_Z.1).contains(&z);
-        let reward = (before - distance) / CONTROL_DT - 0.05 * cost + if fallen { 0.0 } else { 0.05 };
-        Ok(ArenaStep { reward: reward as f32, reached: distance <= SUCCESS_RADIUS, fallen, distance })
+        let reward =
+            (before - distance) / CONTROL_DT - 0.05 * cost + if fallen { 0.0 } else { 0.05 };
+        Ok(ArenaStep {
+            reward: reward as f32,
+            reached: distance <= SUCCESS_RADIUS,
+            fallen,
+            distance,
+        })
     }
 }

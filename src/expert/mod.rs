@@ -14,7 +14,6 @@ mod replay;
 pub mod sac;
 
 use std::fs;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -28,9 +27,10 @@ use self::arena::{Arena, ACT_DIM, INPUT_DIM};
 use self::replay::Replay;
 use self::sac::{Sac, SacConfig};
 use crate::data::Matrix;
+use crate::fsx::{self, WriteError};
 use crate::rng;
+use crate::run::{MetricsLog, RunDir};
 use crate::sim::Model;
-use crate::train::{retain_metrics_through, write_atomic, write_dir_atomic, RunDir};
 
 /// Everything a run needs; stored as the run's `config.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,7 +84,12 @@ pub enum ExpertError {
     #[error(transparent)]
     Train(#[from] crate::train::TrainError),
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Write(#[from] WriteError),
 }
 
 impl ExpertError {
@@ -93,6 +98,7 @@ impl ExpertError {
         match self {
             ExpertError::UnknownRobot(_) => K::Usage,
             ExpertError::Run { .. } | ExpertError::Io { .. } => K::BadInput,
+            ExpertError::Write(_) => K::Io,
             ExpertError::Env(e) => e.kind(),
             ExpertError::Train(e) => e.kind(),
             ExpertError::Nn(_) => K::Internal,
@@ -101,7 +107,10 @@ impl ExpertError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExpertError + '_ {
-    move |source| ExpertError::Io { path: path.to_path_buf(), source }
+    move |source| ExpertError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Time limit of one evaluation trial: 30 s of simulated time.
@@ -125,7 +134,12 @@ pub struct ExpertEval {
 
 /// Runs `trials` reach-a-target trials with a batched deterministic controller, in lockstep,
 /// the simulations in parallel. Trial `i` uses its own seed, so results do not depend on threads.
-pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Result<Matrix, String>, trials: usize, seed: u64) -> Result<ExpertEval, ExpertError> {
+pub fn evaluate(
+    model: &Arc<Model>,
+    controller: &mut dyn FnMut(&Matrix) -> Result<Matrix, String>,
+    trials: usize,
+    seed: u64,
+) -> Result<ExpertEval, ExpertError> {
     struct Trial {
         arena: Arena,
         done: bool,
@@ -136,7 +150,12 @@ pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Resul
         .map(|i| -> Result<Trial, ExpertError> {
             let mut arena = Arena::new(model.clone())?;
             arena.reset(rng::stream_seed(seed, "expert-eval-trial", i as u64));
-            Ok(Trial { arena, done: false, reached_at: None, fallen: false })
+            Ok(Trial {
+                arena,
+                done: false,
+                reached_at: None,
+                fallen: false,
+            })
         })
         .collect::<Result<_, _>>()?;
     for t in 0..EVAL_STEPS {
@@ -148,19 +167,28 @@ pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Resul
         for &i in &live {
             x.push_row(&ts[i].arena.input());
         }
-        let a = controller(&x).map_err(|why| ExpertError::Run { path: PathBuf::from("<controller>"), why })?;
-        let mut jobs: Vec<(&mut Trial, Vec<f32>)> = ts.iter_mut().filter(|tr| !tr.done).enumerate().map(|(k, tr)| (tr, a.row(k).to_vec())).collect();
-        jobs.par_iter_mut().try_for_each(|(tr, a)| -> Result<(), ExpertError> {
-            let s = tr.arena.step(a)?;
-            if s.reached {
-                tr.reached_at = Some(t + 1);
-                tr.done = true;
-            } else if s.fallen {
-                tr.fallen = true;
-                tr.done = true;
-            }
-            Ok(())
+        let a = controller(&x).map_err(|why| ExpertError::Run {
+            path: PathBuf::from("<controller>"),
+            why,
         })?;
+        let mut jobs: Vec<(&mut Trial, Vec<f32>)> = ts
+            .iter_mut()
+            .filter(|tr| !tr.done)
+            .enumerate()
+            .map(|(k, tr)| (tr, a.row(k).to_vec()))
+            .collect();
+        jobs.par_iter_mut()
+            .try_for_each(|(tr, a)| -> Result<(), ExpertError> {
+                let s = tr.arena.step(a)?;
+                if s.reached {
+                    tr.reached_at = Some(t + 1);
+                    tr.done = true;
+                } else if s.fallen {
+                    tr.fallen = true;
+                    tr.done = true;
+                }
+                Ok(())
+            })?;
     }
     let n = trials.max(1) as f64;
     let reached: Vec<usize> = ts.iter().filter_map(|t| t.reached_at).collect();
@@ -171,7 +199,11 @@ pub fn evaluate(model: &Arc<Model>, controller: &mut dyn FnMut(&Matrix) -> Resul
         seed,
         success_rate: p,
         stderr: (p * (1.0 - p) / n).sqrt(),
-        mean_steps_to_success: if reached.is_empty() { f64::NAN } else { reached.iter().sum::<usize>() as f64 / reached.len() as f64 },
+        mean_steps_to_success: if reached.is_empty() {
+            f64::NAN
+        } else {
+            reached.iter().sum::<usize>() as f64 / reached.len() as f64
+        },
         falls: ts.iter().filter(|t| t.fallen).count(),
         time_limit_steps: EVAL_STEPS,
     })
@@ -200,7 +232,10 @@ impl ExpertRun {
     pub fn read_config(&self) -> Result<ExpertConfig, ExpertError> {
         let path = self.config();
         let text = fs::read_to_string(&path).map_err(io(&path))?;
-        toml::from_str(&text).map_err(|e| ExpertError::Run { path, why: format!("config.toml does not parse: {e}") })
+        toml::from_str(&text).map_err(|e| ExpertError::Run {
+            path,
+            why: format!("config.toml does not parse: {e}"),
+        })
     }
 }
 
@@ -232,46 +267,78 @@ pub fn build(cfg: &ExpertConfig) -> Result<Sac, ExpertError> {
     if cfg.robot != "ant" {
         return Err(ExpertError::UnknownRobot(cfg.robot.clone()));
     }
-    Ok(Sac::new(&cfg.sac, INPUT_DIM, ACT_DIM, cfg.seed, &Device::Cpu)?)
+    Ok(Sac::new(
+        &cfg.sac,
+        INPUT_DIM,
+        ACT_DIM,
+        cfg.seed,
+        &Device::Cpu,
+    )?)
 }
 
 /// Trains (or, with `resume`, continues) the expert of `run`.
-pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: ExpertOptions<'_>) -> Result<ExpertOutcome, ExpertError> {
+pub fn train_expert(
+    run: &ExpertRun,
+    cfg: &ExpertConfig,
+    resume: bool,
+    opts: ExpertOptions<'_>,
+) -> Result<ExpertOutcome, ExpertError> {
     let started = Instant::now();
     let model = arena::compile()?;
     let mut sac = build(cfg)?;
     let mut replay = Replay::new(cfg.buffer_capacity, INPUT_DIM, ACT_DIM);
-    let mut counters = Counters { step: 0, episode: 0 };
-    fs::create_dir_all(run.root()).map_err(io(run.root()))?;
-    if resume && run.checkpoint().join("state.json").exists() {
+    let mut counters = Counters {
+        step: 0,
+        episode: 0,
+    };
+    if resume {
+        run.recover()?;
+    }
+    if resume && run.checkpoint_state().exists() {
         let dir = run.checkpoint();
-        let text = fs::read_to_string(dir.join("state.json")).map_err(io(&dir))?;
-        counters = serde_json::from_str(&text).map_err(|e| ExpertError::Run { path: dir.join("state.json"), why: e.to_string() })?;
+        let text = fs::read_to_string(run.checkpoint_state()).map_err(io(&dir))?;
+        counters = serde_json::from_str(&text).map_err(|e| ExpertError::Run {
+            path: run.checkpoint_state(),
+            why: e.to_string(),
+        })?;
         sac.load(&dir)?;
         replay.load(&dir.join("replay.safetensors"))?;
-        retain_metrics_through(&run.jsonl(), counters.step)?;
+        run.truncate_metrics(counters.step)?;
     } else {
-        write_atomic(&run.config(), toml::to_string(cfg).map_err(|e| ExpertError::Run { path: run.config(), why: e.to_string() })?.as_bytes())?;
-        fs::write(run.jsonl(), "").map_err(io(&run.jsonl()))?;
+        run.start_fresh(&toml::to_string(cfg).map_err(|e| ExpertError::Run {
+            path: run.config(),
+            why: e.to_string(),
+        })?)?;
     }
-    let mut log = fs::OpenOptions::new().append(true).create(true).open(run.jsonl()).map_err(io(&run.jsonl()))?;
-    let mut write = |obj: serde_json::Value| -> Result<(), ExpertError> { writeln!(log, "{obj}").map_err(io(&run.jsonl())) };
+    let mut log = MetricsLog::open(run, false)?;
+    let mut write =
+        |obj: serde_json::Value| -> Result<(), ExpertError> { Ok(log.write_json(&obj)?) };
     let mut arena = Arena::new(model.clone())?;
     let mut next_eval = next_multiple(counters.step, cfg.eval_interval);
     let mut next_checkpoint = next_multiple(counters.step, cfg.checkpoint_interval);
     let mut last_eval = None;
     let mut last_metrics: Vec<(String, f64)> = Vec::new();
     while counters.step < cfg.steps {
-        arena.reset(rng::stream_seed(cfg.seed, "expert-episode", counters.episode));
+        arena.reset(rng::stream_seed(
+            cfg.seed,
+            "expert-episode",
+            counters.episode,
+        ));
         let (mut ret, mut reached, mut fallen) = (0.0f64, 0usize, false);
         while counters.step < cfg.steps && arena.steps() < cfg.episode_steps {
             let step = counters.step;
             let input = arena.input();
             let action: Vec<f32> = if step < cfg.start_steps {
                 let mut r = rng::stream(cfg.seed, "expert-random-action", step);
-                (0..ACT_DIM).map(|_| r.random_range(-1.0f32..=1.0)).collect()
+                (0..ACT_DIM)
+                    .map(|_| r.random_range(-1.0f32..=1.0))
+                    .collect()
             } else {
-                sac.act(&Matrix::new(1, INPUT_DIM, input.clone()), Some(("expert-explore", step)))?.data
+                sac.act(
+                    &Matrix::new(1, INPUT_DIM, input.clone()),
+                    Some(("expert-explore", step)),
+                )?
+                .data
             };
             let s = arena.step(&action)?;
             // The next input keeps this step's target, so the critic bootstraps on the same task.
@@ -284,10 +351,16 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
             }
             counters.step += 1;
             if counters.step > cfg.start_steps && replay.len() >= cfg.sac.batch_size {
-                let batch = replay.sample(cfg.sac.batch_size, &mut rng::stream(cfg.seed, "expert-batch", step));
+                let batch = replay.sample(
+                    cfg.sac.batch_size,
+                    &mut rng::stream(cfg.seed, "expert-batch", step),
+                );
                 last_metrics = sac.update(&batch, step)?;
                 if last_metrics.iter().any(|(_, v)| !v.is_finite()) {
-                    return Err(ExpertError::Run { path: run.root().to_path_buf(), why: format!("training diverged at step {step}: {last_metrics:?}") });
+                    return Err(ExpertError::Run {
+                        path: run.root().to_path_buf(),
+                        why: format!("training diverged at step {step}: {last_metrics:?}"),
+                    });
                 }
             }
             if counters.step.is_multiple_of(cfg.log_interval) {
@@ -297,9 +370,16 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
                 }
                 write(obj)?;
             }
-            (opts.on_step)(counters.step, &format!("targets reached this episode {reached}"));
+            (opts.on_step)(
+                counters.step,
+                &format!("targets reached this episode {reached}"),
+            );
             if opts.stop_after == Some(counters.step) {
-                return Ok(ExpertOutcome { steps: counters.step, wall_s: started.elapsed().as_secs_f64(), eval: last_eval });
+                return Ok(ExpertOutcome {
+                    steps: counters.step,
+                    wall_s: started.elapsed().as_secs_f64(),
+                    eval: last_eval,
+                });
             }
             if s.fallen {
                 fallen = true;
@@ -307,11 +387,20 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
             }
         }
         counters.episode += 1;
-        write(serde_json::json!({ "step": counters.step, "phase": "episode", "episode/return": ret, "episode/targets_reached": reached as f64, "episode/fallen": fallen as u8 as f64 }))?;
+        write(
+            serde_json::json!({ "step": counters.step, "phase": "episode", "episode/return": ret, "episode/targets_reached": reached as f64, "episode/fallen": fallen as u8 as f64 }),
+        )?;
         if counters.step >= next_eval || counters.step >= cfg.steps {
             let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
-            let e = evaluate(&model, &mut policy, cfg.eval_trials, rng::stream_seed(cfg.seed, "expert-eval", counters.step))?;
-            write(serde_json::json!({ "step": counters.step, "phase": "eval", "eval/success_rate": e.success_rate, "eval/falls": e.falls as f64 }))?;
+            let e = evaluate(
+                &model,
+                &mut policy,
+                cfg.eval_trials,
+                rng::stream_seed(cfg.seed, "expert-eval", counters.step),
+            )?;
+            write(
+                serde_json::json!({ "step": counters.step, "phase": "eval", "eval/success_rate": e.success_rate, "eval/falls": e.falls as f64 }),
+            )?;
             last_eval = Some(e);
             next_eval = next_multiple(counters.step, cfg.eval_interval);
         }
@@ -322,9 +411,18 @@ pub fn train_expert(run: &ExpertRun, cfg: &ExpertConfig, resume: bool, opts: Exp
         }
     }
     if let Some(e) = &last_eval {
-        write_atomic(&run.eval(), serde_json::to_string_pretty(e).expect("invariant: eval serialises").as_bytes())?;
+        fsx::write_bytes(
+            &run.eval(),
+            serde_json::to_string_pretty(e)
+                .expect("invariant: eval serialises")
+                .as_bytes(),
+        )?;
     }
-    Ok(ExpertOutcome { steps: counters.step, wall_s: started.elapsed().as_secs_f64(), eval: last_eval })
+    Ok(ExpertOutcome {
+        steps: counters.step,
+        wall_s: started.elapsed().as_secs_f64(),
+        eval: last_eval,
+    })
 }
 
 /// The first multiple of `every` strictly above `step`.
@@ -333,11 +431,20 @@ fn next_multiple(step: u64, every: u64) -> u64 {
     (step / every + 1) * every
 }
 
-fn save_checkpoint(run: &ExpertRun, sac: &Sac, replay: &Replay, counters: Counters) -> Result<(), ExpertError> {
-    write_dir_atomic(&run.checkpoint(), |tmp: &Path| -> Result<(), ExpertError> {
+fn save_checkpoint(
+    run: &ExpertRun,
+    sac: &Sac,
+    replay: &Replay,
+    counters: Counters,
+) -> Result<(), ExpertError> {
+    run.save_checkpoint(|tmp: &Path| -> Result<(), ExpertError> {
         sac.save(tmp)?;
         replay.save(&tmp.join("replay.safetensors"))?;
-        fs::write(tmp.join("state.json"), serde_json::to_string(&counters).expect("invariant: counters serialise")).map_err(io(tmp))
+        fs::write(
+            tmp.join("state.json"),
+            serde_json::to_string(&counters).expect("invariant: counters serialise"),
+        )
+        .map_err(io(tmp))
     })
 }
 
@@ -345,15 +452,26 @@ fn save_checkpoint(run: &ExpertRun, sac: &Sac, replay: &Replay, counters: Counte
 /// network sizes come from a `config.toml` beside the file (a run folder, or the committed
 /// `assets/ant_expert.toml`), else the defaults.
 pub fn load_controller(path: &Path) -> Result<Sac, ExpertError> {
-    let beside = [path.with_extension("toml"), path.parent().map(|d| d.join("config.toml")).unwrap_or_default()];
+    let beside = [
+        path.with_extension("toml"),
+        path.parent()
+            .map(|d| d.join("config.toml"))
+            .unwrap_or_default(),
+    ];
     let cfg = match beside.iter().find(|p| p.is_file()) {
         Some(p) => {
             let text = fs::read_to_string(p).map_err(io(p))?;
-            toml::from_str(&text).map_err(|e| ExpertError::Run { path: p.clone(), why: format!("does not parse: {e}") })?
+            toml::from_str(&text).map_err(|e| ExpertError::Run {
+                path: p.clone(),
+                why: format!("does not parse: {e}"),
+            })?
         }
         None => ExpertConfig::default(),
     };
     let mut sac = build(&cfg)?;
-    sac.load_weights(path).map_err(|e| ExpertError::Run { path: path.to_path_buf(), why: e.to_string() })?;
+    sac.load_weights(path).map_err(|e| ExpertError::Run {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    })?;
     Ok(sac)
 }

@@ -34,7 +34,15 @@ pub struct SacConfig {
 
 impl Default for SacConfig {
     fn default() -> Self {
-        SacConfig { hidden: vec![256, 256], batch_size: 256, lr: 3e-4, discount: 0.99, tau: 0.005, target_entropy_per_dim: -1.0, initial_log_alpha: 0.0 }
+        SacConfig {
+            hidden: vec![256, 256],
+            batch_size: 256,
+            lr: 3e-4,
+            discount: 0.99,
+            tau: 0.005,
+            target_entropy_per_dim: -1.0,
+            initial_log_alpha: 0.0,
+        }
     }
 }
 
@@ -62,18 +70,60 @@ pub struct Sac {
 }
 
 impl Sac {
-    pub fn new(cfg: &SacConfig, obs_dim: usize, act_dim: usize, seed: u64, device: &Device) -> candle_core::Result<Sac> {
+    pub fn new(
+        cfg: &SacConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        seed: u64,
+        device: &Device,
+    ) -> candle_core::Result<Sac> {
         let mut store = ParamStore::new(device.clone(), rng::stream_seed(seed, "sac-init", 0));
-        let actor = Mlp::new(&mut store, "actor", MlpConfig::relu(obs_dim, &[cfg.hidden.as_slice(), &[2 * act_dim]].concat(), false))?;
-        let critics =
-            (0..2).map(|i| Mlp::new(&mut store, &format!("critic{i}"), MlpConfig::relu(obs_dim + act_dim, &[cfg.hidden.as_slice(), &[1]].concat(), false))).collect::<candle_core::Result<Vec<_>>>()?;
+        let actor = Mlp::new(
+            &mut store,
+            "actor",
+            MlpConfig::relu(
+                obs_dim,
+                &[cfg.hidden.as_slice(), &[2 * act_dim]].concat(),
+                false,
+            ),
+        )?;
+        let critics = (0..2)
+            .map(|i| {
+                Mlp::new(
+                    &mut store,
+                    &format!("critic{i}"),
+                    MlpConfig::relu(
+                        obs_dim + act_dim,
+                        &[cfg.hidden.as_slice(), &[1]].concat(),
+                        false,
+                    ),
+                )
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let log_alpha = store.constant("log_alpha", 1, cfg.initial_log_alpha as f32)?;
         let mut target = HashMap::new();
         for i in 0..2 {
             target.extend(store.snapshot(&format!("critic{i}"))?);
         }
-        let opt = Adam::new(store.params().to_vec(), AdamConfig { lr: cfg.lr, ..Default::default() })?;
-        Ok(Sac { cfg: cfg.clone(), device: device.clone(), store, actor, critics, log_alpha, target, opt, act_dim, seed })
+        let opt = Adam::new(
+            store.params().to_vec(),
+            AdamConfig {
+                lr: cfg.lr,
+                ..Default::default()
+            },
+        )?;
+        Ok(Sac {
+            cfg: cfg.clone(),
+            device: device.clone(),
+            store,
+            actor,
+            critics,
+            log_alpha,
+            target,
+            opt,
+            act_dim,
+            seed,
+        })
     }
 
     fn tensor(&self, m: &Matrix) -> candle_core::Result<Tensor> {
@@ -81,52 +131,85 @@ impl Sac {
     }
 
     /// Mean and clamped log-std of the pre-tanh Gaussian.
-    fn head(&self, obs: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<(Tensor, Tensor)> {
+    fn head(
+        &self,
+        obs: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
         let out = match params {
             Some(p) => self.actor.forward_with(obs, p)?,
             None => self.actor.forward(obs)?,
         };
         let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
-        let log_std = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.clamp(LOG_STD_RANGE.0, LOG_STD_RANGE.1)?;
+        let log_std = out
+            .narrow(D::Minus1, self.act_dim, self.act_dim)?
+            .clamp(LOG_STD_RANGE.0, LOG_STD_RANGE.1)?;
         Ok((mean, log_std))
     }
 
     /// Reparameterised sample a = tanh(μ + σ·ε) with its log-probability.
-    fn sample(&self, obs: &Tensor, noise: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<(Tensor, Tensor)> {
+    fn sample(
+        &self,
+        obs: &Tensor,
+        noise: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
         let (mean, log_std) = self.head(obs, params)?;
         let u = (mean + (log_std.exp()? * noise)?)?;
         let a = u.tanh()?;
-        let gauss = ((noise.sqr()? * -0.5)? - &log_std)?.sum(D::Minus1)? - 0.5 * LOG_2PI * self.act_dim as f64;
+        let gauss = ((noise.sqr()? * -0.5)? - &log_std)?.sum(D::Minus1)?
+            - 0.5 * LOG_2PI * self.act_dim as f64;
         let squash = ((a.sqr()?.affine(-1.0, 1.0 + 1e-6))?.log()?).sum(D::Minus1)?;
         Ok((a, (gauss? - squash)?))
     }
 
-    fn min_q(&self, obs: &Tensor, act: &Tensor, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+    fn min_q(
+        &self,
+        obs: &Tensor,
+        act: &Tensor,
+        params: &HashMap<String, Tensor>,
+    ) -> candle_core::Result<Tensor> {
         let x = Tensor::cat(&[obs, act], D::Minus1)?;
-        let q0 = self.critics[0].forward_with(&x, params)?.squeeze(D::Minus1)?;
-        let q1 = self.critics[1].forward_with(&x, params)?.squeeze(D::Minus1)?;
+        let q0 = self.critics[0]
+            .forward_with(&x, params)?
+            .squeeze(D::Minus1)?;
+        let q1 = self.critics[1]
+            .forward_with(&x, params)?
+            .squeeze(D::Minus1)?;
         q0.minimum(&q1)
     }
 
     fn noise(&self, rows: usize, name: &str, step: u64) -> candle_core::Result<Tensor> {
         let mut r = rng::stream(self.seed, name, step);
-        let v: Vec<f32> = (0..rows * self.act_dim).map(|_| r.sample::<f32, _>(StandardNormal)).collect();
+        let v: Vec<f32> = (0..rows * self.act_dim)
+            .map(|_| r.sample::<f32, _>(StandardNormal))
+            .collect();
         Tensor::from_slice(&v, (rows, self.act_dim), &self.device)
     }
 
     /// One gradient update on `b`; `step` seeds its noise. Returns named metrics.
     pub fn update(&mut self, b: &SacBatch, step: u64) -> candle_core::Result<Vec<(String, f64)>> {
         let n = b.obs.rows;
-        let (s, a, s2) = (self.tensor(&b.obs)?, self.tensor(&b.actions)?, self.tensor(&b.next_obs)?);
+        let (s, a, s2) = (
+            self.tensor(&b.obs)?,
+            self.tensor(&b.actions)?,
+            self.tensor(&b.next_obs)?,
+        );
         let r = Tensor::from_slice(&b.rewards, n, &self.device)?;
         let not_done = Tensor::from_slice(&b.dones, n, &self.device)?.affine(-1.0, 1.0)?;
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
         let alpha_s = alpha.to_vec1::<f32>()?[0] as f64;
         let actor_now = self.store.detached("actor");
-        let critics_now: HashMap<String, Tensor> = (0..2).flat_map(|i| self.store.detached(&format!("critic{i}"))).collect();
+        let critics_now: HashMap<String, Tensor> = (0..2)
+            .flat_map(|i| self.store.detached(&format!("critic{i}")))
+            .collect();
 
         // Critic target: r + γ·(1 − done)·(min Q_target(s′, a′) − α·log π(a′|s′)), a′ ~ π(s′).
-        let (a2, logp2) = self.sample(&s2, &self.noise(n, "sac-target-noise", step)?, Some(&actor_now))?;
+        let (a2, logp2) = self.sample(
+            &s2,
+            &self.noise(n, "sac-target-noise", step)?,
+            Some(&actor_now),
+        )?;
         let soft_v = (self.min_q(&s2, &a2, &self.target)? - (logp2 * alpha_s)?)?;
         let y = (r + (not_done * self.cfg.discount)?.mul(&soft_v)?)?.detach();
         let x = Tensor::cat(&[&s, &a], D::Minus1)?;
@@ -140,22 +223,37 @@ impl Sac {
 
         // Actor: α·log π(ã|s) − min Q(s, ã) through the critics' current (detached) weights.
         let (a_new, logp) = self.sample(&s, &self.noise(n, "sac-actor-noise", step)?, None)?;
-        let actor_loss = ((&logp * alpha_s)? - self.min_q(&s, &a_new, &critics_now)?)?.mean_all()?;
+        let actor_loss =
+            ((&logp * alpha_s)? - self.min_q(&s, &a_new, &critics_now)?)?.mean_all()?;
 
         // Temperature: drive the policy's entropy toward the target.
         let target_entropy = self.cfg.target_entropy_per_dim * self.act_dim as f64;
         let entropy_gap = (logp.detach() + target_entropy)?;
-        let alpha_loss = self.log_alpha.as_tensor().broadcast_mul(&entropy_gap)?.mean_all()?.neg()?;
+        let alpha_loss = self
+            .log_alpha
+            .as_tensor()
+            .broadcast_mul(&entropy_gap)?
+            .mean_all()?
+            .neg()?;
 
         let total = ((&critic_loss + &actor_loss)? + &alpha_loss)?;
         let grads = total.backward()?;
         self.opt.step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.cfg.tau)?;
         Ok(vec![
-            ("sac/critic_loss".into(), critic_loss.to_scalar::<f32>()? as f64),
-            ("sac/actor_loss".into(), actor_loss.to_scalar::<f32>()? as f64),
+            (
+                "sac/critic_loss".into(),
+                critic_loss.to_scalar::<f32>()? as f64,
+            ),
+            (
+                "sac/actor_loss".into(),
+                actor_loss.to_scalar::<f32>()? as f64,
+            ),
             ("sac/alpha".into(), alpha_s),
-            ("sac/entropy".into(), -(logp.mean_all()?.to_scalar::<f32>()? as f64)),
+            (
+                "sac/entropy".into(),
+                -(logp.mean_all()?.to_scalar::<f32>()? as f64),
+            ),
             ("sac/q_mean".into(), q_mean),
         ])
     }
@@ -182,7 +280,11 @@ impl Sac {
     /// Restores what [`Sac::save`] wrote.
     pub fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
         self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(&mut self.target, &dir.join("target.safetensors"), &self.device)?;
+        load_targets(
+            &mut self.target,
+            &dir.join("target.safetensors"),
+            &self.device,
+        )?;
         self.opt.load(&dir.join("adam.safetensors"))
     }
 
@@ -193,7 +295,12 @@ impl Sac {
 
     /// Writes the actor's weights alone (the deployable controller).
     pub fn save_actor(&self, path: &Path) -> candle_core::Result<()> {
-        let map: HashMap<String, Tensor> = self.store.params_under("actor").into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        let map: HashMap<String, Tensor> = self
+            .store
+            .params_under("actor")
+            .into_iter()
+            .map(|(n, v)| (n, v.as_tensor().clone()))
+            .collect();
         candle_core::safetensors::save(&map, path)
     }
 }

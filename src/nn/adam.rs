@@ -19,7 +19,12 @@ pub struct AdamConfig {
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        AdamConfig { lr: 3e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+        AdamConfig {
+            lr: 3e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
     }
 }
 
@@ -38,10 +43,23 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(params: Vec<(String, Var)>, cfg: AdamConfig) -> candle_core::Result<Adam> {
-        let m = params.iter().map(|(_, p)| p.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
+        let m = params
+            .iter()
+            .map(|(_, p)| p.as_tensor().zeros_like())
+            .collect::<candle_core::Result<Vec<_>>>()?;
         // Separate buffers: the moments are updated in place.
-        let v = params.iter().map(|(_, p)| p.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
-        Ok(Adam { cfg, params, m, v, t: 0, dense: false })
+        let v = params
+            .iter()
+            .map(|(_, p)| p.as_tensor().zeros_like())
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(Adam {
+            cfg,
+            params,
+            m,
+            v,
+            t: 0,
+            dense: false,
+        })
     }
 
     /// One update from the gradients of a loss. Parameters without a gradient (not used by the
@@ -65,7 +83,14 @@ impl Adam {
                 }
                 None => continue,
             }
-            adam_apply(p.as_tensor(), &self.m[i], &self.v[i], step, c2, self.cfg.eps)?;
+            adam_apply(
+                p.as_tensor(),
+                &self.m[i],
+                &self.v[i],
+                step,
+                c2,
+                self.cfg.eps,
+            )?;
         }
         Ok(())
     }
@@ -77,7 +102,11 @@ impl Adam {
             map.insert(format!("m.{n}"), self.m[i].clone());
             map.insert(format!("v.{n}"), self.v[i].clone());
         }
-        let device = self.m.first().map(|t| t.device().clone()).unwrap_or(candle_core::Device::Cpu);
+        let device = self
+            .m
+            .first()
+            .map(|t| t.device().clone())
+            .unwrap_or(candle_core::Device::Cpu);
         // u64 does not fit f32 exactly past 2^24; store the count as two u32 halves.
         let t = [(self.t & 0xffff_ffff) as u32, (self.t >> 32) as u32];
         map.insert("t".into(), Tensor::new(&t, &device)?);
@@ -88,8 +117,16 @@ impl Adam {
         candle_core::safetensors::save(&self.state()?, path)
     }
 
-    pub fn load_state(&mut self, map: &HashMap<String, Tensor>, source: &str) -> candle_core::Result<()> {
-        let get = |k: &str| map.get(k).ok_or_else(|| candle_core::Error::Msg(format!("{source}: optimiser state lacks {k}")));
+    pub fn load_state(
+        &mut self,
+        map: &HashMap<String, Tensor>,
+        source: &str,
+    ) -> candle_core::Result<()> {
+        let get = |k: &str| {
+            map.get(k).ok_or_else(|| {
+                candle_core::Error::Msg(format!("{source}: optimiser state lacks {k}"))
+            })
+        };
         for (i, (n, _)) in self.params.iter().enumerate() {
             self.m[i] = get(&format!("m.{n}"))?.clone();
             self.v[i] = get(&format!("v.{n}"))?.clone();
@@ -100,7 +137,11 @@ impl Adam {
     }
 
     pub fn load(&mut self, path: &Path) -> candle_core::Result<()> {
-        let device = self.m.first().map(|t| t.device().clone()).unwrap_or(candle_core::Device::Cpu);
+        let device = self
+            .m
+            .first()
+            .map(|t| t.device().clone())
+            .unwrap_or(candle_core::Device::Cpu);
         let map = candle_core::safetensors::load(path, &device)?;
         self.load_state(&map, &path.display().to_string())
     }

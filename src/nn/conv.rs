@@ -23,7 +23,7 @@ use super::patches::{bias_gelu, max_pool, patches, Window};
 use super::store::ParamStore;
 
 /// Which pixel encoder sits in front of the networks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EncoderKind {
     /// The reference `VisualEncoder` (3 stride-2 convs + Dense 1024).
@@ -31,6 +31,11 @@ pub enum EncoderKind {
     /// HILP's IMPALA-small (3 conv/max-pool/residual stacks).
     ImpalaSmall,
 }
+
+crate::choice::impl_choice!(EncoderKind {
+    Conv => "conv", "the reference VisualEncoder (3 stride-2 convs + Dense 1024)";
+    ImpalaSmall => "impala-small", "HILP's IMPALA-small (3 conv/max-pool/residual stacks)";
+});
 
 /// Image geometry: height, width, channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -42,7 +47,11 @@ pub struct ImageShape {
 
 impl ImageShape {
     /// 64×64 RGB, the pixel Kitchen's observations.
-    pub const KITCHEN: ImageShape = ImageShape { height: 64, width: 64, channels: 3 };
+    pub const KITCHEN: ImageShape = ImageShape {
+        height: 64,
+        width: 64,
+        channels: 3,
+    };
 
     /// Values per flat image row.
     pub fn len(&self) -> usize {
@@ -71,16 +80,35 @@ enum After {
 }
 
 impl Conv2d {
-    fn new(store: &mut ParamStore, name: &str, input: usize, output: usize, window: Window) -> candle_core::Result<Conv2d> {
+    fn new(
+        store: &mut ParamStore,
+        name: &str,
+        input: usize,
+        output: usize,
+        window: Window,
+    ) -> candle_core::Result<Conv2d> {
         let fan_in = window.size * window.size * input;
         let kernel = store.fan_in_weight(&format!("{name}.kernel"), fan_in, output)?;
         let bias = store.constant(&format!("{name}.bias"), output, 0.0)?;
-        Ok(Conv2d { name: name.into(), window, kernel, bias })
+        Ok(Conv2d {
+            name: name.into(),
+            window,
+            kernel,
+            bias,
+        })
     }
 
-    fn forward(&self, x: &Tensor, after: After, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    fn forward(
+        &self,
+        x: &Tensor,
+        after: After,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
         let (kernel, bias) = match params {
-            Some(p) => (lookup(p, &format!("{}.kernel", self.name))?, lookup(p, &format!("{}.bias", self.name))?),
+            Some(p) => (
+                lookup(p, &format!("{}.kernel", self.name))?,
+                lookup(p, &format!("{}.bias", self.name))?,
+            ),
             None => (self.kernel.as_tensor(), self.bias.as_tensor()),
         };
         let cols = patches(x, self.window, 0.0)?;
@@ -95,7 +123,9 @@ impl Conv2d {
 }
 
 fn lookup<'a>(params: &'a HashMap<String, Tensor>, name: &str) -> candle_core::Result<&'a Tensor> {
-    params.get(name).ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
+    params
+        .get(name)
+        .ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
 }
 
 /// One IMPALA stack: conv, pool, residual block.
@@ -106,8 +136,15 @@ struct ImpalaStack {
 }
 
 impl ImpalaStack {
-    fn forward(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
-        let h = max_pool(&self.conv.forward(x, After::Nothing, params)?, Window { size: 3, stride: 2 })?;
+    fn forward(
+        &self,
+        x: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
+        let h = max_pool(
+            &self.conv.forward(x, After::Nothing, params)?,
+            Window { size: 3, stride: 2 },
+        )?;
         let r = self.res[0].forward(&h.relu()?, After::Nothing, params)?;
         let r = self.res[1].forward(&r.relu()?, After::Nothing, params)?;
         h + r
@@ -132,7 +169,13 @@ pub struct PixelEncoder {
 
 impl PixelEncoder {
     /// An encoder for images of `image` with `context` extra broadcast channels.
-    pub fn new(store: &mut ParamStore, name: &str, kind: EncoderKind, image: ImageShape, context: usize) -> candle_core::Result<PixelEncoder> {
+    pub fn new(
+        store: &mut ParamStore,
+        name: &str,
+        kind: EncoderKind,
+        image: ImageShape,
+        context: usize,
+    ) -> candle_core::Result<PixelEncoder> {
         let s2 = Window { size: 3, stride: 2 };
         let s1 = Window { size: 3, stride: 1 };
         let mut channels = image.channels + context;
@@ -141,10 +184,17 @@ impl PixelEncoder {
             EncoderKind::Conv => {
                 let mut convs = Vec::new();
                 for (i, out) in [32, 64, 128].into_iter().enumerate() {
-                    convs.push(Conv2d::new(store, &format!("{name}.conv{i}"), channels, out, s2)?);
+                    convs.push(Conv2d::new(
+                        store,
+                        &format!("{name}.conv{i}"),
+                        channels,
+                        out,
+                        s2,
+                    )?);
                     (channels, h, w) = (out, s2.out(h), s2.out(w));
                 }
-                let dense = Dense::new_fan_in(store, &format!("{name}.dense"), h * w * channels, 1024)?;
+                let dense =
+                    Dense::new_fan_in(store, &format!("{name}.dense"), h * w * channels, 1024)?;
                 (Layers::Conv { convs, dense }, 1024)
             }
             EncoderKind::ImpalaSmall => {
@@ -152,14 +202,23 @@ impl PixelEncoder {
                 for (i, out) in [16, 32, 32].into_iter().enumerate() {
                     let p = format!("{name}.stack{i}");
                     let conv = Conv2d::new(store, &format!("{p}.conv"), channels, out, s1)?;
-                    let res = [Conv2d::new(store, &format!("{p}.res0"), out, out, s1)?, Conv2d::new(store, &format!("{p}.res1"), out, out, s1)?];
+                    let res = [
+                        Conv2d::new(store, &format!("{p}.res0"), out, out, s1)?,
+                        Conv2d::new(store, &format!("{p}.res1"), out, out, s1)?,
+                    ];
                     stacks.push(ImpalaStack { conv, res });
                     (channels, h, w) = (out, s2.out(h), s2.out(w));
                 }
                 (Layers::Impala(stacks), h * w * channels)
             }
         };
-        Ok(PixelEncoder { name: name.into(), image, context, layers, output })
+        Ok(PixelEncoder {
+            name: name.into(),
+            image,
+            context,
+            layers,
+            output,
+        })
     }
 
     /// Features per image.
@@ -171,8 +230,17 @@ impl PixelEncoder {
         self.image
     }
 
-    fn run(&self, images: &Tensor, context: Option<&Tensor>, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
-        let ImageShape { height, width, channels } = self.image;
+    fn run(
+        &self,
+        images: &Tensor,
+        context: Option<&Tensor>,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
+        let ImageShape {
+            height,
+            width,
+            channels,
+        } = self.image;
         let rows = images.dim(0)?;
         if images.dim(1)? != self.image.len() {
             return Err(candle_core::Error::Msg(format!("{}: image rows hold {} values, the encoder expects {height}×{width}×{channels} = {}", self.name, images.dim(1)?, self.image.len())));
@@ -181,10 +249,18 @@ impl PixelEncoder {
         match (context, self.context) {
             (None, 0) => {}
             (Some(c), n) if c.dims() == [rows, n] => {
-                let planes = c.reshape((rows, 1, 1, n))?.broadcast_as((rows, height, width, n))?;
+                let planes = c
+                    .reshape((rows, 1, 1, n))?
+                    .broadcast_as((rows, height, width, n))?;
                 x = Tensor::cat(&[&x, &planes.contiguous()?], D::Minus1)?;
             }
-            (c, n) => return Err(candle_core::Error::Msg(format!("{}: context {:?} given, the encoder takes ({rows}, {n})", self.name, c.map(|c| c.dims().to_vec())))),
+            (c, n) => {
+                return Err(candle_core::Error::Msg(format!(
+                    "{}: context {:?} given, the encoder takes ({rows}, {n})",
+                    self.name,
+                    c.map(|c| c.dims().to_vec())
+                )))
+            }
         }
         // The reference divides image and context planes alike.
         let x = (x / 255.0)?;
@@ -213,12 +289,21 @@ impl PixelEncoder {
     /// # Shapes
     /// `images: (batch, H·W·C)` with values in 0..=255, `context: (batch, k)` when the encoder
     /// was built with k context channels → `(batch, output_dim)`.
-    pub fn forward(&self, images: &Tensor, context: Option<&Tensor>) -> candle_core::Result<Tensor> {
+    pub fn forward(
+        &self,
+        images: &Tensor,
+        context: Option<&Tensor>,
+    ) -> candle_core::Result<Tensor> {
         self.run(images, context, None)
     }
 
     /// Forward with the parameters of a target copy (same names).
-    pub fn forward_with(&self, images: &Tensor, context: Option<&Tensor>, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+    pub fn forward_with(
+        &self,
+        images: &Tensor,
+        context: Option<&Tensor>,
+        params: &HashMap<String, Tensor>,
+    ) -> candle_core::Result<Tensor> {
         self.run(images, context, Some(params))
     }
 }
@@ -244,7 +329,10 @@ mod tests {
         assert_eq!(e.output_dim(), 1024);
         assert_eq!(e.forward(&images(2), None).unwrap().dims(), &[2, 1024]);
         // 3·3·(3·32 + 32·64 + 64·128) + biases + 8·8·128·1024 + 1024.
-        assert_eq!(store.size(), 9 * (3 * 32 + 32 * 64 + 64 * 128) + 32 + 64 + 128 + 8192 * 1024 + 1024);
+        assert_eq!(
+            store.size(),
+            9 * (3 * 32 + 32 * 64 + 64 * 128) + 32 + 64 + 128 + 8192 * 1024 + 1024
+        );
         let (_, e) = encoder(EncoderKind::ImpalaSmall, 0);
         assert_eq!(e.output_dim(), 8 * 8 * 32);
         assert_eq!(e.forward(&images(2), None).unwrap().dims(), &[2, 2048]);
@@ -258,19 +346,38 @@ mod tests {
             let (store, e) = encoder(kind, 2);
             let x = images(3);
             let ctx = Tensor::new(&[[1f32, 0.0], [0.0, 1.0], [1.0, 1.0]], &Device::Cpu).unwrap();
-            let loss = |e: &PixelEncoder| e.forward(&x, Some(&ctx)).unwrap().sqr().unwrap().mean_all().unwrap();
+            let loss = |e: &PixelEncoder| {
+                e.forward(&x, Some(&ctx))
+                    .unwrap()
+                    .sqr()
+                    .unwrap()
+                    .mean_all()
+                    .unwrap()
+            };
             let before = loss(&e);
             let grads = before.backward().unwrap();
             for (name, var) in store.params() {
-                let g = grads.get(var.as_tensor()).unwrap_or_else(|| panic!("{kind:?}: {name} has no gradient"));
-                let norm = g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+                let g = grads
+                    .get(var.as_tensor())
+                    .unwrap_or_else(|| panic!("{kind:?}: {name} has no gradient"));
+                let norm = g
+                    .sqr()
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap();
                 assert!(norm > 0.0, "{kind:?}: {name} gradient is zero");
             }
             for (_, var) in store.params() {
                 let g = grads.get(var.as_tensor()).unwrap();
-                var.set(&(var.as_tensor() - (g * 1e-3).unwrap()).unwrap()).unwrap();
+                var.set(&(var.as_tensor() - (g * 1e-3).unwrap()).unwrap())
+                    .unwrap();
             }
-            let (b, a) = (before.to_scalar::<f32>().unwrap(), loss(&e).to_scalar::<f32>().unwrap());
+            let (b, a) = (
+                before.to_scalar::<f32>().unwrap(),
+                loss(&e).to_scalar::<f32>().unwrap(),
+            );
             assert!(a < b, "{kind:?}: loss {b} → {a}");
         }
     }
@@ -280,12 +387,21 @@ mod tests {
         let (store, e) = encoder(EncoderKind::ImpalaSmall, 0);
         let x = images(2);
         let copy = store.snapshot("enc").unwrap();
-        let diff = (e.forward(&x, None).unwrap() - e.forward_with(&x, None, &copy).unwrap()).unwrap().abs().unwrap().max_all().unwrap();
+        let diff = (e.forward(&x, None).unwrap() - e.forward_with(&x, None, &copy).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
         assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0);
         let wrong = Tensor::zeros((2, 100), candle_core::DType::F32, &Device::Cpu).unwrap();
         let err = e.forward(&wrong, None).unwrap_err().to_string();
         assert!(err.contains("100") && err.contains("64×64×3"), "{err}");
         let ctx = Tensor::zeros((2, 4), candle_core::DType::F32, &Device::Cpu).unwrap();
-        assert!(e.forward(&x, Some(&ctx)).unwrap_err().to_string().contains("context"));
+        assert!(e
+            .forward(&x, Some(&ctx))
+            .unwrap_err()
+            .to_string()
+            .contains("context"));
     }
 }

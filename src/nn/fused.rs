@@ -25,6 +25,7 @@ const GELU_K: f32 = 0.044_715;
 /// Maximum absolute error about 1e−7 (tested against libm below). Plain `a * b + c`, not
 /// `mul_add`: without a target FMA feature `mul_add` becomes a slow libm call.
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // the fitted coefficients as printed; f32 rounds them
 pub fn fast_tanh(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
     let x = x.clamp(-CLAMP, CLAMP);
@@ -48,11 +49,16 @@ pub(super) fn gelu_and_grad(h: f32) -> (f32, f32) {
     let u = GELU_C * (h + GELU_K * h * h * h);
     let t = fast_tanh(u);
     let du = GELU_C * (1.0 + 3.0 * GELU_K * h * h);
-    (0.5 * h * (1.0 + t), 0.5 * (1.0 + t) + 0.5 * h * (1.0 - t * t) * du)
+    (
+        0.5 * h * (1.0 + t),
+        0.5 * (1.0 + t) + 0.5 * h * (1.0 - t * t) * du,
+    )
 }
 
 fn slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
-    let (a, b) = l.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg(format!("gelu_layer_norm: {what} must be contiguous")))?;
+    let (a, b) = l.contiguous_offsets().ok_or_else(|| {
+        candle_core::Error::Msg(format!("gelu_layer_norm: {what} must be contiguous"))
+    })?;
     Ok(&s.as_slice::<f32>()?[a..b])
 }
 
@@ -92,7 +98,11 @@ fn normalise_row(h: &[f32], a: &mut [f32], grad: Option<&mut [f32]>) -> (f32, f3
     let mean = sum8(a) / n;
     let mut sq = [0f32; 8];
     let chunks = a.chunks_exact(8);
-    let rest: f32 = chunks.remainder().iter().map(|v| (v - mean) * (v - mean)).sum();
+    let rest: f32 = chunks
+        .remainder()
+        .iter()
+        .map(|v| (v - mean) * (v - mean))
+        .sum();
     for c in chunks {
         for k in 0..8 {
             sq[k] += (c[k] - mean) * (c[k] - mean);
@@ -159,18 +169,37 @@ impl CustomOp2 for BiasGeluLayerNorm {
         "bias_gelu_layer_norm"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (h, p) = (slice(s1, l1, "input")?, slice(s2, l2, "parameters")?);
         let n = p.len() / 3;
         let (b, scale, beta) = param_rows(p, n);
         let mut out = vec![0f32; h.len()];
-        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each_init(|| vec![0f32; n], |pre, (y, hr)| forward_row(hr, b, scale, beta, pre, y));
+        out.par_chunks_mut(n).zip(h.par_chunks(n)).for_each_init(
+            || vec![0f32; n],
+            |pre, (y, hr)| forward_row(hr, b, scale, beta, pre, y),
+        );
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 
-    fn bwd(&self, h: &Tensor, params: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+    fn bwd(
+        &self,
+        h: &Tensor,
+        params: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let (rows, n) = h.dims2()?;
-        let packed = h.apply_op3_no_bwd(&params.contiguous()?, &grad.contiguous()?, &BiasGeluLayerNormBackward)?;
+        let packed = h.apply_op3_no_bwd(
+            &params.contiguous()?,
+            &grad.contiguous()?,
+            &BiasGeluLayerNormBackward,
+        )?;
         let dh = packed.narrow(0, 0, rows)?;
         let dparams = packed.narrow(0, rows, 3)?;
         debug_assert_eq!(dparams.dims2()?, (3, n));
@@ -186,8 +215,20 @@ impl CustomOp3 for BiasGeluLayerNormBackward {
         "bias_gelu_layer_norm_backward"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (h, p, dy) = (slice(s1, l1, "input")?, slice(s2, l2, "parameters")?, slice(s3, l3, "gradient")?);
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (h, p, dy) = (
+            slice(s1, l1, "input")?,
+            slice(s2, l2, "parameters")?,
+            slice(s3, l3, "gradient")?,
+        );
         let n = p.len() / 3;
         let (b, scale, _) = param_rows(p, n);
         let rows = h.len() / n;
@@ -206,8 +247,22 @@ impl CustomOp3 for BiasGeluLayerNormBackward {
                 let mut pre = vec![0f32; n];
                 let mut a = vec![0f32; n];
                 let mut gelu_grad = vec![0f32; n];
-                for ((dh, hr), dyr) in dh_block.chunks_mut(n).zip(h_block.chunks(n)).zip(dy_block.chunks(n)) {
-                    backward_row(hr, dyr, b, scale, &mut pre, &mut a, &mut gelu_grad, dh, &mut acc);
+                for ((dh, hr), dyr) in dh_block
+                    .chunks_mut(n)
+                    .zip(h_block.chunks(n))
+                    .zip(dy_block.chunks(n))
+                {
+                    backward_row(
+                        hr,
+                        dyr,
+                        b,
+                        scale,
+                        &mut pre,
+                        &mut a,
+                        &mut gelu_grad,
+                        dh,
+                        &mut acc,
+                    );
                 }
                 acc
             })
@@ -226,7 +281,12 @@ impl CustomOp3 for BiasGeluLayerNormBackward {
 ///
 /// # Shapes
 /// `h: (batch, n)`, `b, scale, beta: (n)` → `(batch, n)`.
-pub fn bias_gelu_layer_norm(h: &Tensor, b: &Tensor, scale: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {
+pub fn bias_gelu_layer_norm(
+    h: &Tensor,
+    b: &Tensor,
+    scale: &Tensor,
+    beta: &Tensor,
+) -> candle_core::Result<Tensor> {
     let params = Tensor::stack(&[b, scale, beta], 0)?;
     h.contiguous()?.apply_op2(&params, BiasGeluLayerNorm)
 }
@@ -263,10 +323,26 @@ mod tests {
         let b = Var::from_tensor(&Tensor::randn(0f32, 0.3, 64, &d).unwrap()).unwrap();
         let w = Tensor::randn(0f32, 1.0, (300, 64), &d).unwrap();
         let grads = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
             pool.install(|| {
-                let g = (gelu_layer_norm(h.as_tensor(), s.as_tensor(), b.as_tensor()).unwrap() * &w).unwrap().sum_all().unwrap().backward().unwrap();
-                [&h, &s, &b].map(|v| g.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                let g = (gelu_layer_norm(h.as_tensor(), s.as_tensor(), b.as_tensor()).unwrap()
+                    * &w)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .backward()
+                    .unwrap();
+                [&h, &s, &b].map(|v| {
+                    g.get(v.as_tensor())
+                        .unwrap()
+                        .flatten_all()
+                        .unwrap()
+                        .to_vec1::<f32>()
+                        .unwrap()
+                })
             })
         };
         let one = grads(1);
@@ -279,7 +355,9 @@ mod tests {
     #[test]
     fn simd_paths_match_the_baseline_bit_for_bit() {
         let n = 77;
-        let hr: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.07).collect();
+        let hr: Vec<f32> = (0..n)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.07)
+            .collect();
         let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.3).sin() * 0.2).collect();
         let scale: Vec<f32> = (0..n).map(|i| 1.0 + (i as f32 * 0.1).cos() * 0.1).collect();
         let beta: Vec<f32> = (0..n).map(|i| (i as f32 * 0.05).sin() * 0.1).collect();
@@ -303,15 +381,32 @@ mod tests {
         let s = Var::from_tensor(&Tensor::randn(1f32, 0.3, 11, &d).unwrap()).unwrap();
         let o = Var::from_tensor(&Tensor::randn(0f32, 0.3, 11, &d).unwrap()).unwrap();
         let w = Tensor::randn(0f32, 1.0, (9, 11), &d).unwrap();
-        let fused = bias_gelu_layer_norm(h.as_tensor(), b.as_tensor(), s.as_tensor(), o.as_tensor()).unwrap();
+        let fused =
+            bias_gelu_layer_norm(h.as_tensor(), b.as_tensor(), s.as_tensor(), o.as_tensor())
+                .unwrap();
         let pre = h.as_tensor().broadcast_add(b.as_tensor()).unwrap();
         let plain = layer_norm(&pre.gelu().unwrap(), s.as_tensor(), o.as_tensor()).unwrap();
         let gf = (fused * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let gp = (plain * &w).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&h, &b, &s, &o] {
-            let a = gf.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            let e = gp.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            assert!(e.iter().any(|x| x.abs() > 1e-3), "a gradient that is all zero proves nothing");
+            let a = gf
+                .get(v.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let e = gp
+                .get(v.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            assert!(
+                e.iter().any(|x| x.abs() > 1e-3),
+                "a gradient that is all zero proves nothing"
+            );
             for (x, y) in a.iter().zip(&e) {
                 assert!((x - y).abs() < 1e-3 * (1.0 + y.abs()), "{x} vs {y}");
             }
@@ -326,14 +421,34 @@ mod tests {
         let b = Var::from_tensor(&Tensor::randn(0f32, 0.3, 13, &d).unwrap()).unwrap();
         let w = Tensor::randn(0f32, 1.0, (7, 13), &d).unwrap();
         let fused = gelu_layer_norm(h.as_tensor(), s.as_tensor(), b.as_tensor()).unwrap();
-        let plain = layer_norm(&h.as_tensor().gelu().unwrap(), s.as_tensor(), b.as_tensor()).unwrap();
-        let diff = (&fused - &plain).unwrap().abs().unwrap().max_keepdim(1).unwrap().max_keepdim(0).unwrap();
+        let plain =
+            layer_norm(&h.as_tensor().gelu().unwrap(), s.as_tensor(), b.as_tensor()).unwrap();
+        let diff = (&fused - &plain)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_keepdim(1)
+            .unwrap()
+            .max_keepdim(0)
+            .unwrap();
         assert!(diff.flatten_all().unwrap().to_vec1::<f32>().unwrap()[0] < 1e-4);
         let gf = (fused * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let gp = (plain * &w).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&h, &s, &b] {
-            let a = gf.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            let e = gp.get(v.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let a = gf
+                .get(v.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let e = gp
+                .get(v.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
             for (x, y) in a.iter().zip(&e) {
                 assert!((x - y).abs() < 1e-3 * (1.0 + y.abs()), "{x} vs {y}");
             }

@@ -21,12 +21,29 @@ pub struct GaussianHead {
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 
 impl GaussianHead {
-    pub fn new(store: &mut ParamStore, name: &str, input: usize, hidden: &[usize], output: usize, log_std_min: f64) -> candle_core::Result<GaussianHead> {
-        let trunk = Mlp::new(store, &format!("{name}.trunk"), MlpConfig::relu(input, hidden, true))?;
+    pub fn new(
+        store: &mut ParamStore,
+        name: &str,
+        input: usize,
+        hidden: &[usize],
+        output: usize,
+        log_std_min: f64,
+    ) -> candle_core::Result<GaussianHead> {
+        let trunk = Mlp::new(
+            store,
+            &format!("{name}.trunk"),
+            MlpConfig::relu(input, hidden, true),
+        )?;
         let last = *hidden.last().unwrap_or(&input);
         let mean = Dense::new(store, &format!("{name}.mean"), last, output, 1e-2)?;
         let log_std = store.constant(&format!("{name}.log_std"), output, 0.0)?;
-        Ok(GaussianHead { trunk, mean, log_std, log_std_min, output })
+        Ok(GaussianHead {
+            trunk,
+            mean,
+            log_std,
+            log_std_min,
+            output,
+        })
     }
 
     pub fn output_dim(&self) -> usize {

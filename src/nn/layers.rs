@@ -33,35 +33,69 @@ pub struct Dense {
 
 impl Dense {
     /// A layer with variance-scaling init (`scale` 1 = Xavier-uniform) and zero bias.
-    pub fn new(store: &mut ParamStore, name: &str, input: usize, output: usize, scale: f64) -> candle_core::Result<Dense> {
+    pub fn new(
+        store: &mut ParamStore,
+        name: &str,
+        input: usize,
+        output: usize,
+        scale: f64,
+    ) -> candle_core::Result<Dense> {
         let weight = store.weight(&format!("{name}.weight"), input, output, scale)?;
         let bias = store.constant(&format!("{name}.bias"), output, 0.0)?;
-        Ok(Dense { name: name.into(), weight, bias })
+        Ok(Dense {
+            name: name.into(),
+            weight,
+            bias,
+        })
     }
 
     /// A layer with flax's default init (variance 1/fan_in, [`ParamStore::fan_in_weight`]).
-    pub fn new_fan_in(store: &mut ParamStore, name: &str, input: usize, output: usize) -> candle_core::Result<Dense> {
+    pub fn new_fan_in(
+        store: &mut ParamStore,
+        name: &str,
+        input: usize,
+        output: usize,
+    ) -> candle_core::Result<Dense> {
         let weight = store.fan_in_weight(&format!("{name}.weight"), input, output)?;
         let bias = store.constant(&format!("{name}.bias"), output, 0.0)?;
-        Ok(Dense { name: name.into(), weight, bias })
+        Ok(Dense {
+            name: name.into(),
+            weight,
+            bias,
+        })
     }
 
     /// # Shapes
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        x.matmul(self.weight.as_tensor())?.broadcast_add(self.bias.as_tensor())
+        x.matmul(self.weight.as_tensor())?
+            .broadcast_add(self.bias.as_tensor())
     }
 
     /// `(x·W, b)`: the product and the bias apart, for kernels that add the bias themselves.
-    pub fn product_and_bias(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<(Tensor, Tensor)> {
+    pub fn product_and_bias(
+        &self,
+        x: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
         match params {
-            Some(p) => Ok((x.matmul(lookup(p, &format!("{}.weight", self.name))?)?, lookup(p, &format!("{}.bias", self.name))?.clone())),
-            None => Ok((x.matmul(self.weight.as_tensor())?, self.bias.as_tensor().clone())),
+            Some(p) => Ok((
+                x.matmul(lookup(p, &format!("{}.weight", self.name))?)?,
+                lookup(p, &format!("{}.bias", self.name))?.clone(),
+            )),
+            None => Ok((
+                x.matmul(self.weight.as_tensor())?,
+                self.bias.as_tensor().clone(),
+            )),
         }
     }
 
     /// The same layer with parameters taken from `params` (a target copy) by name.
-    pub fn forward_with(&self, x: &Tensor, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+    pub fn forward_with(
+        &self,
+        x: &Tensor,
+        params: &HashMap<String, Tensor>,
+    ) -> candle_core::Result<Tensor> {
         let w = lookup(params, &format!("{}.weight", self.name))?;
         let b = lookup(params, &format!("{}.bias", self.name))?;
         x.matmul(w)?.broadcast_add(b)
@@ -69,7 +103,9 @@ impl Dense {
 }
 
 fn lookup<'a>(params: &'a HashMap<String, Tensor>, name: &str) -> candle_core::Result<&'a Tensor> {
-    params.get(name).ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
+    params
+        .get(name)
+        .ok_or_else(|| candle_core::Error::Msg(format!("target copy lacks parameter {name}")))
 }
 
 /// LayerNorm over the last dimension with learned scale and bias.
@@ -100,12 +136,24 @@ pub struct MlpConfig {
 impl MlpConfig {
     /// The reference `LayerNormMLP`: GELU + LayerNorm, no final activation.
     pub fn layer_norm(input: usize, hidden: &[usize], output: usize) -> MlpConfig {
-        MlpConfig { input, widths: [hidden, &[output]].concat(), activation: Activation::Gelu, layer_norm: true, activate_final: false }
+        MlpConfig {
+            input,
+            widths: [hidden, &[output]].concat(),
+            activation: Activation::Gelu,
+            layer_norm: true,
+            activate_final: false,
+        }
     }
 
     /// The reference plain `MLP` with ReLU; `activate_final` as the policy trunk uses it.
     pub fn relu(input: usize, widths: &[usize], activate_final: bool) -> MlpConfig {
-        MlpConfig { input, widths: widths.to_vec(), activation: Activation::Relu, layer_norm: false, activate_final }
+        MlpConfig {
+            input,
+            widths: widths.to_vec(),
+            activation: Activation::Relu,
+            layer_norm: false,
+            activate_final,
+        }
     }
 }
 
@@ -124,29 +172,64 @@ impl Mlp {
         let mut norms = Vec::new();
         let mut input = cfg.input;
         for (i, &w) in cfg.widths.iter().enumerate() {
-            layers.push(Dense::new(store, &format!("{name}.layer{i}"), input, w, 1.0)?);
+            layers.push(Dense::new(
+                store,
+                &format!("{name}.layer{i}"),
+                input,
+                w,
+                1.0,
+            )?);
             let activated = i + 1 < cfg.widths.len() || cfg.activate_final;
-            norms.push(if activated && cfg.layer_norm { Some((store.constant(&format!("{name}.norm{i}.scale"), w, 1.0)?, store.constant(&format!("{name}.norm{i}.bias"), w, 0.0)?)) } else { None });
+            norms.push(if activated && cfg.layer_norm {
+                Some((
+                    store.constant(&format!("{name}.norm{i}.scale"), w, 1.0)?,
+                    store.constant(&format!("{name}.norm{i}.bias"), w, 0.0)?,
+                ))
+            } else {
+                None
+            });
             input = w;
         }
-        Ok(Mlp { name: name.into(), cfg, layers, norms })
+        Ok(Mlp {
+            name: name.into(),
+            cfg,
+            layers,
+            norms,
+        })
     }
 
     pub fn output_dim(&self) -> usize {
-        *self.cfg.widths.last().expect("invariant: an MLP has a layer")
+        *self
+            .cfg
+            .widths
+            .last()
+            .expect("invariant: an MLP has a layer")
     }
 
-    fn run(&self, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    fn run(
+        &self,
+        x: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         let n = self.layers.len();
         for (i, (layer, norm)) in self.layers.iter().zip(&self.norms).enumerate() {
             let activated = i + 1 < n || self.cfg.activate_final;
             // Dense bias, GELU and LayerNorm run as one fused kernel (forward and backward).
-            if let (true, Activation::Gelu, Some((scale, beta))) = (activated, self.cfg.activation, norm) {
+            if let (true, Activation::Gelu, Some((scale, beta))) =
+                (activated, self.cfg.activation, norm)
+            {
                 let (product, bias) = layer.product_and_bias(&h, params)?;
                 h = match params {
-                    Some(p) => bias_gelu_layer_norm(&product, &bias, lookup(p, &format!("{}.norm{i}.scale", self.name))?, lookup(p, &format!("{}.norm{i}.bias", self.name))?)?,
-                    None => bias_gelu_layer_norm(&product, &bias, scale.as_tensor(), beta.as_tensor())?,
+                    Some(p) => bias_gelu_layer_norm(
+                        &product,
+                        &bias,
+                        lookup(p, &format!("{}.norm{i}.scale", self.name))?,
+                        lookup(p, &format!("{}.norm{i}.bias", self.name))?,
+                    )?,
+                    None => {
+                        bias_gelu_layer_norm(&product, &bias, scale.as_tensor(), beta.as_tensor())?
+                    }
                 };
                 continue;
             }
@@ -181,7 +264,11 @@ impl Mlp {
     }
 
     /// Forward with the parameters of a target copy (same names), no gradient to the online net.
-    pub fn forward_with(&self, x: &Tensor, params: &HashMap<String, Tensor>) -> candle_core::Result<Tensor> {
+    pub fn forward_with(
+        &self,
+        x: &Tensor,
+        params: &HashMap<String, Tensor>,
+    ) -> candle_core::Result<Tensor> {
         self.run(x, Some(params))
     }
 }

@@ -35,7 +35,12 @@ impl Window {
 
 /// The input pixel `(y, x)` that window position `(oy, ox)` reads at offset `(dy, dx)`, if inside.
 #[inline(always)]
-fn source(w: Window, (h, wd): (usize, usize), (oy, ox): (usize, usize), (dy, dx): (usize, usize)) -> Option<(usize, usize)> {
+fn source(
+    w: Window,
+    (h, wd): (usize, usize),
+    (oy, ox): (usize, usize),
+    (dy, dx): (usize, usize),
+) -> Option<(usize, usize)> {
     let y = (oy * w.stride + dy).checked_sub(w.pad_before(h))?;
     let x = (ox * w.stride + dx).checked_sub(w.pad_before(wd))?;
     (y < h && x < wd).then_some((y, x))
@@ -60,26 +65,37 @@ impl CustomOp1 for Patches {
         let (ho, wo, k) = (win.out(h), win.out(w), win.size);
         let row = k * k * c;
         let mut out = vec![self.fill; b * ho * wo * row];
-        out.par_chunks_mut(ho * wo * row).zip(x.par_chunks(h * w * c)).for_each(|(dst, img)| {
-            for oy in 0..ho {
-                for ox in 0..wo {
-                    let cell = &mut dst[(oy * wo + ox) * row..][..row];
-                    for dy in 0..k {
-                        for dx in 0..k {
-                            if let Some((y, x)) = source(win, (h, w), (oy, ox), (dy, dx)) {
-                                cell[(dy * k + dx) * c..][..c].copy_from_slice(&img[(y * w + x) * c..][..c]);
+        out.par_chunks_mut(ho * wo * row)
+            .zip(x.par_chunks(h * w * c))
+            .for_each(|(dst, img)| {
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let cell = &mut dst[(oy * wo + ox) * row..][..row];
+                        for dy in 0..k {
+                            for dx in 0..k {
+                                if let Some((y, x)) = source(win, (h, w), (oy, ox), (dy, dx)) {
+                                    cell[(dy * k + dx) * c..][..c]
+                                        .copy_from_slice(&img[(y * w + x) * c..][..c]);
+                                }
                             }
                         }
                     }
                 }
-            }
-        });
+            });
         Ok((CpuStorage::F32(out), Shape::from((b, ho, wo, row))))
     }
 
-    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
+    fn bwd(
+        &self,
+        arg: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
         let (b, h, w, c) = arg.dims4()?;
-        let back = PatchesBackward { window: self.window, input: (b, h, w, c) };
+        let back = PatchesBackward {
+            window: self.window,
+            input: (b, h, w, c),
+        };
         Ok(Some(grad.contiguous()?.apply_op1_no_bwd(&back)?))
     }
 }
@@ -102,29 +118,40 @@ impl CustomOp1 for PatchesBackward {
         let (ho, wo, k) = (win.out(h), win.out(w), win.size);
         let row = k * k * c;
         let mut out = vec![0f32; b * h * w * c];
-        out.par_chunks_mut(h * w * c).zip(g.par_chunks(ho * wo * row)).for_each(|(img, src)| {
-            for oy in 0..ho {
-                for ox in 0..wo {
-                    let cell = &src[(oy * wo + ox) * row..][..row];
-                    for dy in 0..k {
-                        for dx in 0..k {
-                            if let Some((y, x)) = source(win, (h, w), (oy, ox), (dy, dx)) {
-                                let px = &mut img[(y * w + x) * c..][..c];
-                                for (p, v) in px.iter_mut().zip(&cell[(dy * k + dx) * c..][..c]) {
-                                    *p += v;
+        out.par_chunks_mut(h * w * c)
+            .zip(g.par_chunks(ho * wo * row))
+            .for_each(|(img, src)| {
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let cell = &src[(oy * wo + ox) * row..][..row];
+                        for dy in 0..k {
+                            for dx in 0..k {
+                                if let Some((y, x)) = source(win, (h, w), (oy, ox), (dy, dx)) {
+                                    let px = &mut img[(y * w + x) * c..][..c];
+                                    for (p, v) in px.iter_mut().zip(&cell[(dy * k + dx) * c..][..c])
+                                    {
+                                        *p += v;
+                                    }
                                 }
                             }
                         }
                     }
                 }
-            }
-        });
+            });
         Ok((CpuStorage::F32(out), Shape::from((b, h, w, c))))
     }
 
     /// The adjoint of the scatter-add is the gather: the patches of the output gradient.
-    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
-        Ok(Some(grad.contiguous()?.apply_op1_no_bwd(&Patches { window: self.window, fill: 0.0 })?))
+    fn bwd(
+        &self,
+        _arg: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(grad.contiguous()?.apply_op1_no_bwd(&Patches {
+            window: self.window,
+            fill: 0.0,
+        })?))
     }
 }
 
@@ -142,13 +169,20 @@ pub fn patches(x: &Tensor, window: Window, fill: f32) -> candle_core::Result<Ten
 ///
 /// # Shapes
 /// `cols: (B, ⌈h/s⌉, ⌈w/s⌉, k·k·C)` → `(B, h, w, C)`.
-pub fn unpatches(cols: &Tensor, window: Window, (h, w): (usize, usize)) -> candle_core::Result<Tensor> {
+pub fn unpatches(
+    cols: &Tensor,
+    window: Window,
+    (h, w): (usize, usize),
+) -> candle_core::Result<Tensor> {
     let (b, ho, wo, row) = cols.dims4()?;
     let k2 = window.size * window.size;
     if (ho, wo) != (window.out(h), window.out(w)) || row % k2 != 0 {
         return Err(candle_core::Error::Msg(format!("unpatches: patch grid {ho}×{wo}×{row} does not fit a {h}×{w} image with {}×{} windows, stride {}", window.size, window.size, window.stride)));
     }
-    cols.contiguous()?.apply_op1(PatchesBackward { window, input: (b, h, w, row / k2) })
+    cols.contiguous()?.apply_op1(PatchesBackward {
+        window,
+        input: (b, h, w, row / k2),
+    })
 }
 
 /// `SAME` max-pooling on NHWC: each output the largest input in its window (padding never wins).
@@ -194,16 +228,31 @@ impl CustomOp1 for MaxPool {
         let x = contiguous(s, l, "max_pool")?;
         let (ho, wo) = (self.window.out(h), self.window.out(w));
         let mut out = vec![0f32; b * ho * wo * c];
-        out.par_chunks_mut(ho * wo * c).zip(x.par_chunks(h * w * c)).for_each(|(dst, img)| {
-            for (o, &i) in dst.iter_mut().zip(&max_pool_argmax(img, (h, w, c), self.window)) {
-                *o = img[i as usize];
-            }
-        });
+        out.par_chunks_mut(ho * wo * c)
+            .zip(x.par_chunks(h * w * c))
+            .for_each(|(dst, img)| {
+                for (o, &i) in dst
+                    .iter_mut()
+                    .zip(&max_pool_argmax(img, (h, w, c), self.window))
+                {
+                    *o = img[i as usize];
+                }
+            });
         Ok((CpuStorage::F32(out), Shape::from((b, ho, wo, c))))
     }
 
-    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<Option<Tensor>> {
-        Ok(Some(arg.contiguous()?.apply_op2_no_bwd(&grad.contiguous()?, &MaxPoolBackward { window: self.window })?))
+    fn bwd(
+        &self,
+        arg: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(arg.contiguous()?.apply_op2_no_bwd(
+            &grad.contiguous()?,
+            &MaxPoolBackward {
+                window: self.window,
+            },
+        )?))
     }
 }
 
@@ -217,16 +266,28 @@ impl CustomOp2 for MaxPoolBackward {
         "max_pool_backward"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (b, h, w, c) = l1.shape().dims4()?;
-        let (x, g) = (contiguous(s1, l1, "max_pool_backward")?, contiguous(s2, l2, "max_pool_backward")?);
+        let (x, g) = (
+            contiguous(s1, l1, "max_pool_backward")?,
+            contiguous(s2, l2, "max_pool_backward")?,
+        );
         let (ho, wo) = (self.window.out(h), self.window.out(w));
         let mut out = vec![0f32; b * h * w * c];
-        out.par_chunks_mut(h * w * c).zip(x.par_chunks(h * w * c)).zip(g.par_chunks(ho * wo * c)).for_each(|((dx, img), dy)| {
-            for (&i, &v) in max_pool_argmax(img, (h, w, c), self.window).iter().zip(dy) {
-                dx[i as usize] += v;
-            }
-        });
+        out.par_chunks_mut(h * w * c)
+            .zip(x.par_chunks(h * w * c))
+            .zip(g.par_chunks(ho * wo * c))
+            .for_each(|((dx, img), dy)| {
+                for (&i, &v) in max_pool_argmax(img, (h, w, c), self.window).iter().zip(dy) {
+                    dx[i as usize] += v;
+                }
+            });
         Ok((CpuStorage::F32(out), Shape::from((b, h, w, c))))
     }
 }
@@ -247,24 +308,44 @@ impl CustomOp2 for BiasGelu {
         "bias_gelu"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (h, b) = (contiguous(s1, l1, "bias_gelu")?, contiguous(s2, l2, "bias_gelu")?);
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (h, b) = (
+            contiguous(s1, l1, "bias_gelu")?,
+            contiguous(s2, l2, "bias_gelu")?,
+        );
         let n = b.len();
         let mut out = vec![0f32; h.len()];
-        out.par_chunks_mut(n * 64).zip(h.par_chunks(n * 64)).for_each(|(y, x)| {
-            for (yr, xr) in y.chunks_mut(n).zip(x.chunks(n)) {
-                for ((o, &v), &bb) in yr.iter_mut().zip(xr).zip(b) {
-                    *o = gelu_and_grad(v + bb).0;
+        out.par_chunks_mut(n * 64)
+            .zip(h.par_chunks(n * 64))
+            .for_each(|(y, x)| {
+                for (yr, xr) in y.chunks_mut(n).zip(x.chunks(n)) {
+                    for ((o, &v), &bb) in yr.iter_mut().zip(xr).zip(b) {
+                        *o = gelu_and_grad(v + bb).0;
+                    }
                 }
-            }
-        });
+            });
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 
-    fn bwd(&self, h: &Tensor, b: &Tensor, _res: &Tensor, grad: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+    fn bwd(
+        &self,
+        h: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let rows = h.dim(0)?;
         let packed = h.apply_op3_no_bwd(b, &grad.contiguous()?, &BiasGeluBackward)?;
-        Ok((Some(packed.narrow(0, 0, rows)?), Some(packed.narrow(0, rows, 1)?.squeeze(0)?)))
+        Ok((
+            Some(packed.narrow(0, 0, rows)?),
+            Some(packed.narrow(0, rows, 1)?.squeeze(0)?),
+        ))
     }
 }
 
@@ -276,8 +357,20 @@ impl CustomOp3 for BiasGeluBackward {
         "bias_gelu_backward"
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (h, b, dy) = (contiguous(s1, l1, "bias_gelu")?, contiguous(s2, l2, "bias_gelu")?, contiguous(s3, l3, "bias_gelu")?);
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (h, b, dy) = (
+            contiguous(s1, l1, "bias_gelu")?,
+            contiguous(s2, l2, "bias_gelu")?,
+            contiguous(s3, l3, "bias_gelu")?,
+        );
         let n = b.len();
         let rows = h.len() / n;
         let mut out = vec![0f32; (rows + 1) * n];
@@ -333,21 +426,57 @@ mod tests {
         let k = Var::from_tensor(&Tensor::randn(0f32, 0.3, (o, c, 3, 3), &d).unwrap()).unwrap();
         let weight = Tensor::randn(0f32, 1.0, (b, 5, 4, o), &d).unwrap();
         // Ours: NHWC patches times the kernel laid out (dy, dx, c) × o.
-        let km = k.as_tensor().permute((2, 3, 1, 0)).unwrap().reshape((9 * c, o)).unwrap();
+        let km = k
+            .as_tensor()
+            .permute((2, 3, 1, 0))
+            .unwrap()
+            .reshape((9 * c, o))
+            .unwrap();
         let p = patches(x.as_tensor(), Window { size: 3, stride: 2 }, 0.0).unwrap();
         assert_eq!(p.dims(), &[b, 5, 4, 9 * c]);
-        let ours = p.reshape((b * 20, 9 * c)).unwrap().matmul(&km).unwrap().reshape((b, 5, 4, o)).unwrap();
+        let ours = p
+            .reshape((b * 20, 9 * c))
+            .unwrap()
+            .matmul(&km)
+            .unwrap()
+            .reshape((b, 5, 4, o))
+            .unwrap();
         // candle: NCHW, SAME = pad (0, 1) on rows (9 → 5 needs (5−1)·2+3−9 = 2: one before, one after)
         // and (0, 1) on columns (8 → 4 needs 1: after).
         let nchw = x.as_tensor().permute((0, 3, 1, 2)).unwrap();
-        let padded = nchw.pad_with_zeros(2, 1, 1).unwrap().pad_with_zeros(3, 0, 1).unwrap();
-        let theirs = padded.conv2d(k.as_tensor(), 0, 2, 1, 1).unwrap().permute((0, 2, 3, 1)).unwrap();
+        let padded = nchw
+            .pad_with_zeros(2, 1, 1)
+            .unwrap()
+            .pad_with_zeros(3, 0, 1)
+            .unwrap();
+        let theirs = padded
+            .conv2d(k.as_tensor(), 0, 2, 1, 1)
+            .unwrap()
+            .permute((0, 2, 3, 1))
+            .unwrap();
         let diff = values(&(&ours - &theirs).unwrap().abs().unwrap());
-        assert!(diff.iter().all(|&v| v < 1e-5), "forward differs by {:?}", diff.iter().cloned().fold(0f32, f32::max));
-        let ga = (ours * &weight).unwrap().sum_all().unwrap().backward().unwrap();
-        let gb = (theirs * &weight).unwrap().sum_all().unwrap().backward().unwrap();
+        assert!(
+            diff.iter().all(|&v| v < 1e-5),
+            "forward differs by {:?}",
+            diff.iter().cloned().fold(0f32, f32::max)
+        );
+        let ga = (ours * &weight)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let gb = (theirs * &weight)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
         for v in [&x, &k] {
-            let (a, e) = (values(ga.get(v.as_tensor()).unwrap()), values(gb.get(v.as_tensor()).unwrap()));
+            let (a, e) = (
+                values(ga.get(v.as_tensor()).unwrap()),
+                values(gb.get(v.as_tensor()).unwrap()),
+            );
             assert!(e.iter().any(|v| v.abs() > 1e-2));
             for (p, q) in a.iter().zip(&e) {
                 assert!((p - q).abs() < 1e-4 * (1.0 + q.abs()), "{p} vs {q}");
@@ -363,27 +492,49 @@ mod tests {
         let win = Window { size: 3, stride: 2 };
         let (b, h, w, c) = (2, 8, 6, 3);
         let x = Tensor::randn(0f32, 1.0, (b, h, w, c), &d).unwrap();
-        let cols = Var::from_tensor(&Tensor::randn(0f32, 1.0, (b, 4, 3, 9 * c), &d).unwrap()).unwrap();
-        let dot = |a: &Tensor, b: &Tensor| (a * b).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+        let cols =
+            Var::from_tensor(&Tensor::randn(0f32, 1.0, (b, 4, 3, 9 * c), &d).unwrap()).unwrap();
+        let dot = |a: &Tensor, b: &Tensor| {
+            (a * b)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
         let up = unpatches(cols.as_tensor(), win, (h, w)).unwrap();
         assert_eq!(up.dims(), &[b, h, w, c]);
-        let (lhs, rhs) = (dot(&patches(&x, win, 0.0).unwrap(), cols.as_tensor()), dot(&x, &up));
-        assert!((lhs - rhs).abs() < 1e-3 * (1.0 + lhs.abs()), "{lhs} vs {rhs}");
+        let (lhs, rhs) = (
+            dot(&patches(&x, win, 0.0).unwrap(), cols.as_tensor()),
+            dot(&x, &up),
+        );
+        assert!(
+            (lhs - rhs).abs() < 1e-3 * (1.0 + lhs.abs()),
+            "{lhs} vs {rhs}"
+        );
         let g = (up * &x).unwrap().sum_all().unwrap().backward().unwrap();
         let expected = values(&patches(&x, win, 0.0).unwrap());
         assert_eq!(values(g.get(cols.as_tensor()).unwrap()), expected);
-        let err = unpatches(cols.as_tensor(), win, (5, 5)).unwrap_err().to_string();
+        let err = unpatches(cols.as_tensor(), win, (5, 5))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("5×5"), "{err}");
     }
 
     #[test]
     fn stride_one_windows_are_centred_and_filled_outside() {
         let d = Device::Cpu;
-        let x = Tensor::arange(1f32, 5.0, &d).unwrap().reshape((1, 2, 2, 1)).unwrap();
+        let x = Tensor::arange(1f32, 5.0, &d)
+            .unwrap()
+            .reshape((1, 2, 2, 1))
+            .unwrap();
         let p = patches(&x, Window { size: 3, stride: 1 }, -9.0).unwrap();
         assert_eq!(p.dims(), &[1, 2, 2, 9]);
         // Top-left output: its window is centred on pixel (0, 0), so row 0 and column 0 lie outside.
-        assert_eq!(values(&p)[..9], [-9.0, -9.0, -9.0, -9.0, 1.0, 2.0, -9.0, 3.0, 4.0]);
+        assert_eq!(
+            values(&p)[..9],
+            [-9.0, -9.0, -9.0, -9.0, 1.0, 2.0, -9.0, 3.0, 4.0]
+        );
     }
 
     /// The pooling kernel equals the max over the −∞-filled patches, with gradients.
@@ -394,11 +545,19 @@ mod tests {
         let win = Window { size: 3, stride: 2 };
         let w = Tensor::randn(0f32, 1.0, (2, 4, 3, 3), &d).unwrap();
         let fast = max_pool(x.as_tensor(), win).unwrap();
-        let slow = patches(x.as_tensor(), win, f32::NEG_INFINITY).unwrap().reshape((2, 4, 3, 9, 3)).unwrap().max(3).unwrap();
+        let slow = patches(x.as_tensor(), win, f32::NEG_INFINITY)
+            .unwrap()
+            .reshape((2, 4, 3, 9, 3))
+            .unwrap()
+            .max(3)
+            .unwrap();
         assert_eq!(values(&fast), values(&slow));
         let gf = (fast * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let gs = (slow * &w).unwrap().sum_all().unwrap().backward().unwrap();
-        let (a, e) = (values(gf.get(x.as_tensor()).unwrap()), values(gs.get(x.as_tensor()).unwrap()));
+        let (a, e) = (
+            values(gf.get(x.as_tensor()).unwrap()),
+            values(gs.get(x.as_tensor()).unwrap()),
+        );
         assert!(e.iter().any(|v| v.abs() > 0.1));
         for (p, q) in a.iter().zip(&e) {
             assert!((p - q).abs() < 1e-5, "{p} vs {q}");
@@ -412,12 +571,22 @@ mod tests {
         let b = Var::from_tensor(&Tensor::randn(0f32, 0.5, 7, &d).unwrap()).unwrap();
         let w = Tensor::randn(0f32, 1.0, (150, 7), &d).unwrap();
         let fused = bias_gelu(h.as_tensor(), b.as_tensor()).unwrap();
-        let plain = h.as_tensor().broadcast_add(b.as_tensor()).unwrap().gelu().unwrap();
-        assert!(values(&(&fused - &plain).unwrap().abs().unwrap()).iter().all(|&v| v < 1e-5));
+        let plain = h
+            .as_tensor()
+            .broadcast_add(b.as_tensor())
+            .unwrap()
+            .gelu()
+            .unwrap();
+        assert!(values(&(&fused - &plain).unwrap().abs().unwrap())
+            .iter()
+            .all(|&v| v < 1e-5));
         let gf = (fused * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let gp = (plain * &w).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&h, &b] {
-            for (p, q) in values(gf.get(v.as_tensor()).unwrap()).iter().zip(&values(gp.get(v.as_tensor()).unwrap())) {
+            for (p, q) in values(gf.get(v.as_tensor()).unwrap())
+                .iter()
+                .zip(&values(gp.get(v.as_tensor()).unwrap()))
+            {
                 assert!((p - q).abs() < 1e-4 * (1.0 + q.abs()), "{p} vs {q}");
             }
         }
@@ -429,11 +598,28 @@ mod tests {
         let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (5, 12, 12, 4), &d).unwrap()).unwrap();
         let b = Var::from_tensor(&Tensor::randn(0f32, 1.0, 36, &d).unwrap()).unwrap();
         let grads = |threads: usize| {
-            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
-                let p = patches(x.as_tensor(), Window { size: 3, stride: 2 }, 0.0).unwrap().reshape((180, 36)).unwrap();
-                let g = bias_gelu(&p, b.as_tensor()).unwrap().sqr().unwrap().sum_all().unwrap().backward().unwrap();
-                (values(g.get(x.as_tensor()).unwrap()), values(g.get(b.as_tensor()).unwrap()))
-            })
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let p = patches(x.as_tensor(), Window { size: 3, stride: 2 }, 0.0)
+                        .unwrap()
+                        .reshape((180, 36))
+                        .unwrap();
+                    let g = bias_gelu(&p, b.as_tensor())
+                        .unwrap()
+                        .sqr()
+                        .unwrap()
+                        .sum_all()
+                        .unwrap()
+                        .backward()
+                        .unwrap();
+                    (
+                        values(g.get(x.as_tensor()).unwrap()),
+                        values(g.get(b.as_tensor()).unwrap()),
+                    )
+                })
         };
         let one = grads(1);
         assert_eq!(grads(2), one);

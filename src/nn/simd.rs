@@ -11,6 +11,8 @@
 macro_rules! multiversion {
     ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
         $(#[$meta])*
+        // The crate's one allowance of `unsafe` outside `sim/`: calling the feature-enabled builds.
+        #[allow(unsafe_code)]
         $vis fn $name($($arg: $ty),*) {
             #[inline(always)]
             fn imp($($arg: $ty),*) $body

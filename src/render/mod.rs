@@ -19,13 +19,18 @@ pub use crate::sim::{Camera, Frame, RenderError, Renderer};
 pub use video::{read_video, write_video, VideoFormat};
 
 /// Which way a preset camera looks at a maze environment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum View {
     /// The whole maze from above (x to the right, y up, as in the heatmaps).
     Overview,
     /// Following the robot from behind and above.
     Follow,
 }
+
+crate::choice::impl_choice!(View {
+    Overview => "overview", "the whole maze from above (x to the right, y up, as in the heatmaps)";
+    Follow => "follow", "following the robot from behind and above";
+});
 
 /// The preset camera of `view` for an environment. The kitchen has no maze: its overview is
 /// D4RL's own render pose, and `follow` is the visual benchmark's observation camera.
@@ -39,35 +44,68 @@ pub fn camera_for(env: &dyn Env, view: View) -> Camera {
     match view {
         View::Overview => overview_camera(maze_env.maze()),
         View::Follow => {
-            let body = if env.spec().name.starts_with("antmaze") { "torso" } else { "particle" };
+            let body = if env.spec().name.starts_with("antmaze") {
+                "torso"
+            } else {
+                "particle"
+            };
             // Steep enough that the maze walls (one cell high for the ant) do not hide the robot.
             let distance = 2.5 * maze_env.maze().cell_size();
-            Camera::Tracking { body: body.into(), distance, azimuth: 90.0, elevation: -70.0 }
+            Camera::Tracking {
+                body: body.into(),
+                distance,
+                azimuth: 90.0,
+                elevation: -70.0,
+            }
         }
     }
 }
 
 /// D4RL's kitchen `render('rgb_array')` pose (HILP `dataset_render.py`).
-pub const KITCHEN_OVERVIEW: Camera = Camera::Free { lookat: [-0.2, 0.5, 2.0], distance: 2.2, azimuth: 70.0, elevation: -35.0 };
-/// The pixel-kitchen observation camera of HILP/TempDATA's `dataset_render.py`.
-pub const KITCHEN_PIXEL_CAMERA: Camera = Camera::Free { lookat: [-0.3, 0.5, 2.0], distance: 1.86, azimuth: 90.0, elevation: -60.0 };
+pub const KITCHEN_OVERVIEW: Camera = Camera::Free {
+    lookat: [-0.2, 0.5, 2.0],
+    distance: 2.2,
+    azimuth: 70.0,
+    elevation: -35.0,
+};
+/// The pixel-kitchen observation camera (the environment's own, [`crate::envs::kitchen::PIXEL_CAMERA`]).
+pub const KITCHEN_PIXEL_CAMERA: Camera = crate::envs::kitchen::PIXEL_CAMERA;
 
 /// A top-down camera that fits the maze in a square frame.
 pub fn overview_camera(maze: &Maze) -> Camera {
     let (lo, hi) = maze.bounds();
     let off = maze.world_offset();
-    let centre = [(lo[0] + hi[0]) / 2.0 + off[0], (lo[1] + hi[1]) / 2.0 + off[1], 0.0];
+    let centre = [
+        (lo[0] + hi[0]) / 2.0 + off[0],
+        (lo[1] + hi[1]) / 2.0 + off[1],
+        0.0,
+    ];
     let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     // MuJoCo's default vertical field of view is 45 degrees: half the extent over tan(22.5°), with
     // 4% margin. Elevation -90 exactly makes the view direction parallel to "up".
     let distance = 1.04 * (extent / 2.0) / (22.5f64).to_radians().tan();
-    Camera::Free { lookat: centre, distance, azimuth: 90.0, elevation: -89.9 }
+    Camera::Free {
+        lookat: centre,
+        distance,
+        azimuth: 90.0,
+        elevation: -89.9,
+    }
 }
 
 /// Renders a sequence of states (one frame each). `overlay(i)` gives the corner text of frame i.
-pub fn render_states(factory: &EnvFactory, states: &[SimState], camera: &Camera, size: (usize, usize), overlay: &dyn Fn(usize) -> Option<String>) -> Result<Vec<Frame>, RenderError> {
+pub fn render_states(
+    factory: &EnvFactory,
+    states: &[SimState],
+    camera: &Camera,
+    size: (usize, usize),
+    overlay: &dyn Fn(usize) -> Option<String>,
+) -> Result<Vec<Frame>, RenderError> {
     let mut r = Renderer::new(factory.model().clone(), size.0, size.1)?;
-    states.iter().enumerate().map(|(i, s)| r.render(s, camera, overlay(i).as_deref())).collect()
+    states
+        .iter()
+        .enumerate()
+        .map(|(i, s)| r.render(s, camera, overlay(i).as_deref()))
+        .collect()
 }
 
 /// Corner text is readable from this frame height up; smaller frames (pixel observations) stay clean.
@@ -86,7 +124,11 @@ pub struct EpisodeClip {
 impl EpisodeClip {
     /// `episode-007-success.mp4` / `episode-007-fail.mp4`.
     pub fn file_name(&self, format: VideoFormat) -> String {
-        let outcome = if self.success.iter().any(|&s| s) { "success" } else { "fail" };
+        let outcome = if self.success.iter().any(|&s| s) {
+            "success"
+        } else {
+            "fail"
+        };
         format!("episode-{:03}-{outcome}.{}", self.index, format.extension())
     }
 }
@@ -102,16 +144,28 @@ pub struct VideoOptions {
 
 /// Renders and writes one video per clip into `dir`, clips in parallel (one renderer each).
 /// Returns the written paths in clip order.
-pub fn write_clips(factory: &EnvFactory, clips: &[EpisodeClip], dir: &Path, opts: &VideoOptions) -> anyhow::Result<Vec<PathBuf>> {
-    let env = factory.make()?;
+pub fn write_clips(
+    factory: &EnvFactory,
+    clips: &[EpisodeClip],
+    dir: &Path,
+    opts: &VideoOptions,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let env = factory.make_state()?;
     let camera = camera_for(env.as_ref(), opts.view);
     clips
         .par_iter()
         .map(|clip| -> anyhow::Result<PathBuf> {
             let overlay = |i: usize| -> Option<String> {
                 (opts.size.1 >= MIN_OVERLAY_HEIGHT).then(|| {
-                    let reached = clip.success[..=i.min(clip.success.len().saturating_sub(1))].iter().any(|&s| s);
-                    format!("ep {}  step {}{}", clip.index, i, if reached { "  SUCCESS" } else { "" })
+                    let reached = clip.success[..=i.min(clip.success.len().saturating_sub(1))]
+                        .iter()
+                        .any(|&s| s);
+                    format!(
+                        "ep {}  step {}{}",
+                        clip.index,
+                        i,
+                        if reached { "  SUCCESS" } else { "" }
+                    )
                 })
             };
             let frames = render_states(factory, &clip.states, &camera, opts.size, &overlay)?;
@@ -125,22 +179,22 @@ pub fn write_clips(factory: &EnvFactory, clips: &[EpisodeClip], dir: &Path, opts
 /// Writes one frame as an 8-bit RGB PNG (temp file, then rename).
 pub fn write_png(path: &Path, frame: &Frame) -> anyhow::Result<()> {
     use anyhow::Context as _;
-    let tmp = path.with_extension("png.tmp");
-    let result = (|| -> anyhow::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), frame.width as u32, frame.height as u32);
+    let encode = |tmp: &Path| -> anyhow::Result<()> {
+        let file = std::fs::File::create(tmp)?;
+        let mut enc = png::Encoder::new(
+            std::io::BufWriter::new(file),
+            frame.width as u32,
+            frame.height as u32,
+        );
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header()?;
         w.write_image_data(&frame.rgb)?;
         w.finish()?;
-        std::fs::rename(&tmp, path)?;
         Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing {}", path.display()))
+    };
+    crate::fsx::write_file(path, encode, anyhow::Error::from)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Real-time playback rate of an environment (1 / control period), at least 1.

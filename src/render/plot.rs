@@ -14,11 +14,19 @@ use crate::train::RunDir;
 
 /// Where a TrueType font is looked for (plotters needs one to lay out text); Debian's
 /// `fonts-dejavu-core` provides the first. `TEMPDATA_FONT` overrides.
-const FONT_CANDIDATES: [&str; 3] = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"];
+const FONT_CANDIDATES: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+];
 
 /// The font figures are lettered with: `TEMPDATA_FONT`, else the first candidate present.
 pub fn find_font() -> Result<PathBuf, String> {
-    let candidates: Vec<PathBuf> = std::env::var_os("TEMPDATA_FONT").map(PathBuf::from).into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from)).collect();
+    let candidates: Vec<PathBuf> = std::env::var_os("TEMPDATA_FONT")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain(FONT_CANDIDATES.iter().map(PathBuf::from))
+        .collect();
     candidates.iter().find(|p| p.exists()).cloned().ok_or_else(|| {
         format!(
             "no TrueType font found for figure text (looked at {}); install fonts-dejavu-core (`make deps`) or set TEMPDATA_FONT",
@@ -32,8 +40,13 @@ pub fn ensure_font() -> anyhow::Result<()> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let path = &find_font()?;
-        let bytes: &'static [u8] = Box::leak(fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?.into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| format!("{}: not a usable TrueType font", path.display()))?;
+        let bytes: &'static [u8] = Box::leak(
+            fs::read(path)
+                .map_err(|e| format!("{}: {e}", path.display()))?
+                .into_boxed_slice(),
+        );
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{}: not a usable TrueType font", path.display()))?;
         Ok(())
     })
     .clone()
@@ -54,12 +67,22 @@ pub struct RunCurves {
 /// Reads a run folder's config and metrics.jsonl.
 pub fn read_run(path: &Path) -> anyhow::Result<RunCurves> {
     let run = RunDir(path.to_path_buf());
-    let cfg = run.read_config().with_context(|| format!("{}: not a run folder", path.display()))?;
-    let text = fs::read_to_string(run.jsonl()).with_context(|| format!("reading {}", run.jsonl().display()))?;
+    let cfg = run
+        .read_config()
+        .with_context(|| format!("{}: not a run folder", path.display()))?;
+    let text = fs::read_to_string(run.jsonl())
+        .with_context(|| format!("reading {}", run.jsonl().display()))?;
     let mut series: BTreeMap<String, Vec<(u64, f64)>> = BTreeMap::new();
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let v: serde_json::Value = serde_json::from_str(line).with_context(|| format!("{} line {}: not JSON", run.jsonl().display(), i + 1))?;
-        let step = v["step"].as_u64().with_context(|| format!("{} line {}: no step", run.jsonl().display(), i + 1))?;
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{} line {}: not JSON", run.jsonl().display(), i + 1))?;
+        let step = v["step"]
+            .as_u64()
+            .with_context(|| format!("{} line {}: no step", run.jsonl().display(), i + 1))?;
         for (k, x) in v.as_object().into_iter().flatten() {
             if matches!(k.as_str(), "step" | "phase" | "wall_s") {
                 continue;
@@ -70,7 +93,12 @@ pub fn read_run(path: &Path) -> anyhow::Result<RunCurves> {
         }
     }
     let label = format!("{} {}", cfg.agent.name(), cfg.env);
-    Ok(RunCurves { run: path.to_path_buf(), label, seed: cfg.seed, series })
+    Ok(RunCurves {
+        run: path.to_path_buf(),
+        label,
+        seed: cfg.seed,
+        series,
+    })
 }
 
 /// One plotted line: the mean over seeds at each step, with the min and max.
@@ -92,19 +120,34 @@ pub fn bands(runs: &[RunCurves], metric: &str) -> Vec<Band> {
     groups
         .into_iter()
         .filter_map(|(label, members)| {
-            let per_run: Vec<BTreeMap<u64, f64>> = members.iter().map(|r| r.series.get(metric).map(|s| s.iter().copied().collect()).unwrap_or_default()).collect();
+            let per_run: Vec<BTreeMap<u64, f64>> = members
+                .iter()
+                .map(|r| {
+                    r.series
+                        .get(metric)
+                        .map(|s| s.iter().copied().collect())
+                        .unwrap_or_default()
+                })
+                .collect();
             let first = per_run.first()?;
             let points: Vec<(u64, f64, f64, f64)> = first
                 .keys()
                 .filter_map(|step| {
-                    let vals: Vec<f64> = per_run.iter().map(|m| m.get(step).copied()).collect::<Option<_>>()?;
+                    let vals: Vec<f64> = per_run
+                        .iter()
+                        .map(|m| m.get(step).copied())
+                        .collect::<Option<_>>()?;
                     let mean = vals.iter().sum::<f64>() / vals.len() as f64;
                     let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
                     let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                     Some((*step, mean, lo, hi))
                 })
                 .collect();
-            (!points.is_empty()).then(|| Band { label: label.to_string(), seeds: members.len(), points })
+            (!points.is_empty()).then(|| Band {
+                label: label.to_string(),
+                seeds: members.len(),
+                points,
+            })
         })
         .collect()
 }
@@ -114,13 +157,21 @@ pub fn default_metrics(runs: &[RunCurves]) -> Vec<String> {
     let mut names: Vec<String> = runs.iter().flat_map(|r| r.series.keys().cloned()).collect();
     names.sort();
     names.dedup();
-    let mut out: Vec<String> = names.iter().filter(|n| n.as_str() == "eval/success_rate").cloned().collect();
+    let mut out: Vec<String> = names
+        .iter()
+        .filter(|n| n.as_str() == "eval/success_rate")
+        .cloned()
+        .collect();
     out.extend(names.into_iter().filter(|n| n.ends_with("loss")));
     out
 }
 
 /// Writes one figure with a panel per metric to `stem.png` and `stem.svg`. Returns the paths.
-pub fn plot_runs(runs: &[RunCurves], metrics: &[String], stem: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn plot_runs(
+    runs: &[RunCurves],
+    metrics: &[String],
+    stem: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
     if metrics.is_empty() {
         bail!("nothing to plot: the runs logged none of the requested metrics");
     }
@@ -131,7 +182,12 @@ pub fn plot_runs(runs: &[RunCurves], metrics: &[String], stem: &Path) -> anyhow:
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    write_png_and_svg(stem, size, |root| draw_panels(root, runs, metrics, rows, cols), |root| draw_panels(root, runs, metrics, rows, cols))
+    write_png_and_svg(
+        stem,
+        size,
+        |root| draw_panels(root, runs, metrics, rows, cols),
+        |root| draw_panels(root, runs, metrics, rows, cols),
+    )
 }
 
 /// Draws one figure into `stem.png` and `stem.svg` (each written whole, then renamed): `draw`
@@ -144,13 +200,14 @@ pub fn write_png_and_svg(
 ) -> anyhow::Result<Vec<PathBuf>> {
     ensure_font()?;
     let png = stem.with_extension("png");
-    let tmp = stem.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+    let bitmap = |tmp: &Path| -> anyhow::Result<()> {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
         draw(&root)?;
-        root.present().with_context(|| format!("writing {}", png.display()))?;
-    }
-    std::fs::rename(&tmp, &png).with_context(|| format!("writing {}", png.display()))?;
+        root.present()
+            .with_context(|| format!("writing {}", png.display()))
+    };
+    crate::fsx::write_file(&png, bitmap, anyhow::Error::from)
+        .with_context(|| format!("writing {}", png.display()))?;
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
@@ -158,11 +215,17 @@ pub fn write_png_and_svg(
         root.present().context("drawing the SVG")?;
     }
     let svg = stem.with_extension("svg");
-    crate::train::write_atomic(&svg, text.as_bytes())?;
+    crate::fsx::write_bytes(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }
 
-fn draw_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, runs: &[RunCurves], metrics: &[String], rows: usize, cols: usize) -> anyhow::Result<()>
+fn draw_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    runs: &[RunCurves],
+    metrics: &[String],
+    rows: usize,
+    cols: usize,
+) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -173,7 +236,12 @@ where
     let mut labels: Vec<&str> = runs.iter().map(|r| r.label.as_str()).collect();
     labels.sort();
     labels.dedup();
-    let root = root.titled(&format!("Learning curves ({seeds} runs; line = mean over seeds, band = min-max)"), ("sans-serif", 20)).map_err(e)?;
+    let root = root
+        .titled(
+            &format!("Learning curves ({seeds} runs; line = mean over seeds, band = min-max)"),
+            ("sans-serif", 20),
+        )
+        .map_err(e)?;
     for (panel, metric) in root.split_evenly((rows, cols)).iter().zip(metrics) {
         let bands = bands(runs, metric);
         let (mut x_max, mut y_lo, mut y_hi) = (1u64, f64::INFINITY, f64::NEG_INFINITY);
@@ -191,24 +259,60 @@ where
             (y_lo, y_hi) = (0.0, 1.0);
         }
         let pad = ((y_hi - y_lo) * 0.05).max(1e-6);
-        let mut chart =
-            ChartBuilder::on(panel).caption(metric, ("sans-serif", 16)).margin(8).x_label_area_size(36).y_label_area_size(56).build_cartesian_2d(0u64..x_max, (y_lo - pad)..(y_hi + pad)).map_err(e)?;
-        chart.configure_mesh().x_desc("update").y_desc(metric.rsplit('/').next().unwrap_or(metric)).x_labels(5).y_labels(5).draw().map_err(e)?;
+        let mut chart = ChartBuilder::on(panel)
+            .caption(metric, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0u64..x_max, (y_lo - pad)..(y_hi + pad))
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("update")
+            .y_desc(metric.rsplit('/').next().unwrap_or(metric))
+            .x_labels(5)
+            .y_labels(5)
+            .draw()
+            .map_err(e)?;
         for b in &bands {
-            let colour = Palette99::pick(labels.iter().position(|l| *l == b.label).unwrap_or(0)).to_rgba();
+            let colour =
+                Palette99::pick(labels.iter().position(|l| *l == b.label).unwrap_or(0)).to_rgba();
             let mut outline: Vec<(u64, f64)> = b.points.iter().map(|p| (p.0, p.3)).collect();
             outline.extend(b.points.iter().rev().map(|p| (p.0, p.2)));
-            chart.draw_series(std::iter::once(Polygon::new(outline, colour.mix(0.2).filled()))).map_err(e)?;
             chart
-                .draw_series(LineSeries::new(b.points.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    colour.mix(0.2).filled(),
+                )))
+                .map_err(e)?;
+            chart
+                .draw_series(LineSeries::new(
+                    b.points.iter().map(|p| (p.0, p.1)),
+                    colour.stroke_width(2),
+                ))
                 .map_err(e)?
                 .label(format!("{} (n={})", b.label, b.seeds))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                });
             // Markers too: an evaluation logged once is a point, not a line.
-            chart.draw_series(b.points.iter().map(|p| Circle::new((p.0, p.1), 3, colour.filled()))).map_err(e)?;
+            chart
+                .draw_series(
+                    b.points
+                        .iter()
+                        .map(|p| Circle::new((p.0, p.1), 3, colour.filled())),
+                )
+                .map_err(e)?;
         }
         if !bands.is_empty() {
-            chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 12)).draw().map_err(e)?;
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(e)?;
         }
     }
     Ok(())
@@ -221,12 +325,21 @@ mod tests {
     fn run(label: &str, seed: u64, pts: &[(u64, f64)]) -> RunCurves {
         let mut series = BTreeMap::new();
         series.insert("eval/success_rate".to_string(), pts.to_vec());
-        RunCurves { run: PathBuf::from(format!("r{seed}")), label: label.into(), seed, series }
+        RunCurves {
+            run: PathBuf::from(format!("r{seed}")),
+            label: label.into(),
+            seed,
+            series,
+        }
     }
 
     #[test]
     fn bands_average_seeds_at_shared_steps_only() {
-        let runs = [run("a", 0, &[(0, 0.0), (10, 0.5), (20, 1.0)]), run("a", 1, &[(0, 0.2), (10, 0.7)]), run("b", 0, &[(0, 0.1)])];
+        let runs = [
+            run("a", 0, &[(0, 0.0), (10, 0.5), (20, 1.0)]),
+            run("a", 1, &[(0, 0.2), (10, 0.7)]),
+            run("b", 0, &[(0, 0.1)]),
+        ];
         let b = bands(&runs, "eval/success_rate");
         assert_eq!(b.len(), 2);
         assert_eq!(b[0].label, "a");

@@ -15,37 +15,67 @@ fn colour(i: usize) -> RGBAColor {
     Palette99::pick(i).to_rgba()
 }
 
-fn profile_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> anyhow::Result<()>
+fn profile_panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &Report,
+) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
     root.fill(&WHITE).map_err(e)?;
     let mut chart = ChartBuilder::on(root)
-        .caption(format!("Performance profile over {} (band: 95% bootstrap CI)", r.common_tasks.join(", ")), ("sans-serif", 16))
+        .caption(
+            format!(
+                "Performance profile over {} (band: 95% bootstrap CI)",
+                r.common_tasks.join(", ")
+            ),
+            ("sans-serif", 16),
+        )
         .margin(12)
         .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(0f64..100f64, 0f64..1.02f64)
         .map_err(e)?;
-    chart.configure_mesh().x_desc("score τ").y_desc("fraction of runs with score > τ").x_label_formatter(&|v| format!("{v:.0}")).draw().map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("score τ")
+        .y_desc("fraction of runs with score > τ")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .draw()
+        .map_err(e)?;
     for (i, (m, points)) in r.profiles.iter().enumerate() {
         let c = colour(i);
         let mut outline: Vec<(f64, f64)> = points.iter().map(|(t, iv)| (*t, iv.high)).collect();
         outline.extend(points.iter().rev().map(|(t, iv)| (*t, iv.low)));
-        chart.draw_series(std::iter::once(Polygon::new(outline, c.mix(0.18).filled()))).map_err(e)?;
         chart
-            .draw_series(LineSeries::new(points.iter().map(|(t, iv)| (*t, iv.point)), c.stroke_width(2)))
+            .draw_series(std::iter::once(Polygon::new(outline, c.mix(0.18).filled())))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|(t, iv)| (*t, iv.point)),
+                c.stroke_width(2),
+            ))
             .map_err(e)?
             .label(m.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
     }
-    chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 13)).draw().map_err(e)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
     Ok(())
 }
 
-fn aggregate_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> anyhow::Result<()>
+fn aggregate_panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &Report,
+) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -53,7 +83,10 @@ where
     root.fill(&WHITE).map_err(e)?;
     let n = r.aggregate.len();
     let mut chart = ChartBuilder::on(root)
-        .caption("IQM score across tasks (95% stratified-bootstrap CI)", ("sans-serif", 16))
+        .caption(
+            "IQM score across tasks (95% stratified-bootstrap CI)",
+            ("sans-serif", 16),
+        )
         .margin(12)
         .margin_right(28)
         .x_label_area_size(40)
@@ -70,12 +103,30 @@ where
             String::new()
         }
     };
-    chart.configure_mesh().x_desc("IQM score").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&name_at).y_labels(2 * n + 1).disable_y_mesh().draw().map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("IQM score")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&name_at)
+        .y_labels(2 * n + 1)
+        .disable_y_mesh()
+        .draw()
+        .map_err(e)?;
     for (i, (_, iv, _)) in r.aggregate.iter().enumerate() {
         let c = colour(i);
         let y = (n - 1 - i) as f64;
-        chart.draw_series(std::iter::once(Rectangle::new([(iv.low, y - 0.3), (iv.high.max(iv.low + 0.3), y + 0.3)], c.mix(0.45).filled()))).map_err(e)?;
-        chart.draw_series(std::iter::once(PathElement::new(vec![(iv.point, y - 0.3), (iv.point, y + 0.3)], BLACK.stroke_width(2)))).map_err(e)?;
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(iv.low, y - 0.3), (iv.high.max(iv.low + 0.3), y + 0.3)],
+                c.mix(0.45).filled(),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(iv.point, y - 0.3), (iv.point, y + 0.3)],
+                BLACK.stroke_width(2),
+            )))
+            .map_err(e)?;
     }
     Ok(())
 }
@@ -85,10 +136,23 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
     let mut out = Vec::new();
     if !r.aggregate.is_empty() {
         let h = 120 + 60 * r.aggregate.len() as u32;
-        write_png_and_svg(&dir.join("aggregate"), (760, h), |a| aggregate_panel(a, r), |a| aggregate_panel(a, r))?;
+        write_png_and_svg(
+            &dir.join("aggregate"),
+            (760, h),
+            |a| aggregate_panel(a, r),
+            |a| aggregate_panel(a, r),
+        )?;
         out.push(("Aggregate IQM".to_string(), PathBuf::from("aggregate.png")));
-        write_png_and_svg(&dir.join("profile"), (760, 480), |a| profile_panel(a, r), |a| profile_panel(a, r))?;
-        out.push(("Performance profile".to_string(), PathBuf::from("profile.png")));
+        write_png_and_svg(
+            &dir.join("profile"),
+            (760, 480),
+            |a| profile_panel(a, r),
+            |a| profile_panel(a, r),
+        )?;
+        out.push((
+            "Performance profile".to_string(),
+            PathBuf::from("profile.png"),
+        ));
     }
     // Learning curves from the evaluations logged during training, one figure per task.
     for (task, runs) in super::runs_by_task(found) {
@@ -99,13 +163,24 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
             curves.push(c);
         }
         let metric = "eval/success_rate".to_string();
-        let points = curves.iter().filter_map(|c| c.series.get(&metric)).map(Vec::len).max().unwrap_or(0);
+        let points = curves
+            .iter()
+            .filter_map(|c| c.series.get(&metric))
+            .map(Vec::len)
+            .max()
+            .unwrap_or(0);
         if points < 2 {
             continue;
         }
         let name = format!("curves-{}", task.replace(['/', ' '], "_"));
-        plot_runs(&curves, &[metric], &dir.join(&name)).with_context(|| format!("learning curves of {task}"))?;
-        out.push((format!("Learning curves, {task} (evaluations during training, on the runs' own seeds)"), PathBuf::from(format!("{name}.png"))));
+        plot_runs(&curves, &[metric], &dir.join(&name))
+            .with_context(|| format!("learning curves of {task}"))?;
+        out.push((
+            format!(
+                "Learning curves, {task} (evaluations during training, on the runs' own seeds)"
+            ),
+            PathBuf::from(format!("{name}.png")),
+        ));
     }
     Ok(out)
 }

@@ -11,13 +11,24 @@ use anyhow::Context;
 use super::{Found, RunResult};
 
 /// Files of a run folder the page links to, when they exist.
-const RUN_FILES: [&str; 5] = ["config.toml", "manifest.json", "eval.json", "probe.json", "metrics.csv"];
+const RUN_FILES: [&str; 5] = [
+    "config.toml",
+    "manifest.json",
+    "eval.json",
+    "probe.json",
+    "metrics.csv",
+];
 /// Where a run's videos are looked for (`tempdata eval --run R --video R/videos`).
 const VIDEO_DIRS: [&str; 2] = ["videos", "video"];
 
 /// Writes `out/index.html` from the report's Markdown and copies each run's artefacts under
 /// `out/runs/`. Returns the page's path.
-pub fn write_page(out: &Path, title: &str, markdown: &str, found: &Found) -> anyhow::Result<PathBuf> {
+pub fn write_page(
+    out: &Path,
+    title: &str,
+    markdown: &str,
+    found: &Found,
+) -> anyhow::Result<PathBuf> {
     let mut body = String::new();
     let parser = pulldown_cmark::Parser::new_ext(markdown, pulldown_cmark::Options::ENABLE_TABLES);
     pulldown_cmark::html::push_html(&mut body, parser);
@@ -38,9 +49,19 @@ pub fn write_page(out: &Path, title: &str, markdown: &str, found: &Found) -> any
                 esc(&run.task)
             );
         }
-        let rel = Path::new("runs").join(slug(&run.task)).join(slug(&run.method)).join(format!("seed-{}", run.seed));
-        let copied = copy_artefacts(&run.path, &out.join(&rel)).with_context(|| format!("copying the files of {}", run.path.display()))?;
-        let link = |f: &str| format!("<a href=\"{}\">{}</a>", esc(&rel.join(f).display().to_string()), esc(f));
+        let rel = Path::new("runs")
+            .join(slug(&run.task))
+            .join(slug(&run.method))
+            .join(format!("seed-{}", run.seed));
+        let copied = copy_artefacts(&run.path, &out.join(&rel))
+            .with_context(|| format!("copying the files of {}", run.path.display()))?;
+        let link = |f: &str| {
+            format!(
+                "<a href=\"{}\">{}</a>",
+                esc(&rel.join(f).display().to_string()),
+                esc(f)
+            )
+        };
         let files: Vec<String> = copied.files.iter().map(|f| link(f)).collect();
         let mut media = String::new();
         for img in &copied.images {
@@ -49,7 +70,11 @@ pub fn write_page(out: &Path, title: &str, markdown: &str, found: &Found) -> any
         for v in &copied.videos {
             let src = esc(&rel.join(v).display().to_string());
             if v.ends_with(".gif") {
-                let _ = write!(media, "<img class=\"video\" src=\"{src}\" alt=\"{}\" loading=\"lazy\">", esc(v));
+                let _ = write!(
+                    media,
+                    "<img class=\"video\" src=\"{src}\" alt=\"{}\" loading=\"lazy\">",
+                    esc(v)
+                );
             } else {
                 let _ = write!(media, "<figure><video class=\"video\" src=\"{src}\" controls muted loop playsinline preload=\"auto\"></video><figcaption>{}</figcaption></figure>", esc(v));
             }
@@ -74,7 +99,7 @@ pub fn write_page(out: &Path, title: &str, markdown: &str, found: &Found) -> any
         title = esc(title)
     );
     let path = out.join("index.html");
-    crate::train::write_atomic(&path, page.as_bytes())?;
+    crate::fsx::write_bytes(&path, page.as_bytes())?;
     Ok(path)
 }
 
@@ -94,7 +119,8 @@ fn copy_artefacts(run: &Path, to: &Path) -> anyhow::Result<Copied> {
         if let Some(parent) = dest.parent() {
             fs::create_dir_all(parent)?;
         }
-        fs::copy(from, &dest).with_context(|| format!("copying {} to {}", from.display(), dest.display()))?;
+        fs::copy(from, &dest)
+            .with_context(|| format!("copying {} to {}", from.display(), dest.display()))?;
         Ok(())
     };
     for f in RUN_FILES {
@@ -123,19 +149,36 @@ fn copy_artefacts(run: &Path, to: &Path) -> anyhow::Result<Copied> {
 
 /// File names in `dir`, sorted (none if it is missing).
 fn sorted_names(dir: &Path) -> Vec<String> {
-    let Ok(entries) = fs::read_dir(dir) else { return Vec::new() };
-    let mut names: Vec<String> = entries.filter_map(|e| e.ok()).filter(|e| e.file_type().is_ok_and(|t| t.is_file())).filter_map(|e| e.file_name().into_string().ok()).collect();
+    let Ok(entries) = fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter_map(|e| e.file_name().into_string().ok())
+        .collect();
     names.sort();
     names
 }
 
 /// A name usable as one path component.
 fn slug(s: &str) -> String {
-    s.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect()
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 const STYLE: &str = "body{font:15px/1.5 system-ui,sans-serif;margin:0;color:#222;background:#fafafa}\

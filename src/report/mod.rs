@@ -59,8 +59,14 @@ pub fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
     if depth == 0 {
         return;
     }
-    let Ok(entries) = fs::read_dir(root) else { return };
-    let mut dirs: Vec<PathBuf> = entries.filter_map(|e| e.ok()).filter(|e| e.file_type().is_ok_and(|t| t.is_dir())).map(|e| e.path()).collect();
+    let Ok(entries) = fs::read_dir(root) else {
+        return;
+    };
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .map(|e| e.path())
+        .collect();
     dirs.sort();
     for d in dirs {
         run_folders(&d, depth - 1, out);
@@ -79,20 +85,27 @@ pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
     let mut found = Found::default();
     for dir in dirs {
         let run = RunDir(dir.clone());
-        let cfg = run.read_config().with_context(|| format!("{}: reading the run", dir.display()))?;
+        let cfg = run
+            .read_config()
+            .with_context(|| format!("{}: reading the run", dir.display()))?;
         let manifest = manifest::read(&dir.join("manifest.json"));
         if manifest.as_ref().is_some_and(|m| !m.finished) || !run.eval().exists() {
             found.unfinished.push(dir);
             continue;
         }
-        let text = fs::read_to_string(run.eval()).with_context(|| format!("reading {}", run.eval().display()))?;
-        let e: EvalSummary = serde_json::from_str(&text).with_context(|| format!("{}: not an evaluation summary", run.eval().display()))?;
+        let text = fs::read_to_string(run.eval())
+            .with_context(|| format!("reading {}", run.eval().display()))?;
+        let e: EvalSummary = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not an evaluation summary", run.eval().display()))?;
         let score = 100.0 * e.mean_subtasks.map_or(e.success_rate, |s| s / 4.0);
         let (task, method) = match &manifest {
             Some(m) => (m.sweep.task.clone(), m.sweep.method.clone()),
             None => (cfg.env.clone(), cfg.agent.name().to_string()),
         };
-        let distance_rho = fs::read_to_string(dir.join("probe.json")).ok().and_then(|t| serde_json::from_str::<crate::eval::probe::DistanceProbe>(&t).ok()).map(|p| p.spearman_per_goal);
+        let distance_rho = fs::read_to_string(dir.join("probe.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<crate::eval::probe::DistanceProbe>(&t).ok())
+            .map(|p| p.spearman_per_goal);
         found.runs.push(RunResult {
             path: dir,
             task,
@@ -149,26 +162,52 @@ pub struct Report {
 impl Report {
     /// Score table of `method` over `tasks` (one row of run scores per task).
     pub fn table(&self, method: &str, tasks: &[String]) -> Vec<Vec<f64>> {
-        tasks.iter().map(|t| self.cell(t, method).map_or_else(Vec::new, |c| c.scores.clone())).collect()
+        tasks
+            .iter()
+            .map(|t| {
+                self.cell(t, method)
+                    .map_or_else(Vec::new, |c| c.scores.clone())
+            })
+            .collect()
     }
 
     pub fn cell(&self, task: &str, method: &str) -> Option<&Cell> {
-        self.cells.iter().find(|c| c.task == task && c.method == method)
+        self.cells
+            .iter()
+            .find(|c| c.task == task && c.method == method)
     }
 }
 
 /// Computes the report of `runs`. Methods appear in `order` first (if given), then by name.
 pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
-    let mut tasks: Vec<String> = runs.iter().map(|r| r.task.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    let mut tasks: Vec<String> = runs
+        .iter()
+        .map(|r| r.task.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
     // Tasks in the order they first appear keeps a sweep's own order.
     tasks.sort_by_key(|t| runs.iter().position(|r| &r.task == t));
-    let mut methods: Vec<String> = runs.iter().map(|r| r.method.clone()).collect::<BTreeSet<_>>().into_iter().collect();
-    methods.sort_by_key(|m| (order.iter().position(|o| o == m).unwrap_or(usize::MAX), m.clone()));
+    let mut methods: Vec<String> = runs
+        .iter()
+        .map(|r| r.method.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    methods.sort_by_key(|m| {
+        (
+            order.iter().position(|o| o == m).unwrap_or(usize::MAX),
+            m.clone(),
+        )
+    });
     let mut warnings = Vec::new();
     let mut cells = Vec::new();
     for (ti, t) in tasks.iter().enumerate() {
         for (mi, m) in methods.iter().enumerate() {
-            let mut rs: Vec<&RunResult> = runs.iter().filter(|r| &r.task == t && &r.method == m).collect();
+            let mut rs: Vec<&RunResult> = runs
+                .iter()
+                .filter(|r| &r.task == t && &r.method == m)
+                .collect();
             if rs.is_empty() {
                 continue;
             }
@@ -176,21 +215,30 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
             let scores: Vec<f64> = rs.iter().map(|r| r.score).collect();
             let seeds: Vec<u64> = rs.iter().map(|r| r.seed).collect();
             if seeds.windows(2).any(|w| w[0] == w[1]) {
-                warnings.push(format!("{t} / {m}: several runs share a training seed ({seeds:?})"));
+                warnings.push(format!(
+                    "{t} / {m}: several runs share a training seed ({seeds:?})"
+                ));
             }
-            let cell_b = Bootstrap { seed: b.seed ^ ((ti as u64) << 32 | mi as u64), ..b };
+            let cell_b = Bootstrap {
+                seed: b.seed ^ ((ti as u64) << 32 | mi as u64),
+                ..b
+            };
             cells.push(Cell {
                 task: t.clone(),
                 method: m.clone(),
                 mean: stats::mean(&scores),
                 std: stats::std_dev(&scores),
-                iqm: stats::iqm_interval(&[scores.clone()], cell_b),
+                iqm: stats::iqm_interval(std::slice::from_ref(&scores), cell_b),
                 updates: rs.iter().map(|r| r.updates).collect(),
                 seeds,
                 scores,
             });
         }
-        let budgets: BTreeSet<u64> = cells.iter().filter(|c| &c.task == t).flat_map(|c| c.updates.iter().copied()).collect();
+        let budgets: BTreeSet<u64> = cells
+            .iter()
+            .filter(|c| &c.task == t)
+            .flat_map(|c| c.updates.iter().copied())
+            .collect();
         if budgets.len() > 1 {
             warnings.push(format!(
                 "{t}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget",
@@ -204,11 +252,19 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
                 "{} / {}: {} — fewer than 3 training seeds, not a comparison",
                 c.task,
                 c.method,
-                if c.scores.len() == 1 { "a single seed".to_string() } else { format!("{} seeds", c.scores.len()) }
+                if c.scores.len() == 1 {
+                    "a single seed".to_string()
+                } else {
+                    format!("{} seeds", c.scores.len())
+                }
             ));
         }
     }
-    let on_training_seed: Vec<String> = runs.iter().filter(|r| r.eval_seed == r.seed).map(|r| r.path.display().to_string()).collect();
+    let on_training_seed: Vec<String> = runs
+        .iter()
+        .filter(|r| r.eval_seed == r.seed)
+        .map(|r| r.path.display().to_string())
+        .collect();
     if !on_training_seed.is_empty() {
         warnings.push(format!(
             "{} run(s) were evaluated on their own training seed (e.g. {}); evaluate on a held-out seed (`tempdata eval --seed`, or a sweep's eval.seed)",
@@ -218,29 +274,73 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
     }
     let episodes: BTreeSet<usize> = runs.iter().map(|r| r.episodes).collect();
     if episodes.len() > 1 {
-        warnings.push(format!("evaluations differ in episode count ({episodes:?})"));
+        warnings.push(format!(
+            "evaluations differ in episode count ({episodes:?})"
+        ));
     }
 
-    let common_tasks: Vec<String> = tasks.iter().filter(|t| methods.iter().all(|m| cells.iter().any(|c| &c.task == *t && &c.method == m))).cloned().collect();
-    let mut report = Report { tasks, methods, cells, common_tasks, aggregate: Vec::new(), improvement: Vec::new(), profiles: Vec::new(), warnings, bootstrap: b };
+    let common_tasks: Vec<String> = tasks
+        .iter()
+        .filter(|t| {
+            methods
+                .iter()
+                .all(|m| cells.iter().any(|c| &c.task == *t && &c.method == m))
+        })
+        .cloned()
+        .collect();
+    let mut report = Report {
+        tasks,
+        methods,
+        cells,
+        common_tasks,
+        aggregate: Vec::new(),
+        improvement: Vec::new(),
+        profiles: Vec::new(),
+        warnings,
+        bootstrap: b,
+    };
     let common = report.common_tasks.clone();
     if !common.is_empty() {
         let taus: Vec<f64> = (0..=50).map(|i| i as f64 * 2.0).collect();
         for (mi, m) in report.methods.clone().iter().enumerate() {
             let table = report.table(m, &common);
-            let agg_b = Bootstrap { seed: b.seed.wrapping_add(1_000 + mi as u64), ..b };
+            let agg_b = Bootstrap {
+                seed: b.seed.wrapping_add(1_000 + mi as u64),
+                ..b
+            };
             let all: Vec<f64> = table.iter().flatten().copied().collect();
-            report.aggregate.push((m.clone(), stats::iqm_interval(&table, agg_b), stats::mean(&all)));
-            let profile_b = Bootstrap { resamples: b.resamples.min(1_000), ..agg_b };
-            report.profiles.push((m.clone(), stats::performance_profile(&table, &taus, profile_b)));
+            report.aggregate.push((
+                m.clone(),
+                stats::iqm_interval(&table, agg_b),
+                stats::mean(&all),
+            ));
+            let profile_b = Bootstrap {
+                resamples: b.resamples.min(1_000),
+                ..agg_b
+            };
+            report.profiles.push((
+                m.clone(),
+                stats::performance_profile(&table, &taus, profile_b),
+            ));
         }
         for (xi, x) in report.methods.iter().enumerate() {
             for (yi, y) in report.methods.iter().enumerate() {
                 if xi == yi {
                     continue;
                 }
-                let pb = Bootstrap { seed: b.seed.wrapping_add(10_000 + (xi * 64 + yi) as u64), ..b };
-                report.improvement.push((x.clone(), y.clone(), stats::prob_improvement_interval(&report.table(x, &common), &report.table(y, &common), pb)));
+                let pb = Bootstrap {
+                    seed: b.seed.wrapping_add(10_000 + (xi * 64 + yi) as u64),
+                    ..b
+                };
+                report.improvement.push((
+                    x.clone(),
+                    y.clone(),
+                    stats::prob_improvement_interval(
+                        &report.table(x, &common),
+                        &report.table(y, &common),
+                        pb,
+                    ),
+                ));
             }
         }
     }
@@ -287,32 +387,78 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
     let _ = writeln!(s, "| task | updates | {} |", r.methods.join(" | "));
     let _ = writeln!(s, "|---|---|{}", "---|".repeat(r.methods.len()));
     for t in &r.tasks {
-        let updates: BTreeSet<u64> = r.cells.iter().filter(|c| &c.task == t).flat_map(|c| c.updates.iter().copied()).collect();
+        let updates: BTreeSet<u64> = r
+            .cells
+            .iter()
+            .filter(|c| &c.task == t)
+            .flat_map(|c| c.updates.iter().copied())
+            .collect();
         let row: Vec<String> = r
             .methods
             .iter()
             .map(|m| match r.cell(t, m) {
-                Some(c) => format!("{} ({}) n={}", pm(c.mean, c.std), ci(&c.iqm), c.scores.len()),
+                Some(c) => format!(
+                    "{} ({}) n={}",
+                    pm(c.mean, c.std),
+                    ci(&c.iqm),
+                    c.scores.len()
+                ),
                 None => "–".into(),
             })
             .collect();
-        let _ = writeln!(s, "| {t} | {} | {} |", updates.iter().map(u64::to_string).collect::<Vec<_>>().join(", "), row.join(" | "));
+        let _ = writeln!(
+            s,
+            "| {t} | {} | {} |",
+            updates
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", "),
+            row.join(" | ")
+        );
     }
-    let probed: Vec<&String> = r.methods.iter().filter(|m| found.runs.iter().any(|x| &x.method == *m && x.distance_rho.is_some())).collect();
+    let probed: Vec<&String> = r
+        .methods
+        .iter()
+        .filter(|m| {
+            found
+                .runs
+                .iter()
+                .any(|x| &x.method == *m && x.distance_rho.is_some())
+        })
+        .collect();
     if !probed.is_empty() {
         let _ = writeln!(s, "\n## Learned distance vs the maze's shortest paths\n");
         let _ = writeln!(s, "Spearman ρ between the learned distance (TempDATA ‖φ(s) − φ(g)‖, GC-IQL −V) and the shortest-path distance, per goal cell and averaged over goals (`tempdata probe`); mean ± 2σ over seeds. 1 ranks every state as the maze does.\n");
-        let _ = writeln!(s, "| task | {} |", probed.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(
+            s,
+            "| task | {} |",
+            probed
+                .iter()
+                .map(|m| m.as_str())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
         let _ = writeln!(s, "|---|{}", "---|".repeat(probed.len()));
         for t in &r.tasks {
             let row: Vec<String> = probed
                 .iter()
                 .map(|m| {
-                    let rho: Vec<f64> = found.runs.iter().filter(|x| &x.task == t && &x.method == *m).filter_map(|x| x.distance_rho).collect();
+                    let rho: Vec<f64> = found
+                        .runs
+                        .iter()
+                        .filter(|x| &x.task == t && &x.method == *m)
+                        .filter_map(|x| x.distance_rho)
+                        .collect();
                     if rho.is_empty() {
                         "–".into()
                     } else {
-                        format!("{:.3} ± {:.3} n={}", stats::mean(&rho), 2.0 * stats::std_dev(&rho), rho.len())
+                        format!(
+                            "{:.3} ± {:.3} n={}",
+                            stats::mean(&rho),
+                            2.0 * stats::std_dev(&rho),
+                            rho.len()
+                        )
                     }
                 })
                 .collect();
@@ -329,12 +475,25 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
             let n: usize = r.table(m, &r.common_tasks).iter().map(Vec::len).sum();
             let _ = writeln!(s, "| {m} | {} | {mean:.1} | {n} |", ci(i));
         }
-        let _ = writeln!(s, "\n## Probability of improvement P(row > column) [95% CI]\n");
+        let _ = writeln!(
+            s,
+            "\n## Probability of improvement P(row > column) [95% CI]\n"
+        );
         let _ = writeln!(s, "| | {} |", r.methods.join(" | "));
         let _ = writeln!(s, "|---|{}", "---|".repeat(r.methods.len()));
         for x in &r.methods {
-            let row: Vec<String> =
-                r.methods.iter().map(|y| r.improvement.iter().find(|(a, b, _)| a == x && b == y).map_or("–".into(), |(_, _, i)| format!("{:.2} [{:.2}, {:.2}]", i.point, i.low, i.high))).collect();
+            let row: Vec<String> = r
+                .methods
+                .iter()
+                .map(|y| {
+                    r.improvement
+                        .iter()
+                        .find(|(a, b, _)| a == x && b == y)
+                        .map_or("–".into(), |(_, _, i)| {
+                            format!("{:.2} [{:.2}, {:.2}]", i.point, i.low, i.high)
+                        })
+                })
+                .collect();
             let _ = writeln!(s, "| {x} | {} |", row.join(" | "));
         }
     }
@@ -350,16 +509,44 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
     if cpu > 0.0 {
         let _ = writeln!(s, "- compute: {:.2} CPU-hours ({:.2} run-hours of wall time) over the runs with manifests", cpu / 3600.0, wall / 3600.0);
     }
-    let commits: BTreeSet<&str> = found.manifests.iter().map(|m| m.git_commit.as_str()).collect();
-    let cpus: BTreeSet<String> = found.manifests.iter().map(|m| format!("{} ({} cores; {})", m.cpu.model, m.cpu.cores, m.cpu.features.join(", "))).collect();
-    let sweeps: BTreeSet<String> = found.manifests.iter().map(|m| format!("`{}` ({})", m.sweep.name, m.sweep.file)).collect();
-    for (what, set) in [("sweeps", sweeps.into_iter().collect::<Vec<_>>()), ("commits", commits.iter().map(|c| c.to_string()).collect()), ("machines", cpus.into_iter().collect())] {
+    let commits: BTreeSet<&str> = found
+        .manifests
+        .iter()
+        .map(|m| m.git_commit.as_str())
+        .collect();
+    let cpus: BTreeSet<String> = found
+        .manifests
+        .iter()
+        .map(|m| {
+            format!(
+                "{} ({} cores; {})",
+                m.cpu.model,
+                m.cpu.cores,
+                m.cpu.features.join(", ")
+            )
+        })
+        .collect();
+    let sweeps: BTreeSet<String> = found
+        .manifests
+        .iter()
+        .map(|m| format!("`{}` ({})", m.sweep.name, m.sweep.file))
+        .collect();
+    for (what, set) in [
+        ("sweeps", sweeps.into_iter().collect::<Vec<_>>()),
+        ("commits", commits.iter().map(|c| c.to_string()).collect()),
+        ("machines", cpus.into_iter().collect()),
+    ] {
         if !set.is_empty() {
             let _ = writeln!(s, "- {what}: {}", set.join("; "));
         }
     }
     if !found.unfinished.is_empty() {
-        let _ = writeln!(s, "- {} run folder(s) without a finished evaluation left out (e.g. {})", found.unfinished.len(), found.unfinished[0].display());
+        let _ = writeln!(
+            s,
+            "- {} run folder(s) without a finished evaluation left out (e.g. {})",
+            found.unfinished.len(),
+            found.unfinished[0].display()
+        );
     }
     s
 }
@@ -374,7 +561,9 @@ fn csv_field(s: &str) -> String {
 
 /// `runs.csv`, `cells.csv`, `aggregate.csv` and `improvement.csv` as (file name, text).
 pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
-    let mut runs = String::from("task,method,env,seed,score,episodes,eval_seed,updates,wall_s,cpu_s,distance_rho,path\n");
+    let mut runs = String::from(
+        "task,method,env,seed,score,episodes,eval_seed,updates,wall_s,cpu_s,distance_rho,path\n",
+    );
     for x in &found.runs {
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
         let rho = x.distance_rho.map_or(String::new(), |v| format!("{v:.4}"));
@@ -394,7 +583,9 @@ pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
             csv_field(&x.path.display().to_string())
         );
     }
-    let mut cells = String::from("task,method,seeds,mean,std,mean_minus_2std,mean_plus_2std,iqm,iqm_low,iqm_high,updates\n");
+    let mut cells = String::from(
+        "task,method,seeds,mean,std,mean_minus_2std,mean_plus_2std,iqm,iqm_low,iqm_high,updates\n",
+    );
     for c in &r.cells {
         let _ = writeln!(
             cells,
@@ -409,18 +600,44 @@ pub fn csv_tables(r: &Report, found: &Found) -> Vec<(&'static str, String)> {
             c.iqm.point,
             c.iqm.low,
             c.iqm.high,
-            c.updates.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")
+            c.updates
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(" ")
         );
     }
     let mut agg = String::from("method,tasks,iqm,iqm_low,iqm_high,mean\n");
     for (m, i, mean) in &r.aggregate {
-        let _ = writeln!(agg, "{},{},{},{},{},{}", csv_field(m), r.common_tasks.len(), i.point, i.low, i.high, mean);
+        let _ = writeln!(
+            agg,
+            "{},{},{},{},{},{}",
+            csv_field(m),
+            r.common_tasks.len(),
+            i.point,
+            i.low,
+            i.high,
+            mean
+        );
     }
     let mut poi = String::from("x,y,p_x_over_y,low,high\n");
     for (x, y, i) in &r.improvement {
-        let _ = writeln!(poi, "{},{},{},{},{}", csv_field(x), csv_field(y), i.point, i.low, i.high);
+        let _ = writeln!(
+            poi,
+            "{},{},{},{},{}",
+            csv_field(x),
+            csv_field(y),
+            i.point,
+            i.low,
+            i.high
+        );
     }
-    vec![("runs.csv", runs), ("cells.csv", cells), ("aggregate.csv", agg), ("improvement.csv", poi)]
+    vec![
+        ("runs.csv", runs),
+        ("cells.csv", cells),
+        ("aggregate.csv", agg),
+        ("improvement.csv", poi),
+    ]
 }
 
 /// Groups learning curves by task: task → run folders (for one figure per task).
@@ -471,7 +688,14 @@ mod tests {
             run("t2", "b", 1, 50.0, 10),
             run("t2", "b", 2, 50.0, 10),
         ];
-        let r = analyse(&runs, &[], Bootstrap { resamples: 2_000, ..Default::default() });
+        let r = analyse(
+            &runs,
+            &[],
+            Bootstrap {
+                resamples: 2_000,
+                ..Default::default()
+            },
+        );
         assert_eq!(r.methods, ["a", "b"]);
         let c = r.cell("t1", "a").unwrap();
         assert_eq!((c.mean, c.std), (40.0, 20.0));
@@ -481,10 +705,23 @@ mod tests {
         // Pooled b: 0 0 30 50 50 50 → (0 + 30 + 50 + 50) / 4 = 32.5.
         assert_eq!(r.aggregate[1].1.point, 32.5);
         // P(a > b): t1 pairs: 20 beats 0,0 and loses to 30; 40, 60 beat all → 8/9; t2: 1.
-        let p = r.improvement.iter().find(|(x, y, _)| x == "a" && y == "b").unwrap().2;
+        let p = r
+            .improvement
+            .iter()
+            .find(|(x, y, _)| x == "a" && y == "b")
+            .unwrap()
+            .2;
         assert!((p.point - (8.0 / 9.0 + 1.0) / 2.0).abs() < 1e-12, "{p:?}");
         assert!(r.warnings.is_empty(), "{:?}", r.warnings);
-        let md = markdown(&r, &Found { runs: runs.clone(), ..Default::default() }, "T", &[]);
+        let md = markdown(
+            &r,
+            &Found {
+                runs: runs.clone(),
+                ..Default::default()
+            },
+            "T",
+            &[],
+        );
         assert!(md.contains("| t1 | 10 | 40.0 ± 40.0 (40.0 ["), "{md}");
         assert!(md.contains("| a | 75.0 ["), "{md}");
     }
@@ -493,11 +730,24 @@ mod tests {
     fn unequal_budgets_single_seeds_and_training_seed_evaluations_are_called_out() {
         let mut runs = vec![run("t", "a", 0, 10.0, 100), run("t", "b", 0, 20.0, 200)];
         runs[1].eval_seed = 0;
-        let r = analyse(&runs, &["b".to_string()], Bootstrap { resamples: 100, ..Default::default() });
+        let r = analyse(
+            &runs,
+            &["b".to_string()],
+            Bootstrap {
+                resamples: 100,
+                ..Default::default()
+            },
+        );
         assert_eq!(r.methods, ["b", "a"], "the given order first");
         let all = r.warnings.join("\n");
-        assert!(all.contains("different numbers of updates (100, 200)"), "{all}");
+        assert!(
+            all.contains("different numbers of updates (100, 200)"),
+            "{all}"
+        );
         assert!(all.contains("a single seed"), "{all}");
-        assert!(all.contains("evaluated on their own training seed"), "{all}");
+        assert!(
+            all.contains("evaluated on their own training seed"),
+            "{all}"
+        );
     }
 }

@@ -7,18 +7,26 @@ use anyhow::Context;
 
 /// Serves the files under `root` on 127.0.0.1:`port` until the process is interrupted.
 pub fn serve(root: &Path, port: u16) -> anyhow::Result<()> {
-    let server = tiny_http::Server::http(("127.0.0.1", port)).map_err(|e| anyhow::anyhow!("listening on 127.0.0.1:{port}: {e}"))?;
-    eprintln!("serving {} on http://127.0.0.1:{port}/ (Ctrl-C stops)", root.display());
+    let server = tiny_http::Server::http(("127.0.0.1", port))
+        .map_err(|e| anyhow::anyhow!("listening on 127.0.0.1:{port}: {e}"))?;
+    eprintln!(
+        "serving {} on http://127.0.0.1:{port}/ (Ctrl-C stops)",
+        root.display()
+    );
     for request in server.incoming_requests() {
         let response = match resolve(root, request.url()) {
             Some(path) => match std::fs::File::open(&path) {
                 Ok(file) => {
-                    let header = tiny_http::Header::from_bytes("Content-Type", content_type(&path)).expect("invariant: static header");
+                    let header = tiny_http::Header::from_bytes("Content-Type", content_type(&path))
+                        .expect("invariant: static header");
                     request.respond(tiny_http::Response::from_file(file).with_header(header))
                 }
-                Err(_) => request.respond(tiny_http::Response::from_string("not found").with_status_code(404)),
+                Err(_) => request
+                    .respond(tiny_http::Response::from_string("not found").with_status_code(404)),
             },
-            None => request.respond(tiny_http::Response::from_string("bad path").with_status_code(400)),
+            None => {
+                request.respond(tiny_http::Response::from_string("bad path").with_status_code(400))
+            }
         };
         response.context("answering a request")?;
     }
@@ -34,7 +42,11 @@ fn resolve(root: &Path, url: &str) -> Option<PathBuf> {
         return None;
     }
     let full = root.join(rel);
-    Some(if full.is_dir() { full.join("index.html") } else { full })
+    Some(if full.is_dir() {
+        full.join("index.html")
+    } else {
+        full
+    })
 }
 
 fn percent_decode(s: &str) -> Option<String> {
@@ -74,7 +86,10 @@ mod tests {
     #[test]
     fn urls_stay_inside_the_report_folder() {
         let root = Path::new("/r");
-        assert_eq!(resolve(root, "/figures/a%20b.png?x=1"), Some(PathBuf::from("/r/figures/a b.png")));
+        assert_eq!(
+            resolve(root, "/figures/a%20b.png?x=1"),
+            Some(PathBuf::from("/r/figures/a b.png"))
+        );
         assert_eq!(resolve(root, "/../etc/passwd"), None);
         assert_eq!(resolve(root, "/runs/%2e%2e/%2e%2e/x"), None);
         assert_eq!(resolve(root, "/bad%zz"), None);

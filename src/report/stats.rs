@@ -67,7 +67,11 @@ pub struct Bootstrap {
 
 impl Default for Bootstrap {
     fn default() -> Self {
-        Bootstrap { resamples: 5_000, confidence: 0.95, seed: 0 }
+        Bootstrap {
+            resamples: 5_000,
+            confidence: 0.95,
+            seed: 0,
+        }
     }
 }
 
@@ -85,13 +89,24 @@ pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
 
 /// One stratified resample: each task's runs drawn with replacement, as many as it has.
 fn resample(table: &[Vec<f64>], rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
-    table.iter().map(|runs| (0..runs.len()).map(|_| runs[rng.random_range(0..runs.len())]).collect()).collect()
+    table
+        .iter()
+        .map(|runs| {
+            (0..runs.len())
+                .map(|_| runs[rng.random_range(0..runs.len())])
+                .collect()
+        })
+        .collect()
 }
 
 /// Percentile interval of `statistic` over stratified bootstrap resamples of `tables` (several
 /// tables are resampled independently: one per agent for a comparison). `point` is the
 /// statistic of the data itself.
-pub fn stratified_interval(tables: &[&[Vec<f64>]], b: Bootstrap, statistic: impl Fn(&[Vec<Vec<f64>>]) -> f64) -> Interval {
+pub fn stratified_interval(
+    tables: &[&[Vec<f64>]],
+    b: Bootstrap,
+    statistic: impl Fn(&[Vec<Vec<f64>>]) -> f64,
+) -> Interval {
     let data: Vec<Vec<Vec<f64>>> = tables.iter().map(|t| t.to_vec()).collect();
     let point = statistic(&data);
     let mut rng = ChaCha8Rng::seed_from_u64(b.seed);
@@ -104,7 +119,11 @@ pub fn stratified_interval(tables: &[&[Vec<f64>]], b: Bootstrap, statistic: impl
         .collect();
     stats.sort_by(f64::total_cmp);
     let tail = (1.0 - b.confidence) / 2.0;
-    Interval { point, low: quantile_sorted(&stats, tail), high: quantile_sorted(&stats, 1.0 - tail) }
+    Interval {
+        point,
+        low: quantile_sorted(&stats, tail),
+        high: quantile_sorted(&stats, 1.0 - tail),
+    }
 }
 
 /// IQM of one table with its stratified-bootstrap interval.
@@ -135,7 +154,12 @@ pub fn prob_greater(x: &[f64], y: &[f64]) -> f64 {
 
 /// Probability of improvement of X over Y: P(X > Y) averaged over the tasks both have.
 pub fn prob_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
-    let per_task: Vec<f64> = x.iter().zip(y).map(|(a, b)| prob_greater(a, b)).filter(|p| p.is_finite()).collect();
+    let per_task: Vec<f64> = x
+        .iter()
+        .zip(y)
+        .map(|(a, b)| prob_greater(a, b))
+        .filter(|p| p.is_finite())
+        .collect();
     mean(&per_task)
 }
 
@@ -156,7 +180,14 @@ pub fn fraction_above(table: &[Vec<f64>], tau: f64) -> f64 {
 /// A performance profile: at each threshold τ, the fraction of runs scoring above τ with its
 /// stratified-bootstrap interval.
 pub fn performance_profile(table: &[Vec<f64>], taus: &[f64], b: Bootstrap) -> Vec<(f64, Interval)> {
-    taus.iter().map(|&tau| (tau, stratified_interval(&[table], b, |t| fraction_above(&t[0], tau)))).collect()
+    taus.iter()
+        .map(|&tau| {
+            (
+                tau,
+                stratified_interval(&[table], b, |t| fraction_above(&t[0], tau)),
+            )
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -173,7 +204,10 @@ mod tests {
         assert_eq!(iqm(&[0.0, 30.0, 90.0]), 40.0);
         assert_eq!(iqm(&[10.0, 0.0, 40.0, 100.0]), 25.0);
         // A table pools its tasks: [0, 10, 20] and [50, 60, 70, 80, 90] → 8 runs, drop 2 each end.
-        assert_eq!(iqm_table(&[vec![0.0, 10.0, 20.0], vec![50.0, 60.0, 70.0, 80.0, 90.0]]), (20.0 + 50.0 + 60.0 + 70.0) / 4.0);
+        assert_eq!(
+            iqm_table(&[vec![0.0, 10.0, 20.0], vec![50.0, 60.0, 70.0, 80.0, 90.0]]),
+            (20.0 + 50.0 + 60.0 + 70.0) / 4.0
+        );
         assert!(iqm(&[]).is_nan());
     }
 
@@ -201,17 +235,31 @@ mod tests {
         assert_eq!(prob_greater(&[1.0, 3.0], &[1.0, 2.0]), 2.5 / 4.0);
         assert_eq!(prob_greater(&[5.0], &[1.0, 2.0]), 1.0);
         // Averaged over tasks: 1 on the first, 0 on the second.
-        assert_eq!(prob_improvement(&[vec![9.0], vec![0.0]], &[vec![1.0], vec![5.0]]), 0.5);
-        let i = prob_improvement_interval(&[vec![9.0, 8.0]], &[vec![1.0, 2.0]], Bootstrap::default());
-        assert_eq!((i.point, i.low, i.high), (1.0, 1.0, 1.0), "X always above Y");
+        assert_eq!(
+            prob_improvement(&[vec![9.0], vec![0.0]], &[vec![1.0], vec![5.0]]),
+            0.5
+        );
+        let i =
+            prob_improvement_interval(&[vec![9.0, 8.0]], &[vec![1.0, 2.0]], Bootstrap::default());
+        assert_eq!(
+            (i.point, i.low, i.high),
+            (1.0, 1.0, 1.0),
+            "X always above Y"
+        );
     }
 
     #[test]
     fn bootstrap_is_reproducible_and_seed_dependent() {
         let t = vec![vec![0.1, 0.5, 0.9, 0.3, 0.7], vec![0.2, 0.4, 0.8]];
-        let b = Bootstrap { resamples: 500, ..Default::default() };
+        let b = Bootstrap {
+            resamples: 500,
+            ..Default::default()
+        };
         assert_eq!(iqm_interval(&t, b), iqm_interval(&t, b));
-        assert_ne!(iqm_interval(&t, b), iqm_interval(&t, Bootstrap { seed: 1, ..b }));
+        assert_ne!(
+            iqm_interval(&t, b),
+            iqm_interval(&t, Bootstrap { seed: 1, ..b })
+        );
         let i = iqm_interval(&t, b);
         assert!(i.low <= i.point && i.point <= i.high, "{i:?}");
     }
@@ -223,8 +271,16 @@ mod tests {
     fn bootstrap_interval_covers_a_known_mean_at_its_level() {
         let normal = Normal::new(50.0, 10.0).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let b = Bootstrap { resamples: 1_000, confidence: 0.95, seed: 3 };
-        let table = |runs: usize, rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> { (0..3).map(|_| (0..runs).map(|_| normal.sample(rng)).collect()).collect() };
+        let b = Bootstrap {
+            resamples: 1_000,
+            confidence: 0.95,
+            seed: 3,
+        };
+        let table = |runs: usize, rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> {
+            (0..3)
+                .map(|_| (0..runs).map(|_| normal.sample(rng)).collect())
+                .collect()
+        };
         let trials = 300;
         let mut covered = 0;
         let mut width_10 = 0.0;
@@ -242,14 +298,24 @@ mod tests {
             width_40 += (i.high - i.low) / 50.0;
         }
         let ratio = width_10 / width_40;
-        assert!((1.7..=2.3).contains(&ratio), "width ratio {ratio} (expected about 2)");
+        assert!(
+            (1.7..=2.3).contains(&ratio),
+            "width ratio {ratio} (expected about 2)"
+        );
     }
 
     #[test]
     fn performance_profile_is_a_falling_fraction() {
         let t = vec![vec![0.0, 20.0, 40.0, 60.0], vec![80.0, 100.0]];
         assert_eq!(fraction_above(&t, 50.0), 0.5);
-        let p = performance_profile(&t, &[0.0, 50.0, 100.0], Bootstrap { resamples: 200, ..Default::default() });
+        let p = performance_profile(
+            &t,
+            &[0.0, 50.0, 100.0],
+            Bootstrap {
+                resamples: 200,
+                ..Default::default()
+            },
+        );
         let points: Vec<f64> = p.iter().map(|(_, i)| i.point).collect();
         assert_eq!(points, vec![5.0 / 6.0, 0.5, 0.0]);
     }

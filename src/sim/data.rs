@@ -152,13 +152,21 @@ impl Data {
 
     fn check_warnings(&mut self) -> Result<(), SimError> {
         use ffi::mjtWarning_::*;
-        let bad = [(mjWARN_BADQACC, "bad qacc"), (mjWARN_BADQVEL, "bad qvel"), (mjWARN_BADQPOS, "bad qpos"), (mjWARN_BADCTRL, "bad ctrl")];
+        let bad = [
+            (mjWARN_BADQACC, "bad qacc"),
+            (mjWARN_BADQVEL, "bad qvel"),
+            (mjWARN_BADQPOS, "bad qpos"),
+            (mjWARN_BADCTRL, "bad ctrl"),
+        ];
         for (idx, what) in bad {
             let stat = &mut self.raw_mut().warning[idx as usize];
             if stat.number > 0 {
                 stat.number = 0;
                 let time = self.time();
-                return Err(SimError::Unstable { time, what: what.to_string() });
+                return Err(SimError::Unstable {
+                    time,
+                    what: what.to_string(),
+                });
             }
         }
         Ok(())
@@ -173,14 +181,20 @@ impl Data {
 
     /// World position of a site (after `forward` or `step`).
     pub fn site_xpos(&self, site: usize) -> [f64; 3] {
-        assert!(site < self.model.raw().nsite as usize, "site index {site} out of range");
+        assert!(
+            site < self.model.raw().nsite as usize,
+            "site index {site} out of range"
+        );
         // SAFETY: site_xpos is nsite x 3 and site < nsite.
         unsafe { read3(self.raw().site_xpos.add(3 * site)) }
     }
 
     /// World orientation of a site as a row-major 3x3 rotation matrix (columns: the site's axes).
     pub fn site_xmat(&self, site: usize) -> [f64; 9] {
-        assert!(site < self.model.raw().nsite as usize, "site index {site} out of range");
+        assert!(
+            site < self.model.raw().nsite as usize,
+            "site index {site} out of range"
+        );
         // SAFETY: site_xmat is nsite x 9 and site < nsite.
         unsafe { std::array::from_fn(|i| *self.raw().site_xmat.add(9 * site + i)) }
     }
@@ -188,11 +202,22 @@ impl Data {
     /// The site's translational and rotational Jacobians (each 3 x nv, row-major) at the current
     /// state (after `forward` or `step`).
     pub fn site_jacobian(&mut self, site: usize) -> (Vec<f64>, Vec<f64>) {
-        assert!(site < self.model.raw().nsite as usize, "site index {site} out of range");
+        assert!(
+            site < self.model.raw().nsite as usize,
+            "site index {site} out of range"
+        );
         let nv = self.model.nv();
         let (mut jacp, mut jacr) = (vec![0.0; 3 * nv], vec![0.0; 3 * nv]);
         // SAFETY: both buffers hold 3 x nv doubles, site < nsite, and model/data match.
-        unsafe { ffi::mj_jacSite(self.model.as_ptr(), self.ptr.as_ptr(), jacp.as_mut_ptr(), jacr.as_mut_ptr(), site as i32) };
+        unsafe {
+            ffi::mj_jacSite(
+                self.model.as_ptr(),
+                self.ptr.as_ptr(),
+                jacp.as_mut_ptr(),
+                jacr.as_mut_ptr(),
+                site as i32,
+            )
+        };
         (jacp, jacr)
     }
 
@@ -259,14 +284,26 @@ impl Data {
         ];
         for (field, src, expected) in fields {
             if src.len() != expected {
-                return Err(SimError::StateShape { field, expected, got: src.len() });
+                return Err(SimError::StateShape {
+                    field,
+                    expected,
+                    got: src.len(),
+                });
             }
             if let Some((index, &value)) = src.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(SimError::NonFinite { field, index, value });
+                return Err(SimError::NonFinite {
+                    field,
+                    index,
+                    value,
+                });
             }
         }
         if !s.time.is_finite() {
-            return Err(SimError::NonFinite { field: "time", index: 0, value: s.time });
+            return Err(SimError::NonFinite {
+                field: "time",
+                index: 0,
+                value: s.time,
+            });
         }
         self.qpos_mut().copy_from_slice(&s.qpos);
         self.qvel_mut().copy_from_slice(&s.qvel);

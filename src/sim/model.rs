@@ -99,33 +99,51 @@ impl Model {
         install_message_handlers();
         const VFS_NAME: &CStr = c"model.xml";
         let vfs = VfsBox::new()?;
-        let len = c_int::try_from(xml.len()).map_err(|_| SimError::Load { source_name: name.to_string(), message: format!("MJCF text is too large ({} bytes)", xml.len()) })?;
+        let len = c_int::try_from(xml.len()).map_err(|_| SimError::Load {
+            source_name: name.to_string(),
+            message: format!("MJCF text is too large ({} bytes)", xml.len()),
+        })?;
         // SAFETY: the VFS is initialised (VfsBox::new) and lives until the end of this function;
         // the file slot is allocated with exactly `len` bytes before we copy into it.
         let raw = unsafe {
             let v = vfs.as_ptr();
             if ffi::mj_makeEmptyFileVFS(v, VFS_NAME.as_ptr(), len) != 0 {
-                return Err(SimError::Alloc { what: "virtual file for the MJCF text" });
+                return Err(SimError::Alloc {
+                    what: "virtual file for the MJCF text",
+                });
             }
             let idx = ffi::mj_findFileVFS(v, VFS_NAME.as_ptr());
             let slot = (*v).filedata[idx as usize] as *mut u8;
             std::ptr::copy_nonoverlapping(xml.as_ptr(), slot, xml.len());
             load_xml(VFS_NAME, v, name)
         };
-        raw.map(|ptr| Model { ptr, source_name: name.to_string() })
+        raw.map(|ptr| Model {
+            ptr,
+            source_name: name.to_string(),
+        })
     }
 
     /// Compiles an MJCF file from disk (relative includes and meshes resolve from its folder).
     pub fn from_xml_file(path: &Path) -> Result<Model, SimError> {
         install_message_handlers();
         if let Err(source) = std::fs::metadata(path) {
-            return Err(SimError::Io { path: path.to_path_buf(), source });
+            return Err(SimError::Io {
+                path: path.to_path_buf(),
+                source,
+            });
         }
         let name = path.display().to_string();
-        let cpath = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| SimError::Load { source_name: name.clone(), message: "path contains a NUL byte".into() })?;
+        let cpath =
+            CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| SimError::Load {
+                source_name: name.clone(),
+                message: "path contains a NUL byte".into(),
+            })?;
         // SAFETY: a null VFS makes MuJoCo read from disk; cpath outlives the call.
         let ptr = unsafe { load_xml(&cpath, std::ptr::null(), &name)? };
-        Ok(Model { ptr, source_name: name })
+        Ok(Model {
+            ptr,
+            source_name: name,
+        })
     }
 
     /// Where the model came from (file path or the label given to [`Model::from_xml_str`]).
@@ -179,7 +197,10 @@ impl Model {
 
     /// Looks up the index of a named element.
     pub fn id(&self, kind: ObjectKind, name: &str) -> Result<usize, SimError> {
-        let unknown = || SimError::UnknownName { kind: kind.label(), name: name.to_string() };
+        let unknown = || SimError::UnknownName {
+            kind: kind.label(),
+            name: name.to_string(),
+        };
         let cname = CString::new(name).map_err(|_| unknown())?;
         // SAFETY: the model is valid and cname is NUL-terminated.
         let id = unsafe { ffi::mj_name2id(self.as_ptr(), kind.as_mj(), cname.as_ptr()) };
@@ -200,14 +221,25 @@ impl Model {
         let id = self.id(ObjectKind::Joint, name)?;
         let m = self.raw();
         // SAFETY: id < njnt, so the per-joint arrays are in bounds.
-        let (ty, qpos_adr, dof_adr) = unsafe { (*m.jnt_type.add(id), *m.jnt_qposadr.add(id), *m.jnt_dofadr.add(id)) };
+        let (ty, qpos_adr, dof_adr) = unsafe {
+            (
+                *m.jnt_type.add(id),
+                *m.jnt_qposadr.add(id),
+                *m.jnt_dofadr.add(id),
+            )
+        };
         let kind = match ty as u32 {
             ffi::mjtJoint_::mjJNT_FREE => JointKind::Free,
             ffi::mjtJoint_::mjJNT_BALL => JointKind::Ball,
             ffi::mjtJoint_::mjJNT_SLIDE => JointKind::Slide,
             _ => JointKind::Hinge,
         };
-        Ok(Joint { id, kind, qpos_adr: qpos_adr as usize, dof_adr: dof_adr as usize })
+        Ok(Joint {
+            id,
+            kind,
+            qpos_adr: qpos_adr as usize,
+            dof_adr: dof_adr as usize,
+        })
     }
 
     /// `[lo, hi]` control range of every actuator (`±inf` where the actuator is not ctrl-limited).
@@ -218,7 +250,10 @@ impl Model {
                 // SAFETY: i < nu; ctrlrange is nu x 2.
                 unsafe {
                     if *m.actuator_ctrllimited.add(i) != 0 {
-                        (*m.actuator_ctrlrange.add(2 * i), *m.actuator_ctrlrange.add(2 * i + 1))
+                        (
+                            *m.actuator_ctrlrange.add(2 * i),
+                            *m.actuator_ctrlrange.add(2 * i + 1),
+                        )
                     } else {
                         (f64::NEG_INFINITY, f64::INFINITY)
                     }
@@ -250,7 +285,12 @@ impl Drop for Model {
 
 impl std::fmt::Debug for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Model").field("source", &self.source_name).field("nq", &self.nq()).field("nv", &self.nv()).field("nu", &self.nu()).finish()
+        f.debug_struct("Model")
+            .field("source", &self.source_name)
+            .field("nq", &self.nq())
+            .field("nv", &self.nv())
+            .field("nu", &self.nu())
+            .finish()
     }
 }
 
@@ -258,12 +298,26 @@ impl std::fmt::Debug for Model {
 ///
 /// # Safety
 /// `vfs` must be null or point to an initialised VFS that outlives the call.
-unsafe fn load_xml(file: &CStr, vfs: *const ffi::mjVFS, source_name: &str) -> Result<NonNull<ffi::mjModel>, SimError> {
+unsafe fn load_xml(
+    file: &CStr,
+    vfs: *const ffi::mjVFS,
+    source_name: &str,
+) -> Result<NonNull<ffi::mjModel>, SimError> {
     let mut err = vec![0 as c_char; ERROR_BUFFER];
     let ptr = ffi::mj_loadXML(file.as_ptr(), vfs, err.as_mut_ptr(), ERROR_BUFFER as c_int);
     NonNull::new(ptr).ok_or_else(|| {
-        let message = CStr::from_ptr(err.as_ptr()).to_string_lossy().trim().to_string();
-        SimError::Load { source_name: source_name.to_string(), message: if message.is_empty() { "unknown error".into() } else { message } }
+        let message = CStr::from_ptr(err.as_ptr())
+            .to_string_lossy()
+            .trim()
+            .to_string();
+        SimError::Load {
+            source_name: source_name.to_string(),
+            message: if message.is_empty() {
+                "unknown error".into()
+            } else {
+                message
+            },
+        }
     })
 }
 
@@ -292,7 +346,10 @@ impl Drop for VfsBox {
         // SAFETY: frees the VFS's file buffers, then the struct allocated in `new`.
         unsafe {
             ffi::mj_deleteVFS(self.0.as_ptr());
-            std::alloc::dealloc(self.0.as_ptr() as *mut u8, std::alloc::Layout::new::<ffi::mjVFS>());
+            std::alloc::dealloc(
+                self.0.as_ptr() as *mut u8,
+                std::alloc::Layout::new::<ffi::mjVFS>(),
+            );
         }
     }
 }

@@ -19,8 +19,20 @@ use super::model::{Model, ObjectKind};
 // MuJoCo's GL loader finds `OSMesaGetProcAddress` among the loaded libraries at mjr_makeContext.
 #[link(name = "OSMesa")]
 extern "C" {
-    fn OSMesaCreateContextExt(format: c_uint, depth_bits: c_int, stencil_bits: c_int, accum_bits: c_int, sharelist: *mut c_void) -> *mut c_void;
-    fn OSMesaMakeCurrent(ctx: *mut c_void, buffer: *mut c_void, kind: c_uint, width: c_int, height: c_int) -> u8;
+    fn OSMesaCreateContextExt(
+        format: c_uint,
+        depth_bits: c_int,
+        stencil_bits: c_int,
+        accum_bits: c_int,
+        sharelist: *mut c_void,
+    ) -> *mut c_void;
+    fn OSMesaMakeCurrent(
+        ctx: *mut c_void,
+        buffer: *mut c_void,
+        kind: c_uint,
+        width: c_int,
+        height: c_int,
+    ) -> u8;
     fn OSMesaDestroyContext(ctx: *mut c_void);
 }
 
@@ -36,9 +48,19 @@ const MAX_SCENE_GEOMS: c_int = 2000;
 #[derive(Debug, Clone, PartialEq)]
 pub enum Camera {
     /// A free camera orbiting `lookat` (MuJoCo's azimuth/elevation in degrees).
-    Free { lookat: [f64; 3], distance: f64, azimuth: f64, elevation: f64 },
+    Free {
+        lookat: [f64; 3],
+        distance: f64,
+        azimuth: f64,
+        elevation: f64,
+    },
     /// A free camera that follows a body's centre of mass.
-    Tracking { body: String, distance: f64, azimuth: f64, elevation: f64 },
+    Tracking {
+        body: String,
+        distance: f64,
+        azimuth: f64,
+        elevation: f64,
+    },
     /// A camera defined in the model.
     Fixed { name: String },
 }
@@ -62,12 +84,20 @@ impl Frame {
 /// Errors of the renderer: GL context creation, sizes, cameras.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("OSMesa could not create a GL context (is libosmesa6 installed? `make deps` installs it)")]
+    #[error(
+        "OSMesa could not create a GL context (is libosmesa6 installed? `make deps` installs it)"
+    )]
     Context,
     #[error("OSMesa could not make its GL context current")]
     MakeCurrent,
     #[error("frame {width}x{height} is larger than {model}'s off-screen buffer {max_w}x{max_h} (raise <visual><global offwidth offheight>)")]
-    TooLarge { model: String, width: usize, height: usize, max_w: usize, max_h: usize },
+    TooLarge {
+        model: String,
+        width: usize,
+        height: usize,
+        max_w: usize,
+        max_h: usize,
+    },
     #[error("frame size {width}x{height}: both sides must be at least 1")]
     Empty { width: usize, height: usize },
     #[error(transparent)]
@@ -105,9 +135,20 @@ impl Renderer {
         let data = Data::new(model.clone())?;
         let mut gl_buffer = vec![0u8; 4 * DUMMY_BUFFER_SIDE * DUMMY_BUFFER_SIDE];
         // SAFETY: plain constructor; a null result is reported.
-        let gl = NonNull::new(unsafe { OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut()) }).ok_or(RenderError::Context)?;
+        let gl = NonNull::new(unsafe {
+            OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut())
+        })
+        .ok_or(RenderError::Context)?;
         // SAFETY: gl is a live context and gl_buffer outlives it (both owned by the renderer).
-        let current = unsafe { OSMesaMakeCurrent(gl.as_ptr(), gl_buffer.as_mut_ptr().cast(), GL_UNSIGNED_BYTE, DUMMY_BUFFER_SIDE as c_int, DUMMY_BUFFER_SIDE as c_int) };
+        let current = unsafe {
+            OSMesaMakeCurrent(
+                gl.as_ptr(),
+                gl_buffer.as_mut_ptr().cast(),
+                GL_UNSIGNED_BYTE,
+                DUMMY_BUFFER_SIDE as c_int,
+                DUMMY_BUFFER_SIDE as c_int,
+            )
+        };
         if current == 0 {
             // SAFETY: gl came from OSMesaCreateContextExt and is destroyed once.
             unsafe { OSMesaDestroyContext(gl.as_ptr()) };
@@ -123,7 +164,11 @@ impl Renderer {
             ffi::mjv_defaultOption(&mut *option);
             ffi::mjr_defaultContext(&mut *context);
             ffi::mjv_makeScene(model.as_ptr(), &mut *scene, MAX_SCENE_GEOMS);
-            ffi::mjr_makeContext(model.as_ptr(), &mut *context, ffi::mjtFontScale_::mjFONTSCALE_150 as c_int);
+            ffi::mjr_makeContext(
+                model.as_ptr(),
+                &mut *context,
+                ffi::mjtFontScale_::mjFONTSCALE_150 as c_int,
+            );
             ffi::mjr_setBuffer(ffi::mjtFramebuffer_::mjFB_OFFSCREEN as c_int, &mut *context);
             (scene, context, option)
         };
@@ -132,10 +177,28 @@ impl Renderer {
         scene.flags[ffi::mjtRndFlag_::mjRND_SHADOW as usize] = 0;
         scene.flags[ffi::mjtRndFlag_::mjRND_REFLECTION as usize] = 0;
         option.flags[ffi::mjtVisFlag_::mjVIS_STATIC as usize] = 1;
-        let renderer = Renderer { gl, _gl_buffer: gl_buffer, scene, context, option, data, width, height };
-        let (max_w, max_h) = (renderer.context.offWidth as usize, renderer.context.offHeight as usize);
+        let renderer = Renderer {
+            gl,
+            _gl_buffer: gl_buffer,
+            scene,
+            context,
+            option,
+            data,
+            width,
+            height,
+        };
+        let (max_w, max_h) = (
+            renderer.context.offWidth as usize,
+            renderer.context.offHeight as usize,
+        );
         if width > max_w || height > max_h {
-            return Err(RenderError::TooLarge { model: model.source_name().to_string(), width, height, max_w, max_h });
+            return Err(RenderError::TooLarge {
+                model: model.source_name().to_string(),
+                width,
+                height,
+                max_w,
+                max_h,
+            });
         }
         Ok(renderer)
     }
@@ -149,7 +212,12 @@ impl Renderer {
 
     /// Renders the model in `state` (kinematics are recomputed first) from `camera`, with
     /// optional text in the top-left corner.
-    pub fn render(&mut self, state: &SimState, camera: &Camera, overlay: Option<&str>) -> Result<Frame, RenderError> {
+    pub fn render(
+        &mut self,
+        state: &SimState,
+        camera: &Camera,
+        overlay: Option<&str>,
+    ) -> Result<Frame, RenderError> {
         self.data.write_state(state)?;
         // Positions only: rendering needs no dynamics.
         // SAFETY: model and data belong together.
@@ -157,27 +225,68 @@ impl Renderer {
         self.render_current(camera, overlay)
     }
 
-    fn render_current(&mut self, camera: &Camera, overlay: Option<&str>) -> Result<Frame, RenderError> {
+    fn render_current(
+        &mut self,
+        camera: &Camera,
+        overlay: Option<&str>,
+    ) -> Result<Frame, RenderError> {
         let model = self.data.model().clone();
         let mut cam = Self::mj_camera(&model, camera)?;
-        let viewport = ffi::mjrRect { left: 0, bottom: 0, width: self.width as c_int, height: self.height as c_int };
+        let viewport = ffi::mjrRect {
+            left: 0,
+            bottom: 0,
+            width: self.width as c_int,
+            height: self.height as c_int,
+        };
         let mut rgb = vec![0u8; 3 * self.width * self.height];
-        let text = overlay.map(|t| CString::new(t.replace('\0', " ")).expect("invariant: NULs replaced"));
+        let text =
+            overlay.map(|t| CString::new(t.replace('\0', " ")).expect("invariant: NULs replaced"));
         // SAFETY: the context is ours and made current on this thread before any GL call; scene,
         // context and option were initialised in `new` for this model; rgb has w*h*3 bytes.
         unsafe {
-            if OSMesaMakeCurrent(self.gl.as_ptr(), self._gl_buffer.as_ptr() as *mut c_void, GL_UNSIGNED_BYTE, DUMMY_BUFFER_SIDE as c_int, DUMMY_BUFFER_SIDE as c_int) == 0 {
+            if OSMesaMakeCurrent(
+                self.gl.as_ptr(),
+                self._gl_buffer.as_ptr() as *mut c_void,
+                GL_UNSIGNED_BYTE,
+                DUMMY_BUFFER_SIDE as c_int,
+                DUMMY_BUFFER_SIDE as c_int,
+            ) == 0
+            {
                 return Err(RenderError::MakeCurrent);
             }
-            ffi::mjv_updateScene(model.as_ptr(), self.data.as_mut_ptr(), &*self.option, std::ptr::null(), &mut cam, ffi::mjtCatBit_::mjCAT_ALL as c_int, &mut *self.scene);
+            ffi::mjv_updateScene(
+                model.as_ptr(),
+                self.data.as_mut_ptr(),
+                &*self.option,
+                std::ptr::null(),
+                &mut cam,
+                ffi::mjtCatBit_::mjCAT_ALL as c_int,
+                &mut *self.scene,
+            );
             ffi::mjr_render(viewport, &mut *self.scene, &*self.context);
             if let Some(text) = &text {
-                ffi::mjr_overlay(ffi::mjtFont_::mjFONT_NORMAL as c_int, ffi::mjtGridPos_::mjGRID_TOPLEFT as c_int, viewport, text.as_ptr(), std::ptr::null(), &*self.context);
+                ffi::mjr_overlay(
+                    ffi::mjtFont_::mjFONT_NORMAL as c_int,
+                    ffi::mjtGridPos_::mjGRID_TOPLEFT as c_int,
+                    viewport,
+                    text.as_ptr(),
+                    std::ptr::null(),
+                    &*self.context,
+                );
             }
-            ffi::mjr_readPixels(rgb.as_mut_ptr(), std::ptr::null_mut(), viewport, &*self.context);
+            ffi::mjr_readPixels(
+                rgb.as_mut_ptr(),
+                std::ptr::null_mut(),
+                viewport,
+                &*self.context,
+            );
         }
         flip_rows(&mut rgb, 3 * self.width);
-        Ok(Frame { width: self.width, height: self.height, rgb })
+        Ok(Frame {
+            width: self.width,
+            height: self.height,
+            rgb,
+        })
     }
 
     fn mj_camera(model: &Model, camera: &Camera) -> Result<ffi::mjvCamera, RenderError> {
@@ -185,12 +294,22 @@ impl Renderer {
         // SAFETY: fills a plain struct.
         unsafe { ffi::mjv_defaultCamera(&mut cam) };
         match camera {
-            Camera::Free { lookat, distance, azimuth, elevation } => {
+            Camera::Free {
+                lookat,
+                distance,
+                azimuth,
+                elevation,
+            } => {
                 cam.type_ = ffi::mjtCamera_::mjCAMERA_FREE as c_int;
                 cam.lookat = *lookat;
                 (cam.distance, cam.azimuth, cam.elevation) = (*distance, *azimuth, *elevation);
             }
-            Camera::Tracking { body, distance, azimuth, elevation } => {
+            Camera::Tracking {
+                body,
+                distance,
+                azimuth,
+                elevation,
+            } => {
                 cam.type_ = ffi::mjtCamera_::mjCAMERA_TRACKING as c_int;
                 cam.trackbodyid = model.id(ObjectKind::Body, body)? as c_int;
                 // mjv_updateScene moves lookat to the body's subtree centre of mass.
@@ -210,7 +329,13 @@ impl Drop for Renderer {
         // SAFETY: each object was made in `new` and is freed exactly once; the GL context must be
         // current while MuJoCo deletes its GL objects, and is destroyed last.
         unsafe {
-            OSMesaMakeCurrent(self.gl.as_ptr(), self._gl_buffer.as_mut_ptr().cast(), GL_UNSIGNED_BYTE, DUMMY_BUFFER_SIDE as c_int, DUMMY_BUFFER_SIDE as c_int);
+            OSMesaMakeCurrent(
+                self.gl.as_ptr(),
+                self._gl_buffer.as_mut_ptr().cast(),
+                GL_UNSIGNED_BYTE,
+                DUMMY_BUFFER_SIDE as c_int,
+                DUMMY_BUFFER_SIDE as c_int,
+            );
             ffi::mjr_freeContext(&mut *self.context);
             ffi::mjv_freeScene(&mut *self.scene);
             OSMesaDestroyContext(self.gl.as_ptr());

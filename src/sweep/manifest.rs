@@ -73,7 +73,12 @@ impl CpuInfo {
     pub fn detect() -> CpuInfo {
         let model = fs::read_to_string("/proc/cpuinfo")
             .ok()
-            .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split_once(':')).map(|(_, v)| v.trim().to_string()))
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_string())
+            })
             .unwrap_or_else(|| std::env::consts::ARCH.to_string());
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let mut features = Vec::new();
@@ -85,15 +90,25 @@ impl CpuInfo {
                 ("fma", std::arch::is_x86_feature_detected!("fma")),
                 ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
             ];
-            features.extend(have.iter().filter(|(_, on)| *on).map(|(n, _)| n.to_string()));
+            features.extend(
+                have.iter()
+                    .filter(|(_, on)| *on)
+                    .map(|(n, _)| n.to_string()),
+            );
         }
-        CpuInfo { model, cores, features }
+        CpuInfo {
+            model,
+            cores,
+            features,
+        }
     }
 }
 
 /// The machine's host name.
 pub fn host_name() -> String {
-    fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "unknown".into())
+    fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
 }
 
 /// SHA-256 and size of a file.
@@ -110,20 +125,22 @@ pub fn file_digest(path: &Path) -> std::io::Result<(String, u64)> {
         hasher.update(&buf[..n]);
         bytes += n as u64;
     }
-    let hex: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    let hex: String = hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
     Ok((hex, bytes))
 }
 
 /// CPU seconds (user + system) this process has used, all threads.
 pub fn process_cpu_seconds() -> f64 {
-    // SAFETY: getrusage writes into the zeroed struct we own; RUSAGE_SELF is always valid.
-    let usage = unsafe {
-        let mut u: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_SELF, &mut u);
-        u
+    use nix::sys::resource::{getrusage, UsageWho};
+    let Ok(usage) = getrusage(UsageWho::RUSAGE_SELF) else {
+        return 0.0;
     };
-    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    secs(usage.ru_utime) + secs(usage.ru_stime)
+    let secs = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+    secs(usage.user_time()) + secs(usage.system_time())
 }
 
 /// Reads a manifest; `None` when there is none or it does not parse (a run from another version).
@@ -142,7 +159,10 @@ mod tests {
         fs::write(&p, b"abc").unwrap();
         let (hex, bytes) = file_digest(&p).unwrap();
         assert_eq!(bytes, 3);
-        assert_eq!(hex, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        assert_eq!(
+            hex,
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
     }
 
     #[test]

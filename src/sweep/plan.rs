@@ -141,7 +141,13 @@ pub struct PlannedRun {
 impl PlannedRun {
     /// `task/agent/variant/seed-n`, the run's name inside the sweep folder.
     pub fn name(&self) -> String {
-        format!("{}/{}/{}/seed-{}", self.task, self.agent.name(), self.variant, self.seed)
+        format!(
+            "{}/{}/{}/seed-{}",
+            self.task,
+            self.agent.name(),
+            self.variant,
+            self.seed
+        )
     }
 }
 
@@ -169,7 +175,11 @@ impl Plan {
             let cfg = toml::to_string(&r.cfg).expect("invariant: configs serialise");
             h.update(format!("{} {} {}\n{cfg}\n", r.index, r.name(), r.updates).as_bytes());
         }
-        h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+        h.finalize()
+            .iter()
+            .take(8)
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 }
 
@@ -206,14 +216,25 @@ pub fn apply_budget(cfg: &mut TrainConfig, budget: u64) -> Result<(), String> {
 
 /// Reads a sweep file.
 pub fn read(path: &Path) -> Result<SweepFile, PlanError> {
-    let err = |why: String| PlanError { path: path.to_path_buf(), why };
+    let err = |why: String| PlanError {
+        path: path.to_path_buf(),
+        why,
+    };
     let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
     toml::from_str(&text).map_err(|e| err(format!("not a sweep file: {e}")))
 }
 
 /// Folder-safe form of a name: letters, digits and `._=-+` kept, anything else `_`.
 fn folder_safe(s: &str) -> String {
-    s.chars().map(|c| if c.is_ascii_alphanumeric() || "._=-+".contains(c) { c } else { '_' }).collect()
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._=-+".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// A TOML value as it appears in a variant name (`0.5`, `[64,64]`, `batch_frobenius`).
@@ -254,7 +275,11 @@ fn collect_flags(table: &toml::Table) -> Result<Vec<String>, String> {
             toml::Value::Boolean(false) => {}
             toml::Value::String(s) => args.extend([flag, s.clone()]),
             toml::Value::Integer(_) | toml::Value::Float(_) => args.extend([flag, v.to_string()]),
-            other => return Err(format!("collect.{k} = {other}: expected a string, number or boolean")),
+            other => {
+                return Err(format!(
+                    "collect.{k} = {other}: expected a string, number or boolean"
+                ))
+            }
         }
     }
     Ok(args)
@@ -262,12 +287,17 @@ fn collect_flags(table: &toml::Table) -> Result<Vec<String>, String> {
 
 /// Expands a sweep file into its datasets and runs under `out`.
 pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanError> {
-    let err = |why: String| PlanError { path: file.to_path_buf(), why };
+    let err = |why: String| PlanError {
+        path: file.to_path_buf(),
+        why,
+    };
     let file_abs = std::path::absolute(file).map_err(|e| err(e.to_string()))?;
     let out = std::path::absolute(out).map_err(|e| err(format!("{}: {e}", out.display())))?;
     let base = file_abs.parent().unwrap_or(Path::new("/")).to_path_buf();
     if sweep.seeds.is_empty() || sweep.tasks.is_empty() || sweep.agents.is_empty() {
-        return Err(err("a sweep needs at least one seed, one [[task]] and one [[agent]]".into()));
+        return Err(err(
+            "a sweep needs at least one seed, one [[task]] and one [[agent]]".into(),
+        ));
     }
     if sweep.eval.episodes == 0 {
         return Err(err("eval.episodes must be positive".into()));
@@ -286,7 +316,9 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
     for t in &sweep.tasks {
         let task = folder_safe(t.name.as_deref().unwrap_or(&t.env));
         if task_names.contains(&task) {
-            return Err(err(format!("two tasks are named {task:?}: give one a `name`")));
+            return Err(err(format!(
+                "two tasks are named {task:?}: give one a `name`"
+            )));
         }
         task_names.push(task.clone());
         let planned = match (&t.dataset.path, &t.dataset.collect) {
@@ -309,7 +341,12 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
             _ => return Err(err(format!("task {task}: dataset needs exactly one of `path` (an existing file) or `collect` (flags of tempdata collect)"))),
         };
         match datasets.iter().find(|d| d.name == planned.name) {
-            Some(d) if d != &planned => return Err(err(format!("dataset {:?} is named by two tasks with different settings", planned.name))),
+            Some(d) if d != &planned => {
+                return Err(err(format!(
+                    "dataset {:?} is named by two tasks with different settings",
+                    planned.name
+                )))
+            }
             Some(_) => {}
             None => datasets.push(planned.clone()),
         }
@@ -325,13 +362,33 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
     }
     let mut variants: Vec<Variant<'_>> = Vec::new();
     for a in &sweep.agents {
-        let preset = Preset::parse(&a.preset).ok_or_else(|| err(format!("agent {}: preset {:?} is not paper, quick or cpu", a.agent.name(), a.preset)))?;
+        let preset = Preset::parse(&a.preset).ok_or_else(|| {
+            err(format!(
+                "agent {}: preset {:?} is not paper, quick or cpu",
+                a.agent.name(),
+                a.preset
+            ))
+        })?;
         for (suffix, sets) in grid_points(&a.grid) {
-            let name = folder_safe(&format!("{}{suffix}", a.name.as_deref().unwrap_or(preset.name())));
-            if variants.iter().any(|v| v.spec.agent == a.agent && v.name == name) {
-                return Err(err(format!("agent {}: two entries make variant {name:?}: give one a `name`", a.agent.name())));
+            let name = folder_safe(&format!(
+                "{}{suffix}",
+                a.name.as_deref().unwrap_or(preset.name())
+            ));
+            if variants
+                .iter()
+                .any(|v| v.spec.agent == a.agent && v.name == name)
+            {
+                return Err(err(format!(
+                    "agent {}: two entries make variant {name:?}: give one a `name`",
+                    a.agent.name()
+                )));
             }
-            variants.push(Variant { spec: a, preset, name, sets });
+            variants.push(Variant {
+                spec: a,
+                preset,
+                name,
+                sets,
+            });
         }
     }
     let several = |agent: AgentKind| variants.iter().filter(|v| v.spec.agent == agent).count() > 1;
@@ -340,16 +397,35 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
     for &seed in &sweep.seeds {
         for (ti, t) in sweep.tasks.iter().enumerate() {
             let task = &task_names[ti];
-            let dataset = datasets.iter().find(|d| d.name == task_dataset[ti]).expect("invariant: every task's dataset was planned");
+            let dataset = datasets
+                .iter()
+                .find(|d| d.name == task_dataset[ti])
+                .expect("invariant: every task's dataset was planned");
             for v in &variants {
                 if let Some(only) = &t.agents {
-                    if !only.iter().any(|n| n == v.spec.agent.name() || Some(n) == v.spec.name.as_ref()) {
+                    if !only
+                        .iter()
+                        .any(|n| n == v.spec.agent.name() || Some(n) == v.spec.name.as_ref())
+                    {
                         continue;
                     }
                 }
                 let mut cfg = TrainConfig::preset(v.preset, v.spec.agent, &t.env);
-                let sets: Vec<String> = sweep.set.iter().chain(&t.set).chain(&v.spec.set).chain(&v.sets).cloned().collect();
-                let context = |e: String| err(format!("task {task}, agent {} variant {}: {e}", v.spec.agent.name(), v.name));
+                let sets: Vec<String> = sweep
+                    .set
+                    .iter()
+                    .chain(&t.set)
+                    .chain(&v.spec.set)
+                    .chain(&v.sets)
+                    .cloned()
+                    .collect();
+                let context = |e: String| {
+                    err(format!(
+                        "task {task}, agent {} variant {}: {e}",
+                        v.spec.agent.name(),
+                        v.name
+                    ))
+                };
                 cfg.apply_overrides(&sets).map_err(context)?;
                 cfg.env = t.env.clone();
                 cfg.agent = v.spec.agent;
@@ -359,17 +435,45 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
                     apply_budget(&mut cfg, b).map_err(context)?;
                 }
                 cfg.validate().map_err(context)?;
-                let method = if several(v.spec.agent) { format!("{}/{}", v.spec.agent.name(), v.name) } else { v.spec.agent.name().to_string() };
-                let dir = out.join(task).join(v.spec.agent.name()).join(&v.name).join(format!("seed-{seed}"));
+                let method = if several(v.spec.agent) {
+                    format!("{}/{}", v.spec.agent.name(), v.name)
+                } else {
+                    v.spec.agent.name().to_string()
+                };
+                let dir = out
+                    .join(task)
+                    .join(v.spec.agent.name())
+                    .join(&v.name)
+                    .join(format!("seed-{seed}"));
                 let updates = total_updates(&cfg);
-                runs.push(PlannedRun { index: runs.len(), task: task.clone(), agent: v.spec.agent, variant: v.name.clone(), method, seed, dataset: dataset.name.clone(), dir, cfg, updates });
+                runs.push(PlannedRun {
+                    index: runs.len(),
+                    task: task.clone(),
+                    agent: v.spec.agent,
+                    variant: v.name.clone(),
+                    method,
+                    seed,
+                    dataset: dataset.name.clone(),
+                    dir,
+                    cfg,
+                    updates,
+                });
             }
         }
     }
     if runs.is_empty() {
-        return Err(err("the sweep expands to no runs (every task's `agents` list excludes every agent)".into()));
+        return Err(err(
+            "the sweep expands to no runs (every task's `agents` list excludes every agent)".into(),
+        ));
     }
-    Ok(Plan { name: sweep.name.clone(), file: file_abs, out, eval: sweep.eval, datasets, runs })
+    Ok(Plan {
+        name: sweep.name.clone(),
+        file: file_abs,
+        out,
+        eval: sweep.eval,
+        datasets,
+        runs,
+    })
 }
 
 #[cfg(test)]
@@ -424,18 +528,31 @@ agent = "gcbc"
                 "umaze-file/gcbc/quick/seed-1",
             ]
         );
-        assert_eq!(p.runs[0].dir, Path::new("/out/pointmaze-medium/tempdata/quick_rollout_fraction=0.0/seed-3"));
+        assert_eq!(
+            p.runs[0].dir,
+            Path::new("/out/pointmaze-medium/tempdata/quick_rollout_fraction=0.0/seed-3")
+        );
         assert_eq!(p.runs[0].method, "tempdata/quick_rollout_fraction=0.0");
         assert_eq!(p.runs[2].method, "gcbc");
-        assert_eq!(p.runs.iter().map(|r| r.index).collect::<Vec<_>>(), (0..8).collect::<Vec<_>>());
+        assert_eq!(
+            p.runs.iter().map(|r| r.index).collect::<Vec<_>>(),
+            (0..8).collect::<Vec<_>>()
+        );
     }
 
     #[test]
     fn every_agent_gets_the_same_budget() {
         let p = plan();
-        assert!(p.runs.iter().all(|r| r.updates == 30_000), "{:?}", p.runs.iter().map(|r| r.updates).collect::<Vec<_>>());
+        assert!(
+            p.runs.iter().all(|r| r.updates == 30_000),
+            "{:?}",
+            p.runs.iter().map(|r| r.updates).collect::<Vec<_>>()
+        );
         let t = &p.runs[0].cfg;
-        assert_eq!((t.tempdata.repr_steps, t.tempdata.model_steps, t.steps), (10_000, 2_000, 18_000));
+        assert_eq!(
+            (t.tempdata.repr_steps, t.tempdata.model_steps, t.steps),
+            (10_000, 2_000, 18_000)
+        );
         assert_eq!(p.runs[2].cfg.steps, 30_000);
         assert_eq!(p.runs[1].cfg.tempdata.rollout_fraction, 0.5);
         assert_eq!(p.runs[0].cfg.tempdata.rollout_fraction, 0.0);
@@ -449,7 +566,20 @@ agent = "gcbc"
         let c = &p.datasets[0];
         assert_eq!(c.path, Path::new("/out/datasets/pointmaze-medium.hdf5"));
         let args = c.collect.clone().unwrap();
-        assert_eq!(args, ["--action-noise", "0.5", "--env", "pointmaze-medium", "--seed", "5", "--steps", "1000", "--quiet"]);
+        assert_eq!(
+            args,
+            [
+                "--action-noise",
+                "0.5",
+                "--env",
+                "pointmaze-medium",
+                "--seed",
+                "5",
+                "--steps",
+                "1000",
+                "--quiet"
+            ]
+        );
         assert_eq!(p.datasets[1].path, Path::new("/s/data/umaze.hdf5"));
         assert_eq!(p.datasets[1].collect, None);
         assert_eq!(p.runs[3].cfg.dataset, "/s/data/umaze.hdf5");
@@ -461,7 +591,9 @@ agent = "gcbc"
         let bad = |edit: &dyn Fn(&mut SweepFile)| {
             let mut s: SweepFile = toml::from_str(SWEEP).unwrap();
             edit(&mut s);
-            expand(Path::new("/s/sweep.toml"), &s, Path::new("/out")).unwrap_err().why
+            expand(Path::new("/s/sweep.toml"), &s, Path::new("/out"))
+                .unwrap_err()
+                .why
         };
         assert!(bad(&|s| s.budget = Some(12_000)).contains("leaves no policy updates"));
         assert!(bad(&|s| s.seeds = vec![1, 1]).contains("repeat"));
@@ -469,7 +601,10 @@ agent = "gcbc"
         assert!(bad(&|s| s.agents[0].preset = "huge".into()).contains("huge"));
         assert!(bad(&|s| s.tasks[1].name = Some("pointmaze-medium".into())).contains("two tasks"));
         assert!(bad(&|s| s.tasks[0].dataset.path = Some("x.hdf5".into())).contains("exactly one"));
-        let unknown = toml::from_str::<SweepFile>(&SWEEP.replace("budget = 30000", "budgte = 30000")).unwrap_err().to_string();
+        let unknown =
+            toml::from_str::<SweepFile>(&SWEEP.replace("budget = 30000", "budgte = 30000"))
+                .unwrap_err()
+                .to_string();
         assert!(unknown.contains("budgte"), "{unknown}");
     }
 }

@@ -33,7 +33,11 @@ pub fn array_ranges(indices: &[usize]) -> String {
             i += 1;
             end = indices[i];
         }
-        parts.push(if start == end { start.to_string() } else { format!("{start}-{end}") });
+        parts.push(if start == end {
+            start.to_string()
+        } else {
+            format!("{start}-{end}")
+        });
         i += 1;
     }
     parts.join(",")
@@ -49,7 +53,16 @@ impl ArrayJob {
     pub fn script(&self) -> String {
         let logs = self.out.join("slurm");
         let limit = self.max_parallel.map_or(String::new(), |n| format!("%{n}"));
-        let job_name: String = format!("tempdata-{}", self.name).chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+        let job_name: String = format!("tempdata-{}", self.name)
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
         format!(
             "#!/bin/bash\n\
              # tempdata sweep {name}: one array task per run (written by `tempdata sweep --slurm`).\n\
@@ -84,20 +97,36 @@ pub struct SlurmError {
 
 fn run(cmd: &mut Command) -> Result<String, SlurmError> {
     let command = format!("{cmd:?}").replace('"', "");
-    let out = cmd.output().map_err(|e| SlurmError { command: command.clone(), why: format!("{e} (is Slurm installed, and sbatch/squeue on PATH?)") })?;
+    let out = cmd.output().map_err(|e| SlurmError {
+        command: command.clone(),
+        why: format!("{e} (is Slurm installed, and sbatch/squeue on PATH?)"),
+    })?;
     if !out.status.success() {
-        return Err(SlurmError { command, why: format!("{}: {}", out.status, String::from_utf8_lossy(&out.stderr).trim()) });
+        return Err(SlurmError {
+            command,
+            why: format!(
+                "{}: {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            ),
+        });
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 /// Submits the script with `sbatch --parsable` and returns the job id.
 pub fn submit(script: &Path, extra_args: &[String]) -> Result<String, SlurmError> {
-    let out = run(Command::new("sbatch").arg("--parsable").args(extra_args).arg(script))?;
+    let out = run(Command::new("sbatch")
+        .arg("--parsable")
+        .args(extra_args)
+        .arg(script))?;
     // `--parsable` prints `ID` or `ID;CLUSTER`.
     let id = out.trim().split(';').next().unwrap_or("").to_string();
     if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit()) {
-        return Err(SlurmError { command: "sbatch --parsable".into(), why: format!("unexpected answer {:?}", out.trim()) });
+        return Err(SlurmError {
+            command: "sbatch --parsable".into(),
+            why: format!("unexpected answer {:?}", out.trim()),
+        });
     }
     Ok(id)
 }
@@ -138,9 +167,15 @@ mod tests {
         let s = job.script();
         assert!(s.starts_with("#!/bin/bash\n"), "{s}");
         assert!(s.contains("#SBATCH --array=0-1,4%8\n"), "{s}");
-        assert!(s.contains("#SBATCH --job-name=tempdata-long_horizon\n"), "{s}");
+        assert!(
+            s.contains("#SBATCH --job-name=tempdata-long_horizon\n"),
+            "{s}"
+        );
         assert!(s.contains("#SBATCH --cpus-per-task=2\n"), "{s}");
-        assert!(s.contains("#SBATCH --output=/shared/out/slurm/%A_%a.log\n"), "{s}");
+        assert!(
+            s.contains("#SBATCH --output=/shared/out/slurm/%A_%a.log\n"),
+            "{s}"
+        );
         assert!(s.contains("exec '/opt/tempdata' sweep '/s/it'\\''s.toml' --out '/shared/out' --task \"$SLURM_ARRAY_TASK_ID\" --plan 0123abcd --threads 2\n"), "{s}");
     }
 }

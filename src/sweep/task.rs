@@ -43,7 +43,9 @@ pub fn progress_path(dir: &Path) -> PathBuf {
 /// Where `run` stands on disk.
 pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
     match manifest::read(&manifest_path(&run.dir)) {
-        Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => RunState::Finished,
+        Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => {
+            RunState::Finished
+        }
         _ if run.dir.join("config.toml").exists() => RunState::Started,
         _ => RunState::New,
     }
@@ -51,20 +53,37 @@ pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
 
 /// Updates done so far by a run (from its progress file, else its checkpoint).
 pub fn steps_done(run: &PlannedRun) -> u64 {
-    let from_file = std::fs::read_to_string(progress_path(&run.dir)).ok().and_then(|t| serde_json::from_str::<ProgressFile>(&t).ok()).map(|p| p.step);
-    from_file.or_else(|| RunDir(run.dir.clone()).checkpoint_step().ok().flatten()).unwrap_or(0)
+    let from_file = std::fs::read_to_string(progress_path(&run.dir))
+        .ok()
+        .and_then(|t| serde_json::from_str::<ProgressFile>(&t).ok())
+        .map(|p| p.step);
+    from_file
+        .or_else(|| RunDir(run.dir.clone()).checkpoint_step().ok().flatten())
+        .unwrap_or(0)
 }
 
 /// The keys whose values differ between two configurations (`a.b` paths).
 fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
-    let leaves = |c: &TrainConfig| crate::agents::config::toml_leaves(&toml::Value::try_from(c).expect("invariant: configs serialise"));
+    let leaves = |c: &TrainConfig| {
+        crate::agents::config::toml_leaves(
+            &toml::Value::try_from(c).expect("invariant: configs serialise"),
+        )
+    };
     let (la, lb) = (leaves(a), leaves(b));
-    la.iter().filter(|x| !lb.contains(x)).map(|(k, _)| k.clone()).collect()
+    la.iter()
+        .filter(|x| !lb.contains(x))
+        .map(|(k, _)| k.clone())
+        .collect()
 }
 
 /// Trains and evaluates one run of the plan; returns its evaluation (`None` if it had finished
 /// before). Errors are also recorded in the run's manifest.
-pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn FnMut(u64, u64)) -> Result<Option<EvalSummary>, TrainError> {
+pub fn execute(
+    plan: &Plan,
+    run: &PlannedRun,
+    threads: usize,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Option<EvalSummary>, TrainError> {
     if state(plan, run) == RunState::Finished {
         return Ok(None);
     }
@@ -107,7 +126,11 @@ pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn
             variant: run.variant.clone(),
             seed: run.seed,
         },
-        dataset: DatasetInfo { path: run.cfg.dataset.clone(), bytes, sha256 },
+        dataset: DatasetInfo {
+            path: run.cfg.dataset.clone(),
+            bytes,
+            sha256,
+        },
         config: serde_json::to_value(&run.cfg).expect("invariant: configs serialise"),
         updates: run.updates,
         eval: plan.eval,
@@ -121,7 +144,10 @@ pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn
         if p.dataset.sha256 != m.dataset.sha256 {
             return Err(TrainError::Resume {
                 path: manifest_path(&run.dir),
-                why: format!("the dataset {} changed since this run started (SHA-256 {} then, {} now)", m.dataset.path, p.dataset.sha256, m.dataset.sha256),
+                why: format!(
+                    "the dataset {} changed since this run started (SHA-256 {} then, {} now)",
+                    m.dataset.path, p.dataset.sha256, m.dataset.sha256
+                ),
             });
         }
     }
@@ -140,36 +166,73 @@ pub fn execute(plan: &Plan, run: &PlannedRun, threads: usize, progress: &mut dyn
     result.map(Some)
 }
 
-fn train_and_evaluate(plan: &Plan, run: &PlannedRun, resume: bool, progress: &mut dyn FnMut(u64, u64)) -> Result<EvalSummary, TrainError> {
+fn train_and_evaluate(
+    plan: &Plan,
+    run: &PlannedRun,
+    resume: bool,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<EvalSummary, TrainError> {
     let dir = RunDir(run.dir.clone());
     let mut last_write = Instant::now();
     let progress_file = progress_path(&run.dir);
     let mut on_progress = |p: train::Progress<'_>| {
         progress(p.step, p.total);
         if last_write.elapsed().as_millis() >= 1000 || p.step == p.total {
-            let text = serde_json::to_string(&ProgressFile { step: p.step, total: p.total }).expect("invariant: progress serialises");
-            let _ = train::write_atomic(&progress_file, text.as_bytes());
+            let text = serde_json::to_string(&ProgressFile {
+                step: p.step,
+                total: p.total,
+            })
+            .expect("invariant: progress serialises");
+            let _ = crate::fsx::write_bytes(&progress_file, text.as_bytes());
             last_write = Instant::now();
         }
     };
     // train's own final evaluation (on the run's seed, like those during training) ends the
     // learning curve; the result of the run is the evaluation on the sweep's held-out seed.
-    train::train(&dir, &run.cfg, TrainOptions { device: Device::Cpu, resume, stop_after: None, skip_final_eval: false, progress: &mut on_progress })?;
+    train::train(
+        &dir,
+        &run.cfg,
+        TrainOptions {
+            device: Device::Cpu,
+            resume,
+            stop_after: None,
+            skip_final_eval: false,
+            progress: &mut on_progress,
+        },
+    )?;
     let (_, agent, data, _) = train::load_run(&dir, &Device::Cpu)?;
     let factory = crate::envs::EnvFactory::new(&run.cfg.env)?;
-    let summary = train::evaluate_agent(agent.as_ref(), &factory, &data.reference, plan.eval.episodes, plan.eval.seed)?;
+    let summary = train::evaluate_agent(
+        agent.as_ref(),
+        &factory,
+        &data.reference,
+        plan.eval.episodes,
+        plan.eval.seed,
+    )?;
     // The learned distance's rank agreement with the maze (mazes, agents with a distance).
     if let Ok(mut maze) = factory.make_maze() {
-        let probe = crate::eval::probe::probe_distance(agent.as_ref(), maze.as_mut(), &data.reference, 2).map_err(|e| TrainError::Probe(format!("{e:#}")))?;
+        let probe =
+            crate::eval::probe::probe_distance(agent.as_ref(), maze.as_mut(), &data.reference, 2)
+                .map_err(|e| TrainError::Probe(format!("{e:#}")))?;
         if let Some(p) = probe {
-            train::write_atomic(&run.dir.join("probe.json"), serde_json::to_string_pretty(&p).expect("invariant: probe serialises").as_bytes())?;
+            crate::fsx::write_bytes(
+                &run.dir.join("probe.json"),
+                serde_json::to_string_pretty(&p)
+                    .expect("invariant: probe serialises")
+                    .as_bytes(),
+            )?;
         }
     }
     let text = serde_json::to_string_pretty(&summary).expect("invariant: summary serialises");
-    train::write_atomic(&dir.eval(), text.as_bytes())?;
+    crate::fsx::write_bytes(&dir.eval(), text.as_bytes())?;
     Ok(summary)
 }
 
 fn write_manifest(dir: &Path, m: &Manifest) -> Result<(), TrainError> {
-    train::write_atomic(&manifest_path(dir), serde_json::to_string_pretty(m).expect("invariant: manifest serialises").as_bytes())
+    Ok(crate::fsx::write_bytes(
+        &manifest_path(dir),
+        serde_json::to_string_pretty(m)
+            .expect("invariant: manifest serialises")
+            .as_bytes(),
+    )?)
 }

@@ -15,7 +15,6 @@
 //! seed and the step number, so a resumed run reproduces the uninterrupted one.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -27,6 +26,9 @@ use crate::agents::{self, Agent, Metrics, TrainConfig};
 use crate::data::{D4rlFile, DataError, Dataset, Matrix};
 use crate::envs::{EnvError, EnvFactory};
 use crate::eval::{self, EvalError, EvalSummary};
+use crate::fsx;
+pub use crate::run::retain_metrics_through;
+use crate::run::MetricsLog;
 
 /// Failures of a training or evaluation run.
 #[derive(Debug, thiserror::Error)]
@@ -44,7 +46,12 @@ pub enum TrainError {
     #[error("training diverged at update {step}: non-finite {metrics} (check the dataset's values and the learning rate)")]
     Diverged { step: u64, metrics: String },
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Write(#[from] crate::fsx::WriteError),
     #[error("invalid configuration: {0}")]
     Config(String),
     #[error("distance probe failed: {0}")]
@@ -61,7 +68,7 @@ impl TrainError {
             TrainError::Env(e) => e.kind(),
             TrainError::Eval(e) => e.kind(),
             TrainError::Nn(_) | TrainError::Diverged { .. } => K::Internal,
-            TrainError::Io { .. } | TrainError::Checkpoint { .. } => K::Io,
+            TrainError::Io { .. } | TrainError::Write(_) | TrainError::Checkpoint { .. } => K::Io,
             TrainError::Config(_) | TrainError::Probe(_) => K::Usage,
             TrainError::Resume { .. } => K::BadInput,
         }
@@ -69,7 +76,10 @@ impl TrainError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
-    move |source| TrainError::Io { path: path.to_path_buf(), source }
+    move |source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// What `checkpoint/state.json` records.
@@ -80,45 +90,30 @@ struct CheckpointState {
     agent: String,
 }
 
-/// Paths of a run folder.
-#[derive(Debug, Clone)]
-pub struct RunDir(pub PathBuf);
+pub use crate::run::RunDir;
 
 impl RunDir {
-    pub fn root(&self) -> &Path {
-        &self.0
-    }
-    pub fn config(&self) -> PathBuf {
-        self.0.join("config.toml")
-    }
-    pub fn checkpoint(&self) -> PathBuf {
-        self.0.join("checkpoint")
-    }
-    pub fn jsonl(&self) -> PathBuf {
-        self.0.join("metrics.jsonl")
-    }
-    pub fn csv(&self) -> PathBuf {
-        self.0.join("metrics.csv")
-    }
-    pub fn eval(&self) -> PathBuf {
-        self.0.join("eval.json")
-    }
-
     /// Reads the resolved configuration of an existing run.
     pub fn read_config(&self) -> Result<TrainConfig, TrainError> {
         let path = self.config();
         let text = fs::read_to_string(&path).map_err(io(&path))?;
-        toml::from_str(&text).map_err(|e| TrainError::Resume { path, why: format!("config.toml does not parse: {e}") })
+        toml::from_str(&text).map_err(|e| TrainError::Resume {
+            path,
+            why: format!("config.toml does not parse: {e}"),
+        })
     }
 
     /// The completed-update count of the last checkpoint, if any.
     pub fn checkpoint_step(&self) -> Result<Option<u64>, TrainError> {
-        let path = self.checkpoint().join("state.json");
+        let path = self.checkpoint_state();
         if !path.exists() {
             return Ok(None);
         }
         let text = fs::read_to_string(&path).map_err(io(&path))?;
-        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume { path, why: format!("the checkpoint state does not parse: {e}") })?;
+        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume {
+            path,
+            why: format!("the checkpoint state does not parse: {e}"),
+        })?;
         Ok(Some(s.step))
     }
 }
@@ -140,7 +135,11 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
     }
     dataset.truncate_observations(factory.spec().obs_dim);
     if let Some(side) = factory.spec().pixels {
-        match dataset.frames.as_ref().map(|f| (f.pixels.height, f.pixels.width)) {
+        match dataset
+            .frames
+            .as_ref()
+            .map(|f| (f.pixels.height, f.pixels.width))
+        {
             None => {
                 let what = format!(
                     "the file has no {:?} images, and {} observes {side}x{side} renders: add them with `tempdata dataset render {} --env {} --out FILE`",
@@ -149,7 +148,12 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
                     path.display(),
                     factory.spec().name
                 );
-                return Err(DataError::EnvMismatch { path: path.to_path_buf(), env: factory.spec().name.clone(), what }.into());
+                return Err(DataError::EnvMismatch {
+                    path: path.to_path_buf(),
+                    env: factory.spec().name.clone(),
+                    what,
+                }
+                .into());
             }
             Some((h, w)) if (h, w) != (side, side) => {
                 return Err(DataError::Shape {
@@ -168,14 +172,26 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
         *a = a.clamp(-1.0 + 1e-5, 1.0 - 1e-5);
     }
     if dataset.is_empty() {
-        return Err(DataError::Empty { path: path.to_path_buf() }.into());
+        return Err(DataError::Empty {
+            path: path.to_path_buf(),
+        }
+        .into());
     }
     let reference = file.observations.row(0).to_vec();
-    Ok(LoadedData { dataset: Arc::new(dataset), reference })
+    Ok(LoadedData {
+        dataset: Arc::new(dataset),
+        reference,
+    })
 }
 
 /// Evaluates an agent's deterministic policy.
-pub fn evaluate_agent(agent: &dyn Agent, factory: &EnvFactory, reference: &[f32], episodes: usize, seed: u64) -> Result<EvalSummary, TrainError> {
+pub fn evaluate_agent(
+    agent: &dyn Agent,
+    factory: &EnvFactory,
+    reference: &[f32],
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalSummary, TrainError> {
     Ok(evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, None)?.0)
 }
 
@@ -190,7 +206,15 @@ pub fn evaluate_agent_recorded(
     goal: Option<[f64; 2]>,
 ) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
     let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
-    Ok(eval::evaluate_recorded(factory, &mut policy, Some(reference), episodes, seed, record, goal)?)
+    Ok(eval::evaluate_recorded(
+        factory,
+        &mut policy,
+        Some(reference),
+        episodes,
+        seed,
+        record,
+        goal,
+    )?)
 }
 
 /// Progress report after each update.
@@ -222,38 +246,47 @@ pub struct TrainOptions<'a> {
 }
 
 /// Trains (or resumes) the run in `run`.
-pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<TrainOutcome, TrainError> {
+pub fn train(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    opts: TrainOptions<'_>,
+) -> Result<TrainOutcome, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
     let factory = EnvFactory::new(&cfg.env)?;
     match (factory.spec().pixels, cfg.encoder) {
-        (Some(_), None) => return Err(TrainError::Config(format!("{} observes pixels: set an encoder (encoder = \"impala_small\" or \"conv\")", cfg.env))),
-        (None, Some(e)) => return Err(TrainError::Config(format!("encoder {e:?} is for pixel benchmarks; {} observes states (use encoder = \"none\")", cfg.env))),
+        (Some(_), None) => {
+            return Err(TrainError::Config(format!(
+                "{} observes pixels: set an encoder (encoder = \"impala_small\" or \"conv\")",
+                cfg.env
+            )))
+        }
+        (None, Some(e)) => return Err(TrainError::Config(format!(
+            "encoder {e:?} is for pixel benchmarks; {} observes states (use encoder = \"none\")",
+            cfg.env
+        ))),
         _ => {}
     }
-    fs::create_dir_all(&run.0).map_err(io(&run.0))?;
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
     let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
     let total = agent.total_steps();
 
     let mut start = 0;
     if opts.resume {
-        // A writer killed mid-checkpoint leaves a temporary folder, or the previous checkpoint
-        // moved aside with the new one not yet in place.
-        crate::leftovers::recover_dir(&run.checkpoint()).map_err(io(&run.checkpoint()))?;
-        crate::leftovers::remove_stale_temps(&run.0, "");
+        run.recover()?;
         if let Some(step) = run.checkpoint_step()? {
-            agent.load(&run.checkpoint()).map_err(|e| TrainError::Resume { path: run.checkpoint(), why: format!("the checkpoint cannot be read: {e}") })?;
+            agent
+                .load(&run.checkpoint())
+                .map_err(|e| TrainError::Resume {
+                    path: run.checkpoint(),
+                    why: format!("the checkpoint cannot be read: {e}"),
+                })?;
             start = step;
         }
-        truncate_metrics(run, start)?;
+        run.truncate_metrics(start)?;
     } else {
-        write_atomic(&run.config(), toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?.as_bytes())?;
-        for p in [run.jsonl(), run.csv()] {
-            let _ = fs::remove_file(p);
-        }
-        let _ = fs::remove_dir_all(run.checkpoint());
+        run.start_fresh(&toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?)?;
     }
-    let mut log = MetricsLog::open(run)?;
+    let mut log = MetricsLog::open(run, true)?;
     let started = Instant::now();
     let end = opts.stop_after.map_or(total, |s| s.min(total));
     let mut last_eval = None;
@@ -262,49 +295,100 @@ pub fn train(run: &RunDir, cfg: &TrainConfig, opts: TrainOptions<'_>) -> Result<
         let metrics = agent.train_step(step)?;
         let done = step + 1;
         if metrics.iter().any(|(_, v)| !v.is_finite()) {
-            let bad: Vec<String> = metrics.iter().filter(|(_, v)| !v.is_finite()).map(|(k, _)| k.clone()).collect();
-            return Err(TrainError::Diverged { step: done, metrics: bad.join(", ") });
+            let bad: Vec<String> = metrics
+                .iter()
+                .filter(|(_, v)| !v.is_finite())
+                .map(|(k, _)| k.clone())
+                .collect();
+            return Err(TrainError::Diverged {
+                step: done,
+                metrics: bad.join(", "),
+            });
         }
         if done % cfg.log_interval.max(1) == 0 || done == total {
             log.write(done, phase, &metrics, started.elapsed().as_secs_f64())?;
         }
         if cfg.eval_interval > 0 && done % cfg.eval_interval == 0 && done < total {
-            let e = evaluate_agent(agent.as_ref(), &factory, &data.reference, cfg.eval_episodes, cfg.seed)?;
-            log.write_eval(done, &e)?;
+            let e = evaluate_agent(
+                agent.as_ref(),
+                &factory,
+                &data.reference,
+                cfg.eval_episodes,
+                cfg.seed,
+            )?;
+            write_eval_row(&mut log, done, &e)?;
             last_eval = Some(e);
         }
         if done % cfg.checkpoint_interval.max(1) == 0 || done == end {
             save_checkpoint(run, agent.as_ref(), done, cfg)?;
         }
-        (opts.progress)(Progress { step: done, total, phase, metrics: &metrics });
+        (opts.progress)(Progress {
+            step: done,
+            total,
+            phase,
+            metrics: &metrics,
+        });
     }
     let finished = end == total;
     // A resumed run that had finished and been evaluated has nothing left to do: evaluating
     // again would log its final evaluation twice.
     let evaluated_before = opts.resume && start == total && run.eval().exists();
     if finished && !opts.skip_final_eval && !evaluated_before {
-        let e = evaluate_agent(agent.as_ref(), &factory, &data.reference, cfg.eval_episodes, cfg.seed)?;
-        log.write_eval(total, &e)?;
-        write_atomic(&run.eval(), serde_json::to_string_pretty(&e).expect("invariant: summary serialises").as_bytes())?;
+        let e = evaluate_agent(
+            agent.as_ref(),
+            &factory,
+            &data.reference,
+            cfg.eval_episodes,
+            cfg.seed,
+        )?;
+        write_eval_row(&mut log, total, &e)?;
+        fsx::write_bytes(
+            &run.eval(),
+            serde_json::to_string_pretty(&e)
+                .expect("invariant: summary serialises")
+                .as_bytes(),
+        )?;
         last_eval = Some(e);
     }
-    Ok(TrainOutcome { agent, eval: last_eval, steps: end, wall_s: started.elapsed().as_secs_f64() })
+    Ok(TrainOutcome {
+        agent,
+        eval: last_eval,
+        steps: end,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
 }
 
 /// Loads the agent of a finished (or checkpointed) run for evaluation.
-pub fn load_run(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData, u64), TrainError> {
+pub fn load_run(
+    run: &RunDir,
+    device: &Device,
+) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData, u64), TrainError> {
     if !run.config().exists() {
-        return Err(TrainError::Resume { path: run.0.clone(), why: "not a run folder (no config.toml; `tempdata train --out` makes one)".into() });
+        return Err(TrainError::Resume {
+            path: run.0.clone(),
+            why: "not a run folder (no config.toml; `tempdata train --out` makes one)".into(),
+        });
     }
-    let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume { path: run.checkpoint(), why: "the run has no checkpoint yet".into() })?;
+    let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume {
+        path: run.checkpoint(),
+        why: "the run has no checkpoint yet".into(),
+    })?;
     let (cfg, mut agent, data) = load_run_untrained(run, device)?;
-    agent.load(&run.checkpoint()).map_err(|e| TrainError::Resume { path: run.checkpoint(), why: format!("the checkpoint cannot be read: {e}") })?;
+    agent
+        .load(&run.checkpoint())
+        .map_err(|e| TrainError::Resume {
+            path: run.checkpoint(),
+            why: format!("the checkpoint cannot be read: {e}"),
+        })?;
     Ok((cfg, agent, data, step))
 }
 
 /// The agent of a run as its training started: the run's config and seed, no update yet. The
 /// floor a trained run is compared against; needs no checkpoint.
-pub fn load_run_untrained(run: &RunDir, device: &Device) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData), TrainError> {
+pub fn load_run_untrained(
+    run: &RunDir,
+    device: &Device,
+) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData), TrainError> {
     let cfg = run.read_config()?;
     let factory = EnvFactory::new(&cfg.env)?;
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
@@ -312,99 +396,42 @@ pub fn load_run_untrained(run: &RunDir, device: &Device) -> Result<(TrainConfig,
     Ok((cfg, agent, data))
 }
 
-fn save_checkpoint(run: &RunDir, agent: &dyn Agent, step: u64, cfg: &TrainConfig) -> Result<(), TrainError> {
-    write_dir_atomic(&run.checkpoint(), |tmp| {
-        agent.save(tmp).map_err(|e| TrainError::Checkpoint { path: tmp.to_path_buf(), why: format!("writing: {e}") })?;
-        let state = CheckpointState { step, agent: cfg.agent.name().into() };
-        fs::write(tmp.join("state.json"), serde_json::to_string(&state).expect("invariant: state serialises")).map_err(io(tmp))?;
+fn save_checkpoint(
+    run: &RunDir,
+    agent: &dyn Agent,
+    step: u64,
+    cfg: &TrainConfig,
+) -> Result<(), TrainError> {
+    run.save_checkpoint(|tmp| {
+        agent.save(tmp).map_err(|e| TrainError::Checkpoint {
+            path: tmp.to_path_buf(),
+            why: format!("writing: {e}"),
+        })?;
+        let state = CheckpointState {
+            step,
+            agent: cfg.agent.name().into(),
+        };
+        fs::write(
+            tmp.join("state.json"),
+            serde_json::to_string(&state).expect("invariant: state serialises"),
+        )
+        .map_err(io(tmp))?;
         Ok(())
     })
 }
 
-/// Replaces the folder `dir` by what `fill` writes into a fresh temporary folder beside it. The
-/// previous folder stays complete on disk until the new one is in place, so a run killed at any
-/// moment leaves one whole checkpoint.
-pub fn write_dir_atomic<E: From<TrainError>>(dir: &Path, fill: impl FnOnce(&Path) -> Result<(), E>) -> Result<(), E> {
-    let parent = dir.parent().unwrap_or(Path::new("."));
-    let name = dir.file_name().map_or("dir".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-    let old = parent.join(format!("{name}.old"));
-    let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir_all(&tmp).map_err(|e| E::from(io(&tmp)(e)))?;
-    fill(&tmp)?;
-    let _ = fs::remove_dir_all(&old);
-    if dir.exists() {
-        fs::rename(dir, &old).map_err(|e| E::from(io(dir)(e)))?;
+/// Logs an evaluation as a metrics row of its own (`phase = "eval"`).
+fn write_eval_row(log: &mut MetricsLog, step: u64, e: &EvalSummary) -> Result<(), TrainError> {
+    let mut m = vec![
+        ("eval/success_rate".to_string(), e.success_rate),
+        ("eval/stderr".to_string(), e.stderr),
+        (
+            "eval/mean_final_distance".to_string(),
+            e.mean_final_distance,
+        ),
+    ];
+    if let Some(s) = e.mean_subtasks {
+        m.push(("eval/mean_subtasks".to_string(), s));
     }
-    fs::rename(&tmp, dir).map_err(|e| E::from(io(dir)(e)))?;
-    let _ = fs::remove_dir_all(&old);
-    Ok(())
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    fs::rename(&tmp, path).map_err(io(path))
-}
-
-/// Drops metric rows logged after `step` (they belong to work the checkpoint does not hold).
-fn truncate_metrics(run: &RunDir, step: u64) -> Result<(), TrainError> {
-    retain_metrics_through(&run.jsonl(), step)?;
-    retain_metrics_through(&run.csv(), step)
-}
-
-/// Keeps the rows of a metrics file (`.csv`: header + `step,...` rows; otherwise JSON lines with a
-/// `step` field) whose step is at most `step`; a missing file is left missing.
-pub fn retain_metrics_through(path: &Path, step: u64) -> Result<(), TrainError> {
-    let csv = path.extension().is_some_and(|e| e == "csv");
-    let keep = |line: &str| {
-        if csv {
-            line.starts_with("step,") || line.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_some_and(|s| s <= step)
-        } else {
-            serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s <= step)
-        }
-    };
-    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
-    let kept: String = text.lines().filter(|l| keep(l)).map(|l| format!("{l}\n")).collect();
-    write_atomic(path, kept.as_bytes())
-}
-
-/// Appends metric rows to the JSONL and CSV files.
-struct MetricsLog {
-    jsonl: fs::File,
-    csv: fs::File,
-    jsonl_path: PathBuf,
-}
-
-impl MetricsLog {
-    fn open(run: &RunDir) -> Result<MetricsLog, TrainError> {
-        let open = |p: &Path| fs::OpenOptions::new().create(true).append(true).open(p).map_err(io(p));
-        let new_csv = !run.csv().exists();
-        let mut csv = open(&run.csv())?;
-        if new_csv {
-            writeln!(csv, "step,phase,name,value").map_err(io(&run.csv()))?;
-        }
-        Ok(MetricsLog { jsonl: open(&run.jsonl())?, csv, jsonl_path: run.jsonl() })
-    }
-
-    fn write(&mut self, step: u64, phase: &str, metrics: &Metrics, wall_s: f64) -> Result<(), TrainError> {
-        let mut obj = serde_json::Map::new();
-        obj.insert("step".into(), step.into());
-        obj.insert("phase".into(), phase.into());
-        obj.insert("wall_s".into(), wall_s.into());
-        for (k, v) in metrics {
-            obj.insert(k.clone(), (*v).into());
-            writeln!(self.csv, "{step},{phase},{k},{v}").map_err(io(&self.jsonl_path))?;
-        }
-        writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(io(&self.jsonl_path))
-    }
-
-    fn write_eval(&mut self, step: u64, e: &EvalSummary) -> Result<(), TrainError> {
-        let mut m = vec![("eval/success_rate".to_string(), e.success_rate), ("eval/stderr".to_string(), e.stderr), ("eval/mean_final_distance".to_string(), e.mean_final_distance)];
-        if let Some(s) = e.mean_subtasks {
-            m.push(("eval/mean_subtasks".to_string(), s));
-        }
-        self.write(step, "eval", &m, 0.0)
-    }
+    Ok(log.write(step, "eval", &m, 0.0)?)
 }

@@ -43,7 +43,13 @@ pub fn repr_loss(
     let bsz = s.dim(0)?;
     // One forward per network over the stacked rows [s; s′; g] (bigger matmuls, fewer ops).
     let stacked = Tensor::cat(&[s, s2, g], 0)?;
-    let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> { Ok((t.narrow(0, 0, bsz)?, t.narrow(0, bsz, bsz)?, t.narrow(0, 2 * bsz, bsz)?)) };
+    let split = |t: &Tensor| -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+        Ok((
+            t.narrow(0, 0, bsz)?,
+            t.narrow(0, bsz, bsz)?,
+            t.narrow(0, 2 * bsz, bsz)?,
+        ))
+    };
     // Target values: the target copy holds detached tensors, so nothing here carries gradient.
     let mut tn = Vec::new();
     let mut tc = Vec::new();
@@ -73,25 +79,44 @@ pub fn repr_loss(
     let (phi_s, phi_s2) = member0.expect("invariant: member 0 computed");
     let diff = (phi_s2 - phi_s.detach())?;
     let smoothing = match cfg.smoothing_form {
-        SmoothingForm::PerSample => ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?.mean_all()?,
-        SmoothingForm::BatchFrobenius => ((diff.sqr()?.sum_all()? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?,
+        SmoothingForm::PerSample => ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?
+            - cfg.smoothing_threshold)?
+            .relu()?
+            .mean_all()?,
+        SmoothingForm::BatchFrobenius => {
+            ((diff.sqr()?.sum_all()? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?
+        }
     };
     let loss = (&value_loss + (&smoothing * cfg.smoothing_coef)?)?;
-    let metrics =
-        vec![("repr/value_loss".into(), scalar(&value_loss)?), ("repr/smoothing".into(), scalar(&smoothing)?), ("repr/v_mean".into(), v_mean), ("repr/adv_mean".into(), scalar(&adv.mean_all()?)?)];
+    let metrics = vec![
+        ("repr/value_loss".into(), scalar(&value_loss)?),
+        ("repr/smoothing".into(), scalar(&smoothing)?),
+        ("repr/v_mean".into(), v_mean),
+        ("repr/adv_mean".into(), scalar(&adv.mean_all()?)?),
+    ];
     Ok((loss, metrics))
 }
 
 /// Phase 2 (`dec_update`): decoder reconstruction and latent-dynamics negative log-likelihood,
 /// both on phi member 0 held constant.
-pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Batch) -> candle_core::Result<(Tensor, Metrics)> {
+pub fn model_loss(
+    nets: &Networks,
+    cfg: &TempdataConfig,
+    b: &Batch,
+) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
     let zz = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
     let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
-    let decoder_loss = (nets.decoder.forward(&z)? - &recon_target)?.sqr()?.mean_all()?;
-    let nll = nets.dynamics.log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?.mean_all()?.neg()?;
+    let decoder_loss = (nets.decoder.forward(&z)? - &recon_target)?
+        .sqr()?
+        .mean_all()?;
+    let nll = nets
+        .dynamics
+        .log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?
+        .mean_all()?
+        .neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
     // Fidelity of a rollout step (a diagnostic, not trained on): the decoded predicted next state
     // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
@@ -102,22 +127,35 @@ pub fn model_loss(nets: &Networks, cfg: &TempdataConfig, b: &Batch) -> candle_co
     let rms = |t: Tensor| -> candle_core::Result<f64> { Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt()) };
     let next_error = rms((&predicted - &next_target)?)?;
     let step_size = rms((&next_target - &recon_target)?)?;
-    let metrics =
-        vec![("model/decoder_mse".into(), scalar(&decoder_loss)?), ("model/dynamics_nll".into(), scalar(&nll)?), ("model/next_state_rmse".into(), next_error), ("model/step_rms".into(), step_size)];
+    let metrics = vec![
+        ("model/decoder_mse".into(), scalar(&decoder_loss)?),
+        ("model/dynamics_nll".into(), scalar(&nll)?),
+        ("model/next_state_rmse".into(), next_error),
+        ("model/step_rms".into(), step_size),
+    ];
     Ok((loss, metrics))
 }
 
 /// Phase 3 (`update`, HILP-style): skill value (expectile on the target critic's advantage),
 /// twin critics toward r + γ·V(s′, z) with the intrinsic reward (phi(s′) − phi(s))·z, and the
 /// AWR actor.
-pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &TempdataConfig, b: &Batch, z: &Tensor, dev: &Device) -> candle_core::Result<(Tensor, Metrics)> {
+pub fn policy_loss(
+    nets: &Networks,
+    target: &HashMap<String, Tensor>,
+    cfg: &TempdataConfig,
+    b: &Batch,
+    z: &Tensor,
+    dev: &Device,
+) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
     // Intrinsic reward with phi frozen.
     let pp = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let reward = ((pp.narrow(0, bsz, bsz)? - pp.narrow(0, 0, bsz)?)? * z)?.sum(D::Minus1)?;
 
-    let tq: Vec<Tensor> = (0..2).map(|i| nets.critic(i, s, z, a, Some(target))).collect::<candle_core::Result<_>>()?;
+    let tq: Vec<Tensor> = (0..2)
+        .map(|i| nets.critic(i, s, z, a, Some(target)))
+        .collect::<candle_core::Result<_>>()?;
     let q_min = tq[0].minimum(&tq[1])?;
     let vv = nets.skill_value(&Tensor::cat(&[s, s2], 0)?, &Tensor::cat(&[z, z], 0)?)?;
     let v = vv.narrow(0, 0, bsz)?;
@@ -135,7 +173,9 @@ pub fn policy_loss(nets: &Networks, target: &HashMap<String, Tensor>, cfg: &Temp
 
     let adv_actor = adv.detach();
     let w = awr_weight(&adv_actor, cfg.skill_temperature)?;
-    let actor_loss = (w.clone() * nets.actor.log_prob(&nets.actor_input(s, z)?, a)?)?.mean_all()?.neg()?;
+    let actor_loss = (w.clone() * nets.actor.log_prob(&nets.actor_input(s, z)?, a)?)?
+        .mean_all()?
+        .neg()?;
     let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
     let metrics = vec![
         ("skill/value_loss".into(), scalar(&value_loss)?),

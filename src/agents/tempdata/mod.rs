@@ -53,9 +53,15 @@ pub struct TempData {
     buffer: RolloutBuffer,
 }
 
-/// One optimiser per phase, or the reference's single optimiser for everything.
+/// One optimiser per phase, or the reference's single optimiser for everything. (One value per
+/// agent, built once: the variants' size difference costs nothing.)
+#[allow(clippy::large_enum_variant)]
 enum Optimisers {
-    PerPhase { repr: Adam, model: Adam, policy: Adam },
+    PerPhase {
+        repr: Adam,
+        model: Adam,
+        policy: Adam,
+    },
     Single(Adam),
 }
 
@@ -63,7 +69,11 @@ impl Optimisers {
     fn get(&mut self, phase: &str) -> &mut Adam {
         match self {
             Optimisers::Single(a) => a,
-            Optimisers::PerPhase { repr, model, policy } => match phase {
+            Optimisers::PerPhase {
+                repr,
+                model,
+                policy,
+            } => match phase {
                 "repr" => repr,
                 "model" => model,
                 _ => policy,
@@ -73,18 +83,38 @@ impl Optimisers {
 }
 
 impl TempData {
-    pub fn new(cfg: &TrainConfig, data: Arc<Dataset>, device: &Device) -> candle_core::Result<TempData> {
+    pub fn new(
+        cfg: &TrainConfig,
+        data: Arc<Dataset>,
+        device: &Device,
+    ) -> candle_core::Result<TempData> {
         let t = &cfg.tempdata;
         let (o, a) = (data.obs_dim(), data.act_dim());
         let mut store = ParamStore::new(device.clone(), cfg.seed);
-        let image = data.frames.as_ref().filter(|_| cfg.encoder.is_some()).map(|f| ImageShape { height: f.pixels.height, width: f.pixels.width, channels: 3 });
+        let image = data
+            .frames
+            .as_ref()
+            .filter(|_| cfg.encoder.is_some())
+            .map(|f| ImageShape {
+                height: f.pixels.height,
+                width: f.pixels.width,
+                channels: 3,
+            });
         let nets = Networks::new(&mut store, cfg, o, a, image)?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {
             target.extend(store.snapshot(prefix)?);
         }
-        let adam = AdamConfig { lr: cfg.lr, ..Default::default() };
-        let group = |prefixes: &[&str]| prefixes.iter().flat_map(|p| store.params_under(p)).collect::<Vec<_>>();
+        let adam = AdamConfig {
+            lr: cfg.lr,
+            ..Default::default()
+        };
+        let group = |prefixes: &[&str]| {
+            prefixes
+                .iter()
+                .flat_map(|p| store.params_under(p))
+                .collect::<Vec<_>>()
+        };
         let opts = if t.reference_single_optimizer {
             let mut all = Adam::new(store.params().to_vec(), adam)?;
             all.dense = true;
@@ -173,7 +203,11 @@ impl TempData {
         match self.data.frames.as_ref().filter(|_| self.pixels()) {
             Some(f) => f.transition_images(idx, next, shifts),
             None => {
-                let m = if next { &self.data.next_observations } else { &self.data.observations };
+                let m = if next {
+                    &self.data.next_observations
+                } else {
+                    &self.data.observations
+                };
                 let mut out = Matrix::with_cols(m.cols);
                 idx.iter().for_each(|&i| out.push_row(m.row(i)));
                 out
@@ -182,24 +216,38 @@ impl TempData {
     }
 
     /// Dataset transitions `idx` as a batch of tensors, with rows `extra` appended.
-    fn batch(&self, idx: &[usize], shifts: Option<&[Shift]>, extra: Option<buffer::Rows>) -> candle_core::Result<Batch> {
+    fn batch(
+        &self,
+        idx: &[usize],
+        shifts: Option<&[Shift]>,
+        extra: Option<buffer::Rows>,
+    ) -> candle_core::Result<Batch> {
         let mut s = self.observations(idx, false, shifts);
         let mut s2 = self.observations(idx, true, shifts);
         let mut a = Matrix::with_cols(self.data.act_dim());
-        idx.iter().for_each(|&i| a.push_row(self.data.actions.row(i)));
+        idx.iter()
+            .for_each(|&i| a.push_row(self.data.actions.row(i)));
         if let Some((es, ea, es2)) = extra {
             s.extend(&es);
             a.extend(&ea);
             s2.extend(&es2);
         }
         let dev = &self.device;
-        Ok(Batch { s: to_tensor(&s, dev)?, a: to_tensor(&a, dev)?, s2: to_tensor(&s2, dev)? })
+        Ok(Batch {
+            s: to_tensor(&s, dev)?,
+            a: to_tensor(&a, dev)?,
+            s2: to_tensor(&s2, dev)?,
+        })
     }
 
     /// Random unit skills, one per row (fresh each step, or one fixed batch with the
     /// reference's frozen-skills quirk).
     fn skills(&self, step: u64, rows: usize) -> candle_core::Result<Tensor> {
-        let stream_step = if self.cfg.reference_frozen_skills { 0 } else { step };
+        let stream_step = if self.cfg.reference_frozen_skills {
+            0
+        } else {
+            step
+        };
         let mut r = rng::stream(self.seed, "skills", stream_step);
         random_unit_rows(&mut r, rows, self.cfg.skill_dim, &self.device)
     }
@@ -216,12 +264,27 @@ impl TempData {
         let (s, s2, g) = if self.pixels() {
             let shifts = self.shifts(step, b.indices.len());
             let sh = shifts.as_deref();
-            (self.observations(&b.indices, false, sh), self.observations(&b.indices, true, sh), self.observations(&b.goal_indices, false, sh))
+            (
+                self.observations(&b.indices, false, sh),
+                self.observations(&b.indices, true, sh),
+                self.observations(&b.goal_indices, false, sh),
+            )
         } else {
             (b.observations, b.next_observations, b.goals)
         };
-        let (s, s2, g) = (to_tensor(&s, dev)?, to_tensor(&s2, dev)?, to_tensor(&g, dev)?);
-        let (loss, metrics) = losses::repr_loss(&self.nets, &self.target, &self.cfg, (&s, &s2, &g), &b.success, dev)?;
+        let (s, s2, g) = (
+            to_tensor(&s, dev)?,
+            to_tensor(&s2, dev)?,
+            to_tensor(&g, dev)?,
+        );
+        let (loss, metrics) = losses::repr_loss(
+            &self.nets,
+            &self.target,
+            &self.cfg,
+            (&s, &s2, &g),
+            &b.success,
+            dev,
+        )?;
         let grads = loss.backward()?;
         self.opts.get("repr").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
@@ -230,7 +293,9 @@ impl TempData {
 
     fn model_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
-        let idx: Vec<usize> = (0..self.batch_size).map(|_| rand::Rng::random_range(&mut r, 0..self.data.len())).collect();
+        let idx: Vec<usize> = (0..self.batch_size)
+            .map(|_| rand::Rng::random_range(&mut r, 0..self.data.len()))
+            .collect();
         let batch = self.batch(&idx, self.shifts(step, idx.len()).as_deref(), None)?;
         let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch)?;
         let grads = loss.backward()?;
@@ -245,17 +310,31 @@ impl TempData {
             self.buffer.extend(&new);
         }
         let mut r = rng::stream(self.seed, "batch", step);
-        let from_buffer = if self.buffer.is_empty() { 0 } else { (self.cfg.rollout_percent * self.batch_size as f64).round() as usize };
-        let idx: Vec<usize> = (0..self.batch_size - from_buffer).map(|_| rand::Rng::random_range(&mut r, 0..self.data.len())).collect();
+        let from_buffer = if self.buffer.is_empty() {
+            0
+        } else {
+            (self.cfg.rollout_percent * self.batch_size as f64).round() as usize
+        };
+        let idx: Vec<usize> = (0..self.batch_size - from_buffer)
+            .map(|_| rand::Rng::random_range(&mut r, 0..self.data.len()))
+            .collect();
         let shifts = self.shifts(step, self.batch_size);
         let (data_shifts, buffer_shifts) = match &shifts {
             Some(v) => (Some(&v[..idx.len()]), Some(&v[idx.len()..])),
             None => (None, None),
         };
-        let extra = (from_buffer > 0).then(|| self.buffer.sample(from_buffer, &mut r, buffer_shifts));
+        let extra =
+            (from_buffer > 0).then(|| self.buffer.sample(from_buffer, &mut r, buffer_shifts));
         let batch = self.batch(&idx, data_shifts, extra)?;
         let z = self.skills(step, batch.s.dim(0)?)?;
-        let (loss, mut metrics) = losses::policy_loss(&self.nets, &self.target, &self.cfg, &batch, &z, &self.device)?;
+        let (loss, mut metrics) = losses::policy_loss(
+            &self.nets,
+            &self.target,
+            &self.cfg,
+            &batch,
+            &z,
+            &self.device,
+        )?;
         let grads = loss.backward()?;
         self.opts.get("policy").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
@@ -265,7 +344,12 @@ impl TempData {
 }
 
 /// `rows` random unit vectors of dimension `dim`: n / ‖n‖ with n ~ N(0, I).
-pub(crate) fn random_unit_rows(r: &mut rng::Rng, rows: usize, dim: usize, device: &Device) -> candle_core::Result<Tensor> {
+pub(crate) fn random_unit_rows(
+    r: &mut rng::Rng,
+    rows: usize,
+    dim: usize,
+    device: &Device,
+) -> candle_core::Result<Tensor> {
     let mut v = Vec::with_capacity(rows * dim);
     for _ in 0..rows {
         let n: Vec<f32> = (0..dim).map(|_| StandardNormal.sample(r)).collect();
@@ -305,13 +389,26 @@ impl Agent for TempData {
         // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
         let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
         let w = diff.broadcast_div(&norm)?;
-        to_matrix(&self.nets.actor.mean(&self.nets.actor_input(&s, &w)?)?.clamp(-1.0, 1.0)?)
+        to_matrix(
+            &self
+                .nets
+                .actor
+                .mean(&self.nets.actor_input(&s, &w)?)?
+                .clamp(-1.0, 1.0)?,
+        )
     }
 
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
-        let members = (0..2).map(|i| (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?.sqr()?.sum(D::Minus1)?.sqrt()).collect::<candle_core::Result<Vec<_>>>()?;
+        let members = (0..2)
+            .map(|i| {
+                (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?
+                    .sqr()?
+                    .sum(D::Minus1)?
+                    .sqrt()
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
         Ok(Some(Tensor::stack(&members, 0)?.mean(0)?.to_vec1::<f32>()?))
     }
 
@@ -320,27 +417,41 @@ impl Agent for TempData {
         candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
         match &self.opts {
             Optimisers::Single(a) => a.save(&dir.join("optimizer.safetensors"))?,
-            Optimisers::PerPhase { repr, model, policy } => {
+            Optimisers::PerPhase {
+                repr,
+                model,
+                policy,
+            } => {
                 repr.save(&dir.join("optimizer_repr.safetensors"))?;
                 model.save(&dir.join("optimizer_model.safetensors"))?;
                 policy.save(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
-        self.buffer.save(&dir.join("rollouts.safetensors"), &self.device)
+        self.buffer
+            .save(&dir.join("rollouts.safetensors"), &self.device)
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
         self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(&mut self.target, &dir.join("target.safetensors"), &self.device)?;
+        load_targets(
+            &mut self.target,
+            &dir.join("target.safetensors"),
+            &self.device,
+        )?;
         match &mut self.opts {
             Optimisers::Single(a) => a.load(&dir.join("optimizer.safetensors"))?,
-            Optimisers::PerPhase { repr, model, policy } => {
+            Optimisers::PerPhase {
+                repr,
+                model,
+                policy,
+            } => {
                 repr.load(&dir.join("optimizer_repr.safetensors"))?;
                 model.load(&dir.join("optimizer_model.safetensors"))?;
                 policy.load(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
-        self.buffer.load(&dir.join("rollouts.safetensors"), &self.device)
+        self.buffer
+            .load(&dir.join("rollouts.safetensors"), &self.device)
     }
 
     fn num_params(&self) -> usize {

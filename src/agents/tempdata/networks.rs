@@ -49,14 +49,23 @@ impl Decoder {
 }
 
 /// The online parameters, or a target copy's.
-fn mlp(m: &Mlp, x: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+fn mlp(
+    m: &Mlp,
+    x: &Tensor,
+    params: Option<&HashMap<String, Tensor>>,
+) -> candle_core::Result<Tensor> {
     match params {
         Some(p) => m.forward_with(x, p),
         None => m.forward(x),
     }
 }
 
-fn encode(e: &PixelEncoder, s: &Tensor, context: Option<&Tensor>, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+fn encode(
+    e: &PixelEncoder,
+    s: &Tensor,
+    context: Option<&Tensor>,
+    params: Option<&HashMap<String, Tensor>>,
+) -> candle_core::Result<Tensor> {
     match params {
         Some(p) => e.forward_with(s, context, p),
         None => e.forward(s, context),
@@ -67,31 +76,81 @@ impl Networks {
     /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set.
     /// Encoders are named under their network (`phi0.encoder`, ...), so target copies and the
     /// per-phase optimisers take them with it.
-    pub fn new(store: &mut ParamStore, cfg: &TrainConfig, obs_dim: usize, act_dim: usize, image: Option<ImageShape>) -> candle_core::Result<Networks> {
+    pub fn new(
+        store: &mut ParamStore,
+        cfg: &TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        image: Option<ImageShape>,
+    ) -> candle_core::Result<Networks> {
         let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
         let encoders = match (cfg.encoder, image) {
             (None, _) => None,
             (Some(kind), None) => return Err(crate::agents::missing_pixels(kind)),
             (Some(kind), Some(im)) => Some(Encoders {
-                phi: (0..2).map(|i| PixelEncoder::new(store, &format!("phi{i}.encoder"), kind, im, 0)).collect::<candle_core::Result<_>>()?,
+                phi: (0..2)
+                    .map(|i| PixelEncoder::new(store, &format!("phi{i}.encoder"), kind, im, 0))
+                    .collect::<candle_core::Result<_>>()?,
                 skill_value: PixelEncoder::new(store, "skill_value.encoder", kind, im, z)?,
-                critics: (0..2).map(|i| PixelEncoder::new(store, &format!("critic{i}.encoder"), kind, im, z + a)).collect::<candle_core::Result<_>>()?,
+                critics: (0..2)
+                    .map(|i| {
+                        PixelEncoder::new(store, &format!("critic{i}.encoder"), kind, im, z + a)
+                    })
+                    .collect::<candle_core::Result<_>>()?,
                 actor: PixelEncoder::new(store, "actor.encoder", kind, im, z)?,
             }),
         };
         // Input widths of the heads: the encoder's features, or the concatenated rows.
         let features = encoders.as_ref().map(|e| e.actor.output_dim());
         let (phi_in, sz_in, sza_in) = features.map_or((o, o + z, o + z + a), |f| (f, f, f));
-        let phi = (0..2).map(|i| Mlp::new(store, &format!("phi{i}"), MlpConfig::layer_norm(phi_in, &cfg.value_hidden, z))).collect::<candle_core::Result<Vec<_>>>()?;
+        let phi = (0..2)
+            .map(|i| {
+                Mlp::new(
+                    store,
+                    &format!("phi{i}"),
+                    MlpConfig::layer_norm(phi_in, &cfg.value_hidden, z),
+                )
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let decoder = match image.filter(|_| encoders.is_some()) {
-            Some(im) => Decoder::Pixels(PixelDecoder::new(store, "decoder", z, &cfg.value_hidden, im)?),
-            None => Decoder::State(Mlp::new(store, "decoder", MlpConfig::layer_norm(z, &cfg.value_hidden, o))?),
+            Some(im) => Decoder::Pixels(PixelDecoder::new(
+                store,
+                "decoder",
+                z,
+                &cfg.value_hidden,
+                im,
+            )?),
+            None => Decoder::State(Mlp::new(
+                store,
+                "decoder",
+                MlpConfig::layer_norm(z, &cfg.value_hidden, o),
+            )?),
         };
         let dynamics = GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
-        let skill_value = Mlp::new(store, "skill_value", MlpConfig::layer_norm(sz_in, &cfg.value_hidden, 1))?;
-        let critics = (0..2).map(|i| Mlp::new(store, &format!("critic{i}"), MlpConfig::layer_norm(sza_in, &cfg.value_hidden, 1))).collect::<candle_core::Result<Vec<_>>>()?;
+        let skill_value = Mlp::new(
+            store,
+            "skill_value",
+            MlpConfig::layer_norm(sz_in, &cfg.value_hidden, 1),
+        )?;
+        let critics = (0..2)
+            .map(|i| {
+                Mlp::new(
+                    store,
+                    &format!("critic{i}"),
+                    MlpConfig::layer_norm(sza_in, &cfg.value_hidden, 1),
+                )
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let actor = GaussianHead::new(store, "actor", sz_in, &cfg.actor_hidden, a, -5.0)?;
-        Ok(Networks { phi, decoder, dynamics, skill_value, critics, actor, encoders })
+        Ok(Networks {
+            phi,
+            decoder,
+            dynamics,
+            skill_value,
+            critics,
+            actor,
+            encoders,
+        })
     }
 
     /// Whether the networks read images.
@@ -103,7 +162,12 @@ impl Networks {
     ///
     /// # Shapes
     /// `s: (batch, obs)` → `(batch, skill_dim)`.
-    pub fn phi(&self, i: usize, s: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    pub fn phi(
+        &self,
+        i: usize,
+        s: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
         match &self.encoders {
             None => mlp(&self.phi[i], s, params),
             Some(e) => mlp(&self.phi[i], &encode(&e.phi[i], s, None, params)?, params),
@@ -120,10 +184,22 @@ impl Networks {
     }
 
     /// Q_i(s, z, a), online or from a target copy → `(batch)`.
-    pub fn critic(&self, i: usize, s: &Tensor, z: &Tensor, a: &Tensor, params: Option<&HashMap<String, Tensor>>) -> candle_core::Result<Tensor> {
+    pub fn critic(
+        &self,
+        i: usize,
+        s: &Tensor,
+        z: &Tensor,
+        a: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
         let x = match &self.encoders {
             None => Tensor::cat(&[s, z, a], D::Minus1)?,
-            Some(e) => encode(&e.critics[i], s, Some(&Tensor::cat(&[z, a], D::Minus1)?), params)?,
+            Some(e) => encode(
+                &e.critics[i],
+                s,
+                Some(&Tensor::cat(&[z, a], D::Minus1)?),
+                params,
+            )?,
         };
         mlp(&self.critics[i], &x, params)?.squeeze(D::Minus1)
     }

@@ -28,13 +28,20 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
     let pixels = nets.pixels();
     let starts = n.div_ceil(cfg.rollout_length).max(1);
     let mut r = rng::stream(agent.seed, "rollout", step);
-    let image = agent.data.frames.as_ref().filter(|_| pixels).map(|f| (f.pixels.height, f.pixels.width));
+    let image = agent
+        .data
+        .frames
+        .as_ref()
+        .filter(|_| pixels)
+        .map(|f| (f.pixels.height, f.pixels.width));
     let mut out = RolloutBuffer::new(agent.data.obs_dim(), agent.data.act_dim(), image);
     let chunk = if pixels { IMAGE_CHUNK } else { CHUNK };
     let mut done = 0;
     while done < starts {
         let rows = chunk.min(starts - done);
-        let picks: Vec<usize> = (0..rows).map(|_| r.random_range(0..agent.data.len())).collect();
+        let picks: Vec<usize> = (0..rows)
+            .map(|_| r.random_range(0..agent.data.len()))
+            .collect();
         let start = agent.observations(&picks, false, None);
         let mut image_rows = out.add_images(&start);
         let z = random_unit_rows(&mut r, rows, cfg.skill_dim, dev)?;
@@ -44,14 +51,24 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
         for _ in 0..cfg.rollout_length {
             let mean = nets.actor.mean(&nets.actor_input(&s, &z)?)?;
             let (b, a_dim) = mean.dims2()?;
-            let noise: Vec<f32> = (0..b * a_dim).map(|_| StandardNormal.sample(&mut r)).collect();
-            let noise = (Tensor::from_vec(noise, (b, a_dim), dev)?.broadcast_mul(&std)? * cfg.rollout_temperature)?;
+            let noise: Vec<f32> = (0..b * a_dim)
+                .map(|_| StandardNormal.sample(&mut r))
+                .collect();
+            let noise = (Tensor::from_vec(noise, (b, a_dim), dev)?.broadcast_mul(&std)?
+                * cfg.rollout_temperature)?;
             let a = (mean + noise)?.clamp(-1.0, 1.0)?;
             // Detached: nothing is learned through a rollout, and a chain of graphs grows with its
             // length.
-            latent = nets.dynamics.mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?.detach();
+            latent = nets
+                .dynamics
+                .mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?
+                .detach();
             let decoded = nets.decoder.forward(&latent)?.detach();
-            let s_next = if pixels { (decoded * 255.0)?.clamp(0.0, 255.0)?.round()? } else { decoded };
+            let s_next = if pixels {
+                (decoded * 255.0)?.clamp(0.0, 255.0)?.round()?
+            } else {
+                decoded
+            };
             let (so, ao, no) = (to_matrix(&s)?, to_matrix(&a)?, to_matrix(&s_next)?);
             if pixels {
                 let next_rows = out.add_images(&no);

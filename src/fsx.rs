@@ -1,0 +1,276 @@
+//! Atomic writes. Every file and folder tempdata writes appears whole or not at all: it is
+//! written under a temporary name in the same folder (so the final rename is atomic), named
+//! `.NAME.tmp-PID-XXXXXX[.EXT]` (hidden, unique per process and call, the extension kept for
+//! writers that pick a format from it), and renamed into place only once complete. A writer that
+//! dies leaves its temporary, which the next writer of that name (or a resume) recognises by the
+//! dead PID and removes; a folder replaced by two renames is brought back to one whole copy.
+
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// A write that failed, with the file it was for.
+#[derive(Debug, thiserror::Error)]
+#[error("writing {}: {source}", path.display())]
+pub struct WriteError {
+    pub path: PathBuf,
+    #[source]
+    pub source: io::Error,
+}
+
+impl WriteError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        crate::ErrorKind::Io
+    }
+}
+
+/// Permissions of what we create, before the umask: what `File::create` and `create_dir` give.
+#[cfg(unix)]
+fn file_mode() -> fs::Permissions {
+    std::os::unix::fs::PermissionsExt::from_mode(0o666)
+}
+#[cfg(unix)]
+fn dir_mode() -> fs::Permissions {
+    std::os::unix::fs::PermissionsExt::from_mode(0o777)
+}
+
+fn parent_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned())
+}
+
+/// The temporary-name prefix of `path` for this process: `.NAME.tmp-PID-`.
+fn temp_prefix(path: &Path) -> String {
+    format!(".{}.tmp-{}-", file_name(path), std::process::id())
+}
+
+/// Writes `path` through `write`, which is handed a temporary path beside it (with `path`'s
+/// extension) and must leave the complete file there. On success the temporary replaces `path`;
+/// on failure it is removed and `path` is untouched. `io` turns this function's own I/O failures
+/// into the caller's error.
+pub fn write_file<E>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+    io: impl Fn(io::Error) -> E,
+) -> Result<(), E> {
+    let dir = parent_of(path);
+    fs::create_dir_all(dir).map_err(&io)?;
+    // An earlier write of this file killed midway left its temporary beside it.
+    remove_stale_temps(dir, &format!(".{}.tmp-", file_name(path)));
+    let suffix = path
+        .extension()
+        .map_or(String::new(), |e| format!(".{}", e.to_string_lossy()));
+    let tmp = tempfile::Builder::new()
+        .prefix(&temp_prefix(path))
+        .suffix(&suffix)
+        .permissions(file_mode())
+        .tempfile_in(dir)
+        .map_err(&io)?
+        .into_temp_path();
+    write(&tmp)?;
+    tmp.persist(path).map_err(|e| io(e.error))
+}
+
+/// Writes `bytes` to `path` atomically ([`write_file`]).
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let err = |source| WriteError {
+        path: path.to_path_buf(),
+        source,
+    };
+    write_file(path, |tmp| fs::write(tmp, bytes).map_err(err), err)
+}
+
+/// Replaces the folder `dir` by what `fill` writes into a fresh temporary folder beside it. The
+/// previous folder stays complete on disk until the new one is in place (moved aside to
+/// `NAME.old` for the instant between the two renames, which [`recover_dir`] undoes), so a
+/// writer killed at any moment leaves one whole copy.
+pub fn replace_dir<E>(
+    dir: &Path,
+    fill: impl FnOnce(&Path) -> Result<(), E>,
+    io: impl Fn(io::Error) -> E,
+) -> Result<(), E> {
+    let parent = parent_of(dir);
+    fs::create_dir_all(parent).map_err(&io)?;
+    let old = parent.join(format!("{}.old", file_name(dir)));
+    let tmp = tempfile::Builder::new()
+        .prefix(&temp_prefix(dir))
+        .permissions(dir_mode())
+        .tempdir_in(parent)
+        .map_err(&io)?;
+    fill(tmp.path())?;
+    let tmp = tmp.keep();
+    let _ = fs::remove_dir_all(&old);
+    if dir.exists() {
+        fs::rename(dir, &old).map_err(&io)?;
+    }
+    fs::rename(&tmp, dir).map_err(&io)?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The PID of a temporary name written by an atomic write, if `name` is one.
+fn writer_pid(name: &str) -> Option<u32> {
+    let (_, rest) = name.rsplit_once(".tmp-")?;
+    let digits = rest
+        .find(|c: char| !c.is_ascii_digit())
+        .map_or(rest, |end| &rest[..end]);
+    digits.parse().ok()
+}
+
+fn alive(pid: u32) -> bool {
+    pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Removes the temporary files and folders in `dir` whose writer is no longer running and
+/// whose name starts with `prefix` (empty: any). Returns how many were removed.
+pub fn remove_stale_temps(dir: &Path, prefix: &str) -> usize {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = writer_pid(&name) else {
+            continue;
+        };
+        if !name.starts_with(prefix) || alive(pid) {
+            continue;
+        }
+        let path = e.path();
+        let gone = if path.is_dir() {
+            fs::remove_dir_all(&path)
+        } else {
+            fs::remove_file(&path)
+        };
+        removed += gone.is_ok() as usize;
+    }
+    removed
+}
+
+/// Brings a folder written by [`replace_dir`] back to one whole copy: if the writer died
+/// between moving the old copy aside and moving the new one in, the old copy returns; a
+/// leftover old copy beside a complete folder is removed; dead writers' temporaries go.
+pub fn recover_dir(dir: &Path) -> std::io::Result<()> {
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let name = dir
+        .file_name()
+        .map_or("dir".into(), |n| n.to_string_lossy().into_owned());
+    let old = parent.join(format!("{name}.old"));
+    if old.is_dir() {
+        if dir.exists() {
+            fs::remove_dir_all(&old)?;
+        } else {
+            fs::rename(&old, dir)?;
+        }
+    }
+    remove_stale_temps(parent, &format!(".{name}.tmp-"));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dead_writers_temporaries_go_and_live_ones_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        let dead = dir.path().join(".checkpoint.tmp-999999999");
+        let mine = dir.path().join(format!("eval.tmp-{}", std::process::id()));
+        fs::create_dir_all(&dead).unwrap();
+        fs::write(dead.join("x"), b"1").unwrap();
+        fs::write(&mine, b"1").unwrap();
+        fs::write(dir.path().join("eval.json"), b"{}").unwrap();
+        assert_eq!(remove_stale_temps(dir.path(), ""), 1);
+        assert!(!dead.exists() && mine.exists() && dir.path().join("eval.json").exists());
+    }
+
+    #[test]
+    fn a_folder_between_its_two_renames_is_recovered() {
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = dir.path().join("checkpoint");
+        fs::create_dir_all(dir.path().join("checkpoint.old")).unwrap();
+        fs::write(
+            dir.path().join("checkpoint.old/state.json"),
+            b"{\"step\": 5}",
+        )
+        .unwrap();
+        recover_dir(&ckpt).unwrap();
+        assert_eq!(fs::read(ckpt.join("state.json")).unwrap(), b"{\"step\": 5}");
+        // Both present: the new copy was in place, the old one is removed.
+        fs::create_dir_all(dir.path().join("checkpoint.old")).unwrap();
+        recover_dir(&ckpt).unwrap();
+        assert!(ckpt.join("state.json").exists() && !dir.path().join("checkpoint.old").exists());
+    }
+
+    #[test]
+    fn a_failed_write_leaves_the_old_file_and_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("eval.json");
+        write_bytes(&path, b"old").unwrap();
+        let r: Result<(), String> = write_file(
+            &path,
+            |tmp| {
+                assert!(
+                    tmp.to_string_lossy().ends_with(".json"),
+                    "the extension is kept: {}",
+                    tmp.display()
+                );
+                fs::write(tmp, b"half").unwrap();
+                Err("stopped".into())
+            },
+            |e| e.to_string(),
+        );
+        assert_eq!(r.unwrap_err(), "stopped");
+        assert_eq!(fs::read(&path).unwrap(), b"old");
+        assert_eq!(
+            fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "only eval.json is left"
+        );
+        write_bytes(&path, b"new").unwrap();
+        assert_eq!(fs::read(&path).unwrap(), b"new");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            assert_ne!(
+                fs::metadata(&path).unwrap().permissions().mode() & 0o044,
+                0,
+                "readable by others, as File::create makes it (umask 022)"
+            );
+        }
+    }
+
+    #[test]
+    fn a_replaced_folder_is_whole_and_a_failed_fill_keeps_the_old_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = dir.path().join("checkpoint");
+        replace_dir(&ckpt, |t| fs::write(t.join("a"), b"1"), |e| e).unwrap();
+        let r: Result<(), io::Error> = replace_dir(
+            &ckpt,
+            |t| fs::write(t.join("b"), b"2").and(Err(io::Error::other("full"))),
+            |e| e,
+        );
+        assert!(r.is_err());
+        assert!(ckpt.join("a").exists() && !ckpt.join("b").exists());
+        assert_eq!(
+            fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "the failed temporary is gone"
+        );
+        replace_dir(&ckpt, |t| fs::write(t.join("b"), b"2"), |e| e).unwrap();
+        assert!(!ckpt.join("a").exists() && ckpt.join("b").exists());
+    }
+
+    #[test]
+    fn temporary_names_carry_the_writers_pid() {
+        assert_eq!(writer_pid(".eval.json.tmp-1234-AbC9x.json"), Some(1234));
+        assert_eq!(writer_pid(".checkpoint.tmp-99"), Some(99));
+        assert_eq!(writer_pid("eval.json"), None);
+    }
+}
