@@ -1,10 +1,12 @@
 //! tempdata: offline model-based goal-conditioned RL (TempDATA) in Rust.
 //!
 //! Data flows left to right through the modules, and each may depend only on those before it:
-//! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments) → [`data`] (D4RL datasets) →
-//! [`collect`] (dataset generators) → [`nn`] / [`agents`] / [`train`] / [`eval`] (learning) →
-//! [`render`] (videos, pixel observations, figures) → [`sweep`] / [`report`] (seeds, budgets,
-//! statistics) → `cli` (the `tempdata` commands, in the binary).
+//! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments, state or pixel observations) →
+//! [`data`] (D4RL datasets) → [`collect`] (dataset generators) → [`nn`] → [`agents`] →
+//! [`eval`] → [`train`] → [`expert`] (learning) → [`render`] (videos, figures, pixel datasets) →
+//! [`sweep`] → [`report`] (seeds, budgets, statistics) → `cli` (the `tempdata` commands, in the
+//! binary). Beneath them all: [`rng`] (named random streams), [`fsx`] (atomic writes), [`run`]
+//! (the run folder) and [`choice`] (the enums users pick by name).
 //!
 //! `unsafe` code is refused everywhere but in [`sim`] (the MuJoCo and OpenGL calls) and the SIMD
 //! dispatch of `nn::simd` (which allows it for the feature-enabled builds it generates).

@@ -81,8 +81,6 @@ pub enum ExpertError {
     Env(#[from] crate::envs::EnvError),
     #[error(transparent)]
     Nn(#[from] candle_core::Error),
-    #[error(transparent)]
-    Train(#[from] crate::train::TrainError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -100,7 +98,6 @@ impl ExpertError {
             ExpertError::Run { .. } | ExpertError::Io { .. } => K::BadInput,
             ExpertError::Write(_) => K::Io,
             ExpertError::Env(e) => e.kind(),
-            ExpertError::Train(e) => e.kind(),
             ExpertError::Nn(_) => K::Internal,
         }
     }

@@ -10,7 +10,7 @@ use anyhow::{bail, Context};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::train::RunDir;
+use crate::run::RunDir;
 
 /// Where a TrueType font is looked for (plotters needs one to lay out text); Debian's
 /// `fonts-dejavu-core` provides the first. `TEMPDATA_FONT` overrides.

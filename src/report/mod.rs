@@ -17,9 +17,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::eval::EvalSummary;
+use crate::run::RunDir;
 use crate::sweep::manifest::{self, Manifest};
 use crate::sweep::plan::total_updates;
-use crate::train::RunDir;
 use stats::{Bootstrap, Interval};
 
 /// One evaluated run.

@@ -260,10 +260,12 @@ pub fn train(
                 cfg.env
             )))
         }
-        (None, Some(e)) => return Err(TrainError::Config(format!(
+        (None, Some(e)) => {
+            return Err(TrainError::Config(format!(
             "encoder {e:?} is for pixel benchmarks; {} observes states (use encoder = \"none\")",
             cfg.env
-        ))),
+        )))
+        }
         _ => {}
     }
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
