@@ -120,9 +120,9 @@ impl PixelEnv {
         &self.view
     }
 
-    /// The current state's image, or a black one with the failure kept for the next step.
-    fn image_or_keep(&self, state: &SimState) -> Vec<f32> {
-        self.view.render(state).unwrap_or_else(|e| {
+    /// A render, or where it failed a black image with the failure kept for the next step.
+    fn or_black(&self, image: Result<Vec<f32>, EnvError>) -> Vec<f32> {
+        image.unwrap_or_else(|e| {
             self.failed.borrow_mut().get_or_insert(e);
             vec![0.0; self.view.len()]
         })
@@ -136,7 +136,7 @@ impl Env for PixelEnv {
 
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         self.inner.reset(seed);
-        self.image_or_keep(&self.inner.sim_state())
+        self.or_black(self.view.render(&self.inner.sim_state()))
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
@@ -149,17 +149,13 @@ impl Env for PixelEnv {
     }
 
     fn observation(&self) -> Vec<f32> {
-        self.image_or_keep(&self.inner.sim_state())
+        self.or_black(self.view.render(&self.inner.sim_state()))
     }
 
     /// The wrapped environment's goal observation set as the state (zero velocities) and
     /// rendered with the same camera.
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
-        let goal = self.inner.goal_observation(reference);
-        self.view_of(&goal).unwrap_or_else(|e| {
-            self.failed.borrow_mut().get_or_insert(e);
-            vec![0.0; self.view.len()]
-        })
+        self.or_black(self.view_of(&self.inner.goal_observation(reference)))
     }
 
     fn view_of(&self, state_obs: &[f32]) -> Result<Vec<f32>, EnvError> {
