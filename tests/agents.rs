@@ -78,7 +78,12 @@ fn probe(agent: &dyn agents::Agent) -> Matrix {
 fn save_load_gives_identical_actions() {
     let dir = tempfile::tempdir().unwrap();
     let data = dataset(dir.path());
-    for kind in [AgentKind::Tempdata, AgentKind::Gciql, AgentKind::Gcbc] {
+    for kind in [
+        AgentKind::Tempdata,
+        AgentKind::Hiql,
+        AgentKind::Gciql,
+        AgentKind::Gcbc,
+    ] {
         let cfg = tiny(kind, &data);
         let out = dir.path().join(kind.name());
         let trained = run(&out, &cfg, false, None);
@@ -114,6 +119,7 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
     for (kind, stops) in [
         (AgentKind::Tempdata, vec![12, 60]),
         (AgentKind::Gciql, vec![17]),
+        (AgentKind::Hiql, vec![12, 30]),
     ] {
         let cfg = tiny(kind, &data);
         let whole = dir.path().join(format!("{}-whole", kind.name()));
@@ -133,6 +139,15 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
             "{}: final weights differ",
             kind.name()
         );
+        if kind != AgentKind::Tempdata {
+            let target = |d: &Path| std::fs::read(d.join("checkpoint/target.safetensors")).unwrap();
+            assert_eq!(
+                target(&split),
+                target(&whole),
+                "{}: target copies differ",
+                kind.name()
+            );
+        }
         // The metrics of the resumed run are those of the uninterrupted one (wall time aside).
         let strip = |d: &Path| -> Vec<String> {
             std::fs::read_to_string(d.join("metrics.csv"))
@@ -201,8 +216,9 @@ fn reference_quirk_switches_run_and_change_results() {
     }
 }
 
-/// `gciql.goal_dims = 2`: the flat agents see the goal's x-y alone, so goals that differ only in
-/// their velocity columns give the same actions and values; the whole goal (0) does not.
+/// `gciql.goal_dims = 2` (`hiql.goal_dims` for HIQL): the flat agents and HIQL see the goal's x-y
+/// alone, so goals that differ only in their velocity columns give the same actions and values;
+/// the whole goal (0) does not.
 #[test]
 fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
     let dir = tempfile::tempdir().unwrap();
@@ -210,10 +226,11 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
     let obs = Matrix::new(2, 4, vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0]);
     let still = Matrix::new(2, 4, vec![1.0, 1.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0]);
     let moving = Matrix::new(2, 4, vec![1.0, 1.0, 2.0, -3.0, 3.0, 1.0, -1.0, 4.0]);
-    for kind in [AgentKind::Gciql, AgentKind::Gcbc] {
+    for kind in [AgentKind::Gciql, AgentKind::Gcbc, AgentKind::Hiql] {
         for dims in [0, 2] {
             let mut cfg = tiny(kind, &data);
             cfg.gciql.goal_dims = dims;
+            cfg.hiql.goal_dims = dims;
             let agent = run(
                 &dir.path().join(format!("{}-{dims}", kind.name())),
                 &cfg,
@@ -222,7 +239,7 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
             );
             let same = agent.act(&obs, &still).unwrap() == agent.act(&obs, &moving).unwrap();
             assert_eq!(same, dims == 2, "{} goal_dims {dims}", kind.name());
-            if kind == AgentKind::Gciql {
+            if kind != AgentKind::Gcbc {
                 let same_v =
                     agent.distance(&obs, &still).unwrap() == agent.distance(&obs, &moving).unwrap();
                 assert_eq!(same_v, dims == 2, "value, goal_dims {dims}");

@@ -30,6 +30,9 @@ const BASELINE_MIN: f64 = 0.45;
 const TEMPDATA_MARGIN_OVER_UNTRAINED: f64 = 0.40;
 const BASELINE_MARGIN_OVER_UNTRAINED: f64 = 0.15;
 const MARGIN_OVER_RANDOM: f64 = 0.25;
+/// HIQL measured 0.68 here (untrained 0.14); with the CLI at run seeds 0 and 1, 0.64 and 0.72.
+const HIQL_MIN: f64 = 0.50;
+const HIQL_MARGIN_OVER_UNTRAINED: f64 = 0.35;
 
 fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
     let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
@@ -127,6 +130,15 @@ fn pointmaze_tempdata_quick_training_beats_untrained_and_random_policies() {
         AgentKind::Tempdata,
         TEMPDATA_MIN,
         TEMPDATA_MARGIN_OVER_UNTRAINED,
+    );
+}
+
+#[test]
+fn pointmaze_hiql_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Hiql,
+        HIQL_MIN,
+        HIQL_MARGIN_OVER_UNTRAINED,
     );
 }
 

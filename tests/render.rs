@@ -538,6 +538,41 @@ fn eval_videos_heatmap_and_curves_from_a_trained_run() {
         "a square per sample point"
     );
 
+    // HIQL's distance −V(s, ψ(g, s)) draws the same heatmap.
+    let hiql = dir.path().join("hiql");
+    let o = tempdata(&[
+        "train",
+        "--env",
+        "pointmaze-umaze",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--agent",
+        "hiql",
+        "--set",
+        "steps=20",
+        "--set",
+        "eval_episodes=1",
+        "--out",
+        hiql.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let heat = dir.path().join("heat-hiql.svg");
+    let o = tempdata(&[
+        "heatmap",
+        "--run",
+        hiql.to_str().unwrap(),
+        "--goals",
+        "1,1",
+        "--per-cell",
+        "4",
+        "--out",
+        heat.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&heat).unwrap();
+    assert!(svg.contains("goal (1.0, 1.0)") && svg.matches("<rect").count() > 7 * 16);
+
     let stem = dir.path().join("curves");
     let o = tempdata(&[
         "plot",

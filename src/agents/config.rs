@@ -17,6 +17,9 @@ pub enum AgentKind {
     Gciql,
     /// Goal-conditioned behaviour cloning.
     Gcbc,
+    /// HIQL: one goal-conditioned value, a goal representation, and a high-level policy that
+    /// proposes subgoal representations to a low-level policy.
+    Hiql,
 }
 
 impl AgentKind {
@@ -29,6 +32,7 @@ crate::choice::impl_choice!(AgentKind {
     Tempdata => "tempdata", "TempDATA: temporal-distance autoencoder, latent dynamics, skill policy on augmented data";
     Gciql => "gciql", "goal-conditioned IQL (HIQL's flat V-only variant) with an AWR actor";
     Gcbc => "gcbc", "goal-conditioned behaviour cloning";
+    Hiql => "hiql", "HIQL: goal-conditioned value, subgoal representations, high- and low-level AWR policies";
 });
 
 /// Everything a training run needs.
@@ -68,6 +72,7 @@ pub struct TrainConfig {
     /// Pixel benchmarks: probability per batch of the random-crop augmentation (HILP 0.5).
     pub p_aug: f64,
     pub gciql: GcIqlConfig,
+    pub hiql: HiqlConfig,
     pub tempdata: TempdataConfig,
 }
 
@@ -99,6 +104,50 @@ impl Default for GcIqlConfig {
             temperature: 3.0,
             goals: GoalMix::HIQL,
             actor_p_randomgoal: 0.3,
+            goal_dims: 0,
+        }
+    }
+}
+
+/// HIQL knobs (HIQL `main.py` flags with `use_waypoints 1`, `use_rep 1`, `rep_type concat`).
+/// Separate from `gciql`: the two agents' expectiles and temperatures differ on the same task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HiqlConfig {
+    /// Discount γ of the goal-reaching value (HIQL 0.99).
+    pub discount: f64,
+    /// Expectile of the value loss (HIQL `pretrain_expectile` 0.7).
+    pub expectile: f64,
+    /// AWR inverse temperature of the low-level policy (HIQL `temperature` 1).
+    pub low_temperature: f64,
+    /// AWR inverse temperature of the high-level policy (HIQL `high_temperature` 1).
+    pub high_temperature: f64,
+    /// Value-goal relabelling mix (HIQL: 0.2 / 0.5 / 0.3, geometric).
+    pub goals: GoalMix,
+    /// Probability that the high-level goal is a random state (HIQL `high_p_randomgoal` 0.3).
+    pub high_p_randomgoal: f64,
+    /// Steps ahead of the subgoal (HIQL `way_steps`: 25; 50 on antmaze-ultra).
+    pub way_steps: usize,
+    /// Dimension of the goal representation ψ (HIQL `rep_dim` 10).
+    pub rep_dim: usize,
+    /// Let the low-level policy's loss train ψ (HIQL `policy_train_rep`: 0 on state tasks).
+    pub policy_train_rep: bool,
+    /// Goal columns ψ and the high-level policy see (0: the whole goal), as `gciql.goal_dims`.
+    pub goal_dims: usize,
+}
+
+impl Default for HiqlConfig {
+    fn default() -> Self {
+        HiqlConfig {
+            discount: 0.99,
+            expectile: 0.7,
+            low_temperature: 1.0,
+            high_temperature: 1.0,
+            goals: GoalMix::HIQL,
+            high_p_randomgoal: 0.3,
+            way_steps: 25,
+            rep_dim: 10,
+            policy_train_rep: false,
             goal_dims: 0,
         }
     }
@@ -216,6 +265,7 @@ impl Default for TrainConfig {
             encoder: None,
             p_aug: 0.0,
             gciql: GcIqlConfig::default(),
+            hiql: HiqlConfig::default(),
             tempdata: TempdataConfig::default(),
         }
     }
@@ -319,6 +369,13 @@ impl TrainConfig {
             c.batch_size = if c.encoder.is_some() { 256 } else { 1024 };
             c.actor_hidden = vec![256, 256];
         }
+        // HIQL's own values are 0.7 / β 1 / 1 / way_steps 25 / rep_dim 10 on antmaze-large,
+        // -medium and kitchen-mixed alike (HIQL README run commands); antmaze-ultra doubles the
+        // waypoint distance. Its README has no umaze, kitchen-partial or pointmaze command: those
+        // carry the same values.
+        if env.contains("ultra") {
+            c.hiql.way_steps = 50;
+        }
         if preset == Preset::Quick {
             c.shrink(128, 5_000, 5_000, 2_000, 2_500, 250);
             // The skill policy needs far more updates than the flat actors (measured on
@@ -378,6 +435,7 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), String> {
         let t = &self.tempdata;
         let g = &self.gciql;
+        let h = &self.hiql;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         let open_unit = |x: f64| x > 0.0 && x < 1.0;
         let discount = |x: f64| x > 0.0 && x <= 1.0;
@@ -480,6 +538,54 @@ impl TrainConfig {
                 "gciql.goal_dims",
                 "0 (the whole goal) or a column count up to 64".into(),
                 g.goal_dims.to_string(),
+            ),
+            (
+                discount(h.discount),
+                "hiql.discount",
+                "in (0, 1]".into(),
+                h.discount.to_string(),
+            ),
+            (
+                open_unit(h.expectile),
+                "hiql.expectile",
+                "in (0, 1)".into(),
+                h.expectile.to_string(),
+            ),
+            (
+                non_negative(h.low_temperature),
+                "hiql.low_temperature",
+                "finite and at least 0".into(),
+                h.low_temperature.to_string(),
+            ),
+            (
+                non_negative(h.high_temperature),
+                "hiql.high_temperature",
+                "finite and at least 0".into(),
+                h.high_temperature.to_string(),
+            ),
+            (
+                unit(h.high_p_randomgoal),
+                "hiql.high_p_randomgoal",
+                "in [0, 1]".into(),
+                h.high_p_randomgoal.to_string(),
+            ),
+            (
+                (1..=MAX_WAY_STEPS).contains(&h.way_steps),
+                "hiql.way_steps",
+                format!("1 to {MAX_WAY_STEPS}"),
+                h.way_steps.to_string(),
+            ),
+            (
+                (1..=MAX_SKILL_DIM).contains(&h.rep_dim),
+                "hiql.rep_dim",
+                format!("1 to {MAX_SKILL_DIM}"),
+                h.rep_dim.to_string(),
+            ),
+            (
+                h.goal_dims <= 64,
+                "hiql.goal_dims",
+                "0 (the whole goal) or a column count up to 64".into(),
+                h.goal_dims.to_string(),
             ),
             (
                 t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES,
@@ -587,9 +693,18 @@ impl TrainConfig {
                     .into(),
             );
         }
+        if let (AgentKind::Hiql, Some(kind)) = (self.agent, self.encoder) {
+            // The reference's pixel HIQL has an encoder per role and trains ψ through the
+            // policy; it is not built here.
+            return Err(format!(
+                "encoder = \"{}\": hiql supports state observations only (encoder = \"none\")",
+                crate::choice::Choice::name(kind)
+            ));
+        }
         t.goals
             .validate()
             .map_err(|e| format!("tempdata.goals: {e}"))?;
+        h.goals.validate().map_err(|e| format!("hiql.goals: {e}"))?;
         g.goals.validate().map_err(|e| format!("gciql.goals: {e}"))
     }
 }
@@ -603,6 +718,7 @@ const MAX_UPDATES: u64 = 100_000_000;
 const MAX_EPISODES: usize = 100_000;
 const MAX_SKILL_DIM: usize = 4_096;
 const MAX_ROLLOUT_LENGTH: usize = 100;
+const MAX_WAY_STEPS: usize = 100_000;
 
 /// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
@@ -689,6 +805,12 @@ mod tests {
             ),
             ("lr=0", "lr"),
             ("tempdata.goals.p_randomgoal=0.9", "tempdata.goals"),
+            ("hiql.way_steps=0", "hiql.way_steps"),
+            ("hiql.rep_dim=0", "hiql.rep_dim"),
+            ("hiql.expectile=1", "hiql.expectile"),
+            ("hiql.high_p_randomgoal=2", "hiql.high_p_randomgoal"),
+            ("hiql.low_temperature=-1", "hiql.low_temperature"),
+            ("hiql.goals.p_currgoal=0.9", "hiql.goals"),
         ];
         for (set, key) in cases {
             let mut c = base.clone();
@@ -768,6 +890,58 @@ mod tests {
         assert!(toml::to_string(&v).unwrap().contains("encoder = \"none\""));
         let err = v.apply_overrides(&["encoder=resnet".into()]).unwrap_err();
         assert!(err.contains("resnet"), "{err}");
+    }
+
+    /// HIQL's values (HIQL README run commands and `main.py` defaults) at every preset size:
+    /// expectile 0.7, β 1 / 1, way_steps 25 (50 on antmaze-ultra), rep_dim 10, random high goals
+    /// 0.3; the paper preset also carries the reference sizes and budgets.
+    #[test]
+    fn presets_carry_hiqls_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            for env in ["antmaze-large-diverse", "kitchen-mixed", "pointmaze-umaze"] {
+                let h = TrainConfig::preset(preset, AgentKind::Hiql, env).hiql;
+                assert_eq!(
+                    (h.expectile, h.low_temperature, h.high_temperature),
+                    (0.7, 1.0, 1.0),
+                    "{preset:?} {env}"
+                );
+                assert_eq!((h.way_steps, h.rep_dim, h.high_p_randomgoal), (25, 10, 0.3));
+                assert!(!h.policy_train_rep);
+                assert_eq!(h.goals, GoalMix::HIQL);
+            }
+            let ultra = TrainConfig::preset(preset, AgentKind::Hiql, "antmaze-ultra-diverse");
+            assert_eq!(ultra.hiql.way_steps, 50, "{preset:?}");
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "antmaze-large-diverse");
+        assert_eq!(
+            (
+                a.batch_size,
+                a.value_hidden.clone(),
+                a.actor_hidden.clone(),
+                a.steps
+            ),
+            (1024, vec![512, 512, 512], vec![256, 256], 1_000_000)
+        );
+        let k = TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "kitchen-mixed");
+        assert_eq!(k.steps, 500_000);
+        // A configuration written before HIQL existed has no [hiql] section and still parses.
+        let mut old = toml::Value::try_from(&a).unwrap();
+        old.as_table_mut().unwrap().remove("hiql");
+        let back: TrainConfig = toml::from_str(&toml::to_string(&old).unwrap()).unwrap();
+        assert_eq!(back.hiql, HiqlConfig::default());
+        let mut set = a.clone();
+        set.apply_overrides(&[
+            "hiql.way_steps=50".into(),
+            "hiql.policy_train_rep=true".into(),
+        ])
+        .unwrap();
+        assert_eq!((set.hiql.way_steps, set.hiql.policy_train_rep), (50, true));
+        let mut pixels =
+            TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("state observations only"), "{e}");
+        pixels.apply_overrides(&["encoder=none".into()]).unwrap();
+        pixels.validate().unwrap();
     }
 
     #[test]

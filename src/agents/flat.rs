@@ -20,7 +20,7 @@ use std::sync::Arc;
 use candle_core::{Device, Tensor, D};
 
 use super::config::{AgentKind, GcIqlConfig, TrainConfig};
-use super::losses::{awr_weight, expectile_loss};
+use super::losses::{awr_loss, double_v_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
@@ -273,9 +273,6 @@ impl Agent for FlatAgent {
         let log_prob = self.actor.log_prob(&actor_in, &a)?;
         let total = if self.kind == AgentKind::Gciql {
             let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
-            let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
-            let reward = success.affine(1.0, -1.0)?; // −1 until the goal
-            let gamma = self.cfg.discount;
             let bsz = b.observations.rows;
             // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
             let tv = self.value(
@@ -283,25 +280,18 @@ impl Agent for FlatAgent {
                 &Tensor::cat(&[&g, &g], 0)?,
                 true,
             )?;
-            let tn: Vec<Tensor> = tv
-                .iter()
-                .map(|t| t.narrow(0, 0, bsz))
-                .collect::<candle_core::Result<_>>()?;
-            let tc: Vec<Tensor> = tv
-                .iter()
-                .map(|t| t.narrow(0, bsz, bsz))
-                .collect::<candle_core::Result<_>>()?;
-            let next_v = tn[0].minimum(&tn[1])?;
-            let q = (&reward + (&mask * gamma)?.mul(&next_v)?)?;
-            let v_mean = ((&tc[0] + &tc[1])? * 0.5)?;
-            let adv = (&q - &v_mean)?;
+            let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
+                Ok([tv[0].narrow(0, from, bsz)?, tv[1].narrow(0, from, bsz)?])
+            };
             let online = self.value(&s, &g, false)?;
-            let mut value_loss = Tensor::zeros((), candle_core::DType::F32, dev)?;
-            for i in 0..2 {
-                let qi = (&reward + (&mask * gamma)?.mul(&tn[i])?)?;
-                value_loss =
-                    (value_loss + expectile_loss(&adv, &(qi - &online[i])?, self.cfg.expectile)?)?;
-            }
+            let (value_loss, value_metrics) = double_v_loss(
+                &[online[0].clone(), online[1].clone()],
+                &half(0)?,
+                &half(bsz)?,
+                &success,
+                self.cfg.discount,
+                self.cfg.expectile,
+            )?;
             // The actor's advantage from the current value, as a constant: a graph-free forward
             // over the stacked rows [(s′, g_a); (s, g_a)].
             let current: HashMap<String, Tensor> = (0..2)
@@ -316,13 +306,10 @@ impl Agent for FlatAgent {
                 adv_a = (adv_a + (out.narrow(0, 0, bsz)? - out.narrow(0, bsz, bsz)?)?)?;
             }
             let adv_a = (adv_a * 0.5)?;
-            let w = awr_weight(&adv_a, self.cfg.temperature)?;
-            metrics.push(("value/loss".into(), scalar(&value_loss)?));
-            metrics.push(("value/v_mean".into(), scalar(&v_mean.mean_all()?)?));
-            metrics.push(("actor/adv_mean".into(), scalar(&adv_a.mean_all()?)?));
-            metrics.push(("actor/weight_mean".into(), scalar(&w.mean_all()?)?));
-            let actor_loss = (w * &log_prob)?.mean_all()?.neg()?;
-            metrics.push(("actor/loss".into(), scalar(&actor_loss)?));
+            let (actor_loss, actor_metrics) =
+                awr_loss("actor", &adv_a, &log_prob, self.cfg.temperature)?;
+            metrics.extend(value_metrics);
+            metrics.extend(actor_metrics);
             (value_loss + actor_loss)?
         } else {
             let actor_loss = log_prob.mean_all()?.neg()?;

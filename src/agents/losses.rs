@@ -1,6 +1,10 @@
-//! Loss pieces shared by the agents.
+//! Loss pieces shared by the agents, and the goal-conditioned losses of GC-IQL and HIQL, one
+//! function per loss (HIQL `src/agents/hiql.py` `compute_value_loss`, `compute_actor_loss`,
+//! `compute_high_actor_loss`), each returning the loss and its metrics.
 
 use candle_core::Tensor;
+
+use super::{scalar, Metrics};
 
 /// Expectile weights: τ where `adv ≥ 0`, 1 − τ elsewhere.
 ///
@@ -20,6 +24,63 @@ pub fn expectile_loss(adv: &Tensor, diff: &Tensor, expectile: f64) -> candle_cor
 /// AWR weights `min(exp(β·adv), 100)`.
 pub fn awr_weight(adv: &Tensor, temperature: f64) -> candle_core::Result<Tensor> {
     (adv * temperature)?.exp()?.minimum(100.0)
+}
+
+/// The goal-reaching expectile double-V loss (HIQL `compute_value_loss`): reward −1 until the
+/// goal and a done mask there, the target minimum for the backup, and the target mean for the
+/// expectile's advantage.
+///
+/// `online`, `next_target`, `target`: V_i(s, g), V̄_i(s′, g) and V̄_i(s, g) per member;
+/// `success`: 1 where the goal is the state itself.
+///
+/// # Shapes
+/// every tensor `(batch)` → a scalar loss.
+pub fn double_v_loss(
+    online: &[Tensor; 2],
+    next_target: &[Tensor; 2],
+    target: &[Tensor; 2],
+    success: &Tensor,
+    discount: f64,
+    expectile: f64,
+) -> candle_core::Result<(Tensor, Metrics)> {
+    let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
+    let reward = success.affine(1.0, -1.0)?; // −1 until the goal
+    let next_v = next_target[0].minimum(&next_target[1])?;
+    let q = (&reward + (&mask * discount)?.mul(&next_v)?)?;
+    let v_mean = ((&target[0] + &target[1])? * 0.5)?;
+    let adv = (&q - &v_mean)?;
+    let mut loss = Tensor::zeros((), candle_core::DType::F32, success.device())?;
+    for i in 0..2 {
+        let qi = (&reward + (&mask * discount)?.mul(&next_target[i])?)?;
+        loss = (loss + expectile_loss(&adv, &(qi - &online[i])?, expectile)?)?;
+    }
+    let metrics = vec![
+        ("value/loss".into(), scalar(&loss)?),
+        ("value/v_mean".into(), scalar(&v_mean.mean_all()?)?),
+    ];
+    Ok((loss, metrics))
+}
+
+/// Advantage-weighted regression `−mean(min(exp(β·adv), 100)·log π)` (HIQL
+/// `compute_actor_loss` / `compute_high_actor_loss`); `adv` is a constant. Metrics are named
+/// under `prefix` (`actor`, `high_actor`).
+///
+/// # Shapes
+/// `adv, log_prob: (batch)` → a scalar loss.
+pub fn awr_loss(
+    prefix: &str,
+    adv: &Tensor,
+    log_prob: &Tensor,
+    temperature: f64,
+) -> candle_core::Result<(Tensor, Metrics)> {
+    let w = awr_weight(adv, temperature)?;
+    let loss = (w.clone() * log_prob)?.mean_all()?.neg()?;
+    let metrics = vec![
+        (format!("{prefix}/adv_mean"), scalar(&adv.mean_all()?)?),
+        (format!("{prefix}/weight_mean"), scalar(&w.mean_all()?)?),
+        (format!("{prefix}/loss"), scalar(&loss)?),
+    ];
+    Ok((loss, metrics))
 }
 
 #[cfg(test)]
@@ -45,5 +106,50 @@ mod tests {
         assert!(
             (w[0] - 1.0).abs() < 1e-6 && (w[1] - std::f32::consts::E).abs() < 1e-5 && w[2] == 100.0
         );
+    }
+
+    fn t(v: &[f32]) -> Tensor {
+        Tensor::new(v, &Device::Cpu).unwrap()
+    }
+
+    /// Golden numbers worked by hand. Row 0 reaches its goal (success 1: reward 0, no backup);
+    /// the others back up γ·min(V̄′) − 1.
+    #[test]
+    fn double_v_loss_matches_hand_computed_numbers() {
+        let online = [t(&[0.0, -1.0, -2.0]), t(&[0.5, -1.5, -2.0])];
+        let next = [t(&[-9.0, -1.0, -3.0]), t(&[-8.0, -2.0, -1.0])];
+        let cur = [t(&[-1.0, -2.0, -2.0]), t(&[-1.0, -1.0, -4.0])];
+        let success = t(&[1.0, 0.0, 0.0]);
+        let (loss, metrics) = double_v_loss(&online, &next, &cur, &success, 0.5, 0.8).unwrap();
+        // q = [0, −1 + 0.5·(−2), −1 + 0.5·(−3)] = [0, −2, −2.5]; target mean [−1, −1.5, −3]
+        // → adv [1, −0.5, 0.5], weights [0.8, 0.2, 0.8].
+        // member 0: q0 = [0, −1.5, −2.5], diff [0, −0.5, −0.5] → (0 + 0.05 + 0.2) / 3
+        // member 1: q1 = [0, −2, −1.5], diff [−0.5, −0.5, 0.5] → (0.2 + 0.05 + 0.2) / 3
+        let want = (0.25 + 0.45) / 3.0;
+        let got = loss.to_scalar::<f32>().unwrap();
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        assert_eq!(metrics[0].0, "value/loss");
+        assert!((metrics[1].1 - (-5.5 / 3.0)).abs() < 1e-6, "{metrics:?}");
+    }
+
+    #[test]
+    fn awr_loss_weights_log_probs_and_clips_at_100() {
+        let adv = t(&[0.0, 1.0, 50.0]);
+        let log_prob = t(&[-1.0, -2.0, -0.5]);
+        let (loss, metrics) = awr_loss("high_actor", &adv, &log_prob, 2.0).unwrap();
+        let e2 = std::f64::consts::E.powi(2);
+        let want = (1.0 + 2.0 * e2 + 0.5 * 100.0) / 3.0;
+        let got = loss.to_scalar::<f32>().unwrap() as f64;
+        assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+        let names: Vec<&str> = metrics.iter().map(|m| m.0.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "high_actor/adv_mean",
+                "high_actor/weight_mean",
+                "high_actor/loss"
+            ]
+        );
+        assert!((metrics[1].1 - (1.0 + e2 + 100.0) / 3.0).abs() < 1e-4);
     }
 }

@@ -1,10 +1,11 @@
-//! Agents: TempDATA and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
+//! Agents: TempDATA, HIQL and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
 //! that `--agent` is the only difference in a comparison. Each agent owns its networks, its
 //! optimisers and its view of the dataset, draws every batch from a per-step random stream, and
 //! saves everything a resumed run needs.
 
 pub mod config;
 mod flat;
+mod hiql;
 mod losses;
 pub mod tempdata;
 
@@ -15,6 +16,7 @@ use candle_core::{Device, Tensor};
 
 pub use config::{AgentKind, TrainConfig};
 pub use flat::FlatAgent;
+pub use hiql::Hiql;
 pub use tempdata::TempData;
 
 use crate::data::{Dataset, Matrix};
@@ -42,7 +44,7 @@ pub trait Agent: Send {
 
     /// The learned distance from each observation to its goal, or `None` for agents that learn
     /// none (GCBC). TempDATA: `||phi(s) − phi(g)||` (mean over the ensemble); GC-IQL: `−V(s, g)`
-    /// (mean over the ensemble), the discounted steps-to-go.
+    /// and HIQL: `−V(s, ψ(g, s))` (mean over the ensemble), the discounted steps-to-go.
     ///
     /// # Shapes
     /// `obs: (batch, obs_dim)`, `goals: (batch, obs_dim)` → `batch` values.
@@ -69,6 +71,7 @@ pub fn build(
     Ok(match cfg.agent {
         AgentKind::Tempdata => Box::new(TempData::new(cfg, data, device)?),
         AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),
+        AgentKind::Hiql => Box::new(Hiql::new(cfg, data, device)?),
     })
 }
 

@@ -40,7 +40,7 @@ pub struct TrainBenchArgs {
     #[arg(long, default_value_t = 8)]
     act_dim: usize,
     /// Agents to measure.
-    #[arg(long, value_parser = super::choice::<AgentKind>(), num_args = 1.., default_values = ["tempdata", "gciql", "gcbc"])]
+    #[arg(long, value_parser = super::choice::<AgentKind>(), num_args = 1.., default_values = ["tempdata", "hiql", "gciql", "gcbc"])]
     agents: Vec<AgentKind>,
     /// Network sizes to measure.
     #[arg(long, value_parser = super::choice::<Preset>(), num_args = 1.., default_values = ["paper", "quick"])]

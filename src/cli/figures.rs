@@ -15,7 +15,7 @@ use super::UsageError;
 
 #[derive(Debug, Args)]
 pub struct HeatmapArgs {
-    /// Run folder of a tempdata or gciql run.
+    /// Run folder of a tempdata, gciql or hiql run.
     #[arg(long)]
     run: PathBuf,
     /// Goals as x,y;x,y;... (default: the evaluation goal and the reset cell).

@@ -15,7 +15,7 @@ use super::UsageError;
 
 #[derive(Debug, Args)]
 pub struct ProbeArgs {
-    /// Run folder of a tempdata or gciql run on a maze.
+    /// Run folder of a tempdata, gciql or hiql run on a maze.
     #[arg(long)]
     run: PathBuf,
     /// States per maze cell along each axis.
@@ -38,7 +38,7 @@ pub fn run(args: ProbeArgs) -> anyhow::Result<()> {
     let p = probe_distance(agent.as_ref(), env.as_mut(), &data.reference, args.per_cell)?
         .ok_or_else(|| {
             UsageError(format!(
-                "{} learns no distance (GCBC has no value function); probe a tempdata or gciql run",
+                "{} learns no distance (GCBC has no value function); probe a tempdata, gciql or hiql run",
                 cfg.agent.name()
             ))
         })?;

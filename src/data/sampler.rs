@@ -77,6 +77,8 @@ pub struct GoalBatch {
     pub actor_goals: Matrix,
     /// Dataset index of each actor goal.
     pub actor_goal_indices: Vec<usize>,
+    /// Whether each actor goal was the random draw (HIQL caps its waypoint differently then).
+    pub actor_goal_random: Vec<bool>,
 }
 
 /// Draws a future offset k ≥ 1 with P(k) = γ^(k−1)(1 − γ) (HIQL `geom_sample`).
@@ -105,6 +107,7 @@ pub fn sample_goal_batch(
         success: Vec::with_capacity(batch),
         actor_goals: Matrix::with_cols(d),
         actor_goal_indices: Vec::with_capacity(batch),
+        actor_goal_random: Vec::with_capacity(batch),
     };
     let p_traj_given_not_curr = if mix.p_currgoal < 1.0 {
         mix.p_trajgoal / (1.0 - mix.p_currgoal)
@@ -128,7 +131,8 @@ pub fn sample_goal_batch(
         let lo = (i + 1).min(last);
         let uniform_future = lo + ((last - lo) as f64 * rng.random::<f64>()).round() as usize;
         let actor_random = rng.random_range(0..n);
-        let ag = if rng.random::<f64>() < actor_p_randomgoal {
+        let ag_random = rng.random::<f64>() < actor_p_randomgoal;
+        let ag = if ag_random {
             actor_random
         } else {
             uniform_future
@@ -144,8 +148,30 @@ pub fn sample_goal_batch(
         out.success.push((g == i) as u8 as f32);
         out.actor_goals.push_row(data.observations.row(ag));
         out.actor_goal_indices.push(ag);
+        out.actor_goal_random.push(ag_random);
     }
     out
+}
+
+/// HIQL's waypoints for a batch (HIQL `src/gc_dataset.py`, `use_waypoints`): for each row, the
+/// low-level goal `way_steps` ahead, capped at the trajectory's end, and the high-level target,
+/// `way_steps` ahead but capped at the actor goal when that goal is a future state of the same
+/// trajectory (a random goal caps at the trajectory's end only).
+pub fn waypoint_indices(
+    data: &Dataset,
+    b: &GoalBatch,
+    way_steps: usize,
+) -> (Vec<usize>, Vec<usize>) {
+    b.indices
+        .iter()
+        .zip(&b.actor_goal_indices)
+        .zip(&b.actor_goal_random)
+        .map(|((&i, &ag), &random)| {
+            let low = (i + way_steps).min(data.trajectory_end(i));
+            let high = if random { low } else { (i + way_steps).min(ag) };
+            (low, high)
+        })
+        .unzip()
 }
 
 /// Plain (s, a, s') transitions: the rollout buffer's contents and its batches.
@@ -304,6 +330,46 @@ mod tests {
         // so their mean is well below 100 but far above 1.
         let mean = offsets.iter().sum::<f64>() / offsets.len() as f64;
         assert!(mean > 15.0 && mean < 60.0, "mean offset {mean}");
+    }
+
+    #[test]
+    fn waypoints_are_way_steps_ahead_and_capped() {
+        let d = data();
+        let mut r = rng::stream(2, "test", 0);
+        let b = sample_goal_batch(&d, &GoalMix::HIQL, 0.3, 10_000, &mut r);
+        let (low, high) = waypoint_indices(&d, &b, 25);
+        let mut random = 0;
+        for k in 0..b.indices.len() {
+            let (i, ag) = (b.indices[k], b.actor_goal_indices[k]);
+            let end = d.trajectory_end(i);
+            assert_eq!(low[k], (i + 25).min(end), "row {k}");
+            assert!(d.trajectory_of(i).contains(&high[k]) && high[k] >= i);
+            if b.actor_goal_random[k] {
+                random += 1;
+                assert_eq!(high[k], low[k]);
+            } else {
+                assert!(d.trajectory_of(i).contains(&ag) && ag >= i);
+                assert_eq!(high[k], (i + 25).min(ag), "capped at the actor goal");
+            }
+        }
+        let share = random as f64 / b.indices.len() as f64;
+        assert!((share - 0.3).abs() < 0.02, "random share {share}");
+    }
+
+    /// Recording which actor goals were random draws no extra numbers: a seeded batch keeps the
+    /// indices it had before (recorded from the sampler before the field existed).
+    #[test]
+    fn seeded_batches_are_unchanged_by_the_waypoint_bookkeeping() {
+        let d = data();
+        let b = sample_goal_batch(&d, &GoalMix::HIQL, 0.3, 3, &mut rng::stream(7, "batch", 11));
+        assert_eq!(
+            (
+                b.indices.clone(),
+                b.goal_indices.clone(),
+                b.actor_goal_indices.clone()
+            ),
+            (vec![87, 95, 79], vec![925, 240, 79], vec![521, 97, 96])
+        );
     }
 
     #[test]

@@ -82,7 +82,7 @@ pub fn distance_grid(
         }
     }
     let d = agent.distance(&obs, &goals)?.context(
-        "this agent learns no distance (GCBC has no value function); use a tempdata or gciql run",
+        "this agent learns no distance (GCBC has no value function); use a tempdata, gciql or hiql run",
     )?;
     let mut it = d.into_iter();
     let values = open

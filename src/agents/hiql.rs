@@ -1,0 +1,479 @@
+//! HIQL (Park et al., 2023), as its reference code defines it (seohongpark/HIQL
+//! `src/agents/hiql.py`, `src/special_networks.py`, `src/gc_dataset.py`; `use_waypoints 1`,
+//! `use_rep 1`, `rep_type concat`), on state observations:
+//!
+//! - a goal representation ψ(g, s): a LayerNorm MLP on concat(g, s), scaled to length √rep_dim;
+//! - a two-member value V(s, ψ(g, s)) trained with the expectile double-V loss. Its target copy
+//!   covers the value MLPs only; the targets read ψ with the current parameters;
+//! - a low-level AWR policy π(a | s, ψ(g_low, s)) toward the state `way_steps` ahead, with
+//!   advantage V(s′, g_low) − V(s, g_low);
+//! - a high-level AWR policy π(z | s, g) that regresses ψ(s_target, s) of the state `way_steps`
+//!   ahead (capped at the goal), with advantage V(s_target, g) − V(s, g).
+//!
+//! ψ learns from the value loss alone unless `policy_train_rep`. At evaluation the high level
+//! proposes a subgoal representation at every step, renormalised to length √rep_dim, and the
+//! low level acts toward it (HIQL `jaxrl_m/evaluation.py`).
+//!
+//! Where ours differs from the reference: the norm of ψ is floored at 1e-12 (the reference
+//! divides by it as is), and non-finite losses stop the run with an error instead of being
+//! zeroed by `optax.zero_nans`.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor, D};
+
+use super::config::{HiqlConfig, TrainConfig};
+use super::losses::{awr_loss, double_v_loss};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
+use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
+use crate::nn::{
+    load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore,
+};
+use crate::rng;
+
+/// The HIQL agent.
+pub struct Hiql {
+    cfg: HiqlConfig,
+    seed: u64,
+    steps: u64,
+    batch_size: usize,
+    tau: f64,
+    data: Arc<Dataset>,
+    device: Device,
+    store: ParamStore,
+    goal_rep: Mlp,
+    values: [Mlp; 2],
+    /// Target copies of the two value MLPs (not of ψ).
+    target: HashMap<String, Tensor>,
+    actor: GaussianHead,
+    high_actor: GaussianHead,
+    opt: Adam,
+}
+
+/// A tensor's rows scaled to length √k (the norm floored at 1e-12).
+fn to_sphere(y: &Tensor, k: usize) -> candle_core::Result<Tensor> {
+    let norm = y.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-12)?;
+    y.broadcast_div(&norm)? * (k as f64).sqrt()
+}
+
+/// The dataset's observations at `idx` as a `(len, obs_dim)` tensor.
+fn observation_rows(data: &Dataset, idx: &[usize], dev: &Device) -> candle_core::Result<Tensor> {
+    let mut m = Matrix::with_cols(data.obs_dim());
+    for &i in idx {
+        m.push_row(data.observations.row(i));
+    }
+    to_tensor(&m, dev)
+}
+
+impl Hiql {
+    pub fn new(
+        cfg: &TrainConfig,
+        data: Arc<Dataset>,
+        device: &Device,
+    ) -> candle_core::Result<Hiql> {
+        let h = &cfg.hiql;
+        let (o, a, k) = (data.obs_dim(), data.act_dim(), h.rep_dim);
+        if h.goal_dims > o {
+            return Err(candle_core::Error::Msg(format!(
+                "hiql.goal_dims = {} but observations have {o} columns",
+                h.goal_dims
+            )));
+        }
+        if cfg.encoder.is_some() {
+            return Err(candle_core::Error::Msg(
+                "hiql supports state observations only (encoder = \"none\")".into(),
+            ));
+        }
+        let gd = if h.goal_dims > 0 { h.goal_dims } else { o };
+        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let goal_rep = Mlp::new(
+            &mut store,
+            "goal_rep",
+            MlpConfig::layer_norm(gd + o, &cfg.value_hidden, k),
+        )?;
+        let value = |store: &mut ParamStore, i: usize| {
+            Mlp::new(
+                store,
+                &format!("value{i}"),
+                MlpConfig::layer_norm(o + k, &cfg.value_hidden, 1),
+            )
+        };
+        let values = [value(&mut store, 0)?, value(&mut store, 1)?];
+        let actor = GaussianHead::new(&mut store, "actor", o + k, &cfg.actor_hidden, a, -5.0)?;
+        let high_actor =
+            GaussianHead::new(&mut store, "high_actor", o + gd, &cfg.actor_hidden, k, -5.0)?;
+        let mut target = store.snapshot("value0")?;
+        target.extend(store.snapshot("value1")?);
+        // One Adam over every network and one summed loss, as the reference.
+        let opt = Adam::new(
+            store.params().to_vec(),
+            AdamConfig {
+                lr: cfg.lr,
+                ..Default::default()
+            },
+        )?;
+        Ok(Hiql {
+            cfg: h.clone(),
+            seed: cfg.seed,
+            steps: cfg.steps,
+            batch_size: cfg.batch_size,
+            tau: cfg.tau,
+            data,
+            device: device.clone(),
+            store,
+            goal_rep,
+            values,
+            target,
+            actor,
+            high_actor,
+            opt,
+        })
+    }
+
+    /// The goal columns the networks see.
+    fn goal_part(&self, g: &Tensor) -> candle_core::Result<Tensor> {
+        if self.cfg.goal_dims > 0 {
+            g.narrow(D::Minus1, 0, self.cfg.goal_dims)
+        } else {
+            Ok(g.clone())
+        }
+    }
+
+    /// ψ(target, base) (HIQL `RelativeRepresentation`, `rep_type concat`), online or with the
+    /// given (detached) parameters.
+    ///
+    /// # Shapes
+    /// `target, base: (batch, obs_dim)` → `(batch, rep_dim)`.
+    fn psi(
+        &self,
+        target: &Tensor,
+        base: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Tensor> {
+        let x = Tensor::cat(&[&self.goal_part(target)?, base], D::Minus1)?;
+        let y = match params {
+            None => self.goal_rep.forward(&x)?,
+            Some(p) => self.goal_rep.forward_with(&x, p)?,
+        };
+        to_sphere(&y, self.cfg.rep_dim)
+    }
+
+    /// V_i(s, z) for both members, for a goal representation z; online or with given parameters.
+    ///
+    /// # Shapes
+    /// `s: (batch, obs_dim)`, `z: (batch, rep_dim)` → per member `(batch)`.
+    fn value(
+        &self,
+        s: &Tensor,
+        z: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<[Tensor; 2]> {
+        let x = Tensor::cat(&[s, z], D::Minus1)?;
+        let member = |v: &Mlp| {
+            match params {
+                None => v.forward(&x),
+                Some(p) => v.forward_with(&x, p),
+            }?
+            .squeeze(D::Minus1)
+        };
+        Ok([member(&self.values[0])?, member(&self.values[1])?])
+    }
+
+    /// The high level's subgoal representation for each observation and goal, on the sphere of
+    /// radius √rep_dim (temperature 0).
+    ///
+    /// # Shapes
+    /// `obs, goals: (batch, obs_dim)` → `(batch, rep_dim)`.
+    pub fn subgoal_rep(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
+        let s = to_tensor(obs, &self.device)?;
+        to_matrix(&self.subgoal(&s, &to_tensor(goals, &self.device)?)?)
+    }
+
+    fn subgoal(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
+        let x = Tensor::cat(&[s, &self.goal_part(g)?], D::Minus1)?;
+        to_sphere(&self.high_actor.mean(&x)?, self.cfg.rep_dim)
+    }
+
+    /// The three losses of update `step` on its batch (value, low-level actor, high-level
+    /// actor), each still attached to the graph, and their metrics.
+    fn losses(&self, step: u64) -> candle_core::Result<([Tensor; 3], Metrics)> {
+        let b = sample_goal_batch(
+            &self.data,
+            &self.cfg.goals,
+            self.cfg.high_p_randomgoal,
+            self.batch_size,
+            &mut rng::stream(self.seed, "batch", step),
+        );
+        let (low_idx, target_idx) = waypoint_indices(&self.data, &b, self.cfg.way_steps);
+        let dev = &self.device;
+        let n = b.indices.len();
+        let s = to_tensor(&b.observations, dev)?;
+        let s2 = to_tensor(&b.next_observations, dev)?;
+        let a = to_tensor(&b.actions, dev)?;
+        let g = to_tensor(&b.goals, dev)?;
+        let g_high = to_tensor(&b.actor_goals, dev)?;
+        let g_low = observation_rows(&self.data, &low_idx, dev)?;
+        let s_target = observation_rows(&self.data, &target_idx, dev)?;
+        let success = Tensor::from_slice(&b.success, n, dev)?;
+
+        // Every ψ that is held constant, in one graph-free forward over the stacked
+        // (target, base) pairs: 0 (g, s′), 1 (g, s), 2 (g_low, s′), 3 (g_low, s),
+        // 4 (g_high, s_target), 5 (g_high, s), 6 (s_target, s).
+        let rep = self.store.detached("goal_rep");
+        let psi_fixed = self.psi(
+            &Tensor::cat(&[&g, &g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,
+            &Tensor::cat(&[&s2, &s, &s2, &s, &s_target, &s, &s], 0)?,
+            Some(&rep),
+        )?;
+        let block = |t: &Tensor, from: usize, len: usize| t.narrow(0, from * n, len * n);
+
+        // Value: V(s, ψ(g, s)) with gradient into ψ; targets V̄(s′, ψ(g, s′)) and V̄(s, ψ(g, s)).
+        let online = self.value(&s, &self.psi(&g, &s, None)?, None)?;
+        let tv = self.value(
+            &Tensor::cat(&[&s2, &s], 0)?,
+            &block(&psi_fixed, 0, 2)?,
+            Some(&self.target),
+        )?;
+        let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
+            Ok([tv[0].narrow(0, from, n)?, tv[1].narrow(0, from, n)?])
+        };
+        let (value_loss, mut metrics) = double_v_loss(
+            &online,
+            &half(0)?,
+            &half(n)?,
+            &success,
+            self.cfg.discount,
+            self.cfg.expectile,
+        )?;
+
+        // Advantages from the current value (ensemble mean), as constants:
+        // low V(s′, g_low) − V(s, g_low), high V(s_target, g) − V(s, g).
+        let current: HashMap<String, Tensor> = (0..2)
+            .flat_map(|i| self.store.detached(&format!("value{i}")))
+            .collect();
+        let cv = self.value(
+            &Tensor::cat(&[&s2, &s, &s_target, &s], 0)?,
+            &block(&psi_fixed, 2, 4)?,
+            Some(&current),
+        )?;
+        let mean_v = ((&cv[0] + &cv[1])? * 0.5)?;
+        let adv_low = (block(&mean_v, 0, 1)? - block(&mean_v, 1, 1)?)?;
+        let adv_high = (block(&mean_v, 2, 1)? - block(&mean_v, 3, 1)?)?;
+
+        let psi_low = if self.cfg.policy_train_rep {
+            self.psi(&g_low, &s, None)?
+        } else {
+            block(&psi_fixed, 3, 1)?
+        };
+        let low_log_prob = self
+            .actor
+            .log_prob(&Tensor::cat(&[&s, &psi_low], D::Minus1)?, &a)?;
+        let (low_loss, low_metrics) =
+            awr_loss("actor", &adv_low, &low_log_prob, self.cfg.low_temperature)?;
+
+        let high_in = Tensor::cat(&[&s, &self.goal_part(&g_high)?], D::Minus1)?;
+        let high_goal = block(&psi_fixed, 6, 1)?;
+        let high_log_prob = self.high_actor.log_prob(&high_in, &high_goal)?;
+        let (high_loss, high_metrics) = awr_loss(
+            "high_actor",
+            &adv_high,
+            &high_log_prob,
+            self.cfg.high_temperature,
+        )?;
+        let high_mse = (self.high_actor.mean(&high_in)?.detach() - &high_goal)?
+            .sqr()?
+            .sum(D::Minus1)?
+            .mean_all()?;
+
+        metrics.extend(low_metrics);
+        metrics.extend(high_metrics);
+        metrics.push(("high_actor/mse".into(), scalar(&high_mse)?));
+        Ok(([value_loss, low_loss, high_loss], metrics))
+    }
+}
+
+impl Agent for Hiql {
+    fn total_steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn phase(&self, _step: u64) -> &'static str {
+        "policy"
+    }
+
+    fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        let ([value_loss, low_loss, high_loss], metrics) = self.losses(step)?;
+        let total = ((value_loss + low_loss)? + high_loss)?;
+        let grads = total.backward()?;
+        // The reference averages the target toward the parameters before this update.
+        polyak_update(&mut self.target, &self.store, self.tau)?;
+        self.opt.step(&grads)?;
+        Ok(metrics)
+    }
+
+    fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
+        let s = to_tensor(obs, &self.device)?;
+        let z = self.subgoal(&s, &to_tensor(goals, &self.device)?)?;
+        let x = Tensor::cat(&[&s, &z], D::Minus1)?;
+        to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
+    }
+
+    fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
+        let s = to_tensor(obs, &self.device)?;
+        let z = self.psi(&to_tensor(goals, &self.device)?, &s, None)?;
+        let v = self.value(&s, &z, None)?;
+        let mean = ((&v[0] + &v[1])? * -0.5)?;
+        Ok(Some(mean.to_vec1::<f32>()?))
+    }
+
+    fn save(&self, dir: &Path) -> candle_core::Result<()> {
+        self.store.save(&dir.join("params.safetensors"))?;
+        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        self.opt.save(&dir.join("optimizer.safetensors"))
+    }
+
+    fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
+        self.store.load(&dir.join("params.safetensors"))?;
+        load_targets(
+            &mut self.target,
+            &dir.join("target.safetensors"),
+            &self.device,
+        )?;
+        self.opt.load(&dir.join("optimizer.safetensors"))
+    }
+
+    fn num_params(&self) -> usize {
+        self.store.size()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agents::config::Preset;
+    use crate::agents::{AgentKind, TrainConfig};
+
+    /// A small dataset of 4 trajectories of 40 steps drifting along x.
+    fn data() -> Arc<Dataset> {
+        let (mut o, mut n, mut a) = (
+            Matrix::with_cols(3),
+            Matrix::with_cols(3),
+            Matrix::with_cols(2),
+        );
+        let mut dones = Vec::new();
+        for t in 0..4 {
+            for s in 0..40 {
+                let x = s as f32 * 0.1;
+                o.push_row(&[x, t as f32, 0.5]);
+                n.push_row(&[x + 0.1, t as f32, 0.5]);
+                a.push_row(&[0.3, -0.2]);
+                dones.push(s == 39);
+            }
+        }
+        Arc::new(Dataset::assemble(
+            o,
+            n,
+            a,
+            vec![0.0; 160],
+            vec![false; 160],
+            dones,
+            None,
+        ))
+    }
+
+    fn agent(sets: &[&str]) -> Hiql {
+        let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Hiql, "pointmaze-umaze");
+        cfg.apply_overrides(&[
+            "value_hidden=[16, 16]".into(),
+            "actor_hidden=[16]".into(),
+            "batch_size=32".into(),
+        ])
+        .unwrap();
+        cfg.apply_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+            .unwrap();
+        Hiql::new(&cfg, data(), &Device::Cpu).unwrap()
+    }
+
+    /// The networks each loss reaches, by parameter-name prefix.
+    fn reached(h: &Hiql, loss: &Tensor) -> Vec<&'static str> {
+        let grads = loss.backward().unwrap();
+        ["goal_rep", "value0", "value1", "actor", "high_actor"]
+            .into_iter()
+            .filter(|net| {
+                h.store.params_under(net).iter().any(|(_, v)| {
+                    grads.get(v.as_tensor()).is_some_and(|g| {
+                        g.abs()
+                            .unwrap()
+                            .sum_all()
+                            .unwrap()
+                            .to_scalar::<f32>()
+                            .unwrap()
+                            > 0.0
+                    })
+                })
+            })
+            .collect()
+    }
+
+    /// The gradient flow of the reference: ψ learns from the value loss only (unless
+    /// `policy_train_rep`), each actor from its own loss, and no target is in any graph.
+    #[test]
+    fn gradients_reach_only_their_networks() {
+        let h = agent(&[]);
+        let ([value, low, high], _) = h.losses(0).unwrap();
+        assert_eq!(reached(&h, &value), ["goal_rep", "value0", "value1"]);
+        assert_eq!(reached(&h, &low), ["actor"]);
+        assert_eq!(reached(&h, &high), ["high_actor"]);
+        let h = agent(&["hiql.policy_train_rep=true"]);
+        let ([_, low, _], _) = h.losses(0).unwrap();
+        assert_eq!(reached(&h, &low), ["goal_rep", "actor"]);
+    }
+
+    /// The target copy moves toward the parameters from before each update: with τ = 0.5, after
+    /// one update it is 0.5·θ₀ + 0.5·θ₀ = θ₀ (up to rounding), where averaging after the update
+    /// would put it half way to θ₁.
+    #[test]
+    fn targets_average_the_parameters_before_the_update() {
+        let mut h = agent(&["tau=0.5"]);
+        let before = h.store.snapshot("value0").unwrap();
+        h.train_step(0).unwrap();
+        let name = "value0.layer0.weight";
+        let diff = |a: &Tensor, b: &Tensor| {
+            (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        assert!(diff(&h.target[name], &before[name]) < 1e-6);
+        let online = h.store.snapshot("value0").unwrap();
+        assert!(
+            diff(&online[name], &before[name]) > 1e-4,
+            "the update moved the value"
+        );
+    }
+
+    #[test]
+    fn subgoals_lie_on_the_sphere_and_distances_are_finite() {
+        let mut h = agent(&["hiql.rep_dim=4"]);
+        for step in 0..3 {
+            h.train_step(step).unwrap();
+        }
+        let obs = Matrix::new(2, 3, vec![0.0, 0.0, 0.5, 1.0, 2.0, 0.5]);
+        let goals = Matrix::new(2, 3, vec![3.0, 0.0, 0.5, 0.1, 2.0, 0.5]);
+        let z = h.subgoal_rep(&obs, &goals).unwrap();
+        for r in 0..2 {
+            let norm = z.row(r).iter().map(|x| x * x).sum::<f32>().sqrt();
+            assert!((norm - 2.0).abs() < 1e-4, "row {r}: {norm}");
+        }
+        let d = h.distance(&obs, &goals).unwrap().unwrap();
+        assert!(d.len() == 2 && d.iter().all(|x| x.is_finite()), "{d:?}");
+        let act = h.act(&obs, &goals).unwrap();
+        assert!(act.data.iter().all(|x| (-1.0..=1.0).contains(x)));
+    }
+}
