@@ -34,6 +34,7 @@ fn tiny(agent: AgentKind, data: &str) -> TrainConfig {
     c.tempdata.repr_steps = 30;
     c.tempdata.model_steps = 20;
     c.tempdata.skill_dim = 8;
+    c.hilp.skill_dim = 8;
     c.tempdata.rollout_fraction = 0.05;
     c.checkpoint_interval = 25;
     c.log_interval = 5;
@@ -80,6 +81,7 @@ fn save_load_gives_identical_actions() {
     let data = dataset(dir.path());
     for kind in [
         AgentKind::Tempdata,
+        AgentKind::Hilp,
         AgentKind::Hiql,
         AgentKind::Gciql,
         AgentKind::Gcbc,
@@ -120,6 +122,7 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         (AgentKind::Tempdata, vec![12, 60]),
         (AgentKind::Gciql, vec![17]),
         (AgentKind::Hiql, vec![12, 30]),
+        (AgentKind::Hilp, vec![12, 30]),
     ] {
         let cfg = tiny(kind, &data);
         let whole = dir.path().join(format!("{}-whole", kind.name()));
@@ -158,6 +161,45 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         };
         assert_eq!(strip(&split), strip(&whole), "{}", kind.name());
     }
+}
+
+/// HILP is TempDATA's representation and skill policy without the model: no decoder or dynamics
+/// parameters, no rollouts saved, and one phase; its distance is ‖phi(s) − phi(g)‖.
+#[test]
+fn hilp_trains_phi_and_the_skill_policy_together_without_a_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let cfg = tiny(AgentKind::Hilp, &data);
+    let out = dir.path().join("hilp");
+    let agent = run(&out, &cfg, false, None);
+    assert_eq!(agent.total_steps(), cfg.steps);
+    assert_eq!(agent.phase(0), "policy");
+    let saved =
+        candle_core::safetensors::load(out.join("checkpoint/params.safetensors"), &Device::Cpu)
+            .unwrap();
+    assert!(
+        saved.keys().any(|k| k.starts_with("phi0."))
+            && saved.keys().any(|k| k.starts_with("critic1."))
+    );
+    assert!(!saved
+        .keys()
+        .any(|k| k.starts_with("decoder") || k.starts_with("dynamics")));
+    assert!(!out.join("checkpoint/rollouts.safetensors").exists());
+    // phi trained: the distances it gives are not those of the untrained networks.
+    let obs = Matrix::new(2, 4, vec![1.0, 1.0, 0.0, 0.0, 3.0, 3.0, 0.0, 0.0]);
+    let goals = Matrix::new(2, 4, vec![3.0, 1.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0]);
+    let trained = agent.distance(&obs, &goals).unwrap().unwrap();
+    let fresh = agents::build(&cfg, loaded_dataset(&data), &Device::Cpu).unwrap();
+    assert_ne!(trained, fresh.distance(&obs, &goals).unwrap().unwrap());
+    assert!(trained.iter().all(|d| d.is_finite() && *d >= 0.0));
+    // TempDATA keeps its model: the same networks plus the decoder and dynamics.
+    let td = agents::build(
+        &tiny(AgentKind::Tempdata, &data),
+        loaded_dataset(&data),
+        &Device::Cpu,
+    )
+    .unwrap();
+    assert!(td.num_params() > agent.num_params());
 }
 
 #[test]

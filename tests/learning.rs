@@ -33,6 +33,10 @@ const MARGIN_OVER_RANDOM: f64 = 0.25;
 /// HIQL measured 0.68 here (untrained 0.14); with the CLI at run seeds 0 and 1, 0.64 and 0.72.
 const HIQL_MIN: f64 = 0.50;
 const HIQL_MARGIN_OVER_UNTRAINED: f64 = 0.35;
+/// HILP (20k joint updates) measured 0.98 here (untrained 0.14); with the CLI at run seeds 0 and
+/// 1, 1.00 and 0.94.
+const HILP_MIN: f64 = 0.80;
+const HILP_MARGIN_OVER_UNTRAINED: f64 = 0.50;
 
 fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
     let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
@@ -139,6 +143,15 @@ fn pointmaze_hiql_quick_training_beats_untrained_and_random_policies() {
         AgentKind::Hiql,
         HIQL_MIN,
         HIQL_MARGIN_OVER_UNTRAINED,
+    );
+}
+
+#[test]
+fn pointmaze_hilp_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Hilp,
+        HILP_MIN,
+        HILP_MARGIN_OVER_UNTRAINED,
     );
 }
 

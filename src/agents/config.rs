@@ -20,6 +20,9 @@ pub enum AgentKind {
     /// HIQL: one goal-conditioned value, a goal representation, and a high-level policy that
     /// proposes subgoal representations to a low-level policy.
     Hiql,
+    /// HILP: the temporal-distance representation and the skill policy trained together, with
+    /// no decoder, dynamics or rollouts.
+    Hilp,
 }
 
 impl AgentKind {
@@ -33,6 +36,7 @@ crate::choice::impl_choice!(AgentKind {
     Gciql => "gciql", "goal-conditioned IQL (HIQL's flat V-only variant) with an AWR actor";
     Gcbc => "gcbc", "goal-conditioned behaviour cloning";
     Hiql => "hiql", "HIQL: goal-conditioned value, subgoal representations, high- and low-level AWR policies";
+    Hilp => "hilp", "HILP: temporal-distance representation and skill policy trained together, no model";
 });
 
 /// Everything a training run needs.
@@ -73,6 +77,7 @@ pub struct TrainConfig {
     pub p_aug: f64,
     pub gciql: GcIqlConfig,
     pub hiql: HiqlConfig,
+    pub hilp: HilpConfig,
     pub tempdata: TempdataConfig,
 }
 
@@ -149,6 +154,62 @@ impl Default for HiqlConfig {
             rep_dim: 10,
             policy_train_rep: false,
             goal_dims: 0,
+        }
+    }
+}
+
+/// HILP knobs (seohongpark/HILP `hilp_gcrl/main.py` defaults). The representation and the skill
+/// policy train in one update on one batch, for `steps` updates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HilpConfig {
+    /// Latent (skill) dimension (32).
+    pub skill_dim: usize,
+    /// Discount γ of the temporal-distance value (0.99).
+    pub discount: f64,
+    /// Expectile of the phi value loss (0.95; pixel Kitchen 0.7).
+    pub expectile: f64,
+    /// Expectile of the skill value (0.9; pixel Kitchen 0.7).
+    pub skill_expectile: f64,
+    /// AWR inverse temperature of the skill actor (10).
+    pub skill_temperature: f64,
+    /// Discount of the skill critic (0.99).
+    pub skill_discount: f64,
+    /// Goal relabelling mix of the phi value (0 / 0.625 / 0.375).
+    pub goals: GoalMix,
+}
+
+impl Default for HilpConfig {
+    fn default() -> Self {
+        HilpConfig {
+            skill_dim: 32,
+            discount: 0.99,
+            expectile: 0.95,
+            skill_expectile: 0.9,
+            skill_temperature: 10.0,
+            skill_discount: 0.99,
+            goals: GoalMix::TEMPDATA,
+        }
+    }
+}
+
+impl HilpConfig {
+    /// The same values in the shape TempDATA's shared losses read: no transition-level term
+    /// (HILP has none), no rollouts, fresh skills every update.
+    pub fn as_tempdata(&self) -> TempdataConfig {
+        TempdataConfig {
+            repr_steps: 0,
+            model_steps: 0,
+            skill_dim: self.skill_dim,
+            discount: self.discount,
+            expectile: self.expectile,
+            smoothing_coef: 0.0,
+            skill_expectile: self.skill_expectile,
+            skill_temperature: self.skill_temperature,
+            skill_discount: self.skill_discount,
+            rollout_fraction: 0.0,
+            goals: self.goals,
+            ..TempdataConfig::default()
         }
     }
 }
@@ -266,6 +327,7 @@ impl Default for TrainConfig {
             p_aug: 0.0,
             gciql: GcIqlConfig::default(),
             hiql: HiqlConfig::default(),
+            hilp: HilpConfig::default(),
             tempdata: TempdataConfig::default(),
         }
     }
@@ -367,6 +429,8 @@ impl TrainConfig {
         }
         if agent != AgentKind::Tempdata {
             c.batch_size = if c.encoder.is_some() { 256 } else { 1024 };
+        }
+        if !matches!(agent, AgentKind::Tempdata | AgentKind::Hilp) {
             c.actor_hidden = vec![256, 256];
         }
         // HIQL's own values are 0.7 / β 1 / 1 / way_steps 25 / rep_dim 10 on antmaze-large,
@@ -383,6 +447,12 @@ impl TrainConfig {
             // 98-100% from 13k on).
             if agent == AgentKind::Tempdata {
                 c.steps = 15_000;
+            }
+            // HILP learns phi and the skill policy together, and needs longer than TempDATA's
+            // policy phase on a fixed phi (measured on pointmaze-umaze, seeds 0 and 1: 14-26%
+            // at 5k, 26-30% at 10k, 40-70% at 15k, 94-100% at 20k).
+            if agent == AgentKind::Hilp {
+                c.steps = HILP_QUICK_STEPS;
             }
             if !kitchen {
                 c.gciql.expectile = 0.9;
@@ -436,6 +506,7 @@ impl TrainConfig {
         let t = &self.tempdata;
         let g = &self.gciql;
         let h = &self.hiql;
+        let p = &self.hilp;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         let open_unit = |x: f64| x > 0.0 && x < 1.0;
         let discount = |x: f64| x > 0.0 && x <= 1.0;
@@ -588,6 +659,30 @@ impl TrainConfig {
                 h.goal_dims.to_string(),
             ),
             (
+                (1..=MAX_SKILL_DIM).contains(&p.skill_dim),
+                "hilp.skill_dim",
+                format!("1 to {MAX_SKILL_DIM}"),
+                p.skill_dim.to_string(),
+            ),
+            (
+                discount(p.discount) && discount(p.skill_discount),
+                "hilp.discount/skill_discount",
+                "in (0, 1]".into(),
+                format!("{}/{}", p.discount, p.skill_discount),
+            ),
+            (
+                open_unit(p.expectile) && open_unit(p.skill_expectile),
+                "hilp.expectile/skill_expectile",
+                "in (0, 1)".into(),
+                format!("{}/{}", p.expectile, p.skill_expectile),
+            ),
+            (
+                non_negative(p.skill_temperature),
+                "hilp.skill_temperature",
+                "finite and at least 0".into(),
+                p.skill_temperature.to_string(),
+            ),
+            (
                 t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES,
                 "tempdata.repr_steps/model_steps",
                 format!("0 to {MAX_UPDATES}"),
@@ -693,18 +788,20 @@ impl TrainConfig {
                     .into(),
             );
         }
-        if let (AgentKind::Hiql, Some(kind)) = (self.agent, self.encoder) {
+        if let (AgentKind::Hiql | AgentKind::Hilp, Some(kind)) = (self.agent, self.encoder) {
             // The reference's pixel HIQL has an encoder per role and trains ψ through the
-            // policy; it is not built here.
+            // policy; pixel HILP needs TempDATA's image batches. Neither is built here.
             return Err(format!(
-                "encoder = \"{}\": hiql supports state observations only (encoder = \"none\")",
-                crate::choice::Choice::name(kind)
+                "encoder = \"{}\": {} supports state observations only (encoder = \"none\")",
+                crate::choice::Choice::name(kind),
+                self.agent.name()
             ));
         }
         t.goals
             .validate()
             .map_err(|e| format!("tempdata.goals: {e}"))?;
         h.goals.validate().map_err(|e| format!("hiql.goals: {e}"))?;
+        p.goals.validate().map_err(|e| format!("hilp.goals: {e}"))?;
         g.goals.validate().map_err(|e| format!("gciql.goals: {e}"))
     }
 }
@@ -719,6 +816,9 @@ const MAX_EPISODES: usize = 100_000;
 const MAX_SKILL_DIM: usize = 4_096;
 const MAX_ROLLOUT_LENGTH: usize = 100;
 const MAX_WAY_STEPS: usize = 100_000;
+
+/// HILP's updates in the quick preset (tests/learning.rs measures them on pointmaze-umaze).
+const HILP_QUICK_STEPS: u64 = 20_000;
 
 /// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
@@ -942,6 +1042,62 @@ mod tests {
         assert!(e.contains("state observations only"), "{e}");
         pixels.apply_overrides(&["encoder=none".into()]).unwrap();
         pixels.validate().unwrap();
+    }
+
+    /// HILP's `main.py` values: phi expectile 0.95, skill expectile 0.9, β 10, skill_dim 32, goals
+    /// 0 / 0.625 / 0.375, batch 1024 and 512×3 networks (its actor too), 1M updates (Kitchen
+    /// 500k); pixels are refused by name.
+    #[test]
+    fn presets_carry_hilps_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            let h = TrainConfig::preset(preset, AgentKind::Hilp, "antmaze-large-diverse").hilp;
+            assert_eq!(h, HilpConfig::default(), "{preset:?}");
+            assert_eq!(
+                (
+                    h.expectile,
+                    h.skill_expectile,
+                    h.skill_temperature,
+                    h.skill_dim
+                ),
+                (0.95, 0.9, 10.0, 32)
+            );
+            assert_eq!(h.goals, GoalMix::TEMPDATA);
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "antmaze-large-diverse");
+        assert_eq!(
+            (
+                a.batch_size,
+                a.value_hidden.clone(),
+                a.actor_hidden.clone(),
+                a.steps
+            ),
+            (1024, vec![512, 512, 512], vec![512, 512, 512], 1_000_000)
+        );
+        assert_eq!(
+            TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "kitchen-mixed").steps,
+            500_000
+        );
+        // The shared losses see HILP's values, no transition-level term and no rollouts.
+        let t = a.hilp.as_tempdata();
+        assert_eq!(
+            (
+                t.smoothing_coef,
+                t.rollout_fraction,
+                t.expectile,
+                t.skill_dim
+            ),
+            (0.0, 0.0, 0.95, 32)
+        );
+        let pixels = TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("hilp supports state observations only"), "{e}");
+        let mut bad = a.clone();
+        bad.apply_overrides(&["hilp.skill_expectile=1".into()])
+            .unwrap();
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .starts_with("hilp.expectile/skill_expectile"));
     }
 
     #[test]

@@ -1,10 +1,11 @@
-//! Agents: TempDATA, HIQL and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
+//! Agents: TempDATA, HILP, HIQL and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
 //! that `--agent` is the only difference in a comparison. Each agent owns its networks, its
 //! optimisers and its view of the dataset, draws every batch from a per-step random stream, and
 //! saves everything a resumed run needs.
 
 pub mod config;
 mod flat;
+mod hilp;
 mod hiql;
 mod losses;
 pub mod tempdata;
@@ -16,6 +17,7 @@ use candle_core::{Device, Tensor};
 
 pub use config::{AgentKind, TrainConfig};
 pub use flat::FlatAgent;
+pub use hilp::Hilp;
 pub use hiql::Hiql;
 pub use tempdata::TempData;
 
@@ -43,7 +45,7 @@ pub trait Agent: Send {
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix>;
 
     /// The learned distance from each observation to its goal, or `None` for agents that learn
-    /// none (GCBC). TempDATA: `||phi(s) − phi(g)||` (mean over the ensemble); GC-IQL: `−V(s, g)`
+    /// none (GCBC). TempDATA and HILP: `||phi(s) − phi(g)||` (mean over the ensemble); GC-IQL: `−V(s, g)`
     /// and HIQL: `−V(s, ψ(g, s))` (mean over the ensemble), the discounted steps-to-go.
     ///
     /// # Shapes
@@ -72,6 +74,7 @@ pub fn build(
         AgentKind::Tempdata => Box::new(TempData::new(cfg, data, device)?),
         AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),
         AgentKind::Hiql => Box::new(Hiql::new(cfg, data, device)?),
+        AgentKind::Hilp => Box::new(Hilp::new(cfg, data, device)?),
     })
 }
 

@@ -108,11 +108,12 @@ pub fn model_loss(
     let bsz = s.dim(0)?;
     let zz = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
+    let model = nets.model()?;
     let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
-    let decoder_loss = (nets.decoder.forward(&z)? - &recon_target)?
+    let decoder_loss = (model.decoder.forward(&z)? - &recon_target)?
         .sqr()?
         .mean_all()?;
-    let nll = nets
+    let nll = model
         .dynamics
         .log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?
         .mean_all()?
@@ -122,7 +123,7 @@ pub fn model_loss(
     // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
     // above the step size means rollout transitions are mostly model error.
     let za = Tensor::cat(&[&z, a], D::Minus1)?;
-    let predicted = nets.decoder.forward(&nets.dynamics.mean(&za)?)?.detach();
+    let predicted = model.decoder.forward(&model.dynamics.mean(&za)?)?.detach();
     let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
     let rms = |t: Tensor| -> candle_core::Result<f64> { Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt()) };
     let next_error = rms((&predicted - &next_target)?)?;

@@ -13,15 +13,15 @@
 //! `GCDataset` crops every batch it hands out.
 
 mod buffer;
-mod losses;
-mod networks;
+pub(crate) mod losses;
+pub(crate) mod networks;
 mod rollout;
 
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use candle_core::{Device, Tensor, D};
+use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::config::{TempdataConfig, TrainConfig};
@@ -100,7 +100,7 @@ impl TempData {
                 width: f.pixels.width,
                 channels: 3,
             });
-        let nets = Networks::new(&mut store, cfg, o, a, image)?;
+        let nets = Networks::new(&mut store, cfg, o, a, image, true)?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {
             target.extend(store.snapshot(prefix)?);
@@ -385,31 +385,13 @@ impl Agent for TempData {
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
-        let diff = (self.phi(&g)? - self.phi(&s)?)?;
-        // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
-        let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
-        let w = diff.broadcast_div(&norm)?;
-        to_matrix(
-            &self
-                .nets
-                .actor
-                .mean(&self.nets.actor_input(&s, &w)?)?
-                .clamp(-1.0, 1.0)?,
-        )
+        to_matrix(&self.nets.act_toward(&s, &g)?)
     }
 
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
-        let members = (0..2)
-            .map(|i| {
-                (self.nets.phi(i, &s, None)? - self.nets.phi(i, &g, None)?)?
-                    .sqr()?
-                    .sum(D::Minus1)?
-                    .sqrt()
-            })
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        Ok(Some(Tensor::stack(&members, 0)?.mean(0)?.to_vec1::<f32>()?))
+        Ok(Some(self.nets.latent_distance(&s, &g)?.to_vec1::<f32>()?))
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {

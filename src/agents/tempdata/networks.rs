@@ -17,12 +17,18 @@ use crate::nn::{GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelDecod
 pub(crate) struct Networks {
     /// phi ensemble; member 0 is the representation used downstream.
     phi: Vec<Mlp>,
-    pub decoder: Decoder,
-    pub dynamics: GaussianHead,
+    /// The decoder and latent dynamics (TempDATA; HILP has none).
+    model: Option<LatentModel>,
     skill_value: Mlp,
     critics: Vec<Mlp>,
     pub actor: GaussianHead,
     encoders: Option<Encoders>,
+}
+
+/// The decoder h and the latent dynamics ζ.
+pub(crate) struct LatentModel {
+    pub decoder: Decoder,
+    pub dynamics: GaussianHead,
 }
 
 /// The pixel encoders, one per network that sees observations.
@@ -73,15 +79,16 @@ fn encode(
 }
 
 impl Networks {
-    /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set.
-    /// Encoders are named under their network (`phi0.encoder`, ...), so target copies and the
-    /// per-phase optimisers take them with it.
+    /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set,
+    /// with the decoder and dynamics when `with_model`. Encoders are named under their network
+    /// (`phi0.encoder`, ...), so target copies and the per-phase optimisers take them with it.
     pub fn new(
         store: &mut ParamStore,
         cfg: &TrainConfig,
         obs_dim: usize,
         act_dim: usize,
         image: Option<ImageShape>,
+        with_model: bool,
     ) -> candle_core::Result<Networks> {
         let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
         let encoders = match (cfg.encoder, image) {
@@ -112,21 +119,26 @@ impl Networks {
                 )
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let decoder = match image.filter(|_| encoders.is_some()) {
-            Some(im) => Decoder::Pixels(PixelDecoder::new(
-                store,
-                "decoder",
-                z,
-                &cfg.value_hidden,
-                im,
-            )?),
-            None => Decoder::State(Mlp::new(
-                store,
-                "decoder",
-                MlpConfig::layer_norm(z, &cfg.value_hidden, o),
-            )?),
+        let model = if with_model {
+            let decoder = match image.filter(|_| encoders.is_some()) {
+                Some(im) => Decoder::Pixels(PixelDecoder::new(
+                    store,
+                    "decoder",
+                    z,
+                    &cfg.value_hidden,
+                    im,
+                )?),
+                None => Decoder::State(Mlp::new(
+                    store,
+                    "decoder",
+                    MlpConfig::layer_norm(z, &cfg.value_hidden, o),
+                )?),
+            };
+            let dynamics = GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
+            Some(LatentModel { decoder, dynamics })
+        } else {
+            None
         };
-        let dynamics = GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
         let skill_value = Mlp::new(
             store,
             "skill_value",
@@ -144,8 +156,7 @@ impl Networks {
         let actor = GaussianHead::new(store, "actor", sz_in, &cfg.actor_hidden, a, -5.0)?;
         Ok(Networks {
             phi,
-            decoder,
-            dynamics,
+            model,
             skill_value,
             critics,
             actor,
@@ -156,6 +167,42 @@ impl Networks {
     /// Whether the networks read images.
     pub fn pixels(&self) -> bool {
         self.encoders.is_some()
+    }
+
+    /// The decoder and dynamics; an error for networks built without them.
+    pub fn model(&self) -> candle_core::Result<&LatentModel> {
+        self.model.as_ref().ok_or_else(|| {
+            candle_core::Error::Msg("these networks have no decoder or dynamics model".into())
+        })
+    }
+
+    /// The actor's deterministic action toward each goal along the skill
+    /// w* = (phi(g) − phi(s)) / ‖phi(g) − phi(s)‖ (TempDATA and HILP alike).
+    ///
+    /// # Shapes
+    /// `s, g: (batch, obs)` → `(batch, act_dim)`, clipped to [−1, 1].
+    pub fn act_toward(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
+        let diff = (self.phi(0, g, None)? - self.phi(0, s, None)?)?;
+        // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
+        let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
+        let w = diff.broadcast_div(&norm)?;
+        self.actor.mean(&self.actor_input(s, &w)?)?.clamp(-1.0, 1.0)
+    }
+
+    /// ‖phi(s) − phi(g)‖, the mean over both members: the learned temporal distance.
+    ///
+    /// # Shapes
+    /// `s, g: (batch, obs)` → `(batch)`.
+    pub fn latent_distance(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
+        let members = (0..2)
+            .map(|i| {
+                (self.phi(i, s, None)? - self.phi(i, g, None)?)?
+                    .sqr()?
+                    .sum(D::Minus1)?
+                    .sqrt()
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Tensor::stack(&members, 0)?.mean(0)
     }
 
     /// phi member `i` of observations, online or from a target copy.

@@ -36,6 +36,7 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
         .map(|f| (f.pixels.height, f.pixels.width));
     let mut out = RolloutBuffer::new(agent.data.obs_dim(), agent.data.act_dim(), image);
     let chunk = if pixels { IMAGE_CHUNK } else { CHUNK };
+    let model = nets.model()?;
     let mut done = 0;
     while done < starts {
         let rows = chunk.min(starts - done);
@@ -59,11 +60,11 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
             let a = (mean + noise)?.clamp(-1.0, 1.0)?;
             // Detached: nothing is learned through a rollout, and a chain of graphs grows with its
             // length.
-            latent = nets
+            latent = model
                 .dynamics
                 .mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?
                 .detach();
-            let decoded = nets.decoder.forward(&latent)?.detach();
+            let decoded = model.decoder.forward(&latent)?.detach();
             let s_next = if pixels {
                 (decoded * 255.0)?.clamp(0.0, 255.0)?.round()?
             } else {
