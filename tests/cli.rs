@@ -65,6 +65,28 @@ fn envs_lists_every_environment() {
     );
 }
 
+/// `train --list-presets` prints every preset file with its sources, and a run written from a
+/// preset carries the file's values (TempDATA on the Kitchen: the paper's appendix skill_dim 10).
+#[test]
+fn list_presets_prints_the_files_that_runs_are_built_from() {
+    let o = tempdata(&["train", "--list-presets"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    for header in [
+        "## configs/sizes.toml",
+        "## configs/domains/visual-kitchen.toml",
+        "## configs/tempdata/kitchen.toml",
+        "## configs/hiql/antmaze-ultra.toml",
+        "## configs/hilp/pointmaze.toml",
+        "## configs/gcbc/antmaze.toml",
+    ] {
+        assert!(text.contains(header), "{header} missing");
+    }
+    assert!(text.contains("skill_dim = 10") && text.contains("way_steps = 50"));
+    let o = tempdata(&["train", "--list-presets", "--resume", "/nonexistent"]);
+    assert!(!o.status.success(), "--list-presets and --resume conflict");
+}
+
 #[test]
 fn collect_then_info_round_trip() {
     let dir = tempfile::tempdir().unwrap();

@@ -394,104 +394,10 @@ crate::choice::impl_choice!(Preset {
 });
 
 impl TrainConfig {
-    /// The preset configuration of `agent` on `env`.
+    /// The preset configuration of `agent` on `env`: the files under `configs/`
+    /// ([`super::presets`]).
     pub fn preset(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
-        let mut c = TrainConfig {
-            agent,
-            env: env.into(),
-            ..Default::default()
-        };
-        let antmaze = env.starts_with("antmaze");
-        if antmaze {
-            // HIQL antmaze-large GC-IQL: expectile 0.9, β 3; actor 256×2 for the baselines.
-            c.gciql.expectile = 0.9;
-            c.gciql.temperature = 3.0;
-        }
-        let kitchen = env.contains("kitchen");
-        if env.starts_with("visual-") {
-            // The reference VisualEncoder (the default; HILP used IMPALA-small, which is
-            // `encoder = "impala_small"`), and HILP's random crops with p 0.5 and batch 256.
-            c.encoder = Some(EncoderKind::Conv);
-            c.p_aug = 0.5;
-            c.batch_size = 256;
-            // Rollouts are stored as 64×64 images (12 KB each): a tenth of the dataset per
-            // addition keeps the seven additions near 1.5 GB on the 130k-row kitchen files,
-            // where the state default (half) would need seven times that.
-            c.tempdata.rollout_fraction = 0.1;
-        }
-        if kitchen {
-            // HIQL/HILP/TempDATA train the kitchen for 500k updates; HIQL's kitchen GC-IQL uses
-            // expectile 0.7 and β 1.
-            c.steps = 500_000;
-            c.tempdata.repr_steps = 500_000;
-            c.gciql.expectile = 0.7;
-            c.gciql.temperature = 1.0;
-        }
-        if agent != AgentKind::Tempdata {
-            c.batch_size = if c.encoder.is_some() { 256 } else { 1024 };
-        }
-        if !matches!(agent, AgentKind::Tempdata | AgentKind::Hilp) {
-            c.actor_hidden = vec![256, 256];
-        }
-        // HIQL's own values are 0.7 / β 1 / 1 / way_steps 25 / rep_dim 10 on antmaze-large,
-        // -medium and kitchen-mixed alike (HIQL README run commands); antmaze-ultra doubles the
-        // waypoint distance. Its README has no umaze, kitchen-partial or pointmaze command: those
-        // carry the same values.
-        if env.contains("ultra") {
-            c.hiql.way_steps = 50;
-        }
-        if preset == Preset::Quick {
-            c.shrink(128, 5_000, 5_000, 2_000, 2_500, 250);
-            // The skill policy needs far more updates than the flat actors (measured on
-            // pointmaze-umaze: 14-26% up to 9k policy updates, 32% at 11k, 92% at 12k,
-            // 98-100% from 13k on).
-            if agent == AgentKind::Tempdata {
-                c.steps = 15_000;
-            }
-            // HILP learns phi and the skill policy together, and needs longer than TempDATA's
-            // policy phase on a fixed phi (measured on pointmaze-umaze, seeds 0 and 1: 14-26%
-            // at 5k, 26-30% at 10k, 40-70% at 15k, 94-100% at 20k).
-            if agent == AgentKind::Hilp {
-                c.steps = HILP_QUICK_STEPS;
-            }
-            if !kitchen {
-                c.gciql.expectile = 0.9;
-                c.gciql.temperature = 3.0;
-            }
-            if antmaze {
-                c.steps = 20_000;
-                c.tempdata.repr_steps = 20_000;
-                c.tempdata.model_steps = 5_000;
-            }
-        }
-        if preset == Preset::Cpu {
-            // Every agent gets the same 60k policy-phase updates; TempDATA also trains phi
-            // (60k) and its model (10k) first.
-            c.shrink(256, 60_000, 60_000, 10_000, 10_000, 500);
-        }
-        c
-    }
-
-    /// Two-layer networks of `width`, batch 256, the given update counts (policy phase / flat
-    /// agents, phi, model), checkpoint and log intervals, and no evaluation during training.
-    fn shrink(
-        &mut self,
-        width: usize,
-        steps: u64,
-        repr_steps: u64,
-        model_steps: u64,
-        checkpoint_interval: u64,
-        log_interval: u64,
-    ) {
-        self.value_hidden = vec![width, width];
-        self.actor_hidden = vec![width, width];
-        self.batch_size = 256;
-        self.steps = steps;
-        self.eval_interval = 0;
-        self.checkpoint_interval = checkpoint_interval;
-        self.log_interval = log_interval;
-        self.tempdata.repr_steps = repr_steps;
-        self.tempdata.model_steps = model_steps;
+        super::presets::resolve(preset, agent, env)
     }
 
     /// Applies `key=value` overrides; keys are TOML paths (`tempdata.rollout_length=5`,
@@ -816,9 +722,6 @@ const MAX_EPISODES: usize = 100_000;
 const MAX_SKILL_DIM: usize = 4_096;
 const MAX_ROLLOUT_LENGTH: usize = 100;
 const MAX_WAY_STEPS: usize = 100_000;
-
-/// HILP's updates in the quick preset (tests/learning.rs measures them on pointmaze-umaze).
-const HILP_QUICK_STEPS: u64 = 20_000;
 
 /// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {

@@ -8,6 +8,7 @@ mod flat;
 mod hilp;
 mod hiql;
 mod losses;
+pub mod presets;
 pub mod tempdata;
 
 use std::path::Path;

@@ -17,10 +17,10 @@ use super::UsageError;
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Environment (`tempdata envs`); D4RL ids work too.
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present_any = ["resume", "list_presets"])]
     env: Option<String>,
     /// D4RL-format dataset (`tempdata collect` makes one).
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present_any = ["resume", "list_presets"])]
     dataset: Option<PathBuf>,
     /// Agent to train.
     #[arg(long, value_parser = super::choice::<AgentKind>(), default_value = "tempdata")]
@@ -37,6 +37,10 @@ pub struct TrainArgs {
     /// Start anew in an --out folder that already holds a run, deleting its checkpoint and metrics.
     #[arg(long, conflicts_with = "resume")]
     force: bool,
+    /// Print every preset file (configs/: per domain, per agent and domain, and the quick/cpu
+    /// sizes), each value with its source, and exit.
+    #[arg(long, conflicts_with = "resume")]
+    list_presets: bool,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -58,6 +62,7 @@ impl TrainArgs {
             config: None,
             seed: Some(seed),
             force: true,
+            list_presets: false,
             run: RunArgs {
                 out: Some(out),
                 ..RunArgs::default()
@@ -111,6 +116,10 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    if args.list_presets {
+        print!("{}", tempdata::agents::presets::listing());
+        return Ok(());
+    }
     let (run, cfg, resume) = match &args.run.resume {
         Some(dir) => {
             // A resumed run trains with its own config.toml; settings given now would be ignored.
