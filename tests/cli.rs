@@ -117,6 +117,11 @@ fn collect_then_info_round_trip() {
     assert_eq!(s["env"]["positions_in_walls"], 0);
     assert!(s["env"]["mismatch"].is_null());
 
+    // The crash guard's child reads what the parent reads; a flag it did not understand would
+    // fail it silently and leave training unguarded.
+    let o = tempdata(&["dataset", "read-check", "--skip-pixels", "--skip-extras", f]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
     // The same file checked against the ant is bad input: exit code 3, reason on stderr.
     let o = tempdata(&["dataset", "info", f, "--env", "antmaze-umaze"]);
     assert_eq!(o.status.code(), Some(3));

@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2};
 use tempdata::data::hdf5_fd::close_on_exec;
-use tempdata::data::{D4rlFile, DataError, Dataset, ExtraArray, ExtraValues, Matrix};
+use tempdata::data::{
+    D4rlFile, DataError, Dataset, ExtraArray, ExtraValues, Matrix, Pixels, ReadParts,
+};
 use tempdata::envs::EnvFactory;
 
 fn sample(n: usize) -> D4rlFile {
@@ -37,6 +39,7 @@ fn sample(n: usize) -> D4rlFile {
             },
         ],
         skipped_keys: vec![],
+        partial: false,
     }
 }
 
@@ -106,6 +109,52 @@ fn round_trip_keeps_every_key() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(leftovers, vec![std::ffi::OsString::from("data.hdf5")]);
+}
+
+/// Training reads the core keys only: the images and the extra arrays are neither read nor
+/// allocated, and such a partial copy refuses to be written back (it would lose them).
+#[test]
+fn a_partial_read_leaves_images_and_extras_out_and_cannot_be_written() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("data.hdf5");
+    let mut full = sample(30);
+    full.pixels = Some(std::sync::Arc::new(Pixels {
+        rows: 30,
+        height: 2,
+        width: 2,
+        data: (0..30 * 12).map(|i| i as u8).collect(),
+    }));
+    full.write(&path).unwrap();
+    let core = D4rlFile::read_parts(
+        &path,
+        ReadParts {
+            pixels: false,
+            extras: false,
+        },
+    )
+    .unwrap();
+    assert!(core.partial && core.pixels.is_none() && core.extra.is_empty());
+    assert_eq!(
+        (&core.observations, &core.actions, &core.goals),
+        (&full.observations, &full.actions, &full.goals)
+    );
+    let with_images = D4rlFile::read_parts(
+        &path,
+        ReadParts {
+            pixels: true,
+            extras: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(with_images.pixels, full.pixels);
+    assert!(with_images.extra.is_empty());
+    let out = dir.path().join("copy.hdf5");
+    let err = core.write(&out).unwrap_err().to_string();
+    assert!(err.contains("copy.hdf5") && err.contains("lose"), "{err}");
+    assert!(!out.exists());
+    let whole = D4rlFile::read(&path).unwrap();
+    assert!(!whole.partial && whole.extra.len() == 3 && whole.pixels.is_some());
 }
 
 #[test]

@@ -282,9 +282,9 @@ impl Hiql {
             &high_log_prob,
             self.cfg.high_temperature,
         )?;
+        // The reference's `high_mse`: the mean over rows and dimensions.
         let high_mse = (self.high_actor.mean(&high_in)?.detach() - &high_goal)?
             .sqr()?
-            .sum(D::Minus1)?
             .mean_all()?;
 
         metrics.extend(low_metrics);

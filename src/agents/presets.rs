@@ -98,6 +98,10 @@ pub const FILES: &[(&str, &str)] = &[
         include_str!("../../configs/gciql/antmaze.toml"),
     ),
     (
+        "gciql/antmaze-ultra.toml",
+        include_str!("../../configs/gciql/antmaze-ultra.toml"),
+    ),
+    (
         "gciql/kitchen.toml",
         include_str!("../../configs/gciql/kitchen.toml"),
     ),
@@ -343,5 +347,22 @@ mod tests {
             );
         }
         assert!(listing().contains("## configs/tempdata/kitchen.toml\n"));
+    }
+
+    /// HIQL's README gives GC-IQL its own values on AntMaze Ultra: 0.7, β 1, γ 0.995.
+    #[test]
+    fn gciql_on_antmaze_ultra_takes_hiqls_ultra_command() {
+        for preset in Preset::ALL {
+            let g = resolve(*preset, AgentKind::Gciql, "antmaze-ultra-diverse").gciql;
+            assert_eq!(
+                (g.expectile, g.temperature, g.discount, g.goals.discount),
+                (0.7, 1.0, 0.995, 0.995)
+            );
+            let large = resolve(*preset, AgentKind::Gciql, "antmaze-large").gciql;
+            assert_eq!(
+                (large.expectile, large.temperature, large.discount),
+                (0.9, 3.0, 0.99)
+            );
+        }
     }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use tempdata::data::{D4rlFile, Dataset, Summary};
+use tempdata::data::{D4rlFile, Dataset, ReadParts, Summary};
 use tempdata::envs::EnvFactory;
 use tempdata::render::pixels::{render_dataset, CameraChoice, DEFAULT_PIXEL_SIDE};
 
@@ -26,7 +26,15 @@ pub enum DatasetCommand {
     Render(RenderArgs),
     /// Read a file and exit 0, or print why not (the crash guard's child; see D4rlFile::read).
     #[command(hide = true)]
-    ReadCheck { file: PathBuf },
+    ReadCheck {
+        /// Leave the `pixels` images out, as the parent's read does.
+        #[arg(long)]
+        skip_pixels: bool,
+        /// Leave the extra arrays out, as the parent's read does.
+        #[arg(long)]
+        skip_extras: bool,
+        file: PathBuf,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -77,7 +85,19 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {
         DatasetCommand::Info(a) => info(a),
         DatasetCommand::Render(a) => render(a),
-        DatasetCommand::ReadCheck { file } => D4rlFile::read(&file).map(|_| ()).map_err(Into::into),
+        DatasetCommand::ReadCheck {
+            skip_pixels,
+            skip_extras,
+            file,
+        } => {
+            let parts = ReadParts {
+                pixels: !skip_pixels,
+                extras: !skip_extras,
+            };
+            D4rlFile::read_parts(&file, parts)
+                .map(|_| ())
+                .map_err(Into::into)
+        }
     }
 }
 

@@ -73,6 +73,40 @@ pub struct D4rlFile {
     pub extra: Vec<ExtraArray>,
     /// Keys that were present but not numeric (strings, compounds): reported, not kept.
     pub skipped_keys: Vec<String>,
+    /// Read with [`ReadParts`] that left parts of the file out: such a copy cannot be written
+    /// back without losing them.
+    pub partial: bool,
+}
+
+/// The parts of a file a reader needs beyond the keys every command uses (observations,
+/// actions, rewards, terminals, timeouts, `infos/*`). Training on states needs neither: a
+/// kitchen file's images are 1.6 GB, and extra arrays are kept only for copies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadParts {
+    /// The `pixels` images.
+    pub pixels: bool,
+    /// Every other dataset, kept verbatim for copies (and listed by `dataset info`).
+    pub extras: bool,
+}
+
+impl ReadParts {
+    /// Everything: for commands that copy or describe the whole file.
+    pub const ALL: ReadParts = ReadParts {
+        pixels: true,
+        extras: true,
+    };
+
+    /// The flags of `dataset read-check` (the crash guard's child) that ask for these parts.
+    fn guard_flags(self) -> Vec<String> {
+        let mut flags = Vec::new();
+        if !self.pixels {
+            flags.push("--skip-pixels".into());
+        }
+        if !self.extras {
+            flags.push("--skip-extras".into());
+        }
+        flags
+    }
 }
 
 /// A dataset the reader does not interpret, kept verbatim.
@@ -108,13 +142,24 @@ impl D4rlFile {
     /// first read once in a child process, so a file that crashes the HDF5 library is reported
     /// instead of taking this process down.
     pub fn read(path: &Path) -> Result<D4rlFile, DataError> {
+        Self::read_parts(path, ReadParts::ALL)
+    }
+
+    /// [`D4rlFile::read`] of only the given parts: what is left out is neither read nor
+    /// allocated, and the result is marked [`D4rlFile::partial`].
+    pub fn read_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
-        guarded_trial_read(path)?;
-        Self::read_unguarded(path)
+        guarded_trial_read(path, parts)?;
+        Self::read_unguarded_parts(path, parts)
     }
 
     /// [`D4rlFile::read`] in this process only.
     pub fn read_unguarded(path: &Path) -> Result<D4rlFile, DataError> {
+        Self::read_unguarded_parts(path, ReadParts::ALL)
+    }
+
+    /// [`D4rlFile::read_parts`] in this process only.
+    pub fn read_unguarded_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
         let file =
             hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
@@ -143,7 +188,7 @@ impl D4rlFile {
         let goals = r.matrix("infos/goal")?;
         let qpos = r.matrix("infos/qpos")?;
         let qvel = r.matrix("infos/qvel")?;
-        let pixels = r.pixels()?;
+        let pixels = if parts.pixels { r.pixels()? } else { None };
 
         let rows = |key: &str, len: usize| -> Result<(), DataError> {
             if len == n {
@@ -212,8 +257,12 @@ impl D4rlFile {
             qpos,
             qvel,
             pixels: pixels.map(Arc::new),
+            partial: parts != ReadParts::ALL,
             ..Default::default()
         };
+        if !parts.extras {
+            return Ok(out);
+        }
         let mut keys = Vec::new();
         collect_dataset_keys(&file, "", &mut keys).map_err(|message| DataError::Hdf5 {
             path: path.to_path_buf(),
@@ -319,6 +368,12 @@ impl D4rlFile {
     /// Writes the file atomically: to a temporary file beside `path`, renamed into place only
     /// once complete, so an interrupted write never leaves a half-written dataset.
     pub fn write(&self, path: &Path) -> Result<(), DataError> {
+        if self.partial {
+            return Err(DataError::Write {
+                path: path.to_path_buf(),
+                why: "this copy was read without some of its source's keys (pixels or extra arrays), so writing it would lose them; read the source whole".into(),
+            });
+        }
         self.check_consistent().map_err(|what| DataError::Hdf5 {
             path: path.to_path_buf(),
             context: "checking the dataset before writing".into(),
@@ -479,7 +534,7 @@ pub fn set_crash_guard(program: PathBuf, args: Vec<String>) {
     let _ = CRASH_GUARD.set((program, args));
 }
 
-fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
+fn guarded_trial_read(path: &Path, parts: ReadParts) -> Result<(), DataError> {
     let Some((program, args)) = CRASH_GUARD.get() else {
         return Ok(());
     };
@@ -488,6 +543,7 @@ fn guarded_trial_read(path: &Path) -> Result<(), DataError> {
     }
     let out = std::process::Command::new(program)
         .args(args)
+        .args(parts.guard_flags())
         .arg(path)
         .env(GUARD_CHILD_ENV, "1")
         .stdin(std::process::Stdio::null())

@@ -23,7 +23,7 @@ use candle_core::Device;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::{self, Agent, Metrics, TrainConfig};
-use crate::data::{D4rlFile, DataError, Dataset, Matrix};
+use crate::data::{D4rlFile, DataError, Dataset, Matrix, ReadParts};
 use crate::envs::{EnvError, EnvFactory};
 use crate::eval::{self, EvalError, EvalSummary};
 use crate::fsx;
@@ -127,7 +127,12 @@ pub struct LoadedData {
 
 /// Reads and checks a dataset for an environment.
 pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, TrainError> {
-    let file = D4rlFile::read(path)?;
+    // Agents read the core keys, and the images on pixel benchmarks only.
+    let parts = ReadParts {
+        pixels: factory.spec().pixels.is_some(),
+        extras: false,
+    };
+    let file = D4rlFile::read_parts(path, parts)?;
     file.check_env(path, factory.spec())?;
     let mut dataset = Dataset::from_d4rl(&file);
     if factory.spec().filter_terminals {
