@@ -24,8 +24,8 @@ use super::losses::{awr_loss, double_v_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
-    load_targets, polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig,
-    ParamStore, PixelEncoder,
+    polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore,
+    PixelEncoder,
 };
 use crate::rng;
 
@@ -344,18 +344,12 @@ impl Agent for FlatAgent {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        self.store.save(&dir.join("params.safetensors"))?;
-        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        super::save_weights(dir, &self.store, &self.target)?;
         self.opt.save(&dir.join("optimizer.safetensors"))
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(
-            &mut self.target,
-            &dir.join("target.safetensors"),
-            &self.device,
-        )?;
+        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
         self.opt.load(&dir.join("optimizer.safetensors"))
     }
 

@@ -23,7 +23,7 @@ use super::tempdata::networks::Networks;
 use super::tempdata::random_unit_rows;
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix};
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, ParamStore};
+use crate::nn::{polyak_update, Adam, AdamConfig, ParamStore};
 use crate::rng;
 
 /// The HILP agent.
@@ -156,18 +156,12 @@ impl Agent for Hilp {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        self.store.save(&dir.join("params.safetensors"))?;
-        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        super::save_weights(dir, &self.store, &self.target)?;
         self.opt.save(&dir.join("optimizer.safetensors"))
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(
-            &mut self.target,
-            &dir.join("target.safetensors"),
-            &self.device,
-        )?;
+        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
         self.opt.load(&dir.join("optimizer.safetensors"))
     }
 

@@ -28,9 +28,7 @@ use super::config::{HiqlConfig, TrainConfig};
 use super::losses::{awr_loss, double_v_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
-use crate::nn::{
-    load_targets, polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore,
-};
+use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
 use crate::rng;
 
 /// The HIQL agent.
@@ -329,18 +327,12 @@ impl Agent for Hiql {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        self.store.save(&dir.join("params.safetensors"))?;
-        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        super::save_weights(dir, &self.store, &self.target)?;
         self.opt.save(&dir.join("optimizer.safetensors"))
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(
-            &mut self.target,
-            &dir.join("target.safetensors"),
-            &self.device,
-        )?;
+        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
         self.opt.load(&dir.join("optimizer.safetensors"))
     }
 

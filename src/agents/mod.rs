@@ -79,6 +79,28 @@ pub fn build(
     })
 }
 
+/// Writes the online weights (`params.safetensors`) and the target copies
+/// (`target.safetensors`) of a checkpoint into `dir`; each agent adds its optimiser state.
+pub(crate) fn save_weights(
+    dir: &Path,
+    store: &crate::nn::ParamStore,
+    target: &std::collections::HashMap<String, Tensor>,
+) -> candle_core::Result<()> {
+    store.save(&dir.join("params.safetensors"))?;
+    candle_core::safetensors::save(target, dir.join("target.safetensors"))
+}
+
+/// Restores what [`save_weights`] wrote.
+pub(crate) fn load_weights(
+    dir: &Path,
+    store: &crate::nn::ParamStore,
+    target: &mut std::collections::HashMap<String, Tensor>,
+    device: &Device,
+) -> candle_core::Result<()> {
+    store.load(&dir.join("params.safetensors"))?;
+    crate::nn::load_targets(target, &dir.join("target.safetensors"), device)
+}
+
 /// A host matrix as a `(rows, cols)` tensor.
 pub(crate) fn to_tensor(m: &Matrix, device: &Device) -> candle_core::Result<Tensor> {
     Tensor::from_slice(&m.data, (m.rows, m.cols), device)

@@ -27,7 +27,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::config::{TempdataConfig, TrainConfig};
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, Matrix, Shift};
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, ImageShape, ParamStore};
+use crate::nn::{polyak_update, Adam, AdamConfig, ImageShape, ParamStore};
 use crate::rng;
 use buffer::RolloutBuffer;
 use losses::Batch;
@@ -395,8 +395,7 @@ impl Agent for TempData {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        self.store.save(&dir.join("params.safetensors"))?;
-        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
+        super::save_weights(dir, &self.store, &self.target)?;
         match &self.opts {
             Optimisers::Single(a) => a.save(&dir.join("optimizer.safetensors"))?,
             Optimisers::PerPhase {
@@ -414,12 +413,7 @@ impl Agent for TempData {
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(
-            &mut self.target,
-            &dir.join("target.safetensors"),
-            &self.device,
-        )?;
+        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
         match &mut self.opts {
             Optimisers::Single(a) => a.load(&dir.join("optimizer.safetensors"))?,
             Optimisers::PerPhase {
