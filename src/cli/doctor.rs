@@ -160,15 +160,17 @@ fn hdf5() -> Check {
             ""
         }
     );
-    if (a, b) < (1, 10) {
+    // Linked statically from hdf5-metno-src (Cargo.toml); an older library would mean a build
+    // against a system HDF5, which crashes on some damaged files (tests/corpus).
+    if (a, b) < (1, 14) {
         not_ok(
             "hdf5",
             Level::Warn,
             detail,
-            "D4RL files are written by HDF5 1.10+; install libhdf5-dev from Debian bookworm",
+            "tempdata is meant to link HDF5 2.2 statically (Cargo.toml `static` feature); older libraries segfault on some damaged files",
         )
     } else {
-        ok("hdf5", detail)
+        ok("hdf5", format!("{detail}, linked statically"))
     }
 }
 
