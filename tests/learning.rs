@@ -33,8 +33,8 @@ const MARGIN_OVER_RANDOM: f64 = 0.25;
 /// HIQL measured 0.68 here (untrained 0.14); with the CLI at run seeds 0 and 1, 0.64 and 0.72.
 const HIQL_MIN: f64 = 0.50;
 const HIQL_MARGIN_OVER_UNTRAINED: f64 = 0.35;
-/// HILP (20k joint updates) measured 0.98 here (untrained 0.14); with the CLI at run seeds 0 and
-/// 1, 1.00 and 0.94.
+/// HILP (20k joint updates at the quick preset's batch 128 on the point mazes) measured 1.00 here
+/// (untrained 0.14); at batch 256, 0.98 here and 1.00 / 0.94 with the CLI at run seeds 0 and 1.
 const HILP_MIN: f64 = 0.80;
 const HILP_MARGIN_OVER_UNTRAINED: f64 = 0.50;
 
