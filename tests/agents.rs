@@ -36,6 +36,15 @@ fn tiny(agent: AgentKind, data: &str) -> TrainConfig {
     c.tempdata.skill_dim = 8;
     c.hilp.skill_dim = 8;
     c.tempdata.rollout_fraction = 0.05;
+    // MOPO: 20 model updates, then 50 rollouts of 5 steps at policy updates 0, 15 and 30 into a
+    // buffer of 400 (each addition of 250 pushes the one before out).
+    c.mopo.model_steps = 20;
+    c.mopo.model_hidden = vec![32, 32];
+    c.mopo.model_batch_size = 32;
+    c.mopo.holdout = 100;
+    c.mopo.rollout_starts = 50;
+    c.mopo.rollout_every = 15;
+    c.mopo.buffer_capacity = 400;
     c.checkpoint_interval = 25;
     c.log_interval = 5;
     c.eval_episodes = 4;
@@ -83,6 +92,7 @@ fn save_load_gives_identical_actions() {
         AgentKind::Tempdata,
         AgentKind::Hilp,
         AgentKind::Hiql,
+        AgentKind::Mopo,
         AgentKind::Gciql,
         AgentKind::Gcbc,
     ] {
@@ -123,6 +133,8 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         (AgentKind::Gciql, vec![17]),
         (AgentKind::Hiql, vec![12, 30]),
         (AgentKind::Hilp, vec![12, 30]),
+        // Stopped in the model phase, then between two rollout additions.
+        (AgentKind::Mopo, vec![12, 41]),
     ] {
         let cfg = tiny(kind, &data);
         let whole = dir.path().join(format!("{}-whole", kind.name()));
@@ -142,6 +154,14 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
             "{}: final weights differ",
             kind.name()
         );
+        if kind == AgentKind::Mopo {
+            for file in ["model_params", "optimizer_model", "rollouts"] {
+                let read = |d: &Path| {
+                    std::fs::read(d.join(format!("checkpoint/{file}.safetensors"))).unwrap()
+                };
+                assert_eq!(read(&split), read(&whole), "mopo: {file} differs");
+            }
+        }
         if kind != AgentKind::Tempdata {
             let target = |d: &Path| std::fs::read(d.join("checkpoint/target.safetensors")).unwrap();
             assert_eq!(
@@ -161,6 +181,49 @@ fn resumed_runs_end_identical_to_uninterrupted_ones() {
         };
         assert_eq!(strip(&split), strip(&whole), "{}", kind.name());
     }
+}
+
+/// MOPO trains its ensemble first, then GC-IQL on data and model rollouts that start at dataset
+/// states, carry a positive uncertainty, and stay within the buffer's capacity.
+#[test]
+fn mopo_trains_its_model_then_rolls_it_out_from_dataset_states() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let cfg = tiny(AgentKind::Mopo, &data);
+    let out = dir.path().join("mopo");
+    let agent = run(&out, &cfg, false, None);
+    assert_eq!(agent.total_steps(), 60);
+    assert_eq!((agent.phase(19), agent.phase(20)), ("model", "policy"));
+    let saved = candle_core::safetensors::load(
+        out.join("checkpoint/model_params.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap();
+    assert!((0..7).all(|k| saved.keys().any(|n| n.starts_with(&format!("model{k}.")))));
+    let r =
+        candle_core::safetensors::load(out.join("checkpoint/rollouts.safetensors"), &Device::Cpu)
+            .unwrap();
+    let rows = |k: &str| r[k].to_vec2::<f32>().unwrap();
+    let (obs, next) = (rows("observations"), rows("next_observations"));
+    // Three additions of 250 into 400: only the newest is kept.
+    assert_eq!(obs.len(), 250);
+    let dataset = loaded_dataset(&data);
+    let in_data = |row: &[f32]| (0..dataset.len()).any(|i| dataset.observations.row(i) == row);
+    for k in 0..50 {
+        assert!(in_data(&obs[5 * k]), "rollout {k} starts off the data");
+        // Within a rollout, each step starts where the last one ended.
+        for t in 1..5 {
+            assert_eq!(obs[5 * k + t], next[5 * k + t - 1]);
+        }
+    }
+    let u = r["uncertainty"].to_vec1::<f32>().unwrap();
+    assert!(u.iter().all(|u| u.is_finite() && *u > 0.0), "{u:?}");
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(
+        metrics.contains("policy,rollout/buffer_size,250"),
+        "{metrics}"
+    );
+    assert!(metrics.contains("model,model/loss,"));
 }
 
 /// HILP is TempDATA's representation and skill policy without the model: no decoder or dynamics

@@ -38,6 +38,12 @@ const HIQL_MARGIN_OVER_UNTRAINED: f64 = 0.35;
 const HILP_MIN: f64 = 0.80;
 const HILP_MARGIN_OVER_UNTRAINED: f64 = 0.50;
 
+/// MOPO (2k model updates, then 20k GC-IQL updates on half data, half model rollouts) measured
+/// 0.72 here (untrained 0.42: its actor is GC-IQL's); with the CLI at run seeds 0 and 1, 0.74 and
+/// 0.62.
+const MOPO_MIN: f64 = 0.55;
+const MOPO_MARGIN_OVER_UNTRAINED: f64 = 0.15;
+
 fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
     let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
     c.dataset = data.display().to_string();
@@ -152,6 +158,15 @@ fn pointmaze_hilp_quick_training_beats_untrained_and_random_policies() {
         AgentKind::Hilp,
         HILP_MIN,
         HILP_MARGIN_OVER_UNTRAINED,
+    );
+}
+
+#[test]
+fn pointmaze_mopo_quick_training_beats_untrained_and_random_policies() {
+    pointmaze_quick_training_beats_untrained_and_random(
+        AgentKind::Mopo,
+        MOPO_MIN,
+        MOPO_MARGIN_OVER_UNTRAINED,
     );
 }
 

@@ -23,6 +23,9 @@ pub enum AgentKind {
     /// HILP: the temporal-distance representation and the skill policy trained together, with
     /// no decoder, dynamics or rollouts.
     Hilp,
+    /// MOPO-style model-based GC-IQL: a Gaussian dynamics ensemble in state space, rollouts
+    /// penalised by the ensemble's uncertainty, GC-IQL on data and rollouts.
+    Mopo,
 }
 
 impl AgentKind {
@@ -37,6 +40,7 @@ crate::choice::impl_choice!(AgentKind {
     Gcbc => "gcbc", "goal-conditioned behaviour cloning";
     Hiql => "hiql", "HIQL: goal-conditioned value, subgoal representations, high- and low-level AWR policies";
     Hilp => "hilp", "HILP: temporal-distance representation and skill policy trained together, no model";
+    Mopo => "mopo", "MOPO-style: state-space dynamics ensemble, uncertainty-penalised rollouts, GC-IQL on both";
 });
 
 /// Everything a training run needs.
@@ -78,6 +82,7 @@ pub struct TrainConfig {
     pub gciql: GcIqlConfig,
     pub hiql: HiqlConfig,
     pub hilp: HilpConfig,
+    pub mopo: MopoConfig,
     pub tempdata: TempdataConfig,
 }
 
@@ -214,6 +219,60 @@ impl HilpConfig {
     }
 }
 
+/// MOPO knobs (Yu et al., 2020, and its code's defaults, which are MBPO's for the model). The
+/// policy learner is GC-IQL with the `[gciql]` values; `steps` counts its updates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MopoConfig {
+    /// Updates of the dynamics ensemble before the policy phase (part of the update budget).
+    pub model_steps: u64,
+    /// Members of the dynamics ensemble (MOPO 7).
+    pub ensemble: usize,
+    /// Members that generate rollouts: the best by held-out error (MOPO 5).
+    pub elites: usize,
+    /// Hidden widths of each member (MBPO 200×4, swish).
+    pub model_hidden: Vec<usize>,
+    /// Adam learning rate of the ensemble (MBPO 1e-3).
+    pub model_lr: f64,
+    /// Batch of each member per model update (MBPO 256).
+    pub model_batch_size: usize,
+    /// Dataset rows held out of model training to rank the members (MBPO: 20%, at most 5,000).
+    pub holdout: usize,
+    /// λ of the penalised reward r − λ·max_i ‖σ_i(s, a)‖ (MOPO 1 on most D4RL tasks).
+    pub penalty: f64,
+    /// Steps per model rollout (MOPO h = 5 on most D4RL tasks).
+    pub rollout_length: usize,
+    /// Policy updates between rollout additions (MOPO `rollout_freq` 1000).
+    pub rollout_every: u64,
+    /// Start states per addition (MOPO `rollout_batch_size` 50,000).
+    pub rollout_starts: usize,
+    /// Rollout transitions kept, oldest dropped first (MOPO keeps 5 additions:
+    /// 5 × 50,000 × h).
+    pub buffer_capacity: usize,
+    /// Fraction of each policy batch drawn from the dataset; the rest from rollouts (MOPO 0.05).
+    pub real_ratio: f64,
+}
+
+impl Default for MopoConfig {
+    fn default() -> Self {
+        MopoConfig {
+            model_steps: 50_000,
+            ensemble: 7,
+            elites: 5,
+            model_hidden: vec![200, 200, 200, 200],
+            model_lr: 1e-3,
+            model_batch_size: 256,
+            holdout: 5_000,
+            penalty: 1.0,
+            rollout_length: 5,
+            rollout_every: 1_000,
+            rollout_starts: 50_000,
+            buffer_capacity: 1_250_000,
+            real_ratio: 0.05,
+        }
+    }
+}
+
 /// How the transition-level (smoothing) term measures consecutive latents.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -328,6 +387,7 @@ impl Default for TrainConfig {
             gciql: GcIqlConfig::default(),
             hiql: HiqlConfig::default(),
             hilp: HilpConfig::default(),
+            mopo: MopoConfig::default(),
             tempdata: TempdataConfig::default(),
         }
     }
@@ -413,6 +473,7 @@ impl TrainConfig {
         let g = &self.gciql;
         let h = &self.hiql;
         let p = &self.hilp;
+        let m = &self.mopo;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         let open_unit = |x: f64| x > 0.0 && x < 1.0;
         let discount = |x: f64| x > 0.0 && x <= 1.0;
@@ -459,7 +520,7 @@ impl TrainConfig {
             (
                 widths(&self.actor_hidden),
                 "actor_hidden",
-                widths_rule,
+                widths_rule.clone(),
                 format!("{:?}", self.actor_hidden),
             ),
             (
@@ -589,6 +650,73 @@ impl TrainConfig {
                 p.skill_temperature.to_string(),
             ),
             (
+                m.model_steps <= MAX_UPDATES,
+                "mopo.model_steps",
+                format!("0 to {MAX_UPDATES}"),
+                m.model_steps.to_string(),
+            ),
+            (
+                (1..=MAX_ENSEMBLE).contains(&m.ensemble) && (1..=m.ensemble).contains(&m.elites),
+                "mopo.ensemble/elites",
+                format!("1 to {MAX_ENSEMBLE} members, 1 to that many elites"),
+                format!("{}/{}", m.ensemble, m.elites),
+            ),
+            (
+                widths(&m.model_hidden),
+                "mopo.model_hidden",
+                widths_rule,
+                format!("{:?}", m.model_hidden),
+            ),
+            (
+                m.model_lr > 0.0 && m.model_lr <= 1.0,
+                "mopo.model_lr",
+                "in (0, 1]".into(),
+                m.model_lr.to_string(),
+            ),
+            (
+                (1..=MAX_BATCH).contains(&m.model_batch_size),
+                "mopo.model_batch_size",
+                format!("1 to {MAX_BATCH}"),
+                m.model_batch_size.to_string(),
+            ),
+            (
+                (1..=MAX_BATCH).contains(&m.holdout),
+                "mopo.holdout",
+                format!("1 to {MAX_BATCH}"),
+                m.holdout.to_string(),
+            ),
+            (
+                non_negative(m.penalty),
+                "mopo.penalty",
+                "finite and at least 0".into(),
+                m.penalty.to_string(),
+            ),
+            (
+                (1..=MAX_ROLLOUT_LENGTH).contains(&m.rollout_length),
+                "mopo.rollout_length",
+                format!("1 to {MAX_ROLLOUT_LENGTH}"),
+                m.rollout_length.to_string(),
+            ),
+            (
+                (1..=MAX_UPDATES).contains(&m.rollout_every),
+                "mopo.rollout_every",
+                format!("1 to {MAX_UPDATES}"),
+                m.rollout_every.to_string(),
+            ),
+            (
+                (1..=MAX_ROLLOUT_ROWS).contains(&m.rollout_starts)
+                    && (1..=MAX_ROLLOUT_ROWS).contains(&m.buffer_capacity),
+                "mopo.rollout_starts/buffer_capacity",
+                format!("1 to {MAX_ROLLOUT_ROWS}"),
+                format!("{}/{}", m.rollout_starts, m.buffer_capacity),
+            ),
+            (
+                unit(m.real_ratio),
+                "mopo.real_ratio",
+                "in [0, 1]".into(),
+                m.real_ratio.to_string(),
+            ),
+            (
                 t.repr_steps <= MAX_UPDATES && t.model_steps <= MAX_UPDATES,
                 "tempdata.repr_steps/model_steps",
                 format!("0 to {MAX_UPDATES}"),
@@ -694,9 +822,12 @@ impl TrainConfig {
                     .into(),
             );
         }
-        if let (AgentKind::Hiql | AgentKind::Hilp, Some(kind)) = (self.agent, self.encoder) {
+        if let (AgentKind::Hiql | AgentKind::Hilp | AgentKind::Mopo, Some(kind)) =
+            (self.agent, self.encoder)
+        {
             // The reference's pixel HIQL has an encoder per role and trains ψ through the
-            // policy; pixel HILP needs TempDATA's image batches. Neither is built here.
+            // policy; pixel HILP needs TempDATA's image batches; MOPO's model predicts states.
+            // None is built here.
             return Err(format!(
                 "encoder = \"{}\": {} supports state observations only (encoder = \"none\")",
                 crate::choice::Choice::name(kind),
@@ -722,6 +853,8 @@ const MAX_EPISODES: usize = 100_000;
 const MAX_SKILL_DIM: usize = 4_096;
 const MAX_ROLLOUT_LENGTH: usize = 100;
 const MAX_WAY_STEPS: usize = 100_000;
+const MAX_ENSEMBLE: usize = 64;
+const MAX_ROLLOUT_ROWS: usize = 50_000_000;
 
 /// Every leaf of a TOML value as (`a.b` path, value as TOML text), in table order.
 pub fn toml_leaves(v: &toml::Value) -> Vec<(String, String)> {
@@ -945,6 +1078,51 @@ mod tests {
         assert!(e.contains("state observations only"), "{e}");
         pixels.apply_overrides(&["encoder=none".into()]).unwrap();
         pixels.validate().unwrap();
+    }
+
+    /// MOPO's paper preset is MOPO's code defaults; on every task its learner is the GC-IQL
+    /// of the same preset (values, batch, networks), so the two differ by the model alone.
+    #[test]
+    fn mopo_presets_carry_mopos_values_and_gciqls_learner() {
+        let paper = TrainConfig::preset(Preset::Paper, AgentKind::Mopo, "antmaze-large-diverse");
+        assert_eq!(paper.mopo, MopoConfig::default());
+        let m = &paper.mopo;
+        assert_eq!(
+            (m.ensemble, m.elites, m.rollout_length, m.rollout_every),
+            (7, 5, 5, 1_000)
+        );
+        assert_eq!(
+            (m.penalty, m.real_ratio, m.rollout_starts),
+            (1.0, 0.05, 50_000)
+        );
+        assert_eq!(m.model_hidden, [200, 200, 200, 200]);
+        for preset in <Preset as crate::choice::Choice>::ALL {
+            for env in [
+                "pointmaze-umaze",
+                "antmaze-large-diverse",
+                "antmaze-ultra-diverse",
+                "kitchen-mixed",
+            ] {
+                let mopo = TrainConfig::preset(*preset, AgentKind::Mopo, env);
+                let gciql = TrainConfig::preset(*preset, AgentKind::Gciql, env);
+                assert_eq!(mopo.gciql, gciql.gciql, "{preset:?} {env}");
+                assert_eq!(
+                    (mopo.batch_size, &mopo.value_hidden, &mopo.actor_hidden),
+                    (gciql.batch_size, &gciql.value_hidden, &gciql.actor_hidden),
+                    "{preset:?} {env}"
+                );
+                mopo.validate().unwrap();
+            }
+        }
+        let pixels = TrainConfig::preset(Preset::Paper, AgentKind::Mopo, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("mopo supports state observations only"), "{e}");
+        let mut bad = paper.clone();
+        bad.mopo.elites = 8;
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .starts_with("mopo.ensemble/elites = 7/8"));
     }
 
     /// HILP's `main.py` values: phi expectile 0.95, skill expectile 0.9, β 10, skill_dim 32, goals

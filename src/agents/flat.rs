@@ -244,28 +244,35 @@ impl FlatAgent {
             })
             .collect()
     }
-}
 
-impl Agent for FlatAgent {
-    fn total_steps(&self) -> u64 {
-        self.steps
+    /// Actions drawn from the actor: clip(mean + σ·noise, ±1) for standard-normal `noise`
+    /// (MOPO rolls its model out with the current stochastic policy).
+    ///
+    /// # Shapes
+    /// `obs, goals: (batch, obs_dim)`, `noise: (batch, act_dim)` → `(batch, act_dim)`.
+    pub(crate) fn sample_actions(
+        &self,
+        obs: &Tensor,
+        goals: &Tensor,
+        noise: &Tensor,
+    ) -> candle_core::Result<Tensor> {
+        let x = self.actor_features(&self.join(obs, goals)?)?;
+        let std = self.actor.log_std()?.exp()?;
+        Ok((self.actor.mean(&x)? + noise.broadcast_mul(&std)?)?
+            .clamp(-1.0, 1.0)?
+            .detach())
     }
 
-    fn phase(&self, _step: u64) -> &'static str {
-        "policy"
-    }
-
-    fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
-        let mut r = rng::stream(self.seed, "batch", step);
-        let b = sample_goal_batch(
-            &self.data,
-            &self.cfg.goals,
-            self.cfg.actor_p_randomgoal,
-            self.batch_size,
-            &mut r,
-        );
+    /// One update on batch `b` (GC-IQL: value and actor; GCBC: actor). `penalty`: one value per
+    /// row subtracted from the value's reward (MOPO's model rows; `None` for data alone).
+    pub(crate) fn update(
+        &mut self,
+        b: &GoalBatch,
+        penalty: Option<&[f32]>,
+        step: u64,
+    ) -> candle_core::Result<Metrics> {
         let dev = &self.device;
-        let [s, s2, g, ga] = self.batch_inputs(&b, step)?;
+        let [s, s2, g, ga] = self.batch_inputs(b, step)?;
         let a = to_tensor(&b.actions, dev)?;
         let mut metrics = Metrics::new();
 
@@ -273,6 +280,9 @@ impl Agent for FlatAgent {
         let log_prob = self.actor.log_prob(&actor_in, &a)?;
         let total = if self.kind == AgentKind::Gciql {
             let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
+            let penalty = penalty
+                .map(|p| Tensor::from_slice(p, p.len(), dev))
+                .transpose()?;
             let bsz = b.observations.rows;
             // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
             let tv = self.value(
@@ -289,6 +299,7 @@ impl Agent for FlatAgent {
                 &half(0)?,
                 &half(bsz)?,
                 &success,
+                penalty.as_ref(),
                 self.cfg.discount,
                 self.cfg.expectile,
             )?;
@@ -320,6 +331,28 @@ impl Agent for FlatAgent {
         self.opt.step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
         Ok(metrics)
+    }
+}
+
+impl Agent for FlatAgent {
+    fn total_steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn phase(&self, _step: u64) -> &'static str {
+        "policy"
+    }
+
+    fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        let mut r = rng::stream(self.seed, "batch", step);
+        let b = sample_goal_batch(
+            &self.data,
+            &self.cfg.goals,
+            self.cfg.actor_p_randomgoal,
+            self.batch_size,
+            &mut r,
+        );
+        self.update(&b, None, step)
     }
 
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {

@@ -242,6 +242,7 @@ impl Hiql {
             &half(0)?,
             &half(n)?,
             &success,
+            None,
             self.cfg.discount,
             self.cfg.expectile,
         )?;

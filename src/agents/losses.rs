@@ -31,7 +31,8 @@ pub fn awr_weight(adv: &Tensor, temperature: f64) -> candle_core::Result<Tensor>
 /// expectile's advantage.
 ///
 /// `online`, `next_target`, `target`: V_i(s, g), V̄_i(s′, g) and V̄_i(s, g) per member;
-/// `success`: 1 where the goal is the state itself.
+/// `success`: 1 where the goal is the state itself; `penalty`: subtracted from each reward
+/// (MOPO's λ·u(s, a) on model transitions, 0 on data).
 ///
 /// # Shapes
 /// every tensor `(batch)` → a scalar loss.
@@ -40,11 +41,16 @@ pub fn double_v_loss(
     next_target: &[Tensor; 2],
     target: &[Tensor; 2],
     success: &Tensor,
+    penalty: Option<&Tensor>,
     discount: f64,
     expectile: f64,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
     let reward = success.affine(1.0, -1.0)?; // −1 until the goal
+    let reward = match penalty {
+        Some(p) => (reward - p)?,
+        None => reward,
+    };
     let next_v = next_target[0].minimum(&next_target[1])?;
     let q = (&reward + (&mask * discount)?.mul(&next_v)?)?;
     let v_mean = ((&target[0] + &target[1])? * 0.5)?;
@@ -120,7 +126,8 @@ mod tests {
         let next = [t(&[-9.0, -1.0, -3.0]), t(&[-8.0, -2.0, -1.0])];
         let cur = [t(&[-1.0, -2.0, -2.0]), t(&[-1.0, -1.0, -4.0])];
         let success = t(&[1.0, 0.0, 0.0]);
-        let (loss, metrics) = double_v_loss(&online, &next, &cur, &success, 0.5, 0.8).unwrap();
+        let (loss, metrics) =
+            double_v_loss(&online, &next, &cur, &success, None, 0.5, 0.8).unwrap();
         // q = [0, −1 + 0.5·(−2), −1 + 0.5·(−3)] = [0, −2, −2.5]; target mean [−1, −1.5, −3]
         // → adv [1, −0.5, 0.5], weights [0.8, 0.2, 0.8].
         // member 0: q0 = [0, −1.5, −2.5], diff [0, −0.5, −0.5] → (0 + 0.05 + 0.2) / 3
@@ -130,6 +137,23 @@ mod tests {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
         assert_eq!(metrics[0].0, "value/loss");
         assert!((metrics[1].1 - (-5.5 / 3.0)).abs() < 1e-6, "{metrics:?}");
+    }
+
+    /// A penalty lowers each backed-up target by itself: the same batch with penalty
+    /// [0, 0.5, 1] (τ = 0.5, so every weight is 0.5).
+    #[test]
+    fn double_v_loss_subtracts_the_penalty_from_the_reward() {
+        let online = [t(&[0.0, -1.0, -2.0]), t(&[0.0, -1.0, -2.0])];
+        let next = [t(&[-1.0, -1.0, -1.0]), t(&[-1.0, -1.0, -1.0])];
+        let success = t(&[1.0, 0.0, 0.0]);
+        let penalty = t(&[0.0, 0.5, 1.0]);
+        let (loss, _) =
+            double_v_loss(&online, &next, &next, &success, Some(&penalty), 1.0, 0.5).unwrap();
+        // q = [0, −1 − 0.5 − 1, −1 − 1 − 1] = [0, −2.5, −3]; diff [0, −1.5, −1] per member
+        // → 2 · 0.5 · (0 + 2.25 + 1) / 3.
+        let want = 3.25 / 3.0;
+        let got = loss.to_scalar::<f32>().unwrap();
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 
     #[test]

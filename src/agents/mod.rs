@@ -1,4 +1,4 @@
-//! Agents: TempDATA, HILP, HIQL and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
+//! Agents: TempDATA, HILP, HIQL, MOPO and the flat goal-conditioned baselines (GC-IQL, GCBC), behind one trait so
 //! that `--agent` is the only difference in a comparison. Each agent owns its networks, its
 //! optimisers and its view of the dataset, draws every batch from a per-step random stream, and
 //! saves everything a resumed run needs.
@@ -8,6 +8,7 @@ mod flat;
 mod hilp;
 mod hiql;
 mod losses;
+mod mopo;
 pub mod presets;
 pub mod tempdata;
 
@@ -20,6 +21,7 @@ pub use config::{AgentKind, TrainConfig};
 pub use flat::FlatAgent;
 pub use hilp::Hilp;
 pub use hiql::Hiql;
+pub use mopo::Mopo;
 pub use tempdata::TempData;
 
 use crate::data::{Dataset, Matrix};
@@ -76,6 +78,7 @@ pub fn build(
         AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),
         AgentKind::Hiql => Box::new(Hiql::new(cfg, data, device)?),
         AgentKind::Hilp => Box::new(Hilp::new(cfg, data, device)?),
+        AgentKind::Mopo => Box::new(Mopo::new(cfg, data, device)?),
     })
 }
 

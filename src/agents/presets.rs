@@ -110,6 +110,22 @@ pub const FILES: &[(&str, &str)] = &[
         include_str!("../../configs/gciql/visual-kitchen.toml"),
     ),
     (
+        "mopo/pointmaze.toml",
+        include_str!("../../configs/mopo/pointmaze.toml"),
+    ),
+    (
+        "mopo/antmaze.toml",
+        include_str!("../../configs/mopo/antmaze.toml"),
+    ),
+    (
+        "mopo/antmaze-ultra.toml",
+        include_str!("../../configs/mopo/antmaze-ultra.toml"),
+    ),
+    (
+        "mopo/kitchen.toml",
+        include_str!("../../configs/mopo/kitchen.toml"),
+    ),
+    (
         "gcbc/pointmaze.toml",
         include_str!("../../configs/gcbc/pointmaze.toml"),
     ),
@@ -296,9 +312,8 @@ mod tests {
                     };
                     let c = resolve(*preset, *agent, env);
                     assert_eq!((c.agent, c.env.as_str()), (*agent, env));
-                    if *agent != AgentKind::Hiql && *agent != AgentKind::Hilp
-                        || !d.starts_with("visual")
-                    {
+                    let state_only = [AgentKind::Hiql, AgentKind::Hilp, AgentKind::Mopo];
+                    if !state_only.contains(agent) || !d.starts_with("visual") {
                         c.validate()
                             .unwrap_or_else(|e| panic!("{preset:?} {agent:?} {d}: {e}"));
                     }

@@ -59,7 +59,7 @@ enum Command {
     /// Inspect and check dataset files.
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
-    /// Train an agent (tempdata, hiql, gciql, gcbc) on a dataset into a run folder, or resume one.
+    /// Train an agent (tempdata, hiql, hilp, mopo, gciql, gcbc) on a dataset into a run folder, or resume one.
     Train(train::TrainArgs),
     /// Evaluate a trained run in the simulator.
     Eval(eval::EvalArgs),

@@ -81,6 +81,23 @@ pub struct GoalBatch {
     pub actor_goal_random: Vec<bool>,
 }
 
+impl GoalBatch {
+    /// Appends `other`'s rows. Its indices keep their own meaning: a batch drawn from two
+    /// datasets (MOPO's data and model rollouts) indexes each half into its own.
+    pub fn append(&mut self, other: GoalBatch) {
+        self.indices.extend(other.indices);
+        self.observations.extend(&other.observations);
+        self.next_observations.extend(&other.next_observations);
+        self.actions.extend(&other.actions);
+        self.goal_indices.extend(other.goal_indices);
+        self.goals.extend(&other.goals);
+        self.success.extend(other.success);
+        self.actor_goals.extend(&other.actor_goals);
+        self.actor_goal_indices.extend(other.actor_goal_indices);
+        self.actor_goal_random.extend(other.actor_goal_random);
+    }
+}
+
 /// Draws a future offset k ≥ 1 with P(k) = γ^(k−1)(1 − γ) (HIQL `geom_sample`).
 fn geometric_offset(rng: &mut Rng, discount: f64) -> usize {
     let u: f64 = rng.random();

@@ -21,6 +21,8 @@ pub enum Activation {
     Relu,
     /// tanh-approximate GELU (flax `nn.gelu` default).
     Gelu,
+    /// x·sigmoid(x), the activation of MBPO's and MOPO's dynamics ensembles.
+    Swish,
 }
 
 /// `y = x·W + b`.
@@ -241,6 +243,7 @@ impl Mlp {
                 h = match self.cfg.activation {
                     Activation::Relu => h.relu()?,
                     Activation::Gelu => h.gelu()?,
+                    Activation::Swish => h.silu()?,
                 };
                 if let Some((scale, bias)) = norm {
                     h = match params {

@@ -191,10 +191,12 @@ pub struct PlanError {
     pub why: String,
 }
 
-/// Gradient updates of a configuration in all: TempDATA's three phases, or the flat agents' steps.
+/// Gradient updates of a configuration in all: TempDATA's three phases, MOPO's model and
+/// policy phases, or the flat agents' steps.
 pub fn total_updates(cfg: &TrainConfig) -> u64 {
     match cfg.agent {
         AgentKind::Tempdata => cfg.tempdata.repr_steps + cfg.tempdata.model_steps + cfg.steps,
+        AgentKind::Mopo => cfg.mopo.model_steps + cfg.steps,
         _ => cfg.steps,
     }
 }
@@ -203,11 +205,16 @@ pub fn total_updates(cfg: &TrainConfig) -> u64 {
 pub fn apply_budget(cfg: &mut TrainConfig, budget: u64) -> Result<(), String> {
     let fixed = total_updates(cfg) - cfg.steps;
     if budget <= fixed {
+        let phases = match cfg.agent {
+            AgentKind::Mopo => format!("mopo.model_steps {}", cfg.mopo.model_steps),
+            _ => format!(
+                "tempdata.repr_steps {} + tempdata.model_steps {}",
+                cfg.tempdata.repr_steps, cfg.tempdata.model_steps
+            ),
+        };
         return Err(format!(
-            "budget {budget} leaves no policy updates for {} after tempdata.repr_steps {} + tempdata.model_steps {}",
-            cfg.agent.name(),
-            cfg.tempdata.repr_steps,
-            cfg.tempdata.model_steps
+            "budget {budget} leaves no policy updates for {} after {phases}",
+            cfg.agent.name()
         ));
     }
     cfg.steps = budget - fixed;
@@ -557,6 +564,17 @@ agent = "gcbc"
         assert_eq!(p.runs[1].cfg.tempdata.rollout_fraction, 0.5);
         assert_eq!(p.runs[0].cfg.tempdata.rollout_fraction, 0.0);
         assert!(p.runs.iter().all(|r| r.cfg.eval_interval == 0));
+    }
+
+    /// MOPO's model phase counts against the budget as TempDATA's phases do.
+    #[test]
+    fn mopos_model_updates_count_in_the_budget() {
+        let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Mopo, "pointmaze-umaze");
+        c.mopo.model_steps = 4_000;
+        apply_budget(&mut c, 30_000).unwrap();
+        assert_eq!((c.steps, total_updates(&c)), (26_000, 30_000));
+        let e = apply_budget(&mut c, 4_000).unwrap_err();
+        assert!(e.contains("after mopo.model_steps 4000"), "{e}");
     }
 
     #[test]
