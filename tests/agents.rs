@@ -290,6 +290,62 @@ fn tempdata_adds_rollouts_on_schedule() {
     assert!(b.actions.data.iter().all(|a| a.abs() <= 1.0));
 }
 
+/// The ablation's rollout spaces: a naive autoencoder latent (its own encoder, trained on
+/// reconstruction) and raw states (a state model, no decoder). Each trains and resumes exactly,
+/// keeps phi for the policy, and rolls out from dataset states to other rollouts than TempDATA's.
+#[test]
+fn rollout_spaces_resume_exactly_and_roll_out_differently() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let rollouts = |d: &Path| std::fs::read(d.join("checkpoint/rollouts.safetensors")).unwrap();
+    let temporal = dir.path().join("temporal");
+    run(&temporal, &tiny(AgentKind::Tempdata, &data), false, None);
+    for (space, has, lacks) in [
+        ("naive", "ae_encoder.", "model0."),
+        ("state", "model0.", "decoder."),
+    ] {
+        let mut cfg = tiny(AgentKind::Tempdata, &data);
+        cfg.apply_overrides(&[format!("tempdata.rollout_space=\"{space}\"")])
+            .unwrap();
+        let whole = dir.path().join(format!("{space}-whole"));
+        let reference = probe(run(&whole, &cfg, false, None).as_ref());
+        let split = dir.path().join(format!("{space}-split"));
+        // Stopped in the model phase, then in the policy phase after two rollout additions.
+        run(&split, &cfg, false, Some(40));
+        run(&split, &cfg, true, Some(75));
+        let resumed = run(&split, &cfg, true, None);
+        assert_eq!(probe(resumed.as_ref()), reference, "{space}");
+        for file in ["params", "optimizer_model", "rollouts"] {
+            let read =
+                |d: &Path| std::fs::read(d.join(format!("checkpoint/{file}.safetensors"))).unwrap();
+            assert_eq!(read(&split), read(&whole), "{space}: {file} differs");
+        }
+        let saved = candle_core::safetensors::load(
+            whole.join("checkpoint/params.safetensors"),
+            &Device::Cpu,
+        )
+        .unwrap();
+        assert!(saved.keys().any(|k| k.starts_with(has)), "{space}");
+        assert!(!saved.keys().any(|k| k.starts_with(lacks)), "{space}");
+        assert!(saved.keys().any(|k| k.starts_with("phi0.")), "{space}");
+        assert_ne!(rollouts(&whole), rollouts(&temporal), "{space}");
+        let r = candle_core::safetensors::load(
+            whole.join("checkpoint/rollouts.safetensors"),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let next = r["next_observations"]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert!(
+            !next.is_empty() && next.iter().all(|v| v.is_finite()),
+            "{space}"
+        );
+    }
+}
+
 #[test]
 fn reference_quirk_switches_run_and_change_results() {
     let dir = tempfile::tempdir().unwrap();

@@ -273,6 +273,19 @@ impl Default for MopoConfig {
     }
 }
 
+/// Where TempDATA's model rollouts live (the paper's ablation of the rollout space).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutSpace {
+    /// The temporal-distance latent: dynamics on phi(s), decoded back to states (TempDATA).
+    Temporal,
+    /// A naive latent: an encoder of phi's shape trained with the decoder on reconstruction
+    /// alone, dynamics on its codes.
+    Naive,
+    /// Raw states: a Gaussian dynamics model (s, a) → s′ − s, no decoder.
+    State,
+}
+
 /// How the transition-level (smoothing) term measures consecutive latents.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -332,6 +345,9 @@ pub struct TempdataConfig {
     pub rollout_fraction: f64,
     /// Actor temperature when generating rollouts (1: sample π; 0: its mean).
     pub rollout_temperature: f64,
+    /// Where the model and its rollouts live: `temporal` (TempDATA), `naive` or `state`
+    /// (the paper's ablation; state observations only).
+    pub rollout_space: RolloutSpace,
     /// Goal relabelling mix of the phi value (0 / 0.625 / 0.375).
     pub goals: GoalMix,
 }
@@ -360,6 +376,7 @@ impl Default for TempdataConfig {
             rollout_every: 0.1,
             rollout_fraction: 0.5,
             rollout_temperature: 1.0,
+            rollout_space: RolloutSpace::Temporal,
             goals: GoalMix::TEMPDATA,
         }
     }
@@ -834,6 +851,12 @@ impl TrainConfig {
                 self.agent.name()
             ));
         }
+        if t.rollout_space != RolloutSpace::Temporal && self.encoder.is_some() {
+            return Err(format!(
+                "tempdata.rollout_space = \"{}\" is built for state observations only (encoder = \"none\")",
+                if t.rollout_space == RolloutSpace::Naive { "naive" } else { "state" }
+            ));
+        }
         t.goals
             .validate()
             .map_err(|e| format!("tempdata.goals: {e}"))?;
@@ -1117,6 +1140,14 @@ mod tests {
         let pixels = TrainConfig::preset(Preset::Paper, AgentKind::Mopo, "visual-kitchen-mixed");
         let e = pixels.validate().unwrap_err();
         assert!(e.contains("mopo supports state observations only"), "{e}");
+        let mut naive_pixels = pixels.clone();
+        naive_pixels.agent = AgentKind::Tempdata;
+        naive_pixels.tempdata.rollout_space = RolloutSpace::Naive;
+        let e = naive_pixels.validate().unwrap_err();
+        assert!(
+            e.contains("rollout_space = \"naive\" is built for state observations only"),
+            "{e}"
+        );
         let mut bad = paper.clone();
         bad.mopo.elites = 8;
         assert!(bad

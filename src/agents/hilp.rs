@@ -65,7 +65,7 @@ impl Hilp {
             data.obs_dim(),
             data.act_dim(),
             None,
-            false,
+            None,
         )?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {

@@ -21,7 +21,7 @@
 //! not applied.
 
 mod buffer;
-mod ensemble;
+pub(crate) mod ensemble;
 
 use std::path::Path;
 use std::sync::Arc;

@@ -4,9 +4,11 @@ use std::collections::HashMap;
 
 use candle_core::{DType, Device, Tensor, D};
 
+use super::networks::RolloutModel;
 use super::Networks;
 use crate::agents::config::{SmoothingForm, TempdataConfig};
 use crate::agents::losses::{awr_weight, expectile_loss};
+use crate::agents::mopo::ensemble::StateEnsemble;
 use crate::agents::{scalar, Metrics};
 
 /// V(s, g) = −sqrt(max(‖a − b‖², 1e−6)) for latent rows a, b.
@@ -98,7 +100,9 @@ pub fn repr_loss(
 }
 
 /// Phase 2 (`dec_update`): decoder reconstruction and latent-dynamics negative log-likelihood,
-/// both on phi member 0 held constant.
+/// both on phi member 0 held constant. With a naive latent the encoder trains with the decoder
+/// on reconstruction, and the dynamics fits its codes held constant; with state rollouts the
+/// loss is the state model's negative log-likelihood.
 pub fn model_loss(
     nets: &Networks,
     cfg: &TempdataConfig,
@@ -106,13 +110,22 @@ pub fn model_loss(
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
-    let zz = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
+    let model = match nets.rollout_model()? {
+        RolloutModel::Latent(m) => m,
+        RolloutModel::State(ensemble) => return state_model_loss(ensemble, b),
+    };
+    let both = Tensor::cat(&[s, s2], 0)?;
+    let zz = match &model.encoder {
+        // The naive code keeps its graph: reconstruction is what trains the encoder.
+        Some(e) => e.forward(&both)?,
+        None => nets.phi(0, &both, None)?.detach(),
+    };
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
-    let model = nets.model()?;
     let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
     let decoder_loss = (model.decoder.forward(&z)? - &recon_target)?
         .sqr()?
         .mean_all()?;
+    let (z, z2) = (z.detach(), z2.detach());
     let nll = model
         .dynamics
         .log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?
@@ -125,15 +138,30 @@ pub fn model_loss(
     let za = Tensor::cat(&[&z, a], D::Minus1)?;
     let predicted = model.decoder.forward(&model.dynamics.mean(&za)?)?.detach();
     let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
-    let rms = |t: Tensor| -> candle_core::Result<f64> { Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt()) };
-    let next_error = rms((&predicted - &next_target)?)?;
-    let step_size = rms((&next_target - &recon_target)?)?;
+    let next_error = rms(&(&predicted - &next_target)?)?;
+    let step_size = rms(&(&next_target - &recon_target)?)?;
     let metrics = vec![
         ("model/decoder_mse".into(), scalar(&decoder_loss)?),
         ("model/dynamics_nll".into(), scalar(&nll)?),
         ("model/next_state_rmse".into(), next_error),
         ("model/step_rms".into(), step_size),
     ];
+    Ok((loss, metrics))
+}
+
+/// Root mean square of every entry.
+fn rms(t: &Tensor) -> candle_core::Result<f64> {
+    Ok(scalar(&t.sqr()?.mean_all()?)?.sqrt())
+}
+
+/// The state-space rollout model's loss (MBPO's Gaussian likelihood), with the same fidelity
+/// diagnostics as the latent model's.
+fn state_model_loss(ensemble: &StateEnsemble, b: &Batch) -> candle_core::Result<(Tensor, Metrics)> {
+    let Batch { s, a, s2 } = b;
+    let (loss, mut metrics) = ensemble.loss(&[(s.clone(), a.clone(), s2.clone())])?;
+    let predicted = &ensemble.predict(s, a)?.next_mean[0];
+    metrics.push(("model/next_state_rmse".into(), rms(&(predicted - s2)?)?));
+    metrics.push(("model/step_rms".into(), rms(&(s2 - s)?)?));
     Ok((loss, metrics))
 }
 

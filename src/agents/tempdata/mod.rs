@@ -100,7 +100,7 @@ impl TempData {
                 width: f.pixels.width,
                 channels: 3,
             });
-        let nets = Networks::new(&mut store, cfg, o, a, image, true)?;
+        let nets = Networks::new(&mut store, cfg, o, a, image, Some(&data))?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {
             target.extend(store.snapshot(prefix)?);
@@ -122,7 +122,10 @@ impl TempData {
         } else {
             Optimisers::PerPhase {
                 repr: Adam::new(group(&["phi0", "phi1"]), adam)?,
-                model: Adam::new(group(&["decoder", "dynamics"]), adam)?,
+                model: Adam::new(
+                    group(&["decoder", "dynamics", "ae_encoder", "model", "model0"]),
+                    adam,
+                )?,
                 policy: Adam::new(group(&["skill_value", "critic0", "critic1", "actor"]), adam)?,
             }
         };

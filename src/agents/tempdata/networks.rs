@@ -10,25 +10,49 @@ use std::collections::HashMap;
 
 use candle_core::{Tensor, D};
 
-use crate::agents::config::TrainConfig;
+use crate::agents::config::{RolloutSpace, TrainConfig};
+use crate::agents::mopo::ensemble::StateEnsemble;
+use crate::data::Dataset;
 use crate::nn::{GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelDecoder, PixelEncoder};
 
 /// All networks of the agent.
 pub(crate) struct Networks {
     /// phi ensemble; member 0 is the representation used downstream.
     phi: Vec<Mlp>,
-    /// The decoder and latent dynamics (TempDATA; HILP has none).
-    model: Option<LatentModel>,
+    /// The rollout model (TempDATA; HILP has none).
+    model: Option<RolloutModel>,
     skill_value: Mlp,
     critics: Vec<Mlp>,
     pub actor: GaussianHead,
     encoders: Option<Encoders>,
 }
 
-/// The decoder h and the latent dynamics ζ.
+/// What the rollouts step through: a latent model, or a dynamics model on raw states. (One
+/// value per agent, built once: the variants' size difference costs nothing.)
+#[allow(clippy::large_enum_variant)]
+pub(crate) enum RolloutModel {
+    Latent(LatentModel),
+    /// One Gaussian model (s, a) → s′ − s (MOPO's ensemble with one member).
+    State(StateEnsemble),
+}
+
+/// The decoder h and the latent dynamics ζ, on phi's latent or (naive) on an encoder's own.
 pub(crate) struct LatentModel {
     pub decoder: Decoder,
     pub dynamics: GaussianHead,
+    /// The naive latent's encoder, trained with the decoder on reconstruction alone; `None`:
+    /// the latent is phi member 0.
+    pub encoder: Option<Mlp>,
+}
+
+impl LatentModel {
+    /// The latent that the dynamics steps: the naive encoder's code, or phi member 0's.
+    pub fn encode(&self, nets: &Networks, s: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.encoder {
+            Some(e) => e.forward(s),
+            None => nets.phi(0, s, None),
+        }
+    }
 }
 
 /// The pixel encoders, one per network that sees observations.
@@ -80,7 +104,8 @@ fn encode(
 
 impl Networks {
     /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set,
-    /// with the decoder and dynamics when `with_model`. Encoders are named under their network
+    /// with the rollout model of `tempdata.rollout_space` when `model_data` is given (the state
+    /// model standardises by its statistics). Encoders are named under their network
     /// (`phi0.encoder`, ...), so target copies and the per-phase optimisers take them with it.
     pub fn new(
         store: &mut ParamStore,
@@ -88,7 +113,7 @@ impl Networks {
         obs_dim: usize,
         act_dim: usize,
         image: Option<ImageShape>,
-        with_model: bool,
+        model_data: Option<&Dataset>,
     ) -> candle_core::Result<Networks> {
         let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
         let encoders = match (cfg.encoder, image) {
@@ -119,25 +144,44 @@ impl Networks {
                 )
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let model = if with_model {
-            let decoder = match image.filter(|_| encoders.is_some()) {
-                Some(im) => Decoder::Pixels(PixelDecoder::new(
-                    store,
-                    "decoder",
-                    z,
-                    &cfg.value_hidden,
-                    im,
-                )?),
-                None => Decoder::State(Mlp::new(
-                    store,
-                    "decoder",
-                    MlpConfig::layer_norm(z, &cfg.value_hidden, o),
-                )?),
-            };
-            let dynamics = GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
-            Some(LatentModel { decoder, dynamics })
-        } else {
-            None
+        let space = cfg.tempdata.rollout_space;
+        let model = match model_data {
+            None => None,
+            Some(data) if space == RolloutSpace::State => Some(RolloutModel::State(
+                StateEnsemble::new(store, data, 1, &cfg.actor_hidden)?,
+            )),
+            Some(_) => {
+                let decoder = match image.filter(|_| encoders.is_some()) {
+                    Some(im) => Decoder::Pixels(PixelDecoder::new(
+                        store,
+                        "decoder",
+                        z,
+                        &cfg.value_hidden,
+                        im,
+                    )?),
+                    None => Decoder::State(Mlp::new(
+                        store,
+                        "decoder",
+                        MlpConfig::layer_norm(z, &cfg.value_hidden, o),
+                    )?),
+                };
+                let dynamics =
+                    GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
+                let encoder = (space == RolloutSpace::Naive)
+                    .then(|| {
+                        Mlp::new(
+                            store,
+                            "ae_encoder",
+                            MlpConfig::layer_norm(o, &cfg.value_hidden, z),
+                        )
+                    })
+                    .transpose()?;
+                Some(RolloutModel::Latent(LatentModel {
+                    decoder,
+                    dynamics,
+                    encoder,
+                }))
+            }
         };
         let skill_value = Mlp::new(
             store,
@@ -169,11 +213,11 @@ impl Networks {
         self.encoders.is_some()
     }
 
-    /// The decoder and dynamics; an error for networks built without them.
-    pub fn model(&self) -> candle_core::Result<&LatentModel> {
-        self.model.as_ref().ok_or_else(|| {
-            candle_core::Error::Msg("these networks have no decoder or dynamics model".into())
-        })
+    /// The rollout model; an error for networks built without one.
+    pub fn rollout_model(&self) -> candle_core::Result<&RolloutModel> {
+        self.model
+            .as_ref()
+            .ok_or_else(|| candle_core::Error::Msg("these networks have no rollout model".into()))
     }
 
     /// The actor's deterministic action toward each goal along the skill

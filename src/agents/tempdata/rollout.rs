@@ -1,6 +1,7 @@
 //! Model rollouts (TempDATA `src/agents/TempDATA.py`, `sample_rollout`): from dataset states, follow the skill
 //! actor for `rollout_length` steps in latent space with the dynamics mean, decoding each latent
-//! back to a state. The latent chain is not re-encoded from decoded states.
+//! back to a state. The latent chain is not re-encoded from decoded states. The ablation's other
+//! spaces step the same way: a naive encoder's latent, or raw states with a state model's mean.
 //!
 //! On pixels the decoder draws image / 255, so each decoded image is multiplied by 255 once and
 //! rounded to bytes. The reference multiplies by 255 on every step, the 0–255 start image
@@ -11,6 +12,7 @@ use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::buffer::RolloutBuffer;
+use super::networks::RolloutModel;
 use super::{random_unit_rows, TempData};
 use crate::agents::{to_matrix, to_tensor};
 use crate::rng;
@@ -36,7 +38,7 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
         .map(|f| (f.pixels.height, f.pixels.width));
     let mut out = RolloutBuffer::new(agent.data.obs_dim(), agent.data.act_dim(), image);
     let chunk = if pixels { IMAGE_CHUNK } else { CHUNK };
-    let model = nets.model()?;
+    let model = nets.rollout_model()?;
     let mut done = 0;
     while done < starts {
         let rows = chunk.min(starts - done);
@@ -47,7 +49,10 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
         let mut image_rows = out.add_images(&start);
         let z = random_unit_rows(&mut r, rows, cfg.skill_dim, dev)?;
         let mut s = to_tensor(&start, dev)?;
-        let mut latent = nets.phi(0, &s, None)?;
+        let mut latent = match model {
+            RolloutModel::Latent(m) => Some(m.encode(nets, &s)?),
+            RolloutModel::State(_) => None,
+        };
         let std = nets.actor.log_std()?.exp()?;
         for _ in 0..cfg.rollout_length {
             let mean = nets.actor.mean(&nets.actor_input(&s, &z)?)?;
@@ -60,11 +65,22 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
             let a = (mean + noise)?.clamp(-1.0, 1.0)?;
             // Detached: nothing is learned through a rollout, and a chain of graphs grows with its
             // length.
-            latent = model
-                .dynamics
-                .mean(&Tensor::cat(&[&latent, &a], D::Minus1)?)?
-                .detach();
-            let decoded = model.decoder.forward(&latent)?.detach();
+            let decoded = match model {
+                RolloutModel::Latent(m) => {
+                    let l = latent
+                        .as_ref()
+                        .expect("invariant: a latent model's rollout keeps its latent");
+                    let next = m
+                        .dynamics
+                        .mean(&Tensor::cat(&[l, &a], D::Minus1)?)?
+                        .detach();
+                    let decoded = m.decoder.forward(&next)?.detach();
+                    latent = Some(next);
+                    decoded
+                }
+                // Raw states: the state model's mean step.
+                RolloutModel::State(e) => e.predict(&s, &a)?.next_mean.remove(0),
+            };
             let s_next = if pixels {
                 (decoded * 255.0)?.clamp(0.0, 255.0)?.round()?
             } else {
