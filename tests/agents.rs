@@ -346,6 +346,55 @@ fn rollout_spaces_resume_exactly_and_roll_out_differently() {
     }
 }
 
+/// The paper's goal-conditioned policy variant: GC-IQL's value and actor trained on TempDATA's
+/// augmented data with the temporal-distance reward. It resumes exactly (its own checkpoint
+/// folder included), and acts by its own actor, not the skill policy.
+#[test]
+fn goal_conditioned_policy_learner_resumes_exactly_and_acts_by_its_actor() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let mut cfg = tiny(AgentKind::Tempdata, &data);
+    cfg.apply_overrides(&["tempdata.policy=\"gciql\"".into()])
+        .unwrap();
+    let whole = dir.path().join("whole");
+    let agent = run(&whole, &cfg, false, None);
+    let reference = probe(agent.as_ref());
+    let split = dir.path().join("split");
+    run(&split, &cfg, false, Some(40));
+    run(&split, &cfg, true, Some(75));
+    let resumed = run(&split, &cfg, true, None);
+    assert_eq!(probe(resumed.as_ref()), reference);
+    for file in [
+        "params",
+        "rollouts",
+        "goal_policy/params",
+        "goal_policy/target",
+        "goal_policy/optimizer",
+    ] {
+        let read =
+            |d: &Path| std::fs::read(d.join(format!("checkpoint/{file}.safetensors"))).unwrap();
+        assert_eq!(read(&split), read(&whole), "{file} differs");
+    }
+    let skill = probe(
+        run(
+            &dir.path().join("skill"),
+            &tiny(AgentKind::Tempdata, &data),
+            false,
+            None,
+        )
+        .as_ref(),
+    );
+    assert_ne!(reference, skill);
+    let metrics = std::fs::read_to_string(whole.join("metrics.csv")).unwrap();
+    assert!(metrics.contains(",policy,policy/reward_mean,"));
+    assert!(metrics.contains(",policy,value/loss,"));
+    // phi trained and kept: the distance is still the temporal one, ‖phi(s) − phi(g)‖ ≥ 0.
+    let obs = Matrix::new(1, 4, vec![1.0, 1.0, 0.0, 0.0]);
+    let goals = Matrix::new(1, 4, vec![3.0, 3.0, 0.0, 0.0]);
+    let d = agent.distance(&obs, &goals).unwrap().unwrap();
+    assert!(d[0].is_finite() && d[0] > 0.0);
+}
+
 #[test]
 fn reference_quirk_switches_run_and_change_results() {
     let dir = tempfile::tempdir().unwrap();

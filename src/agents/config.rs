@@ -286,6 +286,17 @@ pub enum RolloutSpace {
     State,
 }
 
+/// TempDATA's policy learner on the augmented data (the paper's two policy variants, §4.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyLearner {
+    /// Skill RL: IQL + AWR on the intrinsic reward (phi(s′) − phi(s))·z (TempDATA's default).
+    Skill,
+    /// Goal-conditioned IQL (GC-IQL's networks and `[gciql]` values) on the goal-based reward
+    /// ‖phi(s) − phi(g)‖ − ‖phi(s′) − phi(g)‖, the step's progress toward g in temporal distance.
+    Gciql,
+}
+
 /// How the transition-level (smoothing) term measures consecutive latents.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -348,6 +359,9 @@ pub struct TempdataConfig {
     /// Where the model and its rollouts live: `temporal` (TempDATA), `naive` or `state`
     /// (the paper's ablation; state observations only).
     pub rollout_space: RolloutSpace,
+    /// The policy learner: `skill` (TempDATA) or `gciql` (goal-conditioned IQL on the
+    /// temporal-distance reward; state observations only).
+    pub policy: PolicyLearner,
     /// Goal relabelling mix of the phi value (0 / 0.625 / 0.375).
     pub goals: GoalMix,
 }
@@ -377,6 +391,7 @@ impl Default for TempdataConfig {
             rollout_fraction: 0.5,
             rollout_temperature: 1.0,
             rollout_space: RolloutSpace::Temporal,
+            policy: PolicyLearner::Skill,
             goals: GoalMix::TEMPDATA,
         }
     }
@@ -856,6 +871,12 @@ impl TrainConfig {
                 "tempdata.rollout_space = \"{}\" is built for state observations only (encoder = \"none\")",
                 if t.rollout_space == RolloutSpace::Naive { "naive" } else { "state" }
             ));
+        }
+        if t.policy == PolicyLearner::Gciql && self.encoder.is_some() {
+            return Err(
+                "tempdata.policy = \"gciql\" is built for state observations only (encoder = \"none\")"
+                    .into(),
+            );
         }
         t.goals
             .validate()

@@ -29,6 +29,14 @@ use crate::nn::{
 };
 use crate::rng;
 
+/// Per-row rewards of a batch for [`FlatAgent::update`]: toward each value goal, and optionally
+/// toward each actor goal.
+#[derive(Clone, Copy)]
+pub(crate) struct Rewards<'a> {
+    pub value: &'a [f32],
+    pub actor: Option<&'a [f32]>,
+}
+
 /// GC-IQL or GCBC.
 pub struct FlatAgent {
     kind: AgentKind,
@@ -263,12 +271,15 @@ impl FlatAgent {
             .detach())
     }
 
-    /// One update on batch `b` (GC-IQL: value and actor; GCBC: actor). `penalty`: one value per
-    /// row subtracted from the value's reward (MOPO's model rows; `None` for data alone).
+    /// One update on batch `b` (GC-IQL: value and actor; GCBC: actor), with the goal-reaching
+    /// reward (−1 until the goal) unless `rewards` gives each row's reward toward its value goal
+    /// and, optionally, toward its actor goal. With actor rewards the actor's advantage is
+    /// r + γ·V(s′, g_a) − V(s, g_a); without, HIQL's V(s′, g_a) − V(s, g_a), in which a constant
+    /// reward cancels.
     pub(crate) fn update(
         &mut self,
         b: &GoalBatch,
-        penalty: Option<&[f32]>,
+        rewards: Option<Rewards<'_>>,
         step: u64,
     ) -> candle_core::Result<Metrics> {
         let dev = &self.device;
@@ -280,8 +291,12 @@ impl FlatAgent {
         let log_prob = self.actor.log_prob(&actor_in, &a)?;
         let total = if self.kind == AgentKind::Gciql {
             let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
-            let penalty = penalty
-                .map(|p| Tensor::from_slice(p, p.len(), dev))
+            let reward = rewards
+                .map(|r| Tensor::from_slice(r.value, r.value.len(), dev))
+                .transpose()?;
+            let actor_reward = rewards
+                .and_then(|r| r.actor)
+                .map(|r| Tensor::from_slice(r, r.len(), dev))
                 .transpose()?;
             let bsz = b.observations.rows;
             // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
@@ -299,7 +314,7 @@ impl FlatAgent {
                 &half(0)?,
                 &half(bsz)?,
                 &success,
-                penalty.as_ref(),
+                reward.as_ref(),
                 self.cfg.discount,
                 self.cfg.expectile,
             )?;
@@ -314,9 +329,18 @@ impl FlatAgent {
                 let out = v
                     .forward_with(&self.value_features(i, &x, Some(&current))?, &current)?
                     .squeeze(D::Minus1)?;
-                adv_a = (adv_a + (out.narrow(0, 0, bsz)? - out.narrow(0, bsz, bsz)?)?)?;
+                let next = out.narrow(0, 0, bsz)?;
+                let next = match &actor_reward {
+                    Some(_) => (next * self.cfg.discount)?,
+                    None => next,
+                };
+                adv_a = (adv_a + (next - out.narrow(0, bsz, bsz)?)?)?;
             }
             let adv_a = (adv_a * 0.5)?;
+            let adv_a = match &actor_reward {
+                Some(r) => (adv_a + r)?,
+                None => adv_a,
+            };
             let (actor_loss, actor_metrics) =
                 awr_loss("actor", &adv_a, &log_prob, self.cfg.temperature)?;
             metrics.extend(value_metrics);

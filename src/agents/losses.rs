@@ -31,8 +31,9 @@ pub fn awr_weight(adv: &Tensor, temperature: f64) -> candle_core::Result<Tensor>
 /// expectile's advantage.
 ///
 /// `online`, `next_target`, `target`: V_i(s, g), V̄_i(s′, g) and V̄_i(s, g) per member;
-/// `success`: 1 where the goal is the state itself; `penalty`: subtracted from each reward
-/// (MOPO's λ·u(s, a) on model transitions, 0 on data).
+/// `success`: 1 where the goal is the state itself (the done mask); `reward`: each row's reward,
+/// or `None` for the goal-reaching −1 until the goal and 0 there (MOPO lowers it by λ·u(s, a) on
+/// model rows; TempDATA's goal-conditioned learner gives the decrease of the temporal distance).
 ///
 /// # Shapes
 /// every tensor `(batch)` → a scalar loss.
@@ -41,15 +42,14 @@ pub fn double_v_loss(
     next_target: &[Tensor; 2],
     target: &[Tensor; 2],
     success: &Tensor,
-    penalty: Option<&Tensor>,
+    reward: Option<&Tensor>,
     discount: f64,
     expectile: f64,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
-    let reward = success.affine(1.0, -1.0)?; // −1 until the goal
-    let reward = match penalty {
-        Some(p) => (reward - p)?,
-        None => reward,
+    let reward = match reward {
+        Some(r) => r.clone(),
+        None => success.affine(1.0, -1.0)?, // −1 until the goal
     };
     let next_v = next_target[0].minimum(&next_target[1])?;
     let q = (&reward + (&mask * discount)?.mul(&next_v)?)?;
@@ -139,17 +139,17 @@ mod tests {
         assert!((metrics[1].1 - (-5.5 / 3.0)).abs() < 1e-6, "{metrics:?}");
     }
 
-    /// A penalty lowers each backed-up target by itself: the same batch with penalty
-    /// [0, 0.5, 1] (τ = 0.5, so every weight is 0.5).
+    /// Given rewards replace the −1 / 0 of goal reaching; the mask still ends the backup at the
+    /// goal. Rewards [0, −1.5, −2] (τ = 0.5, so every weight is 0.5).
     #[test]
-    fn double_v_loss_subtracts_the_penalty_from_the_reward() {
+    fn double_v_loss_takes_given_rewards() {
         let online = [t(&[0.0, -1.0, -2.0]), t(&[0.0, -1.0, -2.0])];
         let next = [t(&[-1.0, -1.0, -1.0]), t(&[-1.0, -1.0, -1.0])];
         let success = t(&[1.0, 0.0, 0.0]);
-        let penalty = t(&[0.0, 0.5, 1.0]);
+        let reward = t(&[0.0, -1.5, -2.0]);
         let (loss, _) =
-            double_v_loss(&online, &next, &next, &success, Some(&penalty), 1.0, 0.5).unwrap();
-        // q = [0, −1 − 0.5 − 1, −1 − 1 − 1] = [0, −2.5, −3]; diff [0, −1.5, −1] per member
+            double_v_loss(&online, &next, &next, &success, Some(&reward), 1.0, 0.5).unwrap();
+        // q = [0, −1.5 − 1, −2 − 1] = [0, −2.5, −3]; diff [0, −1.5, −1] per member
         // → 2 · 0.5 · (0 + 2.25 + 1) / 3.
         let want = 3.25 / 3.0;
         let got = loss.to_scalar::<f32>().unwrap();

@@ -15,5 +15,7 @@ pub use dataset::Dataset;
 pub use error::DataError;
 pub use frames::{crop_shifts, Frames, Shift, CROP_PAD};
 pub use matrix::Matrix;
-pub use sampler::{sample_goal_batch, waypoint_indices, GoalBatch, GoalMix, Transitions};
+pub use sampler::{
+    rollout_goal, sample_goal_batch, waypoint_indices, GoalBatch, GoalMix, Transitions,
+};
 pub use summary::{EnvCheck, Summary};

@@ -98,6 +98,18 @@ impl GoalBatch {
     }
 }
 
+/// A goal for a rollout that starts at dataset row `i`, drawn as the actor's goals are: a
+/// uniform later state of its trajectory, or with probability `p_random` a random state (the
+/// model-based agents roll their goal-conditioned actors out toward these).
+pub fn rollout_goal(data: &Dataset, i: usize, p_random: f64, rng: &mut Rng) -> usize {
+    let last = data.trajectory_end(i);
+    if rng.random::<f64>() < p_random {
+        rng.random_range(0..data.len())
+    } else {
+        rng.random_range((i + 1).min(last)..=last)
+    }
+}
+
 /// Draws a future offset k ≥ 1 with P(k) = γ^(k−1)(1 − γ) (HIQL `geom_sample`).
 fn geometric_offset(rng: &mut Rng, discount: f64) -> usize {
     let u: f64 = rng.random();

@@ -31,8 +31,9 @@ use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::config::{AgentKind, GcIqlConfig, MopoConfig, TrainConfig};
+use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
-use crate::data::{sample_goal_batch, Dataset, Matrix};
+use crate::data::{rollout_goal, sample_goal_batch, Dataset, Matrix};
 use crate::nn::{Adam, AdamConfig, ParamStore};
 use crate::rng;
 use buffer::{Addition, ModelRollouts};
@@ -197,13 +198,7 @@ impl Mopo {
             for _ in 0..rows {
                 let i = r.random_range(0..self.data.len());
                 start.push_row(self.data.observations.row(i));
-                let last = self.data.trajectory_end(i);
-                let lo = (i + 1).min(last);
-                let g = if r.random::<f64>() < self.gciql.actor_p_randomgoal {
-                    r.random_range(0..self.data.len())
-                } else {
-                    r.random_range(lo..=last)
-                };
+                let g = rollout_goal(&self.data, i, self.gciql.actor_p_randomgoal, &mut r);
                 goal.push_row(self.data.observations.row(g));
             }
             let g = to_tensor(&goal, dev)?;
@@ -273,7 +268,7 @@ impl Mopo {
         let mix = &self.gciql.goals;
         let p_random = self.gciql.actor_p_randomgoal;
         let mut b = sample_goal_batch(&self.data, mix, p_random, real, &mut r);
-        let mut penalty = vec![0.0f32; real];
+        let mut reward: Vec<f32> = b.success.iter().map(|&s| s - 1.0).collect();
         if real < self.batch_size {
             let m = sample_goal_batch(
                 self.rollouts.dataset(),
@@ -282,13 +277,21 @@ impl Mopo {
                 self.batch_size - real,
                 &mut r,
             );
-
             let u = &self.rollouts.dataset().rewards;
             let lambda = self.cfg.penalty as f32;
-            penalty.extend(m.indices.iter().map(|&i| lambda * u[i]));
+            reward.extend(
+                m.indices
+                    .iter()
+                    .zip(&m.success)
+                    .map(|(&i, &s)| (s - 1.0) - lambda * u[i]),
+            );
             b.append(m);
         }
-        metrics.extend(self.policy.update(&b, Some(&penalty), step)?);
+        let rewards = Rewards {
+            value: &reward,
+            actor: None,
+        };
+        metrics.extend(self.policy.update(&b, Some(rewards), step)?);
         metrics.push(("rollout/buffer_size".into(), self.rollouts.len() as f64));
         metrics.push((
             "rollout/uncertainty_mean".into(),

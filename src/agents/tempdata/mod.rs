@@ -7,6 +7,11 @@
 //! [`TempdataConfig`]). At test time the skill toward a goal is
 //! w* = (phi(g) − phi(s)) / ‖phi(g) − phi(s)‖.
 //!
+//! With `tempdata.policy = "gciql"` (the paper's goal-conditioned variant) the policy phase trains
+//! GC-IQL's value and actor instead, on the same augmented data with the goal-based reward
+//! ‖phi(s) − phi(g)‖ − ‖phi(s′) − phi(g)‖ (phi frozen); rollouts then follow its actor toward
+//! goals drawn as its actor goals are, and acting is its actor's.
+//!
 //! On pixel benchmarks the networks read images ([`networks`]), the decoder draws them, and the
 //! rollout buffer keeps the decoded images as bytes ([`buffer`]). Every batch of every phase
 //! takes one random-crop offset per sample with probability `p_aug`, as the reference's
@@ -24,14 +29,19 @@ use std::sync::Arc;
 use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::config::{TempdataConfig, TrainConfig};
-use super::{to_matrix, to_tensor, Agent, Metrics};
-use crate::data::{crop_shifts, sample_goal_batch, Dataset, Matrix, Shift};
+use super::config::{AgentKind, GcIqlConfig, PolicyLearner, TempdataConfig, TrainConfig};
+use super::flat::Rewards;
+use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
+use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix, Shift};
 use crate::nn::{polyak_update, Adam, AdamConfig, ImageShape, ParamStore};
 use crate::rng;
 use buffer::RolloutBuffer;
 use losses::Batch;
 use networks::Networks;
+
+/// The checkpoint folder of the goal-conditioned policy learner (its own weights, targets and
+/// optimiser, beside TempDATA's).
+const GOAL_POLICY_DIR: &str = "goal_policy";
 
 /// The TempDATA agent.
 pub struct TempData {
@@ -51,6 +61,8 @@ pub struct TempData {
     opts: Optimisers,
     /// Decoded model rollouts.
     buffer: RolloutBuffer,
+    /// The goal-conditioned policy learner and its values (`tempdata.policy = "gciql"`).
+    goal_policy: Option<(FlatAgent, GcIqlConfig)>,
 }
 
 /// One optimiser per phase, or the reference's single optimiser for everything. (One value per
@@ -129,7 +141,22 @@ impl TempData {
                 policy: Adam::new(group(&["skill_value", "critic0", "critic1", "actor"]), adam)?,
             }
         };
+        let goal_policy = match t.policy {
+            PolicyLearner::Skill => None,
+            PolicyLearner::Gciql => Some((
+                FlatAgent::new(
+                    &TrainConfig {
+                        agent: AgentKind::Gciql,
+                        ..cfg.clone()
+                    },
+                    data.clone(),
+                    device,
+                )?,
+                cfg.gciql.clone(),
+            )),
+        };
         Ok(TempData {
+            goal_policy,
             cfg: t.clone(),
             seed: cfg.seed,
             policy_steps: cfg.steps,
@@ -306,18 +333,26 @@ impl TempData {
         Ok(metrics)
     }
 
+    /// Rows of `step`'s policy batch drawn from the rollout buffer (none while it is empty).
+    fn rollout_rows(&self) -> usize {
+        if self.buffer.is_empty() {
+            0
+        } else {
+            (self.cfg.rollout_percent * self.batch_size as f64).round() as usize
+        }
+    }
+
     fn policy_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         if self.rollout_steps().contains(&step) {
             let n = (self.cfg.rollout_fraction * self.data.len() as f64).round() as usize;
             let new = rollout::generate(self, step, n)?;
             self.buffer.extend(&new);
         }
+        if self.goal_policy.is_some() {
+            return self.goal_policy_step(step);
+        }
         let mut r = rng::stream(self.seed, "batch", step);
-        let from_buffer = if self.buffer.is_empty() {
-            0
-        } else {
-            (self.cfg.rollout_percent * self.batch_size as f64).round() as usize
-        };
+        let from_buffer = self.rollout_rows();
         let idx: Vec<usize> = (0..self.batch_size - from_buffer)
             .map(|_| rand::Rng::random_range(&mut r, 0..self.data.len()))
             .collect();
@@ -341,6 +376,86 @@ impl TempData {
         let grads = loss.backward()?;
         self.opts.get("policy").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
+        metrics.push(("rollout/buffer_size".into(), self.buffer.len() as f64));
+        Ok(metrics)
+    }
+}
+
+impl TempData {
+    /// The goal-conditioned policy update: GC-IQL on data rows relabelled as GC-IQL relabels
+    /// them and rollout rows toward random dataset states, each rewarded by its progress toward
+    /// its value goal and toward its actor goal in phi member 0's distance.
+    fn goal_policy_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        let mut r = rng::stream(self.seed, "batch", step);
+        let from_buffer = self.rollout_rows();
+        let (_, g) = self
+            .goal_policy
+            .as_ref()
+            .expect("invariant: called with a goal-conditioned policy");
+        let mut b = sample_goal_batch(
+            &self.data,
+            &g.goals,
+            g.actor_p_randomgoal,
+            self.batch_size - from_buffer,
+            &mut r,
+        );
+        if from_buffer > 0 {
+            let (s, a, s2) = self.buffer.sample(from_buffer, &mut r, None);
+            let o = self.data.obs_dim();
+            let mut m = GoalBatch {
+                indices: vec![0; from_buffer],
+                observations: s,
+                next_observations: s2,
+                actions: a,
+                goal_indices: Vec::with_capacity(from_buffer),
+                goals: Matrix::with_cols(o),
+                success: vec![0.0; from_buffer],
+                actor_goals: Matrix::with_cols(o),
+                actor_goal_indices: Vec::with_capacity(from_buffer),
+                actor_goal_random: vec![true; from_buffer],
+            };
+            for _ in 0..from_buffer {
+                let (gv, ga) = (
+                    rand::Rng::random_range(&mut r, 0..self.data.len()),
+                    rand::Rng::random_range(&mut r, 0..self.data.len()),
+                );
+                m.goal_indices.push(gv);
+                m.goals.push_row(self.data.observations.row(gv));
+                m.actor_goal_indices.push(ga);
+                m.actor_goals.push_row(self.data.observations.row(ga));
+            }
+            b.append(m);
+        }
+        let dev = &self.device;
+        let (s, s2) = (
+            to_tensor(&b.observations, dev)?,
+            to_tensor(&b.next_observations, dev)?,
+        );
+        let progress = |goals: &Matrix| -> candle_core::Result<Vec<f32>> {
+            let g = self.phi(&to_tensor(goals, dev)?)?;
+            let d = |x: &Tensor| -> candle_core::Result<Tensor> {
+                (self.phi(x)? - &g)?
+                    .sqr()?
+                    .sum(candle_core::D::Minus1)?
+                    .sqrt()
+            };
+            (d(&s)? - d(&s2)?)?.detach().to_vec1::<f32>()
+        };
+        let (value_reward, actor_reward) = (progress(&b.goals)?, progress(&b.actor_goals)?);
+        let (policy, _) = self
+            .goal_policy
+            .as_mut()
+            .expect("invariant: called with a goal-conditioned policy");
+        let mut metrics = policy.update(
+            &b,
+            Some(Rewards {
+                value: &value_reward,
+                actor: Some(&actor_reward),
+            }),
+            step,
+        )?;
+        let mean = value_reward.iter().map(|&x| x as f64).sum::<f64>() / value_reward.len() as f64;
+        metrics.push(("policy/reward_mean".into(), mean));
         metrics.push(("rollout/buffer_size".into(), self.buffer.len() as f64));
         Ok(metrics)
     }
@@ -386,6 +501,9 @@ impl Agent for TempData {
     }
 
     fn act(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Matrix> {
+        if let Some((policy, _)) = &self.goal_policy {
+            return policy.act(obs, goals);
+        }
         let s = to_tensor(obs, &self.device)?;
         let g = to_tensor(goals, &self.device)?;
         to_matrix(&self.nets.act_toward(&s, &g)?)
@@ -411,6 +529,13 @@ impl Agent for TempData {
                 policy.save(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
+        if let Some((policy, _)) = &self.goal_policy {
+            let sub = dir.join(GOAL_POLICY_DIR);
+            std::fs::create_dir_all(&sub).map_err(|e| {
+                candle_core::Error::Msg(format!("cannot create {}: {e}", sub.display()))
+            })?;
+            policy.save(&sub)?;
+        }
         self.buffer
             .save(&dir.join("rollouts.safetensors"), &self.device)
     }
@@ -429,11 +554,14 @@ impl Agent for TempData {
                 policy.load(&dir.join("optimizer_policy.safetensors"))?;
             }
         }
+        if let Some((policy, _)) = &mut self.goal_policy {
+            policy.load(&dir.join(GOAL_POLICY_DIR))?;
+        }
         self.buffer
             .load(&dir.join("rollouts.safetensors"), &self.device)
     }
 
     fn num_params(&self) -> usize {
-        self.store.size()
+        self.store.size() + self.goal_policy.as_ref().map_or(0, |(p, _)| p.num_params())
     }
 }

@@ -15,12 +15,21 @@ use super::buffer::RolloutBuffer;
 use super::networks::RolloutModel;
 use super::{random_unit_rows, TempData};
 use crate::agents::{to_matrix, to_tensor};
+use crate::data::{rollout_goal, Matrix};
 use crate::rng;
 
 /// Start states processed per forward pass (bounds memory for large additions).
 const CHUNK: usize = 4096;
 /// The same for images, whose activations are a few hundred times larger.
 const IMAGE_CHUNK: usize = 256;
+
+/// What a rollout's actor is conditioned on.
+enum Condition<'a> {
+    /// TempDATA's skill policy, with one random unit skill per rollout.
+    Skill(Tensor),
+    /// The goal-conditioned learner, with one goal per rollout.
+    Goal(&'a crate::agents::FlatAgent, Tensor),
+}
 
 /// About `n` new transitions (n / rollout_length start states × rollout_length steps).
 pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<RolloutBuffer> {
@@ -47,7 +56,18 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
             .collect();
         let start = agent.observations(&picks, false, None);
         let mut image_rows = out.add_images(&start);
-        let z = random_unit_rows(&mut r, rows, cfg.skill_dim, dev)?;
+        // What the actor conditions on: a random skill, or a goal for the goal-conditioned learner.
+        let condition = match &agent.goal_policy {
+            None => Condition::Skill(random_unit_rows(&mut r, rows, cfg.skill_dim, dev)?),
+            Some((policy, g)) => {
+                let mut goals = Matrix::with_cols(agent.data.obs_dim());
+                for &i in &picks {
+                    let k = rollout_goal(&agent.data, i, g.actor_p_randomgoal, &mut r);
+                    goals.push_row(agent.data.observations.row(k));
+                }
+                Condition::Goal(policy, to_tensor(&goals, dev)?)
+            }
+        };
         let mut s = to_tensor(&start, dev)?;
         let mut latent = match model {
             RolloutModel::Latent(m) => Some(m.encode(nets, &s)?),
@@ -55,14 +75,19 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
         };
         let std = nets.actor.log_std()?.exp()?;
         for _ in 0..cfg.rollout_length {
-            let mean = nets.actor.mean(&nets.actor_input(&s, &z)?)?;
-            let (b, a_dim) = mean.dims2()?;
-            let noise: Vec<f32> = (0..b * a_dim)
+            let a_dim = agent.data.act_dim();
+            let noise: Vec<f32> = (0..rows * a_dim)
                 .map(|_| StandardNormal.sample(&mut r))
                 .collect();
-            let noise = (Tensor::from_vec(noise, (b, a_dim), dev)?.broadcast_mul(&std)?
-                * cfg.rollout_temperature)?;
-            let a = (mean + noise)?.clamp(-1.0, 1.0)?;
+            let eps = Tensor::from_vec(noise, (rows, a_dim), dev)?;
+            let t = cfg.rollout_temperature;
+            let a = match &condition {
+                Condition::Skill(z) => {
+                    let mean = nets.actor.mean(&nets.actor_input(&s, z)?)?;
+                    (mean + (eps.broadcast_mul(&std)? * t)?)?.clamp(-1.0, 1.0)?
+                }
+                Condition::Goal(policy, g) => policy.sample_actions(&s, g, &(eps * t)?)?,
+            };
             // Detached: nothing is learned through a rollout, and a chain of graphs grows with its
             // length.
             let decoded = match model {
