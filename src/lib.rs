@@ -6,13 +6,15 @@
 //! [`eval`] → [`train`] → [`expert`] (learning) → [`render`] (videos, figures, pixel datasets) →
 //! [`sweep`] → [`report`] (seeds, budgets, statistics) → `cli` (the `tempdata` commands, in the
 //! binary). Beneath them all: [`rng`] (named random streams), [`fsx`] (atomic writes), [`run`]
-//! (the run folder) and [`choice`] (the enums users pick by name).
+//! (the run folder) and [`choice`] (the enums users pick by name); beside them [`assets`] (the
+//! original D4RL model files, fetched or found).
 //!
 //! `unsafe` code is refused everywhere but in [`sim`] (the MuJoCo and OpenGL calls) and the SIMD
 //! dispatch of `nn::simd` (which allows it for the feature-enabled builds it generates).
 #![deny(unsafe_code)]
 
 pub mod agents;
+pub mod assets;
 pub mod choice;
 pub mod collect;
 pub mod data;

@@ -1,6 +1,7 @@
 //! Command-line interface: one file per command. Arguments are parsed by clap here, checked and
 //! resolved in each command, and every failure reaches `main` as an error with context.
 
+mod assets;
 mod bench;
 mod bench_encoder;
 mod bench_render;
@@ -82,6 +83,9 @@ enum Command {
     /// Table of the run folders under a folder: agent, env, seed, step reached, finished, last
     /// success rate.
     Runs(runs::RunsArgs),
+    /// The original D4RL model files: fetch them into the cache, or say where they are found.
+    #[command(subcommand)]
+    Assets(assets::AssetsCommand),
     /// Check this machine: MuJoCo, off-screen rendering, HDF5, CPU kernels, threads, disk, font.
     Doctor(doctor::DoctorArgs),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
@@ -137,6 +141,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Report(a) => report::run(a),
         Command::Runs(a) => runs::run(a),
         Command::Doctor(a) => doctor::run(a),
+        Command::Assets(c) => assets::run(c),
         Command::Completions(a) => {
             let mut script = Vec::new();
             clap_complete::generate(

@@ -1,0 +1,158 @@
+//! `tempdata assets fetch`: the pinned wheel found in a PEP 691 index, checked, and unpacked to
+//! its Kitchen and AntMaze assets only, tested against a local index serving a wheel made here;
+//! and, where the real assets are on this machine, the original models compiled by MuJoCo.
+
+use std::io::Write;
+use std::path::Path;
+
+use sha2::{Digest, Sha256};
+use tempdata::assets::{fetch_wheel, AssetsError, D4rlAssets, WheelPin, ANT_XML, KITCHEN_XML};
+
+/// A wheel-shaped zip: the two model files, a Python source and another suite's asset.
+fn wheel() -> Vec<u8> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut z = zip::ZipWriter::new(&mut buf);
+    let opts = zip::write::SimpleFileOptions::default();
+    for (name, text) in [
+        (format!("d4rl/{KITCHEN_XML}"), "<mujoco model=\"kitchen\"/>"),
+        (format!("d4rl/{ANT_XML}"), "<mujoco model=\"ant\"/>"),
+        ("d4rl/kitchen/kitchen_envs.py".to_string(), "print()"),
+        (
+            "d4rl/hand_manipulation_suite/assets/door.xml".to_string(),
+            "<mujoco/>",
+        ),
+    ] {
+        z.start_file(name, opts).unwrap();
+        z.write_all(text.as_bytes()).unwrap();
+    }
+    z.finish().unwrap();
+    buf.into_inner()
+}
+
+fn pin(bytes: &[u8], sha256: Option<&str>) -> WheelPin {
+    let digest = format!("{:x}", Sha256::digest(bytes));
+    WheelPin {
+        project: "d4rl",
+        filename: "d4rl-1.1-py3-none-any.whl",
+        size: bytes.len() as u64,
+        sha256: Box::leak(sha256.unwrap_or(&digest).to_string().into_boxed_str()),
+    }
+}
+
+/// Serves `/simple/d4rl/` (listing the wheel with `listed_sha`) and the wheel's `served` bytes
+/// until the test ends; returns the index URL.
+fn serve(listed_sha: String, served: Vec<u8>) -> String {
+    let server = tiny_http::Server::http("127.0.0.1:0").unwrap();
+    let port = server.server_addr().to_ip().unwrap().port();
+    std::thread::spawn(move || {
+        for req in server.incoming_requests() {
+            let body = if req.url() == "/simple/d4rl/" {
+                serde_json::json!({
+                    "meta": {"api-version": "1.1"},
+                    "name": "d4rl",
+                    "files": [
+                        {"filename": "d4rl-1.1.tar.gz", "url": "../../files/sdist", "hashes": {"sha256": "00"}},
+                        {"filename": "d4rl-1.1-py3-none-any.whl", "url": "../../files/d4rl.whl", "hashes": {"sha256": listed_sha}},
+                    ]
+                })
+                .to_string()
+                .into_bytes()
+            } else if req.url().ends_with("/files/d4rl.whl") {
+                served.clone()
+            } else {
+                let _ = req.respond(tiny_http::Response::empty(404));
+                continue;
+            };
+            let _ = req.respond(tiny_http::Response::from_data(body));
+        }
+    });
+    format!("http://127.0.0.1:{port}/simple/")
+}
+
+#[test]
+fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
+    let bytes = wheel();
+    let good = pin(&bytes, None);
+    let dir = tempfile::tempdir().unwrap();
+    let dest = dir.path().join("d4rl-1.1");
+
+    // The index lists a wheel whose digest is not the pin's.
+    let index = serve("ff".repeat(32), bytes.clone());
+    let e = fetch_wheel(&index, &good, &dest, &mut |_, _| {}).unwrap_err();
+    assert!(matches!(e, AssetsError::Digest { .. }), "{e}");
+    assert!(e.to_string().contains(good.sha256), "{e}");
+    assert!(!dest.exists());
+
+    // The index agrees with the pin but the bytes served are not the wheel.
+    let mut corrupt = bytes.clone();
+    corrupt[10] ^= 0xff;
+    let index = serve(good.sha256.to_string(), corrupt);
+    let e = fetch_wheel(&index, &good, &dest, &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("files/d4rl.whl"), "{e}");
+    assert!(!dest.exists());
+    // Nothing is left behind: the download lived in a temporary folder that went with it.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+
+    // The real thing: only the kitchen's non-Python files and the locomotion assets.
+    let index = serve(good.sha256.to_string(), bytes.clone());
+    let mut seen = 0;
+    let f = fetch_wheel(&index, &good, &dest, &mut |done, _| seen = done).unwrap();
+    assert!(f.downloaded && f.url.ends_with("/files/d4rl.whl"), "{f:?}");
+    assert_eq!((f.files, seen), (2, bytes.len() as u64));
+    assert!(dest.join("d4rl").join(KITCHEN_XML).is_file());
+    assert!(!dest.join("d4rl/kitchen/kitchen_envs.py").exists());
+    assert!(!dest.join("d4rl/hand_manipulation_suite").exists());
+    // A second fetch finds them and downloads nothing.
+    assert!(
+        !fetch_wheel(&index, &good, &dest, &mut |_, _| {})
+            .unwrap()
+            .downloaded
+    );
+
+    let found = D4rlAssets::locate(Some(&dest)).unwrap().unwrap();
+    assert_eq!(found.package, dest.join("d4rl"));
+    assert_eq!(found.kitchen_xml(), dest.join("d4rl").join(KITCHEN_XML));
+}
+
+#[test]
+fn an_offline_machine_and_a_wrong_folder_get_errors_that_say_what_to_do() {
+    // A port nobody listens on.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let dir = tempfile::tempdir().unwrap();
+    let index = format!("http://127.0.0.1:{port}/simple/");
+    let e = fetch_wheel(
+        &index,
+        &pin(b"x", None),
+        &dir.path().join("d"),
+        &mut |_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains(&index) && e.contains("--d4rl-assets"), "{e}");
+    let e = D4rlAssets::locate(Some(dir.path()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&dir.path().display().to_string()) && e.contains(KITCHEN_XML),
+        "{e}"
+    );
+}
+
+/// The original models as MuJoCo 2.2.2 compiles them (issue 21's facts), where this machine has
+/// them (`tempdata assets fetch d4rl`, or TEMPDATA_D4RL_ASSETS); skipped with a message otherwise.
+#[test]
+fn the_original_d4rl_models_compile_where_the_assets_are_present() {
+    let Some(assets) = D4rlAssets::locate(None).unwrap() else {
+        eprintln!("skipped: no D4RL assets on this machine (run `tempdata assets fetch d4rl`)");
+        return;
+    };
+    let kitchen = tempdata::sim::Model::from_xml_file(&assets.kitchen_xml()).unwrap();
+    assert_eq!((kitchen.nq(), kitchen.nv(), kitchen.nu()), (30, 29, 9));
+    let ant = tempdata::sim::Model::from_xml_file(&assets.ant_xml()).unwrap();
+    assert_eq!((ant.nq(), ant.nv(), ant.nu()), (15, 14, 8));
+    assert!(Path::new(&assets.package).is_dir());
+}
