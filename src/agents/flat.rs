@@ -414,3 +414,85 @@ impl Agent for FlatAgent {
         self.store.size()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// GC-IQL with 8-unit networks on three 4-step trajectories of a 2-D state.
+    fn tiny() -> FlatAgent {
+        let n = 12;
+        let col = |f: &dyn Fn(usize) -> f32, cols: usize| {
+            Matrix::new(n, cols, (0..n * cols).map(f).collect())
+        };
+        let data = Dataset::assemble(
+            col(&|k| (k as f32 * 0.37).sin(), 2),
+            col(&|k| (k as f32 * 0.37 + 0.2).sin(), 2),
+            col(&|k| (k as f32 * 0.91).cos(), 1),
+            vec![0.0; n],
+            vec![false; n],
+            (0..n).map(|i| i % 4 == 3).collect(),
+            None,
+        );
+        let cfg = TrainConfig {
+            agent: AgentKind::Gciql,
+            value_hidden: vec![8],
+            actor_hidden: vec![8],
+            batch_size: 6,
+            ..Default::default()
+        };
+        FlatAgent::new(&cfg, Arc::new(data), &Device::Cpu).unwrap()
+    }
+
+    fn adv_mean(m: &Metrics) -> f64 {
+        m.iter().find(|(k, _)| k == "actor/adv_mean").unwrap().1
+    }
+
+    /// The actor's advantage is V(s′, g_a) − V(s, g_a) (ensemble mean) with the goal-reaching
+    /// reward, and r_a + γ·V(s′, g_a) − V(s, g_a) when the batch gives actor rewards.
+    #[test]
+    fn actor_rewards_enter_the_advantage_with_the_discounted_next_value() {
+        let mut r = rng::stream(0, "test", 0);
+        let probe = tiny();
+        let b = sample_goal_batch(&probe.data, &probe.cfg.goals, 0.3, 6, &mut r);
+        let [s, s2, _, ga] = probe.batch_inputs(&b, 0).unwrap();
+        let v = |x: &Tensor| -> Vec<f32> {
+            let v = probe.value(x, &ga, false).unwrap();
+            ((&v[0] + &v[1]).unwrap() * 0.5)
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+        };
+        let (next, now) = (v(&s2), v(&s));
+        let gamma = probe.cfg.discount as f32;
+        let actor_reward = [0.5f32, -1.0, 0.25, 2.0, 0.0, -0.5];
+        let want = |with: bool| -> f64 {
+            (0..6)
+                .map(|i| {
+                    let r = if with { actor_reward[i] } else { 0.0 };
+                    let g = if with { gamma } else { 1.0 };
+                    (r + g * next[i] - now[i]) as f64
+                })
+                .sum::<f64>()
+                / 6.0
+        };
+        let value_reward = vec![-1.0f32; 6];
+        let with = tiny()
+            .update(
+                &b,
+                Some(Rewards {
+                    value: &value_reward,
+                    actor: Some(&actor_reward),
+                }),
+                0,
+            )
+            .unwrap();
+        let without = tiny().update(&b, None, 0).unwrap();
+        assert!((adv_mean(&with) - want(true)).abs() < 1e-5, "{with:?}");
+        assert!(
+            (adv_mean(&without) - want(false)).abs() < 1e-5,
+            "{without:?}"
+        );
+        assert!((want(true) - want(false)).abs() > 0.1);
+    }
+}
