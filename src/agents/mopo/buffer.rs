@@ -18,6 +18,8 @@ pub struct ModelRollouts {
     data: Dataset,
     /// Transitions per addition, oldest first.
     additions: Vec<usize>,
+    /// Mean uncertainty of the kept transitions (a metric of every update: kept, not summed).
+    mean_uncertainty: f64,
 }
 
 /// One addition: rollouts of `length` steps each, laid out rollout by rollout.
@@ -55,6 +57,7 @@ impl ModelRollouts {
             capacity,
             data: empty(obs_dim, act_dim),
             additions: Vec::new(),
+            mean_uncertainty: 0.0,
         }
     }
 
@@ -73,8 +76,15 @@ impl ModelRollouts {
 
     /// Mean uncertainty of the kept transitions.
     pub fn mean_uncertainty(&self) -> f64 {
-        let r = &self.data.rewards;
-        r.iter().map(|&u| u as f64).sum::<f64>() / r.len().max(1) as f64
+        self.mean_uncertainty
+    }
+
+    /// Replaces the contents and refreshes the cached mean.
+    fn set(&mut self, data: Dataset, additions: Vec<usize>) {
+        let r = &data.rewards;
+        self.mean_uncertainty = r.iter().map(|&u| u as f64).sum::<f64>() / r.len().max(1) as f64;
+        self.data = data;
+        self.additions = additions;
     }
 
     /// Appends `add`, then drops the oldest additions while over capacity (never the newest).
@@ -93,12 +103,13 @@ impl ModelRollouts {
         rewards.extend(&add.uncertainty);
         let mut dones = d.dones.clone();
         dones.extend((0..n).map(|i| (i + 1) % add.length == 0));
-        self.additions.push(n);
+        let mut additions = std::mem::take(&mut self.additions);
+        additions.push(n);
         let mut drop = 0;
-        while self.additions.len() > 1 && obs.rows - drop > self.capacity {
-            drop += self.additions.remove(0);
+        while additions.len() > 1 && obs.rows - drop > self.capacity {
+            drop += additions.remove(0);
         }
-        self.data = Dataset::assemble(
+        let data = Dataset::assemble(
             tail(&obs, drop),
             tail(&next, drop),
             tail(&act, drop),
@@ -107,6 +118,7 @@ impl ModelRollouts {
             dones[drop..].to_vec(),
             None,
         );
+        self.set(data, additions);
     }
 
     pub fn save(&self, path: &Path, device: &Device) -> candle_core::Result<()> {
@@ -173,7 +185,7 @@ impl ModelRollouts {
                 path.display()
             )));
         }
-        self.data = Dataset::assemble(
+        let data = Dataset::assemble(
             obs,
             next,
             act,
@@ -182,7 +194,7 @@ impl ModelRollouts {
             dones.iter().map(|&d| d != 0.0).collect(),
             None,
         );
-        self.additions = additions;
+        self.set(data, additions);
         Ok(())
     }
 }

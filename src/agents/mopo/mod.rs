@@ -33,7 +33,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::config::{AgentKind, GcIqlConfig, MopoConfig, TrainConfig};
 use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
-use crate::data::{rollout_goal, sample_goal_batch, Dataset, Matrix};
+use crate::data::{rollout_goal, sample_goal_batch, Dataset, Matrix, Transitions};
 use crate::nn::{Adam, AdamConfig, ParamStore};
 use crate::rng;
 use buffer::{Addition, ModelRollouts};
@@ -130,16 +130,12 @@ impl Mopo {
 
     /// Dataset transitions `idx` as tensors (s, a, s′).
     fn transitions(&self, idx: &[usize]) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-        let d = &self.data;
-        let rows = |m: &Matrix| {
-            let mut out = Matrix::with_cols(m.cols);
-            idx.iter().for_each(|&i| out.push_row(m.row(i)));
-            to_tensor(&out, &self.device)
-        };
+        let t = Transitions::from_dataset(&self.data, idx);
+        let dev = &self.device;
         Ok((
-            rows(&d.observations)?,
-            rows(&d.actions)?,
-            rows(&d.next_observations)?,
+            to_tensor(&t.observations, dev)?,
+            to_tensor(&t.actions, dev)?,
+            to_tensor(&t.next_observations, dev)?,
         ))
     }
 

@@ -431,15 +431,14 @@ impl TempData {
             to_tensor(&b.observations, dev)?,
             to_tensor(&b.next_observations, dev)?,
         );
+        // phi of the states once, of each goal set once; no graph (phi is frozen here).
+        let (zs, zs2) = (self.phi(&s)?.detach(), self.phi(&s2)?.detach());
         let progress = |goals: &Matrix| -> candle_core::Result<Vec<f32>> {
-            let g = self.phi(&to_tensor(goals, dev)?)?;
-            let d = |x: &Tensor| -> candle_core::Result<Tensor> {
-                (self.phi(x)? - &g)?
-                    .sqr()?
-                    .sum(candle_core::D::Minus1)?
-                    .sqrt()
+            let g = self.phi(&to_tensor(goals, dev)?)?.detach();
+            let d = |z: &Tensor| -> candle_core::Result<Tensor> {
+                (z - &g)?.sqr()?.sum(candle_core::D::Minus1)?.sqrt()
             };
-            (d(&s)? - d(&s2)?)?.detach().to_vec1::<f32>()
+            (d(&zs)? - d(&zs2)?)?.to_vec1::<f32>()
         };
         let (value_reward, actor_reward) = (progress(&b.goals)?, progress(&b.actor_goals)?);
         let (policy, _) = self
