@@ -13,6 +13,7 @@ use rand_distr::StandardNormal;
 use super::layouts;
 use super::maze::{Cell, Grid, Maze, MazeFrame};
 use super::maze_task::{MazeRobot, MazeTask};
+use super::original::{self, ModelInfo, ModelSource};
 use super::{Env, EnvError, EnvSpec};
 use crate::rng::{self, Rng};
 use crate::sim::{Data, Model, SimError};
@@ -192,6 +193,14 @@ pub fn arena_mjcf() -> String {
 /// The MJCF of an AntMaze environment: our ant plus one 4×4×2 m box per wall cell, placed as D4RL
 /// `MazeEnv.__init__` places them.
 pub fn mjcf(variant: AntMazeVariant) -> String {
+    ANT_XML.replace(WALL_MARKER, &walls(variant, r#" material="wall""#)).replace(
+        r#"model="antmaze""#,
+        &format!(r#"model="{}""#, variant.name()),
+    )
+}
+
+/// The maze's wall geoms, one 4×4×2 m box per wall cell (`material`: extra attributes).
+fn walls(variant: AntMazeVariant, material: &str) -> String {
     let maze = variant.maze();
     let mut walls = String::new();
     let half = 0.5 * MAZE_SCALE;
@@ -200,13 +209,30 @@ pub fn mjcf(variant: AntMazeVariant) -> String {
         let [x, y] = maze.cell_center((i, j));
         let _ = writeln!(
             walls,
-            r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1" material="wall" rgba="0.7 0.5 0.3 1"/>"#
+            r#"    <geom name="block_{i}_{j}" type="box" pos="{x} {y} {z}" size="{half} {half} {z}" contype="1" conaffinity="1"{material} rgba="0.7 0.5 0.3 1"/>"#
         );
     }
-    ANT_XML.replace(WALL_MARKER, &walls).replace(
-        r#"model="antmaze""#,
-        &format!(r#"model="{}""#, variant.name()),
-    )
+    walls
+}
+
+/// The variant's model on `source`, with the file it came from.
+pub fn compile_on(
+    variant: AntMazeVariant,
+    source: ModelSource,
+) -> Result<(Arc<Model>, ModelInfo), EnvError> {
+    match source {
+        ModelSource::Builtin => {
+            let xml = mjcf(variant);
+            let info = ModelInfo::builtin("ant.xml", &xml);
+            Ok((Arc::new(Model::from_xml_str(variant.name(), &xml)?), info))
+        }
+        ModelSource::D4rl => {
+            let assets = original::assets()?;
+            let (xml, info) = original::ant_mjcf(&assets, variant.name(), &walls(variant, ""))?;
+            let model = Model::from_xml_str(&info.file, &xml)?;
+            Ok((Arc::new(model), info))
+        }
+    }
 }
 
 /// The D4RL ant: `AntEnv.reset_model`'s start, 30× motor scaling and five physics steps per

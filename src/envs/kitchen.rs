@@ -10,6 +10,7 @@ use std::sync::Arc;
 
 use rand::Rng as _;
 
+use super::original::{self, ModelInfo, ModelSource};
 use super::{EnvError, EnvSpec};
 use crate::rng;
 use crate::sim::{Camera, Data, Model, ObjectKind, SimError, SimState};
@@ -60,6 +61,9 @@ pub const INIT_QPOS: [f64; NQ] = [
     -6.62095997e-03,
     -2.68278933e-04,
 ];
+
+/// The kettle's free joint in our model.
+const KETTLE_JOINT: &str = "kettle_root";
 
 /// The joints in D4RL's qpos order (the kettle's free joint fills 23-29).
 pub const QPOS_JOINTS: [(&str, usize); 24] = [
@@ -185,21 +189,66 @@ impl Element {
     }
 }
 
-/// Compiles the kitchen model and checks the qpos layout D4RL files assume.
+/// Compiles our kitchen model and checks the qpos layout D4RL files assume.
 pub fn compile() -> Result<Arc<Model>, SimError> {
     let model = Model::from_xml_str("kitchen.xml", KITCHEN_XML)?;
-    if model.nq() != NQ || model.nv() != NV || model.nu() != ROBOT_DOF {
-        return Err(SimError::Load {
-            source_name: "kitchen.xml".into(),
-            message: format!(
-                "nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}",
-                model.nq(),
-                model.nv(),
-                model.nu()
-            ),
-        });
-    }
+    check_layout(&model)?;
     Ok(Arc::new(model))
+}
+
+/// The kitchen on `source`: ours, or the original scene (compiled once per process), each
+/// checked for D4RL's qpos layout and physics step.
+pub fn compile_on(source: ModelSource) -> Result<(Arc<Model>, ModelInfo), EnvError> {
+    match source {
+        ModelSource::Builtin => Ok((compile()?, ModelInfo::builtin("kitchen.xml", KITCHEN_XML))),
+        ModelSource::D4rl => {
+            let assets = original::assets()?;
+            let key = format!("kitchen:{}", assets.package.display());
+            original::cached(&key, || {
+                let (model, info) = original::compile_kitchen(&assets, KITCHEN_XML)?;
+                check_layout(&model)?;
+                Ok((model, info))
+            })
+        }
+    }
+}
+
+/// nq 30, nv 29, 9 actuators, a 2 ms step, and every joint at the qpos index D4RL's files use.
+fn check_layout(model: &Model) -> Result<(), SimError> {
+    let wrong = |message: String| SimError::Load {
+        source_name: model.source_name().to_string(),
+        message,
+    };
+    if model.nq() != NQ || model.nv() != NV || model.nu() != ROBOT_DOF {
+        return Err(wrong(format!(
+            "nq {} nv {} nu {}, expected {NQ} {NV} {ROBOT_DOF}",
+            model.nq(),
+            model.nv(),
+            model.nu()
+        )));
+    }
+    if (model.timestep() * FRAME_SKIP as f64 - CONTROL_DT).abs() > 1e-12 {
+        return Err(wrong(format!(
+            "timestep {} s, expected {} s ({FRAME_SKIP} substeps of an {CONTROL_DT} s env step)",
+            model.timestep(),
+            CONTROL_DT / FRAME_SKIP as f64
+        )));
+    }
+    for (name, index) in QPOS_JOINTS {
+        // The original's kettle joint is an unnamed <freejoint/>: with the 23 named joints at
+        // qpos 0-22 it can only own the last seven entries.
+        if name == KETTLE_JOINT && model.joint(name).is_err() {
+            continue;
+        }
+        let joint = model.joint(name)?;
+        if joint.qpos_adr != index {
+            return Err(wrong(format!(
+                "joint {name} is at qpos[{}], D4RL's files have it at qpos[{index}]",
+                joint.qpos_adr
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// World position of a named site.

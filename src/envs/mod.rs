@@ -11,6 +11,7 @@ mod kitchen_env;
 pub mod layouts;
 pub mod maze;
 mod maze_task;
+pub mod original;
 pub mod pixels;
 mod pointmaze;
 
@@ -21,6 +22,7 @@ pub use kitchen::KitchenVariant;
 pub use kitchen_env::KitchenEnv;
 pub use maze::{Cell, Grid, Maze, MazeFrame};
 pub use maze_task::{MazeRobot, MazeTask};
+pub use original::{ModelInfo, ModelSource};
 pub use pixels::{PixelEnv, PixelView};
 pub use pointmaze::{PointMaze, PointMazeVariant, PointRobot};
 
@@ -115,6 +117,17 @@ pub enum EnvError {
     BadGoal { env: String, goal: [f64; 2] },
     #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
     NotAMaze { env: String },
+    #[error("{name:?}: unknown model @{suffix}; the suffix @d4rl selects the original D4RL model, no suffix tempdata's own")]
+    UnknownModel { name: String, suffix: String },
+    #[error("{env} has no original D4RL model in tempdata (only the Kitchen and AntMaze ones); drop the @d4rl suffix")]
+    NoOriginalModel { env: String },
+    #[error("the original D4RL model files were not found: {why}")]
+    NoAssets { why: String },
+    #[error("{}: {why}", path.display())]
+    OriginalModel {
+        path: std::path::PathBuf,
+        why: String,
+    },
     #[error("rendering the observation failed: {why}")]
     Render { why: String },
     #[error("controller failed: {why}")]
@@ -127,9 +140,13 @@ impl EnvError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;
         match self {
-            EnvError::Unknown { .. } | EnvError::BadGoal { .. } | EnvError::NotAMaze { .. } => {
-                K::Usage
-            }
+            EnvError::Unknown { .. }
+            | EnvError::BadGoal { .. }
+            | EnvError::NotAMaze { .. }
+            | EnvError::UnknownModel { .. }
+            | EnvError::NoOriginalModel { .. }
+            | EnvError::NoAssets { .. } => K::Usage,
+            EnvError::OriginalModel { .. } => K::BadInput,
             EnvError::Sim(e) => e.kind(),
             EnvError::Controller { .. } => K::BadInput,
             _ => K::Internal,
@@ -345,28 +362,65 @@ fn is_version(part: &str) -> bool {
 #[derive(Clone)]
 pub struct EnvFactory {
     id: EnvId,
+    source: ModelSource,
     model: Arc<Model>,
+    model_info: ModelInfo,
     spec: EnvSpec,
 }
 
 impl EnvFactory {
-    /// Compiles the model of the named environment.
+    /// Compiles the model of the named environment: `kitchen-mixed` on tempdata's model,
+    /// `kitchen-mixed@d4rl` on the original (see [`original`]).
     pub fn new(name: &str) -> Result<EnvFactory, EnvError> {
-        Self::from_id(EnvId::parse(name)?)
+        let (task, source) = ModelSource::split(name.trim())?;
+        Self::on(EnvId::parse(task)?, source)
     }
 
+    /// The environment on tempdata's own model.
     pub fn from_id(id: EnvId) -> Result<EnvFactory, EnvError> {
-        let (model, spec) = match id {
-            EnvId::Point(v) => (Arc::new(PointMaze::compile(v)?), v.spec()),
-            EnvId::Ant(v) => (Arc::new(AntMaze::compile(v)?), v.spec()),
-            EnvId::Kitchen(v) => (kitchen::compile()?, v.spec()),
-            EnvId::VisualKitchen(v) => (kitchen::compile()?, v.visual_spec()),
+        Self::on(id, ModelSource::Builtin)
+    }
+
+    /// The environment on the model `source` names.
+    pub fn on(id: EnvId, source: ModelSource) -> Result<EnvFactory, EnvError> {
+        let mut spec = match id {
+            EnvId::Point(v) => v.spec(),
+            EnvId::Ant(v) => v.spec(),
+            EnvId::Kitchen(v) => v.spec(),
+            EnvId::VisualKitchen(v) => v.visual_spec(),
         };
-        Ok(EnvFactory { id, model, spec })
+        let (model, model_info) = match (id, source) {
+            (EnvId::Point(v), ModelSource::Builtin) => {
+                let xml = pointmaze::mjcf(v);
+                let info = ModelInfo::builtin(&format!("{}.xml", v.name()), &xml);
+                (Arc::new(PointMaze::compile(v)?), info)
+            }
+            (EnvId::Ant(v), _) => antmaze::compile_on(v, source)?,
+            (EnvId::Kitchen(_) | EnvId::VisualKitchen(_), _) => kitchen::compile_on(source)?,
+            (EnvId::Point(_), ModelSource::D4rl) => {
+                return Err(EnvError::NoOriginalModel { env: spec.name })
+            }
+        };
+        spec.name.push_str(source.suffix());
+        Ok(EnvFactory {
+            id,
+            source,
+            model,
+            model_info,
+            spec,
+        })
     }
 
     pub fn id(&self) -> EnvId {
         self.id
+    }
+    /// Which model the environment runs on.
+    pub fn source(&self) -> ModelSource {
+        self.source
+    }
+    /// The model file and its digest, for manifests.
+    pub fn model_info(&self) -> &ModelInfo {
+        &self.model_info
     }
     pub fn spec(&self) -> &EnvSpec {
         &self.spec

@@ -1,0 +1,472 @@
+//! The original D4RL models, compiled from the user's `d4rl` package (never shipped): the Kitchen
+//! scene (`kitchen/adept_envs/franka/assets/franka_kitchen_jntpos_act_ab.xml` with its meshes and
+//! textures) and the AntMaze ant (`locomotion/assets/ant.xml`, with the maze walls added as
+//! D4RL's `maze_env.py` adds them).
+//!
+//! An environment runs on them when its name carries the suffix `@d4rl` (`kitchen-mixed@d4rl`,
+//! `visual-kitchen-partial@d4rl`, `antmaze-umaze@d4rl`); the suffix travels with the name into
+//! configs, run folders and manifests, so every output says which model ran.
+//!
+//! Only what tempdata's code reads is added to the original files, and none of it moves the
+//! dynamics: named sites (the handles and the grip the scripted demonstrations aim at), a tracking
+//! camera, the goal marker (a mocap body without geoms) and a larger off-screen buffer. Sites,
+//! cameras and geom-less mocap bodies have no mass, joints or contacts.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use sha2::{Digest, Sha256};
+
+use super::EnvError;
+use crate::assets::{D4rlAssets, ANT_XML, KITCHEN_XML};
+use crate::sim::Model;
+
+/// Which MJCF an environment runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ModelSource {
+    /// tempdata's own model, written from the published numbers (`assets/`).
+    #[default]
+    Builtin,
+    /// The original file from the user's `d4rl` package.
+    D4rl,
+}
+
+/// The name suffix that selects the original model.
+pub const D4RL_SUFFIX: &str = "@d4rl";
+
+impl ModelSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelSource::Builtin => "builtin",
+            ModelSource::D4rl => "d4rl",
+        }
+    }
+
+    /// What the environment name carries for this source.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            ModelSource::Builtin => "",
+            ModelSource::D4rl => D4RL_SUFFIX,
+        }
+    }
+
+    /// Splits `kitchen-mixed@d4rl` into `kitchen-mixed` and the source; a name without `@` is
+    /// on the builtin model, any other suffix is an error naming it.
+    pub fn split(name: &str) -> Result<(&str, ModelSource), EnvError> {
+        match name.split_once('@') {
+            None => Ok((name, ModelSource::Builtin)),
+            Some((base, "d4rl")) => Ok((base, ModelSource::D4rl)),
+            Some((_, other)) => Err(EnvError::UnknownModel {
+                name: name.to_string(),
+                suffix: other.to_string(),
+            }),
+        }
+    }
+}
+
+/// Which model file ran, for manifests and `dataset info`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ModelInfo {
+    /// `builtin` or `d4rl`.
+    pub source: String,
+    /// The MJCF compiled: a path in the d4rl package, or the builtin file's name.
+    pub file: String,
+    /// SHA-256 over the files the model was compiled from (each file's relative path and bytes,
+    /// in path order), so two runs on different copies of the package can be told apart.
+    pub sha256: String,
+}
+
+impl ModelInfo {
+    /// The builtin model compiled from `text` (embedded as `file`).
+    pub fn builtin(file: &str, text: &str) -> ModelInfo {
+        ModelInfo {
+            source: ModelSource::Builtin.name().into(),
+            file: file.into(),
+            sha256: hex(&Sha256::digest(text.as_bytes())),
+        }
+    }
+}
+
+/// The located assets, or an error that says how to get them.
+pub fn assets() -> Result<D4rlAssets, EnvError> {
+    match D4rlAssets::locate(None) {
+        Ok(Some(a)) => Ok(a),
+        Ok(None) => Err(EnvError::NoAssets {
+            why: "none named by TEMPDATA_D4RL_ASSETS and none in the cache; run `tempdata assets fetch d4rl`, or point TEMPDATA_D4RL_ASSETS at an installed d4rl package".into(),
+        }),
+        Err(e) => Err(EnvError::NoAssets { why: e.to_string() }),
+    }
+}
+
+/// Our kitchen's sites and the original body each goes into (our knobs are `knob2`, D4RL's
+/// `knob 2`; every other body has D4RL's name).
+fn original_body(ours: &str) -> &str {
+    match ours {
+        "knob2" => "knob 2",
+        "knob4" => "knob 4",
+        other => other,
+    }
+}
+
+/// Compiles the original Kitchen scene with our sites added (see the module note): the package's
+/// `kitchen/` folder is mirrored into a temporary folder (XML files copied with the sites
+/// inserted, meshes and textures linked), compiled from there, and the folder removed.
+pub fn compile_kitchen(assets: &D4rlAssets, builtin_xml: &str) -> Result<(Model, ModelInfo), EnvError> {
+    let root = assets.package.join("kitchen");
+    let files = tree(&root)?;
+    let tmp = tempfile::tempdir().map_err(|e| io_error(&std::env::temp_dir(), e))?;
+    let mirror = tmp.path().join("kitchen");
+    let top = KITCHEN_XML
+        .strip_prefix("kitchen/")
+        .expect("invariant: the kitchen file lies under kitchen/");
+    let compiled = included(&root, Path::new(top))?;
+    // The original already names some (`end_effector`): it keeps its own.
+    let mut existing = Vec::new();
+    for rel in &compiled {
+        let path = root.join(rel);
+        let text = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
+        existing.extend(site_names(&text).map_err(|why| EnvError::OriginalModel {
+            path: path.clone(),
+            why,
+        })?);
+    }
+    let sites: Vec<Site> = builtin_sites(builtin_xml)?
+        .into_iter()
+        .filter(|s| !existing.contains(&s.name))
+        .collect();
+    let mut placed = vec![false; sites.len()];
+    let mut digest = Sha256::new();
+    for rel in &files {
+        let (src, dst) = (root.join(rel), mirror.join(rel));
+        let parent = dst.parent().expect("invariant: a mirrored file has a parent");
+        fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
+        let bytes = fs::read(&src).map_err(|e| io_error(&src, e))?;
+        digest.update(rel.to_string_lossy().as_bytes());
+        digest.update(&bytes);
+        if compiled.contains(rel) {
+            let text = String::from_utf8(bytes).map_err(|_| EnvError::OriginalModel {
+                path: src.clone(),
+                why: "not UTF-8 text".into(),
+            })?;
+            let patched = insert_sites(&text, &sites, &mut placed).map_err(|why| {
+                EnvError::OriginalModel {
+                    path: src.clone(),
+                    why,
+                }
+            })?;
+            fs::write(&dst, patched).map_err(|e| io_error(&dst, e))?;
+        } else {
+            std::os::unix::fs::symlink(&src, &dst).map_err(|e| io_error(&dst, e))?;
+        }
+    }
+    let missing: Vec<&str> = sites
+        .iter()
+        .zip(&placed)
+        .filter(|(_, &p)| !p)
+        .map(|(s, _)| s.body.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(EnvError::OriginalModel {
+            path: root,
+            why: format!("no body named {} for tempdata's sites", missing.join(", ")),
+        });
+    }
+    let model = Model::from_xml_file(&mirror.join(top))?;
+    let info = ModelInfo {
+        source: ModelSource::D4rl.name().into(),
+        file: assets.kitchen_xml().display().to_string(),
+        sha256: hex(&digest.finalize()),
+    };
+    Ok((model, info))
+}
+
+/// The original ant with the maze walls (`walls`: geoms in the world body), the goal marker, the
+/// tracking camera and the off-screen buffer of our ant.
+pub fn ant_mjcf(assets: &D4rlAssets, model_name: &str, walls: &str) -> Result<(String, ModelInfo), EnvError> {
+    let path = assets.ant_xml();
+    let text = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
+    let patch = |why: String| EnvError::OriginalModel {
+        path: path.clone(),
+        why,
+    };
+    let doc = roxmltree::Document::parse(&text).map_err(|e| patch(e.to_string()))?;
+    let root = doc.root_element();
+    let world = root
+        .children()
+        .find(|n| n.has_tag_name("worldbody"))
+        .ok_or_else(|| patch("no <worldbody>".into()))?;
+    let torso = world
+        .children()
+        .find(|n| n.has_tag_name("body") && n.attribute("name") == Some("torso"))
+        .ok_or_else(|| patch("no body named torso in <worldbody>".into()))?;
+    let mut edits = vec![
+        (
+            start_tag_end(&text, root.range().start),
+            r#"<visual><global offwidth="1024" offheight="1024"/></visual>"#.to_string(),
+        ),
+        (
+            start_tag_end(&text, torso.range().start),
+            r#"<camera name="track" mode="trackcom" pos="0 -3 3" xyaxes="1 0 0 0 1 1"/>"#.to_string(),
+        ),
+        (
+            end_tag_start(&text, world.range()),
+            format!(
+                "{walls}<body name=\"goal_marker\" mocap=\"true\" pos=\"0 0 0.5\"><site name=\"goal\" type=\"sphere\" size=\"0.5\" rgba=\"0.2 0.9 0.2 0.35\"/></body>\n"
+            ),
+        ),
+    ];
+    edits.sort_by_key(|e| std::cmp::Reverse(e.0));
+    let mut out = text.clone();
+    for (at, insert) in edits {
+        out.insert_str(at, &insert);
+    }
+    let out = out.replacen(r#"model="ant""#, &format!(r#"model="{model_name}""#), 1);
+    let info = ModelInfo {
+        source: ModelSource::D4rl.name().into(),
+        file: path.display().to_string(),
+        sha256: hex(&Sha256::digest(
+            [ANT_XML.as_bytes(), text.as_bytes()].concat(),
+        )),
+    };
+    Ok((out, info))
+}
+
+/// `top` and every file it includes, recursively, relative to `root`. As MuJoCo resolves them,
+/// include paths are relative to the top file's folder.
+fn included(root: &Path, top: &Path) -> Result<Vec<PathBuf>, EnvError> {
+    let base = top.parent().unwrap_or(Path::new(""));
+    let mut out = vec![top.to_path_buf()];
+    let mut next = 0;
+    while next < out.len() {
+        let path = root.join(&out[next]);
+        next += 1;
+        let text = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
+        let doc = roxmltree::Document::parse(&text).map_err(|e| EnvError::OriginalModel {
+            path: path.clone(),
+            why: e.to_string(),
+        })?;
+        for file in doc
+            .descendants()
+            .filter(|n| n.has_tag_name("include"))
+            .filter_map(|n| n.attribute("file"))
+        {
+            let rel = normalise(&base.join(file));
+            if !out.contains(&rel) {
+                out.push(rel);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// `a/b/../c` as `a/c` (the mirrored tree has no links to resolve).
+fn normalise(path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for part in path.components() {
+        match part {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// One of our kitchen's sites: the original body it goes in, its name and its source text.
+#[derive(Debug, Clone, PartialEq)]
+struct Site {
+    body: String,
+    name: String,
+    text: String,
+}
+
+/// Our kitchen's `<site>` elements.
+fn builtin_sites(builtin_xml: &str) -> Result<Vec<Site>, EnvError> {
+    let doc = roxmltree::Document::parse(builtin_xml).map_err(|e| EnvError::OriginalModel {
+        path: PathBuf::from("assets/kitchen.xml"),
+        why: e.to_string(),
+    })?;
+    Ok(doc
+        .descendants()
+        .filter(|n| n.has_tag_name("site"))
+        .filter_map(|site| {
+            let body = site
+                .ancestors()
+                .find(|n| n.has_tag_name("body"))
+                .and_then(|b| b.attribute("name"))?;
+            Some(Site {
+                body: original_body(body).to_string(),
+                name: site.attribute("name")?.to_string(),
+                text: builtin_xml[site.range()].to_string(),
+            })
+        })
+        .collect())
+}
+
+/// The names of the sites `text` defines.
+fn site_names(text: &str) -> Result<Vec<String>, String> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| e.to_string())?;
+    Ok(doc
+        .descendants()
+        .filter(|n| n.has_tag_name("site"))
+        .filter_map(|n| n.attribute("name").map(str::to_string))
+        .collect())
+}
+
+/// `text` with each site inserted after its body's start tag; `placed` marks the sites placed (a
+/// body found twice, in this file or an earlier one, is an error).
+fn insert_sites(text: &str, sites: &[Site], placed: &mut [bool]) -> Result<String, String> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| e.to_string())?;
+    let mut edits = Vec::new();
+    for body in doc.descendants().filter(|n| n.has_tag_name("body")) {
+        let Some(name) = body.attribute("name") else {
+            continue;
+        };
+        let at = start_tag_end(text, body.range().start);
+        for (i, _) in sites.iter().enumerate().filter(|(_, s)| s.body == name) {
+            if placed[i] {
+                return Err(format!("a second body named {name:?}"));
+            }
+            placed[i] = true;
+            edits.push((at, i));
+        }
+    }
+    // Back to front, so that earlier offsets stay valid; sites of one body keep their order.
+    edits.sort_by_key(|&(at, i)| std::cmp::Reverse((at, i)));
+    let mut out = text.to_string();
+    for (at, i) in edits {
+        out.insert_str(at, &sites[i].text);
+    }
+    Ok(out)
+}
+
+/// The byte after the `>` closing the start tag that begins at `start` (quote-aware).
+fn start_tag_end(text: &str, start: usize) -> usize {
+    let mut quote = None;
+    for (i, c) in text[start..].char_indices() {
+        match (quote, c) {
+            (None, '"' | '\'') => quote = Some(c),
+            (Some(q), c) if c == q => quote = None,
+            (None, '>') => return start + i + 1,
+            _ => {}
+        }
+    }
+    text.len()
+}
+
+/// The byte where the end tag of the element spanning `range` begins.
+fn end_tag_start(text: &str, range: std::ops::Range<usize>) -> usize {
+    text[range.clone()]
+        .rfind("</")
+        .map_or(range.end, |i| range.start + i)
+}
+
+/// Every file under `root`, relative to it, in path order.
+fn tree(root: &Path) -> Result<Vec<PathBuf>, EnvError> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in fs::read_dir(&dir).map_err(|e| io_error(&dir, e))? {
+            let path = entry.map_err(|e| io_error(&dir, e))?.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                out.push(
+                    path.strip_prefix(root)
+                        .expect("invariant: walked from root")
+                        .to_path_buf(),
+                );
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+fn io_error(path: &Path, e: std::io::Error) -> EnvError {
+    EnvError::OriginalModel {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Shared compiled models, so that every factory of a process compiles the original once.
+pub(crate) fn cached(key: &str, compile: impl FnOnce() -> Result<(Model, ModelInfo), EnvError>) -> Result<(Arc<Model>, ModelInfo), EnvError> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<String, (Arc<Model>, ModelInfo)>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(hit) = cache.lock().expect("invariant: not poisoned").get(key) {
+        return Ok(hit.clone());
+    }
+    let (model, info) = compile()?;
+    let entry = (Arc::new(model), info);
+    cache
+        .lock()
+        .expect("invariant: not poisoned")
+        .insert(key.to_string(), entry.clone());
+    Ok(entry)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_split_into_task_and_model() {
+        assert_eq!(
+            ModelSource::split("kitchen-mixed@d4rl").unwrap(),
+            ("kitchen-mixed", ModelSource::D4rl)
+        );
+        assert_eq!(
+            ModelSource::split("kitchen-mixed").unwrap(),
+            ("kitchen-mixed", ModelSource::Builtin)
+        );
+        let err = ModelSource::split("kitchen-mixed@mine").unwrap_err().to_string();
+        assert!(err.contains("mine") && err.contains("@d4rl"), "{err}");
+    }
+
+    #[test]
+    fn sites_go_after_the_named_bodys_start_tag_only() {
+        let sites = vec![Site {
+            body: "knob 2".into(),
+            name: "s".into(),
+            text: "<site name=\"s\"/>".into(),
+        }];
+        let mut placed = vec![false];
+        let xml = "<m><!-- <body name=\"knob 2\"> --><body name='knob 2' pos=\"0 0 1\"><geom a=\">\"/></body></m>";
+        let out = insert_sites(xml, &sites, &mut placed).unwrap();
+        assert!(placed[0]);
+        assert_eq!(
+            out,
+            "<m><!-- <body name=\"knob 2\"> --><body name='knob 2' pos=\"0 0 1\"><site name=\"s\"/><geom a=\">\"/></body></m>"
+        );
+        let again = insert_sites(xml, &sites, &mut placed).unwrap_err();
+        assert!(again.contains("second body"), "{again}");
+    }
+
+    #[test]
+    fn every_builtin_kitchen_site_has_a_body() {
+        let sites = builtin_sites(super::super::kitchen::KITCHEN_XML).unwrap();
+        assert_eq!(sites.len(), 10);
+        for (name, body) in [
+            ("grip", "panda0_link7"),
+            ("knob2_site", "knob 2"),
+            ("knob4_site", "knob 4"),
+            ("kettle_site", "kettle"),
+            ("microhandle_site", "microdoorroot"),
+        ] {
+            assert!(
+                sites.iter().any(|s| s.name == name && s.body == body),
+                "{name} in {body}: {sites:?}"
+            );
+        }
+    }
+}
