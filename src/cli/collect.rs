@@ -13,7 +13,7 @@ use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
 use tempdata::data::Matrix;
 use tempdata::envs::kitchen::KitchenVariant;
 use tempdata::envs::AntMazeVariant;
-use tempdata::envs::{EnvFactory, EnvId};
+use tempdata::envs::{EnvFactory, EnvId, ModelSource};
 use tempdata::render::heatmap::{coverage_panel, draw_value_maps};
 use tempdata::render::pixels::{render_dataset, CameraChoice};
 
@@ -98,11 +98,15 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let variant = match EnvId::parse(&args.env)? {
-        EnvId::Point(v) => v,
-        EnvId::Ant(v) => return collect_ant(&args, v),
-        EnvId::Kitchen(v) => return collect_kitchen_demos(&args, v, false),
-        EnvId::VisualKitchen(v) => return collect_kitchen_demos(&args, v, true),
+    let (task, model) = ModelSource::split(args.env.trim())?;
+    let variant = match (EnvId::parse(task)?, model) {
+        (EnvId::Point(v), ModelSource::Builtin) => v,
+        (EnvId::Point(_), ModelSource::D4rl) => {
+            return Err(tempdata::envs::EnvError::NoOriginalModel { env: task.into() }.into())
+        }
+        (EnvId::Ant(v), _) => return collect_ant(&args, v, model),
+        (EnvId::Kitchen(v), _) => return collect_kitchen_demos(&args, v, false, model),
+        (EnvId::VisualKitchen(v), _) => return collect_kitchen_demos(&args, v, true, model),
     };
     if args.steps < 2 {
         return Err(UsageError(format!(
@@ -165,6 +169,7 @@ fn collect_kitchen_demos(
     args: &CollectArgs,
     variant: KitchenVariant,
     visual: bool,
+    model: ModelSource,
 ) -> anyhow::Result<()> {
     if args.demos == 0 {
         return Err(UsageError("--demos must be at least 1".into()).into());
@@ -181,6 +186,7 @@ fn collect_kitchen_demos(
         CameraChoice::parse(&args.pixel_camera).map_err(UsageError)?
     };
     let mut cfg = KitchenCollectConfig::new(variant, args.demos, args.seed);
+    cfg.model = model;
     if let Some(n) = args.action_noise {
         cfg.action_noise = n;
     }
@@ -189,7 +195,7 @@ fn collect_kitchen_demos(
     let (mut file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
     if let Some(side) = side {
-        let factory = EnvFactory::from_id(EnvId::Kitchen(variant))?;
+        let factory = EnvFactory::on(EnvId::Kitchen(variant), model)?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
         file.pixels = Some(std::sync::Arc::new(
             render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
@@ -214,7 +220,11 @@ fn collect_kitchen_demos(
     Ok(())
 }
 
-fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()> {
+fn collect_ant(
+    args: &CollectArgs,
+    variant: AntMazeVariant,
+    model: ModelSource,
+) -> anyhow::Result<()> {
     if args.trajectories == 0 {
         return Err(UsageError("--trajectories must be at least 1".into()).into());
     }
@@ -230,6 +240,7 @@ fn collect_ant(args: &CollectArgs, variant: AntMazeVariant) -> anyhow::Result<()
         .with_context(|| format!("loading the controller {}", args.controller.display()))?;
     let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let mut cfg = AntMazeConfig::new(variant, args.kind, args.trajectories, args.seed);
+    cfg.model = model;
     if let Some(n) = args.action_noise {
         cfg.action_noise = n;
     }

@@ -3,7 +3,8 @@
 use clap::Args;
 use serde::Serialize;
 
-use tempdata::envs::{EnvFactory, EnvId};
+use tempdata::assets::D4rlAssets;
+use tempdata::envs::{EnvFactory, EnvId, ModelSource};
 
 #[derive(Debug, Args)]
 pub struct EnvsArgs {
@@ -26,12 +27,29 @@ struct EnvRow {
     /// Pixel benchmarks: the side of the square RGB observations (`obs_dim` is then the state the
     /// images are rendered from).
     pixels: Option<usize>,
+    /// The simulator model: `builtin` (tempdata's) or `d4rl` (the original file).
+    model: String,
+    model_file: String,
 }
 
 pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
-    for id in EnvId::all() {
-        let f = EnvFactory::from_id(id)?;
+    // The `@d4rl` variants are listed where the original files are found.
+    let assets = D4rlAssets::locate(None).ok().flatten();
+    let mut variants: Vec<(EnvId, ModelSource)> = EnvId::all()
+        .into_iter()
+        .map(|id| (id, ModelSource::Builtin))
+        .collect();
+    if assets.is_some() {
+        variants.extend(
+            EnvId::all()
+                .into_iter()
+                .filter(|id| !matches!(id, EnvId::Point(_)))
+                .map(|id| (id, ModelSource::D4rl)),
+        );
+    }
+    for (id, source) in variants {
+        let f = EnvFactory::on(id, source)?;
         let s = f.spec();
         let env = f.make_state()?;
         let maze = env.as_maze().map_or("-".to_string(), |m| {
@@ -48,6 +66,8 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             success_radius: s.success_radius,
             maze_cells: maze,
             pixels: s.pixels,
+            model: f.model_info().source.clone(),
+            model_file: f.model_info().file.clone(),
         });
     }
     if args.json {
@@ -55,12 +75,12 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
+        "{:<28} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
         "name", "d4rl id", "obs", "act", "action", "steps", "success", "maze"
     );
     for r in rows {
         println!(
-            "{:<22} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
+            "{:<28} {:<26} {:>8} {:>4} {:>8} {:>6} {:>7} {:>6}",
             r.name,
             r.d4rl_id,
             r.pixels
@@ -71,6 +91,15 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             format!("<={}", r.success_radius),
             r.maze_cells
         );
+    }
+    match assets {
+        Some(a) => println!(
+            "\nnames ending in @d4rl run on the original D4RL models, from {}",
+            a.package.display()
+        ),
+        None => println!(
+            "\nthe original D4RL models (kitchen-*@d4rl, visual-kitchen-*@d4rl, antmaze-*@d4rl) are not here: `tempdata assets fetch d4rl`"
+        ),
     }
     Ok(())
 }

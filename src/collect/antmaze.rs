@@ -14,6 +14,7 @@ use crate::data::{D4rlFile, Matrix};
 use crate::envs::antmaze::{controller_input, MAZE_SCALE};
 use crate::envs::{
     AntMaze, AntMazeVariant, Cell, Env, EnvError, EnvFactory, EnvId, Grid, Maze, MazeEnv,
+    ModelSource,
 };
 use crate::rng::{self, Rng};
 
@@ -44,6 +45,8 @@ pub struct AntMazeConfig {
     /// Std of the Gaussian noise added to every action before clipping (D4RL `--noisy`: 0.2).
     pub action_noise: f64,
     pub seed: u64,
+    /// The ant model the episodes are recorded in.
+    pub model: ModelSource,
 }
 
 impl AntMazeConfig {
@@ -60,6 +63,7 @@ impl AntMazeConfig {
             episode_steps: 1000,
             action_noise: 0.2,
             seed,
+            model: ModelSource::Builtin,
         }
     }
 
@@ -131,7 +135,7 @@ pub fn collect_antmaze(
     controller: &Controller<'_>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(D4rlFile, AntMazeStats), EnvError> {
-    let factory = EnvFactory::from_id(EnvId::Ant(cfg.variant))?;
+    let factory = EnvFactory::on(EnvId::Ant(cfg.variant), cfg.model)?;
     let maze = cfg.variant.maze();
     let generation = cfg.variant.generation_grid();
     let target_cells: Vec<(usize, usize)> = match cfg.kind {

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use super::kitchen_scripts::{run_script, ScriptOutcome, Scripts};
 use crate::data::{D4rlFile, Matrix};
 use crate::envs::kitchen::{self, Element, Kitchen, KitchenVariant, NQ, NV};
-use crate::envs::EnvError;
+use crate::envs::{EnvError, ModelSource};
 use crate::rng;
 
 /// What to collect.
@@ -34,6 +34,8 @@ pub struct KitchenCollectConfig {
     pub action_noise: f64,
     /// Partial only: the share of demonstrations that perform exactly the four target subtasks.
     pub target_share: f64,
+    /// The kitchen model the demonstrations are recorded in.
+    pub model: ModelSource,
 }
 
 impl KitchenCollectConfig {
@@ -44,6 +46,7 @@ impl KitchenCollectConfig {
             seed,
             action_noise: 0.03,
             target_share: 0.25,
+            model: ModelSource::Builtin,
         }
     }
 }
@@ -166,7 +169,7 @@ pub fn collect_kitchen(
     cfg: &KitchenCollectConfig,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(D4rlFile, KitchenCollectStats), EnvError> {
-    let model = kitchen::compile()?;
+    let (model, _) = kitchen::compile_on(cfg.model)?;
     let scripts = Scripts::new(&model)?;
     let demos: Vec<Demo> = (0..cfg.demos as u64)
         .into_par_iter()

@@ -193,10 +193,12 @@ pub fn arena_mjcf() -> String {
 /// The MJCF of an AntMaze environment: our ant plus one 4×4×2 m box per wall cell, placed as D4RL
 /// `MazeEnv.__init__` places them.
 pub fn mjcf(variant: AntMazeVariant) -> String {
-    ANT_XML.replace(WALL_MARKER, &walls(variant, r#" material="wall""#)).replace(
-        r#"model="antmaze""#,
-        &format!(r#"model="{}""#, variant.name()),
-    )
+    ANT_XML
+        .replace(WALL_MARKER, &walls(variant, r#" material="wall""#))
+        .replace(
+            r#"model="antmaze""#,
+            &format!(r#"model="{}""#, variant.name()),
+        )
 }
 
 /// The maze's wall geoms, one 4×4×2 m box per wall cell (`material`: extra attributes).

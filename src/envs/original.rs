@@ -112,7 +112,10 @@ fn original_body(ours: &str) -> &str {
 /// Compiles the original Kitchen scene with our sites added (see the module note): the package's
 /// `kitchen/` folder is mirrored into a temporary folder (XML files copied with the sites
 /// inserted, meshes and textures linked), compiled from there, and the folder removed.
-pub fn compile_kitchen(assets: &D4rlAssets, builtin_xml: &str) -> Result<(Model, ModelInfo), EnvError> {
+pub fn compile_kitchen(
+    assets: &D4rlAssets,
+    builtin_xml: &str,
+) -> Result<(Model, ModelInfo), EnvError> {
     let root = assets.package.join("kitchen");
     let files = tree(&root)?;
     let tmp = tempfile::tempdir().map_err(|e| io_error(&std::env::temp_dir(), e))?;
@@ -139,7 +142,9 @@ pub fn compile_kitchen(assets: &D4rlAssets, builtin_xml: &str) -> Result<(Model,
     let mut digest = Sha256::new();
     for rel in &files {
         let (src, dst) = (root.join(rel), mirror.join(rel));
-        let parent = dst.parent().expect("invariant: a mirrored file has a parent");
+        let parent = dst
+            .parent()
+            .expect("invariant: a mirrored file has a parent");
         fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
         let bytes = fs::read(&src).map_err(|e| io_error(&src, e))?;
         digest.update(rel.to_string_lossy().as_bytes());
@@ -183,7 +188,11 @@ pub fn compile_kitchen(assets: &D4rlAssets, builtin_xml: &str) -> Result<(Model,
 
 /// The original ant with the maze walls (`walls`: geoms in the world body), the goal marker, the
 /// tracking camera and the off-screen buffer of our ant.
-pub fn ant_mjcf(assets: &D4rlAssets, model_name: &str, walls: &str) -> Result<(String, ModelInfo), EnvError> {
+pub fn ant_mjcf(
+    assets: &D4rlAssets,
+    model_name: &str,
+    walls: &str,
+) -> Result<(String, ModelInfo), EnvError> {
     let path = assets.ant_xml();
     let text = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
     let patch = |why: String| EnvError::OriginalModel {
@@ -398,10 +407,14 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 /// Shared compiled models, so that every factory of a process compiles the original once.
-pub(crate) fn cached(key: &str, compile: impl FnOnce() -> Result<(Model, ModelInfo), EnvError>) -> Result<(Arc<Model>, ModelInfo), EnvError> {
+pub(crate) fn cached(
+    key: &str,
+    compile: impl FnOnce() -> Result<(Model, ModelInfo), EnvError>,
+) -> Result<(Arc<Model>, ModelInfo), EnvError> {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    static CACHE: OnceLock<Mutex<HashMap<String, (Arc<Model>, ModelInfo)>>> = OnceLock::new();
+    type Compiled = (Arc<Model>, ModelInfo);
+    static CACHE: OnceLock<Mutex<HashMap<String, Compiled>>> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
     if let Some(hit) = cache.lock().expect("invariant: not poisoned").get(key) {
         return Ok(hit.clone());
@@ -429,7 +442,9 @@ mod tests {
             ModelSource::split("kitchen-mixed").unwrap(),
             ("kitchen-mixed", ModelSource::Builtin)
         );
-        let err = ModelSource::split("kitchen-mixed@mine").unwrap_err().to_string();
+        let err = ModelSource::split("kitchen-mixed@mine")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("mine") && err.contains("@d4rl"), "{err}");
     }
 

@@ -25,6 +25,10 @@ pub struct Manifest {
     pub threads: usize,
     pub sweep: SweepEntry,
     pub dataset: DatasetInfo,
+    /// The simulator model the environment ran on: tempdata's or the original D4RL file, with
+    /// its digest (absent in manifests written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<crate::envs::ModelInfo>,
     /// The resolved configuration (also in config.toml).
     pub config: serde_json::Value,
     /// Gradient updates in all.

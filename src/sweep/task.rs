@@ -131,6 +131,11 @@ pub fn execute(
             bytes,
             sha256,
         },
+        model: Some(
+            crate::envs::EnvFactory::new(&run.cfg.env)?
+                .model_info()
+                .clone(),
+        ),
         config: serde_json::to_value(&run.cfg).expect("invariant: configs serialise"),
         updates: run.updates,
         eval: plan.eval,
@@ -150,6 +155,20 @@ pub fn execute(
                 ),
             });
         }
+    }
+    if let Some((then, now)) = previous
+        .as_ref()
+        .and_then(|p| p.model.as_ref())
+        .zip(m.model.as_ref())
+        .filter(|(then, now)| then.sha256 != now.sha256)
+    {
+        return Err(TrainError::Resume {
+            path: manifest_path(&run.dir),
+            why: format!(
+                "the simulator model changed since this run started ({} SHA-256 {} then, {} SHA-256 {} now)",
+                then.file, then.sha256, now.file, now.sha256
+            ),
+        });
     }
     write_manifest(&run.dir, &m)?;
     let (wall0, cpu0) = (Instant::now(), manifest::process_cpu_seconds());
