@@ -33,9 +33,25 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `tempdata envs` with no D4RL assets to be found (an empty cache, no folder named).
+fn envs_without_assets(args: &[&str]) -> Output {
+    let cache = tempfile::tempdir().unwrap();
+    output(
+        Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(args)
+            .env("TEMPDATA_CACHE", cache.path())
+            .env_remove("TEMPDATA_D4RL_ASSETS"),
+    )
+}
+
 #[test]
 fn envs_lists_every_environment() {
-    let o = tempdata(&["envs"]);
+    let o = envs_without_assets(&["envs"]);
+    assert!(
+        stdout(&o).contains("tempdata assets fetch d4rl") && !stdout(&o).contains("@d4rl "),
+        "{}",
+        stdout(&o)
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     for name in [
         "pointmaze-umaze",
@@ -48,9 +64,14 @@ fn envs_lists_every_environment() {
     ] {
         assert!(stdout(&o).contains(name), "{name} missing:\n{}", stdout(&o));
     }
-    let o = tempdata(&["envs", "--json"]);
+    let o = envs_without_assets(&["envs", "--json"]);
     let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), 11);
+    assert!(rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|r| r["model"] == "builtin"));
     assert_eq!(rows[3]["name"], "antmaze-umaze");
     assert_eq!(rows[3]["obs_dim"], 29);
     assert_eq!(rows[8]["name"], "kitchen-mixed");
@@ -63,6 +84,16 @@ fn envs_lists_every_environment() {
         (rows[10]["name"].as_str(), rows[10]["pixels"].as_u64()),
         (Some("visual-kitchen-mixed"), Some(64))
     );
+    // Where the original files are found (CI fetches them), their variants follow.
+    if let Ok(Some(_)) = tempdata::assets::D4rlAssets::locate(None) {
+        let o = tempdata(&["envs", "--json"]);
+        let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        let rows = rows.as_array().unwrap();
+        assert_eq!(rows.len(), 19);
+        assert_eq!(rows[16]["name"], "kitchen-mixed@d4rl");
+        assert_eq!(rows[16]["model"], "d4rl");
+        assert!(rows[11..].iter().all(|r| r["model"] == "d4rl"));
+    }
 }
 
 /// `train --list-presets` prints every preset file with its sources, and a run written from a

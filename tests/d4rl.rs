@@ -33,6 +33,11 @@ fn sample(n: usize) -> D4rlFile {
                 values: ExtraValues::I64(vec![42]),
             },
             ExtraArray {
+                key: "metadata/policy_names".into(),
+                shape: vec![2],
+                values: ExtraValues::Text(vec!["expert".into(), "noisy ∂".into()]),
+            },
+            ExtraArray {
                 key: "infos/flags".into(),
                 shape: vec![n, 2],
                 values: ExtraValues::Bool((0..2 * n).map(|i| i % 2 == 0).collect()),
@@ -154,7 +159,7 @@ fn a_partial_read_leaves_images_and_extras_out_and_cannot_be_written() {
     assert!(err.contains("copy.hdf5") && err.contains("lose"), "{err}");
     assert!(!out.exists());
     let whole = D4rlFile::read(&path).unwrap();
-    assert!(!whole.partial && whole.extra.len() == 3 && whole.pixels.is_some());
+    assert!(!whole.partial && whole.extra.len() == 4 && whole.pixels.is_some());
 }
 
 #[test]

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use tempdata::assets::D4rlAssets;
 use tempdata::collect::kitchen::{collect_kitchen, KitchenCollectConfig};
 use tempdata::collect::kitchen_scripts::{run_script, Scripts};
-use tempdata::data::D4rlFile;
+use tempdata::data::{provenance, D4rlFile};
 use tempdata::envs::kitchen::{
     self, Element, Kitchen, KitchenVariant, CONTROL_DT, FRAME_SKIP, INIT_QPOS, NQ, POS_BOUND,
     QPOS_JOINTS, ROBOT_DOF, VELOCITY_SCALE,
@@ -158,6 +158,13 @@ fn a_dataset_collected_in_the_original_kitchen_replays_in_it() {
     cfg.model = ModelSource::D4rl;
     let (file, _) = collect_kitchen(&cfg, &|_| {}).unwrap();
     let model = original_kitchen();
+    // The file says where it was recorded.
+    assert_eq!(file.text(provenance::ENV), Some("kitchen-mixed@d4rl"));
+    assert_eq!(file.text(provenance::MODEL), Some("d4rl"));
+    assert!(file
+        .text(provenance::MODEL_FILE)
+        .unwrap()
+        .ends_with("franka_kitchen_jntpos_act_ab.xml"));
 
     // Open loop, demonstration by demonstration, from the collector's reset.
     let ends = file.timeouts.as_ref().unwrap();
@@ -183,6 +190,12 @@ fn a_dataset_collected_in_the_original_kitchen_replays_in_it() {
     let mut ours_cfg = KitchenCollectConfig::new(KitchenVariant::Mixed, 1, 11);
     ours_cfg.model = ModelSource::Builtin;
     let (ours, _) = collect_kitchen(&ours_cfg, &|_| {}).unwrap();
+    assert_eq!(ours.text(provenance::ENV), Some("kitchen-mixed"));
+    assert_eq!(ours.text(provenance::MODEL), Some("builtin"));
+    assert_ne!(
+        ours.text(provenance::MODEL_SHA256),
+        file.text(provenance::MODEL_SHA256)
+    );
     let (ours_robot, ours_objects) = one_step_errors(&model, &ours);
     eprintln!(
         "one step in the original: its own data robot median {:.1e} p95 {:.1e}, objects median {:.1e} p95 {:.1e}; \

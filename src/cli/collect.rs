@@ -203,6 +203,10 @@ fn collect_kitchen_demos(
         ));
         bar.finish_and_clear();
     }
+    if visual {
+        let seen = EnvFactory::on(EnvId::VisualKitchen(variant), model)?;
+        file.set_provenance(&seen.spec().name, seen.model_info());
+    }
     file.write(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {

@@ -211,6 +211,12 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
         Some([h, w, c]) => println!("pixels         {h}x{w}x{c} uint8 per row"),
         None => println!("pixels         no"),
     }
+    if let Some(c) = &s.collected_in {
+        println!(
+            "collected in   {} on the {} model {} (SHA-256 {})",
+            c.env, c.sim_model, c.sim_model_file, c.sim_model_sha256
+        );
+    }
     if !s.extra_keys.is_empty() {
         println!("other keys     {}", s.extra_keys.join(", "));
     }

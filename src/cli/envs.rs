@@ -35,7 +35,8 @@ struct EnvRow {
 pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     // The `@d4rl` variants are listed where the original files are found.
-    let assets = D4rlAssets::locate(None).ok().flatten();
+    let located = D4rlAssets::locate(None);
+    let assets = located.as_ref().ok().and_then(|a| a.clone());
     let mut variants: Vec<(EnvId, ModelSource)> = EnvId::all()
         .into_iter()
         .map(|id| (id, ModelSource::Builtin))
@@ -98,7 +99,8 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             a.package.display()
         ),
         None => println!(
-            "\nthe original D4RL models (kitchen-*@d4rl, visual-kitchen-*@d4rl, antmaze-*@d4rl) are not here: `tempdata assets fetch d4rl`"
+            "\nthe original D4RL models (kitchen-*@d4rl, visual-kitchen-*@d4rl, antmaze-*@d4rl) are not here{}: `tempdata assets fetch d4rl`",
+            located.err().map_or(String::new(), |e| format!(" ({e})"))
         ),
     }
     Ok(())

@@ -209,6 +209,7 @@ pub fn collect_antmaze(
         .collect();
     file.terminals = file.rewards.iter().map(|&r| r > 0.0).collect();
     stats.rows = n;
+    file.set_provenance(&factory.spec().name, factory.model_info());
     Ok((file, stats))
 }
 

@@ -169,7 +169,7 @@ pub fn collect_kitchen(
     cfg: &KitchenCollectConfig,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(D4rlFile, KitchenCollectStats), EnvError> {
-    let (model, _) = kitchen::compile_on(cfg.model)?;
+    let (model, model_info) = kitchen::compile_on(cfg.model)?;
     let scripts = Scripts::new(&model)?;
     let demos: Vec<Demo> = (0..cfg.demos as u64)
         .into_par_iter()
@@ -224,5 +224,7 @@ pub fn collect_kitchen(
         }
     }
     stats.rows = file.observations.rows;
+    let env = format!("{}{}", cfg.variant.name(), cfg.model.suffix());
+    file.set_provenance(&env, &model_info);
     Ok((file, stats))
 }

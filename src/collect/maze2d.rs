@@ -70,7 +70,8 @@ pub fn collect_maze2d(
     cfg: &Maze2dConfig,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(D4rlFile, Maze2dStats), EnvError> {
-    let model = Arc::new(PointMaze::compile(cfg.variant)?);
+    let factory = crate::envs::EnvFactory::from_id(crate::envs::EnvId::Point(cfg.variant))?;
+    let model = factory.model().clone();
     let shard_steps = cfg.shard_steps.max(1);
     let lens: Vec<usize> = (0..cfg.steps.div_ceil(shard_steps))
         .map(|k| shard_steps.min(cfg.steps - k * shard_steps))
@@ -90,6 +91,7 @@ pub fn collect_maze2d(
         stats.timed_out += s.stats.timed_out;
     }
     stats.rows = out.len();
+    out.set_provenance(&factory.spec().name, factory.model_info());
     Ok((out, stats))
 }
 

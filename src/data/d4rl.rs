@@ -11,7 +11,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use hdf5::types::TypeDescriptor;
+use hdf5::types::{TypeDescriptor, VarLenAscii, VarLenUnicode};
 use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
 
 use super::error::DataError;
@@ -126,9 +126,50 @@ pub enum ExtraValues {
     I64(Vec<i64>),
     U64(Vec<u64>),
     Bool(Vec<bool>),
+    /// Variable-length strings (D4RL's `metadata/*` names; tempdata's provenance keys).
+    Text(Vec<String>),
+}
+
+/// The keys tempdata's collectors write to say where a dataset came from.
+pub mod provenance {
+    /// The environment name the data was collected in (with `@d4rl` on the original models).
+    pub const ENV: &str = "metadata/tempdata/env";
+    /// `builtin` or `d4rl`.
+    pub const MODEL: &str = "metadata/tempdata/sim_model";
+    pub const MODEL_FILE: &str = "metadata/tempdata/sim_model_file";
+    pub const MODEL_SHA256: &str = "metadata/tempdata/sim_model_sha256";
 }
 
 impl D4rlFile {
+    /// Records which environment and simulator model the rows were collected in
+    /// ([`provenance`] keys, scalar strings), replacing earlier values.
+    pub fn set_provenance(&mut self, env: &str, model: &crate::envs::ModelInfo) {
+        for (key, value) in [
+            (provenance::ENV, env),
+            (provenance::MODEL, &model.source),
+            (provenance::MODEL_FILE, &model.file),
+            (provenance::MODEL_SHA256, &model.sha256),
+        ] {
+            self.extra.retain(|x| x.key != key);
+            self.extra.push(ExtraArray {
+                key: key.into(),
+                shape: vec![],
+                values: ExtraValues::Text(vec![value.to_string()]),
+            });
+        }
+    }
+
+    /// A scalar string dataset's value (e.g. a [`provenance`] key).
+    pub fn text(&self, key: &str) -> Option<&str> {
+        self.extra
+            .iter()
+            .find(|x| x.key == key)
+            .and_then(|x| match &x.values {
+                ExtraValues::Text(v) if v.len() == 1 => Some(v[0].as_str()),
+                _ => None,
+            })
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.observations.rows
@@ -492,6 +533,22 @@ impl D4rlFile {
                     .new_dataset_builder()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
+                ExtraValues::Text(v) => {
+                    let text = v
+                        .iter()
+                        .map(|t| t.parse::<VarLenUnicode>())
+                        .collect::<Result<Vec<_>, _>>()
+                        .map_err(|e| DataError::Write {
+                            path: tmp.to_path_buf(),
+                            why: format!("{}: a string HDF5 cannot store ({e})", x.key),
+                        })?;
+                    file.new_dataset_builder()
+                        .with_data(
+                            ArrayViewD::from_shape(shape, &text)
+                                .map_err(|e| shape_err(tmp, x, e))?,
+                        )
+                        .create(x.key.as_str())
+                }
             };
             res.map_err(|e| err(&format!("writing {}", x.key), e))?;
         }
@@ -517,6 +574,7 @@ fn extra_len(v: &ExtraValues) -> usize {
         ExtraValues::I64(v) => v.len(),
         ExtraValues::U64(v) => v.len(),
         ExtraValues::Bool(v) => v.len(),
+        ExtraValues::Text(v) => v.len(),
     }
 }
 
@@ -847,7 +905,8 @@ impl Reader<'_> {
         }))
     }
 
-    /// Any other dataset, kept verbatim if numeric; `None` for types we do not carry.
+    /// Any other dataset, kept verbatim if numeric or a variable-length string; `None` for
+    /// types we do not carry.
     fn extra(&self, key: &str) -> Result<Option<ExtraArray>, DataError> {
         let Some((ds, ty)) = self.open(key)? else {
             return Ok(None);
@@ -861,6 +920,20 @@ impl Reader<'_> {
             TypeDescriptor::Integer(_) => ExtraValues::I64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Unsigned(_) => ExtraValues::U64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Boolean => ExtraValues::Bool(ds.read_raw().map_err(e)?),
+            TypeDescriptor::VarLenUnicode => ExtraValues::Text(
+                ds.read_raw::<VarLenUnicode>()
+                    .map_err(e)?
+                    .iter()
+                    .map(|t| t.as_str().to_string())
+                    .collect(),
+            ),
+            TypeDescriptor::VarLenAscii => ExtraValues::Text(
+                ds.read_raw::<VarLenAscii>()
+                    .map_err(e)?
+                    .iter()
+                    .map(|t| t.as_str().to_string())
+                    .collect(),
+            ),
             _ => return Ok(None),
         };
         Ok(Some(ExtraArray {

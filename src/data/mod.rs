@@ -10,7 +10,7 @@ mod matrix;
 pub mod sampler;
 pub mod summary;
 
-pub use d4rl::{D4rlFile, ExtraArray, ExtraValues, Pixels, ReadParts, PIXELS_KEY};
+pub use d4rl::{provenance, D4rlFile, ExtraArray, ExtraValues, Pixels, ReadParts, PIXELS_KEY};
 pub use dataset::Dataset;
 pub use error::DataError;
 pub use frames::{crop_shifts, Frames, Shift, CROP_PAD};

@@ -30,7 +30,19 @@ pub struct Summary {
     pub pixels: Option<[usize; 3]>,
     pub extra_keys: Vec<String>,
     pub skipped_keys: Vec<String>,
+    /// Where tempdata collected the rows: environment, simulator model, its file and digest
+    /// (`None` for files tempdata did not collect, such as D4RL's own).
+    pub collected_in: Option<CollectedIn>,
     pub env: Option<EnvCheck>,
+}
+
+/// A tempdata-collected file's provenance keys.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CollectedIn {
+    pub env: String,
+    pub sim_model: String,
+    pub sim_model_file: String,
+    pub sim_model_sha256: String,
 }
 
 /// Checks of a dataset against one environment.
@@ -95,6 +107,15 @@ impl Summary {
             pixels: file.pixels.as_ref().map(|p| [p.height, p.width, 3]),
             extra_keys: file.extra.iter().map(|x| x.key.clone()).collect(),
             skipped_keys: file.skipped_keys.clone(),
+            collected_in: (|| {
+                use crate::data::provenance as p;
+                Some(CollectedIn {
+                    env: file.text(p::ENV)?.into(),
+                    sim_model: file.text(p::MODEL)?.into(),
+                    sim_model_file: file.text(p::MODEL_FILE)?.into(),
+                    sim_model_sha256: file.text(p::MODEL_SHA256)?.into(),
+                })
+            })(),
             env: None,
         }
     }
