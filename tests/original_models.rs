@@ -67,11 +67,15 @@ fn the_original_kitchen_has_d4rls_layout_and_reset_pose() {
         d
     };
     for site in [
+        "grip",
         "microhandle_site",
         "kettle_site",
         "knob2_site",
+        "knob4_site",
         "light_site",
         "slide_site",
+        "hinge_site1",
+        "hinge_site2",
     ] {
         let (a, b) = (
             kitchen::site(&d, site).unwrap(),

@@ -49,8 +49,17 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
                 .map(|id| (id, ModelSource::D4rl)),
         );
     }
+    // An original file that does not compile is reported below the table, not fatal to it.
+    let mut failed: Option<String> = None;
     for (id, source) in variants {
-        let f = EnvFactory::on(id, source)?;
+        let f = match EnvFactory::on(id, source) {
+            Ok(f) => f,
+            Err(e) if source == ModelSource::D4rl => {
+                failed.get_or_insert_with(|| format!("{}@d4rl: {e}", id.name()));
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let s = f.spec();
         let env = f.make_state()?;
         let maze = env.as_maze().map_or("-".to_string(), |m| {
@@ -92,6 +101,9 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
             format!("<={}", r.success_radius),
             r.maze_cells
         );
+    }
+    if let Some(why) = &failed {
+        println!("\nsome original D4RL models do not compile: {why}");
     }
     match assets {
         Some(a) => println!(

@@ -230,9 +230,11 @@ pub fn compile_on(
         }
         ModelSource::D4rl => {
             let assets = original::assets()?;
-            let (xml, info) = original::ant_mjcf(&assets, variant.name(), &walls(variant, ""))?;
-            let model = Model::from_xml_str(&info.file, &xml)?;
-            Ok((Arc::new(model), info))
+            let key = format!("{}:{}", variant.name(), assets.package.display());
+            original::cached(&key, || {
+                let (xml, info) = original::ant_mjcf(&assets, variant.name(), &walls(variant, ""))?;
+                Ok((Model::from_xml_str(&info.file, &xml)?, info))
+            })
         }
     }
 }

@@ -19,7 +19,7 @@ use std::sync::Arc;
 use sha2::{Digest, Sha256};
 
 use super::EnvError;
-use crate::assets::{D4rlAssets, ANT_XML, KITCHEN_XML};
+use crate::assets::{D4rlAssets, KITCHEN_XML};
 use crate::sim::Model;
 
 /// Which MJCF an environment runs on.
@@ -56,7 +56,7 @@ impl ModelSource {
     pub fn split(name: &str) -> Result<(&str, ModelSource), EnvError> {
         match name.split_once('@') {
             None => Ok((name, ModelSource::Builtin)),
-            Some((base, "d4rl")) => Ok((base, ModelSource::D4rl)),
+            Some((base, m)) if m.eq_ignore_ascii_case("d4rl") => Ok((base, ModelSource::D4rl)),
             Some((_, other)) => Err(EnvError::UnknownModel {
                 name: name.to_string(),
                 suffix: other.to_string(),
@@ -116,8 +116,13 @@ pub fn compile_kitchen(
     assets: &D4rlAssets,
     builtin_xml: &str,
 ) -> Result<(Model, ModelInfo), EnvError> {
-    let root = assets.package.join("kitchen");
-    let files = tree(&root)?;
+    // Absolute, so that the mirror's links point at the files whatever the working folder.
+    let root = std::path::absolute(assets.package.join("kitchen"))
+        .map_err(|e| io_error(&assets.package, e))?;
+    let files: Vec<PathBuf> = tree(&root)?
+        .into_iter()
+        .filter(|r| is_model_file(r))
+        .collect();
     let tmp = tempfile::tempdir().map_err(|e| io_error(&std::env::temp_dir(), e))?;
     let mirror = tmp.path().join("kitchen");
     let top = KITCHEN_XML
@@ -148,7 +153,6 @@ pub fn compile_kitchen(
         fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
         let bytes = fs::read(&src).map_err(|e| io_error(&src, e))?;
         digest.update(rel.to_string_lossy().as_bytes());
-        digest.update(&bytes);
         if compiled.contains(rel) {
             let text = String::from_utf8(bytes).map_err(|_| EnvError::OriginalModel {
                 path: src.clone(),
@@ -160,8 +164,11 @@ pub fn compile_kitchen(
                     why,
                 }
             })?;
+            // The text compiled, our sites included, is what the digest covers.
+            digest.update(patched.as_bytes());
             fs::write(&dst, patched).map_err(|e| io_error(&dst, e))?;
         } else {
+            digest.update(&bytes);
             std::os::unix::fs::symlink(&src, &dst).map_err(|e| io_error(&dst, e))?;
         }
     }
@@ -177,7 +184,10 @@ pub fn compile_kitchen(
             why: format!("no body named {} for tempdata's sites", missing.join(", ")),
         });
     }
-    let model = Model::from_xml_file(&mirror.join(top))?;
+    let model = Model::from_xml_file(&mirror.join(top)).map_err(|e| EnvError::OriginalModel {
+        path: assets.kitchen_xml(),
+        why: format!("MuJoCo could not compile it with tempdata's sites added: {e}"),
+    })?;
     let info = ModelInfo {
         source: ModelSource::D4rl.name().into(),
         file: assets.kitchen_xml().display().to_string(),
@@ -195,50 +205,63 @@ pub fn ant_mjcf(
 ) -> Result<(String, ModelInfo), EnvError> {
     let path = assets.ant_xml();
     let text = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
-    let patch = |why: String| EnvError::OriginalModel {
+    let out = patch_ant(&text, model_name, walls).map_err(|why| EnvError::OriginalModel {
         path: path.clone(),
         why,
+    })?;
+    let info = ModelInfo {
+        source: ModelSource::D4rl.name().into(),
+        file: path.display().to_string(),
+        sha256: hex(&Sha256::digest(out.as_bytes())),
     };
-    let doc = roxmltree::Document::parse(&text).map_err(|e| patch(e.to_string()))?;
+    Ok((out, info))
+}
+
+/// [`ant_mjcf`]'s edits of the ant file's text.
+fn patch_ant(text: &str, model_name: &str, walls: &str) -> Result<String, String> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| e.to_string())?;
     let root = doc.root_element();
     let world = root
         .children()
         .find(|n| n.has_tag_name("worldbody"))
-        .ok_or_else(|| patch("no <worldbody>".into()))?;
+        .ok_or("no <worldbody>")?;
     let torso = world
         .children()
         .find(|n| n.has_tag_name("body") && n.attribute("name") == Some("torso"))
-        .ok_or_else(|| patch("no body named torso in <worldbody>".into()))?;
+        .ok_or("no body named torso in <worldbody>")?;
+    if text[world.range()].ends_with("/>") {
+        return Err("<worldbody/> is empty".into());
+    }
     let mut edits = vec![
         (
-            start_tag_end(&text, root.range().start),
+            start_tag_end(text, root.range().start),
             r#"<visual><global offwidth="1024" offheight="1024"/></visual>"#.to_string(),
         ),
         (
-            start_tag_end(&text, torso.range().start),
-            r#"<camera name="track" mode="trackcom" pos="0 -3 3" xyaxes="1 0 0 0 1 1"/>"#.to_string(),
+            start_tag_end(text, torso.range().start),
+            r#"<camera name="track" mode="trackcom" pos="0 -3 3" xyaxes="1 0 0 0 1 1"/>"#
+                .to_string(),
         ),
         (
-            end_tag_start(&text, world.range()),
+            end_tag_start(text, world.range()),
             format!(
                 "{walls}<body name=\"goal_marker\" mocap=\"true\" pos=\"0 0 0.5\"><site name=\"goal\" type=\"sphere\" size=\"0.5\" rgba=\"0.2 0.9 0.2 0.35\"/></body>\n"
             ),
         ),
     ];
     edits.sort_by_key(|e| std::cmp::Reverse(e.0));
-    let mut out = text.clone();
+    let mut out = text.to_string();
     for (at, insert) in edits {
         out.insert_str(at, &insert);
     }
-    let out = out.replacen(r#"model="ant""#, &format!(r#"model="{model_name}""#), 1);
-    let info = ModelInfo {
-        source: ModelSource::D4rl.name().into(),
-        file: path.display().to_string(),
-        sha256: hex(&Sha256::digest(
-            [ANT_XML.as_bytes(), text.as_bytes()].concat(),
-        )),
-    };
-    Ok((out, info))
+    Ok(match root.attribute("model") {
+        Some(m) => out.replacen(
+            &format!(r#"model="{m}""#),
+            &format!(r#"model="{model_name}""#),
+            1,
+        ),
+        None => out,
+    })
 }
 
 /// `top` and every file it includes, recursively, relative to `root`. As MuJoCo resolves them,
@@ -260,7 +283,10 @@ fn included(root: &Path, top: &Path) -> Result<Vec<PathBuf>, EnvError> {
             .filter(|n| n.has_tag_name("include"))
             .filter_map(|n| n.attribute("file"))
         {
-            let rel = normalise(&base.join(file));
+            let rel = normalise(&base.join(file)).ok_or_else(|| EnvError::OriginalModel {
+                path: path.clone(),
+                why: format!("includes {file}, outside the package's kitchen folder"),
+            })?;
             if !out.contains(&rel) {
                 out.push(rel);
             }
@@ -269,19 +295,28 @@ fn included(root: &Path, top: &Path) -> Result<Vec<PathBuf>, EnvError> {
     Ok(out)
 }
 
-/// `a/b/../c` as `a/c` (the mirrored tree has no links to resolve).
-fn normalise(path: &Path) -> PathBuf {
+/// `a/b/../c` as `a/c`; `None` for a path that climbs above its start or is absolute.
+fn normalise(path: &Path) -> Option<PathBuf> {
     let mut out = PathBuf::new();
     for part in path.components() {
         match part {
             std::path::Component::ParentDir => {
-                out.pop();
+                if !out.pop() {
+                    return None;
+                }
             }
             std::path::Component::CurDir => {}
-            other => out.push(other),
+            std::path::Component::Normal(p) => out.push(p),
+            _ => return None,
         }
     }
-    out
+    Some(out)
+}
+
+/// Whether a package file is part of the model (not Python sources or their caches).
+fn is_model_file(rel: &Path) -> bool {
+    !rel.components().any(|c| c.as_os_str() == "__pycache__")
+        && !rel.extension().is_some_and(|e| e == "py" || e == "pyc")
 }
 
 /// One of our kitchen's sites: the original body it goes in, its name and its source text.
@@ -335,6 +370,12 @@ fn insert_sites(text: &str, sites: &[Site], placed: &mut [bool]) -> Result<Strin
             continue;
         };
         let at = start_tag_end(text, body.range().start);
+        let wanted = sites.iter().any(|s| s.body == name);
+        if wanted && text[..at].ends_with("/>") {
+            return Err(format!(
+                "body {name:?} is empty (<body .../>): no place for a site"
+            ));
+        }
         for (i, _) in sites.iter().enumerate().filter(|(_, s)| s.body == name) {
             if placed[i] {
                 return Err(format!("a second body named {name:?}"));
@@ -379,8 +420,10 @@ fn tree(root: &Path) -> Result<Vec<PathBuf>, EnvError> {
     let mut stack = vec![root.to_path_buf()];
     while let Some(dir) = stack.pop() {
         for entry in fs::read_dir(&dir).map_err(|e| io_error(&dir, e))? {
-            let path = entry.map_err(|e| io_error(&dir, e))?.path();
-            if path.is_dir() {
+            let entry = entry.map_err(|e| io_error(&dir, e))?;
+            let path = entry.path();
+            // A linked folder is not followed (a link loop would never end).
+            if entry.file_type().map_err(|e| io_error(&path, e))?.is_dir() {
                 stack.push(path);
             } else {
                 out.push(
@@ -465,6 +508,50 @@ mod tests {
         );
         let again = insert_sites(xml, &sites, &mut placed).unwrap_err();
         assert!(again.contains("second body"), "{again}");
+    }
+
+    #[test]
+    fn a_site_for_an_empty_body_is_an_error() {
+        let sites = vec![Site {
+            body: "b".into(),
+            name: "s".into(),
+            text: "<site name=\"s\"/>".into(),
+        }];
+        let err = insert_sites(
+            "<m><body name=\"b\" pos=\"0 0 1\"/></m>",
+            &sites,
+            &mut [false],
+        );
+        assert!(err.unwrap_err().contains("empty"));
+    }
+
+    #[test]
+    fn includes_stay_inside_the_folder() {
+        assert_eq!(
+            normalise(Path::new("a/b/../../c/d.xml")),
+            Some(PathBuf::from("c/d.xml"))
+        );
+        assert_eq!(normalise(Path::new("a/../../d.xml")), None);
+        assert_eq!(normalise(Path::new("/etc/d.xml")), None);
+        assert!(is_model_file(Path::new("assets/kettle.stl")));
+        assert!(!is_model_file(Path::new("adept_envs/__pycache__/x.txt")));
+        assert!(!is_model_file(Path::new("adept_envs/base.py")));
+    }
+
+    #[test]
+    fn the_ant_gets_walls_marker_camera_and_buffer_and_nothing_else() {
+        let ant = "<mujoco model=\"ant\"><worldbody><geom name=\"floor\"/>\
+                   <body name=\"torso\" pos=\"0 0 0.75\"><geom name=\"t\"/></body></worldbody></mujoco>";
+        let out = patch_ant(ant, "antmaze-umaze", "<geom name=\"block_0_0\"/>").unwrap();
+        assert_eq!(
+            out,
+            "<mujoco model=\"antmaze-umaze\"><visual><global offwidth=\"1024\" offheight=\"1024\"/></visual>\
+             <worldbody><geom name=\"floor\"/><body name=\"torso\" pos=\"0 0 0.75\">\
+             <camera name=\"track\" mode=\"trackcom\" pos=\"0 -3 3\" xyaxes=\"1 0 0 0 1 1\"/><geom name=\"t\"/></body>\
+             <geom name=\"block_0_0\"/><body name=\"goal_marker\" mocap=\"true\" pos=\"0 0 0.5\">\
+             <site name=\"goal\" type=\"sphere\" size=\"0.5\" rgba=\"0.2 0.9 0.2 0.35\"/></body>\n</worldbody></mujoco>"
+        );
+        assert!(patch_ant("<mujoco><worldbody/></mujoco>", "x", "").is_err());
     }
 
     #[test]
