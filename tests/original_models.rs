@@ -218,7 +218,7 @@ fn a_dataset_collected_in_the_original_kitchen_replays_in_it() {
 }
 
 /// The scripted demonstrations read live site poses, so they carry over to the original scene:
-/// how many of the seven subtasks complete from reset, and how many of the mixed task chain.
+/// every one of the seven subtasks completes from reset.
 #[test]
 fn the_scripts_complete_subtasks_in_the_original_kitchen() {
     if !have_assets("the_scripts_complete_subtasks_in_the_original_kitchen") {
@@ -244,8 +244,7 @@ fn the_scripts_complete_subtasks_in_the_original_kitchen() {
         }
     }
     eprintln!("{} of 7 subtasks complete from reset: {done:?}", done.len());
-    // Measured: all but the kettle (it ends 0.35 from its goal, the threshold is 0.3).
-    assert!(done.len() >= 6, "{done:?}");
+    assert_eq!(done.len(), 7, "{done:?}");
 }
 
 /// The original ant in the maze: the same qpos layout as ours, and the two agree to MuJoCo's

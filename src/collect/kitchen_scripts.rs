@@ -27,6 +27,8 @@ const CLOSED: f64 = 0.0;
 /// Steps with the fingers closing on a handle, and opening to let go.
 const GRASP_STEPS: usize = 4;
 const RELEASE_STEPS: usize = 3;
+/// Steps with the fingers opening around the set-down kettle's bar.
+const KETTLE_RELEASE_STEPS: usize = 6;
 
 /// When a phase is over.
 #[derive(Debug, Clone, Copy)]
@@ -409,9 +411,15 @@ fn slide_cabinet(front: Matrix3<f64>) -> Vec<Phase> {
 }
 
 /// Grasp the kettle's handle bar from the front (wrist rolled so the fingers close vertically),
-/// lift it, carry it to the back-left burner and set it down.
+/// lift it, carry it to the back-left burner, set it down and let go.
+///
+/// The wrist rolls by −90°: rolled the other way, joints 2 and 6 reach their limits over the far
+/// burner and the hand stops 3-4 cm above it, so the kettle still hangs on the lower finger when
+/// the fingers open and comes back with the retreating hand (it ended 0.296 from its goal in our
+/// model, 0.347 in D4RL's). Rolled this way the hand reaches the burner, the kettle rests on it
+/// before the fingers open, and the hand backs out level, without the lower pad lifting the bar.
 fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
-    let rolled = rotation(Vector3::y(), std::f64::consts::FRAC_PI_2) * front;
+    let rolled = rotation(Vector3::y(), -std::f64::consts::FRAC_PI_2) * front;
     let bar = |env: &Kitchen| site(env, "kettle_site");
     // D4RL's kettle goal (body at (−0.23, 0.75, 1.62)) puts the bar centre 0.259 above it.
     let goal_bar = Vector3::new(-0.23, 0.75, 1.62 + 0.259);
@@ -444,32 +452,31 @@ fn move_kettle(front: Matrix3<f64>) -> Vec<Phase> {
             rot: rolled,
             finger: CLOSED,
         }),
-        // At the far burner the arm is near its reach: lower as far as it goes, then let go.
-        phase("lower", Until::Steps(12), 12, move |_| GripTarget {
-            pos: goal_bar + Vector3::new(0.0, 0.0, 0.004),
+        phase("lower", Until::Settled(0.006), 20, move |_| GripTarget {
+            pos: goal_bar,
+            rot: rolled,
+            finger: CLOSED,
+        }),
+        phase("settle", Until::Steps(3), 3, move |_| GripTarget {
+            pos: goal_bar,
             rot: rolled,
             finger: CLOSED,
         }),
         phase(
             "release",
-            Until::Steps(RELEASE_STEPS),
-            RELEASE_STEPS,
-            move |env| GripTarget {
-                pos: bar(env),
+            Until::Steps(KETTLE_RELEASE_STEPS),
+            KETTLE_RELEASE_STEPS,
+            move |_| GripTarget {
+                pos: goal_bar,
                 rot: rolled,
                 finger: OPEN,
             },
         ),
-        phase(
-            "retreat",
-            Until::Steps(RETREAT_STEPS),
-            RETREAT_STEPS,
-            move |env| GripTarget {
-                pos: bar(env) + Vector3::new(0.0, -0.15, 0.03),
-                rot: rolled,
-                finger: OPEN,
-            },
-        ),
+        phase("retreat", Until::Settled(0.02), 15, move |_| GripTarget {
+            pos: goal_bar + Vector3::new(0.0, -0.12, 0.0),
+            rot: rolled,
+            finger: OPEN,
+        }),
         // Back out of the kettle's way: the next subtask's joint-space move to its ready posture
         // would otherwise sweep the hand through the kettle.
         phase("clear", Until::Settled(0.03), 25, move |_| GripTarget {
