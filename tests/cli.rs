@@ -597,6 +597,14 @@ fn kitchen_collection_writes_a_demonstration_file() {
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["pixels"], serde_json::json!([16, 16, 3]));
     assert_eq!(v["rows"], s["rows"]);
+    // The states keep where they were collected; the images say where they were rendered.
+    assert_eq!(v["collected_in"], s["collected_in"]);
+    assert_eq!(v["rendered_in"]["env"], "kitchen-partial");
+    assert_eq!(v["rendered_in"]["sim_model"], "builtin");
+    assert_eq!(
+        v["rendered_in"]["sim_model_sha256"],
+        s["collected_in"]["sim_model_sha256"]
+    );
     let px = tempdata::data::D4rlFile::read(&rendered)
         .unwrap()
         .pixels

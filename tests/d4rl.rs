@@ -591,3 +591,56 @@ fn float16_data_is_named_with_the_fix() {
     );
     assert!(e.to_string().contains("float32"), "{e}");
 }
+
+/// Rows recorded in one simulator model are refused for training on the other, with the flag
+/// that fixes it; the record is read even when the other extra keys are skipped, and a file
+/// that records the model training runs on loads.
+#[test]
+fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
+    use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
+    use tempdata::data::provenance;
+    use tempdata::envs::kitchen::KitchenVariant;
+    use tempdata::envs::ModelInfo;
+    let dir = tempfile::tempdir().unwrap();
+    let (mut file, _) = collect_kitchen(
+        &KitchenCollectConfig::new(KitchenVariant::Mixed, 1, 0),
+        &|_| {},
+    )
+    .unwrap();
+    let ours = dir.path().join("ours.hdf5");
+    file.write(&ours).unwrap();
+    let factory = EnvFactory::new("kitchen-mixed").unwrap();
+    tempdata::train::load_dataset(&ours, &factory).unwrap();
+    let skipped = D4rlFile::read_parts(
+        &ours,
+        ReadParts {
+            pixels: false,
+            extras: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(skipped.text(provenance::MODEL), Some("builtin"));
+    assert!(skipped.qpos.is_some());
+
+    file.set_provenance(
+        "kitchen-mixed@d4rl",
+        &ModelInfo {
+            source: "d4rl".into(),
+            file: "/pkg/franka_kitchen_jntpos_act_ab.xml".into(),
+            sha256: "0".repeat(64),
+        },
+    );
+    let theirs = dir.path().join("theirs.hdf5");
+    file.write(&theirs).unwrap();
+    let err = tempdata::train::load_dataset(&theirs, &factory)
+        .err()
+        .expect("rows from the original model are refused on ours")
+        .to_string();
+    for part in [
+        "theirs.hdf5",
+        "collected in kitchen-mixed@d4rl on the d4rl model",
+        "--env kitchen-mixed@d4rl",
+    ] {
+        assert!(err.contains(part), "{part:?} not in: {err}");
+    }
+}

@@ -144,6 +144,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
             render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
                 .context("rendering pixel observations")?,
         ));
+        file.set_pixels_provenance(&factory.spec().name, factory.model_info());
         bar.finish_and_clear();
     }
     file.write(&args.out)
@@ -201,11 +202,13 @@ fn collect_kitchen_demos(
             render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
                 .context("rendering pixel observations")?,
         ));
+        file.set_pixels_provenance(&factory.spec().name, factory.model_info());
         bar.finish_and_clear();
     }
     if visual {
         let seen = EnvFactory::on(EnvId::VisualKitchen(variant), model)?;
         file.set_provenance(&seen.spec().name, seen.model_info());
+        file.set_pixels_provenance(&seen.spec().name, seen.model_info());
     }
     file.write(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;

@@ -128,6 +128,7 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
             .context("rendering")?,
     ));
     bar.finish_and_clear();
+    file.set_pixels_provenance(&factory.spec().name, factory.model_info());
     file.write(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
     if !args.quiet {
@@ -215,6 +216,12 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
         println!(
             "collected in   {} on the {} model {} (SHA-256 {})",
             c.env, c.sim_model, c.sim_model_file, c.sim_model_sha256
+        );
+    }
+    if let Some(r) = &s.rendered_in {
+        println!(
+            "rendered in    {} on the {} model (SHA-256 {})",
+            r.env, r.sim_model, r.sim_model_sha256
         );
     }
     if !s.extra_keys.is_empty() {

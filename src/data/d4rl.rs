@@ -138,18 +138,46 @@ pub mod provenance {
     pub const MODEL: &str = "metadata/tempdata/sim_model";
     pub const MODEL_FILE: &str = "metadata/tempdata/sim_model_file";
     pub const MODEL_SHA256: &str = "metadata/tempdata/sim_model_sha256";
+    /// Where the `pixels` images were rendered, when `dataset render` or `collect --pixels`
+    /// made them: the environment name and the scene's model and digest.
+    pub const PIXELS_ENV: &str = "metadata/tempdata/pixels_env";
+    pub const PIXELS_MODEL: &str = "metadata/tempdata/pixels_sim_model";
+    pub const PIXELS_MODEL_SHA256: &str = "metadata/tempdata/pixels_sim_model_sha256";
+    /// Every key above: small strings, read even when a reader skips the other extra keys.
+    pub const KEYS: [&str; 7] = [
+        ENV,
+        MODEL,
+        MODEL_FILE,
+        MODEL_SHA256,
+        PIXELS_ENV,
+        PIXELS_MODEL,
+        PIXELS_MODEL_SHA256,
+    ];
 }
 
 impl D4rlFile {
     /// Records which environment and simulator model the rows were collected in
     /// ([`provenance`] keys, scalar strings), replacing earlier values.
     pub fn set_provenance(&mut self, env: &str, model: &crate::envs::ModelInfo) {
-        for (key, value) in [
+        self.set_texts(&[
             (provenance::ENV, env),
             (provenance::MODEL, &model.source),
             (provenance::MODEL_FILE, &model.file),
             (provenance::MODEL_SHA256, &model.sha256),
-        ] {
+        ]);
+    }
+
+    /// Records the scene the `pixels` images were rendered in, replacing earlier values.
+    pub fn set_pixels_provenance(&mut self, env: &str, model: &crate::envs::ModelInfo) {
+        self.set_texts(&[
+            (provenance::PIXELS_ENV, env),
+            (provenance::PIXELS_MODEL, &model.source),
+            (provenance::PIXELS_MODEL_SHA256, &model.sha256),
+        ]);
+    }
+
+    fn set_texts(&mut self, pairs: &[(&str, &str)]) {
+        for &(key, value) in pairs {
             self.extra.retain(|x| x.key != key);
             self.extra.push(ExtraArray {
                 key: key.into(),
@@ -302,6 +330,12 @@ impl D4rlFile {
             ..Default::default()
         };
         if !parts.extras {
+            // The provenance strings are a few bytes, and training checks the model they name.
+            for key in provenance::KEYS {
+                if let Some(x) = r.extra(key)? {
+                    out.extra.push(x);
+                }
+            }
             return Ok(out);
         }
         let mut keys = Vec::new();
@@ -390,6 +424,52 @@ impl D4rlFile {
                     g.cols
                 )));
             }
+        }
+        Ok(())
+    }
+
+    /// Rows collected in one simulator model do not follow another's dynamics (the Kitchen
+    /// models differ by about 1e-3 rad a step), so a file that records its model is refused for
+    /// an environment on the other one. Files without the record (D4RL's own) pass. Replaying
+    /// states (`tempdata render`) does not need this.
+    pub fn check_model(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
+        self.model_mismatch(spec)
+            .map_err(|what| DataError::EnvMismatch {
+                path: path.to_path_buf(),
+                env: spec.name.clone(),
+                what,
+            })
+    }
+
+    fn model_mismatch(&self, spec: &EnvSpec) -> Result<(), String> {
+        use crate::envs::ModelSource;
+        let (base, running) = ModelSource::split(&spec.name).map_err(|e| e.to_string())?;
+        let check = |env_key: &str, model_key: &str, what: &str| -> Result<(), String> {
+            let Some(recorded) = self.text(model_key) else {
+                return Ok(());
+            };
+            if recorded == running.name() {
+                return Ok(());
+            }
+            let there = self.text(env_key).unwrap_or("an environment");
+            let other = match recorded {
+                "d4rl" => format!("{base}{}", ModelSource::D4rl.suffix()),
+                _ => base.to_string(),
+            };
+            Err(format!(
+                "its {what} in {there} on the {recorded} model ({model_key}), and {} runs the {} model: use --env {other}, or make the data again in {}",
+                spec.name,
+                running.name(),
+                spec.name
+            ))
+        };
+        check(provenance::ENV, provenance::MODEL, "rows were collected")?;
+        if spec.pixels.is_some() {
+            check(
+                provenance::PIXELS_ENV,
+                provenance::PIXELS_MODEL,
+                "images were rendered",
+            )?;
         }
         Ok(())
     }

@@ -33,7 +33,17 @@ pub struct Summary {
     /// Where tempdata collected the rows: environment, simulator model, its file and digest
     /// (`None` for files tempdata did not collect, such as D4RL's own).
     pub collected_in: Option<CollectedIn>,
+    /// Where tempdata rendered the `pixels` images.
+    pub rendered_in: Option<RenderedIn>,
     pub env: Option<EnvCheck>,
+}
+
+/// The scene a file's images were rendered in.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RenderedIn {
+    pub env: String,
+    pub sim_model: String,
+    pub sim_model_sha256: String,
 }
 
 /// A tempdata-collected file's provenance keys.
@@ -116,6 +126,14 @@ impl Summary {
                     sim_model_sha256: file.text(p::MODEL_SHA256)?.into(),
                 })
             })(),
+            rendered_in: (|| {
+                use crate::data::provenance as p;
+                Some(RenderedIn {
+                    env: file.text(p::PIXELS_ENV)?.into(),
+                    sim_model: file.text(p::PIXELS_MODEL)?.into(),
+                    sim_model_sha256: file.text(p::PIXELS_MODEL_SHA256)?.into(),
+                })
+            })(),
             env: None,
         }
     }
@@ -129,10 +147,14 @@ impl Summary {
         maze: Option<&Maze>,
     ) {
         // Only what differs: the caller's message names the file and the environment.
-        let mismatch = file.check_env(path, spec).err().map(|e| match e {
-            crate::data::DataError::EnvMismatch { what, .. } => what,
-            other => other.to_string(),
-        });
+        let mismatch = file
+            .check_env(path, spec)
+            .and_then(|()| file.check_model(path, spec))
+            .err()
+            .map(|e| match e {
+                crate::data::DataError::EnvMismatch { what, .. } => what,
+                other => other.to_string(),
+            });
         let coverage = maze
             .filter(|_| mismatch.is_none())
             .map(|m| maze_coverage(file, m));
