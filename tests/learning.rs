@@ -276,12 +276,13 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
     })
 }
 
-/// Issue 6's CI check at small size: 60 `kitchen-mixed` demonstrations collected in the test,
+/// Issue 6's CI check at small size: 60 `kitchen-partial` demonstrations collected in the test,
 /// GCBC at the cpu preset's size (256×2, batch 256) for 5k updates, against the same agent
 /// untrained. Each episode is given one task element's goal (the reference robot pose, that
 /// element at its goal, every other object where the reset leaves it), so that a short training
 /// can show progress: the full four-element goal is out of reach at this size. Measured with
-/// these seeds: see README "Regression thresholds".
+/// these seeds: see docs/contributing.md, "Regression thresholds" (it was `kitchen-mixed` before the kettle
+/// script changed; the table there says why).
 #[test]
 fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
     on_one_thread(|| {
@@ -295,9 +296,9 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
 
         let clock = std::time::Instant::now();
         let dir = tempfile::tempdir().unwrap();
-        let data = dir.path().join("kitchen-mixed.hdf5");
+        let data = dir.path().join("kitchen-partial.hdf5");
         let (file, stats) = collect_kitchen(
-            &KitchenCollectConfig::new(KitchenVariant::Mixed, DEMOS, 0),
+            &KitchenCollectConfig::new(KitchenVariant::Partial, DEMOS, 0),
             &|_| {},
         )
         .unwrap();
@@ -312,15 +313,15 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
             "kitchen collected at {:.0} s",
             clock.elapsed().as_secs_f64()
         );
-        let factory = EnvFactory::new("kitchen-mixed").unwrap();
+        let factory = EnvFactory::new("kitchen-partial").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
-        let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-mixed");
+        let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-partial");
         cfg.dataset = data.display().to_string();
         cfg.steps = 5_000;
 
         // Subtasks completed over `episodes` episodes toward each single-element goal.
         let completed = |agent: &dyn agents::Agent, episodes: usize| -> Vec<usize> {
-            KitchenVariant::Mixed
+            KitchenVariant::Partial
                 .tasks()
                 .iter()
                 .map(|&element: &Element| {
@@ -362,7 +363,7 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
         let out = train::train(&RunDir(dir.path().join("gcbc")), &cfg, opts).unwrap();
         let after = completed(out.agent.as_ref(), PER_GOAL);
         eprintln!(
-            "kitchen-mixed gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, training {:.0} s, at {:.0} s)",
+            "kitchen-partial gcbc, subtasks per single-element goal: untrained {before:?} ({UNTRAINED_PER_GOAL} episodes each), trained {after:?} ({PER_GOAL} each, training {:.0} s, at {:.0} s)",
             out.wall_s,
             clock.elapsed().as_secs_f64()
         );
