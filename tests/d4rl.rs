@@ -592,15 +592,23 @@ fn float16_data_is_named_with_the_fix() {
     assert!(e.to_string().contains("float32"), "{e}");
 }
 
-/// Rows recorded in one simulator model are refused for training on the other, with the flag
-/// that fixes it; the record is read even when the other extra keys are skipped, and a file
-/// that records the model training runs on loads.
+/// Rows recorded in one simulator model are refused for training on the other, with the env
+/// that matches them; so are images rendered in the other model on a pixel benchmark, and a
+/// model name tempdata does not know. The record is read even when the other extra keys are
+/// skipped, `dataset info --env` reports the mismatch, and the ant (whose two models step alike)
+/// takes rows from either.
 #[test]
 fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
     use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
-    use tempdata::data::provenance;
+    use tempdata::data::{provenance, Summary};
     use tempdata::envs::kitchen::KitchenVariant;
     use tempdata::envs::ModelInfo;
+    use tempdata::train::load_dataset;
+    let original = ModelInfo {
+        source: "d4rl".into(),
+        file: "/pkg/franka_kitchen_jntpos_act_ab.xml".into(),
+        sha256: "0".repeat(64),
+    };
     let dir = tempfile::tempdir().unwrap();
     let (mut file, _) = collect_kitchen(
         &KitchenCollectConfig::new(KitchenVariant::Mixed, 1, 0),
@@ -610,7 +618,7 @@ fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
     let ours = dir.path().join("ours.hdf5");
     file.write(&ours).unwrap();
     let factory = EnvFactory::new("kitchen-mixed").unwrap();
-    tempdata::train::load_dataset(&ours, &factory).unwrap();
+    load_dataset(&ours, &factory).unwrap();
     let skipped = D4rlFile::read_parts(
         &ours,
         ReadParts {
@@ -621,26 +629,79 @@ fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
     .unwrap();
     assert_eq!(skipped.text(provenance::MODEL), Some("builtin"));
     assert!(skipped.qpos.is_some());
+    let refused = |file: &D4rlFile, name: &str, env: &str| -> String {
+        let path = dir.path().join(name);
+        file.write(&path).unwrap();
+        load_dataset(&path, &EnvFactory::new(env).unwrap())
+            .err()
+            .unwrap_or_else(|| panic!("{name} loads for {env}"))
+            .to_string()
+    };
+    let contains_all = |text: &str, parts: &[&str]| {
+        for part in parts {
+            assert!(text.contains(part), "{part:?} not in: {text}");
+        }
+    };
 
-    file.set_provenance(
-        "kitchen-mixed@d4rl",
-        &ModelInfo {
-            source: "d4rl".into(),
-            file: "/pkg/franka_kitchen_jntpos_act_ab.xml".into(),
-            sha256: "0".repeat(64),
-        },
+    // Images from the original scene over our model's rows, on the pixel benchmark.
+    let (rows, side) = (file.len(), 64);
+    file.pixels = Some(std::sync::Arc::new(Pixels {
+        rows,
+        height: side,
+        width: side,
+        data: vec![7; rows * side * side * 3],
+    }));
+    file.set_pixels_provenance("visual-kitchen-mixed@d4rl", &original);
+    let err = refused(&file, "renders.hdf5", "visual-kitchen-mixed");
+    contains_all(
+        &err,
+        &[
+            "renders.hdf5",
+            "images were rendered in visual-kitchen-mixed@d4rl on the d4rl model",
+            "tempdata dataset render",
+        ],
     );
-    let theirs = dir.path().join("theirs.hdf5");
-    file.write(&theirs).unwrap();
-    let err = tempdata::train::load_dataset(&theirs, &factory)
-        .err()
-        .expect("rows from the original model are refused on ours")
-        .to_string();
-    for part in [
-        "theirs.hdf5",
-        "collected in kitchen-mixed@d4rl on the d4rl model",
-        "--env kitchen-mixed@d4rl",
-    ] {
-        assert!(err.contains(part), "{part:?} not in: {err}");
-    }
+    file.pixels = None;
+
+    // Rows from the original model, for ours; then a model no one knows.
+    file.set_provenance("kitchen-mixed@d4rl", &original);
+    let err = refused(&file, "theirs.hdf5", "kitchen-mixed");
+    contains_all(
+        &err,
+        &[
+            "theirs.hdf5",
+            "collected in kitchen-mixed@d4rl on the d4rl model",
+            "train on kitchen-mixed@d4rl instead",
+        ],
+    );
+    let data = Dataset::from_d4rl(&file);
+    let mut summary = Summary::new(&file, &data);
+    summary.check_env(&file, Path::new("theirs.hdf5"), &factory, None);
+    let mismatch = summary.env.unwrap().mismatch.unwrap();
+    assert!(
+        mismatch.contains("collected in kitchen-mixed@d4rl"),
+        "{mismatch}"
+    );
+    let mut odd = original.clone();
+    odd.source = "mujoco-3".into();
+    file.set_provenance("kitchen-mixed", &odd);
+    contains_all(
+        &refused(&file, "odd.hdf5", "kitchen-mixed"),
+        &["\"mujoco-3\"", provenance::MODEL],
+    );
+
+    // The ant's rows serve both of its models.
+    let n = 50;
+    let mut ant = D4rlFile {
+        observations: Matrix::new(n, 29, vec![0.1; n * 29]),
+        actions: Matrix::new(n, 8, vec![0.0; n * 8]),
+        rewards: vec![0.0; n],
+        terminals: vec![false; n],
+        timeouts: Some((0..n).map(|i| i == n - 1).collect()),
+        ..Default::default()
+    };
+    ant.set_provenance("antmaze-umaze@d4rl", &original);
+    let path = dir.path().join("ant.hdf5");
+    ant.write(&path).unwrap();
+    load_dataset(&path, &EnvFactory::new("antmaze-umaze").unwrap()).unwrap();
 }

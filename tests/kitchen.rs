@@ -480,7 +480,8 @@ fn kitchen_data_and_evaluation_use_the_agents_view() {
 }
 
 /// The mixed task's four subtasks chained from reset by the scripts, without noise: all done,
-/// still done at the end, inside a budget that pins the scripts' pace (measured 304 steps, over D4RL's 280-step limit by a little).
+/// still done at the end, inside a budget that pins the scripts' pace (320 steps; D4RL's episode
+/// limit is 280, so the four together run a little over it).
 #[test]
 fn the_scripts_chain_the_mixed_task_from_reset() {
     use tempdata::collect::kitchen_scripts::{run_script, Scripts};

@@ -281,8 +281,9 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
 /// untrained. Each episode is given one task element's goal (the reference robot pose, that
 /// element at its goal, every other object where the reset leaves it), so that a short training
 /// can show progress: the full four-element goal is out of reach at this size. Measured with
-/// these seeds: see docs/contributing.md, "Regression thresholds" (it was `kitchen-mixed` before the kettle
-/// script changed; the table there says why).
+/// these seeds (docs/contributing.md, "Regression thresholds"): 7 subtasks, 6 of them toward the
+/// light switch. It was `kitchen-mixed` before the kettle script changed; on the new mixed data
+/// GCBC at this size completes 2 at each of three training seeds (the table there).
 #[test]
 fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
     on_one_thread(|| {

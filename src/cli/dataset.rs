@@ -151,12 +151,7 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     if let Some(name) = &args.env {
         let factory = EnvFactory::new(name)?;
         let env = factory.make_state().context("making the environment")?;
-        summary.check_env(
-            &file,
-            &args.file,
-            factory.spec(),
-            env.as_maze().map(|m| m.maze()),
-        );
+        summary.check_env(&file, &args.file, &factory, env.as_maze().map(|m| m.maze()));
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -17,7 +17,7 @@ use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
 use super::error::DataError;
 use super::hdf5_fd::close_on_exec;
 use super::matrix::Matrix;
-use crate::envs::EnvSpec;
+use crate::envs::{EnvFactory, EnvId, EnvSpec, ModelSource};
 
 /// The keys the reader interprets; everything else is an [`ExtraArray`].
 const KNOWN_KEYS: [&str; 9] = [
@@ -428,48 +428,62 @@ impl D4rlFile {
         Ok(())
     }
 
-    /// Rows collected in one simulator model do not follow another's dynamics (the Kitchen
-    /// models differ by about 1e-3 rad a step), so a file that records its model is refused for
-    /// an environment on the other one. Files without the record (D4RL's own) pass. Replaying
-    /// states (`tempdata render`) does not need this.
-    pub fn check_model(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
-        self.model_mismatch(spec)
+    /// Rows collected in one simulator model follow only its dynamics (the two Kitchen models
+    /// differ by about 1e-3 rad a step), so a file that records its model is refused for an
+    /// environment on the other one; on a pixel benchmark the same holds for where its images
+    /// were rendered. The ant is exempt: D4RL's `ant.xml` with the maze walls and ours step bit
+    /// for bit alike. Files without the record (D4RL's own) pass, and replaying states
+    /// (`tempdata render`) does not need the check.
+    pub fn check_model(&self, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
+        self.model_mismatch(path, factory)
             .map_err(|what| DataError::EnvMismatch {
                 path: path.to_path_buf(),
-                env: spec.name.clone(),
+                env: factory.spec().name.clone(),
                 what,
             })
     }
 
-    fn model_mismatch(&self, spec: &EnvSpec) -> Result<(), String> {
-        use crate::envs::ModelSource;
-        let (base, running) = ModelSource::split(&spec.name).map_err(|e| e.to_string())?;
-        let check = |env_key: &str, model_key: &str, what: &str| -> Result<(), String> {
+    fn model_mismatch(&self, path: &Path, factory: &EnvFactory) -> Result<(), String> {
+        let name = &factory.spec().name;
+        let running = factory.source();
+        let base = name.strip_suffix(running.suffix()).unwrap_or(name);
+        // What the file records, if it differs from the running model.
+        let differs = |model_key: &str| -> Result<Option<(&str, ModelSource)>, String> {
             let Some(recorded) = self.text(model_key) else {
-                return Ok(());
+                return Ok(None);
             };
-            if recorded == running.name() {
-                return Ok(());
-            }
-            let there = self.text(env_key).unwrap_or("an environment");
-            let other = match recorded {
-                "d4rl" => format!("{base}{}", ModelSource::D4rl.suffix()),
-                _ => base.to_string(),
+            let source = match recorded {
+                "builtin" => ModelSource::Builtin,
+                "d4rl" => ModelSource::D4rl,
+                other => {
+                    return Err(format!(
+                        "{model_key} is {other:?}, a simulator model tempdata does not know (builtin or d4rl)"
+                    ))
+                }
             };
-            Err(format!(
-                "its {what} in {there} on the {recorded} model ({model_key}), and {} runs the {} model: use --env {other}, or make the data again in {}",
-                spec.name,
-                running.name(),
-                spec.name
-            ))
+            Ok((source != running).then_some((recorded, source)))
         };
-        check(provenance::ENV, provenance::MODEL, "rows were collected")?;
-        if spec.pixels.is_some() {
-            check(
-                provenance::PIXELS_ENV,
-                provenance::PIXELS_MODEL,
-                "images were rendered",
-            )?;
+        if !matches!(factory.id(), EnvId::Ant(_)) {
+            if let Some((recorded, source)) = differs(provenance::MODEL)? {
+                return Err(format!(
+                    "its rows were collected in {} on the {recorded} model ({}), and {name} runs the {} model: train on {base}{} instead (`--env`, or `env` in a sweep file), or collect the data again in {name}",
+                    self.text(provenance::ENV).unwrap_or("an environment"),
+                    provenance::MODEL,
+                    running.name(),
+                    source.suffix(),
+                ));
+            }
+        }
+        if factory.spec().pixels.is_some() && self.pixels.is_some() {
+            if let Some((recorded, _)) = differs(provenance::PIXELS_MODEL)? {
+                return Err(format!(
+                    "its images were rendered in {} on the {recorded} model ({}), and {name} sees renders of the {} model: render them again with `tempdata dataset render {} --env {name} --out NEW.hdf5`",
+                    self.text(provenance::PIXELS_ENV).unwrap_or("an environment"),
+                    provenance::PIXELS_MODEL,
+                    running.name(),
+                    path.display(),
+                ));
+            }
         }
         Ok(())
     }

@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::d4rl::D4rlFile;
 use super::dataset::Dataset;
-use crate::envs::{EnvSpec, Maze};
+use crate::envs::{EnvFactory, Maze};
 
 /// A dataset's vital statistics.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -143,13 +143,14 @@ impl Summary {
         &mut self,
         file: &D4rlFile,
         path: &std::path::Path,
-        spec: &EnvSpec,
+        factory: &EnvFactory,
         maze: Option<&Maze>,
     ) {
+        let spec = factory.spec();
         // Only what differs: the caller's message names the file and the environment.
         let mismatch = file
             .check_env(path, spec)
-            .and_then(|()| file.check_model(path, spec))
+            .and_then(|()| file.check_model(path, factory))
             .err()
             .map(|e| match e {
                 crate::data::DataError::EnvMismatch { what, .. } => what,

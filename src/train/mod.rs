@@ -134,7 +134,7 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
     };
     let file = D4rlFile::read_parts(path, parts)?;
     file.check_env(path, factory.spec())?;
-    file.check_model(path, factory.spec())?;
+    file.check_model(path, factory)?;
     let mut dataset = Dataset::from_d4rl(&file);
     if factory.spec().filter_terminals {
         dataset = dataset.without_terminal_transitions();
