@@ -552,6 +552,24 @@ fn kitchen_collection_writes_a_demonstration_file() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("(1 demonstrations)"), "{}", stderr(&o));
+    // "... : N of M scripted subtasks completed": each stays done to the demonstration's end.
+    let completed: usize = stderr(&o)
+        .split(": ")
+        .last()
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no subtask count in {}", stderr(&o)));
+    let o = tempdata(&["dataset", "info", f, "--env", "kitchen-partial", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let k = &serde_json::from_str::<serde_json::Value>(&stdout(&o)).unwrap()["env"]["kitchen"];
+    assert_eq!(k["trajectories"], 1, "{k}");
+    let per = k["ended_done"].as_array().unwrap();
+    assert_eq!(per.len(), 7, "{k}");
+    let ended: u64 = per.iter().map(|p| p[1].as_u64().unwrap()).sum();
+    assert!(
+        completed > 0 && ended == completed as u64,
+        "{ended} done at the end, {completed} completed: {k}"
+    );
     let o = tempdata(&["dataset", "info", f, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();

@@ -261,6 +261,19 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
                         c.positions_in_walls
                     );
                 }
+                if let Some(k) = &e.kitchen {
+                    let per: Vec<String> = k
+                        .ended_done
+                        .iter()
+                        .map(|(name, done)| format!("{name} {done}"))
+                        .collect();
+                    println!(
+                        "subtasks done  at the end of {} trajectories: {}; all four task elements: {}",
+                        k.trajectories,
+                        per.join(", "),
+                        k.whole_task
+                    );
+                }
             }
         }
     }

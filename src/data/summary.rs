@@ -1,11 +1,12 @@
 //! What `tempdata dataset info` reports: sizes, trajectory lengths, value ranges, and checks
-//! against an environment (dimensions, action bounds, maze coverage).
+//! against an environment (dimensions, action bounds, maze coverage, kitchen subtasks).
 
 use serde::Serialize;
 
 use super::d4rl::D4rlFile;
 use super::dataset::Dataset;
-use crate::envs::{EnvFactory, Maze};
+use crate::envs::kitchen::{Element, KitchenVariant, NQ};
+use crate::envs::{EnvFactory, EnvId, Maze};
 
 /// A dataset's vital statistics.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -66,6 +67,19 @@ pub struct EnvCheck {
     /// How the data covers the maze (maze environments only).
     #[serde(flatten)]
     pub coverage: Option<MazeCoverage>,
+    /// Which subtasks the trajectories end with done (Kitchen only).
+    pub kitchen: Option<KitchenCompletion>,
+}
+
+/// How many trajectories of a Kitchen file end with each element at its goal (D4RL's 0.3
+/// threshold), read from the last row's 30 state values.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct KitchenCompletion {
+    pub trajectories: usize,
+    /// Per element, in D4RL's order: (name, trajectories ending with it done).
+    pub ended_done: Vec<(String, usize)>,
+    /// Trajectories ending with all four of the task's elements done.
+    pub whole_task: usize,
 }
 
 /// How a dataset's observations and targets cover a maze's open cells.
@@ -159,6 +173,12 @@ impl Summary {
         let coverage = maze
             .filter(|_| mismatch.is_none())
             .map(|m| maze_coverage(file, m));
+        let kitchen = match factory.id() {
+            EnvId::Kitchen(v) | EnvId::VisualKitchen(v) if mismatch.is_none() => {
+                Some(kitchen_completion(file, v))
+            }
+            _ => None,
+        };
         self.env = Some(EnvCheck {
             env: spec.name.clone(),
             actions_out_of_bounds: if mismatch.is_none() {
@@ -168,7 +188,40 @@ impl Summary {
             },
             mismatch,
             coverage,
+            kitchen,
         });
+    }
+}
+
+fn kitchen_completion(file: &D4rlFile, variant: KitchenVariant) -> KitchenCompletion {
+    let n = file.len();
+    let ends: Vec<usize> = (0..n)
+        .filter(|&i| {
+            i + 1 == n || file.terminals[i] || file.timeouts.as_ref().is_some_and(|t| t[i])
+        })
+        .collect();
+    let finals: Vec<Vec<f64>> = ends
+        .iter()
+        .map(|&i| {
+            file.observations.row(i)[..NQ]
+                .iter()
+                .map(|&v| v as f64)
+                .collect()
+        })
+        .collect();
+    KitchenCompletion {
+        trajectories: ends.len(),
+        ended_done: Element::ALL
+            .iter()
+            .map(|e| {
+                let done = finals.iter().filter(|q| e.is_complete(q)).count();
+                (e.name().to_string(), done)
+            })
+            .collect(),
+        whole_task: finals
+            .iter()
+            .filter(|q| variant.tasks().iter().all(|e| e.is_complete(q)))
+            .count(),
     }
 }
 
