@@ -23,7 +23,7 @@ use super::tempdata::networks::Networks;
 use super::tempdata::random_unit_rows;
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix};
-use crate::nn::{polyak_update, Adam, AdamConfig, ParamStore};
+use crate::nn::{polyak_update, Adam, AdamConfig, ParamStore, Taped};
 use crate::rng;
 
 /// The HILP agent.
@@ -118,6 +118,7 @@ impl Agent for Hilp {
             s2: to_tensor(&b.next_observations, dev)?,
         };
         let g = to_tensor(&b.goals, dev)?;
+        let mut taped = Taped::default();
         let (repr, mut metrics) = repr_loss(
             &self.nets,
             &self.target,
@@ -125,6 +126,7 @@ impl Agent for Hilp {
             (&batch.s, &batch.s2, &g),
             &b.success,
             dev,
+            &mut taped,
         )?;
         let z = random_unit_rows(
             &mut rng::stream(self.seed, "skills", step),
@@ -135,7 +137,7 @@ impl Agent for Hilp {
         let (policy, policy_metrics) =
             policy_loss(&self.nets, &self.target, &self.cfg, &batch, &z, dev)?;
         metrics.extend(policy_metrics);
-        let grads = (repr + policy)?.backward()?;
+        let grads = taped.backward(&(repr + policy)?)?;
         // The reference averages the targets toward the parameters before this update.
         polyak_update(&mut self.target, &self.store, self.tau)?;
         self.opt.step(&grads)?;

@@ -45,6 +45,10 @@ pub struct TrainBenchArgs {
     /// Network sizes to measure.
     #[arg(long, value_parser = super::choice::<Preset>(), num_args = 1.., default_values = ["paper", "quick"])]
     sizes: Vec<Preset>,
+    /// Phases to time (`repr`, `model`, `policy`; the one-phase agents' is `policy`); the others
+    /// run their two warm-up updates only. Default: all.
+    #[arg(long, num_args = 1..)]
+    phases: Vec<String>,
     /// Measure on 64×64×3 images with the `visual-kitchen` settings (its encoder, random crops,
     /// batch 256), to size a pixel run; pair with a small `--updates`.
     #[arg(long)]
@@ -317,12 +321,14 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         let size = preset.name();
         for &kind in &args.agents {
             let mut cfg = TrainConfig::preset(preset, kind, env);
-            let n = args.updates;
+            let timed =
+                |phase: &str| args.phases.is_empty() || args.phases.iter().any(|p| p == phase);
+            let steps = |phase: &str| if timed(phase) { args.updates + 2 } else { 2 };
             // Short phases so each is timed on its own; rollouts are left out (measured apart).
-            cfg.tempdata.repr_steps = n + 2;
-            cfg.tempdata.model_steps = n + 2;
+            cfg.tempdata.repr_steps = steps("repr");
+            cfg.tempdata.model_steps = steps("model");
             cfg.tempdata.rollout_fraction = 0.0;
-            cfg.steps = n + 2;
+            cfg.steps = steps("policy");
             let mut agent = agents::build(&cfg, data.clone(), &candle_core::Device::Cpu)?;
             let mut step = 0;
             while step < agent.total_steps() {
@@ -336,6 +342,10 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
                 let t = Instant::now();
                 for s in step + 2..end {
                     agent.train_step(s)?;
+                }
+                if !timed(phase) {
+                    step = end;
+                    continue;
                 }
                 let rate = (end - step - 2) as f64 / t.elapsed().as_secs_f64();
                 let hidden = if phase == "policy" && kind != AgentKind::Tempdata {

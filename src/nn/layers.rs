@@ -10,6 +10,7 @@ use candle_core::{Tensor, Var, D};
 
 use super::fused::bias_gelu_layer_norm;
 use super::store::ParamStore;
+use super::taped::{self, Buffers, LayerParams, Taped};
 
 /// flax LayerNorm's epsilon.
 const LN_EPS: f64 = 1e-6;
@@ -166,6 +167,8 @@ pub struct Mlp {
     cfg: MlpConfig,
     layers: Vec<Dense>,
     norms: Vec<Option<(Var, Var)>>,
+    /// Scratch kept between steps by the graph-free passes ([`Mlp::forward_taped`]).
+    buffers: Buffers,
 }
 
 impl Mlp {
@@ -197,6 +200,7 @@ impl Mlp {
             cfg,
             layers,
             norms,
+            buffers: Buffers::default(),
         })
     }
 
@@ -260,6 +264,66 @@ impl Mlp {
         Ok(h)
     }
 
+    /// The parameters as the graph-free passes read them (online, or a target copy's by name),
+    /// or `None` when those passes do not cover this network: they run the LayerNorm MLP
+    /// (GELU + LayerNorm hidden layers, a plain output layer) in f32 on the CPU.
+    fn layer_params(
+        &self,
+        x: &Tensor,
+        params: Option<&HashMap<String, Tensor>>,
+    ) -> candle_core::Result<Option<Vec<LayerParams>>> {
+        let covered = self.cfg.activation == Activation::Gelu
+            && self.cfg.layer_norm
+            && !self.cfg.activate_final
+            && x.device().is_cpu()
+            && x.dtype() == candle_core::DType::F32
+            && x.rank() == 2;
+        if !covered {
+            return Ok(None);
+        }
+        let mut input = self.cfg.input;
+        let mut out = Vec::with_capacity(self.layers.len());
+        for (i, (layer, norm)) in self.layers.iter().zip(&self.norms).enumerate() {
+            let get = |name: &str, own: &Var| -> candle_core::Result<Tensor> {
+                match params {
+                    Some(p) => lookup(p, name).cloned(),
+                    None => Ok(own.as_tensor().clone()),
+                }
+            };
+            let norm = match norm {
+                Some((scale, beta)) => Some((
+                    get(&format!("{}.norm{i}.scale", self.name), scale)?,
+                    get(&format!("{}.norm{i}.bias", self.name), beta)?,
+                )),
+                None => None,
+            };
+            out.push(LayerParams {
+                weight: get(&format!("{}.weight", layer.name), &layer.weight)?,
+                bias: get(&format!("{}.bias", layer.name), &layer.bias)?,
+                norm,
+                input,
+                output: self.cfg.widths[i],
+            });
+            input = self.cfg.widths[i];
+        }
+        Ok(Some(out))
+    }
+
+    /// The forward pass outside candle's graph, its tape recorded in `taped` so that
+    /// [`Taped::backward`] gives this network's parameters their gradients. Networks the
+    /// graph-free passes do not cover run through the graph as usual.
+    ///
+    /// # Shapes
+    /// `x: (batch, input)` → `(batch, output)`; `x` is data (it receives no gradient).
+    pub fn forward_taped(&self, x: &Tensor, taped: &mut Taped) -> candle_core::Result<Tensor> {
+        match self.layer_params(x, None)? {
+            Some(p) if !taped.uses_graph() => {
+                taped::forward_taped(p, &x.detach(), &self.buffers, taped)
+            }
+            _ => self.forward(x),
+        }
+    }
+
     /// # Shapes
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
@@ -272,6 +336,99 @@ impl Mlp {
         x: &Tensor,
         params: &HashMap<String, Tensor>,
     ) -> candle_core::Result<Tensor> {
-        self.run(x, Some(params))
+        // A target copy's tensors carry no graph: the graph-free pass computes the same values.
+        match self.layer_params(x, Some(params))? {
+            Some(p) => taped::forward(p, x, &self.buffers),
+            None => self.run(x, Some(params)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    /// A LayerNorm MLP with odd widths, its LayerNorm parameters moved off their initial 1 and 0.
+    fn net() -> (ParamStore, Mlp) {
+        let mut store = ParamStore::new(Device::Cpu, 7);
+        let mlp = Mlp::new(&mut store, "net", MlpConfig::layer_norm(29, &[64, 48], 7)).unwrap();
+        for (name, var) in store.params() {
+            if name.contains(".norm") {
+                let n = var.as_tensor().elem_count();
+                let shifted = Tensor::randn(0f32, 0.3, n, &Device::Cpu).unwrap();
+                var.set(&(var.as_tensor() + shifted).unwrap()).unwrap();
+            }
+        }
+        (store, mlp)
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    /// A loss that is not linear in the output, so the output gradient varies by element.
+    fn loss(out: &Tensor, w: &Tensor) -> Tensor {
+        ((out * w).unwrap().sum_all().unwrap() + out.sqr().unwrap().sum_all().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn taped_pass_gives_the_graph_values_and_gradients_bit_for_bit() {
+        let (store, mlp) = net();
+        let x = Tensor::randn(0f32, 1.0, (300, 29), &Device::Cpu).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (300, 7), &Device::Cpu).unwrap();
+        let graph_out = mlp.forward(&x).unwrap();
+        let graph = loss(&graph_out, &w).backward().unwrap();
+        let mut taped = Taped::default();
+        let taped_out = mlp.forward_taped(&x, &mut taped).unwrap();
+        assert_eq!(values(&taped_out), values(&graph_out));
+        let grads = taped.backward(&loss(&taped_out, &w)).unwrap();
+        for (name, var) in store.params() {
+            let g = values(graph.get(var.as_tensor()).unwrap());
+            let t = values(grads.get(var.as_tensor()).unwrap());
+            assert!(
+                g.iter().any(|v| v.abs() > 1e-4),
+                "{name}: a zero gradient proves nothing"
+            );
+            assert_eq!(t, g, "{name}");
+        }
+    }
+
+    #[test]
+    fn target_copy_forward_matches_the_graph_path() {
+        let (store, mlp) = net();
+        let target = store.snapshot("net").unwrap();
+        let x = Tensor::randn(0f32, 1.0, (100, 29), &Device::Cpu).unwrap();
+        assert_eq!(
+            values(&mlp.forward_with(&x, &target).unwrap()),
+            values(&mlp.run(&x, Some(&target)).unwrap())
+        );
+    }
+
+    #[test]
+    fn taped_gradients_do_not_depend_on_the_thread_count() {
+        let (store, mlp) = net();
+        let x = Tensor::randn(0f32, 1.0, (333, 29), &Device::Cpu).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (333, 7), &Device::Cpu).unwrap();
+        let grads = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut taped = Taped::default();
+                let out = mlp.forward_taped(&x, &mut taped).unwrap();
+                let g = taped.backward(&loss(&out, &w)).unwrap();
+                store
+                    .params()
+                    .iter()
+                    .map(|(_, v)| values(g.get(v.as_tensor()).unwrap()))
+                    .collect::<Vec<_>>()
+            })
+        };
+        let one = grads(1);
+        for threads in [2, 3] {
+            assert_eq!(grads(threads), one, "{threads} threads");
+        }
     }
 }

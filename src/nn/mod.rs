@@ -11,11 +11,14 @@ mod conv;
 mod decoder;
 mod fused;
 mod gaussian;
+#[allow(unsafe_code)]
+mod gemm;
 mod inplace;
 mod layers;
 mod patches;
 mod simd;
 mod store;
+mod taped;
 
 pub use adam::{Adam, AdamConfig};
 pub use conv::{EncoderKind, ImageShape, PixelEncoder};
@@ -25,6 +28,7 @@ pub use gaussian::GaussianHead;
 pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
 pub use patches::{bias_gelu, patches, Window};
 pub use store::{load_targets, polyak_update, ParamStore};
+pub use taped::{Tape, Taped};
 
 /// Errors of the network code (candle errors carry their own text).
 pub type Result<T> = candle_core::Result<T>;

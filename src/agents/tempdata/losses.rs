@@ -10,6 +10,7 @@ use crate::agents::config::{SmoothingForm, TempdataConfig};
 use crate::agents::losses::{awr_weight, expectile_loss};
 use crate::agents::mopo::ensemble::StateEnsemble;
 use crate::agents::{scalar, Metrics};
+use crate::nn::Taped;
 
 /// V(s, g) = −sqrt(max(‖a − b‖², 1e−6)) for latent rows a, b.
 ///
@@ -28,7 +29,7 @@ pub struct Batch {
 
 /// Phase 1 (`repr_update`): the expectile double-V loss toward the shortest-path distance, plus
 /// the transition-level term keeping consecutive latents within d0. `success` is 1 where the goal
-/// `g` is the state itself.
+/// `g` is the state itself. The online phi run outside the graph, their backward in `taped`.
 pub fn repr_loss(
     nets: &Networks,
     target: &HashMap<String, Tensor>,
@@ -36,6 +37,7 @@ pub fn repr_loss(
     (s, s2, g): (&Tensor, &Tensor, &Tensor),
     success: &[f32],
     dev: &Device,
+    taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let success = Tensor::from_slice(success, success.len(), dev)?;
     let mask = success.affine(-1.0, 1.0)?;
@@ -67,8 +69,16 @@ pub fn repr_loss(
     let mut value_loss = Tensor::zeros((), DType::F32, dev)?;
     let mut v_mean = 0.0;
     let mut member0 = None;
+    // Only member 0's phi(s′) enters the loss (the transition term), so member 1 runs on [s; g].
+    let without_next = Tensor::cat(&[s, g], 0)?;
     for (i, tn_i) in tn.iter().enumerate() {
-        let (ps, ps2, pg) = split(&nets.phi(i, &stacked, None)?)?;
+        let (ps, ps2, pg) = if i == 0 {
+            let (ps, ps2, pg) = split(&nets.phi_taped(0, &stacked, taped)?)?;
+            (ps, Some(ps2), pg)
+        } else {
+            let out = nets.phi_taped(i, &without_next, taped)?;
+            (out.narrow(0, 0, bsz)?, None, out.narrow(0, bsz, bsz)?)
+        };
         let v = latent_value(&ps, &pg)?;
         let qi = (&reward + (&mask * gamma)?.mul(tn_i)?)?;
         value_loss = (value_loss + expectile_loss(&adv, &(qi - &v)?, cfg.expectile)?)?;
@@ -79,6 +89,7 @@ pub fn repr_loss(
     }
     // Transition term on member 0: phi(s) held constant, phi(s′) carries the gradient.
     let (phi_s, phi_s2) = member0.expect("invariant: member 0 computed");
+    let phi_s2 = phi_s2.expect("invariant: member 0 runs on s′");
     let diff = (phi_s2 - phi_s.detach())?;
     let smoothing = match cfg.smoothing_form {
         SmoothingForm::PerSample => ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?
@@ -215,4 +226,75 @@ pub fn policy_loss(
         ("skill/weight_mean".into(), scalar(&w.mean_all()?)?),
     ];
     Ok((loss, metrics))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agents::config::Preset;
+    use crate::agents::{AgentKind, TrainConfig};
+    use crate::nn::ParamStore;
+
+    /// The repr loss on taped phi (member 1 on [s; g] only) gives the graph path's loss and
+    /// gradients, up to the rounding of sums over fewer rows.
+    #[test]
+    fn taped_repr_loss_matches_the_graph_path() {
+        let dev = Device::Cpu;
+        let cfg = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "antmaze-umaze");
+        let mut store = ParamStore::new(dev.clone(), 11);
+        let nets = Networks::new(&mut store, &cfg, 29, 8, None, None).unwrap();
+        let target: HashMap<String, Tensor> = ["phi0", "phi1"]
+            .iter()
+            .flat_map(|p| store.snapshot(p).unwrap())
+            .collect();
+        let rows = |k: f32| Tensor::randn(k, 1.0, (64, 29), &dev).unwrap();
+        let (s, s2, g) = (rows(0.0), rows(0.1), rows(0.5));
+        let success: Vec<f32> = (0..64).map(|i| (i % 9 == 0) as u8 as f32).collect();
+        let run = |mut taped: Taped| {
+            let (loss, _) = repr_loss(
+                &nets,
+                &target,
+                &cfg.tempdata,
+                (&s, &s2, &g),
+                &success,
+                &dev,
+                &mut taped,
+            )
+            .unwrap();
+            let value = loss.to_scalar::<f32>().unwrap();
+            let grads = taped.backward(&loss).unwrap();
+            (value, grads)
+        };
+        let (graph_loss, graph) = run(Taped::graph());
+        let (taped_loss, taped) = run(Taped::default());
+        assert!(
+            (graph_loss - taped_loss).abs() <= 1e-6 * graph_loss.abs(),
+            "{graph_loss} vs {taped_loss}"
+        );
+        for (name, var) in store
+            .params_under("phi0")
+            .iter()
+            .chain(&store.params_under("phi1"))
+        {
+            let want = graph
+                .get(var.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let got = taped
+                .get(var.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "{name}: a zero gradient proves nothing");
+            for (a, b) in got.iter().zip(&want) {
+                assert!((a - b).abs() <= 1e-5 * scale, "{name}: {a} vs {b}");
+            }
+        }
+    }
 }

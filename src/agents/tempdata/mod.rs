@@ -33,7 +33,7 @@ use super::config::{AgentKind, GcIqlConfig, PolicyLearner, TempdataConfig, Train
 use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix, Shift};
-use crate::nn::{polyak_update, Adam, AdamConfig, ImageShape, ParamStore};
+use crate::nn::{polyak_update, Adam, AdamConfig, ImageShape, ParamStore, Taped};
 use crate::rng;
 use buffer::RolloutBuffer;
 use losses::Batch;
@@ -307,6 +307,7 @@ impl TempData {
             to_tensor(&s2, dev)?,
             to_tensor(&g, dev)?,
         );
+        let mut taped = Taped::default();
         let (loss, metrics) = losses::repr_loss(
             &self.nets,
             &self.target,
@@ -314,8 +315,9 @@ impl TempData {
             (&s, &s2, &g),
             &b.success,
             dev,
+            &mut taped,
         )?;
-        let grads = loss.backward()?;
+        let grads = taped.backward(&loss)?;
         self.opts.get("repr").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
         Ok(metrics)

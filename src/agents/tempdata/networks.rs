@@ -13,7 +13,9 @@ use candle_core::{Tensor, D};
 use crate::agents::config::{RolloutSpace, TrainConfig};
 use crate::agents::mopo::ensemble::StateEnsemble;
 use crate::data::Dataset;
-use crate::nn::{GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelDecoder, PixelEncoder};
+use crate::nn::{
+    GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelDecoder, PixelEncoder, Taped,
+};
 
 /// All networks of the agent.
 pub(crate) struct Networks {
@@ -262,6 +264,20 @@ impl Networks {
         match &self.encoders {
             None => mlp(&self.phi[i], s, params),
             Some(e) => mlp(&self.phi[i], &encode(&e.phi[i], s, None, params)?, params),
+        }
+    }
+
+    /// phi member `i` online, its backward taped in `taped` (the graph path on pixels, where
+    /// the gradient goes on into the encoder).
+    pub fn phi_taped(
+        &self,
+        i: usize,
+        s: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => self.phi[i].forward_taped(s, taped),
+            Some(_) => self.phi(i, s, None),
         }
     }
 

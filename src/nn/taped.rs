@@ -1,0 +1,463 @@
+//! The LayerNorm MLP (Dense → bias + GELU + LayerNorm → … → Dense) with a forward that keeps
+//! its own tape and a hand-written backward, both outside candle's autograd graph.
+//!
+//! Why: at the sizes CPU runs use (widths 128–256, 768 stacked rows) the graph costs as much as
+//! the products. Each op allocates a zero-filled output, the backward of every product reads a
+//! transposed copy, and the fused GELU-LayerNorm backward recomputes its forward. Here a forward
+//! keeps what its backward needs (each layer's input, the normalised activations, the GELU
+//! slopes, 1/σ per row), scratch comes from buffers the network keeps between steps, and
+//! products read transposes by stride.
+//!
+//! Use: [`Mlp::forward_taped`](super::Mlp::forward_taped) returns the output as a fresh `Var`
+//! with its [`Tape`]; the loss is built on the `Var` with candle ops; [`Taped::backward`] runs
+//! the loss's backward, then each tape's, adding the parameters' gradients into the same
+//! `GradStore` that the optimiser reads. The arithmetic is that of the graph path (the same
+//! products, the same per-row kernels, the same fixed 32-row blocks for the parameter sums), so
+//! results do not depend on the thread count.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use candle_core::{backprop::GradStore, Device, Storage, Tensor, Var};
+use rayon::prelude::*;
+
+use super::fused::gelu_and_grad;
+use super::gemm::{matmul, Op};
+use super::simd::multiversion;
+
+/// flax LayerNorm epsilon.
+const EPS: f32 = 1e-6;
+/// Rows per block of the parameter-gradient sums: partial sums are added in block order, so the
+/// result does not depend on how rayon schedules the blocks.
+const BLOCK_ROWS: usize = 32;
+
+/// Scratch buffers kept between steps, by length (a training step asks for the same sizes each
+/// time). A buffer's old contents are stale but initialised; every user overwrites it.
+#[derive(Clone, Default)]
+pub(crate) struct Buffers(Arc<Mutex<HashMap<usize, Vec<Vec<f32>>>>>);
+
+impl Buffers {
+    fn take(&self, len: usize) -> Vec<f32> {
+        let reused = self
+            .0
+            .lock()
+            .expect("invariant: no panic while the pool is locked")
+            .get_mut(&len)
+            .and_then(Vec::pop);
+        reused.unwrap_or_else(|| vec![0f32; len])
+    }
+
+    fn give(&self, buf: Vec<f32>) {
+        if buf.is_empty() {
+            return;
+        }
+        self.0
+            .lock()
+            .expect("invariant: no panic while the pool is locked")
+            .entry(buf.len())
+            .or_default()
+            .push(buf);
+    }
+}
+
+/// One layer's parameters as the kernels read them: weight (in×out), bias, and for a hidden
+/// layer the LayerNorm scale and offset.
+pub(crate) struct LayerParams {
+    pub weight: Tensor,
+    pub bias: Tensor,
+    pub norm: Option<(Tensor, Tensor)>,
+    pub input: usize,
+    pub output: usize,
+}
+
+/// A read lock on a contiguous f32 CPU tensor's values.
+struct Read<'a> {
+    storage: candle_core::StorageRef<'a>,
+    range: (usize, usize),
+}
+
+impl<'a> Read<'a> {
+    fn new(t: &'a Tensor, what: &str) -> candle_core::Result<Read<'a>> {
+        let (storage, layout) = t.storage_and_layout();
+        let range = layout.contiguous_offsets().ok_or_else(|| {
+            candle_core::Error::Msg(format!("taped MLP: {what} must be contiguous"))
+        })?;
+        match &*storage {
+            Storage::Cpu(s) if s.as_slice::<f32>().is_ok() => Ok(Read { storage, range }),
+            _ => Err(candle_core::Error::Msg(format!(
+                "taped MLP: {what} must be an f32 tensor on the CPU"
+            ))),
+        }
+    }
+
+    fn slice(&self) -> &[f32] {
+        match &*self.storage {
+            Storage::Cpu(s) => match s.as_slice::<f32>() {
+                Ok(v) => &v[self.range.0..self.range.1],
+                Err(_) => unreachable!("checked in Read::new"),
+            },
+            _ => unreachable!("checked in Read::new"),
+        }
+    }
+}
+
+/// What one layer's backward needs from its forward.
+struct LayerTape {
+    /// The layer's input, rows × in.
+    input: Vec<f32>,
+    /// Hidden layers: LayerNorm's normalised activations â and the GELU slopes, rows × out,
+    /// and 1/σ per row. Empty for the output layer.
+    normalised: Vec<f32>,
+    slope: Vec<f32>,
+    inv_std: Vec<f32>,
+}
+
+/// An MLP forward's record, to run its backward once the loss's gradient at the output is known.
+pub struct Tape {
+    rows: usize,
+    params: Vec<LayerParams>,
+    layers: Vec<LayerTape>,
+    buffers: Buffers,
+}
+
+multiversion! {
+    /// One hidden row forward: `pre = p + b`, â = LN(gelu(pre)) before its affine, the GELU
+    /// slopes, and `y = â·scale + beta`; returns 1/σ. With `slope` empty the slopes are skipped.
+    #[allow(clippy::too_many_arguments)]
+    fn hidden_row(p: &[f32], b: &[f32], scale: &[f32], beta: &[f32], normalised: &mut [f32], slope: &mut [f32], y: &mut [f32], inv_out: &mut f32) {
+        let n = p.len();
+        // Element-wise maps first (vectorisable), reductions after.
+        if slope.is_empty() {
+            for ((ai, &x), &bb) in normalised.iter_mut().zip(p).zip(b) {
+                *ai = gelu_and_grad(x + bb).0;
+            }
+        } else {
+            for (((ai, si), &x), &bb) in normalised.iter_mut().zip(slope.iter_mut()).zip(p).zip(b) {
+                let (v, d) = gelu_and_grad(x + bb);
+                *ai = v;
+                *si = d;
+            }
+        }
+        let mean = sum8(normalised) / n as f32;
+        let mut sq = [0f32; 8];
+        let chunks = normalised.chunks_exact(8);
+        let rest: f32 = chunks.remainder().iter().map(|v| (v - mean) * (v - mean)).sum();
+        for c in chunks {
+            for k in 0..8 {
+                sq[k] += (c[k] - mean) * (c[k] - mean);
+            }
+        }
+        let var = (sq.iter().sum::<f32>() + rest) / n as f32;
+        let inv = 1.0 / (var + EPS).sqrt();
+        for (((a, yy), s), o) in normalised.iter_mut().zip(y.iter_mut()).zip(scale).zip(beta) {
+            *a = (*a - mean) * inv;
+            *yy = *a * s + o;
+        }
+        *inv_out = inv;
+    }
+}
+
+multiversion! {
+    /// One hidden row backward, in place: `d` holds dy on entry and d(pre) on return; adds the
+    /// row's parameter gradients into `acc = [db; dscale; dbeta]`.
+    fn hidden_row_backward(d: &mut [f32], normalised: &[f32], slope: &[f32], scale: &[f32], inv: f32, acc: &mut [f32]) {
+        let n = d.len();
+        let (mut mean_g, mut mean_gx) = (0f32, 0f32);
+        for k in 0..n {
+            let xhat = normalised[k];
+            let g = d[k] * scale[k];
+            mean_g += g;
+            mean_gx += g * xhat;
+            acc[n + k] += d[k] * xhat;
+            acc[2 * n + k] += d[k];
+        }
+        mean_g /= n as f32;
+        mean_gx /= n as f32;
+        for k in 0..n {
+            let g = d[k] * scale[k];
+            d[k] = (g - mean_g - normalised[k] * mean_gx) * inv * slope[k];
+            acc[k] += d[k];
+        }
+    }
+}
+
+/// Sum with eight independent accumulators, so the loop vectorises without fast-math.
+#[inline(always)]
+fn sum8(xs: &[f32]) -> f32 {
+    let mut acc = [0f32; 8];
+    let chunks = xs.chunks_exact(8);
+    let rest: f32 = chunks.remainder().iter().sum();
+    for c in chunks {
+        for k in 0..8 {
+            acc[k] += c[k];
+        }
+    }
+    acc.iter().sum::<f32>() + rest
+}
+
+/// `y = x·W + b` for every row, and for a hidden layer the GELU-LayerNorm after it. Returns y
+/// and the layer's tape (its input `x`; with `keep`, the normalised activations, slopes and 1/σ).
+fn layer_forward(
+    p: &LayerParams,
+    x: Vec<f32>,
+    rows: usize,
+    keep: bool,
+    buffers: &Buffers,
+) -> candle_core::Result<(Vec<f32>, LayerTape)> {
+    let (i, o) = (p.input, p.output);
+    let mut product = buffers.take(rows * o);
+    let w = Read::new(&p.weight, "weight")?;
+    matmul(&mut product, &x, Op::N, w.slice(), Op::N, rows, o, i, false);
+    let mut tape = LayerTape {
+        input: x,
+        normalised: Vec::new(),
+        slope: Vec::new(),
+        inv_std: Vec::new(),
+    };
+    let b = Read::new(&p.bias, "bias")?;
+    let b = b.slice();
+    let Some((scale, beta)) = &p.norm else {
+        for row in product.chunks_mut(o) {
+            for (v, bb) in row.iter_mut().zip(b) {
+                *v += bb;
+            }
+        }
+        return Ok((product, tape));
+    };
+    let (scale, beta) = (
+        Read::new(scale, "LayerNorm scale")?,
+        Read::new(beta, "LayerNorm offset")?,
+    );
+    let (s, bt) = (scale.slice(), beta.slice());
+    let mut y = buffers.take(rows * o);
+    let mut normalised = buffers.take(rows * o);
+    let mut slope = if keep {
+        buffers.take(rows * o)
+    } else {
+        Vec::new()
+    };
+    let mut inv_std = buffers.take(rows);
+    // Without a tape the slopes are skipped: each row gets an empty slope slice.
+    let slope_rows: Vec<&mut [f32]> = if keep {
+        slope.chunks_mut(o).collect()
+    } else {
+        (0..rows).map(|_| &mut [][..]).collect()
+    };
+    product
+        .par_chunks(o)
+        .zip(normalised.par_chunks_mut(o))
+        .zip(slope_rows)
+        .zip(y.par_chunks_mut(o))
+        .zip(inv_std.par_iter_mut())
+        .with_min_len(BLOCK_ROWS)
+        .for_each(|((((pr, nr), sr), yr), inv)| hidden_row(pr, b, s, bt, nr, sr, yr, inv));
+    buffers.give(product);
+    if keep {
+        tape.normalised = normalised;
+        tape.slope = slope;
+        tape.inv_std = inv_std;
+    } else {
+        buffers.give(normalised);
+        buffers.give(inv_std);
+    }
+    Ok((y, tape))
+}
+
+/// A forward pass's output rows and their shape, with the tape when one was kept.
+struct Output {
+    values: Vec<f32>,
+    shape: (usize, usize),
+    tape: Option<Tape>,
+}
+
+/// The forward pass over `params`; with `taped` it keeps the tape for the backward.
+fn run(
+    params: Vec<LayerParams>,
+    x: &Tensor,
+    buffers: &Buffers,
+    taped: bool,
+) -> candle_core::Result<Output> {
+    let (rows, cols) = x.dims2()?;
+    let first = params
+        .first()
+        .ok_or_else(|| candle_core::Error::Msg("taped MLP: no layers".into()))?;
+    if cols != first.input {
+        return Err(candle_core::Error::Msg(format!(
+            "taped MLP: input has {cols} columns, the first layer takes {}",
+            first.input
+        )));
+    }
+    let mut h = buffers.take(rows * cols);
+    let x = x.contiguous()?;
+    h.copy_from_slice(Read::new(&x, "input")?.slice());
+    let mut layers = Vec::new();
+    for p in &params {
+        let (y, layer) = layer_forward(p, h, rows, taped, buffers)?;
+        h = y;
+        if taped {
+            layers.push(layer);
+        } else {
+            buffers.give(layer.input);
+        }
+    }
+    let out_cols = params.last().map_or(cols, |p| p.output);
+    let tape = taped.then(|| Tape {
+        rows,
+        params,
+        layers,
+        buffers: buffers.clone(),
+    });
+    Ok(Output {
+        values: h,
+        shape: (rows, out_cols),
+        tape,
+    })
+}
+
+/// The forward pass without a tape (a target copy, an evaluation): no graph, no gradient.
+pub(crate) fn forward(
+    params: Vec<LayerParams>,
+    x: &Tensor,
+    buffers: &Buffers,
+) -> candle_core::Result<Tensor> {
+    let out = run(params, x, buffers, false)?;
+    Tensor::from_vec(out.values, out.shape, &Device::Cpu)
+}
+
+/// The forward pass with a tape, recorded in `taped`; the output is a leaf of the loss's graph.
+pub(crate) fn forward_taped(
+    params: Vec<LayerParams>,
+    x: &Tensor,
+    buffers: &Buffers,
+    taped: &mut Taped,
+) -> candle_core::Result<Tensor> {
+    let out = run(params, x, buffers, true)?;
+    let var = Var::from_vec(out.values, out.shape, &Device::Cpu)?;
+    let t = var.as_tensor().clone();
+    let tape = out.tape.expect("invariant: run keeps a tape when asked");
+    taped.tapes.push((var, tape));
+    Ok(t)
+}
+
+/// Adds `grad` to the gradient already stored for `param`, or stores it.
+fn add_grad(grads: &mut GradStore, param: &Tensor, grad: Tensor) -> candle_core::Result<()> {
+    let sum = match grads.get(param) {
+        Some(g) => (g + grad)?,
+        None => grad,
+    };
+    grads.insert(param, sum);
+    Ok(())
+}
+
+impl Tape {
+    /// The backward pass from `dy`, the loss's gradient at the output, adding every parameter's
+    /// gradient into `grads`. The input's gradient is not formed (the input is data).
+    pub fn backward(self, dy: &Tensor, grads: &mut GradStore) -> candle_core::Result<()> {
+        let Tape {
+            rows,
+            params,
+            layers,
+            buffers,
+        } = self;
+        let mut d = buffers.take(dy.elem_count());
+        let dy = dy.contiguous()?;
+        d.copy_from_slice(Read::new(&dy, "output gradient")?.slice());
+        for (idx, (p, t)) in params.iter().zip(layers).enumerate().rev() {
+            let (i, o) = (p.input, p.output);
+            let dev = &Device::Cpu;
+            // d holds dL/dy; turn it into dL/d(pre-activation) with the bias-side sums.
+            let sums = match &p.norm {
+                None => {
+                    let mut db = vec![0f32; o];
+                    for row in d.chunks(o) {
+                        for (s, v) in db.iter_mut().zip(row) {
+                            *s += v;
+                        }
+                    }
+                    add_grad(grads, &p.bias, Tensor::from_vec(db, o, dev)?)?;
+                    None
+                }
+                Some((scale, beta)) => {
+                    let s = Read::new(scale, "LayerNorm scale")?;
+                    let s = s.slice();
+                    let partial: Vec<Vec<f32>> = d
+                        .par_chunks_mut(o * BLOCK_ROWS)
+                        .zip(t.normalised.par_chunks(o * BLOCK_ROWS))
+                        .zip(t.slope.par_chunks(o * BLOCK_ROWS))
+                        .zip(t.inv_std.par_chunks(BLOCK_ROWS))
+                        .map(|(((db, nb), sb), ib)| {
+                            let mut acc = vec![0f32; 3 * o];
+                            for (((dr, nr), sr), &inv) in
+                                db.chunks_mut(o).zip(nb.chunks(o)).zip(sb.chunks(o)).zip(ib)
+                            {
+                                hidden_row_backward(dr, nr, sr, s, inv, &mut acc);
+                            }
+                            acc
+                        })
+                        .collect();
+                    let mut acc = vec![0f32; 3 * o];
+                    for part in partial {
+                        for (s, v) in acc.iter_mut().zip(part) {
+                            *s += v;
+                        }
+                    }
+                    Some((acc, scale, beta))
+                }
+            };
+            if let Some((acc, scale, beta)) = sums {
+                add_grad(grads, &p.bias, Tensor::from_slice(&acc[..o], o, dev)?)?;
+                add_grad(grads, scale, Tensor::from_slice(&acc[o..2 * o], o, dev)?)?;
+                add_grad(grads, beta, Tensor::from_slice(&acc[2 * o..], o, dev)?)?;
+            }
+            let mut dw = vec![0f32; i * o];
+            matmul(&mut dw, &t.input, Op::T, &d, Op::N, i, o, rows, false);
+            add_grad(grads, &p.weight, Tensor::from_vec(dw, (i, o), dev)?)?;
+            if idx > 0 {
+                let mut dx = buffers.take(rows * i);
+                let w = Read::new(&p.weight, "weight")?;
+                matmul(&mut dx, &d, Op::N, w.slice(), Op::T, rows, i, o, false);
+                buffers.give(std::mem::replace(&mut d, dx));
+            }
+            for buf in [t.input, t.normalised, t.slope, t.inv_std] {
+                buffers.give(buf);
+            }
+        }
+        buffers.give(d);
+        Ok(())
+    }
+}
+
+/// Outputs computed outside the graph, as `Var`s, with the tapes that finish their backward.
+#[derive(Default)]
+pub struct Taped {
+    tapes: Vec<(Var, Tape)>,
+    /// Run every network through candle's graph instead (the reference the taped passes are
+    /// tested against).
+    graph: bool,
+}
+
+impl Taped {
+    /// A recorder that keeps no tapes: `forward_taped` runs the graph path.
+    pub fn graph() -> Taped {
+        Taped {
+            tapes: Vec::new(),
+            graph: true,
+        }
+    }
+
+    /// Whether networks run through the graph instead of taping.
+    pub fn uses_graph(&self) -> bool {
+        self.graph
+    }
+
+    /// `loss.backward()`, then each tape's backward from its output's gradient.
+    pub fn backward(self, loss: &Tensor) -> candle_core::Result<GradStore> {
+        let mut grads = loss.backward()?;
+        for (var, tape) in self.tapes {
+            if let Some(dy) = grads.remove(var.as_tensor()) {
+                tape.backward(&dy, &mut grads)?;
+            }
+        }
+        Ok(grads)
+    }
+}
