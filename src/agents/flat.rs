@@ -25,9 +25,18 @@ use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
     polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore,
-    PixelEncoder,
+    PixelEncoder, Taped,
 };
 use crate::rng;
+
+/// Which parameters a value forward runs on.
+enum Values<'a> {
+    Target,
+    /// Online, held constant (no graph).
+    Frozen,
+    /// Online, the backward taped.
+    Online(&'a mut Taped),
+}
 
 /// Per-row rewards of a batch for [`FlatAgent::update`]: toward each value goal, and optionally
 /// toward each actor goal.
@@ -230,27 +239,33 @@ impl FlatAgent {
         ])
     }
 
-    /// V_i(s, g) for each member, online (`target = None`) or from the target copy.
+    /// V_i(s, g) for each member, from the target copy, online held constant, or online with
+    /// its backward taped.
     ///
     /// # Shapes
     /// `s, g: (batch, obs_dim)` → per member `(batch)`.
-    fn value(&self, s: &Tensor, g: &Tensor, target: bool) -> candle_core::Result<Vec<Tensor>> {
+    fn value(
+        &self,
+        s: &Tensor,
+        g: &Tensor,
+        mut of: Values<'_>,
+    ) -> candle_core::Result<Vec<Tensor>> {
         let x = self.join(s, g)?;
-        self.values
-            .iter()
-            .enumerate()
-            .map(|(i, v)| {
-                let out = if target {
-                    v.forward_with(
-                        &self.value_features(i, &x, Some(&self.target))?,
-                        &self.target,
-                    )
-                } else {
-                    v.forward(&self.value_features(i, &x, None)?)
-                };
-                out?.squeeze(D::Minus1)
-            })
-            .collect()
+        let mut out = Vec::with_capacity(self.values.len());
+        for (i, v) in self.values.iter().enumerate() {
+            let member = match &mut of {
+                Values::Target => v.forward_with(
+                    &self.value_features(i, &x, Some(&self.target))?,
+                    &self.target,
+                )?,
+                Values::Frozen => v.forward_frozen(&self.value_features(i, &x, None)?)?,
+                Values::Online(taped) => {
+                    v.forward_taped(&self.value_features(i, &x, None)?, taped)?
+                }
+            };
+            out.push(member.squeeze(D::Minus1)?);
+        }
+        Ok(out)
     }
 
     /// Actions drawn from the actor: clip(mean + σ·noise, ±1) for standard-normal `noise`
@@ -266,7 +281,7 @@ impl FlatAgent {
     ) -> candle_core::Result<Tensor> {
         let x = self.actor_features(&self.join(obs, goals)?)?;
         let std = self.actor.log_std()?.exp()?;
-        Ok((self.actor.mean(&x)? + noise.broadcast_mul(&std)?)?
+        Ok((self.actor.mean_frozen(&x)? + noise.broadcast_mul(&std)?)?
             .clamp(-1.0, 1.0)?
             .detach())
     }
@@ -287,8 +302,9 @@ impl FlatAgent {
         let a = to_tensor(&b.actions, dev)?;
         let mut metrics = Metrics::new();
 
+        let mut taped = Taped::default();
         let actor_in = self.actor_features(&self.join(&s, &ga)?)?;
-        let log_prob = self.actor.log_prob(&actor_in, &a)?;
+        let log_prob = self.actor.log_prob_taped(&actor_in, &a, &mut taped)?;
         let total = if self.kind == AgentKind::Gciql {
             let success = Tensor::from_slice(&b.success, b.success.len(), dev)?;
             let reward = rewards
@@ -303,12 +319,12 @@ impl FlatAgent {
             let tv = self.value(
                 &Tensor::cat(&[&s2, &s], 0)?,
                 &Tensor::cat(&[&g, &g], 0)?,
-                true,
+                Values::Target,
             )?;
             let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
                 Ok([tv[0].narrow(0, from, bsz)?, tv[1].narrow(0, from, bsz)?])
             };
-            let online = self.value(&s, &g, false)?;
+            let online = self.value(&s, &g, Values::Online(&mut taped))?;
             let (value_loss, value_metrics) = double_v_loss(
                 &[online[0].clone(), online[1].clone()],
                 &half(0)?,
@@ -351,7 +367,7 @@ impl FlatAgent {
             metrics.push(("actor/loss".into(), scalar(&actor_loss)?));
             actor_loss
         };
-        let grads = total.backward()?;
+        let grads = taped.backward(&total)?;
         self.opt.step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
         Ok(metrics)
@@ -384,7 +400,7 @@ impl Agent for FlatAgent {
             &to_tensor(obs, &self.device)?,
             &to_tensor(goals, &self.device)?,
         )?)?;
-        to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
+        to_matrix(&self.actor.mean_frozen(&x)?.clamp(-1.0, 1.0)?)
     }
 
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
@@ -394,7 +410,7 @@ impl Agent for FlatAgent {
         let v = self.value(
             &to_tensor(obs, &self.device)?,
             &to_tensor(goals, &self.device)?,
-            false,
+            Values::Frozen,
         )?;
         let mean = (Tensor::stack(&v, 0)?.mean(0)? * -1.0)?;
         Ok(Some(mean.to_vec1::<f32>()?))
@@ -457,7 +473,7 @@ mod tests {
         let b = sample_goal_batch(&probe.data, &probe.cfg.goals, 0.3, 6, &mut r);
         let [s, s2, _, ga] = probe.batch_inputs(&b, 0).unwrap();
         let v = |x: &Tensor| -> Vec<f32> {
-            let v = probe.value(x, &ga, false).unwrap();
+            let v = probe.value(x, &ga, Values::Frozen).unwrap();
             ((&v[0] + &v[1]).unwrap() * 0.5)
                 .unwrap()
                 .to_vec1::<f32>()

@@ -134,8 +134,15 @@ impl Agent for Hilp {
             self.cfg.skill_dim,
             dev,
         )?;
-        let (policy, policy_metrics) =
-            policy_loss(&self.nets, &self.target, &self.cfg, &batch, &z, dev)?;
+        let (policy, policy_metrics) = policy_loss(
+            &self.nets,
+            &self.target,
+            &self.cfg,
+            &batch,
+            &z,
+            dev,
+            &mut taped,
+        )?;
         metrics.extend(policy_metrics);
         let grads = taped.backward(&(repr + policy)?)?;
         // The reference averages the targets toward the parameters before this update.

@@ -6,6 +6,7 @@ use candle_core::{Tensor, Var, D};
 
 use super::layers::{Dense, Mlp, MlpConfig};
 use super::store::ParamStore;
+use super::taped::Taped;
 
 /// A diagonal Gaussian conditioned on its input.
 #[derive(Clone)]
@@ -58,6 +59,11 @@ impl GaussianHead {
         self.mean.forward(&self.trunk.forward(x)?)
     }
 
+    /// The mean with the parameters held constant (rollouts, evaluation): no graph.
+    pub fn mean_frozen(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.mean.forward_frozen(&self.trunk.forward_frozen(x)?)
+    }
+
     /// The clipped log-std vector.
     pub fn log_std(&self) -> candle_core::Result<Tensor> {
         self.log_std.as_tensor().clamp(self.log_std_min, 2.0)
@@ -68,7 +74,21 @@ impl GaussianHead {
     /// # Shapes
     /// `x: (batch, input)`, `y: (batch, output)` → `(batch)`.
     pub fn log_prob(&self, x: &Tensor, y: &Tensor) -> candle_core::Result<Tensor> {
-        let mean = self.mean(x)?;
+        self.log_density(&self.mean(x)?, y)
+    }
+
+    /// [`GaussianHead::log_prob`] with the trunk's backward taped in `taped`.
+    pub fn log_prob_taped(
+        &self,
+        x: &Tensor,
+        y: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
+        let mean = self.mean.forward(&self.trunk.forward_taped(x, taped)?)?;
+        self.log_density(&mean, y)
+    }
+
+    fn log_density(&self, mean: &Tensor, y: &Tensor) -> candle_core::Result<Tensor> {
         let log_std = self.log_std()?;
         let z = (y - mean)?.broadcast_div(&log_std.exp()?)?;
         let per_dim = (z.sqr()? * -0.5)?.broadcast_sub(&log_std)?;

@@ -10,7 +10,7 @@ use candle_core::{Tensor, Var, D};
 
 use super::fused::bias_gelu_layer_norm;
 use super::store::ParamStore;
-use super::taped::{self, Buffers, LayerParams, Taped};
+use super::taped::{self, After, Buffers, LayerParams, Taped};
 
 /// flax LayerNorm's epsilon.
 const LN_EPS: f64 = 1e-6;
@@ -73,6 +73,13 @@ impl Dense {
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         x.matmul(self.weight.as_tensor())?
             .broadcast_add(self.bias.as_tensor())
+    }
+
+    /// The layer with its parameters held constant: no graph.
+    pub fn forward_frozen(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.detach()
+            .matmul(&self.weight.as_detached_tensor())?
+            .broadcast_add(&self.bias.as_detached_tensor())
     }
 
     /// `(x·W, b)`: the product and the bias apart, for kernels that add the bias themselves.
@@ -265,42 +272,49 @@ impl Mlp {
     }
 
     /// The parameters as the graph-free passes read them (online, or a target copy's by name),
-    /// or `None` when those passes do not cover this network: they run the LayerNorm MLP
-    /// (GELU + LayerNorm hidden layers, a plain output layer) in f32 on the CPU.
+    /// or `None` when those passes do not cover this network. They cover the reference's two
+    /// MLP kinds in f32 on the CPU: GELU + LayerNorm hidden layers with a plain output layer,
+    /// and plain ReLU MLPs (output activated or not).
     fn layer_params(
         &self,
         x: &Tensor,
         params: Option<&HashMap<String, Tensor>>,
     ) -> candle_core::Result<Option<Vec<LayerParams>>> {
-        let covered = self.cfg.activation == Activation::Gelu
-            && self.cfg.layer_norm
-            && !self.cfg.activate_final
+        let kind_covered = match self.cfg.activation {
+            Activation::Gelu => self.cfg.layer_norm && !self.cfg.activate_final,
+            Activation::Relu => !self.cfg.layer_norm,
+            Activation::Swish => false,
+        };
+        let covered = kind_covered
             && x.device().is_cpu()
             && x.dtype() == candle_core::DType::F32
             && x.rank() == 2;
         if !covered {
             return Ok(None);
         }
+        let get = |name: String, own: &Var| -> candle_core::Result<Tensor> {
+            match params {
+                Some(p) => lookup(p, &name).cloned(),
+                None => Ok(own.as_tensor().clone()),
+            }
+        };
+        let n = self.layers.len();
         let mut input = self.cfg.input;
-        let mut out = Vec::with_capacity(self.layers.len());
+        let mut out = Vec::with_capacity(n);
         for (i, (layer, norm)) in self.layers.iter().zip(&self.norms).enumerate() {
-            let get = |name: &str, own: &Var| -> candle_core::Result<Tensor> {
-                match params {
-                    Some(p) => lookup(p, name).cloned(),
-                    None => Ok(own.as_tensor().clone()),
-                }
-            };
-            let norm = match norm {
-                Some((scale, beta)) => Some((
-                    get(&format!("{}.norm{i}.scale", self.name), scale)?,
-                    get(&format!("{}.norm{i}.bias", self.name), beta)?,
-                )),
-                None => None,
+            let activated = i + 1 < n || self.cfg.activate_final;
+            let after = match (activated, norm) {
+                (false, _) => After::Nothing,
+                (true, Some((scale, beta))) => After::GeluLayerNorm(
+                    get(format!("{}.norm{i}.scale", self.name), scale)?,
+                    get(format!("{}.norm{i}.bias", self.name), beta)?,
+                ),
+                (true, None) => After::Relu,
             };
             out.push(LayerParams {
-                weight: get(&format!("{}.weight", layer.name), &layer.weight)?,
-                bias: get(&format!("{}.bias", layer.name), &layer.bias)?,
-                norm,
+                weight: get(format!("{}.weight", layer.name), &layer.weight)?,
+                bias: get(format!("{}.bias", layer.name), &layer.bias)?,
+                after,
                 input,
                 output: self.cfg.widths[i],
             });
@@ -310,17 +324,29 @@ impl Mlp {
     }
 
     /// The forward pass outside candle's graph, its tape recorded in `taped` so that
-    /// [`Taped::backward`] gives this network's parameters their gradients. Networks the
-    /// graph-free passes do not cover run through the graph as usual.
+    /// [`Taped::backward`] gives this network's parameters their gradients. An input that
+    /// carries a graph (an encoder's output) needs its own gradient, which the tape does not
+    /// form: then, and for networks the graph-free passes do not cover, the graph runs as usual.
     ///
     /// # Shapes
-    /// `x: (batch, input)` → `(batch, output)`; `x` is data (it receives no gradient).
+    /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward_taped(&self, x: &Tensor, taped: &mut Taped) -> candle_core::Result<Tensor> {
         match self.layer_params(x, None)? {
-            Some(p) if !taped.uses_graph() => {
-                taped::forward_taped(p, &x.detach(), &self.buffers, taped)
+            Some(p) if !taped.uses_graph() && !x.track_op() => {
+                taped::forward_taped(p, x, &self.buffers, taped)
             }
             _ => self.forward(x),
+        }
+    }
+
+    /// The forward pass with the online parameters held constant: no graph, no gradient.
+    ///
+    /// # Shapes
+    /// `x: (batch, input)` → `(batch, output)`.
+    pub fn forward_frozen(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match self.layer_params(x, None)? {
+            Some(p) => taped::forward(p, &x.detach(), &self.buffers),
+            None => Ok(self.forward(&x.detach())?.detach()),
         }
     }
 
@@ -349,10 +375,24 @@ mod tests {
     use super::*;
     use candle_core::Device;
 
+    /// The kinds the graph-free passes cover, with odd widths: the LayerNorm MLP, and ReLU MLPs
+    /// with and without an activated output.
+    fn kinds() -> [MlpConfig; 3] {
+        [
+            MlpConfig::layer_norm(29, &[64, 48], 7),
+            MlpConfig::relu(29, &[64, 48, 7], false),
+            MlpConfig::relu(29, &[64, 48, 7], true),
+        ]
+    }
+
     /// A LayerNorm MLP with odd widths, its LayerNorm parameters moved off their initial 1 and 0.
     fn net() -> (ParamStore, Mlp) {
+        net_of(kinds()[0].clone())
+    }
+
+    fn net_of(cfg: MlpConfig) -> (ParamStore, Mlp) {
         let mut store = ParamStore::new(Device::Cpu, 7);
-        let mlp = Mlp::new(&mut store, "net", MlpConfig::layer_norm(29, &[64, 48], 7)).unwrap();
+        let mlp = Mlp::new(&mut store, "net", cfg).unwrap();
         for (name, var) in store.params() {
             if name.contains(".norm") {
                 let n = var.as_tensor().elem_count();
@@ -374,24 +414,44 @@ mod tests {
 
     #[test]
     fn taped_pass_gives_the_graph_values_and_gradients_bit_for_bit() {
-        let (store, mlp) = net();
-        let x = Tensor::randn(0f32, 1.0, (300, 29), &Device::Cpu).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (300, 7), &Device::Cpu).unwrap();
-        let graph_out = mlp.forward(&x).unwrap();
-        let graph = loss(&graph_out, &w).backward().unwrap();
-        let mut taped = Taped::default();
-        let taped_out = mlp.forward_taped(&x, &mut taped).unwrap();
-        assert_eq!(values(&taped_out), values(&graph_out));
-        let grads = taped.backward(&loss(&taped_out, &w)).unwrap();
-        for (name, var) in store.params() {
-            let g = values(graph.get(var.as_tensor()).unwrap());
-            let t = values(grads.get(var.as_tensor()).unwrap());
-            assert!(
-                g.iter().any(|v| v.abs() > 1e-4),
-                "{name}: a zero gradient proves nothing"
-            );
-            assert_eq!(t, g, "{name}");
+        for cfg in kinds() {
+            let (store, mlp) = net_of(cfg.clone());
+            let x = Tensor::randn(0f32, 1.0, (300, 29), &Device::Cpu).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (300, 7), &Device::Cpu).unwrap();
+            let graph_out = mlp.forward(&x).unwrap();
+            let graph = loss(&graph_out, &w).backward().unwrap();
+            let mut taped = Taped::default();
+            let taped_out = mlp.forward_taped(&x, &mut taped).unwrap();
+            assert!(taped_out.is_variable(), "{cfg:?}: ran the graph");
+            assert_eq!(values(&taped_out), values(&graph_out), "{cfg:?}");
+            assert_eq!(values(&mlp.forward_frozen(&x).unwrap()), values(&graph_out));
+            let grads = taped.backward(&loss(&taped_out, &w)).unwrap();
+            for (name, var) in store.params() {
+                let g = values(graph.get(var.as_tensor()).unwrap());
+                let t = values(grads.get(var.as_tensor()).unwrap());
+                assert!(
+                    g.iter().any(|v| v.abs() > 1e-4),
+                    "{cfg:?} {name}: a zero gradient proves nothing"
+                );
+                assert_eq!(t, g, "{cfg:?} {name}");
+            }
         }
+    }
+
+    /// An input with a graph behind it (an encoder's output) keeps its gradient: the taped
+    /// forward runs the graph for it.
+    #[test]
+    fn an_input_that_needs_its_gradient_goes_through_the_graph() {
+        let (_, mlp) = net();
+        let x = Tensor::randn(0f32, 1.0, (40, 29), &Device::Cpu).unwrap();
+        let x = Var::from_tensor(&x).unwrap();
+        let mut taped = Taped::default();
+        let out = mlp.forward_taped(x.as_tensor(), &mut taped).unwrap();
+        let grads = taped
+            .backward(&out.sqr().unwrap().sum_all().unwrap())
+            .unwrap();
+        let dx = values(grads.get(x.as_tensor()).expect("the input's gradient"));
+        assert!(dx.iter().any(|v| v.abs() > 1e-6));
     }
 
     #[test]

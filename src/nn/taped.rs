@@ -60,12 +60,21 @@ impl Buffers {
     }
 }
 
-/// One layer's parameters as the kernels read them: weight (in×out), bias, and for a hidden
-/// layer the LayerNorm scale and offset.
+/// What follows a layer's `x·W + b`.
+pub(crate) enum After {
+    /// Nothing (an output layer).
+    Nothing,
+    /// ReLU (the plain MLPs of policies and dynamics).
+    Relu,
+    /// GELU, then LayerNorm with this scale and offset.
+    GeluLayerNorm(Tensor, Tensor),
+}
+
+/// One layer's parameters as the kernels read them: weight (in×out), bias, and what follows.
 pub(crate) struct LayerParams {
     pub weight: Tensor,
     pub bias: Tensor,
-    pub norm: Option<(Tensor, Tensor)>,
+    pub after: After,
     pub input: usize,
     pub output: usize,
 }
@@ -105,8 +114,9 @@ impl<'a> Read<'a> {
 struct LayerTape {
     /// The layer's input, rows × in.
     input: Vec<f32>,
-    /// Hidden layers: LayerNorm's normalised activations â and the GELU slopes, rows × out,
-    /// and 1/σ per row. Empty for the output layer.
+    /// GELU-LayerNorm layers: the normalised activations â and the GELU slopes, rows × out,
+    /// and 1/σ per row. ReLU layers: the slopes (1 where x·W + b ≥ 0, as candle's ReLU
+    /// gradient). Empty otherwise.
     normalised: Vec<f32>,
     slope: Vec<f32>,
     inv_std: Vec<f32>,
@@ -181,6 +191,16 @@ multiversion! {
     }
 }
 
+multiversion! {
+    /// `y = max(y, 0)` in place, with the slope candle's ReLU backward uses (1 where y ≥ 0).
+    fn relu_with_slope(y: &mut [f32], slope: &mut [f32]) {
+        for (v, s) in y.iter_mut().zip(slope.iter_mut()) {
+            *s = if *v >= 0.0 { 1.0 } else { 0.0 };
+            *v = v.max(0.0);
+        }
+    }
+}
+
 /// Sum with eight independent accumulators, so the loop vectorises without fast-math.
 #[inline(always)]
 fn sum8(xs: &[f32]) -> f32 {
@@ -216,13 +236,25 @@ fn layer_forward(
     };
     let b = Read::new(&p.bias, "bias")?;
     let b = b.slice();
-    let Some((scale, beta)) = &p.norm else {
-        for row in product.chunks_mut(o) {
-            for (v, bb) in row.iter_mut().zip(b) {
-                *v += bb;
+    let (scale, beta) = match &p.after {
+        After::GeluLayerNorm(scale, beta) => (scale, beta),
+        After::Nothing | After::Relu => {
+            for row in product.chunks_mut(o) {
+                for (v, bb) in row.iter_mut().zip(b) {
+                    *v += bb;
+                }
             }
+            if let After::Relu = p.after {
+                if keep {
+                    let mut slope = buffers.take(rows * o);
+                    relu_with_slope(&mut product, &mut slope);
+                    tape.slope = slope;
+                } else {
+                    product.iter_mut().for_each(|v| *v = v.max(0.0));
+                }
+            }
+            return Ok((product, tape));
         }
-        return Ok((product, tape));
     };
     let (scale, beta) = (
         Read::new(scale, "LayerNorm scale")?,
@@ -366,8 +398,13 @@ impl Tape {
             let (i, o) = (p.input, p.output);
             let dev = &Device::Cpu;
             // d holds dL/dy; turn it into dL/d(pre-activation) with the bias-side sums.
-            let sums = match &p.norm {
-                None => {
+            match &p.after {
+                After::Nothing | After::Relu => {
+                    if let After::Relu = p.after {
+                        for (dv, sv) in d.iter_mut().zip(&t.slope) {
+                            *dv *= sv;
+                        }
+                    }
                     let mut db = vec![0f32; o];
                     for row in d.chunks(o) {
                         for (s, v) in db.iter_mut().zip(row) {
@@ -375,9 +412,8 @@ impl Tape {
                         }
                     }
                     add_grad(grads, &p.bias, Tensor::from_vec(db, o, dev)?)?;
-                    None
                 }
-                Some((scale, beta)) => {
+                After::GeluLayerNorm(scale, beta) => {
                     let s = Read::new(scale, "LayerNorm scale")?;
                     let s = s.slice();
                     let partial: Vec<Vec<f32>> = d
@@ -401,13 +437,10 @@ impl Tape {
                             *s += v;
                         }
                     }
-                    Some((acc, scale, beta))
+                    add_grad(grads, &p.bias, Tensor::from_slice(&acc[..o], o, dev)?)?;
+                    add_grad(grads, scale, Tensor::from_slice(&acc[o..2 * o], o, dev)?)?;
+                    add_grad(grads, beta, Tensor::from_slice(&acc[2 * o..], o, dev)?)?;
                 }
-            };
-            if let Some((acc, scale, beta)) = sums {
-                add_grad(grads, &p.bias, Tensor::from_slice(&acc[..o], o, dev)?)?;
-                add_grad(grads, scale, Tensor::from_slice(&acc[o..2 * o], o, dev)?)?;
-                add_grad(grads, beta, Tensor::from_slice(&acc[2 * o..], o, dev)?)?;
             }
             let mut dw = vec![0f32; i * o];
             matmul(&mut dw, &t.input, Op::T, &d, Op::N, i, o, rows, false);

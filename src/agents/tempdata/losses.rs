@@ -118,6 +118,7 @@ pub fn model_loss(
     nets: &Networks,
     cfg: &TempdataConfig,
     b: &Batch,
+    taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
@@ -129,17 +130,17 @@ pub fn model_loss(
     let zz = match &model.encoder {
         // The naive code keeps its graph: reconstruction is what trains the encoder.
         Some(e) => e.forward(&both)?,
-        None => nets.phi(0, &both, None)?.detach(),
+        None => nets.phi_frozen(0, &both)?,
     };
     let (z, z2) = (zz.narrow(0, 0, bsz)?, zz.narrow(0, bsz, bsz)?);
     let recon_target = nets.recon_target(s, cfg.reference_decoder_div255)?;
-    let decoder_loss = (model.decoder.forward(&z)? - &recon_target)?
+    let decoder_loss = (model.decoder.forward_taped(&z, taped)? - &recon_target)?
         .sqr()?
         .mean_all()?;
     let (z, z2) = (z.detach(), z2.detach());
     let nll = model
         .dynamics
-        .log_prob(&Tensor::cat(&[&z, a], D::Minus1)?, &z2)?
+        .log_prob_taped(&Tensor::cat(&[&z, a], D::Minus1)?, &z2, taped)?
         .mean_all()?
         .neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
@@ -147,7 +148,9 @@ pub fn model_loss(
     // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
     // above the step size means rollout transitions are mostly model error.
     let za = Tensor::cat(&[&z, a], D::Minus1)?;
-    let predicted = model.decoder.forward(&model.dynamics.mean(&za)?)?.detach();
+    let predicted = model
+        .decoder
+        .forward_frozen(&model.dynamics.mean_frozen(&za)?)?;
     let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
     let next_error = rms(&(&predicted - &next_target)?)?;
     let step_size = rms(&(&next_target - &recon_target)?)?;
@@ -178,7 +181,7 @@ fn state_model_loss(ensemble: &StateEnsemble, b: &Batch) -> candle_core::Result<
 
 /// Phase 3 (`update`, HILP-style): skill value (expectile on the target critic's advantage),
 /// twin critics toward r + γ·V(s′, z) with the intrinsic reward (phi(s′) − phi(s))·z, and the
-/// AWR actor.
+/// AWR actor. Networks on data inputs run taped in `taped`.
 pub fn policy_loss(
     nets: &Networks,
     target: &HashMap<String, Tensor>,
@@ -186,18 +189,19 @@ pub fn policy_loss(
     b: &Batch,
     z: &Tensor,
     dev: &Device,
+    taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
     // Intrinsic reward with phi frozen.
-    let pp = nets.phi(0, &Tensor::cat(&[s, s2], 0)?, None)?.detach();
+    let pp = nets.phi_frozen(0, &Tensor::cat(&[s, s2], 0)?)?;
     let reward = ((pp.narrow(0, bsz, bsz)? - pp.narrow(0, 0, bsz)?)? * z)?.sum(D::Minus1)?;
 
     let tq: Vec<Tensor> = (0..2)
         .map(|i| nets.critic(i, s, z, a, Some(target)))
         .collect::<candle_core::Result<_>>()?;
     let q_min = tq[0].minimum(&tq[1])?;
-    let vv = nets.skill_value(&Tensor::cat(&[s, s2], 0)?, &Tensor::cat(&[z, z], 0)?)?;
+    let vv = nets.skill_value(&Tensor::cat(&[s, s2], 0)?, &Tensor::cat(&[z, z], 0)?, taped)?;
     let v = vv.narrow(0, 0, bsz)?;
     let adv = (&q_min - &v)?;
     let value_loss = expectile_loss(&adv, &adv, cfg.skill_expectile)?;
@@ -207,15 +211,18 @@ pub fn policy_loss(
     let y = (&reward + (v_next * cfg.skill_discount)?)?;
     let mut critic_loss = Tensor::zeros((), DType::F32, dev)?;
     for i in 0..2 {
-        let q = nets.critic(i, s, z, a, None)?;
+        let q = nets.critic_taped(i, s, z, a, taped)?;
         critic_loss = (critic_loss + (q - &y)?.sqr()?.mean_all()?)?;
     }
 
     let adv_actor = adv.detach();
     let w = awr_weight(&adv_actor, cfg.skill_temperature)?;
-    let actor_loss = (w.clone() * nets.actor.log_prob(&nets.actor_input(s, z)?, a)?)?
-        .mean_all()?
-        .neg()?;
+    let actor_loss = (w.clone()
+        * nets
+            .actor
+            .log_prob_taped(&nets.actor_input(s, z)?, a, taped)?)?
+    .mean_all()?
+    .neg()?;
     let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
     let metrics = vec![
         ("skill/value_loss".into(), scalar(&value_loss)?),

@@ -329,8 +329,9 @@ impl TempData {
             .map(|_| rand::Rng::random_range(&mut r, 0..self.data.len()))
             .collect();
         let batch = self.batch(&idx, self.shifts(step, idx.len()).as_deref(), None)?;
-        let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch)?;
-        let grads = loss.backward()?;
+        let mut taped = Taped::default();
+        let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch, &mut taped)?;
+        let grads = taped.backward(&loss)?;
         self.opts.get("model").step(&grads)?;
         Ok(metrics)
     }
@@ -367,6 +368,7 @@ impl TempData {
             (from_buffer > 0).then(|| self.buffer.sample(from_buffer, &mut r, buffer_shifts));
         let batch = self.batch(&idx, data_shifts, extra)?;
         let z = self.skills(step, batch.s.dim(0)?)?;
+        let mut taped = Taped::default();
         let (loss, mut metrics) = losses::policy_loss(
             &self.nets,
             &self.target,
@@ -374,8 +376,9 @@ impl TempData {
             &batch,
             &z,
             &self.device,
+            &mut taped,
         )?;
-        let grads = loss.backward()?;
+        let grads = taped.backward(&loss)?;
         self.opts.get("policy").step(&grads)?;
         polyak_update(&mut self.target, &self.store, self.tau)?;
         metrics.push(("rollout/buffer_size".into(), self.buffer.len() as f64));

@@ -51,8 +51,8 @@ impl LatentModel {
     /// The latent that the dynamics steps: the naive encoder's code, or phi member 0's.
     pub fn encode(&self, nets: &Networks, s: &Tensor) -> candle_core::Result<Tensor> {
         match &self.encoder {
-            Some(e) => e.forward(s),
-            None => nets.phi(0, s, None),
+            Some(e) => e.forward_frozen(s),
+            None => nets.phi_frozen(0, s),
         }
     }
 }
@@ -72,10 +72,19 @@ pub(crate) enum Decoder {
 }
 
 impl Decoder {
-    pub fn forward(&self, latent: &Tensor) -> candle_core::Result<Tensor> {
+    /// The forward pass with the state decoder's backward taped in `taped`.
+    pub fn forward_taped(&self, latent: &Tensor, taped: &mut Taped) -> candle_core::Result<Tensor> {
         match self {
-            Decoder::State(m) => m.forward(latent),
+            Decoder::State(m) => m.forward_taped(latent, taped),
             Decoder::Pixels(p) => p.forward(latent),
+        }
+    }
+
+    /// The forward pass with the parameters held constant: no graph.
+    pub fn forward_frozen(&self, latent: &Tensor) -> candle_core::Result<Tensor> {
+        match self {
+            Decoder::State(m) => m.forward_frozen(latent),
+            Decoder::Pixels(p) => Ok(p.forward(latent)?.detach()),
         }
     }
 }
@@ -228,11 +237,13 @@ impl Networks {
     /// # Shapes
     /// `s, g: (batch, obs)` → `(batch, act_dim)`, clipped to [−1, 1].
     pub fn act_toward(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
-        let diff = (self.phi(0, g, None)? - self.phi(0, s, None)?)?;
+        let diff = (self.phi_frozen(0, g)? - self.phi_frozen(0, s)?)?;
         // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
         let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
         let w = diff.broadcast_div(&norm)?;
-        self.actor.mean(&self.actor_input(s, &w)?)?.clamp(-1.0, 1.0)
+        self.actor
+            .mean_frozen(&self.actor_input(s, &w)?)?
+            .clamp(-1.0, 1.0)
     }
 
     /// ‖phi(s) − phi(g)‖, the mean over both members: the learned temporal distance.
@@ -242,7 +253,7 @@ impl Networks {
     pub fn latent_distance(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
         let members = (0..2)
             .map(|i| {
-                (self.phi(i, s, None)? - self.phi(i, g, None)?)?
+                (self.phi_frozen(i, s)? - self.phi_frozen(i, g)?)?
                     .sqr()?
                     .sum(D::Minus1)?
                     .sqrt()
@@ -281,13 +292,28 @@ impl Networks {
         }
     }
 
-    /// V(s, z) → `(batch)`.
-    pub fn skill_value(&self, s: &Tensor, z: &Tensor) -> candle_core::Result<Tensor> {
+    /// phi member `i` online, held constant: no graph.
+    pub fn phi_frozen(&self, i: usize, s: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.encoders {
+            None => self.phi[i].forward_frozen(s),
+            Some(_) => Ok(self.phi(i, s, None)?.detach()),
+        }
+    }
+
+    /// V(s, z) → `(batch)`, its backward taped in `taped` where the input is data.
+    pub fn skill_value(
+        &self,
+        s: &Tensor,
+        z: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
         let x = match &self.encoders {
             None => Tensor::cat(&[s, z], D::Minus1)?,
             Some(e) => e.skill_value.forward(s, Some(z))?,
         };
-        self.skill_value.forward(&x)?.squeeze(D::Minus1)
+        self.skill_value
+            .forward_taped(&x, taped)?
+            .squeeze(D::Minus1)
     }
 
     /// Q_i(s, z, a), online or from a target copy → `(batch)`.
@@ -309,6 +335,22 @@ impl Networks {
             )?,
         };
         mlp(&self.critics[i], &x, params)?.squeeze(D::Minus1)
+    }
+
+    /// Q_i(s, z, a) online, its backward taped in `taped` where the input is data.
+    pub fn critic_taped(
+        &self,
+        i: usize,
+        s: &Tensor,
+        z: &Tensor,
+        a: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
+        let x = match &self.encoders {
+            None => Tensor::cat(&[s, z, a], D::Minus1)?,
+            Some(e) => e.critics[i].forward(s, Some(&Tensor::cat(&[z, a], D::Minus1)?))?,
+        };
+        self.critics[i].forward_taped(&x, taped)?.squeeze(D::Minus1)
     }
 
     /// The actor head's input for observations `s` and skills `z`.

@@ -83,7 +83,7 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
             let t = cfg.rollout_temperature;
             let a = match &condition {
                 Condition::Skill(z) => {
-                    let mean = nets.actor.mean(&nets.actor_input(&s, z)?)?;
+                    let mean = nets.actor.mean_frozen(&nets.actor_input(&s, z)?)?;
                     (mean + (eps.broadcast_mul(&std)? * t)?)?.clamp(-1.0, 1.0)?
                 }
                 Condition::Goal(policy, g) => policy.sample_actions(&s, g, &(eps * t)?)?,
@@ -95,11 +95,8 @@ pub fn generate(agent: &TempData, step: u64, n: usize) -> candle_core::Result<Ro
                     let l = latent
                         .as_ref()
                         .expect("invariant: a latent model's rollout keeps its latent");
-                    let next = m
-                        .dynamics
-                        .mean(&Tensor::cat(&[l, &a], D::Minus1)?)?
-                        .detach();
-                    let decoded = m.decoder.forward(&next)?.detach();
+                    let next = m.dynamics.mean_frozen(&Tensor::cat(&[l, &a], D::Minus1)?)?;
+                    let decoded = m.decoder.forward_frozen(&next)?;
                     latent = Some(next);
                     decoded
                 }
