@@ -503,6 +503,45 @@ fn bench_train_measures_pixel_updates_with_the_visual_settings() {
         "a state update must be cheaper than a pixel one"
     );
 }
+/// `bench loop` times each cost of a run besides its updates once and projects it over the
+/// preset's run: every phase's updates, the scheduled rollout additions, the evaluations and
+/// the checkpoints, with shares that add up to the whole.
+#[test]
+fn bench_loop_projects_every_part_of_a_run() {
+    let o = tempdata(&[
+        "bench",
+        "loop",
+        "--env",
+        "pointmaze-umaze",
+        "--preset",
+        "quick",
+        "--rows",
+        "5000",
+        "--updates",
+        "2",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let parts: Vec<serde_json::Value> = serde_json::from_str(&stdout(&o)).unwrap();
+    let names: Vec<&str> = parts.iter().map(|p| p["part"].as_str().unwrap()).collect();
+    assert_eq!(
+        names[..3],
+        ["updates: repr", "updates: model", "updates: policy"]
+    );
+    assert!(names[3].starts_with("rollout addition ("), "{names:?}");
+    assert!(names[4].starts_with("evaluation ("), "{names:?}");
+    assert_eq!(names[5], "checkpoint");
+    let mut share = 0.0;
+    for p in &parts {
+        assert!(p["seconds_each"].as_f64().unwrap() > 0.0, "{p}");
+        assert!(p["count"].as_u64().unwrap() >= 1, "{p}");
+        share += p["percent_of_run"].as_f64().unwrap();
+    }
+    assert!((share - 100.0).abs() < 1e-6, "shares add to {share}");
+}
+
 #[test]
 fn bench_reports_both_loops() {
     let o = tempdata(&[

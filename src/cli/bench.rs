@@ -27,6 +27,9 @@ pub enum BenchCommand {
     Render(super::bench_render::RenderBenchArgs),
     /// Pixel encoder images per second, forward and forward+backward, against candle's conv2d.
     Encoder(super::bench_encoder::EncoderBenchArgs),
+    /// A whole run's costs besides its updates (rollout additions, evaluations, checkpoints),
+    /// each timed once and projected over the preset's run beside the updates.
+    Loop(super::bench_loop::LoopBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -104,6 +107,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Train(a) => return bench_train(a),
         BenchCommand::Render(a) => return super::bench_render::run(a),
         BenchCommand::Encoder(a) => return super::bench_encoder::run(a),
+        BenchCommand::Loop(a) => return super::bench_loop::run(a),
     };
     let cores = rayon::current_num_threads();
     let mut results = Vec::new();
@@ -245,7 +249,13 @@ fn env_rate(factory: &EnvFactory, actions: &[Vec<f32>], seconds: f64) -> anyhow:
 }
 
 /// A synthetic dataset: 20 trajectories of 500 steps with random-walk observations.
-fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset {
+/// Random-walk trajectories of 500 steps, `trajectories` of them: what a batch costs does not
+/// depend on what the rows hold.
+pub(super) fn synthetic_dataset(
+    obs_dim: usize,
+    act_dim: usize,
+    trajectories: usize,
+) -> tempdata::data::Dataset {
     use tempdata::data::{Dataset, Matrix};
     let mut r = rng::stream(0, "bench-data", 0);
     let (mut o, mut n, mut a) = (
@@ -254,7 +264,7 @@ fn synthetic_dataset(obs_dim: usize, act_dim: usize) -> tempdata::data::Dataset 
         Matrix::with_cols(act_dim),
     );
     let mut dones = Vec::new();
-    for _ in 0..20 {
+    for _ in 0..trajectories {
         let mut s: Vec<f32> = (0..obs_dim).map(|_| r.random_range(-1.0..1.0)).collect();
         for t in 0..500 {
             let next: Vec<f32> = s.iter().map(|x| x + r.random_range(-0.05..0.05)).collect();
@@ -302,9 +312,47 @@ fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempdata::data::D
     data
 }
 
+/// Updates per second of each phase of `cfg`'s agent that `timed` selects, `updates` timed
+/// updates each after two warm-up updates; the other phases run their warm-up only. Rollouts
+/// are left out (`tempdata bench loop` times them).
+pub(super) fn phase_rates(
+    cfg: &tempdata::agents::TrainConfig,
+    data: std::sync::Arc<tempdata::data::Dataset>,
+    updates: u64,
+    timed: &dyn Fn(&str) -> bool,
+) -> anyhow::Result<Vec<(&'static str, f64)>> {
+    let mut cfg = cfg.clone();
+    let steps = |phase: &str| if timed(phase) { updates + 2 } else { 2 };
+    cfg.tempdata.repr_steps = steps("repr");
+    cfg.tempdata.model_steps = steps("model");
+    cfg.tempdata.rollout_fraction = 0.0;
+    cfg.steps = steps("policy");
+    let mut agent = tempdata::agents::build(&cfg, data, &candle_core::Device::Cpu)?;
+    let mut rates = Vec::new();
+    let mut step = 0;
+    while step < agent.total_steps() {
+        let phase = agent.phase(step);
+        let end = (step..agent.total_steps())
+            .find(|&s| agent.phase(s) != phase)
+            .unwrap_or(agent.total_steps());
+        for s in step..step + 2 {
+            agent.train_step(s)?;
+        }
+        let t = Instant::now();
+        for s in step + 2..end {
+            agent.train_step(s)?;
+        }
+        if timed(phase) {
+            rates.push((phase, (end - step - 2) as f64 / t.elapsed().as_secs_f64()));
+        }
+        step = end;
+    }
+    Ok(rates)
+}
+
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
-    use tempdata::agents::{self, TrainConfig};
-    let data = synthetic_dataset(args.obs_dim, args.act_dim);
+    use tempdata::agents::TrainConfig;
+    let data = synthetic_dataset(args.obs_dim, args.act_dim, 20);
     let data = std::sync::Arc::new(if args.pixels {
         with_synthetic_pixels(data)
     } else {
@@ -317,37 +365,12 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         "antmaze-umaze"
     };
     let mut results = Vec::new();
+    let timed = |phase: &str| args.phases.is_empty() || args.phases.iter().any(|p| p == phase);
     for &preset in &args.sizes {
         let size = preset.name();
         for &kind in &args.agents {
-            let mut cfg = TrainConfig::preset(preset, kind, env);
-            let timed =
-                |phase: &str| args.phases.is_empty() || args.phases.iter().any(|p| p == phase);
-            let steps = |phase: &str| if timed(phase) { args.updates + 2 } else { 2 };
-            // Short phases so each is timed on its own; rollouts are left out (measured apart).
-            cfg.tempdata.repr_steps = steps("repr");
-            cfg.tempdata.model_steps = steps("model");
-            cfg.tempdata.rollout_fraction = 0.0;
-            cfg.steps = steps("policy");
-            let mut agent = agents::build(&cfg, data.clone(), &candle_core::Device::Cpu)?;
-            let mut step = 0;
-            while step < agent.total_steps() {
-                let phase = agent.phase(step);
-                let end = (step..agent.total_steps())
-                    .find(|&s| agent.phase(s) != phase)
-                    .unwrap_or(agent.total_steps());
-                for s in step..step + 2 {
-                    agent.train_step(s)?;
-                }
-                let t = Instant::now();
-                for s in step + 2..end {
-                    agent.train_step(s)?;
-                }
-                if !timed(phase) {
-                    step = end;
-                    continue;
-                }
-                let rate = (end - step - 2) as f64 / t.elapsed().as_secs_f64();
+            let cfg = TrainConfig::preset(preset, kind, env);
+            for (phase, rate) in phase_rates(&cfg, data.clone(), args.updates, &timed)? {
                 let hidden = if phase == "policy" && kind != AgentKind::Tempdata {
                     &cfg.actor_hidden
                 } else {
@@ -362,7 +385,6 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
                     batch: cfg.batch_size,
                     updates_per_s: rate,
                 });
-                step = end;
             }
         }
     }

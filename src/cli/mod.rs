@@ -4,6 +4,7 @@
 mod assets;
 mod bench;
 mod bench_encoder;
+mod bench_loop;
 mod bench_render;
 mod collect;
 mod dataset;

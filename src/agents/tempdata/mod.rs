@@ -345,11 +345,19 @@ impl TempData {
         }
     }
 
+    /// One rollout addition as the schedule makes it at `step`: `rollout_fraction` × the
+    /// dataset's rows, rolled out from dataset states and added to the buffer. Returns the
+    /// number of rows added.
+    pub fn add_rollouts(&mut self, step: u64) -> candle_core::Result<usize> {
+        let n = (self.cfg.rollout_fraction * self.data.len() as f64).round() as usize;
+        let new = rollout::generate(self, step, n)?;
+        self.buffer.extend(&new);
+        Ok(n)
+    }
+
     fn policy_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         if self.rollout_steps().contains(&step) {
-            let n = (self.cfg.rollout_fraction * self.data.len() as f64).round() as usize;
-            let new = rollout::generate(self, step, n)?;
-            self.buffer.extend(&new);
+            self.add_rollouts(step)?;
         }
         if self.goal_policy.is_some() {
             return self.goal_policy_step(step);
