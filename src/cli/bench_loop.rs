@@ -86,11 +86,12 @@ pub fn run(args: LoopBenchArgs) -> anyhow::Result<()> {
 
     // An evaluation of the preset's episode count (an untrained policy: full-length episodes,
     // the most an evaluation can cost).
-    let evals = if cfg.eval_interval > 0 {
-        (total.saturating_sub(1)) / cfg.eval_interval + 1
-    } else {
-        1
-    };
+    // The evaluations every `eval_interval` before the end, and the final one.
+    let evals = total
+        .saturating_sub(1)
+        .checked_div(cfg.eval_interval)
+        .unwrap_or(0)
+        + 1;
     let t = Instant::now();
     tempdata::train::evaluate_agent(
         agent.as_ref(),
