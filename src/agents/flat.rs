@@ -21,22 +21,13 @@ use candle_core::{Device, Tensor, D};
 
 use super::config::{AgentKind, GcIqlConfig, TrainConfig};
 use super::losses::{awr_loss, double_v_loss};
-use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
     polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore,
     PixelEncoder, Taped,
 };
 use crate::rng;
-
-/// Which parameters a value forward runs on.
-enum Values<'a> {
-    Target,
-    /// Online, held constant (no graph).
-    Frozen,
-    /// Online, the backward taped.
-    Online(&'a mut Taped),
-}
 
 /// Per-row rewards of a batch for [`FlatAgent::update`]: toward each value goal, and optionally
 /// toward each actor goal.
@@ -248,22 +239,13 @@ impl FlatAgent {
         &self,
         s: &Tensor,
         g: &Tensor,
-        mut of: Values<'_>,
+        mut params: Params<'_>,
     ) -> candle_core::Result<Vec<Tensor>> {
         let x = self.join(s, g)?;
         let mut out = Vec::with_capacity(self.values.len());
         for (i, v) in self.values.iter().enumerate() {
-            let member = match &mut of {
-                Values::Target => v.forward_with(
-                    &self.value_features(i, &x, Some(&self.target))?,
-                    &self.target,
-                )?,
-                Values::Frozen => v.forward_frozen(&self.value_features(i, &x, None)?)?,
-                Values::Online(taped) => {
-                    v.forward_taped(&self.value_features(i, &x, None)?, taped)?
-                }
-            };
-            out.push(member.squeeze(D::Minus1)?);
+            let features = self.value_features(i, &x, params.copy())?;
+            out.push(params.forward(v, &features)?.squeeze(D::Minus1)?);
         }
         Ok(out)
     }
@@ -319,12 +301,12 @@ impl FlatAgent {
             let tv = self.value(
                 &Tensor::cat(&[&s2, &s], 0)?,
                 &Tensor::cat(&[&g, &g], 0)?,
-                Values::Target,
+                Params::Copy(&self.target),
             )?;
             let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
                 Ok([tv[0].narrow(0, from, bsz)?, tv[1].narrow(0, from, bsz)?])
             };
-            let online = self.value(&s, &g, Values::Online(&mut taped))?;
+            let online = self.value(&s, &g, Params::Online(&mut taped))?;
             let (value_loss, value_metrics) = double_v_loss(
                 &[online[0].clone(), online[1].clone()],
                 &half(0)?,
@@ -410,7 +392,7 @@ impl Agent for FlatAgent {
         let v = self.value(
             &to_tensor(obs, &self.device)?,
             &to_tensor(goals, &self.device)?,
-            Values::Frozen,
+            Params::Frozen,
         )?;
         let mean = (Tensor::stack(&v, 0)?.mean(0)? * -1.0)?;
         Ok(Some(mean.to_vec1::<f32>()?))
@@ -473,7 +455,7 @@ mod tests {
         let b = sample_goal_batch(&probe.data, &probe.cfg.goals, 0.3, 6, &mut r);
         let [s, s2, _, ga] = probe.batch_inputs(&b, 0).unwrap();
         let v = |x: &Tensor| -> Vec<f32> {
-            let v = probe.value(x, &ga, Values::Frozen).unwrap();
+            let v = probe.value(x, &ga, Params::Frozen).unwrap();
             ((&v[0] + &v[1]).unwrap() * 0.5)
                 .unwrap()
                 .to_vec1::<f32>()

@@ -26,9 +26,9 @@ use candle_core::{Device, Tensor, D};
 
 use super::config::{HiqlConfig, TrainConfig};
 use super::losses::{awr_loss, double_v_loss};
-use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
-use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore};
+use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore, Taped};
 use crate::rng;
 
 /// The HIQL agent.
@@ -139,8 +139,7 @@ impl Hiql {
         }
     }
 
-    /// ψ(target, base) (HIQL `RelativeRepresentation`, `rep_type concat`), online or with the
-    /// given (detached) parameters.
+    /// ψ(target, base) (HIQL `RelativeRepresentation`, `rep_type concat`) with `params`.
     ///
     /// # Shapes
     /// `target, base: (batch, obs_dim)` → `(batch, rep_dim)`.
@@ -148,17 +147,13 @@ impl Hiql {
         &self,
         target: &Tensor,
         base: &Tensor,
-        params: Option<&HashMap<String, Tensor>>,
+        mut params: Params<'_>,
     ) -> candle_core::Result<Tensor> {
         let x = Tensor::cat(&[&self.goal_part(target)?, base], D::Minus1)?;
-        let y = match params {
-            None => self.goal_rep.forward(&x)?,
-            Some(p) => self.goal_rep.forward_with(&x, p)?,
-        };
-        to_sphere(&y, self.cfg.rep_dim)
+        to_sphere(&params.forward(&self.goal_rep, &x)?, self.cfg.rep_dim)
     }
 
-    /// V_i(s, z) for both members, for a goal representation z; online or with given parameters.
+    /// V_i(s, z) for both members, for a goal representation z, with `params`.
     ///
     /// # Shapes
     /// `s: (batch, obs_dim)`, `z: (batch, rep_dim)` → per member `(batch)`.
@@ -166,17 +161,13 @@ impl Hiql {
         &self,
         s: &Tensor,
         z: &Tensor,
-        params: Option<&HashMap<String, Tensor>>,
+        mut params: Params<'_>,
     ) -> candle_core::Result<[Tensor; 2]> {
         let x = Tensor::cat(&[s, z], D::Minus1)?;
-        let member = |v: &Mlp| {
-            match params {
-                None => v.forward(&x),
-                Some(p) => v.forward_with(&x, p),
-            }?
-            .squeeze(D::Minus1)
-        };
-        Ok([member(&self.values[0])?, member(&self.values[1])?])
+        Ok([
+            params.forward(&self.values[0], &x)?.squeeze(D::Minus1)?,
+            params.forward(&self.values[1], &x)?.squeeze(D::Minus1)?,
+        ])
     }
 
     /// The high level's subgoal representation for each observation and goal, on the sphere of
@@ -191,12 +182,13 @@ impl Hiql {
 
     fn subgoal(&self, s: &Tensor, g: &Tensor) -> candle_core::Result<Tensor> {
         let x = Tensor::cat(&[s, &self.goal_part(g)?], D::Minus1)?;
-        to_sphere(&self.high_actor.mean(&x)?, self.cfg.rep_dim)
+        to_sphere(&self.high_actor.mean_frozen(&x)?, self.cfg.rep_dim)
     }
 
     /// The three losses of update `step` on its batch (value, low-level actor, high-level
-    /// actor), each still attached to the graph, and their metrics.
-    fn losses(&self, step: u64) -> candle_core::Result<([Tensor; 3], Metrics)> {
+    /// actor), each still attached to the graph, and their metrics; the online networks'
+    /// backward is taped in `taped`.
+    fn losses(&self, step: u64, taped: &mut Taped) -> candle_core::Result<([Tensor; 3], Metrics)> {
         let b = sample_goal_batch(
             &self.data,
             &self.cfg.goals,
@@ -223,16 +215,17 @@ impl Hiql {
         let psi_fixed = self.psi(
             &Tensor::cat(&[&g, &g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,
             &Tensor::cat(&[&s2, &s, &s2, &s, &s_target, &s, &s], 0)?,
-            Some(&rep),
+            Params::Copy(&rep),
         )?;
         let block = |t: &Tensor, from: usize, len: usize| t.narrow(0, from * n, len * n);
 
         // Value: V(s, ψ(g, s)) with gradient into ψ; targets V̄(s′, ψ(g, s′)) and V̄(s, ψ(g, s)).
-        let online = self.value(&s, &self.psi(&g, &s, None)?, None)?;
+        let psi = self.psi(&g, &s, Params::Online(taped))?;
+        let online = self.value(&s, &psi, Params::Online(taped))?;
         let tv = self.value(
             &Tensor::cat(&[&s2, &s], 0)?,
             &block(&psi_fixed, 0, 2)?,
-            Some(&self.target),
+            Params::Copy(&self.target),
         )?;
         let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
             Ok([tv[0].narrow(0, from, n)?, tv[1].narrow(0, from, n)?])
@@ -255,26 +248,28 @@ impl Hiql {
         let cv = self.value(
             &Tensor::cat(&[&s2, &s, &s_target, &s], 0)?,
             &block(&psi_fixed, 2, 4)?,
-            Some(&current),
+            Params::Copy(&current),
         )?;
         let mean_v = ((&cv[0] + &cv[1])? * 0.5)?;
         let adv_low = (block(&mean_v, 0, 1)? - block(&mean_v, 1, 1)?)?;
         let adv_high = (block(&mean_v, 2, 1)? - block(&mean_v, 3, 1)?)?;
 
         let psi_low = if self.cfg.policy_train_rep {
-            self.psi(&g_low, &s, None)?
+            self.psi(&g_low, &s, Params::Online(taped))?
         } else {
             block(&psi_fixed, 3, 1)?
         };
-        let low_log_prob = self
-            .actor
-            .log_prob(&Tensor::cat(&[&s, &psi_low], D::Minus1)?, &a)?;
+        let low_log_prob =
+            self.actor
+                .log_prob_taped(&Tensor::cat(&[&s, &psi_low], D::Minus1)?, &a, taped)?;
         let (low_loss, low_metrics) =
             awr_loss("actor", &adv_low, &low_log_prob, self.cfg.low_temperature)?;
 
         let high_in = Tensor::cat(&[&s, &self.goal_part(&g_high)?], D::Minus1)?;
         let high_goal = block(&psi_fixed, 6, 1)?;
-        let high_log_prob = self.high_actor.log_prob(&high_in, &high_goal)?;
+        let high_log_prob = self
+            .high_actor
+            .log_prob_taped(&high_in, &high_goal, taped)?;
         let (high_loss, high_metrics) = awr_loss(
             "high_actor",
             &adv_high,
@@ -282,7 +277,7 @@ impl Hiql {
             self.cfg.high_temperature,
         )?;
         // The reference's `high_mse`: the mean over rows and dimensions.
-        let high_mse = (self.high_actor.mean(&high_in)?.detach() - &high_goal)?
+        let high_mse = (self.high_actor.mean_frozen(&high_in)? - &high_goal)?
             .sqr()?
             .mean_all()?;
 
@@ -303,9 +298,10 @@ impl Agent for Hiql {
     }
 
     fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
-        let ([value_loss, low_loss, high_loss], metrics) = self.losses(step)?;
+        let mut taped = Taped::default();
+        let ([value_loss, low_loss, high_loss], metrics) = self.losses(step, &mut taped)?;
         let total = ((value_loss + low_loss)? + high_loss)?;
-        let grads = total.backward()?;
+        let grads = taped.backward(&total)?;
         // The reference averages the target toward the parameters before this update.
         polyak_update(&mut self.target, &self.store, self.tau)?;
         self.opt.step(&grads)?;
@@ -316,13 +312,13 @@ impl Agent for Hiql {
         let s = to_tensor(obs, &self.device)?;
         let z = self.subgoal(&s, &to_tensor(goals, &self.device)?)?;
         let x = Tensor::cat(&[&s, &z], D::Minus1)?;
-        to_matrix(&self.actor.mean(&x)?.clamp(-1.0, 1.0)?)
+        to_matrix(&self.actor.mean_frozen(&x)?.clamp(-1.0, 1.0)?)
     }
 
     fn distance(&self, obs: &Matrix, goals: &Matrix) -> candle_core::Result<Option<Vec<f32>>> {
         let s = to_tensor(obs, &self.device)?;
-        let z = self.psi(&to_tensor(goals, &self.device)?, &s, None)?;
-        let v = self.value(&s, &z, None)?;
+        let z = self.psi(&to_tensor(goals, &self.device)?, &s, Params::Frozen)?;
+        let v = self.value(&s, &z, Params::Frozen)?;
         let mean = ((&v[0] + &v[1])? * -0.5)?;
         Ok(Some(mean.to_vec1::<f32>()?))
     }
@@ -389,9 +385,11 @@ mod tests {
         Hiql::new(&cfg, data(), &Device::Cpu).unwrap()
     }
 
-    /// The networks each loss reaches, by parameter-name prefix.
-    fn reached(h: &Hiql, loss: &Tensor) -> Vec<&'static str> {
-        let grads = loss.backward().unwrap();
+    /// The networks loss `which` (value, low actor, high actor) of update 0 reaches, by
+    /// parameter-name prefix, through the taped passes or the graph alone.
+    fn reached(h: &Hiql, which: usize, mut taped: Taped) -> Vec<&'static str> {
+        let (losses, _) = h.losses(0, &mut taped).unwrap();
+        let grads = taped.backward(&losses[which]).unwrap();
         ["goal_rep", "value0", "value1", "actor", "high_actor"]
             .into_iter()
             .filter(|net| {
@@ -414,14 +412,14 @@ mod tests {
     /// `policy_train_rep`), each actor from its own loss, and no target is in any graph.
     #[test]
     fn gradients_reach_only_their_networks() {
-        let h = agent(&[]);
-        let ([value, low, high], _) = h.losses(0).unwrap();
-        assert_eq!(reached(&h, &value), ["goal_rep", "value0", "value1"]);
-        assert_eq!(reached(&h, &low), ["actor"]);
-        assert_eq!(reached(&h, &high), ["high_actor"]);
-        let h = agent(&["hiql.policy_train_rep=true"]);
-        let ([_, low, _], _) = h.losses(0).unwrap();
-        assert_eq!(reached(&h, &low), ["goal_rep", "actor"]);
+        for taped in [Taped::default, Taped::graph] {
+            let h = agent(&[]);
+            assert_eq!(reached(&h, 0, taped()), ["goal_rep", "value0", "value1"]);
+            assert_eq!(reached(&h, 1, taped()), ["actor"]);
+            assert_eq!(reached(&h, 2, taped()), ["high_actor"]);
+            let h = agent(&["hiql.policy_train_rep=true"]);
+            assert_eq!(reached(&h, 1, taped()), ["goal_rep", "actor"]);
+        }
     }
 
     /// The target copy moves toward the parameters from before each update: with τ = 0.5, after

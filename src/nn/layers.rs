@@ -325,16 +325,14 @@ impl Mlp {
 
     /// The forward pass outside candle's graph, its tape recorded in `taped` so that
     /// [`Taped::backward`] gives this network's parameters their gradients. An input that
-    /// carries a graph (an encoder's output) needs its own gradient, which the tape does not
-    /// form: then, and for networks the graph-free passes do not cover, the graph runs as usual.
+    /// carries a graph (an encoder's output) gets its gradient too: the pass then joins the
+    /// graph as one op. Networks the graph-free passes do not cover run through the graph.
     ///
     /// # Shapes
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward_taped(&self, x: &Tensor, taped: &mut Taped) -> candle_core::Result<Tensor> {
         match self.layer_params(x, None)? {
-            Some(p) if !taped.uses_graph() && !x.track_op() => {
-                taped::forward_taped(p, x, &self.buffers, taped)
-            }
+            Some(p) if !taped.uses_graph() => taped::forward_taped(p, x, &self.buffers, taped),
             _ => self.forward(x),
         }
     }
@@ -438,20 +436,37 @@ mod tests {
         }
     }
 
-    /// An input with a graph behind it (an encoder's output) keeps its gradient: the taped
-    /// forward runs the graph for it.
+    /// An input with a graph behind it (an encoder's output) gets its gradient: the taped pass
+    /// joins the graph as one op, and gives the graph path's bits for the input and every
+    /// parameter.
     #[test]
-    fn an_input_that_needs_its_gradient_goes_through_the_graph() {
-        let (_, mlp) = net();
-        let x = Tensor::randn(0f32, 1.0, (40, 29), &Device::Cpu).unwrap();
-        let x = Var::from_tensor(&x).unwrap();
-        let mut taped = Taped::default();
-        let out = mlp.forward_taped(x.as_tensor(), &mut taped).unwrap();
-        let grads = taped
-            .backward(&out.sqr().unwrap().sum_all().unwrap())
-            .unwrap();
-        let dx = values(grads.get(x.as_tensor()).expect("the input's gradient"));
-        assert!(dx.iter().any(|v| v.abs() > 1e-6));
+    fn an_input_inside_the_graph_gets_the_graph_paths_gradients() {
+        for cfg in kinds() {
+            let (store, mlp) = net_of(cfg.clone());
+            let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (300, 29), &Device::Cpu).unwrap())
+                .unwrap();
+            // A graph in front of the network, as an encoder would be.
+            let input = (x.as_tensor() * 1.5).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (300, 7), &Device::Cpu).unwrap();
+            let graph = loss(&mlp.forward(&input).unwrap(), &w).backward().unwrap();
+            let mut taped = Taped::default();
+            let out = mlp.forward_taped(&input, &mut taped).unwrap();
+            assert!(
+                !out.is_variable(),
+                "{cfg:?}: the output must stay in the graph"
+            );
+            let grads = taped.backward(&loss(&out, &w)).unwrap();
+            let vars = store.params().iter().map(|(n, v)| (n.as_str(), v));
+            for (name, var) in vars.chain([("input", &x)]) {
+                let g = values(graph.get(var.as_tensor()).unwrap());
+                let t = values(grads.get(var.as_tensor()).expect(name));
+                assert!(
+                    g.iter().any(|v| v.abs() > 1e-4),
+                    "{cfg:?} {name}: zero gradient"
+                );
+                assert_eq!(t, g, "{cfg:?} {name}");
+            }
+        }
     }
 
     #[test]

@@ -302,14 +302,16 @@ struct Output {
     tape: Option<Tape>,
 }
 
-/// The forward pass over `params`; with `taped` it keeps the tape for the backward.
+/// The forward pass over `params` on the rows of `x` (`cols` wide); with `taped` it keeps the
+/// tape for the backward.
 fn run(
     params: Vec<LayerParams>,
-    x: &Tensor,
+    x: &[f32],
+    cols: usize,
     buffers: &Buffers,
     taped: bool,
 ) -> candle_core::Result<Output> {
-    let (rows, cols) = x.dims2()?;
+    let rows = x.len() / cols.max(1);
     let first = params
         .first()
         .ok_or_else(|| candle_core::Error::Msg("taped MLP: no layers".into()))?;
@@ -320,8 +322,7 @@ fn run(
         )));
     }
     let mut h = buffers.take(rows * cols);
-    let x = x.contiguous()?;
-    h.copy_from_slice(Read::new(&x, "input")?.slice());
+    h.copy_from_slice(x);
     let mut layers = Vec::new();
     for p in &params {
         let (y, layer) = layer_forward(p, h, rows, taped, buffers)?;
@@ -352,7 +353,14 @@ pub(crate) fn forward(
     x: &Tensor,
     buffers: &Buffers,
 ) -> candle_core::Result<Tensor> {
-    let out = run(params, x, buffers, false)?;
+    let x = x.contiguous()?;
+    let out = run(
+        params,
+        Read::new(&x, "input")?.slice(),
+        x.dim(1)?,
+        buffers,
+        false,
+    )?;
     Tensor::from_vec(out.values, out.shape, &Device::Cpu)
 }
 
@@ -363,12 +371,88 @@ pub(crate) fn forward_taped(
     buffers: &Buffers,
     taped: &mut Taped,
 ) -> candle_core::Result<Tensor> {
-    let out = run(params, x, buffers, true)?;
+    if x.track_op() {
+        // The input needs its own gradient: the pass joins the graph as one op whose backward
+        // runs the tape, returns the input's gradient and leaves the parameters' in the sink.
+        let op = TapedOp {
+            params: Mutex::new(Some(params)),
+            buffers: buffers.clone(),
+            tape: Mutex::new(None),
+            sink: taped.sink.clone(),
+        };
+        return x.contiguous()?.apply_op1(op);
+    }
+    let x = x.contiguous()?;
+    let out = run(
+        params,
+        Read::new(&x, "input")?.slice(),
+        x.dim(1)?,
+        buffers,
+        true,
+    )?;
     let var = Var::from_vec(out.values, out.shape, &Device::Cpu)?;
     let t = var.as_tensor().clone();
     let tape = out.tape.expect("invariant: run keeps a tape when asked");
     taped.tapes.push((var, tape));
     Ok(t)
+}
+
+/// Parameter gradients left by [`TapedOp`]s' backward passes, for [`Taped::backward`].
+type Sink = Arc<Mutex<Vec<(Tensor, Tensor)>>>;
+
+/// A taped forward as one graph op, for an input that needs its own gradient.
+struct TapedOp {
+    /// Taken by the forward.
+    params: Mutex<Option<Vec<LayerParams>>>,
+    buffers: Buffers,
+    /// Left by the forward, taken by the backward.
+    tape: Mutex<Option<Tape>>,
+    sink: Sink,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock()
+        .expect("invariant: no panic while a taped op is locked")
+}
+
+impl candle_core::CustomOp1 for TapedOp {
+    fn name(&self) -> &'static str {
+        "taped_mlp"
+    }
+
+    fn cpu_fwd(
+        &self,
+        storage: &candle_core::CpuStorage,
+        layout: &candle_core::Layout,
+    ) -> candle_core::Result<(candle_core::CpuStorage, candle_core::Shape)> {
+        let (rows, cols) = layout.shape().dims2()?;
+        let x = super::inplace::contiguous(storage, layout, "taped MLP input")?;
+        let params = lock(&self.params)
+            .take()
+            .ok_or_else(|| candle_core::Error::Msg("taped MLP: the op ran twice".into()))?;
+        let out = run(params, x, cols, &self.buffers, true)?;
+        debug_assert_eq!(out.shape.0, rows);
+        *lock(&self.tape) = out.tape;
+        Ok((candle_core::CpuStorage::F32(out.values), out.shape.into()))
+    }
+
+    fn bwd(
+        &self,
+        _arg: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
+        let tape = lock(&self.tape).take().ok_or_else(|| {
+            candle_core::Error::Msg("taped MLP: a second backward through one forward".into())
+        })?;
+        let mut pairs = Vec::new();
+        let dx = tape.backward_with(grad_res, true, &mut |p, g| {
+            pairs.push((p.clone(), g));
+            Ok(())
+        })?;
+        lock(&self.sink).extend(pairs);
+        Ok(dx)
+    }
 }
 
 /// Adds `grad` to the gradient already stored for `param`, or stores it.
@@ -385,6 +469,18 @@ impl Tape {
     /// The backward pass from `dy`, the loss's gradient at the output, adding every parameter's
     /// gradient into `grads`. The input's gradient is not formed (the input is data).
     pub fn backward(self, dy: &Tensor, grads: &mut GradStore) -> candle_core::Result<()> {
+        self.backward_with(dy, false, &mut |p, g| add_grad(grads, p, g))?;
+        Ok(())
+    }
+
+    /// The backward pass from `dy`, handing each parameter's gradient to `emit`; with
+    /// `input_grad`, also the input's gradient.
+    fn backward_with(
+        self,
+        dy: &Tensor,
+        input_grad: bool,
+        emit: &mut dyn FnMut(&Tensor, Tensor) -> candle_core::Result<()>,
+    ) -> candle_core::Result<Option<Tensor>> {
         let Tape {
             rows,
             params,
@@ -411,7 +507,7 @@ impl Tape {
                             *s += v;
                         }
                     }
-                    add_grad(grads, &p.bias, Tensor::from_vec(db, o, dev)?)?;
+                    emit(&p.bias, Tensor::from_vec(db, o, dev)?)?;
                 }
                 After::GeluLayerNorm(scale, beta) => {
                     let s = Read::new(scale, "LayerNorm scale")?;
@@ -437,15 +533,15 @@ impl Tape {
                             *s += v;
                         }
                     }
-                    add_grad(grads, &p.bias, Tensor::from_slice(&acc[..o], o, dev)?)?;
-                    add_grad(grads, scale, Tensor::from_slice(&acc[o..2 * o], o, dev)?)?;
-                    add_grad(grads, beta, Tensor::from_slice(&acc[2 * o..], o, dev)?)?;
+                    emit(&p.bias, Tensor::from_slice(&acc[..o], o, dev)?)?;
+                    emit(scale, Tensor::from_slice(&acc[o..2 * o], o, dev)?)?;
+                    emit(beta, Tensor::from_slice(&acc[2 * o..], o, dev)?)?;
                 }
             }
             let mut dw = vec![0f32; i * o];
             matmul(&mut dw, &t.input, Op::T, &d, Op::N, i, o, rows, false);
-            add_grad(grads, &p.weight, Tensor::from_vec(dw, (i, o), dev)?)?;
-            if idx > 0 {
+            emit(&p.weight, Tensor::from_vec(dw, (i, o), dev)?)?;
+            if idx > 0 || input_grad {
                 let mut dx = buffers.take(rows * i);
                 let w = Read::new(&p.weight, "weight")?;
                 matmul(&mut dx, &d, Op::N, w.slice(), Op::T, rows, i, o, false);
@@ -455,8 +551,12 @@ impl Tape {
                 buffers.give(buf);
             }
         }
+        if input_grad {
+            let cols = params.first().map_or(0, |p| p.input);
+            return Ok(Some(Tensor::from_vec(d, (rows, cols), &Device::Cpu)?));
+        }
         buffers.give(d);
-        Ok(())
+        Ok(None)
     }
 }
 
@@ -464,6 +564,7 @@ impl Tape {
 #[derive(Default)]
 pub struct Taped {
     tapes: Vec<(Var, Tape)>,
+    sink: Sink,
     /// Run every network through candle's graph instead (the reference the taped passes are
     /// tested against).
     graph: bool,
@@ -474,6 +575,7 @@ impl Taped {
     pub fn graph() -> Taped {
         Taped {
             tapes: Vec::new(),
+            sink: Sink::default(),
             graph: true,
         }
     }
@@ -483,9 +585,13 @@ impl Taped {
         self.graph
     }
 
-    /// `loss.backward()`, then each tape's backward from its output's gradient.
+    /// `loss.backward()` (which runs the backward of every taped op inside the graph), then
+    /// each tape's backward from its output's gradient.
     pub fn backward(self, loss: &Tensor) -> candle_core::Result<GradStore> {
         let mut grads = loss.backward()?;
+        for (param, grad) in lock(&self.sink).drain(..) {
+            add_grad(&mut grads, &param, grad)?;
+        }
         for (var, tape) in self.tapes {
             if let Some(dy) = grads.remove(var.as_tensor()) {
                 tape.backward(&dy, &mut grads)?;

@@ -278,8 +278,8 @@ impl Networks {
         }
     }
 
-    /// phi member `i` online, its backward taped in `taped` (the graph path on pixels, where
-    /// the gradient goes on into the encoder).
+    /// phi member `i` online, its backward taped in `taped` (on pixels the gradient goes on
+    /// into the encoder through the graph).
     pub fn phi_taped(
         &self,
         i: usize,
@@ -288,7 +288,7 @@ impl Networks {
     ) -> candle_core::Result<Tensor> {
         match &self.encoders {
             None => self.phi[i].forward_taped(s, taped),
-            Some(_) => self.phi(i, s, None),
+            Some(e) => self.phi[i].forward_taped(&e.phi[i].forward(s, None)?, taped),
         }
     }
 
