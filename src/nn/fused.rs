@@ -78,7 +78,7 @@ fn sum8(xs: &[f32]) -> f32 {
 
 /// Per row: a = gelu(h) (and gelu′(h) when asked); returns (mean, 1/σ) of a.
 #[inline(always)]
-fn normalise_row(h: &[f32], a: &mut [f32], grad: Option<&mut [f32]>) -> (f32, f32) {
+pub(super) fn normalise_row(h: &[f32], a: &mut [f32], grad: Option<&mut [f32]>) -> (f32, f32) {
     let n = h.len() as f32;
     // Element-wise maps first (vectorisable), reductions after.
     match grad {

@@ -21,12 +21,10 @@ use std::sync::{Arc, Mutex};
 use candle_core::{backprop::GradStore, Device, Storage, Tensor, Var};
 use rayon::prelude::*;
 
-use super::fused::gelu_and_grad;
+use super::fused::normalise_row;
 use super::gemm::{matmul, Op};
 use super::simd::multiversion;
 
-/// flax LayerNorm epsilon.
-const EPS: f32 = 1e-6;
 /// Rows per block of the parameter-gradient sums: partial sums are added in block order, so the
 /// result does not depend on how rayon schedules the blocks.
 const BLOCK_ROWS: usize = 32;
@@ -131,34 +129,16 @@ pub struct Tape {
 }
 
 multiversion! {
-    /// One hidden row forward: `pre = p + b`, â = LN(gelu(pre)) before its affine, the GELU
+    /// One hidden row forward: `p += b` in place, â = LN(gelu(p)) before its affine, the GELU
     /// slopes, and `y = â·scale + beta`; returns 1/σ. With `slope` empty the slopes are skipped.
+    /// The arithmetic is the fused op's (`fused::normalise_row`), so the bits are the same.
     #[allow(clippy::too_many_arguments)]
-    fn hidden_row(p: &[f32], b: &[f32], scale: &[f32], beta: &[f32], normalised: &mut [f32], slope: &mut [f32], y: &mut [f32], inv_out: &mut f32) {
-        let n = p.len();
-        // Element-wise maps first (vectorisable), reductions after.
-        if slope.is_empty() {
-            for ((ai, &x), &bb) in normalised.iter_mut().zip(p).zip(b) {
-                *ai = gelu_and_grad(x + bb).0;
-            }
-        } else {
-            for (((ai, si), &x), &bb) in normalised.iter_mut().zip(slope.iter_mut()).zip(p).zip(b) {
-                let (v, d) = gelu_and_grad(x + bb);
-                *ai = v;
-                *si = d;
-            }
+    fn hidden_row(p: &mut [f32], b: &[f32], scale: &[f32], beta: &[f32], normalised: &mut [f32], slope: &mut [f32], y: &mut [f32], inv_out: &mut f32) {
+        for (x, &bb) in p.iter_mut().zip(b) {
+            *x += bb;
         }
-        let mean = sum8(normalised) / n as f32;
-        let mut sq = [0f32; 8];
-        let chunks = normalised.chunks_exact(8);
-        let rest: f32 = chunks.remainder().iter().map(|v| (v - mean) * (v - mean)).sum();
-        for c in chunks {
-            for k in 0..8 {
-                sq[k] += (c[k] - mean) * (c[k] - mean);
-            }
-        }
-        let var = (sq.iter().sum::<f32>() + rest) / n as f32;
-        let inv = 1.0 / (var + EPS).sqrt();
+        let grad = if slope.is_empty() { None } else { Some(slope) };
+        let (mean, inv) = normalise_row(p, normalised, grad);
         for (((a, yy), s), o) in normalised.iter_mut().zip(y.iter_mut()).zip(scale).zip(beta) {
             *a = (*a - mean) * inv;
             *yy = *a * s + o;
@@ -199,20 +179,6 @@ multiversion! {
             *v = v.max(0.0);
         }
     }
-}
-
-/// Sum with eight independent accumulators, so the loop vectorises without fast-math.
-#[inline(always)]
-fn sum8(xs: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let chunks = xs.chunks_exact(8);
-    let rest: f32 = chunks.remainder().iter().sum();
-    for c in chunks {
-        for k in 0..8 {
-            acc[k] += c[k];
-        }
-    }
-    acc.iter().sum::<f32>() + rest
 }
 
 /// `y = x·W + b` for every row, and for a hidden layer the GELU-LayerNorm after it. Returns y
@@ -276,7 +242,7 @@ fn layer_forward(
         (0..rows).map(|_| &mut [][..]).collect()
     };
     product
-        .par_chunks(o)
+        .par_chunks_mut(o)
         .zip(normalised.par_chunks_mut(o))
         .zip(slope_rows)
         .zip(y.par_chunks_mut(o))

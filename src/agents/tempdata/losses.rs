@@ -278,25 +278,16 @@ mod tests {
             (graph_loss - taped_loss).abs() <= 1e-6 * graph_loss.abs(),
             "{graph_loss} vs {taped_loss}"
         );
+        let values = |g: &candle_core::backprop::GradStore, v: &candle_core::Var| {
+            let t = g.get(v.as_tensor()).unwrap();
+            t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+        };
         for (name, var) in store
             .params_under("phi0")
             .iter()
             .chain(&store.params_under("phi1"))
         {
-            let want = graph
-                .get(var.as_tensor())
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap();
-            let got = taped
-                .get(var.as_tensor())
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap();
+            let (want, got) = (values(&graph, var), values(&taped, var));
             let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
             assert!(scale > 0.0, "{name}: a zero gradient proves nothing");
             for (a, b) in got.iter().zip(&want) {
