@@ -130,27 +130,39 @@ multiversion! {
     /// `acc = [db; dscale; dbeta]`; `pre`, `a`, `gelu_grad` are scratch.
     #[allow(clippy::too_many_arguments)]
     fn backward_row(hr: &[f32], dyr: &[f32], b: &[f32], scale: &[f32], pre: &mut [f32], a: &mut [f32], gelu_grad: &mut [f32], dh: &mut [f32], acc: &mut [f32]) {
-        let n = hr.len();
         for ((q, &x), &bb) in pre.iter_mut().zip(hr).zip(b) {
             *q = x + bb;
         }
         let (mean, inv) = normalise_row(pre, a, Some(gelu_grad));
+        for v in a.iter_mut() {
+            *v = (*v - mean) * inv;
+        }
+        dh.copy_from_slice(dyr);
+        hidden_row_backward(dh, a, gelu_grad, scale, inv, acc);
+    }
+}
+
+multiversion! {
+    /// One row backward from the normalised activations â, the GELU slopes and 1/σ, in place:
+    /// `d` holds dy on entry and d(pre) on return; adds the row's parameter gradients into
+    /// `acc = [db; dscale; dbeta]`.
+    pub(super) fn hidden_row_backward(d: &mut [f32], normalised: &[f32], slope: &[f32], scale: &[f32], inv: f32, acc: &mut [f32]) {
+        let n = d.len();
         let (mut mean_g, mut mean_gx) = (0f32, 0f32);
         for k in 0..n {
-            let xhat = (a[k] - mean) * inv;
-            a[k] = xhat;
-            let g = dyr[k] * scale[k];
+            let xhat = normalised[k];
+            let g = d[k] * scale[k];
             mean_g += g;
             mean_gx += g * xhat;
-            acc[n + k] += dyr[k] * xhat;
-            acc[2 * n + k] += dyr[k];
+            acc[n + k] += d[k] * xhat;
+            acc[2 * n + k] += d[k];
         }
         mean_g /= n as f32;
         mean_gx /= n as f32;
         for k in 0..n {
-            let g = dyr[k] * scale[k];
-            dh[k] = (g - mean_g - a[k] * mean_gx) * inv * gelu_grad[k];
-            acc[k] += dh[k];
+            let g = d[k] * scale[k];
+            d[k] = (g - mean_g - normalised[k] * mean_gx) * inv * slope[k];
+            acc[k] += d[k];
         }
     }
 }

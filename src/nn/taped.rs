@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use candle_core::{backprop::GradStore, Device, Storage, Tensor, Var};
 use rayon::prelude::*;
 
-use super::fused::normalise_row;
+use super::fused::{hidden_row_backward, normalise_row};
 use super::gemm::{matmul, Op};
 use super::simd::multiversion;
 
@@ -144,30 +144,6 @@ multiversion! {
             *yy = *a * s + o;
         }
         *inv_out = inv;
-    }
-}
-
-multiversion! {
-    /// One hidden row backward, in place: `d` holds dy on entry and d(pre) on return; adds the
-    /// row's parameter gradients into `acc = [db; dscale; dbeta]`.
-    fn hidden_row_backward(d: &mut [f32], normalised: &[f32], slope: &[f32], scale: &[f32], inv: f32, acc: &mut [f32]) {
-        let n = d.len();
-        let (mut mean_g, mut mean_gx) = (0f32, 0f32);
-        for k in 0..n {
-            let xhat = normalised[k];
-            let g = d[k] * scale[k];
-            mean_g += g;
-            mean_gx += g * xhat;
-            acc[n + k] += d[k] * xhat;
-            acc[2 * n + k] += d[k];
-        }
-        mean_g /= n as f32;
-        mean_gx /= n as f32;
-        for k in 0..n {
-            let g = d[k] * scale[k];
-            d[k] = (g - mean_g - normalised[k] * mean_gx) * inv * slope[k];
-            acc[k] += d[k];
-        }
     }
 }
 
