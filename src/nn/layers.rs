@@ -360,7 +360,12 @@ impl Mlp {
         x: &Tensor,
         params: &HashMap<String, Tensor>,
     ) -> candle_core::Result<Tensor> {
-        // A target copy's tensors carry no graph: the graph-free pass computes the same values.
+        // A copy's tensors carry no graph, so on data the graph-free pass computes the same
+        // values. An input with a graph (SAC's actor loss reaches its action through the
+        // critics' detached copies) keeps its gradient through the graph path.
+        if x.track_op() {
+            return self.run(x, Some(params));
+        }
         match self.layer_params(x, Some(params))? {
             Some(p) => taped::forward(p, x, &self.buffers),
             None => self.run(x, Some(params)),
@@ -467,6 +472,21 @@ mod tests {
                 assert_eq!(t, g, "{cfg:?} {name}");
             }
         }
+    }
+
+    /// A copy's forward on an input with a graph passes the gradient on to the input.
+    #[test]
+    fn copy_forward_keeps_the_inputs_gradient() {
+        let (store, mlp) = net();
+        let copy = store.snapshot("net").unwrap();
+        let x =
+            Var::from_tensor(&Tensor::randn(0f32, 1.0, (20, 29), &Device::Cpu).unwrap()).unwrap();
+        let out = mlp
+            .forward_with(&(x.as_tensor() * 2.0).unwrap(), &copy)
+            .unwrap();
+        let grads = out.sqr().unwrap().sum_all().unwrap().backward().unwrap();
+        let dx = values(grads.get(x.as_tensor()).expect("the input's gradient"));
+        assert!(dx.iter().any(|v| v.abs() > 1e-6));
     }
 
     #[test]
