@@ -84,8 +84,20 @@ impl GaussianHead {
         y: &Tensor,
         taped: &mut Taped,
     ) -> candle_core::Result<Tensor> {
+        Ok(self.mean_and_log_prob_taped(x, y, taped)?.1)
+    }
+
+    /// The mean (still in the graph) and [`GaussianHead::log_prob_taped`], for a caller that
+    /// also reads the mean.
+    pub fn mean_and_log_prob_taped(
+        &self,
+        x: &Tensor,
+        y: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
         let mean = self.mean.forward(&self.trunk.forward_taped(x, taped)?)?;
-        self.log_density(&mean, y)
+        let log_prob = self.log_density(&mean, y)?;
+        Ok((mean, log_prob))
     }
 
     fn log_density(&self, mean: &Tensor, y: &Tensor) -> candle_core::Result<Tensor> {

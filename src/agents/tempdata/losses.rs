@@ -138,19 +138,14 @@ pub fn model_loss(
         .sqr()?
         .mean_all()?;
     let (z, z2) = (z.detach(), z2.detach());
-    let nll = model
-        .dynamics
-        .log_prob_taped(&Tensor::cat(&[&z, a], D::Minus1)?, &z2, taped)?
-        .mean_all()?
-        .neg()?;
+    let za = Tensor::cat(&[&z, a], D::Minus1)?;
+    let (predicted_latent, log_prob) = model.dynamics.mean_and_log_prob_taped(&za, &z2, taped)?;
+    let nll = log_prob.mean_all()?.neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
     // Fidelity of a rollout step (a diagnostic, not trained on): the decoded predicted next state
     // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
     // above the step size means rollout transitions are mostly model error.
-    let za = Tensor::cat(&[&z, a], D::Minus1)?;
-    let predicted = model
-        .decoder
-        .forward_frozen(&model.dynamics.mean_frozen(&za)?)?;
+    let predicted = model.decoder.forward_frozen(&predicted_latent.detach())?;
     let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
     let next_error = rms(&(&predicted - &next_target)?)?;
     let step_size = rms(&(&next_target - &recon_target)?)?;
