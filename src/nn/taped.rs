@@ -289,20 +289,25 @@ fn run(
     })
 }
 
+/// [`run`] on a tensor's rows.
+fn run_on(
+    params: Vec<LayerParams>,
+    x: &Tensor,
+    buffers: &Buffers,
+    taped: bool,
+) -> candle_core::Result<Output> {
+    let x = x.contiguous()?;
+    let read = Read::new(&x, "input")?;
+    run(params, read.slice(), x.dim(1)?, buffers, taped)
+}
+
 /// The forward pass without a tape (a target copy, an evaluation): no graph, no gradient.
 pub(crate) fn forward(
     params: Vec<LayerParams>,
     x: &Tensor,
     buffers: &Buffers,
 ) -> candle_core::Result<Tensor> {
-    let x = x.contiguous()?;
-    let out = run(
-        params,
-        Read::new(&x, "input")?.slice(),
-        x.dim(1)?,
-        buffers,
-        false,
-    )?;
+    let out = run_on(params, x, buffers, false)?;
     Tensor::from_vec(out.values, out.shape, &Device::Cpu)
 }
 
@@ -324,14 +329,7 @@ pub(crate) fn forward_taped(
         };
         return x.contiguous()?.apply_op1(op);
     }
-    let x = x.contiguous()?;
-    let out = run(
-        params,
-        Read::new(&x, "input")?.slice(),
-        x.dim(1)?,
-        buffers,
-        true,
-    )?;
+    let out = run_on(params, x, buffers, true)?;
     let var = Var::from_vec(out.values, out.shape, &Device::Cpu)?;
     let t = var.as_tensor().clone();
     let tape = out.tape.expect("invariant: run keeps a tape when asked");
