@@ -261,6 +261,88 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
     );
 }
 
+/// `--records DIR` keeps each finished run without its checkpoint. With the sweep folder gone
+/// (a new machine), the sweep restores those runs instead of training them or collecting their
+/// dataset, and the report reads the records; records of runs the file now configures
+/// otherwise are left alone and the runs train again.
+#[test]
+fn a_sweep_restores_its_finished_runs_from_the_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    let (out, records) = (dir.path().join("out"), dir.path().join("records"));
+    let (f, o, rec) = (
+        file.to_str().unwrap(),
+        out.to_str().unwrap(),
+        records.to_str().unwrap(),
+    );
+    let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--records", rec]);
+    assert!(r.status.success(), "{}", text(&r));
+    let evals: Vec<Vec<u8>> = RUNS
+        .iter()
+        .map(|run| std::fs::read(out.join(run).join("eval.json")).unwrap())
+        .collect();
+    for run in RUNS {
+        let d = records.join(run);
+        for name in ["eval.json", "manifest.json", "config.toml", "metrics.csv"] {
+            assert!(d.join(name).is_file(), "{run}: {name} not recorded");
+        }
+        assert!(
+            !d.join("checkpoint").exists(),
+            "{run}: the checkpoint was recorded"
+        );
+    }
+
+    std::fs::remove_dir_all(&out).unwrap();
+    let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--records", rec]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("4 restored, 0 saved"), "{}", text(&r));
+    assert!(text(&r).contains("all 4 runs finished"), "{}", text(&r));
+    assert!(
+        !out.join("datasets").exists(),
+        "a dataset was collected for finished runs"
+    );
+    for (run, before) in RUNS.iter().zip(&evals) {
+        assert_eq!(
+            &std::fs::read(out.join(run).join("eval.json")).unwrap(),
+            before,
+            "{run}"
+        );
+    }
+
+    let rep = dir.path().join("report");
+    let r = tempdata(&[
+        "report",
+        rec,
+        "--out",
+        rep.to_str().unwrap(),
+        "--resamples",
+        "200",
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    let runs_csv = std::fs::read_to_string(rep.join("runs.csv")).unwrap();
+    assert_eq!(runs_csv.lines().count(), 5, "{runs_csv}");
+
+    // The file now trains every run with another batch size: the records no longer stand for them.
+    std::fs::write(
+        &file,
+        SWEEP.replace("\"batch_size=64\"", "\"batch_size=32\""),
+    )
+    .unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+    let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--records", rec]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("0 restored, 0 saved, 4 left alone"),
+        "{}",
+        text(&r)
+    );
+    let cfg = std::fs::read_to_string(records.join(RUNS[0]).join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("batch_size = 32"),
+        "the new run replaced its record:\n{cfg}"
+    );
+}
+
 /// Killing the whole sweep mid-run and starting it again resumes each run from its checkpoint;
 /// every run ends byte-identical to an uninterrupted sweep.
 #[test]

@@ -47,6 +47,11 @@ pub struct SweepArgs {
     /// sweep file now expands differently).
     #[arg(long, requires = "task", hide = true)]
     plan: Option<String>,
+    /// Records folder to keep in version control: each finished run's files without its
+    /// checkpoint are copied there, and finished runs missing from --out are restored from it
+    /// (so a sweep resumes on a machine where its run folders are gone).
+    #[arg(long, value_name = "DIR")]
+    records: Option<PathBuf>,
     /// No progress bars.
     #[arg(long, short)]
     quiet: bool,
@@ -74,6 +79,25 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             }
         }
         return run_one(&plan, index, args.threads);
+    }
+    if let (Some(records), false) = (&args.records, args.dry_run) {
+        let n = sweep::records::sync(&plan, records)
+            .with_context(|| format!("synchronising the records in {}", records.display()))?;
+        eprintln!(
+            "sweep {}: records in {}: {} restored, {} saved{}",
+            plan.name,
+            records.display(),
+            n.restored,
+            n.saved,
+            if n.stale > 0 {
+                format!(
+                    ", {} left alone (the sweep file now gives those runs other settings)",
+                    n.stale
+                )
+            } else {
+                String::new()
+            }
+        );
     }
     let pending: Vec<&PlannedRun> = plan
         .runs
@@ -131,12 +155,19 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if !args.dry_run {
-        collect_datasets(&plan, jobs * args.threads)?;
+        collect_datasets(&plan, &pending, jobs * args.threads)?;
     }
     if args.slurm {
         return run_slurm(&plan, &pending, &args);
     }
-    run_local(&plan, &pending, jobs, args.threads, args.quiet)
+    run_local(
+        &plan,
+        &pending,
+        jobs,
+        args.threads,
+        args.quiet,
+        args.records.as_deref(),
+    )
 }
 
 /// One run in this process (`--task I`).
@@ -164,12 +195,13 @@ fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Collects the datasets the sweep names that do not exist yet; an existing file named by path
-/// must be there.
-fn collect_datasets(plan: &Plan, threads: usize) -> anyhow::Result<()> {
+/// Collects the datasets that runs still to do train on and that do not exist yet; an existing
+/// file named by path must be there.
+fn collect_datasets(plan: &Plan, pending: &[&PlannedRun], threads: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("locating the tempdata binary")?;
     for d in &plan.datasets {
-        if d.path.exists() {
+        let needed = pending.iter().any(|r| Path::new(&r.cfg.dataset) == d.path);
+        if d.path.exists() || !needed {
             continue;
         }
         let Some(flags) = &d.collect else {
@@ -316,6 +348,7 @@ fn run_local(
     jobs: usize,
     threads: usize,
     quiet: bool,
+    records: Option<&Path>,
 ) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("locating the tempdata binary")?;
     let total: u64 = plan.runs.iter().map(|r| r.updates).sum();
@@ -415,6 +448,7 @@ fn run_local(
                     if success {
                         ok += 1;
                         finished_updates += job.run.updates;
+                        save_record(plan, job.run, records)?;
                     } else {
                         failed.push(job.run.name());
                     }
@@ -431,6 +465,15 @@ fn run_local(
     }
     display.total.finish_and_clear();
     finish(plan, ok, &failed)
+}
+
+/// Copies a run that has just finished into the records folder, where there is one.
+fn save_record(plan: &Plan, run: &PlannedRun, records: Option<&Path>) -> anyhow::Result<()> {
+    match records {
+        Some(dir) => sweep::records::save(plan, run, dir)
+            .with_context(|| format!("saving the record of {} in {}", run.name(), dir.display())),
+        None => Ok(()),
+    }
 }
 
 fn finish(plan: &Plan, ok: usize, failed: &[String]) -> anyhow::Result<()> {
@@ -499,6 +542,7 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
             if finished && !reported[i] {
                 reported[i] = true;
                 ok += 1;
+                save_record(plan, r, args.records.as_deref())?;
                 display.line(outcome_line(plan, r, &dir, started.elapsed().as_secs_f64()).1);
             }
         }

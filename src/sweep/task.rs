@@ -63,7 +63,7 @@ pub fn steps_done(run: &PlannedRun) -> u64 {
 }
 
 /// The keys whose values differ between two configurations (`a.b` paths).
-fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
+pub(crate) fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
     let leaves = |c: &TrainConfig| {
         crate::agents::config::toml_leaves(
             &toml::Value::try_from(c).expect("invariant: configs serialise"),

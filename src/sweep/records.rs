@@ -1,0 +1,124 @@
+//! A sweep's records: each finished run's small files (configuration, manifest, metrics,
+//! evaluation, log) without its checkpoint, mirrored into a folder meant to be kept in version
+//! control (`tempdata sweep --records DIR`). A sweep started again where its run folders are
+//! gone (a new machine, a cleaned disk) restores its finished runs from there instead of
+//! training them again, and `tempdata report` reads the records as it reads run folders.
+
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+use super::plan::{Plan, PlannedRun};
+use super::task::{self, RunState};
+use crate::train::RunDir;
+
+/// The run's record folder: its path under the sweep folder, under `records`.
+pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> PathBuf {
+    let rel = run.dir.strip_prefix(&plan.out).unwrap_or(&run.dir);
+    records.join(rel)
+}
+
+/// What one synchronisation did.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct SyncCount {
+    /// Finished runs copied from the sweep folder into the records.
+    pub saved: usize,
+    /// Finished records copied back into run folders that lacked them.
+    pub restored: usize,
+    /// Records left alone because the sweep file now gives their run other settings.
+    pub stale: usize,
+}
+
+/// Brings the records and the sweep folder level: every finished run gets a record, and every
+/// record of a run the sweep folder has not finished is restored into its run folder.
+pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
+    let mut count = SyncCount::default();
+    for run in &plan.runs {
+        let record = record_dir(plan, run, records);
+        if task::state(plan, run) == RunState::Finished {
+            if !is_finished_record(plan, run, &record) {
+                save(plan, run, records)?;
+                count.saved += 1;
+            }
+        } else if is_finished_record(plan, run, &record) {
+            if matches_plan(run, &record) {
+                restore(plan, run, records)?;
+                count.restored += 1;
+            } else {
+                count.stale += 1;
+            }
+        }
+    }
+    Ok(count)
+}
+
+/// Copies a finished run's files (not its checkpoint, not its progress file) into its record
+/// folder, replacing an older record whole (`fsx::replace_dir`: the copy is made beside it and
+/// renamed into place).
+pub fn save(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
+    let dest = record_dir(plan, run, records);
+    crate::fsx::replace_dir(&dest, |tmp| copy_record_files(&run.dir, tmp), |e| e)
+}
+
+/// Copies a record into its run folder. The manifest goes last, so an interrupted restore
+/// leaves a run that is not yet finished rather than one that looks finished with files missing.
+pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
+    let src = record_dir(plan, run, records);
+    fs::create_dir_all(&run.dir)?;
+    let manifest = task::manifest_path(Path::new(""));
+    for name in record_files(&src)? {
+        if Path::new(&name) != manifest {
+            crate::fsx::write_bytes(&run.dir.join(&name), &fs::read(src.join(&name))?)
+                .map_err(io::Error::other)?;
+        }
+    }
+    let manifest_src = task::manifest_path(&src);
+    crate::fsx::write_bytes(&task::manifest_path(&run.dir), &fs::read(&manifest_src)?)
+        .map_err(io::Error::other)
+}
+
+/// A record counts when its manifest says finished on the sweep's evaluation plan and its
+/// evaluation is there, as for a run folder.
+fn is_finished_record(plan: &Plan, run: &PlannedRun, record: &Path) -> bool {
+    let as_run = PlannedRun {
+        dir: record.to_path_buf(),
+        ..run.clone()
+    };
+    task::state(plan, &as_run) == RunState::Finished
+}
+
+/// The record's configuration is the one the sweep file gives its run now. The dataset path is
+/// left out of the comparison: it names the folder the run trained in, which moves with it.
+fn matches_plan(run: &PlannedRun, record: &Path) -> bool {
+    let Ok(written) = RunDir(record.to_path_buf()).read_config() else {
+        return false;
+    };
+    let mut planned = run.cfg.clone();
+    planned.dataset = written.dataset.clone();
+    task::differing_keys(&written, &planned).is_empty()
+}
+
+/// The plain files at the top of a run folder that make up its record.
+fn record_files(dir: &Path) -> io::Result<Vec<String>> {
+    let progress = task::progress_path(Path::new(""));
+    let mut names = Vec::new();
+    for entry in fs::read_dir(dir)? {
+        let entry = entry?;
+        if !entry.file_type()?.is_file() {
+            continue; // the checkpoint folder
+        }
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if Path::new(&name) != progress && !name.contains(".tmp-") {
+            names.push(name);
+        }
+    }
+    names.sort();
+    Ok(names)
+}
+
+fn copy_record_files(from: &Path, to: &Path) -> io::Result<()> {
+    for name in record_files(from)? {
+        fs::copy(from.join(&name), to.join(&name))?;
+    }
+    Ok(())
+}
