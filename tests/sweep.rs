@@ -224,12 +224,34 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
         "{runs_csv}"
     );
 
-    // A changed setting of a started run is refused by name instead of mixing configurations.
+    // A changed setting of a finished run is refused by name instead of mixing configurations
+    // in one report; the dry run says which runs and keys.
     std::fs::write(
         &file,
         SWEEP.replace("\"batch_size=64\"", "\"batch_size=32\""),
     )
     .unwrap();
+    let r = tempdata(&["sweep", f, "--out", o, "--dry-run"]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("finished with other settings than the file now gives (batch_size)"),
+        "{}",
+        text(&r)
+    );
+    let r = tempdata(&["sweep", f, "--out", o]);
+    assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+    assert!(
+        text(&r).contains("4 finished run(s) trained with other settings")
+            && text(&r).contains("batch_size"),
+        "{}",
+        text(&r)
+    );
+    assert_eq!(
+        std::fs::read(out.join(RUNS[0]).join("eval.json")).unwrap(),
+        before,
+        "the finished run is untouched"
+    );
+    // So is a changed setting of a started run.
     let m0 = out.join(RUNS[0]).join("manifest.json");
     std::fs::write(
         &m0,

@@ -99,6 +99,27 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             }
         );
     }
+    let changed: Vec<String> = plan
+        .runs
+        .iter()
+        .filter(|r| sweep::state(&plan, r) == RunState::Changed)
+        .map(|r| {
+            format!(
+                "{} ({})",
+                r.dir.display(),
+                sweep::task::changed_settings(r).join(", ")
+            )
+        })
+        .collect();
+    if !changed.is_empty() && !args.dry_run {
+        return Err(UsageError(format!(
+            "{} finished run(s) trained with other settings than {} now gives: {}; restore the file, or move those folders away to train them again",
+            changed.len(),
+            args.file.display(),
+            changed.join("; ")
+        ))
+        .into());
+    }
     let pending: Vec<&PlannedRun> = plan
         .runs
         .iter()
@@ -114,6 +135,10 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
                     r.updates
                 ),
                 RunState::Finished => "finished".to_string(),
+                RunState::Changed => format!(
+                    "finished with other settings than the file now gives ({}): move its folder away to run it again",
+                    sweep::task::changed_settings(r).join(", ")
+                ),
             };
             println!(
                 "{:>4}  {}  {} updates  {state}",

@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 
 use super::plan::{Plan, PlannedRun};
 use super::task::{self, RunState};
-use crate::train::RunDir;
 
 /// The run's record folder: its path under the sweep folder, under `records`.
 pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> PathBuf {
@@ -18,7 +17,8 @@ pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> PathBuf {
     records.join(rel)
 }
 
-/// What one synchronisation did.
+/// What one synchronisation did. A record counts when it would count as a finished run folder
+/// (`task::state`): its evaluation plan and settings are what the sweep file gives now.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct SyncCount {
     /// Finished runs copied from the sweep folder into the records.
@@ -34,19 +34,22 @@ pub struct SyncCount {
 pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
     let mut count = SyncCount::default();
     for run in &plan.runs {
-        let record = record_dir(plan, run, records);
-        if task::state(plan, run) == RunState::Finished {
-            if !is_finished_record(plan, run, &record) {
+        let record = PlannedRun {
+            dir: record_dir(plan, run, records),
+            ..run.clone()
+        };
+        match (task::state(plan, run), task::state(plan, &record)) {
+            (RunState::Finished, RunState::Finished) => {}
+            (RunState::Finished, _) => {
                 save(plan, run, records)?;
                 count.saved += 1;
             }
-        } else if is_finished_record(plan, run, &record) {
-            if matches_plan(run, &record) {
+            (_, RunState::Finished) => {
                 restore(plan, run, records)?;
                 count.restored += 1;
-            } else {
-                count.stale += 1;
             }
+            (_, RunState::Changed) => count.stale += 1,
+            _ => {}
         }
     }
     Ok(count)
@@ -75,27 +78,6 @@ pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> 
     let manifest_src = task::manifest_path(&src);
     crate::fsx::write_bytes(&task::manifest_path(&run.dir), &fs::read(&manifest_src)?)
         .map_err(io::Error::other)
-}
-
-/// A record counts when its manifest says finished on the sweep's evaluation plan and its
-/// evaluation is there, as for a run folder.
-fn is_finished_record(plan: &Plan, run: &PlannedRun, record: &Path) -> bool {
-    let as_run = PlannedRun {
-        dir: record.to_path_buf(),
-        ..run.clone()
-    };
-    task::state(plan, &as_run) == RunState::Finished
-}
-
-/// The record's configuration is the one the sweep file gives its run now. The dataset path is
-/// left out of the comparison: it names the folder the run trained in, which moves with it.
-fn matches_plan(run: &PlannedRun, record: &Path) -> bool {
-    let Ok(written) = RunDir(record.to_path_buf()).read_config() else {
-        return false;
-    };
-    let mut planned = run.cfg.clone();
-    planned.dataset = written.dataset.clone();
-    task::differing_keys(&written, &planned).is_empty()
 }
 
 /// The plain files at the top of a run folder that make up its record.

@@ -21,8 +21,11 @@ pub enum RunState {
     New,
     /// Started, not finished (killed, failed or still running): the next attempt resumes it.
     Started,
-    /// Evaluated on the sweep's evaluation plan.
+    /// Evaluated on the sweep's evaluation plan, with the settings the sweep file gives it.
     Finished,
+    /// Finished, but the sweep file now gives it other settings: running it again is refused
+    /// with the keys that changed, as for a started run, so a report never mixes the two.
+    Changed,
 }
 
 /// What `.progress` in a running run's folder says (the pool and the Slurm watcher read it).
@@ -44,7 +47,11 @@ pub fn progress_path(dir: &Path) -> PathBuf {
 pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
     match manifest::read(&manifest_path(&run.dir)) {
         Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => {
-            RunState::Finished
+            if changed_settings(run).is_empty() {
+                RunState::Finished
+            } else {
+                RunState::Changed
+            }
         }
         _ if run.dir.join("config.toml").exists() => RunState::Started,
         _ => RunState::New,
@@ -62,8 +69,22 @@ pub fn steps_done(run: &PlannedRun) -> u64 {
         .unwrap_or(0)
 }
 
+/// The settings (`a.b` keys) of the run's `config.toml` that the sweep file now gives otherwise,
+/// the dataset's path aside: it names the folder the run trained in, which may have moved (the
+/// manifest's SHA-256 identifies the data). An unreadable configuration counts as changed.
+pub fn changed_settings(run: &PlannedRun) -> Vec<String> {
+    match RunDir(run.dir.clone()).read_config() {
+        Ok(written) => {
+            let mut planned = run.cfg.clone();
+            planned.dataset = written.dataset.clone();
+            differing_keys(&written, &planned)
+        }
+        Err(_) => vec!["config.toml".into()],
+    }
+}
+
 /// The keys whose values differ between two configurations (`a.b` paths).
-pub(crate) fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
+fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
     let leaves = |c: &TrainConfig| {
         crate::agents::config::toml_leaves(
             &toml::Value::try_from(c).expect("invariant: configs serialise"),
