@@ -117,9 +117,30 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
     let file = write_sweep(dir.path());
     let out = dir.path().join("out");
     let (f, o) = (file.to_str().unwrap(), out.to_str().unwrap());
+    // `--only` runs the runs it names and leaves the others; a name no run has is refused.
+    let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--only", "gcbc/"]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("2 of 4 finished"), "{}", text(&r));
+    assert!(
+        !out.join(RUNS[1]).exists(),
+        "a run --only left out was started"
+    );
+    let r = tempdata(&["sweep", f, "--out", o, "--only", "gcbc/"]);
+    assert!(
+        text(&r).contains("every run --only names is finished"),
+        "{}",
+        text(&r)
+    );
+    let r = tempdata(&["sweep", f, "--out", o, "--only", "hiql/"]);
+    assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+    assert!(text(&r).contains("--only hiql/: no run"), "{}", text(&r));
     let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2"]);
     assert!(r.status.success(), "{}", text(&r));
-    assert!(text(&r).contains("4 of 4 finished"), "{}", text(&r));
+    assert!(
+        text(&r).contains("2 runs done now, 4 of 4 finished"),
+        "{}",
+        text(&r)
+    );
     for run in RUNS {
         let d = out.join(run);
         let m = manifest(&d);

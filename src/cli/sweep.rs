@@ -47,6 +47,10 @@ pub struct SweepArgs {
     /// sweep file now expands differently).
     #[arg(long, requires = "task", hide = true)]
     plan: Option<String>,
+    /// Run only the runs whose name (`task/agent/variant/seed-n`) contains one of these, e.g.
+    /// `--only kitchen-mixed-d4rl/ seed-1`; the others wait for a later call.
+    #[arg(long, value_name = "PATTERN", num_args = 1..)]
+    only: Vec<String>,
     /// Records folder to keep in version control: each finished run's files without its
     /// checkpoint are copied there, and finished runs missing from --out are restored from it
     /// (so a sweep resumes on a machine where its run folders are gone).
@@ -120,10 +124,23 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
+    if let Some(p) = args
+        .only
+        .iter()
+        .find(|p| !plan.runs.iter().any(|r| r.name().contains(p.as_str())))
+    {
+        return Err(UsageError(format!(
+            "--only {p}: no run of the sweep is named so (names are task/agent/variant/seed-n; `--dry-run` lists them)"
+        ))
+        .into());
+    }
+    let selected = |r: &PlannedRun| {
+        args.only.is_empty() || args.only.iter().any(|p| r.name().contains(p.as_str()))
+    };
     let pending: Vec<&PlannedRun> = plan
         .runs
         .iter()
-        .filter(|r| sweep::state(&plan, r) != RunState::Finished)
+        .filter(|r| selected(r) && sweep::state(&plan, r) != RunState::Finished)
         .collect();
     if args.dry_run && !args.slurm {
         for r in &plan.runs {
@@ -171,12 +188,26 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if pending.is_empty() {
-        eprintln!(
-            "sweep {}: all {} runs finished (in {})",
-            plan.name,
-            plan.runs.len(),
-            plan.out.display()
-        );
+        let finished = plan
+            .runs
+            .iter()
+            .filter(|r| sweep::state(&plan, r) == RunState::Finished)
+            .count();
+        if finished == plan.runs.len() {
+            eprintln!(
+                "sweep {}: all {} runs finished (in {})",
+                plan.name,
+                plan.runs.len(),
+                plan.out.display()
+            );
+        } else {
+            eprintln!(
+                "sweep {}: every run --only names is finished; {finished} of {} finished in all (in {})",
+                plan.name,
+                plan.runs.len(),
+                plan.out.display()
+            );
+        }
         return Ok(());
     }
     if !args.dry_run {

@@ -10,12 +10,15 @@
 # advantage mean_i V_i(s', g_a) - V_i(s, g_a) from the current value held constant, beta 3,
 # weights clipped at 100. GCBC: the actor's log-likelihood alone. One Adam (3e-4) over all.
 #
-# Usage: python flat_bench.py AGENT H L B [updates]   -> prints "AGENT H L B updates_per_s"
+# Usage: python flat_bench.py AGENT H L B [updates [AH AL]]   -> prints "AGENT H L B updates_per_s"
+# (AH x AL: the actor's width and depth where they differ from the value's, as at the paper size:
+# value 512x3, actor 256x2, batch 1024).
 import sys, time
 import jax, jax.numpy as jnp, flax.linen as nn, optax, numpy as np
 
 AGENT, H, L, B = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 N = int(sys.argv[5]) if len(sys.argv) > 5 else 50
+AH, AL = (int(sys.argv[6]), int(sys.argv[7])) if len(sys.argv) > 7 else (H, L)
 OBS, ACT = 29, 8
 
 
@@ -30,8 +33,8 @@ class Value(nn.Module):
 class Actor(nn.Module):
     @nn.compact
     def __call__(self, x):
-        for _ in range(L):
-            x = nn.relu(nn.Dense(H)(x))
+        for _ in range(AL):
+            x = nn.relu(nn.Dense(AH)(x))
         mean = nn.Dense(ACT)(x)
         log_std = self.param("log_std", nn.initializers.zeros, (ACT,))
         return mean, jnp.clip(log_std, -5.0, 2.0)
