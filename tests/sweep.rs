@@ -336,9 +336,21 @@ fn a_sweep_restores_its_finished_runs_from_the_records() {
     }
 
     std::fs::remove_dir_all(&out).unwrap();
+    // A run folder with an unfinished attempt's checkpoint: the record replaces it whole.
+    let started = out.join(RUNS[0]);
+    std::fs::create_dir_all(started.join("checkpoint")).unwrap();
+    std::fs::copy(
+        records.join(RUNS[0]).join("config.toml"),
+        started.join("config.toml"),
+    )
+    .unwrap();
     let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--records", rec]);
     assert!(r.status.success(), "{}", text(&r));
     assert!(text(&r).contains("4 restored, 0 saved"), "{}", text(&r));
+    assert!(
+        !started.join("checkpoint").exists(),
+        "a checkpoint that is not the record's model was kept"
+    );
     assert!(text(&r).contains("all 4 runs finished"), "{}", text(&r));
     assert!(
         !out.join("datasets").exists(),

@@ -63,11 +63,17 @@ pub fn save(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
     crate::fsx::replace_dir(&dest, |tmp| copy_record_files(&run.dir, tmp), |e| e)
 }
 
-/// Copies a record into its run folder. The manifest goes last, so an interrupted restore
-/// leaves a run that is not yet finished rather than one that looks finished with files missing.
+/// Copies a record into its run folder. A checkpoint already there (an unfinished attempt, or
+/// one with other settings) is removed first: it is not the record's model. The manifest goes
+/// last, so an interrupted restore leaves a run that is not yet finished rather than one that
+/// looks finished with files missing.
 pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
     let src = record_dir(plan, run, records);
     fs::create_dir_all(&run.dir)?;
+    let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
+    if checkpoint.exists() {
+        fs::remove_dir_all(&checkpoint)?;
+    }
     let manifest = task::manifest_path(Path::new(""));
     for name in record_files(&src)? {
         if Path::new(&name) != manifest {
