@@ -61,7 +61,7 @@ impl GaussianHead {
 
     /// The mean with the parameters held constant (rollouts, evaluation): no graph.
     pub fn mean_frozen(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        self.mean.forward_frozen(&self.trunk.forward_frozen(x)?)
+        self.trunk.forward_frozen_then(x, &self.mean)
     }
 
     /// The clipped log-std vector.
@@ -95,7 +95,7 @@ impl GaussianHead {
         y: &Tensor,
         taped: &mut Taped,
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        let mean = self.mean.forward(&self.trunk.forward_taped(x, taped)?)?;
+        let mean = self.trunk.forward_taped_then(x, &self.mean, taped)?;
         let log_prob = self.log_density(&mean, y)?;
         Ok((mean, log_prob))
     }

@@ -100,6 +100,18 @@ impl Dense {
         }
     }
 
+    /// The layer as the graph-free passes read it: a plain output layer after another network.
+    fn as_output_layer(&self) -> candle_core::Result<LayerParams> {
+        let (input, output) = self.weight.as_tensor().dims2()?;
+        Ok(LayerParams {
+            weight: self.weight.as_tensor().clone(),
+            bias: self.bias.as_tensor().clone(),
+            after: After::Nothing,
+            input,
+            output,
+        })
+    }
+
     /// The same layer with parameters taken from `params` (a target copy) by name.
     pub fn forward_with(
         &self,
@@ -334,6 +346,38 @@ impl Mlp {
         match self.layer_params(x, None)? {
             Some(p) if !taped.uses_graph() => taped::forward_taped(p, x, &self.buffers, taped),
             _ => self.forward(x),
+        }
+    }
+
+    /// [`Mlp::forward_taped`] followed by `head`, a plain Dense layer on this network's output,
+    /// in the same pass: a Gaussian head's mean layer then stays out of candle's graph too, so
+    /// the graph holds only the loss on the head's narrow output.
+    ///
+    /// # Shapes
+    /// `x: (batch, input)` → `(batch, head output)`.
+    pub fn forward_taped_then(
+        &self,
+        x: &Tensor,
+        head: &Dense,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
+        match self.layer_params(x, None)? {
+            Some(mut p) if !taped.uses_graph() => {
+                p.push(head.as_output_layer()?);
+                taped::forward_taped(p, x, &self.buffers, taped)
+            }
+            _ => head.forward(&self.forward(x)?),
+        }
+    }
+
+    /// [`Mlp::forward_frozen`] followed by `head` in the same graph-free pass.
+    pub fn forward_frozen_then(&self, x: &Tensor, head: &Dense) -> candle_core::Result<Tensor> {
+        match self.layer_params(x, None)? {
+            Some(mut p) => {
+                p.push(head.as_output_layer()?);
+                taped::forward(p, &x.detach(), &self.buffers)
+            }
+            None => head.forward_frozen(&self.forward_frozen(x)?),
         }
     }
 

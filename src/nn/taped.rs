@@ -157,6 +157,40 @@ multiversion! {
     }
 }
 
+/// A plain or ReLU layer's backward at its output: `d *= slope` (when there are slopes) and the
+/// bias gradient, the column sums of `d` in row order. Rows split for the product, columns for
+/// the sums, so every element and every sum is computed as on one thread.
+fn relu_backward(d: &mut [f32], slope: &[f32], o: usize) -> Vec<f32> {
+    let mut db = vec![0f32; o];
+    let sum_columns = |first: usize, db: &mut [f32], d: &[f32]| {
+        let n = db.len();
+        for row in d.chunks(o) {
+            for (s, v) in db.iter_mut().zip(&row[first..first + n]) {
+                *s += v;
+            }
+        }
+    };
+    if rayon::current_num_threads() > 1 {
+        if !slope.is_empty() {
+            let span = o * BLOCK_ROWS;
+            d.par_chunks_mut(span)
+                .zip(slope.par_chunks(span))
+                .for_each(|(dd, ss)| dd.iter_mut().zip(ss).for_each(|(dv, sv)| *dv *= sv));
+        }
+        let width = o.div_ceil(rayon::current_num_threads()).max(16);
+        let d = &*d;
+        db.par_chunks_mut(width)
+            .enumerate()
+            .for_each(|(c, dbc)| sum_columns(c * width, dbc, d));
+    } else {
+        for (dv, sv) in d.iter_mut().zip(slope) {
+            *dv *= sv;
+        }
+        sum_columns(0, &mut db, d);
+    }
+    db
+}
+
 /// `y = x·W + b` for every row, and for a hidden layer the GELU-LayerNorm after it. Returns y
 /// and the layer's tape (its input `x`; with `keep`, the normalised activations, slopes and 1/σ).
 fn layer_forward(
@@ -181,20 +215,40 @@ fn layer_forward(
     let (scale, beta) = match &p.after {
         After::GeluLayerNorm(scale, beta) => (scale, beta),
         After::Nothing | After::Relu => {
-            for row in product.chunks_mut(o) {
-                for (v, bb) in row.iter_mut().zip(b) {
-                    *v += bb;
+            let relu = matches!(p.after, After::Relu);
+            let mut slope = if relu && keep {
+                buffers.take(rows * o)
+            } else {
+                Vec::new()
+            };
+            // Each element is computed alone, so splitting the rows cannot change a bit.
+            let block = |(pb, sb): (&mut [f32], &mut [f32])| {
+                for row in pb.chunks_mut(o) {
+                    for (v, bb) in row.iter_mut().zip(b) {
+                        *v += bb;
+                    }
                 }
-            }
-            if let After::Relu = p.after {
-                if keep {
-                    let mut slope = buffers.take(rows * o);
-                    relu_with_slope(&mut product, &mut slope);
-                    tape.slope = slope;
+                if relu && !sb.is_empty() {
+                    relu_with_slope(pb, sb);
+                } else if relu {
+                    pb.iter_mut().for_each(|v| *v = v.max(0.0));
+                }
+            };
+            let span = o * BLOCK_ROWS;
+            if rayon::current_num_threads() > 1 {
+                let slope_blocks: Vec<&mut [f32]> = if slope.is_empty() {
+                    product.chunks(span).map(|_| &mut [][..]).collect()
                 } else {
-                    product.iter_mut().for_each(|v| *v = v.max(0.0));
-                }
+                    slope.chunks_mut(span).collect()
+                };
+                product
+                    .par_chunks_mut(span)
+                    .zip(slope_blocks)
+                    .for_each(block);
+            } else {
+                block((&mut product, &mut slope));
             }
+            tape.slope = slope;
             return Ok((product, tape));
         }
     };
@@ -436,17 +490,7 @@ impl Tape {
             // d holds dL/dy; turn it into dL/d(pre-activation) with the bias-side sums.
             match &p.after {
                 After::Nothing | After::Relu => {
-                    if let After::Relu = p.after {
-                        for (dv, sv) in d.iter_mut().zip(&t.slope) {
-                            *dv *= sv;
-                        }
-                    }
-                    let mut db = vec![0f32; o];
-                    for row in d.chunks(o) {
-                        for (s, v) in db.iter_mut().zip(row) {
-                            *s += v;
-                        }
-                    }
+                    let db = relu_backward(&mut d, &t.slope, o);
                     emit(&p.bias, Tensor::from_vec(db, o, dev)?)?;
                 }
                 After::GeluLayerNorm(scale, beta) => {
