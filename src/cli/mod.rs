@@ -124,10 +124,20 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         a.threads = cli.threads.unwrap_or(1);
         return sweep::run(a);
     }
-    if let Some(n) = cli.threads {
-        set_threads(n)?;
-    }
-    match cli.command {
+    set_threads(cli.threads)?;
+    on_workers(move || run_command(cli.command))
+}
+
+/// Runs `f` on one of rayon's worker threads rather than this one. The parallel loops inside
+/// it then start on their own pool: with one thread they run inline, instead of handing each
+/// loop to the sleeping worker and waiting for it (two context switches per loop, a few percent
+/// of a small network's update).
+pub fn on_workers<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::scope(|_| f())
+}
+
+fn run_command(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Envs(a) => envs::run(a),
         Command::Collect(a) => collect::run(a),
         Command::Dataset(c) => dataset::run(c),
@@ -174,6 +184,10 @@ fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
 /// More worker threads than any machine tempdata runs on has cores.
 const MAX_THREADS: usize = 1024;
 
+/// Stack of each worker thread: a command runs on one ([`on_workers`]), so it gets the main
+/// thread's usual 8 MiB rather than a spawned thread's 2 MiB.
+const WORKER_STACK: usize = 8 << 20;
+
 /// Refuses work whose memory would not fit: `bytes` against the memory available now
 /// (/proc/meminfo), so a typo fails at once instead of in an allocation minutes later.
 /// The command-line parser of a named library choice: its names as clap's possible values (help,
@@ -209,14 +223,17 @@ pub fn check_memory(what: &str, bytes: u64) -> Result<(), UsageError> {
 }
 
 /// Sets the worker threads of this process: rayon's pool (simulation, rendering) and candle's
-/// matrix kernels, which read `RAYON_NUM_THREADS`; child processes inherit it.
-pub fn set_threads(n: usize) -> anyhow::Result<()> {
-    // Still one thread here: nothing else reads the environment concurrently.
-    std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build_global()
-        .map_err(|e| anyhow::anyhow!("configuring {n} worker threads: {e}"))
+/// matrix kernels, which read `RAYON_NUM_THREADS`; child processes inherit it. `None` keeps
+/// rayon's default count (all cores, or `RAYON_NUM_THREADS`).
+pub fn set_threads(n: Option<usize>) -> anyhow::Result<()> {
+    let mut pool = rayon::ThreadPoolBuilder::new().stack_size(WORKER_STACK);
+    if let Some(n) = n {
+        // Still one thread here: nothing else reads the environment concurrently.
+        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        pool = pool.num_threads(n);
+    }
+    pool.build_global()
+        .map_err(|e| anyhow::anyhow!("configuring the worker threads: {e}"))
 }
 
 /// Writes `tempdata.1` and `tempdata-<command>.1` for every command, each through a temp file.

@@ -234,17 +234,14 @@ fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
             plan.runs.len() - 1
         ))
     })?;
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build_global()
-        .context("configuring worker threads")?;
+    super::set_threads(Some(threads))?;
     eprintln!(
         "run {index}: {} ({} updates) in {}",
         run.name(),
         run.updates,
         run.dir.display()
     );
-    match sweep::execute(plan, run, threads, &mut |_, _| {})? {
+    match super::on_workers(|| sweep::execute(plan, run, threads, &mut |_, _| {}))? {
         Some(e) => eprintln!("run {index}: {}", e.headline()),
         None => eprintln!("run {index}: already finished"),
     }
