@@ -70,6 +70,13 @@ pub trait Agent: Send {
     /// the run seed, so the result depends only on the seed, the step and the current weights.
     fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics>;
 
+    /// [`Agent::train_step`] for a step whose metrics are not logged (the training loop logs one
+    /// step in `log_interval`, and reads the others only to stop on a non-finite value). The
+    /// update is the same; an agent may leave out the metrics that are diagnostics only.
+    fn train_step_unlogged(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        self.train_step(step)
+    }
+
     /// Deterministic actions (temperature 0), clipped to [−1, 1].
     ///
     /// # Shapes

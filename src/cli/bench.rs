@@ -338,9 +338,10 @@ pub(super) fn phase_rates(
         for s in step..step + 2 {
             agent.train_step(s)?;
         }
+        // As a training run's steps between two log lines.
         let t = Instant::now();
         for s in step + 2..end {
-            agent.train_step(s)?;
+            agent.train_step_unlogged(s)?;
         }
         if timed(phase) {
             rates.push((phase, (end - step - 2) as f64 / t.elapsed().as_secs_f64()));

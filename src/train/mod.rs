@@ -300,8 +300,13 @@ pub fn train(
     let mut last_eval = None;
     for step in start..end {
         let phase = agent.phase(step);
-        let metrics = agent.train_step(step)?;
         let done = step + 1;
+        let logged = done % cfg.log_interval.max(1) == 0 || done == total;
+        let metrics = if logged {
+            agent.train_step(step)?
+        } else {
+            agent.train_step_unlogged(step)?
+        };
         if metrics.iter().any(|(_, v)| !v.is_finite()) {
             let bad: Vec<String> = metrics
                 .iter()
@@ -313,7 +318,7 @@ pub fn train(
                 metrics: bad.join(", "),
             });
         }
-        if done % cfg.log_interval.max(1) == 0 || done == total {
+        if logged {
             log.write(done, phase, &metrics, started.elapsed().as_secs_f64())?;
         }
         if cfg.eval_interval > 0 && done % cfg.eval_interval == 0 && done < total {

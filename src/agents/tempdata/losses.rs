@@ -113,18 +113,20 @@ pub fn repr_loss(
 /// Phase 2 (`dec_update`): decoder reconstruction and latent-dynamics negative log-likelihood,
 /// both on phi member 0 held constant. With a naive latent the encoder trains with the decoder
 /// on reconstruction, and the dynamics fits its codes held constant; with state rollouts the
-/// loss is the state model's negative log-likelihood.
+/// loss is the state model's negative log-likelihood. With `diagnostics`, the metrics also hold
+/// the decoded one-step fidelity (a decoder pass that nothing trains on).
 pub fn model_loss(
     nets: &Networks,
     cfg: &TempdataConfig,
     b: &Batch,
+    diagnostics: bool,
     taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
     let model = match nets.rollout_model()? {
         RolloutModel::Latent(m) => m,
-        RolloutModel::State(ensemble) => return state_model_loss(ensemble, b),
+        RolloutModel::State(ensemble) => return state_model_loss(ensemble, b, diagnostics),
     };
     let both = Tensor::cat(&[s, s2], 0)?;
     let zz = match &model.encoder {
@@ -142,6 +144,13 @@ pub fn model_loss(
     let (predicted_latent, log_prob) = model.dynamics.mean_and_log_prob_taped(&za, &z2, taped)?;
     let nll = log_prob.mean_all()?.neg()?;
     let loss = ((&decoder_loss * cfg.recon_coef)? + &nll)?;
+    let mut metrics = vec![
+        ("model/decoder_mse".into(), scalar(&decoder_loss)?),
+        ("model/dynamics_nll".into(), scalar(&nll)?),
+    ];
+    if !diagnostics {
+        return Ok((loss, metrics));
+    }
     // Fidelity of a rollout step (a diagnostic, not trained on): the decoded predicted next state
     // D(mean ζ(phi(s), a)) against the true s′, beside how far s′ is from s. A model error near or
     // above the step size means rollout transitions are mostly model error.
@@ -149,12 +158,8 @@ pub fn model_loss(
     let next_target = nets.recon_target(s2, cfg.reference_decoder_div255)?;
     let next_error = rms(&(&predicted - &next_target)?)?;
     let step_size = rms(&(&next_target - &recon_target)?)?;
-    let metrics = vec![
-        ("model/decoder_mse".into(), scalar(&decoder_loss)?),
-        ("model/dynamics_nll".into(), scalar(&nll)?),
-        ("model/next_state_rmse".into(), next_error),
-        ("model/step_rms".into(), step_size),
-    ];
+    metrics.push(("model/next_state_rmse".into(), next_error));
+    metrics.push(("model/step_rms".into(), step_size));
     Ok((loss, metrics))
 }
 
@@ -165,9 +170,16 @@ fn rms(t: &Tensor) -> candle_core::Result<f64> {
 
 /// The state-space rollout model's loss (MBPO's Gaussian likelihood), with the same fidelity
 /// diagnostics as the latent model's.
-fn state_model_loss(ensemble: &StateEnsemble, b: &Batch) -> candle_core::Result<(Tensor, Metrics)> {
+fn state_model_loss(
+    ensemble: &StateEnsemble,
+    b: &Batch,
+    diagnostics: bool,
+) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let (loss, mut metrics) = ensemble.loss(&[(s.clone(), a.clone(), s2.clone())])?;
+    if !diagnostics {
+        return Ok((loss, metrics));
+    }
     let predicted = &ensemble.predict(s, a)?.next_mean[0];
     metrics.push(("model/next_state_rmse".into(), rms(&(predicted - s2)?)?));
     metrics.push(("model/step_rms".into(), rms(&(s2 - s)?)?));

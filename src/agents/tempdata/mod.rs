@@ -323,14 +323,16 @@ impl TempData {
         Ok(metrics)
     }
 
-    fn model_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+    /// One model update; with `diagnostics`, also the decoded one-step fidelity metrics.
+    fn model_step(&mut self, step: u64, diagnostics: bool) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
         let idx: Vec<usize> = (0..self.batch_size)
             .map(|_| rand::Rng::random_range(&mut r, 0..self.data.len()))
             .collect();
         let batch = self.batch(&idx, self.shifts(step, idx.len()).as_deref(), None)?;
         let mut taped = Taped::default();
-        let (loss, metrics) = losses::model_loss(&self.nets, &self.cfg, &batch, &mut taped)?;
+        let (loss, metrics) =
+            losses::model_loss(&self.nets, &self.cfg, &batch, diagnostics, &mut taped)?;
         let grads = taped.backward(&loss)?;
         self.opts.get("model").step(&grads)?;
         Ok(metrics)
@@ -507,8 +509,15 @@ impl Agent for TempData {
     fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         match self.phase(step) {
             "repr" => self.repr_step(step),
-            "model" => self.model_step(step),
+            "model" => self.model_step(step, true),
             _ => self.policy_step(step),
+        }
+    }
+
+    fn train_step_unlogged(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        match self.phase(step) {
+            "model" => self.model_step(step, false),
+            _ => self.train_step(step),
         }
     }
 
