@@ -343,8 +343,22 @@ impl Mlp {
     /// # Shapes
     /// `x: (batch, input)` → `(batch, output)`.
     pub fn forward_taped(&self, x: &Tensor, taped: &mut Taped) -> candle_core::Result<Tensor> {
+        self.forward_taped_rows(x, usize::MAX, taped)
+    }
+
+    /// [`Mlp::forward_taped`] where rows from `grad_rows` on are held constant: the loss reads
+    /// their outputs detached (a bootstrap target beside the rows it trains), so the backward
+    /// leaves them out. [`Taped::backward`] fails if one of them receives a gradient.
+    pub fn forward_taped_rows(
+        &self,
+        x: &Tensor,
+        grad_rows: usize,
+        taped: &mut Taped,
+    ) -> candle_core::Result<Tensor> {
         match self.layer_params(x, None)? {
-            Some(p) if !taped.uses_graph() => taped::forward_taped(p, x, &self.buffers, taped),
+            Some(p) if !taped.uses_graph() => {
+                taped::forward_taped(p, x, &self.buffers, taped, grad_rows)
+            }
             _ => self.forward(x),
         }
     }
@@ -364,7 +378,7 @@ impl Mlp {
         match self.layer_params(x, None)? {
             Some(mut p) if !taped.uses_graph() => {
                 p.push(head.as_output_layer()?);
-                taped::forward_taped(p, x, &self.buffers, taped)
+                taped::forward_taped(p, x, &self.buffers, taped, usize::MAX)
             }
             _ => head.forward(&self.forward(x)?),
         }
@@ -482,6 +496,41 @@ mod tests {
                 );
                 assert_eq!(t, g, "{cfg:?} {name}");
             }
+        }
+    }
+
+    /// Rows held constant (a bootstrap target read detached, stacked after the trained rows)
+    /// leave the backward: the gradients are the full backward's, bit for bit, and a gradient
+    /// that does reach such a row is an error, not a silently dropped term.
+    #[test]
+    fn rows_held_constant_leave_the_backward_without_changing_a_bit() {
+        for cfg in kinds() {
+            let (store, mlp) = net_of(cfg.clone());
+            let x = Tensor::randn(0f32, 1.0, (512, 29), &Device::Cpu).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (256, 7), &Device::Cpu).unwrap();
+            // The trained rows' loss, plus the constant rows' outputs read detached.
+            let run = |grad_rows: usize| {
+                let mut taped = Taped::default();
+                let out = mlp.forward_taped_rows(&x, grad_rows, &mut taped).unwrap();
+                let held = out.narrow(0, 256, 256).unwrap().detach();
+                let l = (loss(&out.narrow(0, 0, 256).unwrap(), &w)
+                    + (held.sum_all().unwrap() * 0.5).unwrap())
+                .unwrap();
+                taped.backward(&l).unwrap()
+            };
+            let (all, part) = (run(usize::MAX), run(256));
+            for (name, var) in store.params() {
+                let a = values(all.get(var.as_tensor()).unwrap());
+                assert!(a.iter().any(|v| v.abs() > 1e-4), "{cfg:?} {name}");
+                assert_eq!(values(part.get(var.as_tensor()).unwrap()), a, "{cfg:?} {name}");
+            }
+            let mut taped = Taped::default();
+            let out = mlp.forward_taped_rows(&x, 256, &mut taped).unwrap();
+            let err = taped.backward(&out.sum_all().unwrap()).unwrap_err();
+            assert!(
+                err.to_string().contains("rows 256 to 512 are held constant"),
+                "{err}"
+            );
         }
     }
 

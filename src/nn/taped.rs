@@ -123,6 +123,9 @@ struct LayerTape {
 /// An MLP forward's record, to run its backward once the loss's gradient at the output is known.
 pub struct Tape {
     rows: usize,
+    /// Rows `grad_rows..rows` are held constant: their output gradient must be zero, and the
+    /// backward leaves them out (their parameter-gradient terms are exact zeros).
+    grad_rows: usize,
     params: Vec<LayerParams>,
     layers: Vec<LayerTape>,
     buffers: Buffers,
@@ -332,6 +335,7 @@ fn run(
     let out_cols = params.last().map_or(cols, |p| p.output);
     let tape = taped.then(|| Tape {
         rows,
+        grad_rows: rows,
         params,
         layers,
         buffers: buffers.clone(),
@@ -366,11 +370,14 @@ pub(crate) fn forward(
 }
 
 /// The forward pass with a tape, recorded in `taped`; the output is a leaf of the loss's graph.
+/// Rows from `grad_rows` on are held constant (the loss reads them detached): the backward
+/// skips them, and fails if one of them receives a gradient.
 pub(crate) fn forward_taped(
     params: Vec<LayerParams>,
     x: &Tensor,
     buffers: &Buffers,
     taped: &mut Taped,
+    grad_rows: usize,
 ) -> candle_core::Result<Tensor> {
     if x.track_op() {
         // The input needs its own gradient: the pass joins the graph as one op whose backward
@@ -380,13 +387,15 @@ pub(crate) fn forward_taped(
             buffers: buffers.clone(),
             tape: Mutex::new(None),
             sink: taped.sink.clone(),
+            grad_rows,
         };
         return x.contiguous()?.apply_op1(op);
     }
     let out = run_on(params, x, buffers, true)?;
     let var = Var::from_vec(out.values, out.shape, &Device::Cpu)?;
     let t = var.as_tensor().clone();
-    let tape = out.tape.expect("invariant: run keeps a tape when asked");
+    let mut tape = out.tape.expect("invariant: run keeps a tape when asked");
+    tape.grad_rows = grad_rows.min(tape.rows);
     taped.tapes.push((var, tape));
     Ok(t)
 }
@@ -402,6 +411,8 @@ struct TapedOp {
     /// Left by the forward, taken by the backward.
     tape: Mutex<Option<Tape>>,
     sink: Sink,
+    /// As [`Tape::grad_rows`].
+    grad_rows: usize,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -424,8 +435,11 @@ impl candle_core::CustomOp1 for TapedOp {
         let params = lock(&self.params)
             .take()
             .ok_or_else(|| candle_core::Error::Msg("taped MLP: the op ran twice".into()))?;
-        let out = run(params, x, cols, &self.buffers, true)?;
+        let mut out = run(params, x, cols, &self.buffers, true)?;
         debug_assert_eq!(out.shape.0, rows);
+        if let Some(tape) = &mut out.tape {
+            tape.grad_rows = self.grad_rows.min(rows);
+        }
         *lock(&self.tape) = out.tape;
         Ok((candle_core::CpuStorage::F32(out.values), out.shape.into()))
     }
@@ -476,21 +490,40 @@ impl Tape {
         emit: &mut dyn FnMut(&Tensor, Tensor) -> candle_core::Result<()>,
     ) -> candle_core::Result<Option<Tensor>> {
         let Tape {
-            rows,
+            rows: all_rows,
+            grad_rows: rows,
             params,
             layers,
             buffers,
         } = self;
-        let mut d = buffers.take(dy.elem_count());
         let dy = dy.contiguous()?;
-        d.copy_from_slice(Read::new(&dy, "output gradient")?.slice());
+        let dy = Read::new(&dy, "output gradient")?;
+        let dy = dy.slice();
+        let live = rows * (dy.len() / all_rows.max(1));
+        if dy[live..].iter().any(|&v| v != 0.0) {
+            return Err(candle_core::Error::Msg(format!(
+                "taped MLP: rows {rows} to {all_rows} are held constant but received a gradient"
+            )));
+        }
+        let mut d = buffers.take(live);
+        d.copy_from_slice(&dy[..live]);
         for (idx, (p, t)) in params.iter().zip(layers).enumerate().rev() {
             let (i, o) = (p.input, p.output);
             let dev = &Device::Cpu;
+            // The live rows of the tape (every tape buffer is row-major, or empty).
+            let first = |v: &[f32], per_row: usize| -> std::ops::Range<usize> {
+                0..v.len().min(rows * per_row)
+            };
+            let (input, normalised, slope, inv_std) = (
+                &t.input[first(&t.input, i)],
+                &t.normalised[first(&t.normalised, o)],
+                &t.slope[first(&t.slope, o)],
+                &t.inv_std[first(&t.inv_std, 1)],
+            );
             // d holds dL/dy; turn it into dL/d(pre-activation) with the bias-side sums.
             match &p.after {
                 After::Nothing | After::Relu => {
-                    let db = relu_backward(&mut d, &t.slope, o);
+                    let db = relu_backward(&mut d, slope, o);
                     emit(&p.bias, Tensor::from_vec(db, o, dev)?)?;
                 }
                 After::GeluLayerNorm(scale, beta) => {
@@ -498,9 +531,9 @@ impl Tape {
                     let s = s.slice();
                     let partial: Vec<Vec<f32>> = d
                         .par_chunks_mut(o * BLOCK_ROWS)
-                        .zip(t.normalised.par_chunks(o * BLOCK_ROWS))
-                        .zip(t.slope.par_chunks(o * BLOCK_ROWS))
-                        .zip(t.inv_std.par_chunks(BLOCK_ROWS))
+                        .zip(normalised.par_chunks(o * BLOCK_ROWS))
+                        .zip(slope.par_chunks(o * BLOCK_ROWS))
+                        .zip(inv_std.par_chunks(BLOCK_ROWS))
                         .map(|(((db, nb), sb), ib)| {
                             let mut acc = vec![0f32; 3 * o];
                             for (((dr, nr), sr), &inv) in
@@ -523,7 +556,7 @@ impl Tape {
                 }
             }
             let mut dw = vec![0f32; i * o];
-            matmul(&mut dw, &t.input, Op::T, &d, Op::N, i, o, rows, false);
+            matmul(&mut dw, input, Op::T, &d, Op::N, i, o, rows, false);
             emit(&p.weight, Tensor::from_vec(dw, (i, o), dev)?)?;
             if idx > 0 || input_grad {
                 let mut dx = buffers.take(rows * i);
@@ -537,7 +570,8 @@ impl Tape {
         }
         if input_grad {
             let cols = params.first().map_or(0, |p| p.input);
-            return Ok(Some(Tensor::from_vec(d, (rows, cols), &Device::Cpu)?));
+            d.resize(all_rows * cols, 0.0);
+            return Ok(Some(Tensor::from_vec(d, (all_rows, cols), &Device::Cpu)?));
         }
         buffers.give(d);
         Ok(None)

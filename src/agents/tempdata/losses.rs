@@ -208,7 +208,13 @@ pub fn policy_loss(
         .map(|i| nets.critic(i, s, z, a, Some(target)))
         .collect::<candle_core::Result<_>>()?;
     let q_min = tq[0].minimum(&tq[1])?;
-    let vv = nets.skill_value(&Tensor::cat(&[s, s2], 0)?, &Tensor::cat(&[z, z], 0)?, taped)?;
+    // V(s′, z) is the critics' target, held constant: its rows get no backward.
+    let vv = nets.skill_value(
+        &Tensor::cat(&[s, s2], 0)?,
+        &Tensor::cat(&[z, z], 0)?,
+        bsz,
+        taped,
+    )?;
     let v = vv.narrow(0, 0, bsz)?;
     let adv = (&q_min - &v)?;
     let value_loss = expectile_loss(&adv, &adv, cfg.skill_expectile)?;

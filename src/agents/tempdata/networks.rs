@@ -300,11 +300,13 @@ impl Networks {
         }
     }
 
-    /// V(s, z) → `(batch)`, its backward taped in `taped` where the input is data.
+    /// V(s, z) → `(batch)`, its backward taped in `taped` where the input is data; rows from
+    /// `grad_rows` on are held constant (read detached by the loss).
     pub fn skill_value(
         &self,
         s: &Tensor,
         z: &Tensor,
+        grad_rows: usize,
         taped: &mut Taped,
     ) -> candle_core::Result<Tensor> {
         let x = match &self.encoders {
@@ -312,7 +314,7 @@ impl Networks {
             Some(e) => e.skill_value.forward(s, Some(z))?,
         };
         self.skill_value
-            .forward_taped(&x, taped)?
+            .forward_taped_rows(&x, grad_rows, taped)?
             .squeeze(D::Minus1)
     }
 
