@@ -103,10 +103,16 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             }
         );
     }
-    let changed: Vec<String> = plan
-        .runs
-        .iter()
-        .filter(|r| sweep::state(&plan, r) == RunState::Changed)
+    // Each run's state, read once from its folder (after the records are brought level).
+    let states: Vec<RunState> = plan.runs.iter().map(|r| sweep::state(&plan, r)).collect();
+    let runs_in = |wanted: fn(RunState) -> bool| {
+        plan.runs
+            .iter()
+            .zip(&states)
+            .filter(move |(_, &s)| wanted(s))
+            .map(|(r, _)| r)
+    };
+    let changed: Vec<String> = runs_in(|s| s == RunState::Changed)
         .map(|r| {
             format!(
                 "{} ({})",
@@ -124,27 +130,24 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
+    let named = |r: &PlannedRun, p: &String| r.name().contains(p.as_str());
     if let Some(p) = args
         .only
         .iter()
-        .find(|p| !plan.runs.iter().any(|r| r.name().contains(p.as_str())))
+        .find(|p| !plan.runs.iter().any(|r| named(r, p)))
     {
         return Err(UsageError(format!(
             "--only {p}: no run of the sweep is named so (names are task/agent/variant/seed-n; `--dry-run` lists them)"
         ))
         .into());
     }
-    let selected = |r: &PlannedRun| {
-        args.only.is_empty() || args.only.iter().any(|p| r.name().contains(p.as_str()))
-    };
-    let pending: Vec<&PlannedRun> = plan
-        .runs
-        .iter()
-        .filter(|r| selected(r) && sweep::state(&plan, r) != RunState::Finished)
+    let selected = |r: &PlannedRun| args.only.is_empty() || args.only.iter().any(|p| named(r, p));
+    let pending: Vec<&PlannedRun> = runs_in(|s| s != RunState::Finished)
+        .filter(|r| selected(r))
         .collect();
     if args.dry_run && !args.slurm {
-        for r in &plan.runs {
-            let state = match sweep::state(&plan, r) {
+        for (r, &state) in plan.runs.iter().zip(&states) {
+            let state = match state {
                 RunState::New => "new".to_string(),
                 RunState::Started => format!(
                     "started ({} of {} updates)",
@@ -188,11 +191,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if pending.is_empty() {
-        let finished = plan
-            .runs
-            .iter()
-            .filter(|r| sweep::state(&plan, r) == RunState::Finished)
-            .count();
+        let finished = runs_in(|s| s == RunState::Finished).count();
         if finished == plan.runs.len() {
             eprintln!(
                 "sweep {}: all {} runs finished (in {})",
