@@ -16,37 +16,17 @@
 # Usage: python hiql_bench.py H L B [updates]   -> prints "hiql H L B updates_per_s"
 import sys, time
 import jax, jax.numpy as jnp, flax.linen as nn, optax, numpy as np
+from nets import LnMlp, Gaussian, gaussian_log_prob
 
 H, L, B = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 N = int(sys.argv[4]) if len(sys.argv) > 4 else 50
 OBS, ACT, REP = 29, 8, 10
 
 
-class LnMlp(nn.Module):
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.LayerNorm()(nn.gelu(nn.Dense(H)(x)))
-        return nn.Dense(self.out)(x)
-
-
-class Gaussian(nn.Module):
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.relu(nn.Dense(H)(x))
-        log_std = self.param("log_std", nn.initializers.zeros, (self.out,))
-        return nn.Dense(self.out)(x), jnp.clip(log_std, -5.0, 2.0)
-
-
-rep_net = LnMlp(REP)
+rep_net = LnMlp(H, L, REP)
 values = nn.vmap(LnMlp, variable_axes={"params": 0}, split_rngs={"params": True},
-                 in_axes=None, out_axes=0, axis_size=2)(1)
-low, high = Gaussian(ACT), Gaussian(REP)
+                 in_axes=None, out_axes=0, axis_size=2)(H, L, 1)
+low, high = Gaussian(H, L, ACT), Gaussian(H, L, REP)
 ks = jax.random.split(jax.random.PRNGKey(0), 4)
 params = {
     "rep": rep_net.init(ks[0], jnp.zeros((1, 2 * OBS))),
@@ -68,12 +48,6 @@ def v(p, s, z):
     return values.apply(p, jnp.concatenate([s, z], -1))[..., 0]
 
 
-def log_prob(net, p, x, y):
-    mean, log_std = net.apply(p, x)
-    z = (y - mean) / jnp.exp(log_std)
-    return (-0.5 * z ** 2 - log_std).sum(-1) - 0.5 * jnp.log(2 * jnp.pi) * y.shape[-1]
-
-
 def loss(p, tp, s, s2, a, g, gh, gl, st):
     b = s.shape[0]
     fixed = psi(jax.lax.stop_gradient(p["rep"]),
@@ -89,8 +63,8 @@ def loss(p, tp, s, s2, a, g, gh, gl, st):
     value_loss = (w * (qi - online) ** 2).mean(-1).sum()
     cv = v(jax.lax.stop_gradient(p["value"]), jnp.concatenate([s2, s, st, s], 0), blk(2, 4)).mean(0)
     adv_low, adv_high = cv[:b] - cv[b:2 * b], cv[2 * b:3 * b] - cv[3 * b:]
-    low_lp = log_prob(low, p["low"], jnp.concatenate([s, blk(3)], -1), a)
-    high_lp = log_prob(high, p["high"], jnp.concatenate([s, gh], -1), blk(6))
+    low_lp = gaussian_log_prob(low, p["low"], jnp.concatenate([s, blk(3)], -1), a)
+    high_lp = gaussian_log_prob(high, p["high"], jnp.concatenate([s, gh], -1), blk(6))
     low_loss = -(jnp.minimum(jnp.exp(adv_low), 100.0) * low_lp).mean()
     high_loss = -(jnp.minimum(jnp.exp(adv_high), 100.0) * high_lp).mean()
     return value_loss + low_loss + high_loss

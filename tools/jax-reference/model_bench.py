@@ -12,35 +12,15 @@
 #
 # Usage: python model_bench.py H L B [updates]   -> prints "model H L B updates_per_s"
 import sys, time
-import jax, jax.numpy as jnp, flax.linen as nn, optax, numpy as np
+import jax, jax.numpy as jnp, optax, numpy as np
+from nets import LnMlp, Gaussian
 
 H, L, B = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 N = int(sys.argv[4]) if len(sys.argv) > 4 else 50
 OBS, ACT, Z = 29, 8, 32
 
 
-class LnMlp(nn.Module):
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.LayerNorm()(nn.gelu(nn.Dense(H)(x)))
-        return nn.Dense(self.out)(x)
-
-
-class Gaussian(nn.Module):
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.relu(nn.Dense(H)(x))
-        log_std = self.param("log_std", nn.initializers.zeros, (self.out,))
-        return nn.Dense(self.out)(x), jnp.clip(log_std, -5.0, 2.0)
-
-
-phi, decoder, dynamics = LnMlp(Z), LnMlp(OBS), Gaussian(Z)
+phi, decoder, dynamics = LnMlp(H, L, Z), LnMlp(H, L, OBS), Gaussian(H, L, Z)
 keys = jax.random.split(jax.random.PRNGKey(0), 3)
 phi_params = phi.init(keys[0], jnp.zeros((1, OBS)))
 params = {

@@ -14,35 +14,16 @@
 # Usage: python skill_policy_bench.py H L B [updates]   -> prints "policy H L B updates_per_s"
 import sys, time
 import jax, jax.numpy as jnp, flax.linen as nn, optax, numpy as np
+from nets import LnMlp, Gaussian
 
 H, L, B = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 N = int(sys.argv[4]) if len(sys.argv) > 4 else 50
 OBS, ACT, Z = 29, 8, 32
 
 
-class LnMlp(nn.Module):
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.LayerNorm()(nn.gelu(nn.Dense(H)(x)))
-        return nn.Dense(self.out)(x)
-
-
-class Actor(nn.Module):
-    @nn.compact
-    def __call__(self, x):
-        for _ in range(L):
-            x = nn.relu(nn.Dense(H)(x))
-        mean = nn.Dense(ACT)(x)
-        log_std = self.param("log_std", nn.initializers.zeros, (ACT,))
-        return mean, jnp.clip(log_std, -5.0, 2.0)
-
-
-phi, value, actor = LnMlp(Z), LnMlp(1), Actor()
+phi, value, actor = LnMlp(H, L, Z), LnMlp(H, L, 1), Gaussian(H, L, ACT)
 critics = nn.vmap(LnMlp, variable_axes={"params": 0}, split_rngs={"params": True},
-                  in_axes=None, out_axes=0, axis_size=2)(1)
+                  in_axes=None, out_axes=0, axis_size=2)(H, L, 1)
 keys = jax.random.split(jax.random.PRNGKey(0), 4)
 phi_params = phi.init(keys[0], jnp.zeros((1, OBS)))
 params = {
