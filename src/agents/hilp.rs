@@ -140,6 +140,7 @@ impl Agent for Hilp {
             &self.cfg,
             &batch,
             &z,
+            None, // phi trains beside the policy
             dev,
             &mut taped,
         )?;

@@ -267,9 +267,9 @@ impl Hiql {
 
         let high_in = Tensor::cat(&[&s, &self.goal_part(&g_high)?], D::Minus1)?;
         let high_goal = block(&psi_fixed, 6, 1)?;
-        let (high_mean, high_log_prob) =
-            self.high_actor
-                .mean_and_log_prob_taped(&high_in, &high_goal, taped)?;
+        let (high_mean, high_log_prob) = self
+            .high_actor
+            .mean_and_log_prob_taped(&high_in, &high_goal, taped)?;
         let (high_loss, high_metrics) = awr_loss(
             "high_actor",
             &adv_high,
@@ -278,9 +278,7 @@ impl Hiql {
         )?;
         // The reference's `high_mse`: the mean over rows and dimensions, of the mean the
         // likelihood already computed.
-        let high_mse = (high_mean.detach() - &high_goal)?
-            .sqr()?
-            .mean_all()?;
+        let high_mse = (high_mean.detach() - &high_goal)?.sqr()?.mean_all()?;
 
         metrics.extend(low_metrics);
         metrics.extend(high_metrics);

@@ -522,13 +522,18 @@ mod tests {
             for (name, var) in store.params() {
                 let a = values(all.get(var.as_tensor()).unwrap());
                 assert!(a.iter().any(|v| v.abs() > 1e-4), "{cfg:?} {name}");
-                assert_eq!(values(part.get(var.as_tensor()).unwrap()), a, "{cfg:?} {name}");
+                assert_eq!(
+                    values(part.get(var.as_tensor()).unwrap()),
+                    a,
+                    "{cfg:?} {name}"
+                );
             }
             let mut taped = Taped::default();
             let out = mlp.forward_taped_rows(&x, 256, &mut taped).unwrap();
             let err = taped.backward(&out.sum_all().unwrap()).unwrap_err();
             assert!(
-                err.to_string().contains("rows 256 to 512 are held constant"),
+                err.to_string()
+                    .contains("rows 256 to 512 are held constant"),
                 "{err}"
             );
         }

@@ -188,20 +188,26 @@ fn state_model_loss(
 
 /// Phase 3 (`update`, HILP-style): skill value (expectile on the target critic's advantage),
 /// twin critics toward r + γ·V(s′, z) with the intrinsic reward (phi(s′) − phi(s))·z, and the
-/// AWR actor. Networks on data inputs run taped in `taped`.
+/// AWR actor. Networks on data inputs run taped in `taped`. `phi_pairs`: phi member 0 of
+/// [s; s′] where the caller has it (a table of the dataset's), else computed here.
+#[allow(clippy::too_many_arguments)]
 pub fn policy_loss(
     nets: &Networks,
     target: &HashMap<String, Tensor>,
     cfg: &TempdataConfig,
     b: &Batch,
     z: &Tensor,
+    phi_pairs: Option<&Tensor>,
     dev: &Device,
     taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let Batch { s, a, s2 } = b;
     let bsz = s.dim(0)?;
     // Intrinsic reward with phi frozen.
-    let pp = nets.phi_frozen(0, &Tensor::cat(&[s, s2], 0)?)?;
+    let pp = match phi_pairs {
+        Some(pp) => pp.clone(),
+        None => nets.phi_frozen(0, &Tensor::cat(&[s, s2], 0)?)?,
+    };
     let reward = ((pp.narrow(0, bsz, bsz)? - pp.narrow(0, 0, bsz)?)? * z)?.sum(D::Minus1)?;
 
     let tq: Vec<Tensor> = (0..2)

@@ -63,7 +63,21 @@ pub struct TempData {
     buffer: RolloutBuffer,
     /// The goal-conditioned policy learner and its values (`tempdata.policy = "gciql"`).
     goal_policy: Option<(FlatAgent, GcIqlConfig)>,
+    /// phi member 0 of every dataset transition's s and s′, for the skill policy's intrinsic
+    /// reward: built at the first policy step, dropped when weights are loaded.
+    phi_table: Option<PhiTable>,
 }
+
+/// phi member 0 of the dataset's observations and next observations, `(rows, skill_dim)` each.
+/// A frozen forward's rows do not depend on the rows beside them, so a batch's rows read from
+/// the table have the bits a forward over the batch gives.
+struct PhiTable {
+    s: Tensor,
+    s2: Tensor,
+}
+
+/// Rows per forward while the table is built.
+const PHI_TABLE_CHUNK: usize = 4096;
 
 /// One optimiser per phase, or the reference's single optimiser for everything. (One value per
 /// agent, built once: the variants' size difference costs nothing.)
@@ -170,7 +184,39 @@ impl TempData {
             nets,
             target,
             opts,
+            phi_table: None,
         })
+    }
+
+    /// Builds the phi table on first use, when phi stays fixed through the policy phase: state
+    /// observations, and one optimiser per phase (with the reference's single optimiser, phi
+    /// keeps moving on its Adam moments), for the skill policy. Whether there is a table.
+    fn build_phi_table(&mut self) -> candle_core::Result<bool> {
+        let fixed = !self.pixels()
+            && self.goal_policy.is_none()
+            && matches!(self.opts, Optimisers::PerPhase { .. });
+        if !fixed {
+            return Ok(false);
+        }
+        if self.phi_table.is_none() {
+            let phi_of = |m: &Matrix| -> candle_core::Result<Tensor> {
+                let parts = m
+                    .data
+                    .chunks(PHI_TABLE_CHUNK * m.cols)
+                    .map(|rows| {
+                        let x =
+                            Tensor::from_slice(rows, (rows.len() / m.cols, m.cols), &self.device)?;
+                        self.nets.phi_frozen(0, &x)
+                    })
+                    .collect::<candle_core::Result<Vec<_>>>()?;
+                Tensor::cat(&parts, 0)
+            };
+            self.phi_table = Some(PhiTable {
+                s: phi_of(&self.data.observations)?,
+                s2: phi_of(&self.data.next_observations)?,
+            });
+        }
+        Ok(true)
     }
 
     fn policy_start(&self) -> u64 {
@@ -378,6 +424,7 @@ impl TempData {
             (from_buffer > 0).then(|| self.buffer.sample(from_buffer, &mut r, buffer_shifts));
         let batch = self.batch(&idx, data_shifts, extra)?;
         let z = self.skills(step, batch.s.dim(0)?)?;
+        let phi_pairs = self.phi_pairs(&idx, &batch)?;
         let mut taped = Taped::default();
         let (loss, mut metrics) = losses::policy_loss(
             &self.nets,
@@ -385,6 +432,7 @@ impl TempData {
             &self.cfg,
             &batch,
             &z,
+            phi_pairs.as_ref(),
             &self.device,
             &mut taped,
         )?;
@@ -397,6 +445,42 @@ impl TempData {
 }
 
 impl TempData {
+    /// phi member 0 of the batch's [s; s′], the dataset rows (`idx`, first) read from the phi
+    /// table and the rollout rows after them computed; `None` without a table.
+    fn phi_pairs(&mut self, idx: &[usize], batch: &Batch) -> candle_core::Result<Option<Tensor>> {
+        if !self.build_phi_table()? {
+            return Ok(None);
+        }
+        let table = self
+            .phi_table
+            .as_ref()
+            .expect("invariant: build_phi_table built it");
+        let rows = Tensor::from_vec(
+            idx.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+            idx.len(),
+            &self.device,
+        )?;
+        let (mut s, mut s2) = (
+            vec![table.s.index_select(&rows, 0)?],
+            vec![table.s2.index_select(&rows, 0)?],
+        );
+        let extra = batch.s.dim(0)? - idx.len();
+        if extra > 0 {
+            let both = Tensor::cat(
+                &[
+                    batch.s.narrow(0, idx.len(), extra)?,
+                    batch.s2.narrow(0, idx.len(), extra)?,
+                ],
+                0,
+            )?;
+            let pp = self.nets.phi_frozen(0, &both)?;
+            s.push(pp.narrow(0, 0, extra)?);
+            s2.push(pp.narrow(0, extra, extra)?);
+        }
+        s.extend(s2);
+        Ok(Some(Tensor::cat(&s, 0)?))
+    }
+
     /// The goal-conditioned policy update: GC-IQL on data rows relabelled as GC-IQL relabels
     /// them and rollout rows toward random dataset states, each rewarded by its progress toward
     /// its value goal and toward its actor goal in phi member 0's distance.
@@ -562,6 +646,7 @@ impl Agent for TempData {
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
+        self.phi_table = None;
         super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
         match &mut self.opts {
             Optimisers::Single(a) => a.load(&dir.join("optimizer.safetensors"))?,
@@ -584,5 +669,108 @@ impl Agent for TempData {
 
     fn num_params(&self) -> usize {
         self.store.size() + self.goal_policy.as_ref().map_or(0, |(p, _)| p.num_params())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agents::config::Preset;
+    use candle_core::D;
+
+    /// 6 trajectories of 50 steps on a slow spiral, with a trajectory end every 50 rows.
+    fn data() -> Arc<Dataset> {
+        let (mut o, mut n, mut a) = (
+            Matrix::with_cols(4),
+            Matrix::with_cols(4),
+            Matrix::with_cols(2),
+        );
+        let mut dones = Vec::new();
+        for t in 0..6 {
+            for s in 0..50 {
+                let p = |k: usize| {
+                    let x = (s + k) as f32 * 0.07 + t as f32;
+                    [x.cos(), x.sin(), 0.1 * x, t as f32 * 0.2]
+                };
+                o.push_row(&p(0));
+                n.push_row(&p(1));
+                a.push_row(&[0.3, -0.2]);
+                dones.push(s == 49);
+            }
+        }
+        Arc::new(Dataset::assemble(
+            o,
+            n,
+            a,
+            vec![0.0; 300],
+            vec![false; 300],
+            dones,
+            None,
+        ))
+    }
+
+    fn agent(sets: &[&str]) -> TempData {
+        let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
+        let mut all: Vec<String> = [
+            "value_hidden=[32, 32]",
+            "actor_hidden=[32, 32]",
+            "batch_size=40",
+            "tempdata.skill_dim=8",
+            "tempdata.repr_steps=3",
+            "tempdata.model_steps=3",
+            "steps=10",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        all.extend(sets.iter().map(|s| s.to_string()));
+        cfg.apply_overrides(&all).unwrap();
+        TempData::new(&cfg, data(), &Device::Cpu).unwrap()
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    /// The skill policy's phi of [s; s′] read from the table (dataset rows) and computed
+    /// (rollout rows after them) has the bits of phi computed on the whole batch, and the table
+    /// is skipped where phi keeps moving (the reference's single optimiser).
+    #[test]
+    fn the_phi_table_gives_the_batchs_own_phi() {
+        let mut t = agent(&[]);
+        for step in 0..6 {
+            t.train_step(step).unwrap();
+        }
+        let idx: Vec<usize> = (0..30).map(|i| (i * 37 + 11) % 300).collect();
+        // Ten rows after the dataset's, as rollout rows: states the table does not hold.
+        let rollout = Matrix::new(10, 4, (0..40).map(|i| (i as f32 * 0.31).sin()).collect());
+        let ra = Matrix::new(10, 2, vec![0.1; 20]);
+        let rs2 = Matrix::new(
+            10,
+            4,
+            (0..40).map(|i| (i as f32 * 0.31 + 0.2).sin()).collect(),
+        );
+        let batch = t.batch(&idx, None, Some((rollout, ra, rs2))).unwrap();
+        let from_table = t.phi_pairs(&idx, &batch).unwrap().expect("a table");
+        let direct = t
+            .nets
+            .phi_frozen(0, &Tensor::cat(&[&batch.s, &batch.s2], 0).unwrap())
+            .unwrap();
+        assert_eq!(from_table.dims(), direct.dims());
+        assert_eq!(values(&from_table), values(&direct));
+        // s′ differs from s, so a swapped half would not pass.
+        let half = direct.dim(0).unwrap() / 2;
+        let step = (direct.narrow(0, half, half).unwrap() - direct.narrow(0, 0, half).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum(D::Minus1)
+            .unwrap();
+        assert!(values(&step).iter().all(|&v| v > 0.0));
+
+        let mut single = agent(&["tempdata.reference_single_optimizer=true"]);
+        single.train_step(6).unwrap();
+        assert!(single.phi_pairs(&idx, &batch).unwrap().is_none());
+        assert!(single.phi_table.is_none());
     }
 }
