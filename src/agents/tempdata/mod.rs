@@ -79,6 +79,16 @@ struct PhiTable {
 /// Rows per forward while the table is built.
 const PHI_TABLE_CHUNK: usize = 4096;
 
+impl PhiTable {
+    /// phi of the observations at `idx` (`next`: of their next observations).
+    fn rows(&self, idx: &[usize], next: bool) -> candle_core::Result<Tensor> {
+        let table = if next { &self.s2 } else { &self.s };
+        let idx: Vec<u32> = idx.iter().map(|&i| i as u32).collect();
+        let n = idx.len();
+        table.index_select(&Tensor::from_vec(idx, n, table.device())?, 0)
+    }
+}
+
 /// One optimiser per phase, or the reference's single optimiser for everything. (One value per
 /// agent, built once: the variants' size difference costs nothing.)
 #[allow(clippy::large_enum_variant)]
@@ -190,11 +200,9 @@ impl TempData {
 
     /// Builds the phi table on first use, when phi stays fixed through the policy phase: state
     /// observations, and one optimiser per phase (with the reference's single optimiser, phi
-    /// keeps moving on its Adam moments), for the skill policy. Whether there is a table.
+    /// keeps moving on its Adam moments). Whether there is a table.
     fn build_phi_table(&mut self) -> candle_core::Result<bool> {
-        let fixed = !self.pixels()
-            && self.goal_policy.is_none()
-            && matches!(self.opts, Optimisers::PerPhase { .. });
+        let fixed = !self.pixels() && matches!(self.opts, Optimisers::PerPhase { .. });
         if !fixed {
             return Ok(false);
         }
@@ -455,15 +463,7 @@ impl TempData {
             .phi_table
             .as_ref()
             .expect("invariant: build_phi_table built it");
-        let rows = Tensor::from_vec(
-            idx.iter().map(|&i| i as u32).collect::<Vec<_>>(),
-            idx.len(),
-            &self.device,
-        )?;
-        let (mut s, mut s2) = (
-            vec![table.s.index_select(&rows, 0)?],
-            vec![table.s2.index_select(&rows, 0)?],
-        );
+        let (mut s, mut s2) = (vec![table.rows(idx, false)?], vec![table.rows(idx, true)?]);
         let extra = batch.s.dim(0)? - idx.len();
         if extra > 0 {
             let both = Tensor::cat(
@@ -498,6 +498,7 @@ impl TempData {
             self.batch_size - from_buffer,
             &mut r,
         );
+        let data_rows = b.indices.clone();
         if from_buffer > 0 {
             let (s, a, s2) = self.buffer.sample(from_buffer, &mut r, None);
             let o = self.data.obs_dim();
@@ -530,16 +531,50 @@ impl TempData {
             to_tensor(&b.observations, dev)?,
             to_tensor(&b.next_observations, dev)?,
         );
-        // phi of the states once, of each goal set once; no graph (phi is frozen here).
-        let (zs, zs2) = (self.phi(&s)?.detach(), self.phi(&s2)?.detach());
-        let progress = |goals: &Matrix| -> candle_core::Result<Vec<f32>> {
-            let g = self.phi(&to_tensor(goals, dev)?)?.detach();
+        // phi of the states once, of each goal set once; no graph (phi is frozen here). Dataset
+        // rows and every goal (a dataset state) come from the phi table where there is one.
+        let tabled = self.build_phi_table()?;
+        let dev = &self.device;
+        let ([zs, zs2], [zg, zga]) = if tabled {
+            let table = self
+                .phi_table
+                .as_ref()
+                .expect("invariant: build_phi_table built it");
+            let n = data_rows.len();
+            let with_rollouts = |t: Tensor, all: &Tensor| -> candle_core::Result<Tensor> {
+                if from_buffer == 0 {
+                    return Ok(t);
+                }
+                let rest = self.nets.phi_frozen(0, &all.narrow(0, n, from_buffer)?)?;
+                Tensor::cat(&[t, rest], 0)
+            };
+            (
+                [
+                    with_rollouts(table.rows(&data_rows, false)?, &s)?,
+                    with_rollouts(table.rows(&data_rows, true)?, &s2)?,
+                ],
+                [
+                    table.rows(&b.goal_indices, false)?,
+                    table.rows(&b.actor_goal_indices, false)?,
+                ],
+            )
+        } else {
+            let phi = |x: &Tensor| -> candle_core::Result<Tensor> { Ok(self.phi(x)?.detach()) };
+            (
+                [phi(&s)?, phi(&s2)?],
+                [
+                    phi(&to_tensor(&b.goals, dev)?)?,
+                    phi(&to_tensor(&b.actor_goals, dev)?)?,
+                ],
+            )
+        };
+        let progress = |g: &Tensor| -> candle_core::Result<Vec<f32>> {
             let d = |z: &Tensor| -> candle_core::Result<Tensor> {
-                (z - &g)?.sqr()?.sum(candle_core::D::Minus1)?.sqrt()
+                (z - g)?.sqr()?.sum(candle_core::D::Minus1)?.sqrt()
             };
             (d(&zs)? - d(&zs2)?)?.to_vec1::<f32>()
         };
-        let (value_reward, actor_reward) = (progress(&b.goals)?, progress(&b.actor_goals)?);
+        let (value_reward, actor_reward) = (progress(&zg)?, progress(&zga)?);
         let (policy, _) = self
             .goal_policy
             .as_mut()
