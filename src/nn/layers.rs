@@ -539,6 +539,43 @@ mod tests {
         }
     }
 
+    /// The same at the presets' widths and policy batches (256 wide, 256 to 1024 trained rows
+    /// over as many held), where the weight gradients' row sums are long enough for the GEMM to
+    /// block them. (Row counts between the presets' can block 2B rows otherwise than B; there
+    /// the bits may differ from the full backward's in the last place.)
+    #[test]
+    fn rows_held_constant_keep_the_bits_at_the_presets_sizes() {
+        for (cfg, out_dim) in [
+            (MlpConfig::layer_norm(29, &[256, 256], 33), 33),
+            (MlpConfig::relu(29, &[256, 256, 1], false), 1),
+        ] {
+            let (store, mlp) = net_of(cfg.clone());
+            for rows in [256, 512, 1024] {
+                let x = Tensor::randn(0f32, 1.0, (2 * rows, 29), &Device::Cpu).unwrap();
+                let w = Tensor::randn(0f32, 1.0, (rows, out_dim), &Device::Cpu).unwrap();
+                let run = |grad_rows: usize| {
+                    let mut taped = Taped::default();
+                    let out = mlp.forward_taped_rows(&x, grad_rows, &mut taped).unwrap();
+                    let held = out.narrow(0, rows, rows).unwrap().detach();
+                    let l = (loss(&out.narrow(0, 0, rows).unwrap(), &w)
+                        + (held.sum_all().unwrap() * 0.5).unwrap())
+                    .unwrap();
+                    taped.backward(&l).unwrap()
+                };
+                let (all, part) = (run(usize::MAX), run(rows));
+                for (name, var) in store.params() {
+                    let a = values(all.get(var.as_tensor()).unwrap());
+                    assert!(a.iter().any(|v| v.abs() > 1e-6), "{cfg:?} {rows} {name}");
+                    assert_eq!(
+                        values(part.get(var.as_tensor()).unwrap()),
+                        a,
+                        "{cfg:?} {rows} rows: {name}"
+                    );
+                }
+            }
+        }
+    }
+
     /// An input with a graph behind it (an encoder's output) gets its gradient: the taped pass
     /// joins the graph as one op, and gives the graph path's bits for the input and every
     /// parameter.

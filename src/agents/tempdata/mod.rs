@@ -87,7 +87,48 @@ impl PhiTable {
         let n = idx.len();
         table.index_select(&Tensor::from_vec(idx, n, table.device())?, 0)
     }
+
+    /// phi member 0 of a policy batch's `s` and `s2`, whose first `data.len()` rows are the
+    /// dataset transitions `data` (read from the table) and whose remaining rows are rollouts
+    /// (computed, in one forward over both).
+    fn batch_pairs(
+        &self,
+        nets: &Networks,
+        data: &[usize],
+        s: &Tensor,
+        s2: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let (n, extra) = (data.len(), s.dim(0)? - data.len());
+        let (zs, zs2) = (self.rows(data, false)?, self.rows(data, true)?);
+        if extra == 0 {
+            return Ok((zs, zs2));
+        }
+        let both = Tensor::cat(&[s.narrow(0, n, extra)?, s2.narrow(0, n, extra)?], 0)?;
+        let computed = nets.phi_frozen(0, &both)?;
+        Ok((
+            Tensor::cat(&[zs, computed.narrow(0, 0, extra)?], 0)?,
+            Tensor::cat(&[zs2, computed.narrow(0, extra, extra)?], 0)?,
+        ))
+    }
 }
+
+/// Row ranges of the table's build: chunks of [`PHI_TABLE_CHUNK`] rows, a short tail merged
+/// into the chunk before it (a forward over very few rows can take another GEMM kernel, whose
+/// rows need not match a batch's bits).
+fn phi_table_chunks(rows: usize) -> Vec<std::ops::Range<usize>> {
+    let mut out: Vec<_> = (0..rows)
+        .step_by(PHI_TABLE_CHUNK)
+        .map(|a| a..(a + PHI_TABLE_CHUNK).min(rows))
+        .collect();
+    if out.len() > 1 && out.last().is_some_and(|r| r.len() < PHI_TABLE_MIN_TAIL) {
+        let tail = out.pop().expect("more than one chunk");
+        out.last_mut().expect("more than one chunk").end = tail.end;
+    }
+    out
+}
+
+/// The smallest tail chunk built on its own.
+const PHI_TABLE_MIN_TAIL: usize = 64;
 
 /// One optimiser per phase, or the reference's single optimiser for everything. (One value per
 /// agent, built once: the variants' size difference costs nothing.)
@@ -208,12 +249,11 @@ impl TempData {
         }
         if self.phi_table.is_none() {
             let phi_of = |m: &Matrix| -> candle_core::Result<Tensor> {
-                let parts = m
-                    .data
-                    .chunks(PHI_TABLE_CHUNK * m.cols)
-                    .map(|rows| {
-                        let x =
-                            Tensor::from_slice(rows, (rows.len() / m.cols, m.cols), &self.device)?;
+                let parts = phi_table_chunks(m.rows)
+                    .into_iter()
+                    .map(|r| {
+                        let rows = &m.data[r.start * m.cols..r.end * m.cols];
+                        let x = Tensor::from_slice(rows, (r.len(), m.cols), &self.device)?;
                         self.nets.phi_frozen(0, &x)
                     })
                     .collect::<candle_core::Result<Vec<_>>>()?;
@@ -463,22 +503,8 @@ impl TempData {
             .phi_table
             .as_ref()
             .expect("invariant: build_phi_table built it");
-        let (mut s, mut s2) = (vec![table.rows(idx, false)?], vec![table.rows(idx, true)?]);
-        let extra = batch.s.dim(0)? - idx.len();
-        if extra > 0 {
-            let both = Tensor::cat(
-                &[
-                    batch.s.narrow(0, idx.len(), extra)?,
-                    batch.s2.narrow(0, idx.len(), extra)?,
-                ],
-                0,
-            )?;
-            let pp = self.nets.phi_frozen(0, &both)?;
-            s.push(pp.narrow(0, 0, extra)?);
-            s2.push(pp.narrow(0, extra, extra)?);
-        }
-        s.extend(s2);
-        Ok(Some(Tensor::cat(&s, 0)?))
+        let (zs, zs2) = table.batch_pairs(&self.nets, idx, &batch.s, &batch.s2)?;
+        Ok(Some(Tensor::cat(&[zs, zs2], 0)?))
     }
 
     /// The goal-conditioned policy update: GC-IQL on data rows relabelled as GC-IQL relabels
@@ -498,7 +524,7 @@ impl TempData {
             self.batch_size - from_buffer,
             &mut r,
         );
-        let data_rows = b.indices.clone();
+        let n = b.indices.len();
         if from_buffer > 0 {
             let (s, a, s2) = self.buffer.sample(from_buffer, &mut r, None);
             let o = self.data.obs_dim();
@@ -526,46 +552,34 @@ impl TempData {
             }
             b.append(m);
         }
-        let dev = &self.device;
         let (s, s2) = (
-            to_tensor(&b.observations, dev)?,
-            to_tensor(&b.next_observations, dev)?,
+            to_tensor(&b.observations, &self.device)?,
+            to_tensor(&b.next_observations, &self.device)?,
         );
         // phi of the states once, of each goal set once; no graph (phi is frozen here). Dataset
         // rows and every goal (a dataset state) come from the phi table where there is one.
         let tabled = self.build_phi_table()?;
         let dev = &self.device;
-        let ([zs, zs2], [zg, zga]) = if tabled {
+        let ((zs, zs2), (zg, zga)) = if tabled {
             let table = self
                 .phi_table
                 .as_ref()
                 .expect("invariant: build_phi_table built it");
-            let n = data_rows.len();
-            let with_rollouts = |t: Tensor, all: &Tensor| -> candle_core::Result<Tensor> {
-                if from_buffer == 0 {
-                    return Ok(t);
-                }
-                let rest = self.nets.phi_frozen(0, &all.narrow(0, n, from_buffer)?)?;
-                Tensor::cat(&[t, rest], 0)
-            };
             (
-                [
-                    with_rollouts(table.rows(&data_rows, false)?, &s)?,
-                    with_rollouts(table.rows(&data_rows, true)?, &s2)?,
-                ],
-                [
+                table.batch_pairs(&self.nets, &b.indices[..n], &s, &s2)?,
+                (
                     table.rows(&b.goal_indices, false)?,
                     table.rows(&b.actor_goal_indices, false)?,
-                ],
+                ),
             )
         } else {
-            let phi = |x: &Tensor| -> candle_core::Result<Tensor> { Ok(self.phi(x)?.detach()) };
+            let phi = |x: &Tensor| self.nets.phi_frozen(0, x);
             (
-                [phi(&s)?, phi(&s2)?],
-                [
+                (phi(&s)?, phi(&s2)?),
+                (
                     phi(&to_tensor(&b.goals, dev)?)?,
                     phi(&to_tensor(&b.actor_goals, dev)?)?,
-                ],
+                ),
             )
         };
         let progress = |g: &Tensor| -> candle_core::Result<Vec<f32>> {
@@ -807,5 +821,29 @@ mod tests {
         single.train_step(6).unwrap();
         assert!(single.phi_pairs(&idx, &batch).unwrap().is_none());
         assert!(single.phi_table.is_none());
+    }
+
+    /// The table's build covers every row once, in order, and never forwards a short tail on
+    /// its own.
+    #[test]
+    fn the_phi_tables_chunks_cover_every_row_without_a_short_tail() {
+        let c = PHI_TABLE_CHUNK;
+        for rows in [1, 63, c, c + 1, c + 63, c + 64, 3 * c + 1, 3 * c + 4000] {
+            let chunks = phi_table_chunks(rows);
+            let mut next = 0;
+            for r in &chunks {
+                assert_eq!(r.start, next, "{rows} rows: {chunks:?}");
+                next = r.end;
+            }
+            assert_eq!(next, rows, "{rows} rows: {chunks:?}");
+            if chunks.len() > 1 {
+                assert!(
+                    chunks.iter().all(|r| r.len() >= PHI_TABLE_MIN_TAIL),
+                    "{chunks:?}"
+                );
+            }
+        }
+        assert_eq!(phi_table_chunks(c + 1), vec![0..c + 1]);
+        assert_eq!(phi_table_chunks(c + 64), vec![0..c, c..c + 64]);
     }
 }
