@@ -208,23 +208,24 @@ impl Hiql {
         let s_target = observation_rows(&self.data, &target_idx, dev)?;
         let success = Tensor::from_slice(&b.success, n, dev)?;
 
-        // Every ψ that is held constant, in one graph-free forward over the stacked
-        // (target, base) pairs: 0 (g, s′), 1 (g, s), 2 (g_low, s′), 3 (g_low, s),
-        // 4 (g_high, s_target), 5 (g_high, s), 6 (s_target, s).
-        let rep = self.store.detached("goal_rep");
-        let psi_fixed = self.psi(
-            &Tensor::cat(&[&g, &g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,
-            &Tensor::cat(&[&s2, &s, &s2, &s, &s_target, &s, &s], 0)?,
-            Params::Copy(&rep),
-        )?;
-        let block = |t: &Tensor, from: usize, len: usize| t.narrow(0, from * n, len * n);
-
         // Value: V(s, ψ(g, s)) with gradient into ψ; targets V̄(s′, ψ(g, s′)) and V̄(s, ψ(g, s)).
         let psi = self.psi(&g, &s, Params::Online(taped))?;
         let online = self.value(&s, &psi, Params::Online(taped))?;
+
+        // Every other ψ, held constant, in one graph-free forward over the stacked (target,
+        // base) pairs: 0 (g, s′), 1 (g_low, s′), 2 (g_low, s), 3 (g_high, s_target),
+        // 4 (g_high, s), 5 (s_target, s). ψ(g, s) held constant is the online pass's output
+        // detached: a row's forward does not depend on the rows beside it.
+        let rep = self.store.detached("goal_rep");
+        let psi_fixed = self.psi(
+            &Tensor::cat(&[&g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,
+            &Tensor::cat(&[&s2, &s2, &s, &s_target, &s, &s], 0)?,
+            Params::Copy(&rep),
+        )?;
+        let block = |t: &Tensor, from: usize, len: usize| t.narrow(0, from * n, len * n);
         let tv = self.value(
             &Tensor::cat(&[&s2, &s], 0)?,
-            &block(&psi_fixed, 0, 2)?,
+            &Tensor::cat(&[&block(&psi_fixed, 0, 1)?, &psi.detach()], 0)?,
             Params::Copy(&self.target),
         )?;
         let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
@@ -247,7 +248,7 @@ impl Hiql {
             .collect();
         let cv = self.value(
             &Tensor::cat(&[&s2, &s, &s_target, &s], 0)?,
-            &block(&psi_fixed, 2, 4)?,
+            &block(&psi_fixed, 1, 4)?,
             Params::Copy(&current),
         )?;
         let mean_v = ((&cv[0] + &cv[1])? * 0.5)?;
@@ -257,7 +258,7 @@ impl Hiql {
         let psi_low = if self.cfg.policy_train_rep {
             self.psi(&g_low, &s, Params::Online(taped))?
         } else {
-            block(&psi_fixed, 3, 1)?
+            block(&psi_fixed, 2, 1)?
         };
         let low_log_prob =
             self.actor
@@ -266,7 +267,7 @@ impl Hiql {
             awr_loss("actor", &adv_low, &low_log_prob, self.cfg.low_temperature)?;
 
         let high_in = Tensor::cat(&[&s, &self.goal_part(&g_high)?], D::Minus1)?;
-        let high_goal = block(&psi_fixed, 6, 1)?;
+        let high_goal = block(&psi_fixed, 5, 1)?;
         let (high_mean, high_log_prob) = self
             .high_actor
             .mean_and_log_prob_taped(&high_in, &high_goal, taped)?;
