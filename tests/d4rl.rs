@@ -220,6 +220,34 @@ fn float64_data_and_float_flags_are_accepted() {
     assert!(d.timeouts.unwrap()[5]);
 }
 
+/// h5py writes `str` metadata as variable-length ASCII or UTF-8 strings; both come back as text.
+#[test]
+fn ascii_and_unicode_string_metadata_are_read_as_text() {
+    use hdf5::types::{VarLenAscii, VarLenUnicode};
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let path = raw_file(dir.path(), "strings.hdf5", |f| {
+        valid(f, 5);
+        let ascii = [VarLenAscii::from_ascii("sac").unwrap()];
+        f.new_dataset_builder()
+            .with_data(&Array1::from_vec(ascii.to_vec()))
+            .create("metadata/algorithm")
+            .unwrap();
+        let utf8: VarLenUnicode = "µ-maze".parse().unwrap();
+        f.new_dataset_builder()
+            .with_data(&Array1::from_vec(vec![utf8]))
+            .create("metadata/title")
+            .unwrap();
+    });
+    let d = D4rlFile::read(&path).unwrap();
+    let text = |key: &str| match &d.extra.iter().find(|e| e.key == key).unwrap().values {
+        ExtraValues::Text(v) => v.clone(),
+        other => panic!("{key}: {other:?}"),
+    };
+    assert_eq!(text("metadata/algorithm"), ["sac"]);
+    assert_eq!(text("metadata/title"), ["µ-maze"]);
+}
+
 fn read_err(path: &Path) -> DataError {
     D4rlFile::read(path).expect_err("malformed file must be rejected")
 }

@@ -1014,20 +1014,10 @@ impl Reader<'_> {
             TypeDescriptor::Integer(_) => ExtraValues::I64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Unsigned(_) => ExtraValues::U64(ds.read_raw().map_err(e)?),
             TypeDescriptor::Boolean => ExtraValues::Bool(ds.read_raw().map_err(e)?),
-            TypeDescriptor::VarLenUnicode => ExtraValues::Text(
-                ds.read_raw::<VarLenUnicode>()
-                    .map_err(e)?
-                    .iter()
-                    .map(|t| t.as_str().to_string())
-                    .collect(),
-            ),
-            TypeDescriptor::VarLenAscii => ExtraValues::Text(
-                ds.read_raw::<VarLenAscii>()
-                    .map_err(e)?
-                    .iter()
-                    .map(|t| t.as_str().to_string())
-                    .collect(),
-            ),
+            TypeDescriptor::VarLenUnicode => {
+                ExtraValues::Text(texts::<VarLenUnicode>(&ds).map_err(e)?)
+            }
+            TypeDescriptor::VarLenAscii => ExtraValues::Text(texts::<VarLenAscii>(&ds).map_err(e)?),
             _ => return Ok(None),
         };
         Ok(Some(ExtraArray {
@@ -1036,4 +1026,13 @@ impl Reader<'_> {
             values,
         }))
     }
+}
+
+/// A variable-length string dataset's values, ASCII or UTF-8.
+fn texts<T: hdf5::H5Type + AsRef<str>>(ds: &hdf5::Dataset) -> hdf5::Result<Vec<String>> {
+    Ok(ds
+        .read_raw::<T>()?
+        .iter()
+        .map(|t| t.as_ref().to_string())
+        .collect())
 }
