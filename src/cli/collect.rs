@@ -195,6 +195,19 @@ fn collect_kitchen_demos(
     let bar = progress::bar(args.demos as u64, "collect", args.quiet);
     let (mut file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
+    // The file's environment: the pixel benchmark's when `visual`, whose observations the
+    // rendered images are; the frames are rendered from the state scene either way.
+    let seen = EnvFactory::on(
+        if visual {
+            EnvId::VisualKitchen(variant)
+        } else {
+            EnvId::Kitchen(variant)
+        },
+        model,
+    )?;
+    if visual {
+        file.set_provenance(&seen.spec().name, seen.model_info());
+    }
     if let Some(side) = side {
         let factory = EnvFactory::on(EnvId::Kitchen(variant), model)?;
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
@@ -202,13 +215,8 @@ fn collect_kitchen_demos(
             render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))
                 .context("rendering pixel observations")?,
         ));
-        file.set_pixels_provenance(&factory.spec().name, factory.model_info());
-        bar.finish_and_clear();
-    }
-    if visual {
-        let seen = EnvFactory::on(EnvId::VisualKitchen(variant), model)?;
-        file.set_provenance(&seen.spec().name, seen.model_info());
         file.set_pixels_provenance(&seen.spec().name, seen.model_info());
+        bar.finish_and_clear();
     }
     file.write(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
