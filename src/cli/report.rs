@@ -24,6 +24,10 @@ pub struct ReportArgs {
     /// Methods in this order first (e.g. `--order tempdata,gciql,gcbc`).
     #[arg(long, value_delimiter = ',')]
     order: Vec<String>,
+    /// Also show each task's methods as a grid, for an ablation's factors: a method
+    /// `agent/ROW-COL` (its variant's name split at the last `-`) goes to row ROW, column COL.
+    #[arg(long)]
+    grid: bool,
     /// Bootstrap resamples of each interval.
     #[arg(long, default_value_t = 5_000)]
     resamples: usize,
@@ -112,7 +116,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     for (name, text) in report::csv_tables(&r, &found) {
         tempdata::fsx::write_bytes(&args.out.join(name), text.as_bytes())?;
     }
-    let md = report::markdown(&r, &found, &args.title, &figs);
+    let md = report::markdown(&r, &found, &args.title, &figs, args.grid);
     tempdata::fsx::write_bytes(&args.out.join("report.md"), md.as_bytes())?;
     if let Some(readme) = &args.readme {
         let doc = std::fs::read_to_string(readme)

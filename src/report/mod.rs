@@ -356,7 +356,13 @@ fn ci(i: &Interval) -> String {
 }
 
 /// The report as Markdown: the tables, then the figures written beside it.
-pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, PathBuf)]) -> String {
+pub fn markdown(
+    r: &Report,
+    found: &Found,
+    title: &str,
+    figures: &[(String, PathBuf)],
+    grid: bool,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# {title}\n");
     let seeds: BTreeSet<usize> = r.cells.iter().map(|c| c.scores.len()).collect();
@@ -416,6 +422,9 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
                 .join(", "),
             row.join(" | ")
         );
+    }
+    if grid {
+        s.push_str(&grid_markdown(r));
     }
     let probed: Vec<&String> = r
         .methods
@@ -547,6 +556,65 @@ pub fn markdown(r: &Report, found: &Found, title: &str, figures: &[(String, Path
             found.unfinished.len(),
             found.unfinished[0].display()
         );
+    }
+    s
+}
+
+/// A method's variant split into its grid coordinates: `agent/ROW-COL` (or `ROW-COL`) at the
+/// variant's last `-`; `None` for a name without one.
+fn grid_coordinates(method: &str) -> Option<(&str, &str)> {
+    let variant = method.rsplit('/').next().unwrap_or(method);
+    variant
+        .rsplit_once('-')
+        .filter(|(row, col)| !row.is_empty() && !col.is_empty())
+}
+
+/// Per task, the methods as a grid (an ablation's factors): rows and columns are the two parts
+/// of each variant name, `temporal-skill` → row `temporal`, column `skill`, in the methods'
+/// order; mean ± 2σ and the number of seeds in each cell.
+fn grid_markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let (mut rows, mut cols): (Vec<&str>, Vec<&str>) = (Vec::new(), Vec::new());
+    for (row, col) in r.methods.iter().filter_map(|m| grid_coordinates(m)) {
+        if !rows.contains(&row) {
+            rows.push(row);
+        }
+        if !cols.contains(&col) {
+            cols.push(col);
+        }
+    }
+    let _ = writeln!(s, "\n## Per task as a grid: mean ± 2σ\n");
+    let _ = writeln!(
+        s,
+        "Rows and columns are the two parts of each method's name (`ROW-COL`)."
+    );
+    let outside: Vec<&str> = r
+        .methods
+        .iter()
+        .filter(|m| grid_coordinates(m).is_none())
+        .map(String::as_str)
+        .collect();
+    if !outside.is_empty() {
+        let _ = writeln!(s, "Not in the grid: {}.", outside.join(", "));
+    }
+    for t in &r.tasks {
+        let _ = writeln!(s, "\n### {t}\n");
+        let _ = writeln!(s, "| | {} |", cols.join(" | "));
+        let _ = writeln!(s, "|---|{}", "---|".repeat(cols.len()));
+        for row in &rows {
+            let cells: Vec<String> = cols
+                .iter()
+                .map(|col| {
+                    r.cells
+                        .iter()
+                        .find(|c| &c.task == t && grid_coordinates(&c.method) == Some((row, col)))
+                        .map_or("–".into(), |c| {
+                            format!("{} n={}", pm(c.mean, c.std), c.scores.len())
+                        })
+                })
+                .collect();
+            let _ = writeln!(s, "| {row} | {} |", cells.join(" | "));
+        }
     }
     s
 }
@@ -721,9 +789,54 @@ mod tests {
             },
             "T",
             &[],
+            false,
         );
         assert!(md.contains("| t1 | 10 | 40.0 ± 40.0 (40.0 ["), "{md}");
+        assert!(!md.contains("as a grid"), "{md}");
         assert!(md.contains("| a | 75.0 ["), "{md}");
+    }
+
+    /// `--grid`: `agent/ROW-COL` methods become a rows × columns table per task, a missing
+    /// combination shows as –, and a name outside the grid is listed, not dropped silently.
+    #[test]
+    fn a_grid_puts_each_variant_at_its_row_and_column() {
+        let mut runs = Vec::new();
+        for (m, score) in [
+            ("x/temporal-skill", 10.0),
+            ("x/state-skill", 20.0),
+            ("x/temporal-gciql", 30.0),
+            ("gcbc", 40.0),
+        ] {
+            for seed in 0..3 {
+                runs.push(run("t", m, seed, score + seed as f64, 10));
+            }
+        }
+        let r = analyse(
+            &runs,
+            &[],
+            Bootstrap {
+                resamples: 100,
+                ..Default::default()
+            },
+        );
+        let md = markdown(
+            &r,
+            &Found {
+                runs,
+                ..Default::default()
+            },
+            "T",
+            &[],
+            true,
+        );
+        // Methods sort by name: gcbc, x/state-skill, x/temporal-gciql, x/temporal-skill.
+        assert!(md.contains("| | skill | gciql |"), "{md}");
+        assert!(md.contains("| state | 21.0 ± 2.0 n=3 | – |"), "{md}");
+        assert!(
+            md.contains("| temporal | 11.0 ± 2.0 n=3 | 31.0 ± 2.0 n=3 |"),
+            "{md}"
+        );
+        assert!(md.contains("Not in the grid: gcbc."), "{md}");
     }
 
     #[test]
