@@ -215,7 +215,8 @@ impl Hiql {
         // Every other ψ, held constant, in one graph-free forward over the stacked (target,
         // base) pairs: 0 (g, s′), 1 (g_low, s′), 2 (g_low, s), 3 (g_high, s_target),
         // 4 (g_high, s), 5 (s_target, s). ψ(g, s) held constant is the online pass's output
-        // detached: a row's forward does not depend on the rows beside it.
+        // detached: on the CPU a row's forward does not depend on the rows beside it (batches of
+        // more than one row take the same GEMM kernel).
         let rep = self.store.detached("goal_rep");
         let psi_fixed = self.psi(
             &Tensor::cat(&[&g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,

@@ -195,21 +195,18 @@ fn collect_kitchen_demos(
     let bar = progress::bar(args.demos as u64, "collect", args.quiet);
     let (mut file, stats) = collect_kitchen(&cfg, &|n| bar.inc(n)).context("collecting")?;
     bar.finish_and_clear();
-    // The file's environment: the pixel benchmark's when `visual`, whose observations the
-    // rendered images are; the frames are rendered from the state scene either way.
-    let seen = EnvFactory::on(
-        if visual {
-            EnvId::VisualKitchen(variant)
-        } else {
-            EnvId::Kitchen(variant)
-        },
-        model,
-    )?;
-    if visual {
-        file.set_provenance(&seen.spec().name, seen.model_info());
-    }
+    // `visual` always renders (`side` is set), so the pixel benchmark's provenance is set here.
     if let Some(side) = side {
         let factory = EnvFactory::on(EnvId::Kitchen(variant), model)?;
+        // The environment the images are observations of: the pixel benchmark's when `visual`;
+        // the frames are rendered from the state scene either way.
+        let seen = if visual {
+            let seen = EnvFactory::on(EnvId::VisualKitchen(variant), model)?;
+            file.set_provenance(&seen.spec().name, seen.model_info());
+            seen
+        } else {
+            factory.clone()
+        };
         let bar = progress::bar(file.len() as u64, "render", args.quiet);
         file.pixels = Some(std::sync::Arc::new(
             render_dataset(&factory, &file, &camera, side, &|n| bar.inc(n))

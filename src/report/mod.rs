@@ -563,7 +563,7 @@ pub fn markdown(
 /// A method's variant split into its grid coordinates: `agent/ROW-COL` (or `ROW-COL`) at the
 /// variant's last `-`; `None` for a name without one.
 fn grid_coordinates(method: &str) -> Option<(&str, &str)> {
-    let variant = method.rsplit('/').next().unwrap_or(method);
+    let variant = method.rsplit_once('/').map_or(method, |(_, v)| v);
     variant
         .rsplit_once('-')
         .filter(|(row, col)| !row.is_empty() && !col.is_empty())
@@ -571,11 +571,24 @@ fn grid_coordinates(method: &str) -> Option<(&str, &str)> {
 
 /// Per task, the methods as a grid (an ablation's factors): rows and columns are the two parts
 /// of each variant name, `temporal-skill` → row `temporal`, column `skill`, in the methods'
-/// order; mean ± 2σ and the number of seeds in each cell.
+/// order; mean ± 2σ and the number of seeds in each cell. A method whose name does not split,
+/// or whose cell an earlier method already holds (two agents' `none-skill`), is listed below
+/// the grid instead.
 fn grid_markdown(r: &Report) -> String {
     let mut s = String::new();
     let (mut rows, mut cols): (Vec<&str>, Vec<&str>) = (Vec::new(), Vec::new());
-    for (row, col) in r.methods.iter().filter_map(|m| grid_coordinates(m)) {
+    let mut placed: BTreeMap<(&str, &str), &str> = BTreeMap::new();
+    let mut outside: Vec<String> = Vec::new();
+    for m in &r.methods {
+        let Some((row, col)) = grid_coordinates(m) else {
+            outside.push(m.clone());
+            continue;
+        };
+        if let Some(first) = placed.get(&(row, col)) {
+            outside.push(format!("{m} (its cell {row}/{col} holds {first})"));
+            continue;
+        }
+        placed.insert((row, col), m);
         if !rows.contains(&row) {
             rows.push(row);
         }
@@ -584,16 +597,14 @@ fn grid_markdown(r: &Report) -> String {
         }
     }
     let _ = writeln!(s, "\n## Per task as a grid: mean ± 2σ\n");
+    if placed.is_empty() {
+        let _ = writeln!(s, "No method's name splits as `ROW-COL`.");
+        return s;
+    }
     let _ = writeln!(
         s,
         "Rows and columns are the two parts of each method's name (`ROW-COL`)."
     );
-    let outside: Vec<&str> = r
-        .methods
-        .iter()
-        .filter(|m| grid_coordinates(m).is_none())
-        .map(String::as_str)
-        .collect();
     if !outside.is_empty() {
         let _ = writeln!(s, "Not in the grid: {}.", outside.join(", "));
     }
@@ -605,9 +616,9 @@ fn grid_markdown(r: &Report) -> String {
             let cells: Vec<String> = cols
                 .iter()
                 .map(|col| {
-                    r.cells
-                        .iter()
-                        .find(|c| &c.task == t && grid_coordinates(&c.method) == Some((row, col)))
+                    placed
+                        .get(&(*row, *col))
+                        .and_then(|m| r.cell(t, m))
                         .map_or("–".into(), |c| {
                             format!("{} n={}", pm(c.mean, c.std), c.scores.len())
                         })
@@ -837,6 +848,28 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("Not in the grid: gcbc."), "{md}");
+
+        // Two agents' variants of one name: the first holds the cell, the second is named.
+        let runs = vec![run("t", "a/x-y", 0, 1.0, 10), run("t", "b/x-y", 0, 2.0, 10)];
+        let b = Bootstrap {
+            resamples: 100,
+            ..Default::default()
+        };
+        let found = Found {
+            runs: runs.clone(),
+            ..Default::default()
+        };
+        let md = markdown(&analyse(&runs, &[], b), &found, "T", &[], true);
+        assert!(md.contains("| x | 1.0 ± 0.0 n=1 |"), "{md}");
+        assert!(
+            md.contains("Not in the grid: b/x-y (its cell x/y holds a/x-y)."),
+            "{md}"
+        );
+        // No name splits: a sentence, not an empty table.
+        let runs = vec![run("t", "gcbc", 0, 1.0, 10)];
+        let md = markdown(&analyse(&runs, &[], b), &found, "T", &[], true);
+        assert!(md.contains("No method's name splits as `ROW-COL`."), "{md}");
+        assert!(!md.contains("| | |"), "{md}");
     }
 
     #[test]

@@ -69,8 +69,9 @@ pub struct TempData {
 }
 
 /// phi member 0 of the dataset's observations and next observations, `(rows, skill_dim)` each.
-/// A frozen forward's rows do not depend on the rows beside them, so a batch's rows read from
-/// the table have the bits a forward over the batch gives.
+/// On the CPU a frozen forward's rows do not depend on the rows beside them (once there are
+/// enough of them for the GEMM's matrix kernel, see [`phi_table_chunks`]), so a batch's rows read
+/// from the table have the bits a forward over the batch gives.
 struct PhiTable {
     s: Tensor,
     s2: Tensor,
@@ -98,7 +99,16 @@ impl PhiTable {
         s: &Tensor,
         s2: &Tensor,
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        let (n, extra) = (data.len(), s.dim(0)? - data.len());
+        let n = data.len();
+        let (rows, rows2) = (s.dim(0)?, s2.dim(0)?);
+        let extra = rows
+            .checked_sub(n)
+            .filter(|_| rows == rows2)
+            .ok_or_else(|| {
+                candle_core::Error::Msg(format!(
+                    "phi table: a batch of {rows} and {rows2} rows cannot hold {n} dataset rows"
+                ))
+            })?;
         let (zs, zs2) = (self.rows(data, false)?, self.rows(data, true)?);
         if extra == 0 {
             return Ok((zs, zs2));
@@ -374,11 +384,6 @@ impl TempData {
         };
         let mut r = rng::stream(self.seed, "skills", stream_step);
         random_unit_rows(&mut r, rows, self.cfg.skill_dim, &self.device)
-    }
-
-    /// phi member 0 of observations.
-    pub fn phi(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
-        self.nets.phi(0, obs, None)
     }
 
     fn repr_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
