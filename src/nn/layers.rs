@@ -499,6 +499,39 @@ mod tests {
         }
     }
 
+    /// The trained rows' loss (`w`'s rows, the first half of `x`) plus the held rows' outputs
+    /// read detached: every parameter's gradient with the held rows left out of the backward is
+    /// the full backward's, bit for bit, and larger than `nonzero` somewhere.
+    fn held_rows_keep_the_bits(
+        store: &ParamStore,
+        mlp: &Mlp,
+        x: &Tensor,
+        w: &Tensor,
+        nonzero: f32,
+        label: &str,
+    ) {
+        let rows = w.dim(0).unwrap();
+        let run = |grad_rows: usize| {
+            let mut taped = Taped::default();
+            let out = mlp.forward_taped_rows(x, grad_rows, &mut taped).unwrap();
+            let held = out.narrow(0, rows, rows).unwrap().detach();
+            let l = (loss(&out.narrow(0, 0, rows).unwrap(), w)
+                + (held.sum_all().unwrap() * 0.5).unwrap())
+            .unwrap();
+            taped.backward(&l).unwrap()
+        };
+        let (all, part) = (run(usize::MAX), run(rows));
+        for (name, var) in store.params() {
+            let a = values(all.get(var.as_tensor()).unwrap());
+            assert!(a.iter().any(|v| v.abs() > nonzero), "{label} {name}");
+            assert_eq!(
+                values(part.get(var.as_tensor()).unwrap()),
+                a,
+                "{label}: {name}"
+            );
+        }
+    }
+
     /// Rows held constant (a bootstrap target read detached, stacked after the trained rows)
     /// leave the backward: the gradients are the full backward's, bit for bit, and a gradient
     /// that does reach such a row is an error, not a silently dropped term.
@@ -508,26 +541,7 @@ mod tests {
             let (store, mlp) = net_of(cfg.clone());
             let x = Tensor::randn(0f32, 1.0, (512, 29), &Device::Cpu).unwrap();
             let w = Tensor::randn(0f32, 1.0, (256, 7), &Device::Cpu).unwrap();
-            // The trained rows' loss, plus the constant rows' outputs read detached.
-            let run = |grad_rows: usize| {
-                let mut taped = Taped::default();
-                let out = mlp.forward_taped_rows(&x, grad_rows, &mut taped).unwrap();
-                let held = out.narrow(0, 256, 256).unwrap().detach();
-                let l = (loss(&out.narrow(0, 0, 256).unwrap(), &w)
-                    + (held.sum_all().unwrap() * 0.5).unwrap())
-                .unwrap();
-                taped.backward(&l).unwrap()
-            };
-            let (all, part) = (run(usize::MAX), run(256));
-            for (name, var) in store.params() {
-                let a = values(all.get(var.as_tensor()).unwrap());
-                assert!(a.iter().any(|v| v.abs() > 1e-4), "{cfg:?} {name}");
-                assert_eq!(
-                    values(part.get(var.as_tensor()).unwrap()),
-                    a,
-                    "{cfg:?} {name}"
-                );
-            }
+            held_rows_keep_the_bits(&store, &mlp, &x, &w, 1e-4, &format!("{cfg:?}"));
             let mut taped = Taped::default();
             let out = mlp.forward_taped_rows(&x, 256, &mut taped).unwrap();
             let err = taped.backward(&out.sum_all().unwrap()).unwrap_err();
@@ -553,25 +567,14 @@ mod tests {
             for rows in [256, 512, 1024] {
                 let x = Tensor::randn(0f32, 1.0, (2 * rows, 29), &Device::Cpu).unwrap();
                 let w = Tensor::randn(0f32, 1.0, (rows, out_dim), &Device::Cpu).unwrap();
-                let run = |grad_rows: usize| {
-                    let mut taped = Taped::default();
-                    let out = mlp.forward_taped_rows(&x, grad_rows, &mut taped).unwrap();
-                    let held = out.narrow(0, rows, rows).unwrap().detach();
-                    let l = (loss(&out.narrow(0, 0, rows).unwrap(), &w)
-                        + (held.sum_all().unwrap() * 0.5).unwrap())
-                    .unwrap();
-                    taped.backward(&l).unwrap()
-                };
-                let (all, part) = (run(usize::MAX), run(rows));
-                for (name, var) in store.params() {
-                    let a = values(all.get(var.as_tensor()).unwrap());
-                    assert!(a.iter().any(|v| v.abs() > 1e-6), "{cfg:?} {rows} {name}");
-                    assert_eq!(
-                        values(part.get(var.as_tensor()).unwrap()),
-                        a,
-                        "{cfg:?} {rows} rows: {name}"
-                    );
-                }
+                held_rows_keep_the_bits(
+                    &store,
+                    &mlp,
+                    &x,
+                    &w,
+                    1e-6,
+                    &format!("{cfg:?} {rows} rows"),
+                );
             }
         }
     }
