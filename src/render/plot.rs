@@ -152,14 +152,15 @@ pub fn bands(runs: &[RunCurves], metric: &str) -> Vec<Band> {
         .collect()
 }
 
-/// The metrics worth a panel: success rate first, then every loss, in name order.
+/// The metrics worth a panel: success rate (and, on Kitchen, the subtasks completed) first, then
+/// every loss, in name order.
 pub fn default_metrics(runs: &[RunCurves]) -> Vec<String> {
     let mut names: Vec<String> = runs.iter().flat_map(|r| r.series.keys().cloned()).collect();
     names.sort();
     names.dedup();
     let mut out: Vec<String> = names
         .iter()
-        .filter(|n| n.as_str() == "eval/success_rate")
+        .filter(|n| matches!(n.as_str(), "eval/success_rate" | "eval/mean_subtasks"))
         .cloned()
         .collect();
     out.extend(names.into_iter().filter(|n| n.ends_with("loss")));
@@ -252,8 +253,10 @@ where
                 y_hi = y_hi.max(hi);
             }
         }
-        if metric == "eval/success_rate" {
-            (y_lo, y_hi) = (0.0, 1.0);
+        match metric.as_str() {
+            "eval/success_rate" => (y_lo, y_hi) = (0.0, 1.0),
+            "eval/mean_subtasks" => (y_lo, y_hi) = (0.0, 4.0),
+            _ => {}
         }
         if !y_lo.is_finite() {
             (y_lo, y_hi) = (0.0, 1.0);

@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{Found, Report};
-use crate::render::plot::{plot_runs, read_run, write_png_and_svg};
+use crate::render::plot::{plot_runs, read_run, write_png_and_svg, RunCurves};
 
 fn colour(i: usize) -> RGBAColor {
     Palette99::pick(i).to_rgba()
@@ -131,6 +131,21 @@ where
     Ok(())
 }
 
+const SUBTASKS: &str = "eval/mean_subtasks";
+
+/// The metric a task's learning curves plot, the one its scores count: the subtasks completed
+/// where the runs log them (Kitchen, where whole-task success stays 0 until a policy finishes all
+/// four), else the success rate.
+fn curve_metric(curves: &[RunCurves]) -> String {
+    let logs_subtasks = curves.iter().any(|c| c.series.contains_key(SUBTASKS));
+    if logs_subtasks {
+        SUBTASKS
+    } else {
+        "eval/success_rate"
+    }
+    .to_string()
+}
+
 /// Writes every figure of the report into `dir`; returns (caption, file name) of each PNG.
 pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(String, PathBuf)>> {
     let mut out = Vec::new();
@@ -162,7 +177,7 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
             c.label = run.method.clone();
             curves.push(c);
         }
-        let metric = "eval/success_rate".to_string();
+        let metric = curve_metric(&curves);
         let points = curves
             .iter()
             .filter_map(|c| c.series.get(&metric))
@@ -173,14 +188,50 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
             continue;
         }
         let name = format!("curves-{}", task.replace(['/', ' '], "_"));
-        plot_runs(&curves, &[metric], &dir.join(&name))
+        plot_runs(&curves, std::slice::from_ref(&metric), &dir.join(&name))
             .with_context(|| format!("learning curves of {task}"))?;
+        let what = if metric == SUBTASKS {
+            ", subtasks completed of 4"
+        } else {
+            ""
+        };
         out.push((
             format!(
-                "Learning curves, {task} (evaluations during training, on the runs' own seeds)"
+                "Learning curves, {task}{what} (evaluations during training, on the runs' own seeds)"
             ),
             PathBuf::from(format!("{name}.png")),
         ));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+
+    fn curves(metrics: &[&str]) -> RunCurves {
+        let series: BTreeMap<String, Vec<(u64, f64)>> = metrics
+            .iter()
+            .map(|m| (m.to_string(), vec![(0, 0.0), (10, 1.0)]))
+            .collect();
+        RunCurves {
+            run: PathBuf::from("run"),
+            label: "m".to_string(),
+            seed: 1,
+            series,
+        }
+    }
+
+    #[test]
+    fn kitchen_curves_plot_the_subtasks_their_scores_count() {
+        let kitchen = [
+            curves(&["eval/success_rate"]),
+            curves(&["eval/success_rate", SUBTASKS]),
+        ];
+        assert_eq!(curve_metric(&kitchen), SUBTASKS);
+        let maze = [curves(&["eval/success_rate", "train/actor_loss"])];
+        assert_eq!(curve_metric(&maze), "eval/success_rate");
+    }
 }
