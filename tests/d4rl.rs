@@ -116,6 +116,27 @@ fn round_trip_keeps_every_key() {
     assert_eq!(leftovers, vec![std::ffi::OsString::from("data.hdf5")]);
 }
 
+/// A dataset's SHA-256 names its contents: HDF5 would stamp each object with the second it was
+/// written, so the same data collected twice would hash differently.
+#[test]
+fn the_same_data_written_a_second_apart_gives_the_same_bytes() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let data = sample(50);
+    let (first, second) = (
+        dir.path().join("first.hdf5"),
+        dir.path().join("second.hdf5"),
+    );
+    data.write(&first).unwrap();
+    // Past the next whole second, the resolution of HDF5's object times.
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    data.write(&second).unwrap();
+    assert!(
+        std::fs::read(&first).unwrap() == std::fs::read(&second).unwrap(),
+        "two writes of the same data differ"
+    );
+}
+
 /// Training reads the core keys only: the images and the extra arrays are neither read nor
 /// allocated, and such a partial copy refuses to be written back (it would lose them).
 #[test]

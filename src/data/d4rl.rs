@@ -537,7 +537,13 @@ impl D4rlFile {
 
     fn write_to(&self, tmp: &Path) -> Result<(), DataError> {
         let err = |ctx: &str, e: hdf5::Error| DataError::hdf5(tmp, ctx, e);
-        let file = hdf5::File::create(tmp).map_err(|e| err("creating the file", e))?;
+        // No object times in the headers: the same data then give the same bytes, so the SHA-256
+        // that every run's manifest records names a dataset's contents, whenever it was written.
+        let file = hdf5::File::with_options()
+            .with_fcpl(|p| p.obj_track_times(false))
+            .create(tmp)
+            .map_err(|e| err("creating the file", e))?;
+        let dataset = || file.new_dataset_builder().obj_track_times(false);
         close_on_exec(tmp).map_err(|message| DataError::Hdf5 {
             path: tmp.to_path_buf(),
             context: "creating the file".into(),
@@ -546,21 +552,21 @@ impl D4rlFile {
         let put_matrix = |key: &str, m: &Matrix| -> Result<(), DataError> {
             let view =
                 ArrayView2::from_shape((m.rows, m.cols), &m.data).expect("invariant: matrix shape");
-            file.new_dataset_builder()
+            dataset()
                 .with_data(view)
                 .create(key)
                 .map(|_| ())
                 .map_err(|e| err(&format!("writing {key}"), e))
         };
         let put_vec = |key: &str, v: &[f32]| -> Result<(), DataError> {
-            file.new_dataset_builder()
+            dataset()
                 .with_data(ArrayView1::from(v))
                 .create(key)
                 .map(|_| ())
                 .map_err(|e| err(&format!("writing {key}"), e))
         };
         let put_flags = |key: &str, v: &[bool]| -> Result<(), DataError> {
-            file.new_dataset_builder()
+            dataset()
                 .with_data(ArrayView1::from(v))
                 .create(key)
                 .map(|_| ())
@@ -578,8 +584,7 @@ impl D4rlFile {
             || self.qvel.is_some()
             || self.extra.iter().any(|x| x.key.starts_with("infos/"));
         if has_infos {
-            file.create_group("infos")
-                .map_err(|e| err("creating group infos", e))?;
+            new_group(&file, "infos").map_err(|e| err("creating group infos", e))?;
         }
         for (key, m) in [
             ("infos/goal", &self.goals),
@@ -595,7 +600,7 @@ impl D4rlFile {
                 .expect("invariant: checked by check_consistent");
             // Images compress well and are read in batches: chunks of 256 frames, deflate level 4.
             let chunk = (p.rows.clamp(1, 256), p.height, p.width, 3);
-            file.new_dataset_builder()
+            dataset()
                 .chunk(chunk)
                 .deflate(4)
                 .with_data(view)
@@ -607,24 +612,19 @@ impl D4rlFile {
                 .map_err(|e| err(&format!("creating the groups of {}", x.key), e))?;
             let shape = IxDyn(&x.shape);
             let res = match &x.values {
-                ExtraValues::F32(v) => file
-                    .new_dataset_builder()
+                ExtraValues::F32(v) => dataset()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
-                ExtraValues::F64(v) => file
-                    .new_dataset_builder()
+                ExtraValues::F64(v) => dataset()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
-                ExtraValues::I64(v) => file
-                    .new_dataset_builder()
+                ExtraValues::I64(v) => dataset()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
-                ExtraValues::U64(v) => file
-                    .new_dataset_builder()
+                ExtraValues::U64(v) => dataset()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
-                ExtraValues::Bool(v) => file
-                    .new_dataset_builder()
+                ExtraValues::Bool(v) => dataset()
                     .with_data(ArrayViewD::from_shape(shape, v).map_err(|e| shape_err(tmp, x, e))?)
                     .create(x.key.as_str()),
                 ExtraValues::Text(v) => {
@@ -636,7 +636,7 @@ impl D4rlFile {
                             path: tmp.to_path_buf(),
                             why: format!("{}: a string HDF5 cannot store ({e})", x.key),
                         })?;
-                    file.new_dataset_builder()
+                    dataset()
                         .with_data(
                             ArrayViewD::from_shape(shape, &text)
                                 .map_err(|e| shape_err(tmp, x, e))?,
@@ -786,6 +786,13 @@ fn collect_dataset_keys(
     Ok(())
 }
 
+/// A group without object times, as [`D4rlFile::write`] writes every object.
+fn new_group(file: &hdf5::File, name: &str) -> hdf5::Result<hdf5::Group> {
+    file.create_group_builder()
+        .obj_track_times(false)
+        .create(name)
+}
+
 fn ensure_groups(file: &hdf5::File, key: &str) -> hdf5::Result<()> {
     let parts: Vec<&str> = key.split('/').collect();
     let mut path = String::new();
@@ -795,7 +802,7 @@ fn ensure_groups(file: &hdf5::File, key: &str) -> hdf5::Result<()> {
         }
         path.push_str(part);
         if !file.link_exists(&path) {
-            file.create_group(&path)?;
+            new_group(file, &path)?;
         }
     }
     Ok(())
