@@ -152,8 +152,8 @@ pub fn bands(runs: &[RunCurves], metric: &str) -> Vec<Band> {
         .collect()
 }
 
-/// The metrics worth a panel: success rate (and, on Kitchen, the subtasks completed) first, then
-/// every loss, in name order.
+/// The metrics worth a panel: the evaluation scores first (the subtasks completed, where logged,
+/// and the success rate), then every loss, in name order.
 pub fn default_metrics(runs: &[RunCurves]) -> Vec<String> {
     let mut names: Vec<String> = runs.iter().flat_map(|r| r.series.keys().cloned()).collect();
     names.sort();
