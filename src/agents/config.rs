@@ -32,7 +32,24 @@ impl AgentKind {
     pub fn name(self) -> &'static str {
         crate::choice::Choice::name(self)
     }
+
+    /// The agent sections of a configuration (`[gciql]`, `[hiql]`, ...) that this agent's
+    /// training reads; the top-level keys are read by every agent. A section outside this list
+    /// cannot change the agent's run (HILP builds its losses' settings from `[hilp]` alone;
+    /// TempDATA's goal-conditioned learner and MOPO's policy are GC-IQL with `[gciql]`).
+    pub fn sections(self) -> &'static [&'static str] {
+        match self {
+            AgentKind::Tempdata => &["tempdata", "gciql"],
+            AgentKind::Gciql | AgentKind::Gcbc => &["gciql"],
+            AgentKind::Hiql => &["hiql"],
+            AgentKind::Hilp => &["hilp"],
+            AgentKind::Mopo => &["mopo", "gciql"],
+        }
+    }
 }
+
+/// Every agent section of [`TrainConfig`].
+pub const AGENT_SECTIONS: &[&str] = &["gciql", "hiql", "hilp", "mopo", "tempdata"];
 
 crate::choice::impl_choice!(AgentKind {
     Tempdata => "tempdata", "TempDATA: temporal-distance autoencoder, latent dynamics, skill policy on augmented data";
@@ -301,14 +318,20 @@ pub enum PolicyLearner {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SmoothingForm {
-    /// mean over the batch of relu(‖phi(s′) − phi(s)‖ − d0): the paper's per-transition term.
+    /// mean over the batch of relu(‖phi(s′) − phi(s)‖ − d0)²: the paper's L₂ term, the squared
+    /// hinge (the expectile loss at τ = 1) on each transition.
+    Squared,
+    /// mean over the batch of relu(‖phi(s′) − phi(s)‖ − d0): a plain hinge on each transition
+    /// (tempdata's default before the squared form; kept so its records mean what they say).
     PerSample,
-    /// relu(‖Phi(s′) − Phi(s)‖_F − d0) over the whole batch matrix: what the released code does.
+    /// relu(‖Phi(s′) − Phi(s)‖_F − d0), a plain hinge on one norm over the whole batch matrix:
+    /// what the released code does.
     BatchFrobenius,
 }
 
-/// TempDATA knobs. Defaults are the correct reading of the paper; each `reference_*` switch
-/// reproduces one quirk of the released code (docs/configuration.md lists them).
+/// TempDATA knobs. Defaults follow the paper; each `reference_*` switch (and
+/// `smoothing_form = "batch_frobenius"`) reproduces one place where the released code differs
+/// (docs/configuration.md lists them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TempdataConfig {
@@ -326,6 +349,8 @@ pub struct TempdataConfig {
     pub smoothing_coef: f64,
     /// Threshold d0 of the transition-level term (1).
     pub smoothing_threshold: f64,
+    /// The transition-level term's form: `squared` (the paper), `per_sample` (plain hinge),
+    /// `batch_frobenius` (the released code).
     pub smoothing_form: SmoothingForm,
     /// Weight η2 of the decoder reconstruction loss (1).
     pub recon_coef: f64,
@@ -362,8 +387,23 @@ pub struct TempdataConfig {
     /// The policy learner: `skill` (TempDATA) or `gciql` (goal-conditioned IQL on the
     /// temporal-distance reward; state observations only).
     pub policy: PolicyLearner,
-    /// Goal relabelling mix of the phi value (0 / 0.625 / 0.375).
+    /// Goal relabelling mix of the phi value: the paper's appendix ("Procedures: Goal
+    /// labeling"), 20% the state itself, 50% a future state, 30% a random state.
     pub goals: GoalMix,
+    /// Reference quirk: relabel phi's goals with the released notebook's mix 0 / 0.625 / 0.375
+    /// (HILP's) in place of `goals`.
+    pub reference_goal_mix: bool,
+}
+
+impl TempdataConfig {
+    /// The relabelling mix phi trains on: `goals`, or the notebook's with `reference_goal_mix`.
+    pub fn goal_mix(&self) -> GoalMix {
+        if self.reference_goal_mix {
+            GoalMix::TEMPDATA
+        } else {
+            self.goals
+        }
+    }
 }
 
 impl Default for TempdataConfig {
@@ -376,7 +416,7 @@ impl Default for TempdataConfig {
             expectile: 0.95,
             smoothing_coef: 0.01,
             smoothing_threshold: 1.0,
-            smoothing_form: SmoothingForm::PerSample,
+            smoothing_form: SmoothingForm::Squared,
             recon_coef: 1.0,
             reference_decoder_div255: false,
             skill_expectile: 0.9,
@@ -392,7 +432,8 @@ impl Default for TempdataConfig {
             rollout_temperature: 1.0,
             rollout_space: RolloutSpace::Temporal,
             policy: PolicyLearner::Skill,
-            goals: GoalMix::TEMPDATA,
+            goals: GoalMix::PAPER,
+            reference_goal_mix: false,
         }
     }
 }
@@ -877,6 +918,9 @@ impl TrainConfig {
                 "tempdata.policy = \"gciql\" is built for state observations only (encoder = \"none\")"
                     .into(),
             );
+        }
+        if t.reference_goal_mix && t.goals != TempdataConfig::default().goals {
+            return Err("tempdata.reference_goal_mix replaces tempdata.goals with the notebook's mix: set one of them, not both".into());
         }
         t.goals
             .validate()

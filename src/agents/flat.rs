@@ -29,12 +29,15 @@ use crate::nn::{
 };
 use crate::rng;
 
-/// Per-row rewards of a batch for [`FlatAgent::update`]: toward each value goal, and optionally
-/// toward each actor goal.
+/// Per-row rewards of a batch for [`FlatAgent::update`]: toward each value goal, optionally
+/// toward each actor goal, and optionally a penalty taken off each row's actor advantage.
 #[derive(Clone, Copy)]
 pub(crate) struct Rewards<'a> {
     pub value: &'a [f32],
     pub actor: Option<&'a [f32]>,
+    /// Subtracted from the actor's advantage row by row (MOPO's λ·u(s, a) on model rows: the
+    /// policy optimises the penalised reward r − λ·u, which the V(s′) − V(s) form would cancel).
+    pub actor_penalty: Option<&'a [f32]>,
 }
 
 /// GC-IQL or GCBC.
@@ -199,7 +202,11 @@ impl FlatAgent {
     /// The batch's observations, next observations, value goals and actor goals as tensors:
     /// state rows, or on pixels the images (one crop offset per sample, with probability `p_aug`
     /// per batch).
-    fn batch_inputs(&self, b: &GoalBatch, step: u64) -> candle_core::Result<[Tensor; 4]> {
+    pub(crate) fn batch_inputs(
+        &self,
+        b: &GoalBatch,
+        step: u64,
+    ) -> candle_core::Result<[Tensor; 4]> {
         let dev = &self.device;
         let Some(frames) = self
             .data
@@ -268,6 +275,54 @@ impl FlatAgent {
             .detach())
     }
 
+    /// The actor's advantage per row, a constant (graph-free forward over the stacked rows
+    /// [(s′, g_a); (s, g_a)] with the current values): the ensemble mean of
+    /// r_a + γ·V(s′, g_a) − V(s, g_a) where `rewards` gives actor rewards, else of HIQL's
+    /// V(s′, g_a) − V(s, g_a); minus the rows' actor penalty where there is one.
+    ///
+    /// # Shapes
+    /// `s, s2, ga`: the batch's network inputs → `(batch)`.
+    pub(crate) fn actor_advantage(
+        &self,
+        s: &Tensor,
+        s2: &Tensor,
+        ga: &Tensor,
+        rewards: Option<Rewards<'_>>,
+    ) -> candle_core::Result<Tensor> {
+        let dev = &self.device;
+        let bsz = s.dim(0)?;
+        let row_tensor = |r: &[f32]| Tensor::from_slice(r, r.len(), dev);
+        let actor_reward = rewards.and_then(|r| r.actor).map(row_tensor).transpose()?;
+        let penalty = rewards
+            .and_then(|r| r.actor_penalty)
+            .map(row_tensor)
+            .transpose()?;
+        let current: HashMap<String, Tensor> = (0..self.values.len())
+            .flat_map(|i| self.store.detached(&format!("value{i}")))
+            .collect();
+        let x = Tensor::cat(&[&self.join(s2, ga)?, &self.join(s, ga)?], 0)?;
+        let mut adv = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
+        for (i, v) in self.values.iter().enumerate() {
+            let out = v
+                .forward_with(&self.value_features(i, &x, Some(&current))?, &current)?
+                .squeeze(D::Minus1)?;
+            let next = out.narrow(0, 0, bsz)?;
+            let next = match &actor_reward {
+                Some(_) => (next * self.cfg.discount)?,
+                None => next,
+            };
+            adv = (adv + (next - out.narrow(0, bsz, bsz)?)?)?;
+        }
+        let mut adv = (adv * (1.0 / self.values.len() as f64))?;
+        if let Some(r) = &actor_reward {
+            adv = (adv + r)?;
+        }
+        if let Some(p) = &penalty {
+            adv = (adv - p)?;
+        }
+        Ok(adv)
+    }
+
     /// One update on batch `b` (GC-IQL: value and actor; GCBC: actor), with the goal-reaching
     /// reward (−1 until the goal) unless `rewards` gives each row's reward toward its value goal
     /// and, optionally, toward its actor goal. With actor rewards the actor's advantage is
@@ -292,10 +347,6 @@ impl FlatAgent {
             let reward = rewards
                 .map(|r| Tensor::from_slice(r.value, r.value.len(), dev))
                 .transpose()?;
-            let actor_reward = rewards
-                .and_then(|r| r.actor)
-                .map(|r| Tensor::from_slice(r, r.len(), dev))
-                .transpose()?;
             let bsz = b.observations.rows;
             // Targets (no gradient: the target copy holds detached tensors), stacked [(s′, g); (s, g)].
             let tv = self.value(
@@ -316,29 +367,7 @@ impl FlatAgent {
                 self.cfg.discount,
                 self.cfg.expectile,
             )?;
-            // The actor's advantage from the current value, as a constant: a graph-free forward
-            // over the stacked rows [(s′, g_a); (s, g_a)].
-            let current: HashMap<String, Tensor> = (0..2)
-                .flat_map(|i| self.store.detached(&format!("value{i}")))
-                .collect();
-            let x = Tensor::cat(&[&self.join(&s2, &ga)?, &self.join(&s, &ga)?], 0)?;
-            let mut adv_a = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
-            for (i, v) in self.values.iter().enumerate() {
-                let out = v
-                    .forward_with(&self.value_features(i, &x, Some(&current))?, &current)?
-                    .squeeze(D::Minus1)?;
-                let next = out.narrow(0, 0, bsz)?;
-                let next = match &actor_reward {
-                    Some(_) => (next * self.cfg.discount)?,
-                    None => next,
-                };
-                adv_a = (adv_a + (next - out.narrow(0, bsz, bsz)?)?)?;
-            }
-            let adv_a = (adv_a * 0.5)?;
-            let adv_a = match &actor_reward {
-                Some(r) => (adv_a + r)?,
-                None => adv_a,
-            };
+            let adv_a = self.actor_advantage(&s, &s2, &ga, rewards)?;
             let (actor_loss, actor_metrics) =
                 awr_loss("actor", &adv_a, &log_prob, self.cfg.temperature)?;
             metrics.extend(value_metrics);
@@ -356,6 +385,20 @@ impl FlatAgent {
     }
 }
 
+impl FlatAgent {
+    /// The batch of update `step`, relabelled by the value-goal mix and the actor-goal rule.
+    fn batch(&self, step: u64) -> GoalBatch {
+        let mut r = rng::stream(self.seed, "batch", step);
+        sample_goal_batch(
+            &self.data,
+            &self.cfg.goals,
+            self.cfg.actor_p_randomgoal,
+            self.batch_size,
+            &mut r,
+        )
+    }
+}
+
 impl Agent for FlatAgent {
     fn total_steps(&self) -> u64 {
         self.steps
@@ -366,14 +409,7 @@ impl Agent for FlatAgent {
     }
 
     fn train_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
-        let mut r = rng::stream(self.seed, "batch", step);
-        let b = sample_goal_batch(
-            &self.data,
-            &self.cfg.goals,
-            self.cfg.actor_p_randomgoal,
-            self.batch_size,
-            &mut r,
-        );
+        let b = self.batch(step);
         self.update(&b, None, step)
     }
 
@@ -442,6 +478,53 @@ mod tests {
         FlatAgent::new(&cfg, Arc::new(data), &Device::Cpu).unwrap()
     }
 
+    /// GCBC clones toward future states of the sample's own trajectory only (HIQL's GCBC
+    /// commands: `--high_p_randomgoal 0`; OGBench `gcbc.py`: `actor_p_randomgoal=0.0`): every
+    /// actor goal its presets sample lies after the state, at most at the trajectory's end.
+    #[test]
+    fn gcbc_presets_clone_toward_future_states_only() {
+        use crate::agents::config::Preset;
+        use crate::choice::Choice;
+        let data = tiny().data.clone();
+        for preset in Preset::ALL {
+            for env in [
+                "pointmaze-umaze",
+                "antmaze-umaze",
+                "kitchen-mixed",
+                "visual-kitchen-mixed",
+            ] {
+                let cfg = TrainConfig::preset(*preset, AgentKind::Gcbc, env);
+                assert_eq!(cfg.gciql.actor_p_randomgoal, 0.0, "{} {env}", preset.name());
+                if env.starts_with("visual") {
+                    continue; // the agent needs images; its preset is checked above
+                }
+                let agent = FlatAgent::new(
+                    &TrainConfig {
+                        value_hidden: vec![8],
+                        actor_hidden: vec![8],
+                        batch_size: 16,
+                        ..cfg
+                    },
+                    data.clone(),
+                    &Device::Cpu,
+                )
+                .unwrap();
+                for step in 0..40 {
+                    let b = agent.batch(step);
+                    for (&i, &g) in b.indices.iter().zip(&b.actor_goal_indices) {
+                        let last = data.trajectory_end(i);
+                        assert!(
+                            ((i + 1).min(last)..=last).contains(&g),
+                            "{} {env} step {step}: state {i} (trajectory end {last}), actor goal {g}",
+                            preset.name()
+                        );
+                    }
+                    assert!(b.actor_goal_random.iter().all(|r| !r));
+                }
+            }
+        }
+    }
+
     fn adv_mean(m: &Metrics) -> f64 {
         m.iter().find(|(k, _)| k == "actor/adv_mean").unwrap().1
     }
@@ -481,6 +564,7 @@ mod tests {
                 Some(Rewards {
                     value: &value_reward,
                     actor: Some(&actor_reward),
+                    actor_penalty: None,
                 }),
                 0,
             )

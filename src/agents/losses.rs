@@ -90,7 +90,7 @@ pub fn awr_loss(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use candle_core::Device;
 
@@ -175,5 +175,89 @@ mod tests {
             ]
         );
         assert!((metrics[1].1 - (1.0 + e2 + 100.0) / 3.0).abs() < 1e-4);
+    }
+
+    /// The reference numbers of `tools/jax-reference/golden_losses.py` (HIQL's
+    /// `compute_value_loss` and `compute_actor_loss` in JAX, float32, on fixed inputs).
+    pub(crate) fn golden() -> serde_json::Value {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tools/jax-reference/golden_losses.json");
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// A JSON list of numbers as f32.
+    pub(crate) fn floats(v: &serde_json::Value) -> Vec<f32> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap() as f32)
+            .collect()
+    }
+
+    /// |got − want| within 1e-5 relative (float32 sums in another order).
+    pub(crate) fn close(what: &str, got: f64, want: &serde_json::Value) {
+        let want = want.as_f64().unwrap();
+        assert!(
+            (got - want).abs() <= 1e-5 * want.abs().max(1e-3),
+            "{what}: {got} vs the reference's {want}"
+        );
+    }
+
+    #[test]
+    fn double_v_loss_gives_the_reference_numbers() {
+        let golden = golden();
+        let cases = golden["double_v"].as_array().unwrap();
+        assert_eq!(cases.len(), 2);
+        for case in cases {
+            let name = case["name"].as_str().unwrap();
+            let inputs = &case["inputs"];
+            let pair = |key: &str| -> [Tensor; 2] {
+                let rows = inputs[key].as_array().unwrap();
+                [t(&floats(&rows[0])), t(&floats(&rows[1]))]
+            };
+            let reward = (!inputs["reward"].is_null()).then(|| t(&floats(&inputs["reward"])));
+            let (loss, metrics) = double_v_loss(
+                &pair("online"),
+                &pair("next_target"),
+                &pair("target"),
+                &t(&floats(&inputs["success"])),
+                reward.as_ref(),
+                case["discount"].as_f64().unwrap(),
+                case["expectile"].as_f64().unwrap(),
+            )
+            .unwrap();
+            let out = &case["outputs"];
+            close(name, scalar(&loss).unwrap(), &out["loss"]);
+            let v_mean = metrics.iter().find(|(k, _)| k == "value/v_mean").unwrap().1;
+            close(name, v_mean, &out["v_mean"]);
+        }
+    }
+
+    #[test]
+    fn awr_loss_gives_the_reference_numbers() {
+        let golden = golden();
+        let cases = golden["awr"].as_array().unwrap();
+        assert_eq!(cases.len(), 2);
+        for case in cases {
+            let name = case["name"].as_str().unwrap();
+            let (adv, log_prob) = (
+                t(&floats(&case["inputs"]["adv"])),
+                t(&floats(&case["inputs"]["log_prob"])),
+            );
+            let (loss, metrics) = awr_loss(
+                "actor",
+                &adv,
+                &log_prob,
+                case["temperature"].as_f64().unwrap(),
+            )
+            .unwrap();
+            let out = &case["outputs"];
+            close(name, scalar(&loss).unwrap(), &out["loss"]);
+            let get = |k: &str| metrics.iter().find(|(m, _)| m == k).unwrap().1;
+            close(name, get("actor/weight_mean"), &out["weight_mean"]);
+            close(name, get("actor/adv_mean"), &out["adv_mean"]);
+        }
     }
 }

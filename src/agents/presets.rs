@@ -362,6 +362,26 @@ mod tests {
             );
         }
         assert!(listing().contains("## configs/tempdata/kitchen.toml\n"));
+        // The paper's iterations: 10^6 on state-based tasks, 5x10^5 on pixels; HIQL and HILP
+        // train the Kitchen for 500k (HIQL README).
+        let budget = |agent, env| {
+            let c = resolve(Preset::Paper, agent, env);
+            (c.steps, c.tempdata.repr_steps)
+        };
+        assert_eq!(
+            budget(AgentKind::Tempdata, "kitchen-mixed"),
+            (1_000_000, 1_000_000)
+        );
+        assert_eq!(
+            budget(AgentKind::Tempdata, "visual-kitchen-mixed"),
+            (500_000, 500_000)
+        );
+        assert_eq!(
+            budget(AgentKind::Tempdata, "antmaze-large"),
+            (1_000_000, 1_000_000)
+        );
+        assert_eq!(budget(AgentKind::Hiql, "kitchen-mixed").0, 500_000);
+        assert_eq!(budget(AgentKind::Hilp, "kitchen-mixed").0, 500_000);
     }
 
     /// HIQL's README gives GC-IQL its own values on AntMaze Ultra: 0.7, β 1, γ 0.995.

@@ -27,7 +27,7 @@ pub struct GoalMix {
 }
 
 impl GoalMix {
-    /// TempDATA / HILP: 0 / 0.625 / 0.375.
+    /// The TempDATA notebook's and HILP's: 0 / 0.625 / 0.375.
     pub const TEMPDATA: GoalMix = GoalMix {
         p_currgoal: 0.0,
         p_trajgoal: 0.625,
@@ -41,6 +41,9 @@ impl GoalMix {
         p_randomgoal: 0.3,
         discount: 0.99,
     };
+    /// The TempDATA paper's (appendix, "Procedures: Goal labeling"): 20% the state itself, 50%
+    /// a future state, 30% a random state; HIQL's values.
+    pub const PAPER: GoalMix = GoalMix::HIQL;
 
     /// Checks that the probabilities are valid and sum to one.
     pub fn validate(&self) -> Result<(), String> {

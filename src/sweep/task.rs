@@ -83,16 +83,25 @@ pub fn changed_settings(run: &PlannedRun) -> Vec<String> {
     }
 }
 
-/// The keys whose values differ between two configurations (`a.b` paths).
+/// The keys whose values differ between two configurations (`a.b` paths), leaving out the agent
+/// sections that neither configuration's agent reads ([`crate::agents::AgentKind::sections`]): a GC-IQL run is
+/// the same run whatever `[tempdata]` says, so a changed TempDATA default does not make it stale.
 fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
+    use crate::agents::config::AGENT_SECTIONS;
     let leaves = |c: &TrainConfig| {
         crate::agents::config::toml_leaves(
             &toml::Value::try_from(c).expect("invariant: configs serialise"),
         )
     };
+    let read = |key: &str| {
+        let section = key.split('.').next().unwrap_or(key);
+        !AGENT_SECTIONS.contains(&section)
+            || a.agent.sections().contains(&section)
+            || b.agent.sections().contains(&section)
+    };
     let (la, lb) = (leaves(a), leaves(b));
     la.iter()
-        .filter(|x| !lb.contains(x))
+        .filter(|x| !lb.contains(x) && read(&x.0))
         .map(|(k, _)| k.clone())
         .collect()
 }
@@ -275,4 +284,47 @@ fn write_manifest(dir: &Path, m: &Manifest) -> Result<(), TrainError> {
             .expect("invariant: manifest serialises")
             .as_bytes(),
     )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agents::config::Preset;
+    use crate::agents::AgentKind;
+
+    /// A changed default of one agent's section leaves the other agents' runs current, and
+    /// still marks the runs of the agents that read it.
+    #[test]
+    fn only_the_sections_an_agent_reads_can_make_its_run_stale() {
+        for agent in [
+            AgentKind::Gciql,
+            AgentKind::Hiql,
+            AgentKind::Tempdata,
+            AgentKind::Mopo,
+        ] {
+            let written = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
+            let mut now = written.clone();
+            now.tempdata.reference_goal_mix = true;
+            now.hilp.expectile = 0.5;
+            let changed = differing_keys(&written, &now);
+            let want: Vec<String> = if agent == AgentKind::Tempdata {
+                vec!["tempdata.reference_goal_mix".into()]
+            } else {
+                vec![]
+            };
+            assert_eq!(changed, want, "{agent:?}");
+            now.gciql.expectile = 0.5;
+            now.steps += 1;
+            let changed = differing_keys(&written, &now);
+            assert!(
+                changed.contains(&"steps".to_string()),
+                "{agent:?}: {changed:?}"
+            );
+            assert_eq!(
+                changed.contains(&"gciql.expectile".to_string()),
+                agent.sections().contains(&"gciql"),
+                "{agent:?}: {changed:?}"
+            );
+        }
+    }
 }

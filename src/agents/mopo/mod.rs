@@ -12,13 +12,19 @@
 //!   uncertainty is u(s, a) = max_k ‖σ_k(s, a)‖₂ over every member (MOPO's max-aleatoric
 //!   penalty). Each batch is `real_ratio` data and the rest rollouts, both relabelled the same
 //!   way (on a rollout: itself, a later state of the rollout, or a random rollout state); a
-//!   rollout row's reward is the goal-reaching −1 minus λ·u(s, a). (Relabelling a rollout row's
+//!   rollout row's reward is the goal-reaching −1 minus λ·u(s, a), and its actor's advantage
+//!   V(s′, g_a) − V(s, g_a) − λ·u(s, a): MOPO's policy maximises the penalised reward itself
+//!   (`fake_env.py`, then SAC's Q), and the V(s′) − V(s) form would cancel any penalty that is
+//!   a reward of the step alone. (Relabelling a rollout row's
 //!   actor goal with the goal its rollout was generated toward measured worse: 22–24% against
 //!   38–84% on pointmaze-umaze at 20k updates, training seeds 0 and 1.)
 //!
 //! The model predicts no reward: goal-conditioned rewards come from relabelling, not from the
 //! data, so MOPO's reward head has nothing to learn here. MBPO's weight decay on the model is
-//! not applied.
+//! not applied. Where we depart from MOPO's `bnn.py`: the model's targets are standardised as
+//! its inputs are, so the learned log-variance bounds and the elites' held-out error are in
+//! standardised units (MOPO standardises the inputs only); the penalty u(s, a) is taken back to
+//! state units, as MOPO's is.
 
 mod buffer;
 pub(crate) mod ensemble;
@@ -33,7 +39,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::config::{AgentKind, GcIqlConfig, MopoConfig, TrainConfig};
 use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
-use crate::data::{rollout_goal, sample_goal_batch, Dataset, Matrix, Transitions};
+use crate::data::{rollout_goal, sample_goal_batch, Dataset, GoalBatch, Matrix, Transitions};
 use crate::nn::{Adam, AdamConfig, ParamStore};
 use crate::rng;
 use buffer::{Addition, ModelRollouts};
@@ -247,14 +253,12 @@ impl Mopo {
         Ok((add, elite_mse))
     }
 
-    fn policy_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
-        let p = step - self.cfg.model_steps;
-        let mut metrics = Metrics::new();
-        if p.is_multiple_of(self.cfg.rollout_every) {
-            let (add, elite_mse) = self.generate(step)?;
-            self.rollouts.push(add);
-            metrics.push(("model/elite_holdout_mse".into(), elite_mse));
-        }
+    /// The batch of policy update `step`: `real_ratio` dataset rows and the rest rollout rows
+    /// (all dataset rows before the first addition), with each row's value reward, the
+    /// goal-reaching −1 (0 at the goal) and on rollout rows minus λ·u(s, a), and each row's
+    /// actor penalty, λ·u(s, a) on rollout rows and 0 on dataset rows. MOPO's policy optimises
+    /// the penalised reward, so its actor sees the penalty of the action it weights.
+    fn policy_batch(&self, step: u64) -> (GoalBatch, Vec<f32>, Vec<f32>) {
         let mut r = rng::stream(self.seed, "batch", step);
         let real = if self.rollouts.is_empty() {
             self.batch_size
@@ -265,6 +269,7 @@ impl Mopo {
         let p_random = self.gciql.actor_p_randomgoal;
         let mut b = sample_goal_batch(&self.data, mix, p_random, real, &mut r);
         let mut reward: Vec<f32> = b.success.iter().map(|&s| s - 1.0).collect();
+        let mut penalty = vec![0.0; real];
         if real < self.batch_size {
             let m = sample_goal_batch(
                 self.rollouts.dataset(),
@@ -275,17 +280,29 @@ impl Mopo {
             );
             let u = &self.rollouts.dataset().rewards;
             let lambda = self.cfg.penalty as f32;
-            reward.extend(
-                m.indices
-                    .iter()
-                    .zip(&m.success)
-                    .map(|(&i, &s)| (s - 1.0) - lambda * u[i]),
-            );
+            for (&i, &s) in m.indices.iter().zip(&m.success) {
+                let p = lambda * u[i];
+                reward.push((s - 1.0) - p);
+                penalty.push(p);
+            }
             b.append(m);
         }
+        (b, reward, penalty)
+    }
+
+    fn policy_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
+        let p = step - self.cfg.model_steps;
+        let mut metrics = Metrics::new();
+        if p.is_multiple_of(self.cfg.rollout_every) {
+            let (add, elite_mse) = self.generate(step)?;
+            self.rollouts.push(add);
+            metrics.push(("model/elite_holdout_mse".into(), elite_mse));
+        }
+        let (b, reward, penalty) = self.policy_batch(step);
         let rewards = Rewards {
             value: &reward,
             actor: None,
+            actor_penalty: Some(&penalty),
         };
         metrics.extend(self.policy.update(&b, Some(rewards), step)?);
         metrics.push(("rollout/buffer_size".into(), self.rollouts.len() as f64));
@@ -346,5 +363,85 @@ impl Agent for Mopo {
 
     fn num_params(&self) -> usize {
         self.policy.num_params() + self.store.size()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// MOPO with 8-unit networks on six 5-step trajectories of a 3-D state, its model phase done
+    /// and one rollout addition in the buffer.
+    fn agent_with_rollouts(penalty: f64) -> Mopo {
+        let n = 30;
+        let col = |f: &dyn Fn(usize) -> f32, cols: usize| {
+            Matrix::new(n, cols, (0..n * cols).map(f).collect())
+        };
+        let data = Dataset::assemble(
+            col(&|k| (k as f32 * 0.37).sin(), 3),
+            col(&|k| (k as f32 * 0.37 + 0.2).sin(), 3),
+            col(&|k| (k as f32 * 0.91).cos(), 2),
+            vec![0.0; n],
+            vec![false; n],
+            (0..n).map(|i| i % 5 == 4).collect(),
+            None,
+        );
+        let mut cfg = TrainConfig {
+            agent: AgentKind::Mopo,
+            value_hidden: vec![8],
+            actor_hidden: vec![8],
+            batch_size: 20,
+            steps: 10,
+            ..Default::default()
+        };
+        cfg.mopo = MopoConfig {
+            model_steps: 3,
+            ensemble: 3,
+            elites: 2,
+            model_hidden: vec![8],
+            holdout: 5,
+            rollout_starts: 12,
+            buffer_capacity: 1_000,
+            real_ratio: 0.25,
+            penalty,
+            ..MopoConfig::default()
+        };
+        let mut m = Mopo::new(&cfg, Arc::new(data), &Device::Cpu).unwrap();
+        for step in 0..3 {
+            m.train_step(step).unwrap();
+        }
+        let (add, _) = m.generate(3).unwrap();
+        m.rollouts.push(add);
+        m
+    }
+
+    /// The actor's advantage on a rollout row is lowered by λ·u(s, a), the penalty of the very
+    /// action it weights; dataset rows are not penalised.
+    #[test]
+    fn the_actors_advantage_on_rollout_rows_moves_with_the_penalty() {
+        let advantage = |lambda: f64| -> (Vec<f32>, Vec<f32>) {
+            let m = agent_with_rollouts(lambda);
+            let (b, reward, penalty) = m.policy_batch(3);
+            let [s, s2, _, ga] = m.policy.batch_inputs(&b, 3).unwrap();
+            let rewards = Rewards {
+                value: &reward,
+                actor: None,
+                actor_penalty: Some(&penalty),
+            };
+            let adv = m
+                .policy
+                .actor_advantage(&s, &s2, &ga, Some(rewards))
+                .unwrap();
+            (adv.to_vec1::<f32>().unwrap(), penalty)
+        };
+        let (none, zero) = advantage(0.0);
+        let (some, penalty) = advantage(2.0);
+        let real = 5; // real_ratio 0.25 of 20
+        assert!(zero.iter().all(|&p| p == 0.0));
+        assert!(penalty[..real].iter().all(|&p| p == 0.0));
+        assert!(penalty[real..].iter().all(|&p| p > 0.0), "{penalty:?}");
+        for (i, ((a, b), p)) in none.iter().zip(&some).zip(&penalty).enumerate() {
+            assert!((a - p - b).abs() < 1e-5, "row {i}: {a} − {p} vs {b}");
+        }
     }
 }

@@ -91,11 +91,12 @@ pub fn repr_loss(
     let (phi_s, phi_s2) = member0.expect("invariant: member 0 computed");
     let phi_s2 = phi_s2.expect("invariant: member 0 runs on s′");
     let diff = (phi_s2 - phi_s.detach())?;
+    let per_sample_hinge = || -> candle_core::Result<Tensor> {
+        ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()
+    };
     let smoothing = match cfg.smoothing_form {
-        SmoothingForm::PerSample => ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?
-            - cfg.smoothing_threshold)?
-            .relu()?
-            .mean_all()?,
+        SmoothingForm::Squared => per_sample_hinge()?.sqr()?.mean_all()?,
+        SmoothingForm::PerSample => per_sample_hinge()?.mean_all()?,
         SmoothingForm::BatchFrobenius => {
             ((diff.sqr()?.sum_all()? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()?
         }
@@ -312,6 +313,92 @@ mod tests {
             for (a, b) in got.iter().zip(&want) {
                 assert!((a - b).abs() <= 1e-5 * scale, "{name}: {a} vs {b}");
             }
+        }
+    }
+
+    /// TempDATA's phi value loss and its transition term on the reference's numbers
+    /// (`tools/jax-reference/golden_losses.py`: the reference `compute_value_loss` in JAX on
+    /// fixed phi weights and batch): the value loss, and the term in each of its three forms.
+    #[test]
+    fn repr_loss_gives_the_reference_numbers() {
+        use crate::agents::config::SmoothingForm;
+        use crate::agents::losses::tests::{close, floats, golden};
+        let golden = golden();
+        let g = &golden["repr"];
+        let dim = |k: &str| g[k].as_u64().unwrap() as usize;
+        let (obs, width, depth, skill) =
+            (dim("obs_dim"), dim("width"), dim("depth"), dim("skill_dim"));
+        let dev = Device::Cpu;
+        let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "pointmaze-umaze");
+        cfg.value_hidden = vec![width; depth];
+        let t = &mut cfg.tempdata;
+        t.skill_dim = skill;
+        t.discount = g["discount"].as_f64().unwrap();
+        t.expectile = g["expectile"].as_f64().unwrap();
+        t.smoothing_coef = g["smoothing_coef"].as_f64().unwrap();
+        t.smoothing_threshold = g["smoothing_threshold"].as_f64().unwrap();
+        let mut store = ParamStore::new(dev.clone(), 3);
+        let nets = Networks::new(&mut store, &cfg, obs, 2, None, None).unwrap();
+        let tensor = |v: &serde_json::Value| {
+            let shape: Vec<usize> = v["shape"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|d| d.as_u64().unwrap() as usize)
+                .collect();
+            Tensor::from_vec(floats(&v["data"]), shape, &dev).unwrap()
+        };
+        let mut phi_params = 0;
+        for (name, var) in store
+            .params_under("phi0")
+            .iter()
+            .chain(&store.params_under("phi1"))
+        {
+            var.set(&tensor(&g["online"][name])).unwrap();
+            phi_params += 1;
+        }
+        assert_eq!(phi_params, 2 * (2 * (depth + 1) + 2 * depth));
+        let target: HashMap<String, Tensor> = g["target"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), tensor(v)))
+            .collect();
+        let rows = |k: &str| {
+            let r = g["inputs"][k].as_array().unwrap();
+            let flat: Vec<f32> = r.iter().flat_map(floats).collect();
+            Tensor::from_vec(flat, (r.len(), obs), &dev).unwrap()
+        };
+        let (s, s2, goal) = (rows("s"), rows("s_next"), rows("g"));
+        let success = floats(&g["inputs"]["success"]);
+        let out = &g["outputs"];
+        for (form, key) in [
+            (SmoothingForm::BatchFrobenius, "batch_frobenius"),
+            (SmoothingForm::PerSample, "per_sample"),
+            (SmoothingForm::Squared, "squared"),
+        ] {
+            let mut c = cfg.tempdata.clone();
+            c.smoothing_form = form;
+            let (loss, metrics) = repr_loss(
+                &nets,
+                &target,
+                &c,
+                (&s, &s2, &goal),
+                &success,
+                &dev,
+                &mut Taped::default(),
+            )
+            .unwrap();
+            let get = |k: &str| metrics.iter().find(|(m, _)| m == k).unwrap().1;
+            close(key, get("repr/value_loss"), &out["value_loss"]);
+            close(key, get("repr/v_mean"), &out["v_mean"]);
+            close(key, get("repr/adv_mean"), &out["adv_mean"]);
+            close(key, get("repr/smoothing"), &out["smoothing"][key]);
+            close(
+                key,
+                loss.to_scalar::<f32>().unwrap() as f64,
+                &out["total"][key],
+            );
         }
     }
 }

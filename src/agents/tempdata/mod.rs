@@ -9,7 +9,8 @@
 //!
 //! With `tempdata.policy = "gciql"` (the paper's goal-conditioned variant) the policy phase trains
 //! GC-IQL's value and actor instead, on the same augmented data with the goal-based reward
-//! ‖phi(s) − phi(g)‖ − ‖phi(s′) − phi(g)‖ (phi frozen); rollouts then follow its actor toward
+//! ‖phi(s) − phi(g)‖ − ‖phi(s′) − phi(g)‖ (phi frozen; 0 where the goal is the state itself,
+//! see [`progress_reward`]); rollouts then follow its actor toward
 //! goals drawn as its actor goals are, and acting is its actor's.
 //!
 //! On pixel benchmarks the networks read images ([`networks`]), the decoder draws them, and the
@@ -388,7 +389,13 @@ impl TempData {
 
     fn repr_step(&mut self, step: u64) -> candle_core::Result<Metrics> {
         let mut r = rng::stream(self.seed, "batch", step);
-        let b = sample_goal_batch(&self.data, &self.cfg.goals, 0.0, self.batch_size, &mut r);
+        let b = sample_goal_batch(
+            &self.data,
+            &self.cfg.goal_mix(),
+            0.0,
+            self.batch_size,
+            &mut r,
+        );
         let dev = &self.device;
         let (s, s2, g) = if self.pixels() {
             let shifts = self.shifts(step, b.indices.len());
@@ -587,13 +594,8 @@ impl TempData {
                 ),
             )
         };
-        let progress = |g: &Tensor| -> candle_core::Result<Vec<f32>> {
-            let d = |z: &Tensor| -> candle_core::Result<Tensor> {
-                (z - g)?.sqr()?.sum(candle_core::D::Minus1)?.sqrt()
-            };
-            (d(&zs)? - d(&zs2)?)?.to_vec1::<f32>()
-        };
-        let (value_reward, actor_reward) = (progress(&zg)?, progress(&zga)?);
+        let value_reward = progress_reward(&zs, &zs2, &zg, Some(&b.success))?;
+        let actor_reward = progress_reward(&zs, &zs2, &zga, None)?;
         let (policy, _) = self
             .goal_policy
             .as_mut()
@@ -603,6 +605,7 @@ impl TempData {
             Some(Rewards {
                 value: &value_reward,
                 actor: Some(&actor_reward),
+                actor_penalty: None,
             }),
             step,
         )?;
@@ -611,6 +614,35 @@ impl TempData {
         metrics.push(("rollout/buffer_size".into(), self.buffer.len() as f64));
         Ok(metrics)
     }
+}
+
+/// Each row's progress toward its goal in phi's distance, d(s, g) − d(s′, g) with
+/// d(x, g) = ‖phi(x) − phi(g)‖: the paper's goal-based reward as its text describes it, the
+/// step's progress toward g (its equation prints the other sign, d(s′, g) − d(s, g), a cost that
+/// a maximising learner would move away from g to collect). Rows whose goal is the state itself
+/// (`success` 1) get 0: the goal is reached and the value's mask ends the return there, so
+/// V(g, g)'s target is 0, as under the goal-reaching reward, not −d(s′, g).
+///
+/// # Shapes
+/// `zs, zs2, zg: (batch, skill_dim)`, `success: batch` → `batch`.
+fn progress_reward(
+    zs: &Tensor,
+    zs2: &Tensor,
+    zg: &Tensor,
+    success: Option<&[f32]>,
+) -> candle_core::Result<Vec<f32>> {
+    let d = |z: &Tensor| -> candle_core::Result<Tensor> {
+        (z - zg)?.sqr()?.sum(candle_core::D::Minus1)?.sqrt()
+    };
+    let mut reward = (d(zs)? - d(zs2)?)?.to_vec1::<f32>()?;
+    if let Some(success) = success {
+        for (r, &at_goal) in reward.iter_mut().zip(success) {
+            if at_goal == 1.0 {
+                *r = 0.0;
+            }
+        }
+    }
+    Ok(reward)
 }
 
 /// `rows` random unit vectors of dimension `dim`: n / ‖n‖ with n ~ N(0, I).
@@ -826,6 +858,24 @@ mod tests {
         single.train_step(6).unwrap();
         assert!(single.phi_pairs(&idx, &batch).unwrap().is_none());
         assert!(single.phi_table.is_none());
+    }
+
+    /// The goal-conditioned policy's reward is the step's progress toward the goal in phi's
+    /// distance, and 0 on rows whose goal is the state itself.
+    #[test]
+    fn the_goal_policys_reward_is_progress_and_zero_at_the_goal() {
+        let dev = Device::Cpu;
+        let t = |rows: &[[f32; 2]; 3]| Tensor::new(rows, &dev).unwrap();
+        // Row 0 steps from 3 to 1 away from its goal; row 1's goal is its own state, which it
+        // then leaves by 1; row 2 moves away from its goal by 2.
+        let zs = t(&[[3.0, 0.0], [5.0, 5.0], [0.0, 1.0]]);
+        let zs2 = t(&[[1.0, 0.0], [6.0, 5.0], [0.0, 3.0]]);
+        let zg = t(&[[0.0, 0.0], [5.0, 5.0], [0.0, 0.0]]);
+        let value = progress_reward(&zs, &zs2, &zg, Some(&[0.0, 1.0, 0.0])).unwrap();
+        assert_eq!(value, [2.0, 0.0, -2.0]);
+        // Actor goals carry no mask: the same rows' plain progress.
+        let actor = progress_reward(&zs, &zs2, &zg, None).unwrap();
+        assert_eq!(actor, [2.0, -1.0, -2.0]);
     }
 
     /// The table's build covers every row once, in order, and never forwards a short tail on
