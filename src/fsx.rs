@@ -86,10 +86,17 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     write_file(path, |tmp| fs::write(tmp, bytes).map_err(err), err)
 }
 
+/// Where [`replace_dir`] moves the previous copy of `dir` for the instant between its two
+/// renames: a hidden name of ours, so that a user's own `NAME.old` beside it is never touched.
+fn aside(dir: &Path) -> PathBuf {
+    parent_of(dir).join(format!(".{}.aside", file_name(dir)))
+}
+
 /// Replaces the folder `dir` by what `fill` writes into a fresh temporary folder beside it. The
 /// previous folder stays complete on disk until the new one is in place (moved aside to
-/// `NAME.old` for the instant between the two renames, which [`recover_dir`] undoes), so a
-/// writer killed at any moment leaves one whole copy.
+/// `.NAME.aside` for the instant between the two renames, which [`recover_dir`] undoes), so a
+/// writer killed at any moment leaves one whole copy. Only `dir` itself and names of ours are
+/// replaced or removed.
 pub fn replace_dir<E>(
     dir: &Path,
     fill: impl FnOnce(&Path) -> Result<(), E>,
@@ -97,7 +104,7 @@ pub fn replace_dir<E>(
 ) -> Result<(), E> {
     let parent = parent_of(dir);
     fs::create_dir_all(parent).map_err(&io)?;
-    let old = parent.join(format!("{}.old", file_name(dir)));
+    let old = aside(dir);
     let tmp = tempfile::Builder::new()
         .prefix(&temp_prefix(dir))
         .permissions(dir_mode())
@@ -157,11 +164,9 @@ pub fn remove_stale_temps(dir: &Path, prefix: &str) -> usize {
 /// between moving the old copy aside and moving the new one in, the old copy returns; a
 /// leftover old copy beside a complete folder is removed; dead writers' temporaries go.
 pub fn recover_dir(dir: &Path) -> std::io::Result<()> {
-    let parent = dir.parent().unwrap_or(Path::new("."));
-    let name = dir
-        .file_name()
-        .map_or("dir".into(), |n| n.to_string_lossy().into_owned());
-    let old = parent.join(format!("{name}.old"));
+    let parent = parent_of(dir);
+    let name = file_name(dir);
+    let old = aside(dir);
     if old.is_dir() {
         if dir.exists() {
             fs::remove_dir_all(&old)?;
@@ -169,8 +174,43 @@ pub fn recover_dir(dir: &Path) -> std::io::Result<()> {
             fs::rename(&old, dir)?;
         }
     }
+    // Writers before the hidden name used `NAME.old`: brought back if it is all there is, and
+    // never removed (it may be the user's).
+    let legacy = parent.join(format!("{name}.old"));
+    if !dir.exists() && legacy.join("state.json").is_file() {
+        fs::rename(&legacy, dir)?;
+    }
     remove_stale_temps(parent, &format!(".{name}.tmp-"));
     Ok(())
+}
+
+/// The SHA-256 of a file's bytes, as lowercase hex, and its size.
+pub fn sha256_file(path: &Path) -> io::Result<(String, u64)> {
+    use sha2::{Digest as _, Sha256};
+    use std::io::Read as _;
+    let mut f = fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut bytes = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+        bytes += n as u64;
+    }
+    Ok((sha256_hex(hasher.finalize().as_slice()), bytes))
+}
+
+/// The SHA-256 of some bytes, as lowercase hex.
+pub fn sha256_bytes(bytes: &[u8]) -> String {
+    use sha2::{Digest as _, Sha256};
+    sha256_hex(Sha256::digest(bytes).as_slice())
+}
+
+fn sha256_hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 #[cfg(test)]
@@ -194,18 +234,40 @@ mod tests {
     fn a_folder_between_its_two_renames_is_recovered() {
         let dir = tempfile::tempdir().unwrap();
         let ckpt = dir.path().join("checkpoint");
-        fs::create_dir_all(dir.path().join("checkpoint.old")).unwrap();
-        fs::write(
-            dir.path().join("checkpoint.old/state.json"),
-            b"{\"step\": 5}",
-        )
-        .unwrap();
+        let aside = dir.path().join(".checkpoint.aside");
+        fs::create_dir_all(&aside).unwrap();
+        fs::write(aside.join("state.json"), b"{\"step\": 5}").unwrap();
         recover_dir(&ckpt).unwrap();
         assert_eq!(fs::read(ckpt.join("state.json")).unwrap(), b"{\"step\": 5}");
         // Both present: the new copy was in place, the old one is removed.
-        fs::create_dir_all(dir.path().join("checkpoint.old")).unwrap();
+        fs::create_dir_all(&aside).unwrap();
         recover_dir(&ckpt).unwrap();
-        assert!(ckpt.join("state.json").exists() && !dir.path().join("checkpoint.old").exists());
+        assert!(ckpt.join("state.json").exists() && !aside.exists());
+        // An older writer's `checkpoint.old` comes back when it is all there is.
+        fs::rename(&ckpt, dir.path().join("checkpoint.old")).unwrap();
+        recover_dir(&ckpt).unwrap();
+        assert!(ckpt.join("state.json").exists());
+    }
+
+    /// Replacing a folder touches that folder and our own names only: a user's `NAME.old` and
+    /// other files beside it stay.
+    #[test]
+    fn replacing_a_folder_leaves_its_neighbours_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("assets");
+        let mine = dir.path().join("assets.old");
+        fs::create_dir_all(&mine).unwrap();
+        fs::write(mine.join("notes.txt"), b"keep me").unwrap();
+        for round in [b"1", b"2"] {
+            replace_dir(&target, |tmp| fs::write(tmp.join("f"), round), |e| e).unwrap();
+            assert_eq!(fs::read(target.join("f")).unwrap(), round);
+        }
+        assert_eq!(fs::read(mine.join("notes.txt")).unwrap(), b"keep me");
+        let names: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(names.len(), 2, "{names:?}");
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //! [`data`] (D4RL datasets) → [`collect`] (dataset generators) → [`nn`] → [`agents`] →
 //! [`eval`] → [`train`] → [`expert`] (learning) → [`render`] (videos, figures, pixel datasets) →
 //! [`sweep`] → [`report`] (seeds, budgets, statistics) → `cli` (the `tempdata` commands, in the
-//! binary). Beneath them all: [`rng`] (named random streams), [`fsx`] (atomic writes), [`run`]
+//! binary). Beneath them all: [`rng`] (named random streams), [`fsx`] (atomic writes, file
+//! digests), [`lock`] (folder locks), [`run`]
 //! (the run folder) and [`choice`] (the enums users pick by name); beside them [`assets`] (the
 //! original D4RL model files, fetched or found).
 //!
@@ -22,6 +23,7 @@ pub mod envs;
 pub mod eval;
 pub mod expert;
 pub mod fsx;
+pub mod lock;
 pub mod nn;
 pub mod render;
 pub mod report;
@@ -75,3 +77,14 @@ pub const EXIT_USAGE: i32 = 2;
 pub const EXIT_BAD_INPUT: i32 = 3;
 /// Exit status for a simulator failure (MuJoCo error, unstable simulation).
 pub const EXIT_SIM: i32 = 4;
+
+/// An input file that is missing, malformed or not what it claims to be (exit 3), raised by the
+/// parts of the library that have no error type of their own (report folders, run records).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// An option or value that cannot run (exit 2), raised inside the library.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadUsage(pub String);

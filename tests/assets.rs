@@ -78,7 +78,7 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
 
     // The index lists a wheel whose digest is not the pin's.
     let index = serve("ff".repeat(32), bytes.clone());
-    let e = fetch_wheel(&index, &good, &dest, &mut |_, _| {}).unwrap_err();
+    let e = fetch_wheel(&index, &good, &dest, false, &mut |_, _| {}).unwrap_err();
     assert!(matches!(e, AssetsError::Digest { .. }), "{e}");
     assert!(e.to_string().contains(good.sha256), "{e}");
     assert!(!dest.exists());
@@ -87,7 +87,7 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
     let mut corrupt = bytes.clone();
     corrupt[10] ^= 0xff;
     let index = serve(good.sha256.to_string(), corrupt);
-    let e = fetch_wheel(&index, &good, &dest, &mut |_, _| {}).unwrap_err();
+    let e = fetch_wheel(&index, &good, &dest, false, &mut |_, _| {}).unwrap_err();
     assert!(e.to_string().contains("files/d4rl.whl"), "{e}");
     assert!(!dest.exists());
     // Nothing is left behind: the download lived in a temporary folder that went with it.
@@ -96,7 +96,7 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
     // The real thing: only the kitchen's non-Python files and the locomotion assets.
     let index = serve(good.sha256.to_string(), bytes.clone());
     let mut seen = 0;
-    let f = fetch_wheel(&index, &good, &dest, &mut |done, _| seen = done).unwrap();
+    let f = fetch_wheel(&index, &good, &dest, false, &mut |done, _| seen = done).unwrap();
     assert!(f.downloaded && f.url.ends_with("/files/d4rl.whl"), "{f:?}");
     assert_eq!((f.files, seen), (2, bytes.len() as u64));
     assert!(dest.join("d4rl").join(KITCHEN_XML).is_file());
@@ -104,7 +104,7 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
     assert!(!dest.join("d4rl/hand_manipulation_suite").exists());
     // A second fetch finds them and downloads nothing.
     assert!(
-        !fetch_wheel(&index, &good, &dest, &mut |_, _| {})
+        !fetch_wheel(&index, &good, &dest, false, &mut |_, _| {})
             .unwrap()
             .downloaded
     );
@@ -112,6 +112,41 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
     let found = D4rlAssets::locate(Some(&dest)).unwrap().unwrap();
     assert_eq!(found.package, dest.join("d4rl"));
     assert_eq!(found.kitchen_xml(), dest.join("d4rl").join(KITCHEN_XML));
+}
+
+/// `--to` a folder holding a user's files, with a sibling `DIR.old`: refused without `--force`,
+/// and with it only `DIR` is replaced; the sibling survives either way.
+#[test]
+fn fetch_never_replaces_a_users_folder_unasked_nor_touches_its_neighbours() {
+    let bytes = wheel();
+    let good = pin(&bytes, None);
+    let index = serve(good.sha256.to_string(), bytes);
+    let dir = tempfile::tempdir().unwrap();
+    let dest = dir.path().join("mine");
+    std::fs::create_dir_all(&dest).unwrap();
+    std::fs::write(dest.join("thesis.tex"), b"years of work").unwrap();
+    let sibling = dir.path().join("mine.old");
+    std::fs::create_dir_all(&sibling).unwrap();
+    std::fs::write(sibling.join("backup.tex"), b"more").unwrap();
+    let e = fetch_wheel(&index, &good, &dest, false, &mut |_, _| {}).unwrap_err();
+    assert!(matches!(e, AssetsError::NotOurs { .. }), "{e}");
+    assert!(e.to_string().contains("--force"), "{e}");
+    assert_eq!(
+        std::fs::read(dest.join("thesis.tex")).unwrap(),
+        b"years of work"
+    );
+    let f = fetch_wheel(&index, &good, &dest, true, &mut |_, _| {}).unwrap();
+    assert!(f.downloaded);
+    assert!(dest.join("d4rl").join(KITCHEN_XML).is_file());
+    assert!(dest.join(tempdata::assets::CACHE_MARKER).is_file());
+    assert_eq!(std::fs::read(sibling.join("backup.tex")).unwrap(), b"more");
+    // A folder fetch wrote is ours to refresh: no --force needed.
+    std::fs::remove_dir_all(dest.join("d4rl")).unwrap();
+    assert!(
+        fetch_wheel(&index, &good, &dest, false, &mut |_, _| {})
+            .unwrap()
+            .downloaded
+    );
 }
 
 #[test]
@@ -128,6 +163,7 @@ fn an_offline_machine_and_a_wrong_folder_get_errors_that_say_what_to_do() {
         &index,
         &pin(b"x", None),
         &dir.path().join("d"),
+        false,
         &mut |_, _| {},
     )
     .unwrap_err()

@@ -324,7 +324,7 @@ fn eval_untrained_is_the_run_before_its_first_update() {
     assert!(stderr(&o).contains("env is set by --env"), "{}", stderr(&o));
     // Killed between a checkpoint write's two renames, with a dead writer's temporaries left:
     // resume brings the checkpoint back and cleans up.
-    std::fs::rename(run.join("checkpoint"), run.join("checkpoint.old")).unwrap();
+    std::fs::rename(run.join("checkpoint"), run.join(".checkpoint.aside")).unwrap();
     std::fs::create_dir_all(run.join(".checkpoint.tmp-999999999")).unwrap();
     std::fs::write(run.join("eval.tmp-999999999"), b"{").unwrap();
     let o = tempdata(&["train", "--resume", rs]);
@@ -338,7 +338,7 @@ fn eval_untrained_is_the_run_before_its_first_update() {
         ckpt
     );
     assert!(
-        !run.join("checkpoint.old").exists()
+        !run.join(".checkpoint.aside").exists()
             && !run.join(".checkpoint.tmp-999999999").exists()
             && !run.join("eval.tmp-999999999").exists()
     );
@@ -1523,4 +1523,343 @@ fn exit_codes_follow_the_kind_of_failure() {
         "{}",
         stderr(&o)
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// `report` on run folders from a stranger's repository: nothing in them may run script in the
+// reader's browser, escape a folder, or have files from outside them copied. The run folders
+// are written by hand (config.toml, eval.json, a sweep's manifest.json), as `train` leaves them.
+
+mod untrusted_report {
+    use super::*;
+    use std::io::{BufRead, Read, Write};
+    use std::path::Path;
+
+    const XSS: &str = "<script>alert(1)</script>";
+    const JS_LINK: &str = "[x](javascript:alert(1))";
+
+    /// A finished run at `dir`: `env`, `agent` and `seed` in its config, success rate `score`,
+    /// and with `sweep` = (task, method) a manifest whose every free-text field is `text`.
+    fn fake_run(dir: &Path, env: &str, agent: &str, seed: u64, sweep: Option<(&str, &str, &str)>) {
+        std::fs::create_dir_all(dir).unwrap();
+        let env_toml = env.replace('\\', "\\\\").replace('"', "\\\"");
+        std::fs::write(
+            dir.join("config.toml"),
+            format!("agent = \"{agent}\"\nenv = \"{env_toml}\"\nseed = {seed}\nsteps = 100\n"),
+        )
+        .unwrap();
+        std::fs::write(dir.join("metrics.jsonl"), "").unwrap();
+        let eval = serde_json::json!({
+            "env": env, "episodes": 2, "seed": 1000 + seed, "success_rate": 0.5,
+            "stderr": 0.35, "mean_final_distance": 1.0, "mean_length": 10.0,
+            "successes": [true, false], "final_distances": [0.1, 1.9],
+        });
+        std::fs::write(dir.join("eval.json"), eval.to_string()).unwrap();
+        if let Some((task, method, text)) = sweep {
+            let m = serde_json::json!({
+                "tempdata_version": text, "git_commit": text, "mujoco_version": text,
+                "host": text, "cpu": {"model": text, "cores": 2, "features": [text]},
+                "threads": 1,
+                "sweep": {"name": text, "file": text, "task": task, "method": method,
+                          "agent": agent, "variant": text, "seed": seed},
+                "dataset": {"path": text, "bytes": 1, "sha256": text},
+                "config": {"env": text}, "updates": 100,
+                "eval": {"episodes": 2, "seed": 1000 + seed},
+                "attempts": 1, "wall_s": 1.0, "cpu_s": 1.0, "finished": true,
+            });
+            std::fs::write(dir.join("manifest.json"), m.to_string()).unwrap();
+        }
+    }
+
+    /// Three seeds of one method on one task, as plain `train` runs.
+    fn three_runs(runs: &Path) {
+        for seed in 1..=3 {
+            fake_run(
+                &runs.join(format!("gcbc-{seed}")),
+                "pointmaze-umaze",
+                "gcbc",
+                seed,
+                None,
+            );
+        }
+    }
+
+    fn report(runs: &Path, out: &Path, extra: &[&str]) -> Output {
+        let mut args = vec![
+            "report",
+            runs.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--resamples",
+            "100",
+        ];
+        args.extend_from_slice(extra);
+        tempdata(&args)
+    }
+
+    /// Every `href`/`src` value in `page` (the page quotes them all with `"`), lower-cased.
+    fn targets(page: &str) -> Vec<String> {
+        ["href=\"", "src=\""]
+            .iter()
+            .flat_map(|attr| page.split(attr).skip(1))
+            .map(|rest| rest[..rest.find('"').unwrap_or(rest.len())].to_ascii_lowercase())
+            .collect()
+    }
+
+    #[test]
+    fn report_html_escapes_every_name_from_the_run_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        for seed in 1..=3 {
+            fake_run(
+                &runs.join(format!("a{seed}")),
+                XSS,
+                "gcbc",
+                seed,
+                Some((XSS, &format!("gcbc/{XSS}"), XSS)),
+            );
+            fake_run(
+                &runs.join(format!("b{seed}")),
+                "<img src=x onerror=alert(1)>",
+                "gciql",
+                seed,
+                Some(("<img src=x onerror=alert(1)>", JS_LINK, JS_LINK)),
+            );
+        }
+        // An unfinished run in a folder named like a script tag (a `/` makes it two folders).
+        let unfinished = runs.join(XSS);
+        fake_run(&unfinished, XSS, "gcbc", 9, None);
+        std::fs::remove_file(unfinished.join("eval.json")).unwrap();
+
+        for title in [XSS, JS_LINK] {
+            let rep = dir.path().join("report");
+            let o = report(&runs, &rep, &["--html", "--title", title, "--grid"]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
+            let lower = page.to_ascii_lowercase();
+            // Our own script (marking playable videos) is the page's only one.
+            assert_eq!(lower.matches("<script").count(), 1, "{page}");
+            assert!(lower.contains("<script>document.queryselectorall('video')"));
+            assert!(!lower.contains("<img src=x"), "{page}");
+            for t in targets(&page) {
+                assert!(
+                    !t.contains("javascript:") && !t.starts_with("data:"),
+                    "a link to {t}"
+                );
+            }
+            assert!(
+                page.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+                "the names are shown, as text: {page}"
+            );
+            let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+            // Escaped (`\<script\>`, `\[x\](`) or in code spans: literal text in any
+            // Markdown viewer too.
+            let outside_code: String = md.split('`').step_by(2).collect();
+            assert!(
+                !outside_code.contains("<script>") && !outside_code.contains("[x](javascript"),
+                "{md}"
+            );
+        }
+    }
+
+    #[test]
+    fn report_copies_no_symbolic_link_out_of_a_run_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        let outside = dir.path().join("outside");
+        std::fs::create_dir_all(outside.join("videos")).unwrap();
+        std::fs::write(outside.join("secret"), "SECRET-BYTES").unwrap();
+        std::fs::write(outside.join("videos/a.mp4"), "SECRET-BYTES").unwrap();
+        let run = runs.join("gcbc-1");
+        let link = |to: &Path, at: &Path| std::os::unix::fs::symlink(to, at).unwrap();
+        link(&outside.join("secret"), &run.join("metrics.csv"));
+        link(&outside.join("secret"), &run.join("heatmap.png"));
+        link(&outside.join("videos"), &run.join("videos"));
+        std::fs::create_dir(run.join("video")).unwrap();
+        link(&outside.join("videos/a.mp4"), &run.join("video/b.mp4"));
+        // A run folder outside RUNS, linked in, is not one of its runs.
+        fake_run(&outside.join("run"), "pointmaze-umaze", "gcbc", 7, None);
+        link(&outside.join("run"), &runs.join("linked"));
+
+        let rep = dir.path().join("report");
+        let o = report(&runs, &rep, &["--html"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains("symbolic link"), "{}", stderr(&o));
+        let csv = std::fs::read_to_string(rep.join("runs.csv")).unwrap();
+        assert_eq!(
+            csv.lines().count(),
+            4,
+            "three runs, not the linked one: {csv}"
+        );
+        let mut stack = vec![rep.clone()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                let m = std::fs::symlink_metadata(&p).unwrap();
+                assert!(!m.file_type().is_symlink(), "{}", p.display());
+                if m.is_dir() {
+                    stack.push(p);
+                } else {
+                    let bytes = std::fs::read(&p).unwrap();
+                    assert!(
+                        !String::from_utf8_lossy(&bytes).contains("SECRET-BYTES"),
+                        "{} holds a file from outside the runs",
+                        p.display()
+                    );
+                }
+            }
+        }
+
+        // A record the report reads, linked from elsewhere, is refused by name.
+        link(&outside.join("secret"), &run.join("probe.json"));
+        let o = report(&runs, &rep, &[]);
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        assert!(stderr(&o).contains("probe.json"), "{}", stderr(&o));
+    }
+
+    #[test]
+    fn report_written_inside_its_runs_folder_can_be_written_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        let rep = runs.join("report");
+        let other = dir.path().join("other");
+        let mut tables = Vec::new();
+        for out in [&rep, &rep, &other] {
+            let o = report(&runs, out, &["--html"]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+            assert!(md.contains("3 runs: 1 tasks × 1 methods"), "{md}");
+            tables.push(std::fs::read_to_string(out.join("cells.csv")).unwrap());
+        }
+        assert!(tables.iter().all(|t| t == &tables[0]), "{tables:?}");
+    }
+
+    /// The docs' layout: the report's folder holds the runs (`--out DIR` for `DIR/runs`), where
+    /// the page's copies also go. The copies are not counted again, and a run already where its
+    /// copy would go is left as it is (not copied onto itself, which would empty it).
+    #[test]
+    fn report_above_its_runs_neither_counts_its_copies_nor_empties_the_runs() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        for seed in 1..=3 {
+            let d = runs.join(format!("pointmaze-umaze/gciql/seed-{seed}"));
+            fake_run(&d, "pointmaze-umaze", "gciql", seed, None);
+        }
+        let before = std::fs::read(runs.join("pointmaze-umaze/gciql/seed-1/eval.json")).unwrap();
+        for _ in 0..2 {
+            let o = report(&runs, dir.path(), &["--html"]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+            assert!(md.contains("6 runs: 1 tasks × 2 methods"), "{md}");
+        }
+        assert_eq!(
+            std::fs::read(runs.join("pointmaze-umaze/gciql/seed-1/eval.json")).unwrap(),
+            before
+        );
+        assert!(
+            runs.join("pointmaze-umaze/gcbc/seed-1/eval.json").is_file(),
+            "copied"
+        );
+    }
+
+    #[test]
+    fn two_runs_of_one_task_method_and_seed_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        fake_run(&runs.join("copy-of-2"), "pointmaze-umaze", "gcbc", 2, None);
+        let o = report(&runs, &dir.path().join("report"), &["--html"]);
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains("copy-of-2") && e.contains("gcbc-2"), "{e}");
+    }
+
+    #[test]
+    fn report_resamples_out_of_range_is_a_usage_error() {
+        let dir = tempfile::tempdir().unwrap();
+        three_runs(dir.path());
+        let (runs, out) = (dir.path().to_str().unwrap(), dir.path().join("r"));
+        for n in ["300000000", "1000000000000", "0"] {
+            let o = tempdata(&[
+                "report",
+                runs,
+                "--out",
+                out.to_str().unwrap(),
+                "--resamples",
+                n,
+            ]);
+            assert_eq!(o.status.code(), Some(2), "{n}: {}", stderr(&o));
+            let e = stderr(&o);
+            assert!(e.contains("--resamples") && e.contains("1000000"), "{e}");
+        }
+    }
+
+    #[test]
+    fn report_on_a_missing_folder_is_a_usage_error_and_a_bad_eval_json_is_bad_input() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("no-such-runs");
+        let o = report(&missing, &dir.path().join("r"), &[]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("no-such-runs"), "{}", stderr(&o));
+
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        std::fs::write(runs.join("gcbc-2/eval.json"), "{ not json").unwrap();
+        let o = report(&runs, &dir.path().join("r"), &[]);
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        assert!(stderr(&o).contains("gcbc-2/eval.json"), "{}", stderr(&o));
+    }
+
+    /// `--serve 0` listens on a port the system picks and says which; the page is there.
+    #[test]
+    fn report_serve_0_prints_the_port_it_listens_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        three_runs(&runs);
+        let rep = dir.path().join("report");
+        let mut child = {
+            let _g = hdf5_in_process();
+            Command::new(env!("CARGO_BIN_EXE_tempdata"))
+                .args(["report", runs.to_str().unwrap(), "--out"])
+                .arg(&rep)
+                .args(["--resamples", "100", "--serve", "0"])
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let err = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        let mut port = None;
+        while let Ok(line) = rx.recv_timeout(std::time::Duration::from_secs(120)) {
+            if let Some(rest) = line.split("http://127.0.0.1:").nth(1) {
+                port = rest.split('/').next().and_then(|p| p.parse::<u16>().ok());
+                break;
+            }
+        }
+        let answer = port.map(|port| {
+            let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+            s.write_all(b"GET / HTTP/1.0\r\n\r\n").unwrap();
+            let mut a = String::new();
+            let _ = s.read_to_string(&mut a);
+            a
+        });
+        let _ = child.kill();
+        let _ = child.wait();
+        let port = port.expect("a line naming the port");
+        assert_ne!(port, 0);
+        let answer = answer.unwrap();
+        assert!(
+            answer.starts_with("HTTP/1.0 200") && answer.contains("<!doctype html>"),
+            "{answer}"
+        );
+    }
 }

@@ -520,3 +520,189 @@ fn a_slurm_sweep_gives_the_local_results() {
         text(&r)
     );
 }
+
+/// `tempdata sweep` run in `cwd` (for the default `--out`, `runs/<name>`).
+fn tempdata_in(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run tempdata")
+}
+
+/// A sweep file from a stranger with a line break in its name: the name is refused (exit 2)
+/// before any script is written, and no folder is made from it, nor from one that climbs out.
+#[test]
+fn a_hostile_sweep_name_never_reaches_the_slurm_script() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, shown) in [
+        (r#"exp1\ntouch pwned #"#, r#"name = "exp1\ntouch pwned #""#),
+        ("../../escaped", r#"name = "../../escaped""#),
+        ("/tmp/absolute", r#"name = "/tmp/absolute""#),
+    ] {
+        let file = dir.path().join("hostile.toml");
+        std::fs::write(
+            &file,
+            SWEEP.replace(r#"name = "tiny""#, &format!("name = \"{name}\"")),
+        )
+        .unwrap();
+        for extra in [&["--slurm", "--dry-run"][..], &["--slurm"], &["--dry-run"]] {
+            let mut args = vec!["sweep", file.to_str().unwrap()];
+            args.extend(extra);
+            let r = tempdata_in(dir.path(), &args);
+            assert_eq!(r.status.code(), Some(2), "{name}: {}", text(&r));
+            assert!(text(&r).contains(shown), "{name}: {}", text(&r));
+            assert!(r.stdout.is_empty(), "{name}: {}", text(&r));
+        }
+    }
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        ["hostile.toml"],
+        "a folder was made from a hostile name"
+    );
+}
+
+/// An `--out` that sbatch would misread on its `#SBATCH --output=` line (a line break would
+/// start a shell command there) is refused (exit 2) before any script or dataset is written.
+#[test]
+fn an_out_folder_sbatch_would_misread_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    for out in ["out\ntouch pwned", "out dir", "out#x", "out%j"] {
+        let o = dir.path().join(out);
+        for extra in [&["--slurm", "--dry-run"][..], &["--slurm"]] {
+            let mut args = vec![
+                "sweep",
+                file.to_str().unwrap(),
+                "--out",
+                o.to_str().unwrap(),
+            ];
+            args.extend(extra);
+            let r = tempdata_in(dir.path(), &args);
+            assert_eq!(r.status.code(), Some(2), "{out:?}: {}", text(&r));
+            assert!(text(&r).contains("#SBATCH line"), "{out:?}: {}", text(&r));
+            assert!(r.stdout.is_empty(), "{out:?}: {}", text(&r));
+            assert!(!o.exists(), "{out:?}: the sweep folder was made");
+        }
+    }
+    assert!(!dir.path().join("pwned").exists());
+}
+
+/// `--records` that is the sweep folder, lies inside it or holds it would lose run folders'
+/// checkpoints when a record is saved: refused (exit 2) before anything is written.
+#[test]
+fn records_overlapping_the_sweep_folder_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    let out = dir.path().join("out");
+    for (records, how) in [
+        (out.clone(), "is"),
+        (dir.path().join("./x/../out"), "is"),
+        (out.join("records"), "lies inside"),
+        (dir.path().to_path_buf(), "holds"),
+    ] {
+        let r = tempdata(&[
+            "sweep",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--records",
+            records.to_str().unwrap(),
+        ]);
+        assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+        assert!(
+            text(&r).contains(&format!("{how} the sweep folder")),
+            "{}",
+            text(&r)
+        );
+        assert!(!out.exists(), "the sweep started");
+    }
+}
+
+/// A `dataset.path` that is no HDF5 file (`/etc/passwd`) is refused with the task and the path
+/// (exit 3) before any run folder or manifest is made.
+#[test]
+fn a_dataset_path_that_is_not_hdf5_is_refused_before_any_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("passwd.toml");
+    std::fs::write(
+        &file,
+        SWEEP.replace(
+            "dataset = { collect = { steps = 20000, seed = 9 } }",
+            r#"dataset = { path = "/etc/passwd" }"#,
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let r = tempdata(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(3), "{}", text(&r));
+    assert!(
+        text(&r).contains("task pointmaze-umaze: dataset.path /etc/passwd: not an HDF5 file"),
+        "{}",
+        text(&r)
+    );
+    assert!(!out.exists(), "a run folder was made");
+}
+
+/// Runs that fail on bad input (a file with the HDF5 signature and nothing after it) make the
+/// sweep exit 3, as each run does, not 1.
+#[test]
+fn a_sweep_whose_runs_fail_on_bad_input_exits_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = b"\x89HDF\r\n\x1a\n".to_vec();
+    bytes.resize(4096, 0);
+    std::fs::write(dir.path().join("broken.hdf5"), bytes).unwrap();
+    let file = dir.path().join("broken.toml");
+    std::fs::write(
+        &file,
+        SWEEP.replace(
+            "dataset = { collect = { steps = 20000, seed = 9 } }",
+            r#"dataset = { path = "broken.hdf5" }"#,
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let (f, o) = (file.to_str().unwrap(), out.to_str().unwrap());
+    let r = tempdata(&["sweep", f, "--out", o, "--jobs", "2", "--only", "gcbc/"]);
+    assert_eq!(r.status.code(), Some(3), "{}", text(&r));
+    assert!(text(&r).contains("2 run(s) failed"), "{}", text(&r));
+}
+
+/// `set = ["steps=50\nlr=5"]` would train with `steps=50` and drop `lr` without a word.
+#[test]
+fn an_override_with_a_line_break_is_refused_by_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("set.toml");
+    std::fs::write(
+        &file,
+        SWEEP.replace(
+            r#"set = ["value_hidden"#,
+            r#"set = ["steps=50\nlr=5", "value_hidden"#,
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let r = tempdata(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--dry-run",
+    ]);
+    assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+    assert!(
+        text(&r).contains(r#"override "steps" holds the control character '\n'"#),
+        "{}",
+        text(&r)
+    );
+}

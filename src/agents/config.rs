@@ -540,6 +540,38 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// A floor under the memory this agent's networks take to train on `obs`-column
+    /// observations and `act`-column actions: each network's weights with their gradient and two
+    /// Adam moments (4 copies), and for one batch at every hidden layer what the backward pass
+    /// keeps and makes: the layer's output, its pre-activation and their gradient (3 floats a
+    /// unit a row). Everything else (target passes, stacked rows, buffers) comes on top, so a
+    /// configuration above the machine's memory certainly cannot run.
+    pub fn memory_floor_bytes(&self, obs: usize, act: usize) -> u64 {
+        let net = |input: usize, widths: &[usize], output: usize| -> (u64, u64) {
+            let mut sizes = vec![input];
+            sizes.extend_from_slice(widths);
+            sizes.push(output);
+            let params: u64 = sizes.windows(2).map(|w| (w[0] * w[1] + w[1]) as u64).sum();
+            let units: u64 = widths.iter().map(|&w| w as u64).sum();
+            (params, units)
+        };
+        let (v, a) = (&self.value_hidden, &self.actor_hidden);
+        let value = net(2 * obs, v, 1);
+        let actor = net(2 * obs, a, act);
+        // (networks of the value widths, networks of the actor widths) each agent builds.
+        let (values, actors) = match self.agent {
+            AgentKind::Gcbc => (0, 1),
+            AgentKind::Gciql | AgentKind::Mopo => (2, 1),
+            AgentKind::Hiql => (3, 2),
+            AgentKind::Hilp => (5, 1),
+            AgentKind::Tempdata => (6, 2),
+        };
+        let batch = self.batch_size as u64;
+        let bytes =
+            |(params, units): (u64, u64), count: u64| count * (16 * params + 12 * batch * units);
+        bytes(value, values) + bytes(actor, actors)
+    }
+
     /// Checks values that would make training meaningless or crash.
     pub fn validate(&self) -> Result<(), String> {
         let t = &self.tempdata;
@@ -978,6 +1010,14 @@ pub fn with_overrides<T: Serialize + serde::de::DeserializeOwned>(
         let (key, raw) = o
             .split_once('=')
             .ok_or_else(|| format!("override {o:?} is not key=value"))?;
+        // The value is parsed as a TOML line: after a line break, `steps=50\nlr=5` would set
+        // `lr` nowhere and be taken as `steps=50` without a word.
+        if let Some(c) = o.chars().find(|c| c.is_control()) {
+            return Err(format!(
+                "override {:?} holds the control character {c:?}: give each key=value its own --set",
+                key.trim()
+            ));
+        }
         let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
             Ok(mut t) => t.remove("v").expect("invariant: parsed key v"),
             Err(_) => toml::Value::String(raw.to_string()),

@@ -71,6 +71,39 @@ pub enum AssetsError {
     Zip { path: PathBuf, message: String },
     #[error("{}: no D4RL assets there ({KITCHEN_XML} and {ANT_XML} are missing); give an installed d4rl package's folder or run `tempdata assets fetch d4rl`", dir.display())]
     NotAssets { dir: PathBuf },
+    #[error("{}: the folder holds files that are not a tempdata asset cache, which fetching would replace; give an empty or new folder, or --force to replace it", dir.display())]
+    NotOurs { dir: PathBuf },
+}
+
+impl AssetsError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        use crate::ErrorKind as K;
+        match self {
+            AssetsError::Http { .. } | AssetsError::Io { .. } => K::Io,
+            AssetsError::NotOurs { .. } => K::Usage,
+            AssetsError::NotInIndex { .. }
+            | AssetsError::Digest { .. }
+            | AssetsError::Size { .. }
+            | AssetsError::Zip { .. }
+            | AssetsError::NotAssets { .. } => K::BadInput,
+        }
+    }
+}
+
+/// The file that marks a folder as one `fetch` wrote (it names the wheel it came from).
+pub const CACHE_MARKER: &str = ".tempdata-assets";
+
+/// Whether `dir` holds something other than what `fetch` writes: a file, or a folder with
+/// entries but no [`CACHE_MARKER`]. Such a folder is never replaced without `--force`.
+fn holds_foreign_files(dir: &Path) -> bool {
+    if !dir.exists() {
+        return false;
+    }
+    if !dir.is_dir() {
+        return true;
+    }
+    let non_empty = std::fs::read_dir(dir).map_or(true, |mut e| e.next().is_some());
+    non_empty && !dir.join(CACHE_MARKER).is_file()
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AssetsError + '_ {
@@ -310,11 +343,13 @@ fn unpack(wheel: &Path, into: &Path) -> Result<(usize, u64), AssetsError> {
 
 /// Fetches the pinned wheel from `index` and unpacks its assets into `dest` (which then holds
 /// `d4rl/kitchen/...` and `d4rl/locomotion/assets/...`). Nothing is written to `dest` unless
-/// every check passes; a `dest` that already holds the assets is left as it is.
+/// every check passes; a `dest` that already holds the assets is left as it is. A `dest` that
+/// holds other files and is not a folder `fetch` wrote is refused unless `force`.
 pub fn fetch_wheel(
     index: &str,
     pin: &WheelPin,
     dest: &Path,
+    force: bool,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Fetched, AssetsError> {
     if D4rlAssets::package_in(dest).is_some() {
@@ -323,6 +358,11 @@ pub fn fetch_wheel(
             files: 0,
             bytes: 0,
             downloaded: false,
+        });
+    }
+    if !force && holds_foreign_files(dest) {
+        return Err(AssetsError::NotOurs {
+            dir: dest.to_path_buf(),
         });
     }
     let agent = http_agent();
@@ -342,7 +382,9 @@ pub fn fetch_wheel(
                     message: format!("it holds no {KITCHEN_XML} and {ANT_XML} under d4rl/"),
                 });
             }
-            Ok(())
+            let marker = tmp.join(CACHE_MARKER);
+            let note = format!("{} (SHA-256 {}) from {url}\n", pin.filename, pin.sha256);
+            std::fs::write(&marker, note).map_err(io(&marker))
         },
         |e| AssetsError::Io {
             path: dest.to_path_buf(),

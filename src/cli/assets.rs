@@ -36,6 +36,9 @@ pub struct FetchArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+    /// Replace `--to` even if it holds files that are not a tempdata asset cache.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Args)]
@@ -57,7 +60,9 @@ fn fetch(a: FetchArgs) -> anyhow::Result<()> {
     let pin = assets::D4RL_WHEEL;
     let dest = a.to.unwrap_or_else(assets::d4rl_cache);
     let bar = super::progress::bar(pin.size, "d4rl", a.quiet);
-    let f = assets::fetch_wheel(&a.index, &pin, &dest, &mut |done, _| bar.set_position(done))?;
+    let f = assets::fetch_wheel(&a.index, &pin, &dest, a.force, &mut |done, _| {
+        bar.set_position(done)
+    })?;
     bar.finish_and_clear();
     if f.downloaded {
         println!(

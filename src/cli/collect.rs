@@ -20,9 +20,6 @@ use tempdata::render::pixels::{render_dataset, CameraChoice};
 use super::progress;
 use super::UsageError;
 
-/// Where the committed ant controller lives (see assets/README.md).
-pub const DEFAULT_CONTROLLER: &str = "assets/ant_expert.safetensors";
-
 #[derive(Debug, Args)]
 pub struct CollectArgs {
     /// Environment to collect in (`tempdata envs` lists them): pointmaze-* (D4RL maze2d
@@ -40,9 +37,10 @@ pub struct CollectArgs {
     /// rows as D4RL's 136,950).
     #[arg(long, default_value_t = 400)]
     demos: usize,
-    /// AntMaze: the low-level controller (actor weights from `tempdata expert train`).
-    #[arg(long, default_value = DEFAULT_CONTROLLER)]
-    controller: PathBuf,
+    /// AntMaze: the low-level controller (actor weights from `tempdata expert train`); default:
+    /// the committed controller, built into the binary.
+    #[arg(long)]
+    controller: Option<PathBuf>,
     /// Number of rows (steps) to record (pointmaze). D4RL's maze2d files hold 1,000,000
     /// (umaze), 2,000,000 (medium) and 4,000,000 (large).
     #[arg(long, default_value_t = 1_000_000)]
@@ -53,6 +51,9 @@ pub struct CollectArgs {
     /// Output file (.hdf5); written to a temporary file first and renamed when complete.
     #[arg(long)]
     out: PathBuf,
+    /// Replace `--out` if it already exists.
+    #[arg(long)]
+    force: bool,
     /// Std of the Gaussian noise added to each action. Defaults: pointmaze 0 (D4RL's script adds
     /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.03.
     #[arg(long)]
@@ -83,15 +84,23 @@ impl CollectArgs {
             kind: AntMazeKind::Diverse,
             trajectories: 999,
             demos: 400,
-            controller: PathBuf::from(DEFAULT_CONTROLLER),
+            controller: None,
             pixels: None,
             pixel_camera: "overview".into(),
             quiet: false,
+            force: true,
         }
     }
 }
 
 pub fn run(args: CollectArgs) -> anyhow::Result<()> {
+    if args.out.exists() && !args.force {
+        return Err(UsageError(format!(
+            "{} already exists: pass --force to replace it, or choose another --out",
+            args.out.display()
+        ))
+        .into());
+    }
     if let Some(n) = args.action_noise.filter(|n| !(n.is_finite() && *n >= 0.0)) {
         return Err(UsageError(format!(
             "--action-noise must be a finite number >= 0, got {n}"
@@ -240,16 +249,19 @@ fn collect_ant(
     if args.trajectories == 0 {
         return Err(UsageError("--trajectories must be at least 1".into()).into());
     }
-    if !args.controller.exists() {
-        return Err(UsageError(format!(
-            "--controller {}: no such file. AntMaze collection drives a trained ant controller: train one with \
-             `tempdata expert train --robot ant --out runs/ant-expert` and pass --controller runs/ant-expert/actor.safetensors",
-            args.controller.display()
-        ))
-        .into());
-    }
-    let sac = tempdata::expert::load_controller(&args.controller)
-        .with_context(|| format!("loading the controller {}", args.controller.display()))?;
+    let sac = match &args.controller {
+        None => tempdata::expert::committed_controller()?,
+        Some(path) if !path.exists() => {
+            return Err(UsageError(format!(
+                "--controller {}: no such file. AntMaze collection drives a trained ant controller: leave --controller out for the committed one, \
+                 or train one with `tempdata expert train --robot ant --out runs/ant-expert` and pass --controller runs/ant-expert/actor.safetensors",
+                path.display()
+            ))
+            .into());
+        }
+        Some(path) => tempdata::expert::load_controller(path)
+            .with_context(|| format!("loading the controller {}", path.display()))?,
+    };
     let controller = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let mut cfg = AntMazeConfig::new(variant, args.kind, args.trajectories, args.seed);
     cfg.model = model;

@@ -140,21 +140,15 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
         .into());
     }
     let weights = match (&args.run, &args.weights) {
-        (Some(dir), _) => ExpertRun::new(dir.clone()).actor(),
-        (None, Some(w)) => w.clone(),
-        (None, None) if std::path::Path::new(super::collect::DEFAULT_CONTROLLER).exists() => {
-            PathBuf::from(super::collect::DEFAULT_CONTROLLER)
-        }
-        (None, None) => {
-            return Err(UsageError(format!(
-                "expert eval needs --run RUN or --weights FILE (no committed controller at {})",
-                super::collect::DEFAULT_CONTROLLER
-            ))
-            .into())
-        }
+        (Some(dir), _) => Some(ExpertRun::new(dir.clone()).actor()),
+        (None, w) => w.clone(),
     };
-    let sac = expert::load_controller(&weights)
-        .with_context(|| format!("loading the controller {}", weights.display()))?;
+    // Without --run or --weights: the committed controller, built into the binary.
+    let sac = match &weights {
+        Some(w) => expert::load_controller(w)
+            .with_context(|| format!("loading the controller {}", w.display()))?,
+        None => expert::committed_controller()?,
+    };
     let model = arena::compile()?;
     let mut policy = |x: &Matrix| sac.act(x, None).map_err(|e| e.to_string());
     let e = expert::evaluate(&model, &mut policy, args.trials, args.seed)?;
@@ -169,7 +163,7 @@ fn eval(args: ExpertEvalArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "ant controller {}: success rate {:.1}% ± {:.1} over {} trials (targets 2-6 m, 0.5 m radius, {} steps), {} falls, mean {:.0} steps to reach",
-            weights.display(),
+            weights.as_ref().map_or(expert::COMMITTED_NAME.into(), |w| w.display().to_string()),
             100.0 * e.success_rate,
             100.0 * e.stderr,
             e.trials,

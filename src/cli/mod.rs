@@ -279,10 +279,30 @@ pub fn error_kind(err: &anyhow::Error) -> ErrorKind {
             .or_else(|| cause.downcast_ref::<ExpertError>().map(ExpertError::kind))
             .or_else(|| {
                 cause
+                    .downcast_ref::<tempdata::lock::LockError>()
+                    .map(|e| e.kind())
+            })
+            .or_else(|| {
+                cause
+                    .downcast_ref::<tempdata::assets::AssetsError>()
+                    .map(|e| e.kind())
+            })
+            .or_else(|| {
+                cause
                     .downcast_ref::<tempdata::sweep::PlanError>()
                     .map(|_| ErrorKind::Usage)
             })
             .or_else(|| cause.downcast_ref::<UsageError>().map(|_| ErrorKind::Usage))
+            .or_else(|| {
+                cause
+                    .downcast_ref::<tempdata::BadUsage>()
+                    .map(|_| ErrorKind::Usage)
+            })
+            .or_else(|| {
+                cause
+                    .downcast_ref::<tempdata::BadInput>()
+                    .map(|_| ErrorKind::BadInput)
+            })
             .or_else(|| {
                 cause
                     .downcast_ref::<std::io::Error>()

@@ -49,6 +49,9 @@ pub struct ReportArgs {
     serve: Option<u16>,
 }
 
+/// The bootstrap resamples `--resamples` accepts.
+const RESAMPLES: std::ops::RangeInclusive<usize> = 100..=1_000_000;
+
 const BEGIN: &str = "<!-- report:begin -->";
 const END: &str = "<!-- report:end -->";
 
@@ -71,7 +74,8 @@ fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
             } else {
                 l.to_string()
             };
-            match (l.strip_prefix("!["), l.find("](")) {
+            // The last `](`: a caption's own brackets are escaped, the target is a plain path.
+            match (l.strip_prefix("!["), l.rfind("](")) {
                 (Some(_), Some(i)) if !l[i + 2..].starts_with('/') => {
                     format!("{}]({figures}/{}", &l[..i], &l[i + 2..])
                 }
@@ -84,14 +88,18 @@ fn embed(doc: &str, report: &str, figures: &str) -> Result<String, String> {
 }
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
-    if args.resamples < 100 {
+    if !RESAMPLES.contains(&args.resamples) {
         return Err(UsageError(format!(
-            "--resamples {}: at least 100 are needed for a 95% interval",
-            args.resamples
+            "--resamples {}: must be in {}..={} (at least 100 for a 95% interval; the bound keeps \
+             the bootstrap's memory and time finite)",
+            args.resamples,
+            RESAMPLES.start(),
+            RESAMPLES.end()
         ))
         .into());
     }
-    let found = report::collect_runs(&args.runs)?;
+    // Not the report's own folder: its copies of the runs would be counted again.
+    let found = report::collect_runs(&args.runs, std::slice::from_ref(&args.out))?;
     if found.runs.is_empty() {
         return Err(UsageError(format!(
             "no evaluated run folders under {} ({} unfinished)",
@@ -165,5 +173,8 @@ mod tests {
         assert!(embed("no markers", report, ".").is_err());
         // Idempotent: embedding again gives the same file.
         assert_eq!(embed(&out, report, "docs/results").unwrap(), out);
+        // A caption's escaped brackets are not taken for the link's.
+        let out = embed(doc, "![Curves, a\\](b](curves-a.png)\n", "f").unwrap();
+        assert!(out.contains("![Curves, a\\](b](f/curves-a.png)\n"), "{out}");
     }
 }

@@ -13,6 +13,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use tempdata::sweep::slurm::{self, ArrayJob};
 use tempdata::sweep::{self, Plan, PlannedRun, RunState};
+use tempdata::ErrorKind;
 
 use super::UsageError;
 
@@ -63,11 +64,14 @@ pub struct SweepArgs {
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     let file = sweep::read(&args.file)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(&file.name));
+    let out = match &args.out {
+        Some(out) => out.clone(),
+        None => sweep::plan::default_out(&args.file, &file)?,
+    };
     let plan = sweep::expand(&args.file, &file, &out)?;
+    if let Some(records) = &args.records {
+        sweep::records::check_apart(&plan.out, records)?;
+    }
     if args.threads == 0 || args.jobs == Some(0) {
         return Err(UsageError("--threads and --jobs must be at least 1".into()).into());
     }
@@ -210,11 +214,13 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if !args.dry_run {
-        collect_datasets(&plan, &pending, jobs * args.threads)?;
+        // Before any run folder is made: a file that is no dataset fails here, not in each run.
+        sweep::plan::check_dataset_files(&plan, &pending)?;
     }
     if args.slurm {
-        return run_slurm(&plan, &pending, &args);
+        return run_slurm(&plan, &pending, &args, jobs);
     }
+    collect_datasets(&plan, &pending, jobs * args.threads)?;
     run_local(
         &plan,
         &pending,
@@ -491,7 +497,7 @@ fn run_local(
         while i < running.len() {
             let job = &mut running[i];
             match job.child.try_wait().context("waiting for a sweep run")? {
-                Some(_) => {
+                Some(status) => {
                     let job = running.remove(i);
                     job.bar.finish_and_clear();
                     let (success, line) =
@@ -502,7 +508,7 @@ fn run_local(
                         finished_updates += job.run.updates;
                         save_record(plan, job.run, records)?;
                     } else {
-                        failed.push(job.run.name());
+                        failed.push((job.run.name(), exit_kind(status)));
                     }
                 }
                 None => {
@@ -528,24 +534,49 @@ fn save_record(plan: &Plan, run: &PlannedRun, records: Option<&Path>) -> anyhow:
     }
 }
 
-fn finish(plan: &Plan, ok: usize, failed: &[String]) -> anyhow::Result<()> {
+/// The kind of failure a run process's exit status reports (`main`'s exit codes read back).
+fn exit_kind(status: std::process::ExitStatus) -> ErrorKind {
+    match status.code() {
+        Some(tempdata::EXIT_USAGE) => ErrorKind::Usage,
+        Some(tempdata::EXIT_BAD_INPUT) => ErrorKind::BadInput,
+        Some(tempdata::EXIT_SIM) => ErrorKind::Simulator,
+        _ => ErrorKind::Internal,
+    }
+}
+
+/// Ends the sweep; with failed runs, as an error of the worst kind among them (the highest exit
+/// status), so a sweep whose runs met bad input exits 3 as one such run does.
+fn finish(plan: &Plan, ok: usize, failed: &[(String, ErrorKind)]) -> anyhow::Result<()> {
     let finished = plan
         .runs
         .iter()
         .filter(|r| sweep::state(plan, r) == RunState::Finished)
         .count();
     eprintln!("sweep {}: {ok} runs done now, {finished} of {} finished in all; report: tempdata report {} --out {}", plan.name, plan.runs.len(), plan.out.display(), plan.out.join("report").display());
-    if !failed.is_empty() {
-        anyhow::bail!(
-            "{} run(s) failed: {} (run the sweep again to resume them after fixing the cause)",
-            failed.len(),
-            failed.join(", ")
-        );
-    }
-    Ok(())
+    let Some(worst) = failed.iter().map(|f| f.1).max_by_key(|k| k.exit_code()) else {
+        return Ok(());
+    };
+    let names: Vec<&str> = failed.iter().map(|f| f.0.as_str()).collect();
+    let message = format!(
+        "{} run(s) failed: {} (run the sweep again to resume them after fixing the cause)",
+        failed.len(),
+        names.join(", ")
+    );
+    // The error types `cli::error_kind` maps to each kind; it knows none for the simulator's
+    // failures outside `SimError`, so those exit 1 for now.
+    Err(match worst {
+        ErrorKind::Usage => UsageError(message).into(),
+        ErrorKind::BadInput => tempdata::BadInput(message).into(),
+        _ => anyhow::anyhow!(message),
+    })
 }
 
-fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::Result<()> {
+fn run_slurm(
+    plan: &Plan,
+    pending: &[&PlannedRun],
+    args: &SweepArgs,
+    jobs: usize,
+) -> anyhow::Result<()> {
     let job = ArrayJob {
         name: plan.name.clone(),
         binary: std::env::current_exe().context("locating the tempdata binary")?,
@@ -556,11 +587,13 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
         max_parallel: args.jobs,
         plan: plan.fingerprint(),
     };
-    let script = job.script();
+    // Made first, so a value the script cannot hold is refused before any dataset is collected.
+    let script = job.script()?;
     if args.dry_run {
         print!("{script}");
         return Ok(());
     }
+    collect_datasets(plan, pending, jobs * args.threads)?;
     let dir = plan.out.join("slurm");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let stamp = std::time::SystemTime::now()
@@ -616,7 +649,8 @@ fn run_slurm(plan: &Plan, pending: &[&PlannedRun], args: &SweepArgs) -> anyhow::
                 )
                 .1,
             );
-            failed.push(r.name());
+            // Slurm's exit status of the task is not read back: the kind is unknown.
+            failed.push((r.name(), ErrorKind::Internal));
         }
     }
     finish(plan, ok, &failed)

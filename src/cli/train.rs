@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use candle_core::Device;
 use clap::Args;
 
@@ -79,10 +78,11 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         .expect("invariant: clap requires --env without --resume");
     let mut cfg = TrainConfig::preset(args.preset, args.agent, &env);
     if let Some(path) = &args.config {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let table: toml::Table =
-            toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+        // A configuration file is an input file: missing, not text or not TOML is exit 3.
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| tempdata::BadInput(format!("--config {}: {e}", path.display())))?;
+        let table: toml::Table = toml::from_str(&text)
+            .map_err(|e| tempdata::BadInput(format!("--config {}: {e}", path.display())))?;
         let flat: Vec<String> = toml_leaves(&toml::Value::Table(table))
             .into_iter()
             .map(|(k, v)| format!("{k}={v}"))
@@ -155,6 +155,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             (run, resolve(&args)?, false)
         }
     };
+    // One writer per run folder: a second `train` of the same folder stops here.
+    let _lock = tempdata::lock::FolderLock::acquire(run.root())?;
     let bar = progress::bar(0, "train", args.run.quiet);
     let mut last_report = std::time::Instant::now();
     let mut on_progress = |p: train::Progress<'_>| {

@@ -445,6 +445,25 @@ fn save_checkpoint(
     })
 }
 
+/// The committed AntMaze controller (`assets/ant_expert.safetensors`, trained by `tempdata
+/// expert train --robot ant` with `assets/ant_expert.toml`; provenance in `assets/README.md`),
+/// embedded so that collection works from any folder and from an installed binary.
+const COMMITTED_WEIGHTS: &[u8] = include_bytes!("../../assets/ant_expert.safetensors");
+const COMMITTED_CONFIG: &str = include_str!("../../assets/ant_expert.toml");
+/// How errors and messages name the embedded controller.
+pub const COMMITTED_NAME: &str =
+    "the committed ant controller (assets/ant_expert.safetensors, built in)";
+
+/// The committed ant controller, from the binary.
+pub fn committed_controller() -> Result<Sac, ExpertError> {
+    let cfg: ExpertConfig = toml::from_str(COMMITTED_CONFIG)
+        .expect("invariant: the embedded assets/ant_expert.toml parses");
+    let mut sac = build(&cfg)?;
+    sac.load_weights_bytes(COMMITTED_WEIGHTS, COMMITTED_NAME)
+        .expect("invariant: the embedded controller loads into its own configuration");
+    Ok(sac)
+}
+
 /// Loads a deployed actor (`actor.safetensors`) as a batched deterministic controller. The
 /// network sizes come from a `config.toml` beside the file (a run folder, or the committed
 /// `assets/ant_expert.toml`), else the defaults.

@@ -293,6 +293,11 @@ impl Sac {
         self.store.load_under(path, "actor")
     }
 
+    /// The actor's weights from safetensors bytes (`source` names them in errors).
+    pub fn load_weights_bytes(&mut self, bytes: &[u8], source: &str) -> candle_core::Result<()> {
+        self.store.load_bytes_under(bytes, source, "actor")
+    }
+
     /// Writes the actor's weights alone (the deployable controller).
     pub fn save_actor(&self, path: &Path) -> candle_core::Result<()> {
         let map: HashMap<String, Tensor> = self

@@ -165,6 +165,18 @@ impl ParamStore {
         self.load_map_under(&map, &path.display().to_string(), prefix)
     }
 
+    /// Loads only the parameters under `prefix` from safetensors bytes (`source` names them in
+    /// errors).
+    pub fn load_bytes_under(
+        &self,
+        bytes: &[u8],
+        source: &str,
+        prefix: &str,
+    ) -> Result<(), candle_core::Error> {
+        let map = candle_core::safetensors::load_buffer(bytes, &self.device)?;
+        self.load_map_under(&map, source, prefix)
+    }
+
     fn load_map_under(
         &self,
         map: &HashMap<String, Tensor>,
@@ -182,7 +194,20 @@ impl ParamStore {
                     var.dims()
                 )));
             }
-            var.set(&t.to_dtype(DType::F32)?)?;
+            let t = t.to_dtype(DType::F32)?;
+            // A damaged or hostile file: NaN or inf weights would only show up as a diverged
+            // update or a meaningless evaluation later.
+            if let Some(bad) = t
+                .flatten_all()?
+                .to_vec1::<f32>()?
+                .into_iter()
+                .find(|v| !v.is_finite())
+            {
+                return Err(candle_core::Error::Msg(format!(
+                    "{source}: parameter {name} holds {bad}"
+                )));
+            }
+            var.set(&t)?;
         }
         Ok(())
     }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use super::{Found, RunResult};
+use super::{url_path, Found, RunResult};
 
 /// Files of a run folder the page links to, when they exist.
 const RUN_FILES: [&str; 5] = [
@@ -29,14 +29,14 @@ pub fn write_page(
     markdown: &str,
     found: &Found,
 ) -> anyhow::Result<PathBuf> {
-    let mut body = String::new();
-    let parser = pulldown_cmark::Parser::new_ext(markdown, pulldown_cmark::Options::ENABLE_TABLES);
-    pulldown_cmark::html::push_html(&mut body, parser);
+    let body = markdown_html(markdown);
 
     let mut runs: Vec<&RunResult> = found.runs.iter().collect();
     runs.sort_by(|a, b| (&a.task, &a.method, a.seed).cmp(&(&b.task, &b.method, b.seed)));
     let mut section = String::from("<h2 id=\"runs\">Runs</h2>\n");
     let mut task = None;
+    // Distinct names can share a slug (`a/b`, `a_b`): each run gets a folder of its own.
+    let mut used = std::collections::BTreeSet::new();
     for run in runs {
         if task != Some(&run.task) {
             if task.is_some() {
@@ -49,26 +49,26 @@ pub fn write_page(
                 esc(&run.task)
             );
         }
-        let rel = Path::new("runs")
+        let base = Path::new("runs")
             .join(slug(&run.task))
-            .join(slug(&run.method))
-            .join(format!("seed-{}", run.seed));
-        let copied = copy_artefacts(&run.path, &out.join(&rel))
+            .join(slug(&run.method));
+        let mut rel = base.join(format!("seed-{}", run.seed));
+        for i in 2.. {
+            if used.insert(rel.clone()) {
+                break;
+            }
+            rel = base.join(format!("seed-{}-{i}", run.seed));
+        }
+        let copied = copy_artefacts(&run.path, out, &rel)
             .with_context(|| format!("copying the files of {}", run.path.display()))?;
-        let link = |f: &str| {
-            format!(
-                "<a href=\"{}\">{}</a>",
-                esc(&rel.join(f).display().to_string()),
-                esc(f)
-            )
-        };
+        let link = |f: &str| format!("<a href=\"{}\">{}</a>", url_path(&rel.join(f)), esc(f));
         let files: Vec<String> = copied.files.iter().map(|f| link(f)).collect();
         let mut media = String::new();
         for img in &copied.images {
-            let _ = write!(media, "<a href=\"{0}\"><img class=\"heatmap\" src=\"{0}\" alt=\"{1}\" loading=\"lazy\"></a>", esc(&rel.join(img).display().to_string()), esc(img));
+            let _ = write!(media, "<a href=\"{0}\"><img class=\"heatmap\" src=\"{0}\" alt=\"{1}\" loading=\"lazy\"></a>", url_path(&rel.join(img)), esc(img));
         }
         for v in &copied.videos {
-            let src = esc(&rel.join(v).display().to_string());
+            let src = url_path(&rel.join(v));
             if v.ends_with(".gif") {
                 let _ = write!(
                     media,
@@ -111,74 +111,204 @@ struct Copied {
     videos: Vec<String>,
 }
 
-fn copy_artefacts(run: &Path, to: &Path) -> anyhow::Result<Copied> {
-    fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
+/// Copies the page's files of `run` to `out/rel`, and marks the copy as one
+/// ([`super::COPY_MARKER`]) so that no later report counts it as a run. Symbolic links are
+/// never followed: one in a stranger's run folder could name any file of the reader's (skipped,
+/// and said so), one in the output folder would have the copy written elsewhere (refused).
+fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> {
+    let to = out.join(rel);
+    // With `--out` above the runs a run can be its own copy: nothing to copy, or to mark.
+    let itself = fs::canonicalize(run)
+        .ok()
+        .is_some_and(|r| fs::canonicalize(&to).is_ok_and(|t| t == r));
+    if !itself {
+        no_link_below(out, &rel.join(super::COPY_MARKER))?;
+        fs::create_dir_all(&to).with_context(|| format!("creating {}", to.display()))?;
+        crate::fsx::write_bytes(
+            &to.join(super::COPY_MARKER),
+            b"A copy of a run folder for the report's index.html; not a run.\n",
+        )?;
+    }
     let mut c = Copied::default();
-    let copy = |from: &Path, name: &str| -> anyhow::Result<()> {
-        let dest = to.join(name);
-        if let Some(parent) = dest.parent() {
-            fs::create_dir_all(parent)?;
+    let copy = |name: &str| -> anyhow::Result<()> {
+        if itself {
+            return Ok(());
         }
-        fs::copy(from, &dest)
+        let (from, dest) = (run.join(name), to.join(name));
+        no_link_below(out, &rel.join(name))?;
+        if let Some(parent) = dest.parent() {
+            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        }
+        fs::copy(&from, &dest)
             .with_context(|| format!("copying {} to {}", from.display(), dest.display()))?;
         Ok(())
     };
     for f in RUN_FILES {
-        if run.join(f).is_file() {
-            copy(&run.join(f), f)?;
+        if let Entry::File = entry(&run.join(f)) {
+            copy(f)?;
             c.files.push(f.to_string());
         }
     }
-    for name in sorted_names(run) {
+    for name in file_names(run) {
         if name.ends_with(".png") || name.ends_with(".svg") {
-            copy(&run.join(&name), &name)?;
+            copy(&name)?;
             c.images.push(name);
         }
     }
     for dir in VIDEO_DIRS {
-        for name in sorted_names(&run.join(dir)) {
-            if name.ends_with(".mp4") || name.ends_with(".gif") {
-                let rel = format!("{dir}/{name}");
-                copy(&run.join(&rel), &rel)?;
-                c.videos.push(rel);
+        if let Entry::Folder = entry(&run.join(dir)) {
+            for name in file_names(&run.join(dir)) {
+                if name.ends_with(".mp4") || name.ends_with(".gif") {
+                    let rel = format!("{dir}/{name}");
+                    copy(&rel)?;
+                    c.videos.push(rel);
+                }
             }
         }
     }
     Ok(c)
 }
 
-/// File names in `dir`, sorted (none if it is missing).
-fn sorted_names(dir: &Path) -> Vec<String> {
+/// Refuses to write `out/rel` when a part of it below `out` is a symbolic link.
+fn no_link_below(out: &Path, rel: &Path) -> anyhow::Result<()> {
+    let mut below = out.to_path_buf();
+    for part in rel.components() {
+        below.push(part);
+        if fs::symlink_metadata(&below).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err(crate::BadInput(format!(
+                "{}: a symbolic link in the report's folder; not writing through it",
+                below.display()
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// What a path is, without following a link.
+enum Entry {
+    File,
+    Folder,
+    /// Missing, or something else (a device, a socket).
+    Other,
+}
+
+/// What `path` is; a symbolic link is reported on stderr and counts as [`Entry::Other`].
+fn entry(path: &Path) -> Entry {
+    match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            eprintln!(
+                "{}: a symbolic link, not copied into the report",
+                path.display()
+            );
+            Entry::Other
+        }
+        Ok(m) if m.is_file() => Entry::File,
+        Ok(m) if m.is_dir() => Entry::Folder,
+        _ => Entry::Other,
+    }
+}
+
+/// Names of the regular files in `dir`, sorted (none if it is missing); links are skipped and
+/// reported by [`entry`].
+fn file_names(dir: &Path) -> Vec<String> {
     let Ok(entries) = fs::read_dir(dir) else {
         return Vec::new();
     };
     let mut names: Vec<String> = entries
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter(|e| matches!(entry(&e.path()), Entry::File))
         .filter_map(|e| e.file_name().into_string().ok())
         .collect();
     names.sort();
     names
 }
 
-/// A name usable as one path component.
+/// The report's Markdown as HTML in which nothing can run: raw HTML in it becomes text (the
+/// names it holds come from run folders, possibly a stranger's), and a link or image whose
+/// target has a scheme other than http(s) (`javascript:`, `data:`) points nowhere.
+fn markdown_html(markdown: &str) -> String {
+    use pulldown_cmark::{Event, Tag};
+    let events = pulldown_cmark::Parser::new_ext(markdown, pulldown_cmark::Options::ENABLE_TABLES)
+        .map(|event| match event {
+            Event::Html(s) | Event::InlineHtml(s) => Event::Text(s),
+            Event::Start(Tag::Link {
+                link_type,
+                dest_url,
+                title,
+                id,
+            }) => Event::Start(Tag::Link {
+                link_type,
+                dest_url: safe_url(dest_url),
+                title,
+                id,
+            }),
+            Event::Start(Tag::Image {
+                link_type,
+                dest_url,
+                title,
+                id,
+            }) => Event::Start(Tag::Image {
+                link_type,
+                dest_url: safe_url(dest_url),
+                title,
+                id,
+            }),
+            e => e,
+        });
+    let mut body = String::new();
+    pulldown_cmark::html::push_html(&mut body, events);
+    body
+}
+
+/// `url` if a page may link to it: http(s), or no scheme (a file beside the page); `#` if not.
+fn safe_url(url: pulldown_cmark::CowStr<'_>) -> pulldown_cmark::CowStr<'_> {
+    // Browsers drop tabs, newlines and leading controls before they read the scheme
+    // (`java\tscript:`), so those go before the scheme is read here too.
+    let s: String = url
+        .chars()
+        .filter(|c| !c.is_ascii_whitespace() && !c.is_ascii_control())
+        .collect::<String>()
+        .to_ascii_lowercase();
+    let allowed = match s.find([':', '/', '?', '#']) {
+        Some(i) if s[i..].starts_with(':') => matches!(&s[..i], "http" | "https"),
+        _ => true,
+    };
+    if allowed {
+        url
+    } else {
+        "#".into()
+    }
+}
+
+/// A name usable as one path component: never empty, `.` or `..`, nor hidden.
 fn slug(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+    let s: String = s
+        .chars()
+        .enumerate()
+        .map(|(i, c)| {
+            if c.is_ascii_alphanumeric() || "-_".contains(c) || (c == '.' && i > 0) {
                 c
             } else {
                 '_'
             }
         })
-        .collect()
+        .collect();
+    if s.is_empty() {
+        "_".into()
+    } else {
+        s
+    }
 }
 
+/// `s` as HTML text or a double- or single-quoted attribute value: every string this file
+/// puts into the page goes through here (the Markdown part is escaped by pulldown-cmark).
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
+        .replace('\'', "&#39;")
 }
 
 const STYLE: &str = "body{font:15px/1.5 system-ui,sans-serif;margin:0;color:#222;background:#fafafa}\
@@ -201,7 +331,70 @@ mod tests {
 
     #[test]
     fn names_are_escaped_and_made_safe_for_paths() {
-        assert_eq!(esc("a<b & \"c\">"), "a&lt;b &amp; &quot;c&quot;&gt;");
+        assert_eq!(
+            esc("a<b & \"c\" 'd'>"),
+            "a&lt;b &amp; &quot;c&quot; &#39;d&#39;&gt;"
+        );
         assert_eq!(slug("pointmaze medium/x"), "pointmaze_medium_x");
+        assert_eq!(slug("gciql/v1.2"), "gciql_v1.2");
+        for up in ["..", ".", "", "../.."] {
+            assert!(!slug(up).starts_with('.') && !slug(up).is_empty(), "{up}");
+        }
+    }
+
+    /// Markdown from a stranger's names: raw HTML is shown as text, and links and images lead
+    /// only to http(s) or to files beside the page.
+    #[test]
+    fn markdown_can_hold_no_script() {
+        let md = "# <script>alert(1)</script>\n\n<div onclick=\"x()\">block</div>\n\n\
+                  a <img src=x onerror=alert(1)> b\n\n\
+                  [j](javascript:alert(1)) [J](JaVa%09ScRiPt:x) [t](<java\tscript:alert(1)>) \
+                  [e](&#106;avascript:alert(1)) <javascript:alert(1)> [v](vbscript:x) \
+                  ![d](data:image/svg+xml,<svg/onload=alert(1)>) \
+                  [ok](https://example.org/a) ![fig](profile.png) [rel](runs/a:b.csv)\n";
+        let html = markdown_html(md);
+        let lower = html.to_ascii_lowercase();
+        assert!(
+            !lower.contains("<script") && !lower.contains("<img src=x"),
+            "{html}"
+        );
+        assert!(!lower.contains("<div"), "{html}");
+        assert!(
+            html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+            "{html}"
+        );
+        for bad in ["javascript:", "java%09script", "vbscript:", "data:"] {
+            assert!(!lower.contains(&format!("=\"{bad}")), "{bad}: {html}");
+        }
+        assert!(!lower.contains("href=\"java"), "{html}");
+        assert!(html.contains("href=\"https://example.org/a\""), "{html}");
+        assert!(html.contains("src=\"profile.png\""), "{html}");
+        assert!(html.contains("href=\"runs/a:b.csv\""), "{html}");
+    }
+
+    #[test]
+    fn only_http_and_relative_targets_are_kept() {
+        for ok in [
+            "https://x/y",
+            "HTTP://x",
+            "figures/a.png",
+            "a.png#top",
+            "./x:y",
+            "?q=a:b",
+            "",
+        ] {
+            assert_eq!(&*safe_url(ok.into()), ok);
+        }
+        for bad in [
+            "javascript:x",
+            " JavaScript:x",
+            "java\tscript:x",
+            "\u{1}javascript:x",
+            "data:,x",
+            "file:///etc/passwd",
+            "vbscript:x",
+        ] {
+            assert_eq!(&*safe_url(bad.into()), "#", "{bad:?}");
+        }
     }
 }

@@ -50,16 +50,28 @@ pub struct Found {
     pub manifests: Vec<Manifest>,
 }
 
-/// Run folders under `roots` (a root may itself be a run), at most `depth` levels down.
+/// Run folders under `root` (it may itself be a run), at most `depth` levels down. Symbolic
+/// links to folders are not followed (`DirEntry::file_type` does not follow them), so a link
+/// cannot pull folders from outside `root` in; and neither a report's output folder below
+/// `root` nor the copies of runs its web page made count, so a report written among its runs
+/// can be written again.
 pub fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
-    if root.join("config.toml").is_file() {
-        out.push(root.to_path_buf());
+    walk(root, depth, true, out);
+}
+
+fn walk(dir: &Path, depth: usize, root: bool, out: &mut Vec<PathBuf>) {
+    // symlink_metadata: a linked config.toml still marks a run, which `collect_runs` refuses.
+    if fs::symlink_metadata(dir.join("config.toml")).is_ok() {
+        if fs::symlink_metadata(dir.join(COPY_MARKER)).is_err() {
+            out.push(dir.to_path_buf());
+        }
         return;
     }
-    if depth == 0 {
+    // A report folder named as a root is searched: the reader asked for it.
+    if depth == 0 || (!root && is_report_output(dir)) {
         return;
     }
-    let Ok(entries) = fs::read_dir(root) else {
+    let Ok(entries) = fs::read_dir(dir) else {
         return;
     };
     let mut dirs: Vec<PathBuf> = entries
@@ -69,21 +81,69 @@ pub fn run_folders(root: &Path, depth: usize, out: &mut Vec<PathBuf>) {
         .collect();
     dirs.sort();
     for d in dirs {
-        run_folders(&d, depth - 1, out);
+        walk(&d, depth - 1, false, out);
     }
 }
 
-/// Reads every run folder under `roots`: its config, its evaluation and (sweep runs) its manifest.
-pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
+/// The file the web page puts into each run folder it copies (`html.rs`): a folder holding it
+/// is a copy, never a run.
+pub(crate) const COPY_MARKER: &str = ".tempdata-report-copy";
+
+/// Files every `tempdata report` output folder holds (it writes them before anything else).
+const REPORT_OUTPUT: [&str; 3] = ["report.md", "runs.csv", "cells.csv"];
+
+/// Whether `dir` is a folder `tempdata report` wrote.
+fn is_report_output(dir: &Path) -> bool {
+    REPORT_OUTPUT
+        .iter()
+        .all(|f| fs::symlink_metadata(dir.join(f)).is_ok_and(|m| m.is_file()))
+}
+
+/// The records `collect_runs` reads from a run folder.
+const RECORDS: [&str; 4] = ["config.toml", "manifest.json", "eval.json", "probe.json"];
+
+/// Reads every run folder under `roots`: its config, its evaluation and (sweep runs) its
+/// manifest. Runs under a folder of `skip` (the report's own output) are left out, unless that
+/// folder holds the root they were found under.
+///
+/// Errors: a root that is not a folder is [`crate::BadUsage`]; a run's record that is a
+/// symbolic link or an `eval.json` that does not parse, and two runs of one task, method and
+/// seed, are [`crate::BadInput`].
+pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> anyhow::Result<Found> {
+    let skip: Vec<PathBuf> = skip
+        .iter()
+        .filter_map(|s| fs::canonicalize(s).ok())
+        .collect();
     let mut dirs = Vec::new();
     for r in roots {
-        anyhow::ensure!(r.is_dir(), "{}: not a folder", r.display());
-        run_folders(r, 6, &mut dirs);
+        if !r.is_dir() {
+            return Err(crate::BadUsage(format!("{}: no such folder", r.display())).into());
+        }
+        let mut here = Vec::new();
+        run_folders(r, 6, &mut here);
+        // A folder to skip that holds the root (a report above its runs) skips nothing.
+        let root = fs::canonicalize(r).unwrap_or_else(|_| r.clone());
+        let below: Vec<&PathBuf> = skip.iter().filter(|s| !root.starts_with(s)).collect();
+        here.retain(|d| {
+            fs::canonicalize(d).map_or(true, |d| !below.iter().any(|s| d.starts_with(s)))
+        });
+        dirs.extend(here);
     }
     dirs.sort();
     dirs.dedup();
     let mut found = Found::default();
     for dir in dirs {
+        // A record linked from elsewhere would be read (and its files copied) as the run's.
+        for f in RECORDS {
+            let path = dir.join(f);
+            if fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+                return Err(crate::BadInput(format!(
+                    "{}: a symbolic link; a run's records must be files in its folder",
+                    path.display()
+                ))
+                .into());
+            }
+        }
         let run = RunDir(dir.clone());
         let cfg = run
             .read_config()
@@ -95,8 +155,12 @@ pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
         }
         let text = fs::read_to_string(run.eval())
             .with_context(|| format!("reading {}", run.eval().display()))?;
-        let e: EvalSummary = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not an evaluation summary", run.eval().display()))?;
+        let e: EvalSummary = serde_json::from_str(&text).map_err(|e| {
+            crate::BadInput(format!(
+                "{}: not an evaluation summary: {e}",
+                run.eval().display()
+            ))
+        })?;
         let score = 100.0 * e.mean_subtasks.map_or(e.success_rate, |s| s / 4.0);
         let (task, method) = match &manifest {
             Some(m) => (m.sweep.task.clone(), m.sweep.method.clone()),
@@ -124,7 +188,71 @@ pub fn collect_runs(roots: &[PathBuf]) -> anyhow::Result<Found> {
             found.manifests.push(m);
         }
     }
+    refuse_duplicates(&found.runs)?;
     Ok(found)
+}
+
+/// Two runs of one task, method and seed would count that seed twice in the statistics (and
+/// share one folder of the page): refused, naming both folders.
+fn refuse_duplicates(runs: &[RunResult]) -> Result<(), crate::BadInput> {
+    let mut seen: BTreeMap<(&str, &str, u64), &Path> = BTreeMap::new();
+    for r in runs {
+        if let Some(first) = seen.insert((&r.task, &r.method, r.seed), &r.path) {
+            return Err(crate::BadInput(format!(
+                "{} and {} are both task {}, method {}, seed {}: each seed may count once; \
+                 move one of them out of the folders given",
+                first.display(),
+                r.path.display(),
+                r.task,
+                r.method,
+                r.seed
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `s` as literal Markdown text: the punctuation that could open HTML, a link, an image, code,
+/// emphasis, an entity or a table cell is backslash-escaped, and line breaks become spaces. For
+/// every name a run folder (possibly a stranger's) puts into the report.
+pub fn md_text(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '\\' | '`' | '*' | '[' | ']' | '<' | '>' | '|' | '&' | '!' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '\n' | '\r' => out.push(' '),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// `s` as inline code (literal inside, whatever it holds), or as [`md_text`] when it holds what
+/// could end the code span early: a backtick or a line break.
+fn md_code(s: &str) -> String {
+    if s.contains(['`', '\n', '\r']) {
+        md_text(s)
+    } else {
+        format!("`{s}`")
+    }
+}
+
+/// A relative path as a URL (a Markdown link's or an HTML attribute's): bytes other than
+/// letters, digits and `-_./` percent-encoded, so a name in a file name cannot end the link,
+/// start a query or fragment, or read as a scheme.
+pub(crate) fn url_path(path: &Path) -> String {
+    let mut out = String::new();
+    for b in path.to_string_lossy().bytes() {
+        if b.is_ascii_alphanumeric() || b"-_./".contains(&b) {
+            out.push(b as char);
+        } else {
+            let _ = write!(out, "%{b:02X}");
+        }
+    }
+    out
 }
 
 /// One task × method cell.
@@ -154,7 +282,8 @@ pub struct Report {
     pub improvement: Vec<(String, String, Interval)>,
     /// Per method: (τ, fraction of runs above τ with interval).
     pub profiles: Vec<(String, Vec<(f64, Interval)>)>,
-    /// Things a reader must know (unequal budgets, single seeds, evaluation on a training seed).
+    /// Things a reader must know (unequal budgets, single seeds, evaluation on a training seed),
+    /// as Markdown: the names in them escaped with [`md_text`].
     pub warnings: Vec<String>,
     pub bootstrap: Bootstrap,
 }
@@ -216,7 +345,9 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
             let seeds: Vec<u64> = rs.iter().map(|r| r.seed).collect();
             if seeds.windows(2).any(|w| w[0] == w[1]) {
                 warnings.push(format!(
-                    "{t} / {m}: several runs share a training seed ({seeds:?})"
+                    "{} / {}: several runs share a training seed ({seeds:?})",
+                    md_text(t),
+                    md_text(m)
                 ));
             }
             let cell_b = Bootstrap {
@@ -241,7 +372,8 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
             .collect();
         if budgets.len() > 1 {
             warnings.push(format!(
-                "{t}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget",
+                "{}: the methods were trained for different numbers of updates ({}); the comparison is not at an equal budget",
+                md_text(t),
                 budgets.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")
             ));
         }
@@ -250,8 +382,8 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
         if c.scores.len() < 3 {
             warnings.push(format!(
                 "{} / {}: {} — fewer than 3 training seeds, not a comparison",
-                c.task,
-                c.method,
+                md_text(&c.task),
+                md_text(&c.method),
                 if c.scores.len() == 1 {
                     "a single seed".to_string()
                 } else {
@@ -269,7 +401,7 @@ pub fn analyse(runs: &[RunResult], order: &[String], b: Bootstrap) -> Report {
         warnings.push(format!(
             "{} run(s) were evaluated on their own training seed (e.g. {}); evaluate on a held-out seed (`tempdata eval --seed`, or a sweep's eval.seed)",
             on_training_seed.len(),
-            on_training_seed[0]
+            md_text(&on_training_seed[0])
         ));
     }
     let episodes: BTreeSet<usize> = runs.iter().map(|r| r.episodes).collect();
@@ -364,7 +496,10 @@ pub fn markdown(
     grid: bool,
 ) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# {title}\n");
+    // Every name below comes from the run folders (or the command line) and goes through
+    // md_text: a name is text, never markup.
+    let methods: Vec<String> = r.methods.iter().map(|m| md_text(m)).collect();
+    let _ = writeln!(s, "# {}\n", md_text(title));
     let seeds: BTreeSet<usize> = r.cells.iter().map(|c| c.scores.len()).collect();
     let eval_seeds: BTreeSet<u64> = found.runs.iter().map(|x| x.eval_seed).collect();
     let episodes: BTreeSet<usize> = found.runs.iter().map(|x| x.episodes).collect();
@@ -390,7 +525,7 @@ pub fn markdown(
         let _ = writeln!(s);
     }
     let _ = writeln!(s, "## Per task: mean ± 2σ (IQM [95% CI])\n");
-    let _ = writeln!(s, "| task | updates | {} |", r.methods.join(" | "));
+    let _ = writeln!(s, "| task | updates | {} |", methods.join(" | "));
     let _ = writeln!(s, "|---|---|{}", "---|".repeat(r.methods.len()));
     for t in &r.tasks {
         let updates: BTreeSet<u64> = r
@@ -414,7 +549,8 @@ pub fn markdown(
             .collect();
         let _ = writeln!(
             s,
-            "| {t} | {} | {} |",
+            "| {} | {} | {} |",
+            md_text(t),
             updates
                 .iter()
                 .map(u64::to_string)
@@ -444,7 +580,7 @@ pub fn markdown(
             "| task | {} |",
             probed
                 .iter()
-                .map(|m| m.as_str())
+                .map(|m| md_text(m))
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
@@ -472,23 +608,24 @@ pub fn markdown(
                 })
                 .collect();
             if row.iter().any(|c| c != "–") {
-                let _ = writeln!(s, "| {t} | {} |", row.join(" | "));
+                let _ = writeln!(s, "| {} | {} |", md_text(t), row.join(" | "));
             }
         }
     }
     if !r.aggregate.is_empty() {
-        let _ = writeln!(s, "\n## Across tasks ({})\n", r.common_tasks.join(", "));
+        let common: Vec<String> = r.common_tasks.iter().map(|t| md_text(t)).collect();
+        let _ = writeln!(s, "\n## Across tasks ({})\n", common.join(", "));
         let _ = writeln!(s, "| method | IQM [95% CI] | mean | runs |");
         let _ = writeln!(s, "|---|---|---|---|");
         for (m, i, mean) in &r.aggregate {
             let n: usize = r.table(m, &r.common_tasks).iter().map(Vec::len).sum();
-            let _ = writeln!(s, "| {m} | {} | {mean:.1} | {n} |", ci(i));
+            let _ = writeln!(s, "| {} | {} | {mean:.1} | {n} |", md_text(m), ci(i));
         }
         let _ = writeln!(
             s,
             "\n## Probability of improvement P(row > column) [95% CI]\n"
         );
-        let _ = writeln!(s, "| | {} |", r.methods.join(" | "));
+        let _ = writeln!(s, "| | {} |", methods.join(" | "));
         let _ = writeln!(s, "|---|{}", "---|".repeat(r.methods.len()));
         for x in &r.methods {
             let row: Vec<String> = r
@@ -503,13 +640,13 @@ pub fn markdown(
                         })
                 })
                 .collect();
-            let _ = writeln!(s, "| {x} | {} |", row.join(" | "));
+            let _ = writeln!(s, "| {} | {} |", md_text(x), row.join(" | "));
         }
     }
     if !figures.is_empty() {
         let _ = writeln!(s, "\n## Figures\n");
         for (caption, path) in figures {
-            let _ = writeln!(s, "![{caption}]({})\n", path.display());
+            let _ = writeln!(s, "![{}]({})\n", md_text(caption), url_path(path));
         }
     }
     let cpu: f64 = found.runs.iter().filter_map(|x| x.cpu_s).sum();
@@ -518,10 +655,10 @@ pub fn markdown(
     if cpu > 0.0 {
         let _ = writeln!(s, "- compute: {:.2} CPU-hours ({:.2} run-hours of wall time) over the runs with manifests", cpu / 3600.0, wall / 3600.0);
     }
-    let commits: BTreeSet<&str> = found
+    let commits: BTreeSet<String> = found
         .manifests
         .iter()
-        .map(|m| m.git_commit.as_str())
+        .map(|m| md_text(&m.git_commit))
         .collect();
     let cpus: BTreeSet<String> = found
         .manifests
@@ -529,20 +666,20 @@ pub fn markdown(
         .map(|m| {
             format!(
                 "{} ({} cores; {})",
-                m.cpu.model,
+                md_text(&m.cpu.model),
                 m.cpu.cores,
-                m.cpu.features.join(", ")
+                md_text(&m.cpu.features.join(", "))
             )
         })
         .collect();
     let sweeps: BTreeSet<String> = found
         .manifests
         .iter()
-        .map(|m| format!("`{}` ({})", m.sweep.name, m.sweep.file))
+        .map(|m| format!("{} ({})", md_code(&m.sweep.name), md_text(&m.sweep.file)))
         .collect();
     for (what, set) in [
         ("sweeps", sweeps.into_iter().collect::<Vec<_>>()),
-        ("commits", commits.iter().map(|c| c.to_string()).collect()),
+        ("commits", commits.into_iter().collect()),
         ("machines", cpus.into_iter().collect()),
     ] {
         if !set.is_empty() {
@@ -554,7 +691,7 @@ pub fn markdown(
             s,
             "- {} run folder(s) without a finished evaluation left out (e.g. {})",
             found.unfinished.len(),
-            found.unfinished[0].display()
+            md_text(&found.unfinished[0].display().to_string())
         );
     }
     s
@@ -581,11 +718,13 @@ fn grid_markdown(r: &Report) -> String {
     let mut outside: Vec<String> = Vec::new();
     for m in &r.methods {
         let Some((row, col)) = grid_coordinates(m) else {
-            outside.push(m.clone());
+            outside.push(md_text(m));
             continue;
         };
         if let Some(first) = placed.get(&(row, col)) {
-            outside.push(format!("{m} (its cell {row}/{col} holds {first})"));
+            outside.push(md_text(&format!(
+                "{m} (its cell {row}/{col} holds {first})"
+            )));
             continue;
         }
         placed.insert((row, col), m);
@@ -609,8 +748,9 @@ fn grid_markdown(r: &Report) -> String {
         let _ = writeln!(s, "Not in the grid: {}.", outside.join(", "));
     }
     for t in &r.tasks {
-        let _ = writeln!(s, "\n### {t}\n");
-        let _ = writeln!(s, "| | {} |", cols.join(" | "));
+        let _ = writeln!(s, "\n### {}\n", md_text(t));
+        let heads: Vec<String> = cols.iter().map(|c| md_text(c)).collect();
+        let _ = writeln!(s, "| | {} |", heads.join(" | "));
         let _ = writeln!(s, "|---|{}", "---|".repeat(cols.len()));
         for row in &rows {
             let cells: Vec<String> = cols
@@ -624,7 +764,7 @@ fn grid_markdown(r: &Report) -> String {
                         })
                 })
                 .collect();
-            let _ = writeln!(s, "| {row} | {} |", cells.join(" | "));
+            let _ = writeln!(s, "| {} | {} |", md_text(row), cells.join(" | "));
         }
     }
     s
@@ -870,6 +1010,22 @@ mod tests {
         let md = markdown(&analyse(&runs, &[], b), &found, "T", &[], true);
         assert!(md.contains("No method's name splits as `ROW-COL`."), "{md}");
         assert!(!md.contains("| | |"), "{md}");
+    }
+
+    /// A run folder's names are literal text in the Markdown, and figure paths plain URLs.
+    #[test]
+    fn names_are_markdown_text_and_paths_urls() {
+        assert_eq!(
+            md_text("<b>|[x](javascript:y)`*&!\nz"),
+            "\\<b\\>\\|\\[x\\](javascript:y)\\`\\*\\&\\! z"
+        );
+        assert_eq!(md_text("gciql/temporal-skill_2"), "gciql/temporal-skill_2");
+        assert_eq!(md_code("<a> | *b*"), "`<a> | *b*`");
+        assert_eq!(md_code("a`<b>"), "a\\`\\<b\\>");
+        assert_eq!(
+            url_path(Path::new("curves-a b)<.png")),
+            "curves-a%20b%29%3C.png"
+        );
     }
 
     #[test]

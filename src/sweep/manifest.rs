@@ -3,11 +3,9 @@
 //! tell a finished run from a killed one and reproduce either.
 
 use std::fs;
-use std::io::Read;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::plan::EvalPlan;
 
@@ -117,24 +115,7 @@ pub fn host_name() -> String {
 
 /// SHA-256 and size of a file.
 pub fn file_digest(path: &Path) -> std::io::Result<(String, u64)> {
-    let mut f = fs::File::open(path)?;
-    let mut hasher = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    let mut bytes = 0u64;
-    loop {
-        let n = f.read(&mut buf)?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buf[..n]);
-        bytes += n as u64;
-    }
-    let hex: String = hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
-    Ok((hex, bytes))
+    crate::fsx::sha256_file(path)
 }
 
 /// CPU seconds (user + system) this process has used, all threads.

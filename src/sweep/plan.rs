@@ -6,7 +6,8 @@
 //! cut short has every cell's first seeds), each in `OUT/<task>/<agent>/<variant>/seed-<n>`.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::io::Read;
+use std::path::{Component, Path, PathBuf};
 
 use serde::Deserialize;
 
@@ -231,7 +232,8 @@ pub fn read(path: &Path) -> Result<SweepFile, PlanError> {
     toml::from_str(&text).map_err(|e| err(format!("not a sweep file: {e}")))
 }
 
-/// Folder-safe form of a name: letters, digits and `._=-+` kept, anything else `_`.
+/// Folder-safe form of a grid value in a variant name: letters, digits and `._=-+` kept,
+/// anything else `_`.
 fn folder_safe(s: &str) -> String {
     s.chars()
         .map(|c| {
@@ -242,6 +244,114 @@ fn folder_safe(s: &str) -> String {
             }
         })
         .collect()
+}
+
+/// Longest name a sweep file may give (the sweep, a task, an agent variant, a dataset).
+const MAX_NAME: usize = 100;
+/// Longest variant folder name, the grid's values included (file systems allow 255 bytes).
+const MAX_VARIANT: usize = 200;
+
+/// The one check of every name a sweep file gives: the sweep's (the default `--out`, the Slurm
+/// job name), and those of tasks, agent variants and datasets (folder and file names under the
+/// sweep folder). A sweep file may come from a stranger, so a name must not reach outside its
+/// folder (`/`, `..`), hide it (a leading `.`) or carry a line break into a script. `at` names
+/// the table (`[[task]] 2: `, empty for the top level).
+fn check_name(file: &Path, at: &str, key: &str, value: &str) -> Result<(), PlanError> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
+    let why = if value.is_empty() {
+        "is empty".to_string()
+    } else if value.len() > MAX_NAME {
+        format!("is longer than {MAX_NAME} bytes")
+    } else if let Some(c) = value.chars().find(|&c| !allowed(c)) {
+        format!("holds {c:?}")
+    } else if !value.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        "does not start with a letter or digit".into()
+    } else {
+        return Ok(());
+    };
+    Err(PlanError {
+        path: file.to_path_buf(),
+        why: format!(
+            "{at}{key} = {value:?} {why}: a name becomes a folder name, so it may hold only ASCII \
+             letters, digits, '-', '_' and '.', and starts with a letter or digit"
+        ),
+    })
+}
+
+/// The sweep folder when no `--out` is given: `runs/<name>`, the name checked first so the
+/// folder is one component below `runs`.
+pub fn default_out(file: &Path, sweep: &SweepFile) -> Result<PathBuf, PlanError> {
+    check_name(file, "", "name", &sweep.name)?;
+    Ok(Path::new("runs").join(&sweep.name))
+}
+
+/// `path` made absolute with `.` and `..` resolved on its components alone: the folders need
+/// not exist, and symbolic links are not followed.
+pub fn lexical(path: &Path) -> PathBuf {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            // `..` of the root is the root, as the kernel has it.
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// Whether `path` lies strictly inside `root`, compared on their [`lexical`] components (so
+/// `/out/../etc` is not inside `/out`, and `/outer` is not either).
+pub fn inside(root: &Path, path: &Path) -> bool {
+    let (root, path) = (lexical(root), lexical(path));
+    path != root && path.starts_with(&root)
+}
+
+/// Checks, before any run folder is made, that every existing dataset file (`dataset.path`)
+/// that one of `runs` trains on is a regular file with the HDF5 signature: a sweep naming
+/// `/etc/passwd` stops here, naming the task and the path, rather than in each run.
+pub fn check_dataset_files(plan: &Plan, runs: &[&PlannedRun]) -> Result<(), crate::BadInput> {
+    for d in plan.datasets.iter().filter(|d| d.collect.is_none()) {
+        let Some(run) = runs.iter().find(|r| r.dataset == d.name) else {
+            continue;
+        };
+        hdf5_file(&d.path).map_err(|why| {
+            crate::BadInput(format!(
+                "{}: task {}: dataset.path {}: {why}",
+                plan.file.display(),
+                run.task,
+                d.path.display()
+            ))
+        })?;
+    }
+    Ok(())
+}
+
+/// Whether `path` is a regular file holding the HDF5 signature at offset 0, or at 512, 1024,
+/// 2048, ... after a user block (as `data::d4rl` reads it). The type is checked before the
+/// file is opened: opening a FIFO would wait for a writer.
+fn hdf5_file(path: &Path) -> Result<(), String> {
+    const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file".into());
+    }
+    let mut head = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(1 << 16).read_to_end(&mut head))
+        .map_err(|e| e.to_string())?;
+    let offsets = std::iter::successors(Some(0usize), |&o| Some(if o == 0 { 512 } else { o * 2 }));
+    let found = offsets
+        .take_while(|o| o + 8 <= head.len())
+        .any(|o| &head[o..o + 8] == SIGNATURE);
+    if found {
+        Ok(())
+    } else {
+        Err("not an HDF5 file (no HDF5 signature found)".into())
+    }
 }
 
 /// A TOML value as it appears in a variant name (`0.5`, `[64,64]`, `batch_frobenius`).
@@ -316,41 +426,73 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
         return Err(err(format!("seeds {:?} repeat a seed", sweep.seeds)));
     }
 
+    check_name(file, "", "name", &sweep.name)?;
+
     // Datasets, shared by name.
     let mut datasets: Vec<PlannedDataset> = Vec::new();
     let mut task_dataset: Vec<String> = Vec::new();
     let mut task_names: Vec<String> = Vec::new();
-    for t in &sweep.tasks {
-        let task = folder_safe(t.name.as_deref().unwrap_or(&t.env));
-        if task_names.contains(&task) {
+    for (i, t) in sweep.tasks.iter().enumerate() {
+        let at = format!("[[task]] {}: ", i + 1);
+        let task = match &t.name {
+            Some(name) => {
+                check_name(file, &at, "name", name)?;
+                name.clone()
+            }
+            None => {
+                check_name(file, &at, "env (the task's name without a `name`)", &t.env)?;
+                t.env.clone()
+            }
+        };
+        // Names differing only in case would share a folder on macOS and Windows.
+        if let Some(j) = task_names
+            .iter()
+            .position(|n| n.eq_ignore_ascii_case(&task))
+        {
             return Err(err(format!(
-                "two tasks are named {task:?}: give one a `name`"
+                "{at}two tasks are named {task:?}, this one and [[task]] {}: give one another `name`",
+                j + 1
             )));
         }
         task_names.push(task.clone());
+        if let Some(name) = &t.dataset.name {
+            check_name(file, &at, "dataset.name", name)?;
+        }
         let planned = match (&t.dataset.path, &t.dataset.collect) {
             (Some(p), None) => {
                 let path = if p.is_absolute() { p.clone() } else { base.join(p) };
-                let name = t.dataset.name.clone().unwrap_or_else(|| path.file_stem().map_or(task.clone(), |s| s.to_string_lossy().into_owned()));
-                PlannedDataset { name: folder_safe(&name), env: t.env.clone(), path, collect: None }
+                // The file's stem only labels the dataset: no path is built from it.
+                let name = t.dataset.name.clone().unwrap_or_else(|| {
+                    path.file_stem()
+                        .map_or(task.clone(), |s| folder_safe(&s.to_string_lossy()))
+                });
+                PlannedDataset { name, env: t.env.clone(), path, collect: None }
             }
             (None, Some(table)) => {
                 let mut table = table.clone();
                 if table.contains_key("out") {
-                    return Err(err(format!("task {task}: dataset.collect.out is set by the sweep (OUT/datasets/NAME.hdf5)")));
+                    return Err(err(format!("{at}dataset.collect.out is set by the sweep (OUT/datasets/NAME.hdf5)")));
                 }
                 table.entry("env").or_insert_with(|| toml::Value::String(t.env.clone()));
-                let name = folder_safe(t.dataset.name.as_deref().unwrap_or(&task));
-                let mut args = collect_flags(&table).map_err(|e| err(format!("task {task}: dataset.{e}")))?;
+                let name = t.dataset.name.clone().unwrap_or_else(|| task.clone());
+                let mut args = collect_flags(&table).map_err(|e| err(format!("{at}dataset.{e}")))?;
                 args.push("--quiet".into());
-                PlannedDataset { name: name.clone(), env: t.env.clone(), path: out.join("datasets").join(format!("{name}.hdf5")), collect: Some(args) }
+                let root = out.join("datasets");
+                let path = root.join(format!("{name}.hdf5"));
+                if !inside(&root, &path) {
+                    return Err(err(format!("{at}dataset {name:?} would be written outside {}", root.display())));
+                }
+                PlannedDataset { name, env: t.env.clone(), path, collect: Some(args) }
             }
-            _ => return Err(err(format!("task {task}: dataset needs exactly one of `path` (an existing file) or `collect` (flags of tempdata collect)"))),
+            _ => return Err(err(format!("{at}dataset needs exactly one of `path` (an existing file) or `collect` (flags of tempdata collect)"))),
         };
-        match datasets.iter().find(|d| d.name == planned.name) {
+        match datasets
+            .iter()
+            .find(|d| d.name.eq_ignore_ascii_case(&planned.name))
+        {
             Some(d) if d != &planned => {
                 return Err(err(format!(
-                    "dataset {:?} is named by two tasks with different settings",
+                    "{at}dataset {:?} is also named by another task, with different settings",
                     planned.name
                 )))
             }
@@ -363,35 +505,49 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
     // Variants of each agent entry.
     struct Variant<'a> {
         spec: &'a AgentSpec,
+        entry: usize,
         preset: Preset,
         name: String,
         sets: Vec<String>,
     }
     let mut variants: Vec<Variant<'_>> = Vec::new();
-    for a in &sweep.agents {
+    for (i, a) in sweep.agents.iter().enumerate() {
+        let at = format!("[[agent]] {}: ", i + 1);
         let preset = Preset::parse(&a.preset).ok_or_else(|| {
             err(format!(
-                "agent {}: preset {:?} is not paper, quick or cpu",
-                a.agent.name(),
-                a.preset
+                "{at}preset {:?} of {} is not paper, quick or cpu",
+                a.preset,
+                a.agent.name()
             ))
         })?;
+        if let Some(name) = &a.name {
+            check_name(file, &at, "name", name)?;
+        }
         for (suffix, sets) in grid_points(&a.grid) {
-            let name = folder_safe(&format!(
-                "{}{suffix}",
-                a.name.as_deref().unwrap_or(preset.name())
-            ));
-            if variants
+            let name = format!(
+                "{}{}",
+                a.name.as_deref().unwrap_or(preset.name()),
+                folder_safe(&suffix)
+            );
+            if name.len() > MAX_VARIANT {
+                return Err(err(format!(
+                    "{at}variant {name:?} is longer than {MAX_VARIANT} bytes: give the entry a shorter `name` or grid"
+                )));
+            }
+            // Two variants of one agent with one name would train into one run folder.
+            if let Some(v) = variants
                 .iter()
-                .any(|v| v.spec.agent == a.agent && v.name == name)
+                .find(|v| v.spec.agent == a.agent && v.name.eq_ignore_ascii_case(&name))
             {
                 return Err(err(format!(
-                    "agent {}: two entries make variant {name:?}: give one a `name`",
-                    a.agent.name()
+                    "{at}variant {name:?} of {} is also made by [[agent]] {}: give one a `name`",
+                    a.agent.name(),
+                    v.entry
                 )));
             }
             variants.push(Variant {
                 spec: a,
+                entry: i + 1,
                 preset,
                 name,
                 sets,
@@ -452,6 +608,13 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
                     .join(v.spec.agent.name())
                     .join(&v.name)
                     .join(format!("seed-{seed}"));
+                // The names were checked; this keeps any later way of building them honest.
+                if !inside(&out, &dir) {
+                    return Err(context(format!(
+                        "run folder {} would lie outside the sweep folder",
+                        dir.display()
+                    )));
+                }
                 let updates = total_updates(&cfg);
                 runs.push(PlannedRun {
                     index: runs.len(),
@@ -624,5 +787,174 @@ agent = "gcbc"
                 .unwrap_err()
                 .to_string();
         assert!(unknown.contains("budgte"), "{unknown}");
+    }
+
+    /// A change to the test sweep.
+    type Edit<'a> = &'a dyn Fn(&mut SweepFile);
+
+    fn refused(edit: Edit<'_>) -> String {
+        let mut s: SweepFile = toml::from_str(SWEEP).unwrap();
+        edit(&mut s);
+        expand(Path::new("/s/sweep.toml"), &s, Path::new("/out"))
+            .unwrap_err()
+            .to_string()
+    }
+
+    /// Names from a stranger's sweep file become folders: none may leave the sweep folder,
+    /// hide, or carry a line break, and the error names the file, the table, the key and the value.
+    #[test]
+    fn names_that_could_leave_their_folder_are_refused() {
+        let long = "a".repeat(MAX_NAME + 1);
+        let hostile = [
+            "",
+            ".",
+            "..",
+            "/etc",
+            "../up",
+            "a/b",
+            "a\\b",
+            "exp1\ntouch pwned #",
+            "two words",
+            ".hidden",
+            "-flag",
+            "caf\u{e9}",
+            long.as_str(),
+        ];
+        for bad in hostile {
+            let b = bad.to_string();
+            let cases: [(Edit<'_>, &str); 5] = [
+                (&|s| s.name = b.clone(), "/s/sweep.toml: name = "),
+                (
+                    &|s| s.tasks[1].name = Some(b.clone()),
+                    "[[task]] 2: name = ",
+                ),
+                (
+                    &|s| s.tasks[0].env = b.clone(),
+                    "[[task]] 1: env (the task's name",
+                ),
+                (
+                    &|s| s.tasks[1].dataset.name = Some(b.clone()),
+                    "[[task]] 2: dataset.name = ",
+                ),
+                (
+                    &|s| s.agents[1].name = Some(b.clone()),
+                    "[[agent]] 2: name = ",
+                ),
+            ];
+            for (edit, at) in cases {
+                let e = refused(edit);
+                assert!(
+                    e.starts_with("/s/sweep.toml: ") && e.contains(at),
+                    "{bad:?}: {e}"
+                );
+                assert!(e.contains(&format!("{bad:?}")), "{bad:?}: {e}");
+                assert!(
+                    !e.contains('\n'),
+                    "{bad:?}: the error carries a line break: {e}"
+                );
+            }
+        }
+    }
+
+    /// Without `--out` the sweep folder is `runs/<name>`: one relative folder, or a refusal.
+    #[test]
+    fn the_default_out_is_one_folder_below_runs() {
+        let file: SweepFile = toml::from_str(SWEEP).unwrap();
+        let out = default_out(Path::new("s.toml"), &file).unwrap();
+        assert_eq!(out, Path::new("runs/t"));
+        for name in ["/abs", "../up", "a/../../b", "..", "x\n"] {
+            let sweep = SweepFile {
+                name: name.into(),
+                ..file.clone()
+            };
+            let e = default_out(Path::new("s.toml"), &sweep)
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("s.toml: name = "), "{name:?}: {e}");
+        }
+    }
+
+    /// Entries that would train into one folder are refused, names differing only in case
+    /// included (one folder on macOS and Windows).
+    #[test]
+    fn entries_that_would_share_a_run_folder_are_refused() {
+        let twice = |s: &mut SweepFile| s.agents.push(s.agents[1].clone());
+        let e = refused(&twice);
+        assert!(
+            e.contains("[[agent]] 3: variant \"quick\" of gcbc is also made by [[agent]] 2"),
+            "{e}"
+        );
+        let e = refused(&|s| {
+            s.agents.push(s.agents[1].clone());
+            s.agents[1].name = Some("Fast".into());
+            s.agents[2].name = Some("fast".into());
+        });
+        assert!(e.contains("[[agent]] 3: variant \"fast\""), "{e}");
+        let e = refused(&|s| s.tasks[1].name = Some("PointMaze-Medium".into()));
+        assert!(e.contains("[[task]] 2: two tasks are named"), "{e}");
+        // A grid value that cleans to another's folder name.
+        let e = refused(&|s| {
+            s.agents[0].grid =
+                BTreeMap::from([("tempdata.encoder".into(), vec!["a/b".into(), "a_b".into()])])
+        });
+        assert!(e.contains("is also made by [[agent]] 1"), "{e}");
+    }
+
+    #[test]
+    fn inside_compares_lexical_components() {
+        assert!(inside(Path::new("/out"), Path::new("/out/a/b")));
+        assert!(inside(Path::new("/out"), Path::new("/out/./a/../b")));
+        assert!(!inside(Path::new("/out"), Path::new("/out")));
+        assert!(!inside(Path::new("/out"), Path::new("/out/a/..")));
+        assert!(!inside(Path::new("/out"), Path::new("/out/../etc")));
+        assert!(!inside(Path::new("/out"), Path::new("/outer/a")));
+        assert!(!inside(Path::new("/out"), Path::new("/out/../../../out-x")));
+        assert!(inside(Path::new("runs"), Path::new("runs/x")));
+        assert!(!inside(Path::new("runs"), Path::new("/etc")));
+        assert_eq!(lexical(Path::new("/../a/./b/..")), Path::new("/a"));
+    }
+
+    /// A `dataset.path` is checked before any run folder is made: present, a regular file, HDF5.
+    #[test]
+    fn dataset_files_that_are_not_hdf5_are_refused_by_task_and_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = dir.path().join("umaze.hdf5");
+        let mut bytes = vec![0u8; 512];
+        bytes.extend_from_slice(b"\x89HDF\r\n\x1a\n");
+        std::fs::write(&good, &bytes).unwrap();
+        let toml = SWEEP.replace("data/umaze.hdf5", "PATH");
+        let check = |path: &Path| {
+            let sweep: SweepFile =
+                toml::from_str(&toml.replace("PATH", path.to_str().unwrap())).unwrap();
+            let p = expand(Path::new("/s/sweep.toml"), &sweep, Path::new("/out")).unwrap();
+            let runs: Vec<&PlannedRun> = p.runs.iter().collect();
+            check_dataset_files(&p, &runs).map_err(|e| e.0)
+        };
+        check(&good).unwrap();
+        let missing = dir.path().join("missing.hdf5");
+        for (path, why) in [
+            (Path::new("/etc/passwd"), "not an HDF5 file"),
+            (dir.path(), "not a regular file"),
+            (missing.as_path(), "No such file"),
+        ] {
+            let e = check(path).unwrap_err();
+            let want = format!("task umaze-file: dataset.path {}: {why}", path.display());
+            assert!(e.starts_with("/s/sweep.toml: ") && e.contains(&want), "{e}");
+        }
+    }
+
+    /// `--set` parses its value as a TOML line: a line break must not drop what follows it.
+    #[test]
+    fn overrides_holding_line_breaks_are_refused_by_key() {
+        let mut c = TrainConfig::preset(Preset::Quick, AgentKind::Gcbc, "pointmaze-umaze");
+        let e = c.apply_overrides(&["steps=50\nlr=5".into()]).unwrap_err();
+        assert!(
+            e.starts_with("override \"steps\" holds the control character '\\n'"),
+            "{e}"
+        );
+        let e = c.apply_overrides(&["lr=0.1\r".into()]).unwrap_err();
+        assert!(e.contains("\"lr\""), "{e}");
+        let e = refused(&|s| s.set.push("steps=50\nlr=5".into()));
+        assert!(e.contains("override \"steps\""), "{e}");
     }
 }

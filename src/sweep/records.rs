@@ -8,13 +8,70 @@ use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
 
-use super::plan::{Plan, PlannedRun};
+use super::plan::{inside, lexical, Plan, PlannedRun};
 use super::task::{self, RunState};
 
-/// The run's record folder: its path under the sweep folder, under `records`.
-pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> PathBuf {
-    let rel = run.dir.strip_prefix(&plan.out).unwrap_or(&run.dir);
-    records.join(rel)
+/// The run's record folder: its path under the sweep folder, under `records`; refused unless
+/// it lies inside `records`.
+pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<PathBuf> {
+    let dir = run
+        .dir
+        .strip_prefix(&plan.out)
+        .map(|rel| records.join(rel))
+        .ok()
+        .filter(|dir| inside(records, dir));
+    dir.ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "run folder {} has no place under the records in {}",
+                run.dir.display(),
+                records.display()
+            ),
+        )
+    })
+}
+
+/// Refuses a records folder that is the sweep folder, lies inside it or holds it (exit 2):
+/// saving a record replaces its folder whole, so a record folder that is also a run folder
+/// would lose the run's checkpoint, and one run's record could replace others' runs.
+pub fn check_apart(out: &Path, records: &Path) -> Result<(), crate::BadUsage> {
+    let (o, r) = (resolved(out), resolved(records));
+    let how = if o == r {
+        "is"
+    } else if r.starts_with(&o) {
+        "lies inside"
+    } else if o.starts_with(&r) {
+        "holds"
+    } else {
+        return Ok(());
+    };
+    Err(crate::BadUsage(format!(
+        "--records {} {how} the sweep folder {}: saving a record replaces its folder whole, which \
+         would delete run folders' checkpoints; give the records a folder of their own",
+        records.display(),
+        out.display()
+    )))
+}
+
+/// `path` absolute and [`lexical`], with its deepest existing ancestor canonicalised (symbolic
+/// links followed), so that two spellings of one folder compare equal before it exists.
+fn resolved(path: &Path) -> PathBuf {
+    let path = lexical(path);
+    let mut missing = Vec::new();
+    let mut base = path.as_path();
+    loop {
+        if let Ok(real) = base.canonicalize() {
+            return missing.iter().rev().fold(real, |p, name| p.join(name));
+        }
+        match (base.parent(), base.file_name()) {
+            (Some(parent), Some(name)) => {
+                missing.push(name);
+                base = parent;
+            }
+            _ => return path.clone(),
+        }
+    }
 }
 
 /// What one synchronisation did. A record counts when it would count as a finished run folder
@@ -35,7 +92,7 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
     let mut count = SyncCount::default();
     for run in &plan.runs {
         let record = PlannedRun {
-            dir: record_dir(plan, run, records),
+            dir: record_dir(plan, run, records)?,
             ..run.clone()
         };
         match (task::state(plan, run), task::state(plan, &record)) {
@@ -59,7 +116,7 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
 /// folder, replacing an older record whole (`fsx::replace_dir`: the copy is made beside it and
 /// renamed into place).
 pub fn save(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
-    let dest = record_dir(plan, run, records);
+    let dest = record_dir(plan, run, records)?;
     crate::fsx::replace_dir(&dest, |tmp| copy_record_files(&run.dir, tmp), |e| e)
 }
 
@@ -68,7 +125,7 @@ pub fn save(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
 /// last, so an interrupted restore leaves a run that is not yet finished rather than one that
 /// looks finished with files missing.
 pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
-    let src = record_dir(plan, run, records);
+    let src = record_dir(plan, run, records)?;
     fs::create_dir_all(&run.dir)?;
     let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
     if checkpoint.exists() {
@@ -109,4 +166,42 @@ fn copy_record_files(from: &Path, to: &Path) -> io::Result<()> {
         fs::copy(from.join(&name), to.join(&name))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A records folder that is `--out`, inside it or around it is refused however it is
+    /// spelled (`..`, `.`, a symbolic link), before either folder exists; folders beside it pass.
+    #[test]
+    fn records_overlapping_the_sweep_folder_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let out = d.join("sweeps/out");
+        std::fs::create_dir_all(d.join("sweeps")).unwrap();
+        std::os::unix::fs::symlink(d.join("sweeps"), d.join("link")).unwrap();
+        for (records, how) in [
+            (out.clone(), "is"),
+            (d.join("sweeps/./x/../out"), "is"),
+            (d.join("link/out"), "is"),
+            (out.join("records"), "lies inside"),
+            (d.join("link/out/a/b"), "lies inside"),
+            (d.join("sweeps"), "holds"),
+            (d.to_path_buf(), "holds"),
+        ] {
+            let e = check_apart(&out, &records).unwrap_err().0;
+            assert!(
+                e.contains(&format!("{} {how} the sweep folder", records.display())),
+                "{e}"
+            );
+        }
+        for records in [
+            d.join("sweeps/out-records"),
+            d.join("records"),
+            d.join("sweeps/ou"),
+        ] {
+            check_apart(&out, &records).unwrap();
+        }
+    }
 }

@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::BadUsage;
+
 /// Everything the array script needs.
 #[derive(Debug, Clone)]
 pub struct ArrayJob {
@@ -43,15 +45,48 @@ pub fn array_ranges(indices: &[usize]) -> String {
     parts.join(",")
 }
 
-/// A path quoted for a POSIX shell.
-fn quoted(p: &Path) -> String {
-    format!("'{}'", p.display().to_string().replace('\'', r"'\''"))
+/// `s` as one word of a POSIX shell, whatever it holds (line breaks, quotes, `$(..)`, `;`):
+/// in single quotes, inside which nothing is special, with each `'` closed, escaped and
+/// reopened (`'\''`). Every string the array script hands the shell goes through here.
+pub fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// A path as the script writes it: UTF-8 only, since a lossy form would name another file.
+fn utf8<'a>(what: &str, path: &'a Path) -> Result<&'a str, BadUsage> {
+    path.to_str().ok_or_else(|| {
+        BadUsage(format!(
+            "{what} {}: not UTF-8, which the Slurm script cannot name",
+            path.display()
+        ))
+    })
+}
+
+/// A value for an `#SBATCH` line, refused where sbatch would misread it. Such lines cannot be
+/// shell-quoted: sbatch parses them itself, splitting at whitespace and taking quotes, `\` and
+/// `#` as its own syntax, and a line break would end the directive and start a shell command
+/// (after which sbatch reads no more directives). `also` lists more characters to refuse.
+fn directive<'a>(what: &str, value: &'a str, also: &str) -> Result<&'a str, BadUsage> {
+    let bad =
+        |c: char| c.is_control() || c.is_whitespace() || "'\"\\#".contains(c) || also.contains(c);
+    match value.chars().find(|&c| bad(c)) {
+        None => Ok(value),
+        Some(c) => Err(BadUsage(format!(
+            "{what} {value:?} holds {c:?}, which sbatch would misread on an #SBATCH line: \
+             choose one without whitespace, control characters, quotes, '\\', '#'{}",
+            if also.is_empty() {
+                String::new()
+            } else {
+                format!(" or {also:?}")
+            }
+        ))),
+    }
 }
 
 impl ArrayJob {
-    /// The `sbatch` script: one array task per run, logs in `OUT/slurm/`.
-    pub fn script(&self) -> String {
-        let logs = self.out.join("slurm");
+    /// The `sbatch` script: one array task per run, logs in `OUT/slurm/`. Refused (exit 2) when
+    /// a value cannot be written into it safely ([`directive`], [`utf8`]).
+    pub fn script(&self) -> Result<String, BadUsage> {
         let limit = self.max_parallel.map_or(String::new(), |n| format!("%{n}"));
         let job_name: String = format!("tempdata-{}", self.name)
             .chars()
@@ -63,9 +98,13 @@ impl ArrayJob {
                 }
             })
             .collect();
-        format!(
+        let job_name = directive("the job name", &job_name, "")?;
+        // `%` starts one of sbatch's file-name patterns (`%A_%a` below).
+        let out = directive("--out", utf8("--out", &self.out)?, "%")?;
+        let logs = Path::new(out).join("slurm");
+        Ok(format!(
             "#!/bin/bash\n\
-             # tempdata sweep {name}: one array task per run (written by `tempdata sweep --slurm`).\n\
+             # {job_name}: one array task per run (written by `tempdata sweep --slurm`).\n\
              #SBATCH --job-name={job_name}\n\
              #SBATCH --array={array}{limit}\n\
              #SBATCH --ntasks=1\n\
@@ -75,15 +114,14 @@ impl ArrayJob {
              set -euo pipefail\n\
              export RAYON_NUM_THREADS={threads}\n\
              exec {binary} sweep {file} --out {out} --task \"$SLURM_ARRAY_TASK_ID\" --plan {plan} --threads {threads}\n",
-            name = self.name,
             array = array_ranges(&self.tasks),
             threads = self.threads,
+            binary = shell_quote(utf8("the tempdata binary", &self.binary)?),
+            file = shell_quote(utf8("the sweep file", &self.sweep_file)?),
             logs = logs.display(),
-            binary = quoted(&self.binary),
-            file = quoted(&self.sweep_file),
-            out = quoted(&self.out),
-            plan = self.plan,
-        )
+            out = shell_quote(out),
+            plan = shell_quote(&self.plan),
+        ))
     }
 }
 
@@ -164,7 +202,7 @@ mod tests {
             max_parallel: Some(8),
             plan: "0123abcd".into(),
         };
-        let s = job.script();
+        let s = job.script().unwrap();
         assert!(s.starts_with("#!/bin/bash\n"), "{s}");
         assert!(s.contains("#SBATCH --array=0-1,4%8\n"), "{s}");
         assert!(
@@ -176,6 +214,150 @@ mod tests {
             s.contains("#SBATCH --output=/shared/out/slurm/%A_%a.log\n"),
             "{s}"
         );
-        assert!(s.contains("exec '/opt/tempdata' sweep '/s/it'\\''s.toml' --out '/shared/out' --task \"$SLURM_ARRAY_TASK_ID\" --plan 0123abcd --threads 2\n"), "{s}");
+        assert!(s.contains("exec '/opt/tempdata' sweep '/s/it'\\''s.toml' --out '/shared/out' --task \"$SLURM_ARRAY_TASK_ID\" --plan '0123abcd' --threads 2\n"), "{s}");
+    }
+
+    fn job(out: &str) -> ArrayJob {
+        ArrayJob {
+            name: "t".into(),
+            binary: "/opt/tempdata".into(),
+            sweep_file: "/s/t.toml".into(),
+            out: out.into(),
+            tasks: vec![0, 2],
+            threads: 1,
+            max_parallel: None,
+            plan: "0123abcd".into(),
+        }
+    }
+
+    /// What a stranger's sweep file or path might hold to break out of a shell word.
+    const HOSTILE: [&str; 17] = [
+        "exp1\ntouch pwned #",
+        "it's",
+        "'",
+        "a'\\''b",
+        "$(touch pwned)",
+        "`touch pwned`",
+        "a; touch pwned",
+        "a && touch pwned | cat",
+        "two words",
+        "tab\there",
+        "cr\rhere",
+        "\"dq\" $HOME ${x} \\ * ?",
+        "~",
+        "!! -n",
+        "",
+        "\n",
+        "é 日本",
+    ];
+
+    #[test]
+    fn shell_quote_gives_the_shell_back_one_unchanged_word() {
+        let dir = tempfile::tempdir().unwrap();
+        for s in HOSTILE {
+            // One NUL per word: a string split into words would print several.
+            let out = Command::new("bash")
+                .arg("-c")
+                .arg(format!("printf '%s\\0' {}", shell_quote(s)))
+                .current_dir(dir.path())
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{s:?}: {out:?}");
+            assert_eq!(out.stdout, format!("{s}\0").as_bytes(), "{s:?}");
+        }
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "a quoted string ran a command"
+        );
+    }
+
+    /// A binary, sweep file or plan holding line breaks, quotes and command substitutions
+    /// reaches `tempdata` as the same arguments: the script parses, keeps every `#SBATCH` line
+    /// before its first command (sbatch reads no directive after it) and runs nothing else.
+    #[test]
+    fn hostile_paths_cannot_add_commands_to_the_script() {
+        use std::os::unix::ffi::OsStrExt;
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let binary = dir.path().join("bin $(touch pwned) `touch pwned`;\n'x'");
+        std::fs::write(&binary, "#!/bin/sh\nprintf '%s\\0' \"$@\"\n").unwrap();
+        std::fs::set_permissions(&binary, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let out = dir.path().join("out");
+        let job = ArrayJob {
+            binary,
+            sweep_file: dir.path().join("s'\ntouch pwned #$(id).toml"),
+            plan: "ab'\ntouch pwned".into(),
+            ..job(out.to_str().unwrap())
+        };
+        let script = job.script().unwrap();
+        let path = dir.path().join("job.sbatch");
+        std::fs::write(&path, &script).unwrap();
+        let check = Command::new("bash").arg("-n").arg(&path).output().unwrap();
+        assert!(check.status.success(), "{check:?}\n{script}");
+        let lines: Vec<&str> = script.lines().collect();
+        let first_command = lines.iter().position(|l| !l.starts_with('#')).unwrap();
+        assert_eq!(
+            lines[..first_command]
+                .iter()
+                .filter(|l| l.starts_with("#SBATCH "))
+                .count(),
+            6,
+            "{script}"
+        );
+        assert!(
+            lines[first_command..]
+                .iter()
+                .all(|l| !l.starts_with("#SBATCH")),
+            "{script}"
+        );
+
+        let ran = Command::new("bash")
+            .arg(&path)
+            .env("SLURM_ARRAY_TASK_ID", "2")
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(ran.status.success(), "{ran:?}");
+        let args: Vec<&[u8]> = ran.stdout.split(|&b| b == 0).collect();
+        let want: Vec<&[u8]> = vec![
+            b"sweep",
+            job.sweep_file.as_os_str().as_bytes(),
+            b"--out",
+            out.as_os_str().as_bytes(),
+            b"--task",
+            b"2",
+            b"--plan",
+            job.plan.as_bytes(),
+            b"--threads",
+            b"1",
+            b"",
+        ];
+        assert_eq!(args, want);
+        assert!(
+            !dir.path().join("pwned").exists(),
+            "the script ran an injected command"
+        );
+    }
+
+    /// `#SBATCH` lines are parsed by sbatch, not the shell, so what would break them is refused.
+    #[test]
+    fn out_folders_sbatch_would_misread_are_refused() {
+        for out in [
+            "/shared/out\ntouch pwned",
+            "/shared/out\r",
+            "/my runs",
+            "/a\tb",
+            "/a#b",
+            "/a'b",
+            "/a\"b",
+            "/a\\b",
+            "/a%jb",
+            "/a\u{85}b",
+        ] {
+            let e = job(out).script().unwrap_err().0;
+            assert!(e.starts_with(&format!("--out {out:?} holds")), "{e}");
+        }
+        job("/shared/it-is_fine.v2/out").script().unwrap();
     }
 }

@@ -123,6 +123,8 @@ pub fn execute(
         move |source| TrainError::Io { path, source }
     };
     std::fs::create_dir_all(&run.dir).map_err(io(&run.dir))?;
+    // One writer per run folder: a second sweep on the same `--out` stops at this run.
+    let _lock = crate::lock::FolderLock::acquire(&run.dir)?;
     let resume = dir.config().exists();
     if resume {
         let written = dir.read_config()?;

@@ -58,6 +58,8 @@ pub enum TrainError {
     Probe(String),
     #[error("{path}: {why}")]
     Resume { path: PathBuf, why: String },
+    #[error(transparent)]
+    Lock(#[from] crate::lock::LockError),
 }
 
 impl TrainError {
@@ -71,6 +73,7 @@ impl TrainError {
             TrainError::Io { .. } | TrainError::Write(_) | TrainError::Checkpoint { .. } => K::Io,
             TrainError::Config(_) | TrainError::Probe(_) => K::Usage,
             TrainError::Resume { .. } => K::BadInput,
+            TrainError::Lock(e) => e.kind(),
         }
     }
 }
@@ -82,12 +85,116 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     }
 }
 
-/// What `checkpoint/state.json` records.
+/// What `checkpoint/state.json` records: the counters, and what the checkpoint belongs to, so
+/// a resume or an evaluation refuses a checkpoint that is not the run's.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct CheckpointState {
     /// Updates completed.
     step: u64,
     agent: String,
+    /// SHA-256 of the run's configuration with the dataset's path left out ([`config_digest`]);
+    /// absent in checkpoints written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    config_sha256: Option<String>,
+    /// SHA-256 of the dataset file the run trained on; absent in older checkpoints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    dataset_sha256: Option<String>,
+}
+
+/// SHA-256 of a configuration as TOML with its dataset path blanked: the path names where the
+/// file was, which may move with the run folder; the file itself is checked by its own digest.
+fn config_digest(cfg: &TrainConfig) -> String {
+    let blank = TrainConfig {
+        dataset: String::new(),
+        ..cfg.clone()
+    };
+    let text = toml::to_string(&blank).expect("invariant: configs serialise");
+    crate::fsx::sha256_bytes(text.as_bytes())
+}
+
+/// What a checkpoint must match to be the run's: its agent, its total, its configuration and
+/// its dataset.
+struct RunIdentity<'a> {
+    cfg: &'a TrainConfig,
+    total: u64,
+    dataset_sha256: &'a str,
+}
+
+impl RunDir {
+    /// The checkpoint's completed-update count, after checking that the checkpoint belongs to
+    /// this run (`None`: the run has no checkpoint yet). A checkpoint folder without a state, of
+    /// another agent, past the run's total, or written for another configuration or dataset is
+    /// refused with what differs.
+    fn checked_checkpoint_step(&self, run: &RunIdentity<'_>) -> Result<Option<u64>, TrainError> {
+        let path = self.checkpoint_state();
+        let refuse = |why: String| {
+            TrainError::Resume {
+            path: self.checkpoint(),
+            why: format!("{why}; this checkpoint is not the run's: start the run anew (`tempdata train ... --out {} --force`) or move the folder away", self.0.display()),
+        }
+        };
+        if !path.exists() {
+            if self.checkpoint().exists() {
+                return Err(refuse("the checkpoint folder holds no state.json".into()));
+            }
+            return Ok(None);
+        }
+        let state = self.read_checkpoint_state()?;
+        let agent = run.cfg.agent.name();
+        if state.agent != agent {
+            return Err(refuse(format!(
+                "it was written by a {} agent, and config.toml trains {agent}",
+                state.agent
+            )));
+        }
+        if state.step > run.total {
+            return Err(refuse(format!(
+                "it says {} updates are done, past the run's {}",
+                state.step, run.total
+            )));
+        }
+        if let Some(want) = &state.config_sha256 {
+            if *want != config_digest(run.cfg) {
+                return Err(refuse(
+                    "config.toml has changed since it was written (its SHA-256 differs)".into(),
+                ));
+            }
+        }
+        if let Some(want) = &state.dataset_sha256 {
+            if want != run.dataset_sha256 {
+                return Err(refuse(format!(
+                    "the dataset {} is not the file the run trained on (SHA-256 {}, the checkpoint's {want})",
+                    run.cfg.dataset, run.dataset_sha256
+                )));
+            }
+        }
+        Ok(Some(state.step))
+    }
+
+    fn read_checkpoint_state(&self) -> Result<CheckpointState, TrainError> {
+        let path = self.checkpoint_state();
+        let text = fs::read_to_string(&path).map_err(|e| TrainError::Resume {
+            path: path.clone(),
+            why: format!("the checkpoint state cannot be read: {e}"),
+        })?;
+        serde_json::from_str(&text).map_err(|e| TrainError::Resume {
+            path,
+            why: format!("the checkpoint state does not parse: {e}"),
+        })
+    }
+}
+
+/// The SHA-256 of the dataset a configuration names.
+fn dataset_digest(cfg: &TrainConfig) -> Result<String, TrainError> {
+    let path = Path::new(&cfg.dataset);
+    crate::fsx::sha256_file(path)
+        .map(|(hex, _)| hex)
+        .map_err(|source| {
+            TrainError::Data(crate::data::DataError::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+        })
 }
 
 pub use crate::run::RunDir;
@@ -96,7 +203,17 @@ impl RunDir {
     /// Reads the resolved configuration of an existing run.
     pub fn read_config(&self) -> Result<TrainConfig, TrainError> {
         let path = self.config();
-        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        let text = fs::read_to_string(&path).map_err(|e| TrainError::Resume {
+            path: path.clone(),
+            why: match e.kind() {
+                std::io::ErrorKind::NotFound => format!(
+                    "not a run folder (no config.toml; `tempdata train --out {}` makes one)",
+                    self.0.display()
+                ),
+                std::io::ErrorKind::InvalidData => "config.toml is not UTF-8 text".into(),
+                _ => format!("config.toml cannot be read: {e}"),
+            },
+        })?;
         toml::from_str(&text).map_err(|e| TrainError::Resume {
             path,
             why: format!("config.toml does not parse: {e}"),
@@ -105,16 +222,10 @@ impl RunDir {
 
     /// The completed-update count of the last checkpoint, if any.
     pub fn checkpoint_step(&self) -> Result<Option<u64>, TrainError> {
-        let path = self.checkpoint_state();
-        if !path.exists() {
+        if !self.checkpoint_state().exists() {
             return Ok(None);
         }
-        let text = fs::read_to_string(&path).map_err(io(&path))?;
-        let s: CheckpointState = serde_json::from_str(&text).map_err(|e| TrainError::Resume {
-            path,
-            why: format!("the checkpoint state does not parse: {e}"),
-        })?;
-        Ok(Some(s.step))
+        Ok(Some(self.read_checkpoint_state()?.step))
     }
 }
 
@@ -275,13 +386,20 @@ pub fn train(
         _ => {}
     }
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
+    check_fits(cfg, &data.dataset)?;
+    let dataset_sha256 = dataset_digest(cfg)?;
     let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
     let total = agent.total_steps();
+    let identity = RunIdentity {
+        cfg,
+        total,
+        dataset_sha256: &dataset_sha256,
+    };
 
     let mut start = 0;
     if opts.resume {
         run.recover()?;
-        if let Some(step) = run.checkpoint_step()? {
+        if let Some(step) = run.checked_checkpoint_step(&identity)? {
             agent
                 .load(&run.checkpoint())
                 .map_err(|e| TrainError::Resume {
@@ -333,7 +451,7 @@ pub fn train(
             last_eval = Some(e);
         }
         if done % cfg.checkpoint_interval.max(1) == 0 || done == end {
-            save_checkpoint(run, agent.as_ref(), done, cfg)?;
+            save_checkpoint(run, agent.as_ref(), done, &identity)?;
         }
         (opts.progress)(Progress {
             step: done,
@@ -371,6 +489,50 @@ pub fn train(
     })
 }
 
+/// Refuses a configuration that cannot run on this dataset or this machine before anything is
+/// allocated: goal columns past the observation, or networks whose weights, optimiser state and
+/// one batch's activations alone exceed the machine's memory.
+fn check_fits(cfg: &TrainConfig, data: &Dataset) -> Result<(), TrainError> {
+    let obs = data.obs_dim();
+    for (key, dims) in [
+        ("gciql.goal_dims", cfg.gciql.goal_dims),
+        ("hiql.goal_dims", cfg.hiql.goal_dims),
+    ] {
+        let reads = match key {
+            "hiql.goal_dims" => cfg.agent.sections().contains(&"hiql"),
+            _ => cfg.agent.sections().contains(&"gciql"),
+        };
+        if reads && dims > obs {
+            return Err(TrainError::Config(format!(
+                "{key} = {dims}, but the dataset's observations have {obs} columns"
+            )));
+        }
+    }
+    let need = cfg.memory_floor_bytes(obs, data.act_dim());
+    if let Some(have) = machine_memory_bytes() {
+        if need > have {
+            let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+            return Err(TrainError::Config(format!(
+                "the networks need at least {:.1} GiB (value_hidden {:?}, actor_hidden {:?}, batch_size {}), more than this machine's {:.1} GiB: choose smaller widths or a smaller batch",
+                gib(need),
+                cfg.value_hidden,
+                cfg.actor_hidden,
+                cfg.batch_size,
+                gib(have)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The machine's memory (`MemTotal` of /proc/meminfo), where it can be read.
+fn machine_memory_bytes() -> Option<u64> {
+    let text = fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 /// Loads the agent of a finished (or checkpointed) run for evaluation.
 pub fn load_run(
     run: &RunDir,
@@ -382,11 +544,19 @@ pub fn load_run(
             why: "not a run folder (no config.toml; `tempdata train --out` makes one)".into(),
         });
     }
-    let step = run.checkpoint_step()?.ok_or_else(|| TrainError::Resume {
-        path: run.checkpoint(),
-        why: "the run has no checkpoint yet".into(),
-    })?;
     let (cfg, mut agent, data) = load_run_untrained(run, device)?;
+    let dataset_sha256 = dataset_digest(&cfg)?;
+    let identity = RunIdentity {
+        cfg: &cfg,
+        total: agent.total_steps(),
+        dataset_sha256: &dataset_sha256,
+    };
+    let step = run
+        .checked_checkpoint_step(&identity)?
+        .ok_or_else(|| TrainError::Resume {
+            path: run.checkpoint(),
+            why: "the run has no checkpoint yet".into(),
+        })?;
     agent
         .load(&run.checkpoint())
         .map_err(|e| TrainError::Resume {
@@ -413,7 +583,7 @@ fn save_checkpoint(
     run: &RunDir,
     agent: &dyn Agent,
     step: u64,
-    cfg: &TrainConfig,
+    identity: &RunIdentity<'_>,
 ) -> Result<(), TrainError> {
     run.save_checkpoint(|tmp| {
         agent.save(tmp).map_err(|e| TrainError::Checkpoint {
@@ -422,7 +592,9 @@ fn save_checkpoint(
         })?;
         let state = CheckpointState {
             step,
-            agent: cfg.agent.name().into(),
+            agent: identity.cfg.agent.name().into(),
+            config_sha256: Some(config_digest(identity.cfg)),
+            dataset_sha256: Some(identity.dataset_sha256.to_string()),
         };
         fs::write(
             tmp.join("state.json"),

@@ -1,0 +1,88 @@
+//! Advisory locks on the folders a process writes (run folders, sweep folders): a second
+//! tempdata process that would write the same folder stops at once with a message, instead of
+//! racing the first one's renames. The lock is `flock(2)` on a `.lock` file inside the folder,
+//! held for the life of the [`FolderLock`] and released by the kernel if the process dies, so a
+//! killed run never leaves a stale lock behind.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use nix::fcntl::{Flock, FlockArg};
+
+/// The lock file's name inside a locked folder.
+pub const LOCK_FILE: &str = ".lock";
+
+/// Why a folder could not be locked.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    #[error("{} is in use by another tempdata process (it holds {}); wait for it to finish, or stop it first", folder.display(), folder.join(LOCK_FILE).display())]
+    Busy { folder: PathBuf },
+    #[error("locking {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl LockError {
+    pub fn kind(&self) -> crate::ErrorKind {
+        crate::ErrorKind::Io
+    }
+}
+
+/// An exclusive lock on a folder, released when dropped.
+#[derive(Debug)]
+pub struct FolderLock {
+    _lock: Flock<fs::File>,
+}
+
+impl FolderLock {
+    /// Locks `folder` (creating it if needed), or fails at once with [`LockError::Busy`] if
+    /// another process holds it.
+    pub fn acquire(folder: &Path) -> Result<FolderLock, LockError> {
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| LockError::Io { path, source }
+        };
+        fs::create_dir_all(folder).map_err(io(folder))?;
+        let path = folder.join(LOCK_FILE);
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(io(&path))?;
+        match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+            Ok(lock) => Ok(FolderLock { _lock: lock }),
+            Err((_, nix::errno::Errno::EWOULDBLOCK)) => Err(LockError::Busy {
+                folder: folder.to_path_buf(),
+            }),
+            Err((_, e)) => Err(LockError::Io {
+                path,
+                source: e.into(),
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// flock locks belong to an open file, so a second open in the same process conflicts as a
+    /// second process would; dropping the first lets the next one in.
+    #[test]
+    fn a_second_lock_on_a_folder_is_refused_until_the_first_is_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run");
+        let first = FolderLock::acquire(&run).unwrap();
+        let err = FolderLock::acquire(&run).unwrap_err();
+        assert!(matches!(err, LockError::Busy { .. }), "{err}");
+        assert!(err
+            .to_string()
+            .contains("in use by another tempdata process"));
+        drop(first);
+        FolderLock::acquire(&run).unwrap();
+    }
+}
