@@ -6,10 +6,23 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn tempdata(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tempdata"))
-        .args(args)
-        .output()
-        .expect("run tempdata")
+    let child = {
+        // Not while this process has an HDF5 file open: the child would inherit it.
+        let _g = hdf5_in_process();
+        Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start tempdata")
+    };
+    child.wait_with_output().expect("run tempdata")
+}
+
+/// Held while a test reads or writes an HDF5 file in this process, and while it spawns a child.
+fn hdf5_in_process() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn stderr(o: &Output) -> String {
@@ -350,6 +363,13 @@ fn every_exit_code_means_what_the_readme_says() {
     for (args, code, says) in cases {
         expect(&tempdata(args), code, says);
     }
+    // Exit 4: a simulation that diverges. No input the commands accept makes the built-in
+    // models diverge, so this row is pinned where its code is chosen.
+    let unstable = tempdata::sim::SimError::Unstable {
+        time: 0.5,
+        what: "bad qacc".into(),
+    };
+    assert_eq!(unstable.kind().exit_code(), 4);
 }
 
 /// AntMaze collection needs no file from the repository: the committed controller is built in,
@@ -373,4 +393,32 @@ fn antmaze_collection_runs_from_any_folder() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.path().join("ant.hdf5").is_file());
+}
+
+/// A second sweep on a folder another sweep is writing stops at once (exit 1), before it
+/// touches a dataset, record or run.
+#[test]
+fn a_second_sweep_on_one_folder_stops_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("s.toml");
+    std::fs::write(
+        &suite,
+        "name = \"s\"\nseeds = [1]\neval = { episodes = 2, seed = 5 }\n[[task]]\nenv = \"pointmaze-umaze\"\ndataset = { collect = { steps = 2000, seed = 1 } }\n[[agent]]\nagent = \"gcbc\"\nset = [\"steps=50\"]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let held = tempdata::lock::FolderLock::acquire(&out).unwrap();
+    let o = tempdata(&["sweep", s(&suite), "--out", s(&out)]);
+    expect(&o, 1, "in use by another tempdata process");
+    assert!(!out.join("datasets").exists());
+    drop(held);
+    let o = tempdata(&["sweep", s(&suite), "--out", s(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A file that is not a sweep file is a bad input file.
+    std::fs::write(&suite, "name = \"s\"\nseeds = [1]\n").unwrap();
+    expect(
+        &tempdata(&["sweep", s(&suite), "--out", s(&out)]),
+        3,
+        "not a sweep file",
+    );
 }

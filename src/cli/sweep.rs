@@ -88,6 +88,14 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         }
         return run_one(&plan, index, args.threads);
     }
+    // One sweep at a time on a folder: a second one stops before it writes anything, instead
+    // of racing the first one's datasets, records and manifests (each run folder is locked
+    // again by its writer). A folder that does not exist yet is locked once the sweep file has
+    // passed every check, so a refused sweep leaves no folder behind.
+    let mut out_lock = None;
+    if !args.dry_run && plan.out.exists() {
+        out_lock = Some(tempdata::lock::FolderLock::acquire(&plan.out)?);
+    }
     if let (Some(records), false) = (&args.records, args.dry_run) {
         let n = sweep::records::sync(&plan, records)
             .with_context(|| format!("synchronising the records in {}", records.display()))?;
@@ -218,8 +226,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         sweep::plan::check_dataset_files(&plan, &pending)?;
     }
     if args.slurm {
-        return run_slurm(&plan, &pending, &args, jobs);
+        return run_slurm(&plan, &pending, &args, jobs, out_lock);
     }
+    let _lock = lock_out(&plan, out_lock)?;
     collect_datasets(&plan, &pending, jobs * args.threads)?;
     run_local(
         &plan,
@@ -571,11 +580,23 @@ fn finish(plan: &Plan, ok: usize, failed: &[(String, ErrorKind)]) -> anyhow::Res
     })
 }
 
+/// The sweep folder's lock: the one taken already, or taken now.
+fn lock_out(
+    plan: &Plan,
+    taken: Option<tempdata::lock::FolderLock>,
+) -> anyhow::Result<tempdata::lock::FolderLock> {
+    Ok(match taken {
+        Some(lock) => lock,
+        None => tempdata::lock::FolderLock::acquire(&plan.out)?,
+    })
+}
+
 fn run_slurm(
     plan: &Plan,
     pending: &[&PlannedRun],
     args: &SweepArgs,
     jobs: usize,
+    out_lock: Option<tempdata::lock::FolderLock>,
 ) -> anyhow::Result<()> {
     let job = ArrayJob {
         name: plan.name.clone(),
@@ -593,6 +614,7 @@ fn run_slurm(
         print!("{script}");
         return Ok(());
     }
+    let _lock = lock_out(plan, out_lock)?;
     collect_datasets(plan, pending, jobs * args.threads)?;
     let dir = plan.out.join("slurm");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;

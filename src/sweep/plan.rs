@@ -222,12 +222,10 @@ pub fn apply_budget(cfg: &mut TrainConfig, budget: u64) -> Result<(), String> {
     Ok(())
 }
 
-/// Reads a sweep file.
-pub fn read(path: &Path) -> Result<SweepFile, PlanError> {
-    let err = |why: String| PlanError {
-        path: path.to_path_buf(),
-        why,
-    };
+/// Reads a sweep file. A file that is missing, not text or not a sweep file is a bad input
+/// (exit 3); what its values ask for is checked when it is expanded ([`PlanError`], exit 2).
+pub fn read(path: &Path) -> Result<SweepFile, crate::BadInput> {
+    let err = |why: String| crate::BadInput(format!("{}: {why}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
     toml::from_str(&text).map_err(|e| err(format!("not a sweep file: {e}")))
 }
