@@ -23,6 +23,8 @@ pub fn mujoco_version() -> i32 {
 
 /// The file the MuJoCo library was loaded from (the shared object holding `mj_version`).
 pub fn mujoco_library_path() -> Option<std::path::PathBuf> {
+    // SAFETY: Dl_info is plain C data (pointers and integers) for which all-zero bytes are a
+    // valid value; dladdr overwrites it.
     let mut info: libc::Dl_info = unsafe { std::mem::zeroed() };
     // SAFETY: dladdr only reads the loader's tables for an address inside a loaded object; the
     // returned name points into them and is copied before this function returns.
@@ -30,6 +32,8 @@ pub fn mujoco_library_path() -> Option<std::path::PathBuf> {
     if found == 0 || info.dli_fname.is_null() {
         return None;
     }
+    // SAFETY: dli_fname was checked non-null above and is a NUL-terminated string in the
+    // loader's tables, which outlive this call; it is copied into a PathBuf at once.
     let name = unsafe { std::ffi::CStr::from_ptr(info.dli_fname) };
     let path = std::path::PathBuf::from(name.to_string_lossy().into_owned());
     Some(std::fs::canonicalize(&path).unwrap_or(path))

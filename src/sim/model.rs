@@ -367,16 +367,25 @@ fn install_message_handlers() {
     });
 }
 
+/// MuJoCo's warning hook: the text goes to stderr.
+///
+/// # Safety
+/// MuJoCo calls it with a non-null, NUL-terminated message that lives for the call.
 unsafe extern "C" fn on_warning(msg: *const c_char) {
     use std::io::Write;
+    // SAFETY: per this function's contract, msg is a valid C string for the call.
     let text = CStr::from_ptr(msg).to_string_lossy();
     let _ = writeln!(std::io::stderr(), "MuJoCo warning: {text}");
 }
 
 /// MuJoCo's errors are fatal (its default handler exits); we only make the text go to stderr and
 /// exit with the simulator exit code. Unwinding across the C frames is not allowed.
+///
+/// # Safety
+/// MuJoCo calls it with a non-null, NUL-terminated message that lives for the call.
 unsafe extern "C" fn on_error(msg: *const c_char) {
     use std::io::Write;
+    // SAFETY: per this function's contract, msg is a valid C string for the call.
     let text = CStr::from_ptr(msg).to_string_lossy();
     let _ = writeln!(std::io::stderr(), "MuJoCo fatal error: {text}");
     std::process::exit(crate::EXIT_SIM);
