@@ -7,6 +7,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use nix::errno::Errno;
 use nix::fcntl::{Flock, FlockArg};
 
 /// The lock file's name inside a locked folder.
@@ -34,7 +35,9 @@ impl LockError {
 /// An exclusive lock on a folder, released when dropped.
 #[derive(Debug)]
 pub struct FolderLock {
-    _lock: Flock<fs::File>,
+    _lock: Option<Flock<fs::File>>,
+    /// The lock file, where the file system could not lock it.
+    _file: Option<fs::File>,
 }
 
 impl FolderLock {
@@ -54,10 +57,25 @@ impl FolderLock {
             .open(&path)
             .map_err(io(&path))?;
         match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
-            Ok(lock) => Ok(FolderLock { _lock: lock }),
-            Err((_, nix::errno::Errno::EWOULDBLOCK)) => Err(LockError::Busy {
+            Ok(lock) => Ok(FolderLock {
+                _lock: Some(lock),
+                _file: None,
+            }),
+            Err((_, Errno::EWOULDBLOCK)) => Err(LockError::Busy {
                 folder: folder.to_path_buf(),
             }),
+            // File systems mounted without lock support (some cluster mounts): warn, and go on
+            // unguarded rather than refuse every run.
+            Err((file, e @ (Errno::ENOSYS | Errno::EOPNOTSUPP | Errno::ENOLCK))) => {
+                eprintln!(
+                    "warning: {} cannot be locked on this file system ({e}); nothing stops a second tempdata process from writing it",
+                    folder.display()
+                );
+                Ok(FolderLock {
+                    _lock: None,
+                    _file: Some(file),
+                })
+            }
             Err((_, e)) => Err(LockError::Io {
                 path,
                 source: e.into(),

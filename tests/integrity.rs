@@ -11,6 +11,8 @@ fn tempdata(args: &[&str]) -> Output {
         let _g = hdf5_in_process();
         Command::new(env!("CARGO_BIN_EXE_tempdata"))
             .args(args)
+            // The same memory on every machine, so the refusals below do not depend on it.
+            .env("TEMPDATA_MEMORY_LIMIT", "16G")
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -308,7 +310,11 @@ fn configurations_that_cannot_run_are_refused_up_front() {
     );
     expect(&train("hiql", "hiql.goal_dims=9"), 2, "hiql.goal_dims = 9");
     let wide = format!("value_hidden=[{}]", ["8192"; 16].join(","));
-    expect(&train("gciql", &wide), 2, "more than this machine's");
+    expect(
+        &train("gciql", &wide),
+        2,
+        "more than this machine's 16.0 GiB",
+    );
     let o = tempdata(&[
         "train",
         "--env",

@@ -122,6 +122,16 @@ fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> 
         .ok()
         .is_some_and(|r| fs::canonicalize(&to).is_ok_and(|t| t == r));
     if !itself {
+        // A run folder of someone's own at the copy's place (an unfinished run, or another run
+        // whose names clean to the same folder) is never written over.
+        if to.join("config.toml").exists() && !to.join(super::COPY_MARKER).exists() {
+            return Err(crate::BadInput(format!(
+                "the page's copy of {} would overwrite the run folder {}: give --out a folder outside the runs",
+                run.display(),
+                to.display()
+            ))
+            .into());
+        }
         no_link_below(out, &rel.join(super::COPY_MARKER))?;
         fs::create_dir_all(&to).with_context(|| format!("creating {}", to.display()))?;
         crate::fsx::write_bytes(
@@ -150,7 +160,9 @@ fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> 
         }
     }
     for name in file_names(run) {
-        if name.ends_with(".png") || name.ends_with(".svg") {
+        // PNG only: an SVG from a stranger's folder can carry script that runs when it is
+        // opened from the page.
+        if name.ends_with(".png") {
             copy(&name)?;
             c.images.push(name);
         }

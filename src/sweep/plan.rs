@@ -254,6 +254,10 @@ const MAX_VARIANT: usize = 200;
 /// sweep folder). A sweep file may come from a stranger, so a name must not reach outside its
 /// folder (`/`, `..`), hide it (a leading `.`) or carry a line break into a script. `at` names
 /// the table (`[[task]] 2: `, empty for the top level).
+/// Task names that would be folders of the sweep's own beside the tasks' (`OUT/datasets`,
+/// `OUT/slurm`) or the report's (`tempdata report OUT --out OUT/report`).
+const RESERVED_TASK_NAMES: &[&str] = &["datasets", "slurm", "report"];
+
 fn check_name(file: &Path, at: &str, key: &str, value: &str) -> Result<(), PlanError> {
     let allowed = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
     let why = if value.is_empty() {
@@ -438,10 +442,19 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
                 name.clone()
             }
             None => {
-                check_name(file, &at, "env (the task's name without a `name`)", &t.env)?;
-                t.env.clone()
+                // `kitchen-mixed@d4rl` names its folder `kitchen-mixed-d4rl`.
+                let name = t.env.replace('@', "-");
+                check_name(file, &at, "env (the task's name without a `name`)", &name)?;
+                name
             }
         };
+        // The sweep folder's own entries, and the report command's suggested `--out`.
+        if RESERVED_TASK_NAMES.contains(&task.to_ascii_lowercase().as_str()) {
+            return Err(err(format!(
+                "{at}name = {task:?} is the name of a folder the sweep itself keeps in --out ({}): choose another",
+                RESERVED_TASK_NAMES.join(", ")
+            )));
+        }
         // Names differing only in case would share a folder on macOS and Windows.
         if let Some(j) = task_names
             .iter()

@@ -153,7 +153,9 @@ fn record_files(dir: &Path) -> io::Result<Vec<String>> {
             continue; // the checkpoint folder
         }
         let name = entry.file_name().to_string_lossy().into_owned();
-        if Path::new(&name) != progress && !name.contains(".tmp-") {
+        // Hidden files are the run's own bookkeeping (the progress file, the writer's lock),
+        // not results.
+        if Path::new(&name) != progress && !name.contains(".tmp-") && !name.starts_with('.') {
             names.push(name);
         }
     }

@@ -92,7 +92,7 @@ struct CheckpointState {
     /// Updates completed.
     step: u64,
     agent: String,
-    /// SHA-256 of the run's configuration with the dataset's path left out ([`config_digest`]);
+    /// SHA-256 of the run's config.toml with its dataset line left out ([`config_digest`]);
     /// absent in checkpoints written before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     config_sha256: Option<String>,
@@ -101,22 +101,27 @@ struct CheckpointState {
     dataset_sha256: Option<String>,
 }
 
-/// SHA-256 of a configuration as TOML with its dataset path blanked: the path names where the
-/// file was, which may move with the run folder; the file itself is checked by its own digest.
-fn config_digest(cfg: &TrainConfig) -> String {
-    let blank = TrainConfig {
-        dataset: String::new(),
-        ..cfg.clone()
-    };
-    let text = toml::to_string(&blank).expect("invariant: configs serialise");
-    crate::fsx::sha256_bytes(text.as_bytes())
+/// SHA-256 of a run's config.toml as written, without its `dataset = ...` line: the path
+/// names where the data was, which may move with the run folder (the data itself is checked by
+/// its own digest). The file's bytes, not the parsed settings: a later build that adds a key
+/// reads the same file as the same run.
+fn config_digest(run: &RunDir) -> Result<String, TrainError> {
+    let path = run.config();
+    let text = fs::read_to_string(&path).map_err(io(&path))?;
+    let kept: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("dataset ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    Ok(crate::fsx::sha256_bytes(kept.as_bytes()))
 }
 
-/// What a checkpoint must match to be the run's: its agent, its total, its configuration and
-/// its dataset.
+/// What a checkpoint must match to be the run's: its agent, its total, its config.toml and its
+/// dataset.
 struct RunIdentity<'a> {
     cfg: &'a TrainConfig,
     total: u64,
+    config_sha256: String,
     dataset_sha256: &'a str,
 }
 
@@ -154,7 +159,7 @@ impl RunDir {
             )));
         }
         if let Some(want) = &state.config_sha256 {
-            if *want != config_digest(run.cfg) {
+            if *want != run.config_sha256 {
                 return Err(refuse(
                     "config.toml has changed since it was written (its SHA-256 differs)".into(),
                 ));
@@ -390,9 +395,13 @@ pub fn train(
     let dataset_sha256 = dataset_digest(cfg)?;
     let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
     let total = agent.total_steps();
+    if !opts.resume {
+        run.start_fresh(&toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?)?;
+    }
     let identity = RunIdentity {
         cfg,
         total,
+        config_sha256: config_digest(run)?,
         dataset_sha256: &dataset_sha256,
     };
 
@@ -409,8 +418,6 @@ pub fn train(
             start = step;
         }
         run.truncate_metrics(start)?;
-    } else {
-        run.start_fresh(&toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?)?;
     }
     let mut log = MetricsLog::open(run, true)?;
     let started = Instant::now();
@@ -509,11 +516,11 @@ fn check_fits(cfg: &TrainConfig, data: &Dataset) -> Result<(), TrainError> {
         }
     }
     let need = cfg.memory_floor_bytes(obs, data.act_dim());
-    if let Some(have) = machine_memory_bytes() {
+    if let Some(have) = memory_limit_bytes()? {
         if need > have {
             let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
             return Err(TrainError::Config(format!(
-                "the networks need at least {:.1} GiB (value_hidden {:?}, actor_hidden {:?}, batch_size {}), more than this machine's {:.1} GiB: choose smaller widths or a smaller batch",
+                "the networks need at least {:.1} GiB (value_hidden {:?}, actor_hidden {:?}, batch_size {}), more than this machine's {:.1} GiB (MemTotal, the cgroup's memory.max or TEMPDATA_MEMORY_LIMIT): choose smaller widths or a smaller batch",
                 gib(need),
                 cfg.value_hidden,
                 cfg.actor_hidden,
@@ -525,12 +532,43 @@ fn check_fits(cfg: &TrainConfig, data: &Dataset) -> Result<(), TrainError> {
     Ok(())
 }
 
-/// The machine's memory (`MemTotal` of /proc/meminfo), where it can be read.
-fn machine_memory_bytes() -> Option<u64> {
-    let text = fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
+/// The memory a run may use: the least of the machine's (`MemTotal`), this process's cgroup
+/// limit (`memory.max`, as a Slurm job's `--mem` sets it) and `TEMPDATA_MEMORY_LIMIT` (bytes,
+/// or with a K, M or G suffix); `None` where none can be read.
+fn memory_limit_bytes() -> Result<Option<u64>, TrainError> {
+    let meminfo = fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
+        let line = t.lines().find(|l| l.starts_with("MemTotal:"))?;
+        Some(line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
+    });
+    let cgroup = fs::read_to_string("/sys/fs/cgroup/memory.max")
+        .ok()
+        .and_then(|t| t.trim().parse::<u64>().ok());
+    let given = match std::env::var("TEMPDATA_MEMORY_LIMIT") {
+        Ok(v) => Some(parse_bytes(&v).ok_or_else(|| {
+            TrainError::Config(format!(
+                "TEMPDATA_MEMORY_LIMIT = {v:?}: give bytes, or a number with K, M or G"
+            ))
+        })?),
+        Err(_) => None,
+    };
+    Ok([meminfo, cgroup, given].into_iter().flatten().min())
+}
+
+/// `12345`, `512M`, `16G` as bytes (binary units).
+fn parse_bytes(s: &str) -> Option<u64> {
+    let s = s.trim();
+    let (digits, unit) = match s.char_indices().last()? {
+        (i, c) if c.is_ascii_alphabetic() => (&s[..i], c.to_ascii_uppercase()),
+        _ => (s, 'B'),
+    };
+    let shift = match unit {
+        'B' => 0,
+        'K' => 10,
+        'M' => 20,
+        'G' => 30,
+        _ => return None,
+    };
+    digits.trim().parse::<u64>().ok()?.checked_mul(1 << shift)
 }
 
 /// Loads the agent of a finished (or checkpointed) run for evaluation.
@@ -549,6 +587,7 @@ pub fn load_run(
     let identity = RunIdentity {
         cfg: &cfg,
         total: agent.total_steps(),
+        config_sha256: config_digest(run)?,
         dataset_sha256: &dataset_sha256,
     };
     let step = run
@@ -593,7 +632,7 @@ fn save_checkpoint(
         let state = CheckpointState {
             step,
             agent: identity.cfg.agent.name().into(),
-            config_sha256: Some(config_digest(identity.cfg)),
+            config_sha256: Some(identity.config_sha256.clone()),
             dataset_sha256: Some(identity.dataset_sha256.to_string()),
         };
         fs::write(
