@@ -725,7 +725,7 @@ fn guarded_trial_read(path: &Path, parts: ReadParts) -> Result<(), DataError> {
 
 /// HDF5 files start with an 8-byte signature at offset 0, 512, 1024, 2048, ... (after an
 /// optional user block). Checking it first turns "not HDF5" into a clear message.
-fn check_signature(path: &Path) -> Result<(), DataError> {
+pub(crate) fn check_signature(path: &Path) -> Result<(), DataError> {
     const SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
     let io = |source| DataError::Io {
         path: path.to_path_buf(),

@@ -6,7 +6,6 @@
 //! cut short has every cell's first seeds), each in `OUT/<task>/<agent>/<variant>/seed-<n>`.
 
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::{Component, Path, PathBuf};
 
 use serde::Deserialize;
@@ -336,24 +335,16 @@ pub fn check_dataset_files(plan: &Plan, runs: &[&PlannedRun]) -> Result<(), crat
 /// 2048, ... after a user block (as `data::d4rl` reads it). The type is checked before the
 /// file is opened: opening a FIFO would wait for a writer.
 fn hdf5_file(path: &Path) -> Result<(), String> {
-    const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
         return Err("not a regular file".into());
     }
-    let mut head = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(1 << 16).read_to_end(&mut head))
-        .map_err(|e| e.to_string())?;
-    let offsets = std::iter::successors(Some(0usize), |&o| Some(if o == 0 { 512 } else { o * 2 }));
-    let found = offsets
-        .take_while(|o| o + 8 <= head.len())
-        .any(|o| &head[o..o + 8] == SIGNATURE);
-    if found {
-        Ok(())
-    } else {
-        Err("not an HDF5 file (no HDF5 signature found)".into())
-    }
+    crate::data::d4rl::check_signature(path).map_err(|e| match e {
+        crate::data::DataError::NotHdf5 { .. } => {
+            "not an HDF5 file (no HDF5 signature found)".into()
+        }
+        other => other.to_string(),
+    })
 }
 
 /// A TOML value as it appears in a variant name (`0.5`, `[64,64]`, `batch_frobenius`).
