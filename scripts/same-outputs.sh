@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Behaviour check for refactors: runs the same small jobs with two tempdata binaries and compares
 # every output byte for byte (metrics.jsonl without its wall-clock column). Covers maze2d,
-# AntMaze and pixel-Kitchen collection, state and pixel training of every agent family (checkpoints
+# AntMaze and pixel-Kitchen collection, state training of every agent and pixel training of two (checkpoints
 # with optimiser moments and rollout buffers), evaluation with videos and a heatmap.
 #
 #   bash scripts/same-outputs.sh OLD_BINARY NEW_BINARY [WORK_DIR]
@@ -20,6 +20,13 @@ jobs() {
     --set tempdata.repr_steps=300 --set tempdata.model_steps=100 --set steps=800 --set eval_interval=400 \
     --set eval_episodes=3 --out $O/td -q
   $T --threads 1 eval --run $O/td --episodes 4 --seed 7 --video $O/td/videos --video-episodes 1
+  for agent in hiql hilp gcbc; do
+    $T --threads 1 train --env pointmaze-umaze --dataset $O/umaze.hdf5 --agent $agent --preset quick --seed 1 \
+      --set steps=300 --set eval_interval=300 --set eval_episodes=2 --out $O/$agent -q
+  done
+  $T --threads 1 train --env pointmaze-umaze --dataset $O/umaze.hdf5 --agent mopo --preset quick --seed 1 \
+    --set mopo.model_steps=100 --set mopo.rollout_starts=200 --set mopo.rollout_every=50 --set steps=300 \
+    --set eval_interval=300 --set eval_episodes=2 --out $O/mopo -q
   $T --threads 1 train --env antmaze-umaze-diverse --dataset $O/ant.hdf5 --agent gciql --preset quick --seed 1 \
     --set steps=200 --set eval_interval=200 --set eval_episodes=1 --out $O/ant-iql -q
   $T --threads 1 train --env visual-kitchen-mixed --dataset $O/vk.hdf5 --agent gcbc --preset cpu --seed 1 \

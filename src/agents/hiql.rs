@@ -189,6 +189,23 @@ impl Hiql {
     /// actor), each still attached to the graph, and their metrics; the online networks'
     /// backward is taped in `taped`.
     fn losses(&self, step: u64, taped: &mut Taped) -> candle_core::Result<([Tensor; 3], Metrics)> {
+        let b = self.batch(step)?;
+        // ψ(g, s) with gradient into ψ: the value loss's input, and (detached) every other
+        // loss's constant ψ(g, s).
+        let psi = self.psi(&b.g, &b.s, Params::Online(taped))?;
+        let fixed = self.fixed_reps(&b)?;
+        let (value_loss, mut metrics) = self.value_loss(&b, &psi, &fixed, taped)?;
+        let (adv_low, adv_high) = self.advantages(&b, &fixed)?;
+        let (low_loss, low_metrics) = self.low_actor_loss(&b, &fixed, &adv_low, taped)?;
+        let (high_loss, high_metrics) = self.high_actor_loss(&b, &fixed, &adv_high, taped)?;
+        metrics.extend(low_metrics);
+        metrics.extend(high_metrics);
+        Ok(([value_loss, low_loss, high_loss], metrics))
+    }
+
+    /// Update `step`'s batch: goal-relabelled transitions and the waypoint rows `way_steps`
+    /// ahead (HIQL `gc_dataset.py` `sample`).
+    fn batch(&self, step: u64) -> candle_core::Result<HiqlBatch> {
         let b = sample_goal_batch(
             &self.data,
             &self.cfg.goals,
@@ -198,94 +215,177 @@ impl Hiql {
         );
         let (low_idx, target_idx) = waypoint_indices(&self.data, &b, self.cfg.way_steps);
         let dev = &self.device;
-        let n = b.indices.len();
-        let s = to_tensor(&b.observations, dev)?;
-        let s2 = to_tensor(&b.next_observations, dev)?;
-        let a = to_tensor(&b.actions, dev)?;
-        let g = to_tensor(&b.goals, dev)?;
-        let g_high = to_tensor(&b.actor_goals, dev)?;
-        let g_low = observation_rows(&self.data, &low_idx, dev)?;
-        let s_target = observation_rows(&self.data, &target_idx, dev)?;
-        let success = Tensor::from_slice(&b.success, n, dev)?;
+        Ok(HiqlBatch {
+            s: to_tensor(&b.observations, dev)?,
+            s2: to_tensor(&b.next_observations, dev)?,
+            a: to_tensor(&b.actions, dev)?,
+            g: to_tensor(&b.goals, dev)?,
+            g_high: to_tensor(&b.actor_goals, dev)?,
+            g_low: observation_rows(&self.data, &low_idx, dev)?,
+            s_target: observation_rows(&self.data, &target_idx, dev)?,
+            success: Tensor::from_slice(&b.success, b.indices.len(), dev)?,
+        })
+    }
 
-        // Value: V(s, ψ(g, s)) with gradient into ψ; targets V̄(s′, ψ(g, s′)) and V̄(s, ψ(g, s)).
-        let psi = self.psi(&g, &s, Params::Online(taped))?;
-        let online = self.value(&s, &psi, Params::Online(taped))?;
-
-        // Every other ψ, held constant, in one graph-free forward over the stacked (target,
-        // base) pairs: 0 (g, s′), 1 (g_low, s′), 2 (g_low, s), 3 (g_high, s_target),
-        // 4 (g_high, s), 5 (s_target, s). ψ(g, s) held constant is the online pass's output
-        // detached: on the CPU a row's forward does not depend on the rows beside it (batches of
-        // more than one row take the same GEMM kernel).
+    /// Every ψ the losses hold constant, in one graph-free forward over the stacked (target,
+    /// base) pairs of [`Rep`]. ψ(g, s) held constant is the online pass's output detached
+    /// instead: on the CPU a row's forward does not depend on the rows beside it (batches of
+    /// more than one row take the same GEMM kernel).
+    fn fixed_reps(&self, b: &HiqlBatch) -> candle_core::Result<FixedReps> {
         let rep = self.store.detached("goal_rep");
-        let psi_fixed = self.psi(
-            &Tensor::cat(&[&g, &g_low, &g_low, &g_high, &g_high, &s_target], 0)?,
-            &Tensor::cat(&[&s2, &s2, &s, &s_target, &s, &s], 0)?,
+        let all = self.psi(
+            &Tensor::cat(
+                &[&b.g, &b.g_low, &b.g_low, &b.g_high, &b.g_high, &b.s_target],
+                0,
+            )?,
+            &Tensor::cat(&[&b.s2, &b.s2, &b.s, &b.s_target, &b.s, &b.s], 0)?,
             Params::Copy(&rep),
         )?;
-        let block = |t: &Tensor, from: usize, len: usize| t.narrow(0, from * n, len * n);
+        Ok(FixedReps {
+            all,
+            rows: b.s.dim(0)?,
+        })
+    }
+
+    /// The value loss (HIQL `compute_value_loss`): V(s, ψ(g, s)) toward the targets
+    /// V̄(s′, ψ(g, s′)) and V̄(s, ψ(g, s)), the gradient reaching ψ through `psi`.
+    fn value_loss(
+        &self,
+        b: &HiqlBatch,
+        psi: &Tensor,
+        fixed: &FixedReps,
+        taped: &mut Taped,
+    ) -> candle_core::Result<(Tensor, Metrics)> {
+        let n = fixed.rows;
+        let online = self.value(&b.s, psi, Params::Online(taped))?;
         let tv = self.value(
-            &Tensor::cat(&[&s2, &s], 0)?,
-            &Tensor::cat(&[&block(&psi_fixed, 0, 1)?, &psi.detach()], 0)?,
+            &Tensor::cat(&[&b.s2, &b.s], 0)?,
+            &Tensor::cat(&[&fixed.get(Rep::GoalNext)?, &psi.detach()], 0)?,
             Params::Copy(&self.target),
         )?;
         let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
             Ok([tv[0].narrow(0, from, n)?, tv[1].narrow(0, from, n)?])
         };
-        let (value_loss, mut metrics) = double_v_loss(
+        double_v_loss(
             &online,
             &half(0)?,
             &half(n)?,
-            &success,
+            &b.success,
             None,
             self.cfg.discount,
             self.cfg.expectile,
-        )?;
+        )
+    }
 
-        // Advantages from the current value (ensemble mean), as constants:
-        // low V(s′, g_low) − V(s, g_low), high V(s_target, g) − V(s, g).
+    /// The actors' advantages from the current value (ensemble mean), as constants: low
+    /// V(s′, g_low) − V(s, g_low), high V(s_target, g) − V(s, g), in one stacked forward.
+    fn advantages(
+        &self,
+        b: &HiqlBatch,
+        fixed: &FixedReps,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
         let current: HashMap<String, Tensor> = (0..2)
             .flat_map(|i| self.store.detached(&format!("value{i}")))
             .collect();
         let cv = self.value(
-            &Tensor::cat(&[&s2, &s, &s_target, &s], 0)?,
-            &block(&psi_fixed, 1, 4)?,
+            &Tensor::cat(&[&b.s2, &b.s, &b.s_target, &b.s], 0)?,
+            &Tensor::cat(
+                &[Rep::LowNext, Rep::Low, Rep::HighAtTarget, Rep::High]
+                    .map(|r| fixed.get(r))
+                    .into_iter()
+                    .collect::<candle_core::Result<Vec<_>>>()?,
+                0,
+            )?,
             Params::Copy(&current),
         )?;
         let mean_v = ((&cv[0] + &cv[1])? * 0.5)?;
-        let adv_low = (block(&mean_v, 0, 1)? - block(&mean_v, 1, 1)?)?;
-        let adv_high = (block(&mean_v, 2, 1)? - block(&mean_v, 3, 1)?)?;
+        let block = |i: usize| mean_v.narrow(0, i * fixed.rows, fixed.rows);
+        Ok(((block(0)? - block(1)?)?, (block(2)? - block(3)?)?))
+    }
 
+    /// The low-level actor's AWR (HIQL `compute_actor_loss`): π(a | s, ψ(g_low, s)), ψ held
+    /// constant unless `policy_train_rep`.
+    fn low_actor_loss(
+        &self,
+        b: &HiqlBatch,
+        fixed: &FixedReps,
+        adv_low: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<(Tensor, Metrics)> {
         let psi_low = if self.cfg.policy_train_rep {
-            self.psi(&g_low, &s, Params::Online(taped))?
+            self.psi(&b.g_low, &b.s, Params::Online(taped))?
         } else {
-            block(&psi_fixed, 2, 1)?
+            fixed.get(Rep::Low)?
         };
-        let low_log_prob =
-            self.actor
-                .log_prob_taped(&Tensor::cat(&[&s, &psi_low], D::Minus1)?, &a, taped)?;
-        let (low_loss, low_metrics) =
-            awr_loss("actor", &adv_low, &low_log_prob, self.cfg.low_temperature)?;
+        let input = Tensor::cat(&[&b.s, &psi_low], D::Minus1)?;
+        let log_prob = self.actor.log_prob_taped(&input, &b.a, taped)?;
+        awr_loss("actor", adv_low, &log_prob, self.cfg.low_temperature)
+    }
 
-        let high_in = Tensor::cat(&[&s, &self.goal_part(&g_high)?], D::Minus1)?;
-        let high_goal = block(&psi_fixed, 5, 1)?;
-        let (high_mean, high_log_prob) = self
+    /// The high-level actor's AWR (HIQL `compute_high_actor_loss`): π(ψ(s_target, s) | s, g_high),
+    /// with the reference's `high_mse` among its metrics.
+    fn high_actor_loss(
+        &self,
+        b: &HiqlBatch,
+        fixed: &FixedReps,
+        adv_high: &Tensor,
+        taped: &mut Taped,
+    ) -> candle_core::Result<(Tensor, Metrics)> {
+        let input = Tensor::cat(&[&b.s, &self.goal_part(&b.g_high)?], D::Minus1)?;
+        let subgoal = fixed.get(Rep::Waypoint)?;
+        let (mean, log_prob) = self
             .high_actor
-            .mean_and_log_prob_taped(&high_in, &high_goal, taped)?;
-        let (high_loss, high_metrics) = awr_loss(
-            "high_actor",
-            &adv_high,
-            &high_log_prob,
-            self.cfg.high_temperature,
-        )?;
+            .mean_and_log_prob_taped(&input, &subgoal, taped)?;
+        let (loss, mut metrics) =
+            awr_loss("high_actor", adv_high, &log_prob, self.cfg.high_temperature)?;
         // The reference's `high_mse`: the mean over rows and dimensions, of the mean the
         // likelihood already computed.
-        let high_mse = (high_mean.detach() - &high_goal)?.sqr()?.mean_all()?;
+        let mse = (mean.detach() - &subgoal)?.sqr()?.mean_all()?;
+        metrics.push(("high_actor/mse".into(), scalar(&mse)?));
+        Ok((loss, metrics))
+    }
+}
 
-        metrics.extend(low_metrics);
-        metrics.extend(high_metrics);
-        metrics.push(("high_actor/mse".into(), scalar(&high_mse)?));
-        Ok(([value_loss, low_loss, high_loss], metrics))
+/// One update's rows: the transition, its value goal `g`, the high level's goal `g_high`, the
+/// low level's goal `g_low` and the high level's target `s_target` (`way_steps` ahead).
+struct HiqlBatch {
+    s: Tensor,
+    s2: Tensor,
+    a: Tensor,
+    g: Tensor,
+    g_high: Tensor,
+    g_low: Tensor,
+    s_target: Tensor,
+    /// 1 where the value goal is the state itself.
+    success: Tensor,
+}
+
+/// The (target, base) pairs whose ψ the losses hold constant, in their stacked order.
+#[derive(Clone, Copy)]
+enum Rep {
+    /// ψ(g, s′): the value target's.
+    GoalNext = 0,
+    /// ψ(g_low, s′): the low advantage's V(s′, g_low).
+    LowNext,
+    /// ψ(g_low, s): the low advantage's V(s, g_low), and the low actor's input.
+    Low,
+    /// ψ(g_high, s_target): the high advantage's V(s_target, g).
+    HighAtTarget,
+    /// ψ(g_high, s): the high advantage's V(s, g).
+    High,
+    /// ψ(s_target, s): the high actor's regression target.
+    Waypoint,
+}
+
+/// ψ of every [`Rep`] pair, stacked: block `k` holds rows `k·rows .. (k + 1)·rows`.
+struct FixedReps {
+    all: Tensor,
+    rows: usize,
+}
+
+impl FixedReps {
+    fn get(&self, rep: Rep) -> candle_core::Result<Tensor> {
+        self.all.narrow(0, rep as usize * self.rows, self.rows)
     }
 }
 

@@ -26,6 +26,16 @@ pub fn awr_weight(adv: &Tensor, temperature: f64) -> candle_core::Result<Tensor>
     (adv * temperature)?.exp()?.minimum(100.0)
 }
 
+/// The expectile double-V loss with the advantage it weights by, before any metric is read.
+pub struct DoubleV {
+    /// Σ_i mean(w(adv)·(q_i − V_i)²), the scalar loss.
+    pub loss: Tensor,
+    /// q − mean_i V̄_i(s, g): the target minimum's backup against the target mean, `(batch)`.
+    pub adv: Tensor,
+    /// mean_i V̄_i(s, g), `(batch)`.
+    pub target_mean: Tensor,
+}
+
 /// The goal-reaching expectile double-V loss (HIQL `compute_value_loss`): reward −1 until the
 /// goal and a done mask there, the target minimum for the backup, and the target mean for the
 /// expectile's advantage.
@@ -37,6 +47,37 @@ pub fn awr_weight(adv: &Tensor, temperature: f64) -> candle_core::Result<Tensor>
 ///
 /// # Shapes
 /// every tensor `(batch)` → a scalar loss.
+pub fn double_v(
+    online: &[Tensor; 2],
+    next_target: &[Tensor; 2],
+    target: &[Tensor; 2],
+    success: &Tensor,
+    reward: Option<&Tensor>,
+    discount: f64,
+    expectile: f64,
+) -> candle_core::Result<DoubleV> {
+    let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
+    let reward = match reward {
+        Some(r) => r.clone(),
+        None => success.affine(1.0, -1.0)?, // −1 until the goal
+    };
+    let backup = |next: &Tensor| &reward + (&mask * discount)?.mul(next)?;
+    let q = backup(&next_target[0].minimum(&next_target[1])?)?;
+    let target_mean = ((&target[0] + &target[1])? * 0.5)?;
+    let adv = (&q - &target_mean)?;
+    let mut loss = Tensor::zeros((), candle_core::DType::F32, success.device())?;
+    for i in 0..2 {
+        let qi = backup(&next_target[i])?;
+        loss = (loss + expectile_loss(&adv, &(qi - &online[i])?, expectile)?)?;
+    }
+    Ok(DoubleV {
+        loss,
+        adv,
+        target_mean,
+    })
+}
+
+/// [`double_v`] with its metrics: the loss and the target mean.
 pub fn double_v_loss(
     online: &[Tensor; 2],
     next_target: &[Tensor; 2],
@@ -46,44 +87,57 @@ pub fn double_v_loss(
     discount: f64,
     expectile: f64,
 ) -> candle_core::Result<(Tensor, Metrics)> {
-    let mask = success.affine(-1.0, 1.0)?; // 0 at the goal
-    let reward = match reward {
-        Some(r) => r.clone(),
-        None => success.affine(1.0, -1.0)?, // −1 until the goal
-    };
-    let next_v = next_target[0].minimum(&next_target[1])?;
-    let q = (&reward + (&mask * discount)?.mul(&next_v)?)?;
-    let v_mean = ((&target[0] + &target[1])? * 0.5)?;
-    let adv = (&q - &v_mean)?;
-    let mut loss = Tensor::zeros((), candle_core::DType::F32, success.device())?;
-    for i in 0..2 {
-        let qi = (&reward + (&mask * discount)?.mul(&next_target[i])?)?;
-        loss = (loss + expectile_loss(&adv, &(qi - &online[i])?, expectile)?)?;
-    }
+    let DoubleV {
+        loss, target_mean, ..
+    } = double_v(
+        online,
+        next_target,
+        target,
+        success,
+        reward,
+        discount,
+        expectile,
+    )?;
     let metrics = vec![
         ("value/loss".into(), scalar(&loss)?),
-        ("value/v_mean".into(), scalar(&v_mean.mean_all()?)?),
+        ("value/v_mean".into(), scalar(&target_mean.mean_all()?)?),
     ];
     Ok((loss, metrics))
 }
 
 /// Advantage-weighted regression `−mean(min(exp(β·adv), 100)·log π)` (HIQL
-/// `compute_actor_loss` / `compute_high_actor_loss`); `adv` is a constant. Metrics are named
-/// under `prefix` (`actor`, `high_actor`).
+/// `compute_actor_loss` / `compute_high_actor_loss`); `adv` is a constant.
+pub struct Awr {
+    /// The scalar loss.
+    pub loss: Tensor,
+    /// The clipped weights `min(exp(β·adv), 100)`, `(batch)`.
+    pub weight: Tensor,
+}
+
+/// [`Awr`]'s loss and weights.
 ///
 /// # Shapes
 /// `adv, log_prob: (batch)` → a scalar loss.
+pub fn awr(adv: &Tensor, log_prob: &Tensor, temperature: f64) -> candle_core::Result<Awr> {
+    let weight = awr_weight(adv, temperature)?;
+    let loss = (weight.clone() * log_prob)?.mean_all()?.neg()?;
+    Ok(Awr { loss, weight })
+}
+
+/// [`awr`] with its metrics named under `prefix` (`actor`, `high_actor`).
 pub fn awr_loss(
     prefix: &str,
     adv: &Tensor,
     log_prob: &Tensor,
     temperature: f64,
 ) -> candle_core::Result<(Tensor, Metrics)> {
-    let w = awr_weight(adv, temperature)?;
-    let loss = (w.clone() * log_prob)?.mean_all()?.neg()?;
+    let Awr { loss, weight } = awr(adv, log_prob, temperature)?;
     let metrics = vec![
         (format!("{prefix}/adv_mean"), scalar(&adv.mean_all()?)?),
-        (format!("{prefix}/weight_mean"), scalar(&w.mean_all()?)?),
+        (
+            format!("{prefix}/weight_mean"),
+            scalar(&weight.mean_all()?)?,
+        ),
         (format!("{prefix}/loss"), scalar(&loss)?),
     ];
     Ok((loss, metrics))

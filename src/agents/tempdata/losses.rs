@@ -7,7 +7,7 @@ use candle_core::{DType, Device, Tensor, D};
 use super::networks::RolloutModel;
 use super::Networks;
 use crate::agents::config::{SmoothingForm, TempdataConfig};
-use crate::agents::losses::{awr_weight, expectile_loss};
+use crate::agents::losses::{awr, double_v, expectile_loss, Awr, DoubleV};
 use crate::agents::mopo::ensemble::StateEnsemble;
 use crate::agents::{scalar, Metrics};
 use crate::nn::Taped;
@@ -40,10 +40,6 @@ pub fn repr_loss(
     taped: &mut Taped,
 ) -> candle_core::Result<(Tensor, Metrics)> {
     let success = Tensor::from_slice(success, success.len(), dev)?;
-    let mask = success.affine(-1.0, 1.0)?;
-    let reward = success.affine(1.0, -1.0)?;
-    let gamma = cfg.discount;
-
     let bsz = s.dim(0)?;
     // One forward per network over the stacked rows [s; s′; g] (bigger matmuls, fewer ops).
     let stacked = Tensor::cat(&[s, s2, g], 0)?;
@@ -54,42 +50,36 @@ pub fn repr_loss(
             t.narrow(0, 2 * bsz, bsz)?,
         ))
     };
-    // Target values: the target copy holds detached tensors, so nothing here carries gradient.
-    let mut tn = Vec::new();
-    let mut tc = Vec::new();
-    for i in 0..2 {
+    // Target values V̄_i(s′, g) and V̄_i(s, g): the target copy holds detached tensors, so
+    // nothing here carries gradient.
+    let target_values = |i: usize| -> candle_core::Result<(Tensor, Tensor)> {
         let (ps, ps2, pg) = split(&nets.phi(i, &stacked, Some(target))?)?;
-        tn.push(latent_value(&ps2, &pg)?);
-        tc.push(latent_value(&ps, &pg)?);
-    }
-    let next_v = tn[0].minimum(&tn[1])?;
-    let q = (&reward + (&mask * gamma)?.mul(&next_v)?)?;
-    let adv = (&q - ((&tc[0] + &tc[1])? * 0.5)?)?;
+        Ok((latent_value(&ps2, &pg)?, latent_value(&ps, &pg)?))
+    };
+    let (next0, current0) = target_values(0)?;
+    let (next1, current1) = target_values(1)?;
+    // Online V_i(s, g). Only member 0's phi(s′) enters the loss (the transition term), so member
+    // 1 runs on [s; g].
+    let (phi_s, phi_s2, phi_g) = split(&nets.phi_taped(0, &stacked, taped)?)?;
+    let online0 = latent_value(&phi_s, &phi_g)?;
+    let member1 = nets.phi_taped(1, &Tensor::cat(&[s, g], 0)?, taped)?;
+    let online1 = latent_value(&member1.narrow(0, 0, bsz)?, &member1.narrow(0, bsz, bsz)?)?;
+    let v_mean = scalar(&online0.mean_all()?)? / 2.0 + scalar(&online1.mean_all()?)? / 2.0;
+    let DoubleV {
+        loss: value_loss,
+        adv,
+        ..
+    } = double_v(
+        &[online0, online1],
+        &[next0, next1],
+        &[current0, current1],
+        &success,
+        None,
+        cfg.discount,
+        cfg.expectile,
+    )?;
 
-    let mut value_loss = Tensor::zeros((), DType::F32, dev)?;
-    let mut v_mean = 0.0;
-    let mut member0 = None;
-    // Only member 0's phi(s′) enters the loss (the transition term), so member 1 runs on [s; g].
-    let without_next = Tensor::cat(&[s, g], 0)?;
-    for (i, tn_i) in tn.iter().enumerate() {
-        let (ps, ps2, pg) = if i == 0 {
-            let (ps, ps2, pg) = split(&nets.phi_taped(0, &stacked, taped)?)?;
-            (ps, Some(ps2), pg)
-        } else {
-            let out = nets.phi_taped(i, &without_next, taped)?;
-            (out.narrow(0, 0, bsz)?, None, out.narrow(0, bsz, bsz)?)
-        };
-        let v = latent_value(&ps, &pg)?;
-        let qi = (&reward + (&mask * gamma)?.mul(tn_i)?)?;
-        value_loss = (value_loss + expectile_loss(&adv, &(qi - &v)?, cfg.expectile)?)?;
-        v_mean += scalar(&v.mean_all()?)? / 2.0;
-        if i == 0 {
-            member0 = Some((ps, ps2));
-        }
-    }
     // Transition term on member 0: phi(s) held constant, phi(s′) carries the gradient.
-    let (phi_s, phi_s2) = member0.expect("invariant: member 0 computed");
-    let phi_s2 = phi_s2.expect("invariant: member 0 runs on s′");
     let diff = (phi_s2 - phi_s.detach())?;
     let per_sample_hinge = || -> candle_core::Result<Tensor> {
         ((diff.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()? - cfg.smoothing_threshold)?.relu()
@@ -236,13 +226,13 @@ pub fn policy_loss(
     }
 
     let adv_actor = adv.detach();
-    let w = awr_weight(&adv_actor, cfg.skill_temperature)?;
-    let actor_loss = (w.clone()
-        * nets
-            .actor
-            .log_prob_taped(&nets.actor_input(s, z)?, a, taped)?)?
-    .mean_all()?
-    .neg()?;
+    let log_prob = nets
+        .actor
+        .log_prob_taped(&nets.actor_input(s, z)?, a, taped)?;
+    let Awr {
+        loss: actor_loss,
+        weight: w,
+    } = awr(&adv_actor, &log_prob, cfg.skill_temperature)?;
     let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
     let metrics = vec![
         ("skill/value_loss".into(), scalar(&value_loss)?),
