@@ -1,0 +1,14 @@
+//! Without the `download` feature: fetching is refused with an error that says so.
+
+use std::path::Path;
+
+use super::{AssetsError, WheelPin};
+
+pub(super) fn fetch_into(
+    _index: &str,
+    _pin: &WheelPin,
+    _dest: &Path,
+    _progress: &mut dyn FnMut(u64, u64),
+) -> Result<(String, (usize, u64)), AssetsError> {
+    Err(AssetsError::NotBuilt)
+}
