@@ -218,6 +218,13 @@ fn size_table(t: &toml::Table, size: &str) -> toml::Table {
         .unwrap_or_default()
 }
 
+impl TrainConfig {
+    /// The preset configuration of `agent` on `env`: the files under `configs/` ([`resolve`]).
+    pub fn preset(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
+        resolve(preset, agent, env)
+    }
+}
+
 /// The preset configuration of `agent` on `env` at size `preset`.
 pub fn resolve(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
     let base = TrainConfig {
@@ -267,7 +274,10 @@ pub fn listing() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agents::config::{HilpConfig, HiqlConfig, MopoConfig, RolloutSpace};
     use crate::choice::Choice;
+    use crate::data::GoalMix;
+    use crate::nn::EncoderKind;
 
     /// Every file on disk under configs/ is embedded, and every embedded file parses and holds
     /// configuration keys only (a typo would fail `deny_unknown_fields` here).
@@ -399,5 +409,217 @@ mod tests {
                 (0.9, 3.0, 0.99)
             );
         }
+    }
+
+    /// HIQL's GC-IQL values per family (HIQL `README.md` run commands): kitchen 0.7 / β 1 at every preset size,
+    /// antmaze-large 0.9 / β 3.
+    #[test]
+    fn presets_carry_each_familys_gciql_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            let k = TrainConfig::preset(preset, AgentKind::Gciql, "kitchen-mixed");
+            assert_eq!(
+                (k.gciql.expectile, k.gciql.temperature),
+                (0.7, 1.0),
+                "{preset:?}"
+            );
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Gciql, "antmaze-large");
+        assert_eq!((a.gciql.expectile, a.gciql.temperature), (0.9, 3.0));
+    }
+
+    /// The pixel Kitchen takes HILP's visual settings; `encoder` is a TOML string that `--set`
+    /// can change or clear, and a wrong name is refused by name.
+    #[test]
+    fn pixel_presets_name_their_encoder() {
+        let mut v = TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "visual-kitchen-mixed");
+        assert_eq!(
+            (v.encoder, v.p_aug, v.batch_size),
+            (Some(EncoderKind::Conv), 0.5, 256)
+        );
+        let t = TrainConfig::preset(Preset::Paper, AgentKind::Tempdata, "visual-kitchen-mixed");
+        assert_eq!(
+            (t.encoder, t.batch_size, t.tempdata.rollout_fraction),
+            (Some(EncoderKind::Conv), 256, 0.1)
+        );
+        assert_eq!(
+            (v.gciql.expectile, v.steps),
+            (0.7, 500_000),
+            "the kitchen's values carry over"
+        );
+        assert_eq!(
+            TrainConfig::preset(Preset::Paper, AgentKind::Gcbc, "kitchen-mixed").encoder,
+            None
+        );
+        let text = toml::to_string(&v).unwrap();
+        assert!(text.contains("encoder = \"conv\""), "{text}");
+        assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), v);
+        v.apply_overrides(&["encoder=impala_small".into()]).unwrap();
+        assert_eq!(v.encoder, Some(EncoderKind::ImpalaSmall));
+        v.apply_overrides(&["encoder=none".into()]).unwrap();
+        assert_eq!(v.encoder, None);
+        assert!(toml::to_string(&v).unwrap().contains("encoder = \"none\""));
+        let err = v.apply_overrides(&["encoder=resnet".into()]).unwrap_err();
+        assert!(err.contains("resnet"), "{err}");
+    }
+
+    /// HIQL's values (HIQL README run commands and `main.py` defaults) at every preset size:
+    /// expectile 0.7, β 1 / 1, way_steps 25 (50 on antmaze-ultra), rep_dim 10, random high goals
+    /// 0.3; the paper preset also carries the reference sizes and budgets.
+    #[test]
+    fn presets_carry_hiqls_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            for env in ["antmaze-large-diverse", "kitchen-mixed", "pointmaze-umaze"] {
+                let h = TrainConfig::preset(preset, AgentKind::Hiql, env).hiql;
+                assert_eq!(
+                    (h.expectile, h.low_temperature, h.high_temperature),
+                    (0.7, 1.0, 1.0),
+                    "{preset:?} {env}"
+                );
+                assert_eq!((h.way_steps, h.rep_dim, h.high_p_randomgoal), (25, 10, 0.3));
+                assert!(!h.policy_train_rep);
+                assert_eq!(h.goals, GoalMix::HIQL);
+            }
+            let ultra = TrainConfig::preset(preset, AgentKind::Hiql, "antmaze-ultra-diverse");
+            assert_eq!(ultra.hiql.way_steps, 50, "{preset:?}");
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "antmaze-large-diverse");
+        assert_eq!(
+            (
+                a.batch_size,
+                a.value_hidden.clone(),
+                a.actor_hidden.clone(),
+                a.steps
+            ),
+            (1024, vec![512, 512, 512], vec![256, 256], 1_000_000)
+        );
+        let k = TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "kitchen-mixed");
+        assert_eq!(k.steps, 500_000);
+        // A configuration written before HIQL existed has no [hiql] section and still parses.
+        let mut old = toml::Value::try_from(&a).unwrap();
+        old.as_table_mut().unwrap().remove("hiql");
+        let back: TrainConfig = toml::from_str(&toml::to_string(&old).unwrap()).unwrap();
+        assert_eq!(back.hiql, HiqlConfig::default());
+        let mut set = a.clone();
+        set.apply_overrides(&[
+            "hiql.way_steps=50".into(),
+            "hiql.policy_train_rep=true".into(),
+        ])
+        .unwrap();
+        assert_eq!((set.hiql.way_steps, set.hiql.policy_train_rep), (50, true));
+        let mut pixels =
+            TrainConfig::preset(Preset::Paper, AgentKind::Hiql, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("state observations only"), "{e}");
+        pixels.apply_overrides(&["encoder=none".into()]).unwrap();
+        pixels.validate().unwrap();
+    }
+
+    /// MOPO's paper preset is MOPO's code defaults; on every task its learner is the GC-IQL
+    /// of the same preset (values, batch, networks), so the two differ by the model alone.
+    #[test]
+    fn mopo_presets_carry_mopos_values_and_gciqls_learner() {
+        let paper = TrainConfig::preset(Preset::Paper, AgentKind::Mopo, "antmaze-large-diverse");
+        assert_eq!(paper.mopo, MopoConfig::default());
+        let m = &paper.mopo;
+        assert_eq!(
+            (m.ensemble, m.elites, m.rollout_length, m.rollout_every),
+            (7, 5, 5, 1_000)
+        );
+        assert_eq!(
+            (m.penalty, m.real_ratio, m.rollout_starts),
+            (1.0, 0.05, 50_000)
+        );
+        assert_eq!(m.model_hidden, [200, 200, 200, 200]);
+        for preset in <Preset as crate::choice::Choice>::ALL {
+            for env in [
+                "pointmaze-umaze",
+                "antmaze-large-diverse",
+                "antmaze-ultra-diverse",
+                "kitchen-mixed",
+            ] {
+                let mopo = TrainConfig::preset(*preset, AgentKind::Mopo, env);
+                let gciql = TrainConfig::preset(*preset, AgentKind::Gciql, env);
+                assert_eq!(mopo.gciql, gciql.gciql, "{preset:?} {env}");
+                assert_eq!(
+                    (mopo.batch_size, &mopo.value_hidden, &mopo.actor_hidden),
+                    (gciql.batch_size, &gciql.value_hidden, &gciql.actor_hidden),
+                    "{preset:?} {env}"
+                );
+                mopo.validate().unwrap();
+            }
+        }
+        let pixels = TrainConfig::preset(Preset::Paper, AgentKind::Mopo, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("mopo supports state observations only"), "{e}");
+        let mut naive_pixels = pixels.clone();
+        naive_pixels.agent = AgentKind::Tempdata;
+        naive_pixels.tempdata.rollout_space = RolloutSpace::Naive;
+        let e = naive_pixels.validate().unwrap_err();
+        assert!(
+            e.contains("rollout_space = \"naive\" is built for state observations only"),
+            "{e}"
+        );
+        let mut bad = paper.clone();
+        bad.mopo.elites = 8;
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .starts_with("mopo.ensemble/elites = 7/8"));
+    }
+
+    /// HILP's `main.py` values: phi expectile 0.95, skill expectile 0.9, β 10, skill_dim 32, goals
+    /// 0 / 0.625 / 0.375, batch 1024 and 512×3 networks (its actor too), 1M updates (Kitchen
+    /// 500k); pixels are refused by name.
+    #[test]
+    fn presets_carry_hilps_values() {
+        for preset in [Preset::Paper, Preset::Quick, Preset::Cpu] {
+            let h = TrainConfig::preset(preset, AgentKind::Hilp, "antmaze-large-diverse").hilp;
+            assert_eq!(h, HilpConfig::default(), "{preset:?}");
+            assert_eq!(
+                (
+                    h.expectile,
+                    h.skill_expectile,
+                    h.skill_temperature,
+                    h.skill_dim
+                ),
+                (0.95, 0.9, 10.0, 32)
+            );
+            assert_eq!(h.goals, GoalMix::TEMPDATA);
+        }
+        let a = TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "antmaze-large-diverse");
+        assert_eq!(
+            (
+                a.batch_size,
+                a.value_hidden.clone(),
+                a.actor_hidden.clone(),
+                a.steps
+            ),
+            (1024, vec![512, 512, 512], vec![512, 512, 512], 1_000_000)
+        );
+        assert_eq!(
+            TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "kitchen-mixed").steps,
+            500_000
+        );
+        // The shared losses see HILP's values, no transition-level term and no rollouts.
+        let t = a.hilp.as_tempdata();
+        assert_eq!(
+            (
+                t.smoothing_coef,
+                t.rollout_fraction,
+                t.expectile,
+                t.skill_dim
+            ),
+            (0.0, 0.0, 0.95, 32)
+        );
+        let pixels = TrainConfig::preset(Preset::Paper, AgentKind::Hilp, "visual-kitchen-mixed");
+        let e = pixels.validate().unwrap_err();
+        assert!(e.contains("hilp supports state observations only"), "{e}");
+        let mut bad = a.clone();
+        bad.apply_overrides(&["hilp.skill_expectile=1".into()])
+            .unwrap();
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .starts_with("hilp.expectile/skill_expectile"));
     }
 }

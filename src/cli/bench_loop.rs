@@ -47,7 +47,7 @@ pub fn run(args: LoopBenchArgs) -> anyhow::Result<()> {
     let spec = factory.spec();
     let cfg = TrainConfig::preset(args.preset, args.agent, &args.env);
     let trajectories = args.rows.div_ceil(500).max(1);
-    let data = Arc::new(super::bench::synthetic_dataset(
+    let data = Arc::new(super::bench_workload::synthetic_dataset(
         spec.obs_dim,
         spec.act_dim,
         trajectories,
@@ -56,7 +56,7 @@ pub fn run(args: LoopBenchArgs) -> anyhow::Result<()> {
 
     // The updates: each phase's rate, over the steps the preset gives it.
     let mut parts = Vec::new();
-    let rates = super::bench::phase_rates(&cfg, data.clone(), args.updates, &|_| true)?;
+    let rates = super::bench_workload::phase_rates(&cfg, data.clone(), args.updates, &|_| true)?;
     let phases = cfg.phases();
     for (phase, rate) in rates {
         let count = phases

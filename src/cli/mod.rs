@@ -6,6 +6,7 @@ mod bench;
 mod bench_encoder;
 mod bench_loop;
 mod bench_render;
+mod bench_workload;
 mod collect;
 mod dataset;
 mod doctor;
