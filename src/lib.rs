@@ -3,7 +3,7 @@
 //! Data flows left to right through the modules, and each may depend only on those before it:
 //! [`sim`] (MuJoCo) → [`envs`] (goal-conditioned environments, state or pixel observations) →
 //! [`data`] (D4RL datasets) → [`collect`] (dataset generators) → [`nn`] → [`agents`] →
-//! [`eval`] → [`train`] → [`expert`] (learning) → [`render`] (videos, figures, pixel datasets) →
+//! [`fit`] (whether a dataset fits an environment, an agent and an encoder) → [`eval`] → [`train`] → [`expert`] (learning) → [`render`] (videos, figures, pixel datasets) →
 //! [`sweep`] → [`report`] (seeds, budgets, statistics) → `cli` (the `tempdata` commands, in the
 //! binary). Beneath them all: [`rng`] (named random streams), [`fsx`] (atomic writes, file
 //! digests), [`lock`] (folder locks), [`run`]
@@ -22,6 +22,7 @@ pub mod data;
 pub mod envs;
 pub mod eval;
 pub mod expert;
+pub mod fit;
 pub mod fsx;
 pub mod lock;
 pub mod nn;

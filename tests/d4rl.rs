@@ -8,6 +8,7 @@ use tempdata::data::{
     D4rlFile, DataError, Dataset, ExtraArray, ExtraValues, Matrix, Pixels, ReadParts,
 };
 use tempdata::envs::EnvFactory;
+use tempdata::fit;
 
 fn sample(n: usize) -> D4rlFile {
     let obs: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.37).sin()).collect();
@@ -460,9 +461,9 @@ fn env_mismatch_names_the_dimension() {
     sample(20).write(&path).unwrap();
     let f = D4rlFile::read(&path).unwrap();
     let pm = EnvFactory::new("pointmaze-umaze").unwrap();
-    f.check_env(&path, pm.spec()).unwrap();
+    fit::check_env(&f, &path, pm.spec()).unwrap();
     let ant = EnvFactory::new("antmaze-umaze").unwrap();
-    let e = f.check_env(&path, ant.spec()).unwrap_err();
+    let e = fit::check_env(&f, &path, ant.spec()).unwrap_err();
     assert!(
         e.to_string().contains("observations have 4 columns") && e.to_string().contains("29"),
         "{e}"
@@ -649,7 +650,7 @@ fn float16_data_is_named_with_the_fix() {
 #[test]
 fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
     use tempdata::collect::{collect_kitchen, KitchenCollectConfig};
-    use tempdata::data::{provenance, Summary};
+    use tempdata::data::provenance;
     use tempdata::envs::kitchen::KitchenVariant;
     use tempdata::envs::ModelInfo;
     use tempdata::train::load_dataset;
@@ -723,10 +724,8 @@ fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
             "train on kitchen-mixed@d4rl instead",
         ],
     );
-    let data = Dataset::from_d4rl(&file);
-    let mut summary = Summary::new(&file, &data);
-    summary.check_env(&file, Path::new("theirs.hdf5"), &factory, None);
-    let mismatch = summary.env.unwrap().mismatch.unwrap();
+    let check = fit::env_check(&file, Path::new("theirs.hdf5"), &factory, None);
+    let mismatch = check.mismatch.unwrap();
     assert!(
         mismatch.contains("collected in kitchen-mixed@d4rl"),
         "{mismatch}"

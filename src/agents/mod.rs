@@ -10,6 +10,7 @@ mod hiql;
 mod losses;
 mod mopo;
 pub mod presets;
+pub mod rules;
 pub mod tempdata;
 
 use std::path::Path;

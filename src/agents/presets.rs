@@ -561,10 +561,10 @@ mod tests {
         );
         let mut bad = paper.clone();
         bad.mopo.elites = 8;
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .starts_with("mopo.ensemble/elites = 7/8"));
+        assert_eq!(
+            bad.validate().unwrap_err(),
+            "mopo.elites = 8: must be 1 to 7"
+        );
     }
 
     /// HILP's `main.py` values: phi expectile 0.95, skill expectile 0.9, β 10, skill_dim 32, goals
@@ -617,9 +617,9 @@ mod tests {
         let mut bad = a.clone();
         bad.apply_overrides(&["hilp.skill_expectile=1".into()])
             .unwrap();
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .starts_with("hilp.expectile/skill_expectile"));
+        assert_eq!(
+            bad.validate().unwrap_err(),
+            "hilp.skill_expectile = 1: must be in (0, 1)"
+        );
     }
 }

@@ -8,6 +8,7 @@ use clap::{Args, Subcommand};
 
 use tempdata::data::{D4rlFile, Dataset, ReadParts, Summary};
 use tempdata::envs::EnvFactory;
+use tempdata::fit;
 use tempdata::render::pixels::{render_dataset, CameraChoice, DEFAULT_PIXEL_SIDE};
 
 use super::{progress, UsageError};
@@ -147,33 +148,45 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
 fn info(args: InfoArgs) -> anyhow::Result<()> {
     let file = D4rlFile::read(&args.file)?;
     let data = Dataset::from_d4rl(&file);
-    let mut summary = Summary::new(&file, &data);
-    if let Some(name) = &args.env {
-        let factory = EnvFactory::new(name)?;
-        let env = factory.make_state().context("making the environment")?;
-        summary.check_env(&file, &args.file, &factory, env.as_maze().map(|m| m.maze()));
-    }
+    let summary = Summary::new(&file, &data);
+    let env = match &args.env {
+        Some(name) => {
+            let factory = EnvFactory::new(name)?;
+            let env = factory.make_state().context("making the environment")?;
+            let maze = env.as_maze().map(|m| m.maze());
+            Some(fit::env_check(&file, &args.file, &factory, maze))
+        }
+        None => None,
+    };
+    let info = Info { summary, env };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        println!("{}", serde_json::to_string_pretty(&info)?);
     } else {
-        print_summary(&args.file, &summary);
+        print_summary(&args.file, &info.summary, info.env.as_ref());
     }
     // A file that does not fit the environment is bad input for it, whatever the format says.
-    if let Some(mismatch) = summary.env.as_ref().and_then(|e| e.mismatch.clone()) {
-        anyhow::bail!(tempdata::data::DataError::EnvMismatch {
-            path: args.file.clone(),
-            env: summary
-                .env
-                .as_ref()
-                .map(|e| e.env.clone())
-                .unwrap_or_default(),
-            what: mismatch
-        });
+    if let Some(check) = info.env {
+        if let Some(what) = check.mismatch {
+            anyhow::bail!(tempdata::data::DataError::EnvMismatch {
+                path: args.file.clone(),
+                env: check.env,
+                what
+            });
+        }
     }
     Ok(())
 }
 
-fn print_summary(path: &std::path::Path, s: &Summary) {
+/// What `dataset info --json` prints: the file on its own, and with `--env` its checks against
+/// that environment.
+#[derive(serde::Serialize)]
+struct Info {
+    #[serde(flatten)]
+    summary: Summary,
+    env: Option<fit::EnvCheck>,
+}
+
+fn print_summary(path: &std::path::Path, s: &Summary, env: Option<&fit::EnvCheck>) {
     println!("file           {}", path.display());
     println!("rows           {}", s.rows);
     println!(
@@ -228,7 +241,7 @@ fn print_summary(path: &std::path::Path, s: &Summary) {
             s.skipped_keys.join(", ")
         );
     }
-    if let Some(e) = &s.env {
+    if let Some(e) = env {
         println!("--- check against {} ---", e.env);
         match &e.mismatch {
             Some(m) => println!("MISMATCH       {m}"),

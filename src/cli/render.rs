@@ -167,7 +167,7 @@ fn trajectory_states(
     steps: Option<usize>,
 ) -> anyhow::Result<Vec<SimState>> {
     let file = D4rlFile::read(path)?;
-    file.check_env(path, factory.spec())?;
+    tempdata::fit::check_env(&file, path, factory.spec())?;
     let data = Dataset::from_d4rl(&file);
     let trajs = data.trajectories();
     let Some(range) = trajs.get(index).cloned() else {

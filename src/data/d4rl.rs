@@ -17,7 +17,6 @@ use ndarray::{ArrayView1, ArrayView2, ArrayViewD, IxDyn};
 use super::error::DataError;
 use super::hdf5_fd::close_on_exec;
 use super::matrix::Matrix;
-use crate::envs::{EnvFactory, EnvId, EnvSpec, ModelSource};
 
 /// The keys the reader interprets; everything else is an [`ExtraArray`].
 const KNOWN_KEYS: [&str; 9] = [
@@ -155,24 +154,38 @@ pub mod provenance {
     ];
 }
 
+/// A simulator model as the provenance keys record it (the environments' `ModelInfo` converts
+/// into one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModelRecord<'a> {
+    /// `builtin` or `d4rl`.
+    pub source: &'a str,
+    /// The MJCF compiled.
+    pub file: &'a str,
+    /// SHA-256 over the files it was compiled from.
+    pub sha256: &'a str,
+}
+
 impl D4rlFile {
     /// Records which environment and simulator model the rows were collected in
     /// ([`provenance`] keys, scalar strings), replacing earlier values.
-    pub fn set_provenance(&mut self, env: &str, model: &crate::envs::ModelInfo) {
+    pub fn set_provenance<'a>(&mut self, env: &str, model: impl Into<ModelRecord<'a>>) {
+        let model = model.into();
         self.set_texts(&[
             (provenance::ENV, env),
-            (provenance::MODEL, &model.source),
-            (provenance::MODEL_FILE, &model.file),
-            (provenance::MODEL_SHA256, &model.sha256),
+            (provenance::MODEL, model.source),
+            (provenance::MODEL_FILE, model.file),
+            (provenance::MODEL_SHA256, model.sha256),
         ]);
     }
 
     /// Records the scene the `pixels` images were rendered in, replacing earlier values.
-    pub fn set_pixels_provenance(&mut self, env: &str, model: &crate::envs::ModelInfo) {
+    pub fn set_pixels_provenance<'a>(&mut self, env: &str, model: impl Into<ModelRecord<'a>>) {
+        let model = model.into();
         self.set_texts(&[
             (provenance::PIXELS_ENV, env),
-            (provenance::PIXELS_MODEL, &model.source),
-            (provenance::PIXELS_MODEL_SHA256, &model.sha256),
+            (provenance::PIXELS_MODEL, model.source),
+            (provenance::PIXELS_MODEL_SHA256, model.sha256),
         ]);
     }
 
@@ -394,110 +407,6 @@ impl D4rlFile {
             Some((key, len)) => Err(format!("{key} has {len} rows, observations has {n}")),
             None => Ok(()),
         }
-    }
-
-    /// Checks the file against an environment: observation and action widths, goal width.
-    /// Action values outside the bounds are not an error (they are clipped when used); see
-    /// [`D4rlFile::actions_out_of_bounds`].
-    pub fn check_env(&self, path: &Path, spec: &EnvSpec) -> Result<(), DataError> {
-        let mismatch = |what: String| DataError::EnvMismatch {
-            path: path.to_path_buf(),
-            env: spec.name.clone(),
-            what,
-        };
-        if self.observations.cols != spec.dataset_obs_dim {
-            return Err(mismatch(format!(
-                "observations have {} columns, the environment's datasets store {}",
-                self.observations.cols, spec.dataset_obs_dim
-            )));
-        }
-        if self.actions.cols != spec.act_dim {
-            return Err(mismatch(format!(
-                "actions have {} columns, the environment takes {}",
-                self.actions.cols, spec.act_dim
-            )));
-        }
-        if let Some(g) = &self.goals {
-            if g.cols != 2 {
-                return Err(mismatch(format!(
-                    "infos/goal has {} columns, expected 2 (goal x, y)",
-                    g.cols
-                )));
-            }
-        }
-        Ok(())
-    }
-
-    /// Rows collected in one simulator model follow only its dynamics (the two Kitchen models
-    /// differ by about 1e-3 rad a step), so a file that records its model is refused for an
-    /// environment on the other one; on a pixel benchmark the same holds for where its images
-    /// were rendered. The ant is exempt: D4RL's `ant.xml` with the maze walls and ours step bit
-    /// for bit alike. Files without the record (D4RL's own) pass, and replaying states
-    /// (`tempdata render`) does not need the check.
-    pub fn check_model(&self, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
-        self.model_mismatch(path, factory)
-            .map_err(|what| DataError::EnvMismatch {
-                path: path.to_path_buf(),
-                env: factory.spec().name.clone(),
-                what,
-            })
-    }
-
-    fn model_mismatch(&self, path: &Path, factory: &EnvFactory) -> Result<(), String> {
-        let name = &factory.spec().name;
-        let running = factory.source();
-        let base = name.strip_suffix(running.suffix()).unwrap_or(name);
-        // What the file records, if it differs from the running model.
-        let differs = |model_key: &str| -> Result<Option<(&str, ModelSource)>, String> {
-            let Some(recorded) = self.text(model_key) else {
-                return Ok(None);
-            };
-            let source = match recorded {
-                "builtin" => ModelSource::Builtin,
-                "d4rl" => ModelSource::D4rl,
-                other => {
-                    return Err(format!(
-                        "{model_key} is {other:?}, a simulator model tempdata does not know (builtin or d4rl)"
-                    ))
-                }
-            };
-            Ok((source != running).then_some((recorded, source)))
-        };
-        if !matches!(factory.id(), EnvId::Ant(_)) {
-            if let Some((recorded, source)) = differs(provenance::MODEL)? {
-                return Err(format!(
-                    "its rows were collected in {} on the {recorded} model ({}), and {name} runs the {} model: train on {base}{} instead (`--env`, or `env` in a sweep file), or collect the data again in {name}",
-                    self.text(provenance::ENV).unwrap_or("an environment"),
-                    provenance::MODEL,
-                    running.name(),
-                    source.suffix(),
-                ));
-            }
-        }
-        if factory.spec().pixels.is_some() && self.pixels.is_some() {
-            if let Some((recorded, _)) = differs(provenance::PIXELS_MODEL)? {
-                return Err(format!(
-                    "its images were rendered in {} on the {recorded} model ({}), and {name} sees renders of the {} model: render them again with `tempdata dataset render {} --env {name} --out NEW.hdf5`",
-                    self.text(provenance::PIXELS_ENV).unwrap_or("an environment"),
-                    provenance::PIXELS_MODEL,
-                    running.name(),
-                    path.display(),
-                ));
-            }
-        }
-        Ok(())
-    }
-
-    /// How many action entries lie outside the environment's bounds (beyond 1e-6).
-    pub fn actions_out_of_bounds(&self, spec: &EnvSpec) -> usize {
-        let cols = self.actions.cols.min(spec.act_dim);
-        (0..self.actions.rows)
-            .flat_map(|i| (0..cols).map(move |j| (i, j)))
-            .filter(|&(i, j)| {
-                let a = self.actions.row(i)[j];
-                a < spec.action_low[j] - 1e-6 || a > spec.action_high[j] + 1e-6
-            })
-            .count()
     }
 
     /// Writes the file atomically: to a temporary file beside `path`, renamed into place only

@@ -10,7 +10,9 @@ mod matrix;
 pub mod sampler;
 pub mod summary;
 
-pub use d4rl::{provenance, D4rlFile, ExtraArray, ExtraValues, Pixels, ReadParts, PIXELS_KEY};
+pub use d4rl::{
+    provenance, D4rlFile, ExtraArray, ExtraValues, ModelRecord, Pixels, ReadParts, PIXELS_KEY,
+};
 pub use dataset::Dataset;
 pub use error::DataError;
 pub use frames::{crop_shifts, Frames, Shift, CROP_PAD};
@@ -18,4 +20,4 @@ pub use matrix::Matrix;
 pub use sampler::{
     rollout_goal, sample_goal_batch, waypoint_indices, GoalBatch, GoalMix, Transitions,
 };
-pub use summary::{EnvCheck, Summary};
+pub use summary::Summary;

@@ -1,12 +1,10 @@
-//! What `tempdata dataset info` reports: sizes, trajectory lengths, value ranges, and checks
-//! against an environment (dimensions, action bounds, maze coverage, kitchen subtasks).
+//! What `tempdata dataset info` reports about a file on its own: sizes, trajectory lengths,
+//! value ranges and provenance (`fit::check_env` adds the checks against an environment).
 
 use serde::Serialize;
 
 use super::d4rl::D4rlFile;
 use super::dataset::Dataset;
-use crate::envs::kitchen::{Element, KitchenVariant, NQ};
-use crate::envs::{EnvFactory, EnvId, Maze};
 
 /// A dataset's vital statistics.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -36,7 +34,6 @@ pub struct Summary {
     pub collected_in: Option<CollectedIn>,
     /// Where tempdata rendered the `pixels` images.
     pub rendered_in: Option<RenderedIn>,
-    pub env: Option<EnvCheck>,
 }
 
 /// The scene a file's images were rendered in.
@@ -54,44 +51,6 @@ pub struct CollectedIn {
     pub sim_model: String,
     pub sim_model_file: String,
     pub sim_model_sha256: String,
-}
-
-/// Checks of a dataset against one environment.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct EnvCheck {
-    pub env: String,
-    /// `None` when the widths match; the reason otherwise.
-    pub mismatch: Option<String>,
-    /// Action entries outside the environment's bounds (clipped when used).
-    pub actions_out_of_bounds: usize,
-    /// How the data covers the maze (maze environments only).
-    #[serde(flatten)]
-    pub coverage: Option<MazeCoverage>,
-    /// Which subtasks the trajectories end with done (Kitchen only).
-    pub kitchen: Option<KitchenCompletion>,
-}
-
-/// How many trajectories of a Kitchen file end with each element at its goal (D4RL's 0.3
-/// threshold), read from the last row's 30 state values.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct KitchenCompletion {
-    pub trajectories: usize,
-    /// Per element, in D4RL's order: (name, trajectories ending with it done).
-    pub ended_done: Vec<(String, usize)>,
-    /// Trajectories ending with all four of the task's elements done.
-    pub whole_task: usize,
-}
-
-/// How a dataset's observations and targets cover a maze's open cells.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct MazeCoverage {
-    pub open_cells: usize,
-    /// Open maze cells that some observation lies in.
-    pub cells_visited: usize,
-    /// Open maze cells that some `infos/goal` target lies in.
-    pub cells_targeted: Option<usize>,
-    /// Observations whose x-y is inside a wall or outside the maze (should be ~0).
-    pub positions_in_walls: usize,
 }
 
 impl Summary {
@@ -148,114 +107,6 @@ impl Summary {
                     sim_model_sha256: file.text(p::PIXELS_MODEL_SHA256)?.into(),
                 })
             })(),
-            env: None,
         }
-    }
-
-    /// Adds the checks against an environment (`path` only labels the mismatch message).
-    pub fn check_env(
-        &mut self,
-        file: &D4rlFile,
-        path: &std::path::Path,
-        factory: &EnvFactory,
-        maze: Option<&Maze>,
-    ) {
-        let spec = factory.spec();
-        // Only what differs: the caller's message names the file and the environment.
-        let mismatch = file
-            .check_env(path, spec)
-            .and_then(|()| file.check_model(path, factory))
-            .err()
-            .map(|e| match e {
-                crate::data::DataError::EnvMismatch { what, .. } => what,
-                other => other.to_string(),
-            });
-        let coverage = maze
-            .filter(|_| mismatch.is_none())
-            .map(|m| maze_coverage(file, m));
-        let kitchen = match factory.id() {
-            EnvId::Kitchen(v) | EnvId::VisualKitchen(v) if mismatch.is_none() => {
-                Some(kitchen_completion(file, v))
-            }
-            _ => None,
-        };
-        self.env = Some(EnvCheck {
-            env: spec.name.clone(),
-            actions_out_of_bounds: if mismatch.is_none() {
-                file.actions_out_of_bounds(spec)
-            } else {
-                0
-            },
-            mismatch,
-            coverage,
-            kitchen,
-        });
-    }
-}
-
-fn kitchen_completion(file: &D4rlFile, variant: KitchenVariant) -> KitchenCompletion {
-    let n = file.len();
-    let ends: Vec<usize> = (0..n)
-        .filter(|&i| {
-            i + 1 == n || file.terminals[i] || file.timeouts.as_ref().is_some_and(|t| t[i])
-        })
-        .collect();
-    let finals: Vec<Vec<f64>> = ends
-        .iter()
-        .map(|&i| {
-            file.observations.row(i)[..NQ]
-                .iter()
-                .map(|&v| v as f64)
-                .collect()
-        })
-        .collect();
-    KitchenCompletion {
-        trajectories: ends.len(),
-        ended_done: Element::ALL
-            .iter()
-            .map(|e| {
-                let done = finals.iter().filter(|q| e.is_complete(q)).count();
-                (e.name().to_string(), done)
-            })
-            .collect(),
-        whole_task: finals
-            .iter()
-            .filter(|q| variant.tasks().iter().all(|e| e.is_complete(q)))
-            .count(),
-    }
-}
-
-fn maze_coverage(file: &D4rlFile, maze: &Maze) -> MazeCoverage {
-    let open = maze.grid.open_cells();
-    let mut visited = vec![false; maze.grid.rows() * maze.grid.cols()];
-    let mut in_walls = 0;
-    for i in 0..file.len() {
-        let o = file.observations.row(i);
-        match maze.cell_at([o[0] as f64, o[1] as f64]) {
-            Some((r, c)) if maze.grid.get(r as i64, c as i64).is_open() => {
-                visited[r * maze.grid.cols() + c] = true
-            }
-            _ => in_walls += 1,
-        }
-    }
-    let targeted = file.goals.as_ref().filter(|g| g.cols == 2).map(|g| {
-        let mut hit = vec![false; visited.len()];
-        for i in 0..g.rows {
-            if let Some((r, c)) = maze.cell_at([g.row(i)[0] as f64, g.row(i)[1] as f64]) {
-                hit[r * maze.grid.cols() + c] = true;
-            }
-        }
-        open.iter()
-            .filter(|&&(r, c)| hit[r * maze.grid.cols() + c])
-            .count()
-    });
-    MazeCoverage {
-        open_cells: open.len(),
-        cells_visited: open
-            .iter()
-            .filter(|&&(r, c)| visited[r * maze.grid.cols() + c])
-            .count(),
-        cells_targeted: targeted,
-        positions_in_walls: in_walls,
     }
 }

@@ -251,46 +251,14 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
         extras: false,
     };
     let file = D4rlFile::read_parts(path, parts)?;
-    file.check_env(path, factory.spec())?;
-    file.check_model(path, factory)?;
+    crate::fit::check_env(&file, path, factory.spec())?;
+    crate::fit::check_model(&file, path, factory)?;
     let mut dataset = Dataset::from_d4rl(&file);
     if factory.spec().filter_terminals {
         dataset = dataset.without_terminal_transitions();
     }
     dataset.truncate_observations(factory.spec().obs_dim);
-    if let Some(side) = factory.spec().pixels {
-        match dataset
-            .frames
-            .as_ref()
-            .map(|f| (f.pixels.height, f.pixels.width))
-        {
-            None => {
-                let what = format!(
-                    "the file has no {:?} images, and {} observes {side}x{side} renders: add them with `tempdata dataset render {} --env {} --out FILE`",
-                    crate::data::PIXELS_KEY,
-                    factory.spec().name,
-                    path.display(),
-                    factory.spec().name
-                );
-                return Err(DataError::EnvMismatch {
-                    path: path.to_path_buf(),
-                    env: factory.spec().name.clone(),
-                    what,
-                }
-                .into());
-            }
-            Some((h, w)) if (h, w) != (side, side) => {
-                return Err(DataError::Shape {
-                    path: path.to_path_buf(),
-                    key: crate::data::PIXELS_KEY.into(),
-                    shape: vec![h, w, 3],
-                    expected: format!("{side}x{side}x3 images for {}", factory.spec().name),
-                }
-                .into())
-            }
-            Some(_) => {}
-        }
-    }
+    crate::fit::check_images(&dataset, path, factory.spec())?;
     // HIQL clips dataset actions to ±(1 − 1e−5) so log-probabilities stay finite at the bounds.
     for a in dataset.actions.data.iter_mut() {
         *a = a.clamp(-1.0 + 1e-5, 1.0 - 1e-5);
@@ -377,21 +345,7 @@ pub fn train(
 ) -> Result<TrainOutcome, TrainError> {
     cfg.validate().map_err(TrainError::Config)?;
     let factory = EnvFactory::new(&cfg.env)?;
-    match (factory.spec().pixels, cfg.encoder) {
-        (Some(_), None) => {
-            return Err(TrainError::Config(format!(
-                "{} observes pixels: set an encoder (encoder = \"impala_small\" or \"conv\")",
-                cfg.env
-            )))
-        }
-        (None, Some(e)) => {
-            return Err(TrainError::Config(format!(
-            "encoder {e:?} is for pixel benchmarks; {} observes states (use encoder = \"none\")",
-            cfg.env
-        )))
-        }
-        _ => {}
-    }
+    crate::fit::check_observations(cfg, factory.spec()).map_err(TrainError::Config)?;
     let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
     check_fits(cfg, &data.dataset)?;
     let dataset_sha256 = dataset_digest(cfg)?;
@@ -499,24 +453,11 @@ pub fn train(
 }
 
 /// Refuses a configuration that cannot run on this dataset or this machine before anything is
-/// allocated: goal columns past the observation, or networks whose weights, optimiser state and
-/// one batch's activations alone exceed the machine's memory.
+/// allocated: goal columns past the observation ([`crate::fit`]), or networks whose weights,
+/// optimiser state and one batch's activations alone exceed the machine's memory.
 fn check_fits(cfg: &TrainConfig, data: &Dataset) -> Result<(), TrainError> {
+    crate::fit::check_goal_columns(cfg, data.obs_dim()).map_err(TrainError::Config)?;
     let obs = data.obs_dim();
-    for (key, dims) in [
-        ("gciql.goal_dims", cfg.gciql.goal_dims),
-        ("hiql.goal_dims", cfg.hiql.goal_dims),
-    ] {
-        let reads = match key {
-            "hiql.goal_dims" => cfg.agent.sections().contains(&"hiql"),
-            _ => cfg.agent.sections().contains(&"gciql"),
-        };
-        if reads && dims > obs {
-            return Err(TrainError::Config(format!(
-                "{key} = {dims}, but the dataset's observations have {obs} columns"
-            )));
-        }
-    }
     let need = cfg.memory_floor_bytes(obs, data.act_dim());
     if let Some(have) = memory_limit_bytes()? {
         if need > have {

@@ -27,6 +27,7 @@
 //! state units, as MOPO's is.
 
 mod buffer;
+pub mod config;
 pub(crate) mod ensemble;
 
 use std::path::Path;
@@ -85,14 +86,7 @@ impl Mopo {
                 data.len()
             )));
         }
-        let policy = FlatAgent::new(
-            &TrainConfig {
-                agent: AgentKind::Gciql,
-                ..cfg.clone()
-            },
-            data.clone(),
-            device,
-        )?;
+        let policy = FlatAgent::with_kind(AgentKind::Gciql, cfg, data.clone(), device)?;
         // Its own init stream: the model's weights do not shift the policy's.
         let mut store =
             ParamStore::new(device.clone(), rng::stream_seed(cfg.seed, "mopo-model", 0));

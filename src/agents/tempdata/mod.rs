@@ -19,6 +19,7 @@
 //! `GCDataset` crops every batch it hands out.
 
 mod buffer;
+pub mod config;
 pub(crate) mod losses;
 pub(crate) mod networks;
 mod rollout;
@@ -38,7 +39,7 @@ use crate::nn::{polyak_update, Adam, AdamConfig, ImageShape, ParamStore, Taped};
 use crate::rng;
 use buffer::RolloutBuffer;
 use losses::Batch;
-use networks::Networks;
+use networks::{NetworkSpec, Networks};
 
 /// The checkpoint folder of the goal-conditioned policy learner (its own weights, targets and
 /// optimiser, beside TempDATA's).
@@ -188,7 +189,14 @@ impl TempData {
                 width: f.pixels.width,
                 channels: 3,
             });
-        let nets = Networks::new(&mut store, cfg, o, a, image, Some(&data))?;
+        let nets = Networks::new(
+            &mut store,
+            &NetworkSpec::tempdata(cfg),
+            o,
+            a,
+            image,
+            Some(&data),
+        )?;
         let mut target = HashMap::new();
         for prefix in ["phi0", "phi1", "critic0", "critic1"] {
             target.extend(store.snapshot(prefix)?);
@@ -220,14 +228,7 @@ impl TempData {
         let goal_policy = match t.policy {
             PolicyLearner::Skill => None,
             PolicyLearner::Gciql => Some((
-                FlatAgent::new(
-                    &TrainConfig {
-                        agent: AgentKind::Gciql,
-                        ..cfg.clone()
-                    },
-                    data.clone(),
-                    device,
-                )?,
+                FlatAgent::with_kind(AgentKind::Gciql, cfg, data.clone(), device)?,
                 cfg.gciql.clone(),
             )),
         };

@@ -113,20 +113,54 @@ fn encode(
     }
 }
 
+/// What the networks' shapes depend on: TempDATA's from `[tempdata]`, HILP's from `[hilp]`.
+#[derive(Debug, Clone)]
+pub struct NetworkSpec<'a> {
+    /// Widths of phi, the skill value, the critics and the decoder.
+    pub value_hidden: &'a [usize],
+    /// Widths of the actor and the dynamics.
+    pub actor_hidden: &'a [usize],
+    pub skill_dim: usize,
+    pub encoder: Option<crate::nn::EncoderKind>,
+    /// The rollout model's space (read only when a model is built).
+    pub rollout_space: RolloutSpace,
+}
+
+impl<'a> NetworkSpec<'a> {
+    /// TempDATA's networks.
+    pub fn tempdata(cfg: &'a TrainConfig) -> NetworkSpec<'a> {
+        NetworkSpec {
+            value_hidden: &cfg.value_hidden,
+            actor_hidden: &cfg.actor_hidden,
+            skill_dim: cfg.tempdata.skill_dim,
+            encoder: cfg.encoder,
+            rollout_space: cfg.tempdata.rollout_space,
+        }
+    }
+
+    /// HILP's: TempDATA's shapes at `hilp.skill_dim`, with no rollout model.
+    pub fn hilp(cfg: &'a TrainConfig) -> NetworkSpec<'a> {
+        NetworkSpec {
+            skill_dim: cfg.hilp.skill_dim,
+            ..NetworkSpec::tempdata(cfg)
+        }
+    }
+}
+
 impl Networks {
-    /// Networks for observations of `obs_dim` values, or for `image`s when `cfg.encoder` is set,
-    /// with the rollout model of `tempdata.rollout_space` when `model_data` is given (the state
+    /// Networks for observations of `obs_dim` values, or for `image`s when `spec.encoder` is
+    /// set, with the rollout model of `spec.rollout_space` when `model_data` is given (the state
     /// model standardises by its statistics). Encoders are named under their network
     /// (`phi0.encoder`, ...), so target copies and the per-phase optimisers take them with it.
     pub fn new(
         store: &mut ParamStore,
-        cfg: &TrainConfig,
+        cfg: &NetworkSpec<'_>,
         obs_dim: usize,
         act_dim: usize,
         image: Option<ImageShape>,
         model_data: Option<&Dataset>,
     ) -> candle_core::Result<Networks> {
-        let (o, a, z) = (obs_dim, act_dim, cfg.tempdata.skill_dim);
+        let (o, a, z) = (obs_dim, act_dim, cfg.skill_dim);
         let encoders = match (cfg.encoder, image) {
             (None, _) => None,
             (Some(kind), None) => return Err(crate::agents::missing_pixels(kind)),
@@ -151,15 +185,15 @@ impl Networks {
                 Mlp::new(
                     store,
                     &format!("phi{i}"),
-                    MlpConfig::layer_norm(phi_in, &cfg.value_hidden, z),
+                    MlpConfig::layer_norm(phi_in, cfg.value_hidden, z),
                 )
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let space = cfg.tempdata.rollout_space;
+        let space = cfg.rollout_space;
         let model = match model_data {
             None => None,
             Some(data) if space == RolloutSpace::State => Some(RolloutModel::State(
-                StateEnsemble::new(store, data, 1, &cfg.actor_hidden)?,
+                StateEnsemble::new(store, data, 1, cfg.actor_hidden)?,
             )),
             Some(_) => {
                 let decoder = match image.filter(|_| encoders.is_some()) {
@@ -167,23 +201,23 @@ impl Networks {
                         store,
                         "decoder",
                         z,
-                        &cfg.value_hidden,
+                        cfg.value_hidden,
                         im,
                     )?),
                     None => Decoder::State(Mlp::new(
                         store,
                         "decoder",
-                        MlpConfig::layer_norm(z, &cfg.value_hidden, o),
+                        MlpConfig::layer_norm(z, cfg.value_hidden, o),
                     )?),
                 };
                 let dynamics =
-                    GaussianHead::new(store, "dynamics", z + a, &cfg.actor_hidden, z, -5.0)?;
+                    GaussianHead::new(store, "dynamics", z + a, cfg.actor_hidden, z, -5.0)?;
                 let encoder = (space == RolloutSpace::Naive)
                     .then(|| {
                         Mlp::new(
                             store,
                             "ae_encoder",
-                            MlpConfig::layer_norm(o, &cfg.value_hidden, z),
+                            MlpConfig::layer_norm(o, cfg.value_hidden, z),
                         )
                     })
                     .transpose()?;
@@ -197,18 +231,18 @@ impl Networks {
         let skill_value = Mlp::new(
             store,
             "skill_value",
-            MlpConfig::layer_norm(sz_in, &cfg.value_hidden, 1),
+            MlpConfig::layer_norm(sz_in, cfg.value_hidden, 1),
         )?;
         let critics = (0..2)
             .map(|i| {
                 Mlp::new(
                     store,
                     &format!("critic{i}"),
-                    MlpConfig::layer_norm(sza_in, &cfg.value_hidden, 1),
+                    MlpConfig::layer_norm(sza_in, cfg.value_hidden, 1),
                 )
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let actor = GaussianHead::new(store, "actor", sz_in, &cfg.actor_hidden, a, -5.0)?;
+        let actor = GaussianHead::new(store, "actor", sz_in, cfg.actor_hidden, a, -5.0)?;
         Ok(Networks {
             phi,
             model,

@@ -18,6 +18,8 @@
 //! divides by it as is), and non-finite losses stop the run with an error instead of being
 //! zeroed by `optax.zero_nans`.
 
+pub mod config;
+
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;

@@ -13,6 +13,8 @@
 //! HIQL concatenates observation and goal on the last axis before its encoder. Every sample's
 //! images share one random-crop offset.
 
+pub mod config;
+
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -67,7 +69,19 @@ struct Encoders {
 }
 
 impl FlatAgent {
+    /// The agent `cfg.agent` names (GC-IQL or GCBC).
     pub fn new(
+        cfg: &TrainConfig,
+        data: Arc<Dataset>,
+        device: &Device,
+    ) -> candle_core::Result<FlatAgent> {
+        FlatAgent::with_kind(cfg.agent, cfg, data, device)
+    }
+
+    /// GC-IQL (two value members) or GCBC (none) on `cfg`'s run settings and `[gciql]`, whatever
+    /// agent `cfg` names: MOPO and TempDATA's goal-conditioned learner build their GC-IQL so.
+    pub fn with_kind(
+        kind: AgentKind,
         cfg: &TrainConfig,
         data: Arc<Dataset>,
         device: &Device,
@@ -80,14 +94,14 @@ impl FlatAgent {
             )));
         }
         let mut store = ParamStore::new(device.clone(), cfg.seed);
-        let members = if cfg.agent == AgentKind::Gciql { 2 } else { 0 };
+        let members = if kind == AgentKind::Gciql { 2 } else { 0 };
         let encoders = match cfg.encoder {
             None => None,
-            Some(kind) => {
+            Some(encoder) => {
                 let frames = data
                     .frames
                     .as_ref()
-                    .ok_or_else(|| super::missing_pixels(kind))?;
+                    .ok_or_else(|| super::missing_pixels(encoder))?;
                 let p = &frames.pixels;
                 // Observation and goal images side by side as channels.
                 let pair = ImageShape {
@@ -97,10 +111,16 @@ impl FlatAgent {
                 };
                 let values = (0..members)
                     .map(|i| {
-                        PixelEncoder::new(&mut store, &format!("value{i}.encoder"), kind, pair, 0)
+                        PixelEncoder::new(
+                            &mut store,
+                            &format!("value{i}.encoder"),
+                            encoder,
+                            pair,
+                            0,
+                        )
                     })
                     .collect::<candle_core::Result<_>>()?;
-                let actor = PixelEncoder::new(&mut store, "actor.encoder", kind, pair, 0)?;
+                let actor = PixelEncoder::new(&mut store, "actor.encoder", encoder, pair, 0)?;
                 Some(Encoders {
                     image: ImageShape {
                         channels: 3,
@@ -141,7 +161,7 @@ impl FlatAgent {
             },
         )?;
         Ok(FlatAgent {
-            kind: cfg.agent,
+            kind,
             cfg: cfg.gciql.clone(),
             seed: cfg.seed,
             steps: cfg.steps,

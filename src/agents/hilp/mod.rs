@@ -11,6 +11,8 @@
 //! Skills are fresh unit vectors every update (HILP's fixed master branch). Acting is TempDATA's:
 //! the skill w* = (phi(g) − phi(s)) / ‖phi(g) − phi(s)‖.
 
+pub mod config;
+
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -19,7 +21,7 @@ use candle_core::{Device, Tensor};
 
 use super::config::{TempdataConfig, TrainConfig};
 use super::tempdata::losses::{policy_loss, repr_loss, Batch};
-use super::tempdata::networks::Networks;
+use super::tempdata::networks::{NetworkSpec, Networks};
 use super::tempdata::random_unit_rows;
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix};
@@ -54,14 +56,10 @@ impl Hilp {
                 "hilp supports state observations only (encoder = \"none\")".into(),
             ));
         }
-        let shared = TrainConfig {
-            tempdata: cfg.hilp.as_tempdata(),
-            ..cfg.clone()
-        };
         let mut store = ParamStore::new(device.clone(), cfg.seed);
         let nets = Networks::new(
             &mut store,
-            &shared,
+            &NetworkSpec::hilp(cfg),
             data.obs_dim(),
             data.act_dim(),
             None,
@@ -79,7 +77,7 @@ impl Hilp {
             },
         )?;
         Ok(Hilp {
-            cfg: shared.tempdata,
+            cfg: cfg.hilp.as_tempdata(),
             seed: cfg.seed,
             steps: cfg.steps,
             batch_size: cfg.batch_size,
