@@ -12,7 +12,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::data::Matrix;
-use crate::nn::{load_targets, polyak_update, Adam, AdamConfig, Mlp, MlpConfig, ParamStore};
+use crate::nn::{Mlp, MlpConfig, ParamStore, Trainable};
 use crate::rng;
 
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
@@ -59,12 +59,10 @@ pub struct SacBatch {
 pub struct Sac {
     cfg: SacConfig,
     device: Device,
-    store: ParamStore,
+    params: Trainable,
     actor: Mlp,
     critics: Vec<Mlp>,
     log_alpha: Var,
-    target: HashMap<String, Tensor>,
-    opt: Adam,
     act_dim: usize,
     seed: u64,
 }
@@ -101,26 +99,15 @@ impl Sac {
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
         let log_alpha = store.constant("log_alpha", 1, cfg.initial_log_alpha as f32)?;
-        let mut target = HashMap::new();
-        for i in 0..2 {
-            target.extend(store.snapshot(&format!("critic{i}"))?);
-        }
-        let opt = Adam::new(
-            store.params().to_vec(),
-            AdamConfig {
-                lr: cfg.lr,
-                ..Default::default()
-            },
-        )?;
+        let params = Trainable::new(store, &["critic0", "critic1"], cfg.lr)?
+            .with_optimizer_file("adam.safetensors");
         Ok(Sac {
             cfg: cfg.clone(),
             device: device.clone(),
-            store,
+            params,
             actor,
             critics,
             log_alpha,
-            target,
-            opt,
             act_dim,
             seed,
         })
@@ -199,9 +186,9 @@ impl Sac {
         let not_done = Tensor::from_slice(&b.dones, n, &self.device)?.affine(-1.0, 1.0)?;
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
         let alpha_s = alpha.to_vec1::<f32>()?[0] as f64;
-        let actor_now = self.store.detached("actor");
+        let actor_now = self.params.store.detached("actor");
         let critics_now: HashMap<String, Tensor> = (0..2)
-            .flat_map(|i| self.store.detached(&format!("critic{i}")))
+            .flat_map(|i| self.params.store.detached(&format!("critic{i}")))
             .collect();
 
         // Critic target: r + γ·(1 − done)·(min Q_target(s′, a′) − α·log π(a′|s′)), a′ ~ π(s′).
@@ -210,7 +197,7 @@ impl Sac {
             &self.noise(n, "sac-target-noise", step)?,
             Some(&actor_now),
         )?;
-        let soft_v = (self.min_q(&s2, &a2, &self.target)? - (logp2 * alpha_s)?)?;
+        let soft_v = (self.min_q(&s2, &a2, &self.params.target)? - (logp2 * alpha_s)?)?;
         let y = (r + (not_done * self.cfg.discount)?.mul(&soft_v)?)?.detach();
         let x = Tensor::cat(&[&s, &a], D::Minus1)?;
         let mut critic_loss = Tensor::zeros((), candle_core::DType::F32, &self.device)?;
@@ -238,8 +225,8 @@ impl Sac {
 
         let total = ((&critic_loss + &actor_loss)? + &alpha_loss)?;
         let grads = total.backward()?;
-        self.opt.step(&grads)?;
-        polyak_update(&mut self.target, &self.store, self.cfg.tau)?;
+        self.params.step(&grads)?;
+        self.params.polyak(self.cfg.tau)?;
         Ok(vec![
             (
                 "sac/critic_loss".into(),
@@ -272,35 +259,28 @@ impl Sac {
 
     /// Saves weights, target critics and optimiser state into `dir`.
     pub fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        self.store.save(&dir.join("params.safetensors"))?;
-        candle_core::safetensors::save(&self.target, dir.join("target.safetensors"))?;
-        self.opt.save(&dir.join("adam.safetensors"))
+        self.params.save(dir)
     }
 
     /// Restores what [`Sac::save`] wrote.
     pub fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        self.store.load(&dir.join("params.safetensors"))?;
-        load_targets(
-            &mut self.target,
-            &dir.join("target.safetensors"),
-            &self.device,
-        )?;
-        self.opt.load(&dir.join("adam.safetensors"))
+        self.params.load(dir)
     }
 
     /// Loads only the actor (for evaluation and data collection from a weights file).
     pub fn load_weights(&mut self, path: &Path) -> candle_core::Result<()> {
-        self.store.load_under(path, "actor")
+        self.params.store.load_under(path, "actor")
     }
 
     /// The actor's weights from safetensors bytes (`source` names them in errors).
     pub fn load_weights_bytes(&mut self, bytes: &[u8], source: &str) -> candle_core::Result<()> {
-        self.store.load_bytes_under(bytes, source, "actor")
+        self.params.store.load_bytes_under(bytes, source, "actor")
     }
 
     /// Writes the actor's weights alone (the deployable controller).
     pub fn save_actor(&self, path: &Path) -> candle_core::Result<()> {
         let map: HashMap<String, Tensor> = self
+            .params
             .store
             .params_under("actor")
             .into_iter()

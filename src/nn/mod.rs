@@ -19,6 +19,7 @@ mod patches;
 mod simd;
 mod store;
 mod taped;
+mod trainable;
 
 pub use adam::{Adam, AdamConfig};
 pub use conv::{EncoderKind, ImageShape, PixelEncoder};
@@ -29,6 +30,7 @@ pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
 pub use patches::{bias_gelu, patches, Window};
 pub use store::{load_targets, polyak_update, ParamStore};
 pub use taped::{Tape, Taped};
+pub use trainable::Trainable;
 
 /// Errors of the network code (candle errors carry their own text).
 pub type Result<T> = candle_core::Result<T>;

@@ -26,8 +26,7 @@ use super::losses::{awr_loss, double_v_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
-    polyak_update, Adam, AdamConfig, GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore,
-    PixelEncoder, Taped,
+    GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelEncoder, Taped, Trainable,
 };
 use crate::rng;
 
@@ -52,14 +51,12 @@ pub struct FlatAgent {
     tau: f64,
     data: Arc<Dataset>,
     device: Device,
-    store: ParamStore,
+    params: Trainable,
     values: Vec<Mlp>,
-    target: HashMap<String, Tensor>,
     actor: GaussianHead,
     /// Pixel benchmarks: the encoders of the value members and of the actor.
     encoders: Option<Encoders>,
     p_aug: f64,
-    opt: Adam,
 }
 
 struct Encoders {
@@ -149,17 +146,9 @@ impl FlatAgent {
             })
             .collect::<candle_core::Result<_>>()?;
         let actor = GaussianHead::new(&mut store, "actor", value_in, &cfg.actor_hidden, a, -5.0)?;
-        let mut target = HashMap::new();
-        for i in 0..values.len() {
-            target.extend(store.snapshot(&format!("value{i}"))?);
-        }
-        let opt = Adam::new(
-            store.params().to_vec(),
-            AdamConfig {
-                lr: cfg.lr,
-                ..Default::default()
-            },
-        )?;
+        let value_names: Vec<String> = (0..values.len()).map(|i| format!("value{i}")).collect();
+        let targets: Vec<&str> = value_names.iter().map(String::as_str).collect();
+        let params = Trainable::new(store, &targets, cfg.lr)?;
         Ok(FlatAgent {
             kind,
             cfg: cfg.gciql.clone(),
@@ -169,13 +158,11 @@ impl FlatAgent {
             tau: cfg.tau,
             data,
             device: device.clone(),
-            store,
+            params,
             values,
-            target,
             actor,
             encoders,
             p_aug: cfg.p_aug,
-            opt,
         })
     }
 
@@ -318,7 +305,7 @@ impl FlatAgent {
             .map(row_tensor)
             .transpose()?;
         let current: HashMap<String, Tensor> = (0..self.values.len())
-            .flat_map(|i| self.store.detached(&format!("value{i}")))
+            .flat_map(|i| self.params.store.detached(&format!("value{i}")))
             .collect();
         let x = Tensor::cat(&[&self.join(s2, ga)?, &self.join(s, ga)?], 0)?;
         let mut adv = Tensor::zeros(bsz, candle_core::DType::F32, dev)?;
@@ -372,7 +359,7 @@ impl FlatAgent {
             let tv = self.value(
                 &Tensor::cat(&[&s2, &s], 0)?,
                 &Tensor::cat(&[&g, &g], 0)?,
-                Params::Copy(&self.target),
+                Params::Copy(&self.params.target),
             )?;
             let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
                 Ok([tv[0].narrow(0, from, bsz)?, tv[1].narrow(0, from, bsz)?])
@@ -399,8 +386,8 @@ impl FlatAgent {
             actor_loss
         };
         let grads = taped.backward(&total)?;
-        self.opt.step(&grads)?;
-        polyak_update(&mut self.target, &self.store, self.tau)?;
+        self.params.step(&grads)?;
+        self.params.polyak(self.tau)?;
         Ok(metrics)
     }
 }
@@ -455,17 +442,15 @@ impl Agent for FlatAgent {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        super::save_weights(dir, &self.store, &self.target)?;
-        self.opt.save(&dir.join("optimizer.safetensors"))
+        self.params.save(dir)
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
-        self.opt.load(&dir.join("optimizer.safetensors"))
+        self.params.load(dir)
     }
 
     fn num_params(&self) -> usize {
-        self.store.size()
+        self.params.size()
     }
 }
 

@@ -13,11 +13,10 @@
 
 pub mod config;
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 
 use super::config::{TempdataConfig, TrainConfig};
 use super::tempdata::losses::{policy_loss, repr_loss, Batch};
@@ -25,7 +24,7 @@ use super::tempdata::networks::{NetworkSpec, Networks};
 use super::tempdata::random_unit_rows;
 use super::{to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, Dataset, Matrix};
-use crate::nn::{polyak_update, Adam, AdamConfig, ParamStore, Taped};
+use crate::nn::{ParamStore, Taped, Trainable};
 use crate::rng;
 
 /// The HILP agent.
@@ -38,11 +37,8 @@ pub struct Hilp {
     tau: f64,
     data: Arc<Dataset>,
     device: Device,
-    store: ParamStore,
+    params: Trainable,
     nets: Networks,
-    /// Target copies of phi (both members) and the twin critics.
-    target: HashMap<String, Tensor>,
-    opt: Adam,
 }
 
 impl Hilp {
@@ -65,17 +61,7 @@ impl Hilp {
             None,
             None,
         )?;
-        let mut target = HashMap::new();
-        for prefix in ["phi0", "phi1", "critic0", "critic1"] {
-            target.extend(store.snapshot(prefix)?);
-        }
-        let opt = Adam::new(
-            store.params().to_vec(),
-            AdamConfig {
-                lr: cfg.lr,
-                ..Default::default()
-            },
-        )?;
+        let params = Trainable::new(store, &["phi0", "phi1", "critic0", "critic1"], cfg.lr)?;
         Ok(Hilp {
             cfg: cfg.hilp.as_tempdata(),
             seed: cfg.seed,
@@ -84,10 +70,8 @@ impl Hilp {
             tau: cfg.tau,
             data,
             device: device.clone(),
-            store,
+            params,
             nets,
-            target,
-            opt,
         })
     }
 }
@@ -119,7 +103,7 @@ impl Agent for Hilp {
         let mut taped = Taped::default();
         let (repr, mut metrics) = repr_loss(
             &self.nets,
-            &self.target,
+            &self.params.target,
             &self.cfg,
             (&batch.s, &batch.s2, &g),
             &b.success,
@@ -134,7 +118,7 @@ impl Agent for Hilp {
         )?;
         let (policy, policy_metrics) = policy_loss(
             &self.nets,
-            &self.target,
+            &self.params.target,
             &self.cfg,
             &batch,
             &z,
@@ -145,8 +129,8 @@ impl Agent for Hilp {
         metrics.extend(policy_metrics);
         let grads = taped.backward(&(repr + policy)?)?;
         // The reference averages the targets toward the parameters before this update.
-        polyak_update(&mut self.target, &self.store, self.tau)?;
-        self.opt.step(&grads)?;
+        self.params.polyak(self.tau)?;
+        self.params.step(&grads)?;
         Ok(metrics)
     }
 
@@ -164,16 +148,14 @@ impl Agent for Hilp {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        super::save_weights(dir, &self.store, &self.target)?;
-        self.opt.save(&dir.join("optimizer.safetensors"))
+        self.params.save(dir)
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
-        self.opt.load(&dir.join("optimizer.safetensors"))
+        self.params.load(dir)
     }
 
     fn num_params(&self) -> usize {
-        self.store.size()
+        self.params.size()
     }
 }

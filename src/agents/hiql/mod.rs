@@ -30,7 +30,7 @@ use super::config::{HiqlConfig, TrainConfig};
 use super::losses::{awr_loss, double_v_loss};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
-use crate::nn::{polyak_update, Adam, AdamConfig, GaussianHead, Mlp, MlpConfig, ParamStore, Taped};
+use crate::nn::{GaussianHead, Mlp, MlpConfig, ParamStore, Taped, Trainable};
 use crate::rng;
 
 /// The HIQL agent.
@@ -42,14 +42,11 @@ pub struct Hiql {
     tau: f64,
     data: Arc<Dataset>,
     device: Device,
-    store: ParamStore,
+    params: Trainable,
     goal_rep: Mlp,
     values: [Mlp; 2],
-    /// Target copies of the two value MLPs (not of ψ).
-    target: HashMap<String, Tensor>,
     actor: GaussianHead,
     high_actor: GaussianHead,
-    opt: Adam,
 }
 
 /// A tensor's rows scaled to length √k (the norm floored at 1e-12).
@@ -104,16 +101,9 @@ impl Hiql {
         let actor = GaussianHead::new(&mut store, "actor", o + k, &cfg.actor_hidden, a, -5.0)?;
         let high_actor =
             GaussianHead::new(&mut store, "high_actor", o + gd, &cfg.actor_hidden, k, -5.0)?;
-        let mut target = store.snapshot("value0")?;
-        target.extend(store.snapshot("value1")?);
-        // One Adam over every network and one summed loss, as the reference.
-        let opt = Adam::new(
-            store.params().to_vec(),
-            AdamConfig {
-                lr: cfg.lr,
-                ..Default::default()
-            },
-        )?;
+        // One Adam over every network and one summed loss, as the reference; the targets copy
+        // the value MLPs only.
+        let params = Trainable::new(store, &["value0", "value1"], cfg.lr)?;
         Ok(Hiql {
             cfg: h.clone(),
             seed: cfg.seed,
@@ -122,13 +112,11 @@ impl Hiql {
             tau: cfg.tau,
             data,
             device: device.clone(),
-            store,
+            params,
             goal_rep,
             values,
-            target,
             actor,
             high_actor,
-            opt,
         })
     }
 
@@ -234,7 +222,7 @@ impl Hiql {
     /// instead: on the CPU a row's forward does not depend on the rows beside it (batches of
     /// more than one row take the same GEMM kernel).
     fn fixed_reps(&self, b: &HiqlBatch) -> candle_core::Result<FixedReps> {
-        let rep = self.store.detached("goal_rep");
+        let rep = self.params.store.detached("goal_rep");
         let all = self.psi(
             &Tensor::cat(
                 &[&b.g, &b.g_low, &b.g_low, &b.g_high, &b.g_high, &b.s_target],
@@ -263,7 +251,7 @@ impl Hiql {
         let tv = self.value(
             &Tensor::cat(&[&b.s2, &b.s], 0)?,
             &Tensor::cat(&[&fixed.get(Rep::GoalNext)?, &psi.detach()], 0)?,
-            Params::Copy(&self.target),
+            Params::Copy(&self.params.target),
         )?;
         let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
             Ok([tv[0].narrow(0, from, n)?, tv[1].narrow(0, from, n)?])
@@ -287,7 +275,7 @@ impl Hiql {
         fixed: &FixedReps,
     ) -> candle_core::Result<(Tensor, Tensor)> {
         let current: HashMap<String, Tensor> = (0..2)
-            .flat_map(|i| self.store.detached(&format!("value{i}")))
+            .flat_map(|i| self.params.store.detached(&format!("value{i}")))
             .collect();
         let cv = self.value(
             &Tensor::cat(&[&b.s2, &b.s, &b.s_target, &b.s], 0)?,
@@ -406,8 +394,8 @@ impl Agent for Hiql {
         let total = ((value_loss + low_loss)? + high_loss)?;
         let grads = taped.backward(&total)?;
         // The reference averages the target toward the parameters before this update.
-        polyak_update(&mut self.target, &self.store, self.tau)?;
-        self.opt.step(&grads)?;
+        self.params.polyak(self.tau)?;
+        self.params.step(&grads)?;
         Ok(metrics)
     }
 
@@ -427,17 +415,15 @@ impl Agent for Hiql {
     }
 
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
-        super::save_weights(dir, &self.store, &self.target)?;
-        self.opt.save(&dir.join("optimizer.safetensors"))
+        self.params.save(dir)
     }
 
     fn load(&mut self, dir: &Path) -> candle_core::Result<()> {
-        super::load_weights(dir, &self.store, &mut self.target, &self.device)?;
-        self.opt.load(&dir.join("optimizer.safetensors"))
+        self.params.load(dir)
     }
 
     fn num_params(&self) -> usize {
-        self.store.size()
+        self.params.size()
     }
 }
 
@@ -496,7 +482,7 @@ mod tests {
         ["goal_rep", "value0", "value1", "actor", "high_actor"]
             .into_iter()
             .filter(|net| {
-                h.store.params_under(net).iter().any(|(_, v)| {
+                h.params.store.params_under(net).iter().any(|(_, v)| {
                     grads.get(v.as_tensor()).is_some_and(|g| {
                         g.abs()
                             .unwrap()
@@ -531,7 +517,7 @@ mod tests {
     #[test]
     fn targets_average_the_parameters_before_the_update() {
         let mut h = agent(&["tau=0.5"]);
-        let before = h.store.snapshot("value0").unwrap();
+        let before = h.params.store.snapshot("value0").unwrap();
         h.train_step(0).unwrap();
         let name = "value0.layer0.weight";
         let diff = |a: &Tensor, b: &Tensor| {
@@ -544,8 +530,8 @@ mod tests {
                 .to_scalar::<f32>()
                 .unwrap()
         };
-        assert!(diff(&h.target[name], &before[name]) < 1e-6);
-        let online = h.store.snapshot("value0").unwrap();
+        assert!(diff(&h.params.target[name], &before[name]) < 1e-6);
+        let online = h.params.store.snapshot("value0").unwrap();
         assert!(
             diff(&online[name], &before[name]) > 1e-4,
             "the update moved the value"
