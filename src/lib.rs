@@ -129,6 +129,7 @@ pub fn kind_of(e: &(dyn std::error::Error + 'static)) -> Option<ErrorKind> {
         sim::RenderError,
         eval::EvalError,
         render::video::VideoError,
+        render::FigureError,
         expert::ExpertError,
         lock::LockError,
         assets::AssetsError,

@@ -7,7 +7,8 @@ use candle_core::Device;
 use clap::Args;
 
 use tempdata::envs::EnvFactory;
-use tempdata::render::heatmap::{distance_grid, draw_heatmaps, parse_goals};
+use tempdata::eval::distances::distance_grid;
+use tempdata::render::heatmap::{draw_heatmaps, parse_goals};
 use tempdata::render::plot::{default_metrics, plot_runs, read_run};
 use tempdata::train::{self, RunDir};
 
@@ -63,6 +64,7 @@ pub fn heatmap(args: HeatmapArgs) -> anyhow::Result<()> {
                 g,
                 args.per_cell,
             )
+            .with_context(|| format!("goal ({}, {})", g[0], g[1]))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let out = args.out.unwrap_or_else(|| run.0.join("heatmap.png"));
@@ -99,7 +101,7 @@ pub fn plot(args: PlotArgs) -> anyhow::Result<()> {
         .runs
         .iter()
         .map(|r| read_run(r))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>, _>>()?;
     let metrics = if args.metrics.is_empty() {
         default_metrics(&runs)
     } else {

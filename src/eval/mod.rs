@@ -2,6 +2,7 @@
 //! per step for every live episode (one batched forward pass), and the environments step in
 //! parallel on all cores. Each episode has its own seed, so results do not depend on threads.
 
+pub mod distances;
 pub mod probe;
 
 use rand::Rng as _;
@@ -64,6 +65,9 @@ pub enum EvalError {
     Env(#[from] EnvError),
     #[error("policy failed: {0}")]
     Policy(String),
+    /// A request the evaluation cannot serve as asked.
+    #[error("{0}")]
+    Usage(String),
 }
 
 impl EvalError {
@@ -71,6 +75,7 @@ impl EvalError {
         match self {
             EvalError::Env(e) => e.kind(),
             EvalError::Policy(_) => crate::ErrorKind::Internal,
+            EvalError::Usage(_) => crate::ErrorKind::Usage,
         }
     }
 }

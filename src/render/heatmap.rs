@@ -4,99 +4,13 @@
 use std::fs;
 use std::path::Path;
 
-use anyhow::{bail, Context};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::plot::ensure_font;
-use crate::agents::Agent;
-use crate::data::Matrix;
-use crate::envs::{Cell, MazeEnv};
-
-/// Distances on a regular grid over one maze.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DistanceGrid {
-    pub goal: [f64; 2],
-    /// Sample points per maze cell along each axis.
-    pub per_cell: usize,
-    /// x (columns) then y (rows) sample coordinates.
-    pub xs: Vec<f64>,
-    pub ys: Vec<f64>,
-    /// `values[iy * xs.len() + ix]`; `None` inside walls.
-    pub values: Vec<Option<f32>>,
-}
-
-impl DistanceGrid {
-    /// The smallest and largest distance on open ground.
-    pub fn range(&self) -> (f32, f32) {
-        self.values
-            .iter()
-            .flatten()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            })
-    }
-}
-
-/// Evaluates `agent.distance` at `per_cell`² points of every cell. Observations are `reference`
-/// with x-y replaced (HILP/TempDATA's figure holds the other dimensions at the dataset's first
-/// observation); the goal is the environment's goal observation at `goal`.
-pub fn distance_grid(
-    agent: &dyn Agent,
-    env: &mut dyn MazeEnv,
-    reference: &[f32],
-    goal: [f64; 2],
-    per_cell: usize,
-) -> anyhow::Result<DistanceGrid> {
-    if per_cell == 0 {
-        bail!("--per-cell must be at least 1");
-    }
-    let maze = env.maze().clone();
-    env.set_goal_xy(goal)
-        .with_context(|| format!("goal ({}, {})", goal[0], goal[1]))?;
-    let goal_obs = env.goal_observation(Some(reference));
-    let (lo, hi) = maze.bounds();
-    let step = maze.cell_size() / per_cell as f64;
-    let axis = |a: f64, b: f64| -> Vec<f64> {
-        (0..((b - a) / step).round() as usize)
-            .map(|i| a + (i as f64 + 0.5) * step)
-            .collect()
-    };
-    let (xs, ys) = (axis(lo[0], hi[0]), axis(lo[1], hi[1]));
-    let mut obs = Matrix::with_cols(reference.len());
-    let mut goals = Matrix::with_cols(reference.len());
-    let mut open = Vec::with_capacity(xs.len() * ys.len());
-    for &y in &ys {
-        for &x in &xs {
-            let is_open = maze
-                .cell_at([x, y])
-                .is_some_and(|(r, c)| maze.grid.get(r as i64, c as i64) != Cell::Wall);
-            open.push(is_open);
-            if is_open {
-                let mut o = reference.to_vec();
-                o[0] = x as f32;
-                o[1] = y as f32;
-                obs.push_row(&o);
-                goals.push_row(&goal_obs);
-            }
-        }
-    }
-    let d = agent.distance(&obs, &goals)?.context(
-        "this agent learns no distance (GCBC has no value function); use a tempdata, gciql or hiql run",
-    )?;
-    let mut it = d.into_iter();
-    let values = open
-        .into_iter()
-        .map(|o| if o { it.next() } else { None })
-        .collect();
-    Ok(DistanceGrid {
-        goal,
-        per_cell,
-        xs,
-        ys,
-        values,
-    })
-}
+use super::FigureError;
+use crate::envs::Cell;
+pub use crate::eval::distances::DistanceGrid;
 
 /// One panel of a value map: a regular grid of values (`None` = wall) with an optional marker.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,7 +25,7 @@ pub struct ValuePanel {
 }
 
 /// Draws the distance panels side by side into `path` (`.png` or `.svg`), written atomically.
-pub fn draw_heatmaps(path: &Path, grids: &[DistanceGrid], title: &str) -> anyhow::Result<()> {
+pub fn draw_heatmaps(path: &Path, grids: &[DistanceGrid], title: &str) -> Result<(), FigureError> {
     let panels: Vec<ValuePanel> = grids
         .iter()
         .map(|g| {
@@ -133,10 +47,13 @@ pub fn draw_heatmaps(path: &Path, grids: &[DistanceGrid], title: &str) -> anyhow
 }
 
 /// Draws value-map panels side by side into `path` (`.png` or `.svg`), written atomically.
-pub fn draw_value_maps(path: &Path, grids: &[ValuePanel], title: &str) -> anyhow::Result<()> {
+pub fn draw_value_maps(path: &Path, grids: &[ValuePanel], title: &str) -> Result<(), FigureError> {
     ensure_font()?;
     let Some(first) = grids.first() else {
-        bail!("nothing to draw")
+        return Err(FigureError::Usage(format!(
+            "{}: nothing to draw",
+            path.display()
+        )));
     };
     let aspect = first.ys.len() as f64 / first.xs.len().max(1) as f64;
     let panel_w = 360u32;
@@ -145,32 +62,32 @@ pub fn draw_value_maps(path: &Path, grids: &[ValuePanel], title: &str) -> anyhow
         (panel_w as f64 * aspect) as u32 + 90,
     );
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        fs::create_dir_all(dir).map_err(FigureError::io(dir))?;
     }
     match path.extension().and_then(|e| e.to_str()) {
         Some("svg") => {
             let mut text = String::new();
             {
                 let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-                draw(&root, grids, title)?;
-                root.present().context("drawing the SVG")?;
+                draw(&root, grids, title).map_err(|e| FigureError::draw(path, e))?;
+                root.present().map_err(|e| FigureError::draw(path, e))?;
             }
             crate::fsx::write_bytes(path, text.as_bytes())?;
         }
         Some("png") => {
-            let bitmap = |tmp: &Path| -> anyhow::Result<()> {
+            let bitmap = |tmp: &Path| -> Result<(), FigureError> {
                 let root = BitMapBackend::new(tmp, size).into_drawing_area();
-                draw(&root, grids, title)?;
-                root.present()
-                    .with_context(|| format!("writing {}", path.display()))
+                draw(&root, grids, title).map_err(|e| FigureError::draw(path, e))?;
+                root.present().map_err(|e| FigureError::draw(path, e))
             };
-            crate::fsx::write_file(path, bitmap, anyhow::Error::from)
-                .with_context(|| format!("writing {}", path.display()))?;
+            crate::fsx::write_file(path, bitmap, FigureError::io(path))?;
         }
-        _ => bail!(
-            "{}: the figure name must end in .png or .svg",
-            path.display()
-        ),
+        _ => {
+            return Err(FigureError::Usage(format!(
+                "{}: the figure name must end in .png or .svg",
+                path.display()
+            )))
+        }
     }
     Ok(())
 }
@@ -179,11 +96,11 @@ fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     grids: &[ValuePanel],
     title: &str,
-) -> anyhow::Result<()>
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(title, ("sans-serif", 16)).map_err(e)?;
     for (panel, g) in root.split_evenly((1, grids.len())).iter().zip(grids) {

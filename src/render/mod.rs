@@ -4,6 +4,7 @@
 //! The GL work itself is [`crate::sim::Renderer`] (OSMesa + MuJoCo's renderer, all `unsafe` in
 //! `sim/`); this module decides what to look at and writes the files.
 
+mod error;
 pub mod heatmap;
 pub mod pixels;
 pub mod plot;
@@ -16,6 +17,7 @@ use rayon::prelude::*;
 use crate::envs::{Env, EnvFactory, Maze};
 use crate::sim::SimState;
 pub use crate::sim::{Camera, Frame, RenderError, Renderer};
+pub use error::FigureError;
 pub use video::{read_video, write_video, VideoFormat};
 
 /// Which way a preset camera looks at a maze environment.
@@ -149,12 +151,12 @@ pub fn write_clips(
     clips: &[EpisodeClip],
     dir: &Path,
     opts: &VideoOptions,
-) -> anyhow::Result<Vec<PathBuf>> {
+) -> Result<Vec<PathBuf>, FigureError> {
     let env = factory.make_state()?;
     let camera = camera_for(env.as_ref(), opts.view);
     clips
         .par_iter()
-        .map(|clip| -> anyhow::Result<PathBuf> {
+        .map(|clip| -> Result<PathBuf, FigureError> {
             let overlay = |i: usize| -> Option<String> {
                 (opts.size.1 >= MIN_OVERLAY_HEIGHT).then(|| {
                     let reached = clip.success[..=i.min(clip.success.len().saturating_sub(1))]
@@ -177,10 +179,10 @@ pub fn write_clips(
 }
 
 /// Writes one frame as an 8-bit RGB PNG (temp file, then rename).
-pub fn write_png(path: &Path, frame: &Frame) -> anyhow::Result<()> {
-    use anyhow::Context as _;
-    let encode = |tmp: &Path| -> anyhow::Result<()> {
-        let file = std::fs::File::create(tmp)?;
+pub fn write_png(path: &Path, frame: &Frame) -> Result<(), FigureError> {
+    let png_error = |e: png::EncodingError| FigureError::draw(path, e);
+    let encode = |tmp: &Path| -> Result<(), FigureError> {
+        let file = std::fs::File::create(tmp).map_err(FigureError::io(path))?;
         let mut enc = png::Encoder::new(
             std::io::BufWriter::new(file),
             frame.width as u32,
@@ -188,13 +190,11 @@ pub fn write_png(path: &Path, frame: &Frame) -> anyhow::Result<()> {
         );
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header()?;
-        w.write_image_data(&frame.rgb)?;
-        w.finish()?;
-        Ok(())
+        let mut w = enc.write_header().map_err(png_error)?;
+        w.write_image_data(&frame.rgb).map_err(png_error)?;
+        w.finish().map_err(png_error)
     };
-    crate::fsx::write_file(path, encode, anyhow::Error::from)
-        .with_context(|| format!("writing {}", path.display()))
+    crate::fsx::write_file(path, encode, FigureError::io(path))
 }
 
 /// Real-time playback rate of an environment (1 / control period), at least 1.

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::{camera_for, Camera, View};
+use super::{camera_for, Camera, FigureError, View};
 use crate::data::{D4rlFile, Pixels};
 use crate::envs::{Env, EnvFactory, PixelView};
 
@@ -75,7 +75,7 @@ pub fn render_dataset(
     camera: &CameraChoice,
     side: usize,
     progress: &(dyn Fn(u64) + Sync),
-) -> anyhow::Result<Pixels> {
+) -> Result<Pixels, FigureError> {
     let n = file.len();
     let chunks: Vec<(usize, usize)> = (0..n)
         .step_by(ROWS_PER_JOB)
@@ -83,7 +83,7 @@ pub fn render_dataset(
         .collect();
     let parts: Vec<Vec<u8>> = chunks
         .par_iter()
-        .map(|&(start, end)| -> anyhow::Result<Vec<u8>> {
+        .map(|&(start, end)| -> Result<Vec<u8>, FigureError> {
             let mut env = factory.make_state()?;
             let view = PixelView::new(factory.model().clone(), camera.camera(env.as_ref()), side);
             let mut out = Vec::with_capacity((end - start) * view.len());
@@ -101,7 +101,7 @@ pub fn render_dataset(
             }
             Ok(out)
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<Result<_, FigureError>>()?;
     Ok(Pixels {
         rows: n,
         height: side,

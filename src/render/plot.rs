@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use anyhow::{bail, Context};
+use super::FigureError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -36,7 +36,7 @@ pub fn find_font() -> Result<PathBuf, String> {
 }
 
 /// Registers a sans-serif font with plotters once per process.
-pub fn ensure_font() -> anyhow::Result<()> {
+pub fn ensure_font() -> Result<(), FigureError> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let path = &find_font()?;
@@ -50,7 +50,7 @@ pub fn ensure_font() -> anyhow::Result<()> {
         Ok(())
     })
     .clone()
-    .map_err(|e| anyhow::anyhow!(e))
+    .map_err(FigureError::Font)
 }
 
 /// The logged series of one run: metric name → (step, value) in step order.
@@ -65,24 +65,27 @@ pub struct RunCurves {
 }
 
 /// Reads a run folder's config and metrics.jsonl.
-pub fn read_run(path: &Path) -> anyhow::Result<RunCurves> {
+pub fn read_run(path: &Path) -> Result<RunCurves, FigureError> {
     let run = RunDir(path.to_path_buf());
-    let cfg = run
-        .read_config()
-        .with_context(|| format!("{}: not a run folder", path.display()))?;
-    let text = fs::read_to_string(run.jsonl())
-        .with_context(|| format!("reading {}", run.jsonl().display()))?;
+    let cfg = run.read_config().map_err(|e| FigureError::BadInput {
+        path: path.to_path_buf(),
+        what: format!("not a run folder: {e}"),
+    })?;
+    let jsonl = run.jsonl();
+    let text = fs::read_to_string(&jsonl).map_err(FigureError::io(&jsonl))?;
+    let bad = |line: usize, what: &str| FigureError::BadInput {
+        path: jsonl.clone(),
+        what: format!("line {line}: {what}"),
+    };
     let mut series: BTreeMap<String, Vec<(u64, f64)>> = BTreeMap::new();
     for (i, line) in text
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
     {
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{} line {}: not JSON", run.jsonl().display(), i + 1))?;
-        let step = v["step"]
-            .as_u64()
-            .with_context(|| format!("{} line {}: no step", run.jsonl().display(), i + 1))?;
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| bad(i + 1, &format!("not JSON ({e})")))?;
+        let step = v["step"].as_u64().ok_or_else(|| bad(i + 1, "no step"))?;
         for (k, x) in v.as_object().into_iter().flatten() {
             if matches!(k.as_str(), "step" | "phase" | "wall_s") {
                 continue;
@@ -202,7 +205,7 @@ pub fn plot_runs(
     runs: &[RunCurves],
     metrics: &[String],
     stem: &Path,
-) -> anyhow::Result<Vec<PathBuf>> {
+) -> Result<Vec<PathBuf>, FigureError> {
     plot_runs_styled(runs, metrics, stem, &CurveStyle::default())
 }
 
@@ -212,16 +215,18 @@ pub fn plot_runs_styled(
     metrics: &[String],
     stem: &Path,
     style: &CurveStyle,
-) -> anyhow::Result<Vec<PathBuf>> {
+) -> Result<Vec<PathBuf>, FigureError> {
     if metrics.is_empty() {
-        bail!("nothing to plot: the runs logged none of the requested metrics");
+        return Err(FigureError::Usage(
+            "nothing to plot: the runs logged none of the requested metrics".into(),
+        ));
     }
     let cols = metrics.len().min(3);
     let rows = metrics.len().div_ceil(cols);
     // Wide enough for the figure title over a single panel.
     let size = ((420 * cols as u32).max(720), 320 * rows as u32 + 40);
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        fs::create_dir_all(dir).map_err(FigureError::io(dir))?;
     }
     write_png_and_svg(
         stem,
@@ -236,26 +241,24 @@ pub fn plot_runs_styled(
 pub fn write_png_and_svg(
     stem: &Path,
     size: (u32, u32),
-    draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>,
-    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>,
-) -> anyhow::Result<Vec<PathBuf>> {
+    draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<Vec<PathBuf>, FigureError> {
     ensure_font()?;
     let png = stem.with_extension("png");
-    let bitmap = |tmp: &Path| -> anyhow::Result<()> {
+    let bitmap = |tmp: &Path| -> Result<(), FigureError> {
         let root = BitMapBackend::new(tmp, size).into_drawing_area();
-        draw(&root)?;
-        root.present()
-            .with_context(|| format!("writing {}", png.display()))
+        draw(&root).map_err(|e| FigureError::draw(&png, e))?;
+        root.present().map_err(|e| FigureError::draw(&png, e))
     };
-    crate::fsx::write_file(&png, bitmap, anyhow::Error::from)
-        .with_context(|| format!("writing {}", png.display()))?;
+    crate::fsx::write_file(&png, bitmap, FigureError::io(&png))?;
+    let svg = stem.with_extension("svg");
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw_svg(&root)?;
-        root.present().context("drawing the SVG")?;
+        draw_svg(&root).map_err(|e| FigureError::draw(&svg, e))?;
+        root.present().map_err(|e| FigureError::draw(&svg, e))?;
     }
-    let svg = stem.with_extension("svg");
     crate::fsx::write_bytes(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }
@@ -281,11 +284,11 @@ fn draw_panels<DB: DrawingBackend>(
     rows: usize,
     cols: usize,
     style: &CurveStyle,
-) -> anyhow::Result<()>
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let seeds: usize = runs.len();
     let labels = colour_order(runs, &style.order);

@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -12,15 +11,16 @@ use super::{Found, Report};
 use crate::render::plot::{
     plot_runs_styled, read_run, series_colour as colour, write_png_and_svg, CurveStyle, RunCurves,
 };
+use crate::render::FigureError;
 
 fn profile_panel<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     r: &Report,
-) -> anyhow::Result<()>
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let mut chart = ChartBuilder::on(root)
         .caption(
@@ -74,11 +74,11 @@ where
 fn aggregate_panel<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     r: &Report,
-) -> anyhow::Result<()>
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let n = r.aggregate.len();
     let mut chart = ChartBuilder::on(root)
@@ -147,7 +147,11 @@ fn curve_metric(curves: &[RunCurves]) -> String {
 }
 
 /// Writes every figure of the report into `dir`; returns (caption, file name) of each PNG.
-pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(String, PathBuf)>> {
+pub fn write_all(
+    r: &Report,
+    found: &Found,
+    dir: &Path,
+) -> Result<Vec<(String, PathBuf)>, FigureError> {
     let mut out = Vec::new();
     if !r.aggregate.is_empty() {
         let h = 120 + 60 * r.aggregate.len() as u32;
@@ -197,8 +201,7 @@ pub fn write_all(r: &Report, found: &Found, dir: &Path) -> anyhow::Result<Vec<(S
             std::slice::from_ref(&metric),
             &dir.join(&name),
             &style,
-        )
-        .with_context(|| format!("learning curves of {task}"))?;
+        )?;
         let what = if metric == SUBTASKS {
             ", subtasks completed of 4"
         } else {
