@@ -130,6 +130,7 @@ pub fn kind_of(e: &(dyn std::error::Error + 'static)) -> Option<ErrorKind> {
         eval::EvalError,
         render::video::VideoError,
         render::FigureError,
+        report::ReportError,
         expert::ExpertError,
         lock::LockError,
         assets::AssetsError,
@@ -183,6 +184,20 @@ mod tests {
             (
                 anyhow::Error::from(std::io::Error::other("disk full")),
                 ErrorKind::Io,
+            ),
+            (
+                anyhow::Error::from(report::ReportError::BadInput("a link".into())),
+                ErrorKind::BadInput,
+            ),
+            (
+                anyhow::Error::from(report::ReportError::Figure(render::FigureError::Usage(
+                    "nothing to plot".into(),
+                ))),
+                ErrorKind::Usage,
+            ),
+            (
+                anyhow::Error::from(eval::EvalError::Usage("per_cell".into())),
+                ErrorKind::Usage,
             ),
         ];
         for (e, kind) in cases {

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::EvalError;
 use crate::agents::Agent;
 use crate::data::Matrix;
 use crate::envs::MazeEnv;
@@ -67,8 +68,10 @@ pub fn probe_distance(
     env: &mut dyn MazeEnv,
     reference: &[f32],
     per_cell: usize,
-) -> anyhow::Result<Option<DistanceProbe>> {
-    anyhow::ensure!(per_cell >= 1, "per_cell must be at least 1");
+) -> Result<Option<DistanceProbe>, EvalError> {
+    if per_cell == 0 {
+        return Err(EvalError::Usage("per_cell must be at least 1".into()));
+    }
     let maze = env.maze().clone();
     let cells = maze.grid.open_cells();
     let size = maze.cell_size();
@@ -103,7 +106,10 @@ pub fn probe_distance(
             goals.push_row(&goal_obs);
             t.push(d as f64);
         }
-        let Some(d) = agent.distance(&obs, &goals)? else {
+        let distances = agent
+            .distance(&obs, &goals)
+            .map_err(|e| EvalError::Policy(e.to_string()))?;
+        let Some(d) = distances else {
             return Ok(None);
         };
         let d: Vec<f64> = d.into_iter().map(f64::from).collect();
@@ -115,10 +121,11 @@ pub fn probe_distance(
         learned.extend(d);
         truth.extend(t);
     }
-    anyhow::ensure!(
-        !per_goal.is_empty(),
-        "the maze has too few open cells to rank distances"
-    );
+    if per_goal.is_empty() {
+        return Err(EvalError::Usage(
+            "the maze has too few open cells to rank distances".into(),
+        ));
+    }
     Ok(Some(DistanceProbe {
         spearman: spearman(&learned, &truth),
         spearman_per_goal: per_goal.iter().sum::<f64>() / per_goal.len() as f64,

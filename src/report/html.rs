@@ -6,9 +6,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-
-use super::{url_path, Found, RunResult};
+use super::{url_path, Found, ReportError, RunResult};
 
 /// Files of a run folder the page links to, when they exist.
 const RUN_FILES: [&str; 5] = [
@@ -28,7 +26,7 @@ pub fn write_page(
     title: &str,
     markdown: &str,
     found: &Found,
-) -> anyhow::Result<PathBuf> {
+) -> Result<PathBuf, ReportError> {
     let body = markdown_html(markdown);
 
     let mut runs: Vec<&RunResult> = found.runs.iter().collect();
@@ -67,8 +65,7 @@ pub fn write_page(
                 rel
             }
         };
-        let copied = copy_artefacts(&run.path, out, &rel)
-            .with_context(|| format!("copying the files of {}", run.path.display()))?;
+        let copied = copy_artefacts(&run.path, out, &rel)?;
         let link = |f: &str| format!("<a href=\"{}\">{}</a>", url_path(&rel.join(f)), esc(f));
         let files: Vec<String> = copied.files.iter().map(|f| link(f)).collect();
         let mut media = String::new();
@@ -130,7 +127,7 @@ struct Copied {
 /// ([`super::COPY_MARKER`]) so that no later report counts it as a run. Symbolic links are
 /// never followed: one in a stranger's run folder could name any file of the reader's (skipped,
 /// and said so), one in the output folder would have the copy written elsewhere (refused).
-fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> {
+fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> Result<Copied, ReportError> {
     let to = out.join(rel);
     // With `--out` above the runs a run can be its own copy: nothing to copy, or to mark.
     let itself = fs::canonicalize(run)
@@ -140,32 +137,34 @@ fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> 
         // A run folder of someone's own at the copy's place (an unfinished run, or another run
         // whose names clean to the same folder) is never written over.
         if to.join("config.toml").exists() && !to.join(super::COPY_MARKER).exists() {
-            return Err(crate::BadInput(format!(
+            return Err(ReportError::BadInput(format!(
                 "the page's copy of {} would overwrite the run folder {}: give --out a folder outside the runs",
                 run.display(),
                 to.display()
-            ))
-            .into());
+            )));
         }
         no_link_below(out, &rel.join(super::COPY_MARKER))?;
-        fs::create_dir_all(&to).with_context(|| format!("creating {}", to.display()))?;
+        fs::create_dir_all(&to).map_err(ReportError::io(&to))?;
         crate::fsx::write_bytes(
             &to.join(super::COPY_MARKER),
             b"A copy of a run folder for the report's index.html; not a run.\n",
         )?;
     }
     let mut c = Copied::default();
-    let copy = |name: &str| -> anyhow::Result<()> {
+    let copy = |name: &str| -> Result<(), ReportError> {
         if itself {
             return Ok(());
         }
         let (from, dest) = (run.join(name), to.join(name));
         no_link_below(out, &rel.join(name))?;
         if let Some(parent) = dest.parent() {
-            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            fs::create_dir_all(parent).map_err(ReportError::io(parent))?;
         }
-        fs::copy(&from, &dest)
-            .with_context(|| format!("copying {} to {}", from.display(), dest.display()))?;
+        fs::copy(&from, &dest).map_err(|source| ReportError::Copy {
+            from: from.clone(),
+            to: dest.clone(),
+            source,
+        })?;
         Ok(())
     };
     for f in RUN_FILES {
@@ -197,16 +196,15 @@ fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> anyhow::Result<Copied> 
 }
 
 /// Refuses to write `out/rel` when a part of it below `out` is a symbolic link.
-fn no_link_below(out: &Path, rel: &Path) -> anyhow::Result<()> {
+fn no_link_below(out: &Path, rel: &Path) -> Result<(), ReportError> {
     let mut below = out.to_path_buf();
     for part in rel.components() {
         below.push(part);
         if fs::symlink_metadata(&below).is_ok_and(|m| m.file_type().is_symlink()) {
-            return Err(crate::BadInput(format!(
+            return Err(ReportError::BadInput(format!(
                 "{}: a symbolic link in the report's folder; not writing through it",
                 below.display()
-            ))
-            .into());
+            )));
         }
     }
     Ok(())

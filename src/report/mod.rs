@@ -4,6 +4,7 @@
 //! of each method over each other, performance profiles and learning curves (Agarwal et al.
 //! 2021). Written as Markdown, CSV and PNG/SVG figures, and optionally as a web page.
 
+mod error;
 pub mod figures;
 pub mod html;
 pub mod serve;
@@ -14,7 +15,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+pub use error::ReportError;
 
 use crate::eval::EvalSummary;
 use crate::run::RunDir;
@@ -110,7 +111,7 @@ const RECORDS: [&str; 4] = ["config.toml", "manifest.json", "eval.json", "probe.
 /// Errors: a root that is not a folder is [`crate::BadUsage`]; a run's record that is a
 /// symbolic link or an `eval.json` that does not parse, and two runs of one task, method and
 /// seed, are [`crate::BadInput`].
-pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> anyhow::Result<Found> {
+pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> Result<Found, ReportError> {
     let skip: Vec<PathBuf> = skip
         .iter()
         .filter_map(|s| fs::canonicalize(s).ok())
@@ -118,7 +119,10 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> anyhow::Result<Found
     let mut dirs = Vec::new();
     for r in roots {
         if !r.is_dir() {
-            return Err(crate::BadUsage(format!("{}: no such folder", r.display())).into());
+            return Err(ReportError::Usage(format!(
+                "{}: no such folder",
+                r.display()
+            )));
         }
         let mut here = Vec::new();
         run_folders(r, 6, &mut here);
@@ -138,26 +142,25 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> anyhow::Result<Found
         for f in RECORDS {
             let path = dir.join(f);
             if fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
-                return Err(crate::BadInput(format!(
+                return Err(ReportError::BadInput(format!(
                     "{}: a symbolic link; a run's records must be files in its folder",
                     path.display()
-                ))
-                .into());
+                )));
             }
         }
         let run = RunDir(dir.clone());
-        let cfg = run
-            .read_config()
-            .with_context(|| format!("{}: reading the run", dir.display()))?;
+        let cfg = run.read_config().map_err(|source| ReportError::Run {
+            path: dir.clone(),
+            source: Box::new(source),
+        })?;
         let manifest = manifest::read(&dir.join("manifest.json"));
         if manifest.as_ref().is_some_and(|m| !m.finished) || !run.eval().exists() {
             found.unfinished.push(dir);
             continue;
         }
-        let text = fs::read_to_string(run.eval())
-            .with_context(|| format!("reading {}", run.eval().display()))?;
+        let text = fs::read_to_string(run.eval()).map_err(ReportError::io(&run.eval()))?;
         let e: EvalSummary = serde_json::from_str(&text).map_err(|e| {
-            crate::BadInput(format!(
+            ReportError::BadInput(format!(
                 "{}: not an evaluation summary: {e}",
                 run.eval().display()
             ))
@@ -199,11 +202,11 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> anyhow::Result<Found
 
 /// Two runs of one task, method and seed would count that seed twice in the statistics (and
 /// share one folder of the page): refused, naming both folders.
-fn refuse_duplicates(runs: &[RunResult]) -> Result<(), crate::BadInput> {
+fn refuse_duplicates(runs: &[RunResult]) -> Result<(), ReportError> {
     let mut seen: BTreeMap<(&str, &str, u64), &Path> = BTreeMap::new();
     for r in runs {
         if let Some(first) = seen.insert((&r.task, &r.method, r.seed), &r.path) {
-            return Err(crate::BadInput(format!(
+            return Err(ReportError::BadInput(format!(
                 "{} and {} are both task {}, method {}, seed {}: each seed may count once; \
                  move one of them out of the folders given",
                 first.display(),

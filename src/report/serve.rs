@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
+use super::ReportError;
 
 /// Largest request head (request line and headers) read; a longer one gets 431.
 pub const MAX_HEAD: usize = 16 * 1024;
@@ -32,13 +32,11 @@ pub struct Server {
 
 impl Server {
     /// Binds 127.0.0.1:`port` (0: a free port the system picks) for the files under `root`.
-    pub fn bind(root: &Path, port: u16) -> anyhow::Result<Server> {
+    pub fn bind(root: &Path, port: u16) -> Result<Server, ReportError> {
         // Canonical once, so each request's resolved path can be checked against it.
-        let root = root
-            .canonicalize()
-            .with_context(|| format!("{}: the folder to serve", root.display()))?;
+        let root = root.canonicalize().map_err(ReportError::io(root))?;
         let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, port))
-            .with_context(|| format!("listening on 127.0.0.1:{port}"))?;
+            .map_err(|source| ReportError::Listen { port, source })?;
         Ok(Server { listener, root })
     }
 
@@ -101,9 +99,12 @@ impl Drop for Slot {
 }
 
 /// Serves the files under `root` on 127.0.0.1:`port` until the process is interrupted.
-pub fn serve(root: &Path, port: u16) -> anyhow::Result<()> {
+pub fn serve(root: &Path, port: u16) -> Result<(), ReportError> {
     let server = Server::bind(root, port)?;
-    let port = server.addr().context("the port listened on")?.port();
+    let port = server
+        .addr()
+        .map_err(|source| ReportError::Listen { port, source })?
+        .port();
     eprintln!(
         "serving {} on http://127.0.0.1:{port}/ (Ctrl-C stops)",
         root.display()
