@@ -6,6 +6,8 @@
 #
 #   bash scripts/same-outputs.sh OLD_BINARY NEW_BINARY [WORK_DIR]
 #
+# With KEEP_OLD=1 and a WORK_DIR that already holds an `old` side, the old binary is not run
+# again (checking a series of changes against one baseline).
 # Run from the repository root (AntMaze collection reads assets/ant_expert.safetensors). About
 # 3 minutes per binary on one core.
 set -euo pipefail
@@ -41,6 +43,7 @@ jobs() {
 # Both runs write into the same folder name: paths are recorded in configs and figure titles.
 for side in old new; do
   bin=$old; [ $side = new ] && bin=$new
+  [ $side = old ] && [ "${KEEP_OLD:-0}" = 1 ] && [ -d "$work/old" ] && continue
   rm -rf "$work/out" "$work/$side"
   mkdir -p "$work/out"
   jobs "$(realpath "$bin")" "$work/out" > "$work/$side.log" 2>&1

@@ -55,13 +55,20 @@ pub fn check_env(file: &D4rlFile, path: &Path, spec: &EnvSpec) -> Result<(), Dat
     Ok(())
 }
 
+/// Checks the file against the environment a run trains and evaluates in: its widths
+/// ([`check_env`]) and the simulator model its rows and images came from ([`check_model`]).
+pub fn check_file(file: &D4rlFile, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
+    check_env(file, path, factory.spec())?;
+    check_model(file, path, factory)
+}
+
 /// Rows collected in one simulator model follow only its dynamics (the two Kitchen models
 /// differ by about 1e-3 rad a step), so a file that records its model is refused for an
 /// environment on the other one; on a pixel benchmark the same holds for where its images
 /// were rendered. The ant is exempt: D4RL's `ant.xml` with the maze walls and ours step bit
 /// for bit alike. Files without the record (D4RL's own) pass, and replaying states
 /// (`tempdata render`) does not need the check.
-pub fn check_model(file: &D4rlFile, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
+fn check_model(file: &D4rlFile, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
     model_mismatch(file, path, factory).map_err(|what| DataError::EnvMismatch {
         path: path.to_path_buf(),
         env: factory.spec().name.clone(),
@@ -174,8 +181,7 @@ pub fn env_check(
 ) -> EnvCheck {
     let spec = factory.spec();
     // Only what differs: the caller's message names the file and the environment.
-    let mismatch = check_env(file, path, spec)
-        .and_then(|()| check_model(file, path, factory))
+    let mismatch = check_file(file, path, factory)
         .err()
         .map(|e| match e {
             DataError::EnvMismatch { what, .. } => what,

@@ -198,7 +198,40 @@ crate::choice::impl_choice!(Preset {
     Cpu => "cpu", "mid-size networks and enough updates for AntMaze: about an hour on one core";
 });
 
+/// The settings every agent reads beside its own section: the seed, the budget of its last
+/// phase, the batch, the optimiser, the network widths and the pixel encoder. Agents are built
+/// from these and their sections alone (`[gciql]`, `[tempdata]`, ...), never from a whole
+/// [`TrainConfig`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    pub seed: u64,
+    /// Updates of the policy phase (for the flat agents: all updates).
+    pub steps: u64,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub tau: f64,
+    pub value_hidden: Vec<usize>,
+    pub actor_hidden: Vec<usize>,
+    pub encoder: Option<EncoderKind>,
+    pub p_aug: f64,
+}
+
 impl TrainConfig {
+    /// The top-level keys the agents read.
+    pub fn run_settings(&self) -> RunSettings {
+        RunSettings {
+            seed: self.seed,
+            steps: self.steps,
+            batch_size: self.batch_size,
+            lr: self.lr,
+            tau: self.tau,
+            value_hidden: self.value_hidden.clone(),
+            actor_hidden: self.actor_hidden.clone(),
+            encoder: self.encoder,
+            p_aug: self.p_aug,
+        }
+    }
+
     /// The run's training phases in order, with the gradient updates of each: TempDATA's `repr`
     /// (φ), `model` and `policy`; MOPO's `model` and `policy`; one `policy` phase for the others.
     /// Sweeps, reports and benches count a run's updates with it, and the names are the ones

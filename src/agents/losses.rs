@@ -77,32 +77,14 @@ pub fn double_v(
     })
 }
 
-/// [`double_v`] with its metrics: the loss and the target mean.
-pub fn double_v_loss(
-    online: &[Tensor; 2],
-    next_target: &[Tensor; 2],
-    target: &[Tensor; 2],
-    success: &Tensor,
-    reward: Option<&Tensor>,
-    discount: f64,
-    expectile: f64,
-) -> candle_core::Result<(Tensor, Metrics)> {
-    let DoubleV {
-        loss, target_mean, ..
-    } = double_v(
-        online,
-        next_target,
-        target,
-        success,
-        reward,
-        discount,
-        expectile,
-    )?;
-    let metrics = vec![
-        ("value/loss".into(), scalar(&loss)?),
-        ("value/v_mean".into(), scalar(&target_mean.mean_all()?)?),
-    ];
-    Ok((loss, metrics))
+impl DoubleV {
+    /// The loss and the target mean, as `value/loss` and `value/v_mean`.
+    pub fn metrics(&self) -> candle_core::Result<Metrics> {
+        Ok(vec![
+            ("value/loss".into(), scalar(&self.loss)?),
+            ("value/v_mean".into(), scalar(&self.target_mean.mean_all()?)?),
+        ])
+    }
 }
 
 /// Advantage-weighted regression `−mean(min(exp(β·adv), 100)·log π)` (HIQL
@@ -124,23 +106,19 @@ pub fn awr(adv: &Tensor, log_prob: &Tensor, temperature: f64) -> candle_core::Re
     Ok(Awr { loss, weight })
 }
 
-/// [`awr`] with its metrics named under `prefix` (`actor`, `high_actor`).
-pub fn awr_loss(
-    prefix: &str,
-    adv: &Tensor,
-    log_prob: &Tensor,
-    temperature: f64,
-) -> candle_core::Result<(Tensor, Metrics)> {
-    let Awr { loss, weight } = awr(adv, log_prob, temperature)?;
-    let metrics = vec![
-        (format!("{prefix}/adv_mean"), scalar(&adv.mean_all()?)?),
-        (
-            format!("{prefix}/weight_mean"),
-            scalar(&weight.mean_all()?)?,
-        ),
-        (format!("{prefix}/loss"), scalar(&loss)?),
-    ];
-    Ok((loss, metrics))
+impl Awr {
+    /// The advantage's mean, the weights' mean and the loss, named under `prefix` (`actor`,
+    /// `high_actor`).
+    pub fn metrics(&self, prefix: &str, adv: &Tensor) -> candle_core::Result<Metrics> {
+        Ok(vec![
+            (format!("{prefix}/adv_mean"), scalar(&adv.mean_all()?)?),
+            (
+                format!("{prefix}/weight_mean"),
+                scalar(&self.weight.mean_all()?)?,
+            ),
+            (format!("{prefix}/loss"), scalar(&self.loss)?),
+        ])
+    }
 }
 
 #[cfg(test)]
@@ -170,6 +148,33 @@ pub(crate) mod tests {
 
     fn t(v: &[f32]) -> Tensor {
         Tensor::new(v, &Device::Cpu).unwrap()
+    }
+
+    /// [`double_v`]'s loss with its metrics, as the agents read them.
+    fn double_v_loss(
+        online: &[Tensor; 2],
+        next: &[Tensor; 2],
+        target: &[Tensor; 2],
+        success: &Tensor,
+        reward: Option<&Tensor>,
+        discount: f64,
+        expectile: f64,
+    ) -> candle_core::Result<(Tensor, Metrics)> {
+        let v = double_v(online, next, target, success, reward, discount, expectile)?;
+        let metrics = v.metrics()?;
+        Ok((v.loss, metrics))
+    }
+
+    /// [`awr`]'s loss with its metrics under `prefix`.
+    fn awr_loss(
+        prefix: &str,
+        adv: &Tensor,
+        log_prob: &Tensor,
+        temperature: f64,
+    ) -> candle_core::Result<(Tensor, Metrics)> {
+        let a = awr(adv, log_prob, temperature)?;
+        let metrics = a.metrics(prefix, adv)?;
+        Ok((a.loss, metrics))
     }
 
     /// Golden numbers worked by hand. Row 0 reaches its goal (success 1: reward 0, no backup);

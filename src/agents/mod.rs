@@ -110,12 +110,21 @@ pub fn build(
     data: Arc<Dataset>,
     device: &Device,
 ) -> candle_core::Result<Box<dyn Agent>> {
+    let run = cfg.run_settings();
     Ok(match cfg.agent {
-        AgentKind::Tempdata => Box::new(TempData::new(cfg, data, device)?),
-        AgentKind::Gciql | AgentKind::Gcbc => Box::new(FlatAgent::new(cfg, data, device)?),
-        AgentKind::Hiql => Box::new(Hiql::new(cfg, data, device)?),
-        AgentKind::Hilp => Box::new(Hilp::new(cfg, data, device)?),
-        AgentKind::Mopo => Box::new(Mopo::new(cfg, data, device)?),
+        AgentKind::Tempdata => Box::new(TempData::new(
+            &run,
+            &cfg.tempdata,
+            &cfg.gciql,
+            data,
+            device,
+        )?),
+        AgentKind::Gciql | AgentKind::Gcbc => {
+            Box::new(FlatAgent::new(cfg.agent, &run, &cfg.gciql, data, device)?)
+        }
+        AgentKind::Hiql => Box::new(Hiql::new(&run, &cfg.hiql, data, device)?),
+        AgentKind::Hilp => Box::new(Hilp::new(&run, &cfg.hilp, data, device)?),
+        AgentKind::Mopo => Box::new(Mopo::new(&run, &cfg.mopo, &cfg.gciql, data, device)?),
     })
 }
 

@@ -227,39 +227,58 @@ impl TrainConfig {
 
 /// The preset configuration of `agent` on `env` at size `preset`.
 pub fn resolve(preset: Preset, agent: AgentKind, env: &str) -> TrainConfig {
+    let mut doc = defaults(agent, env);
+    for (_, layer) in layers(preset, agent, env) {
+        merge(&mut doc, &layer);
+    }
+    toml::Value::Table(doc)
+        .try_into()
+        .unwrap_or_else(|e| panic!("invariant: the preset files hold configuration keys only: {e}"))
+}
+
+/// The Rust defaults of `agent` on `env` as a TOML table: what the first layer lands on.
+fn defaults(agent: AgentKind, env: &str) -> toml::Table {
     let base = TrainConfig {
         agent,
         env: env.into(),
         ..Default::default()
     };
-    let toml::Value::Table(mut doc) =
+    let toml::Value::Table(doc) =
         toml::Value::try_from(&base).expect("invariant: a configuration serialises")
     else {
         unreachable!("a configuration serialises to a table")
     };
+    doc
+}
+
+/// The tables [`resolve`] merges, in order, each with the file it comes from: the domain files
+/// (root first), the agent's files, then for `quick` and `cpu` the size tables of
+/// `sizes.toml`, the domain files and the agent's files.
+fn layers(preset: Preset, agent: AgentKind, env: &str) -> Vec<(String, toml::Table)> {
     let domains = chain(domain_of(env));
-    let layer = |prefix: &str| -> Vec<toml::Table> {
+    let layer = |prefix: &str| -> Vec<(String, toml::Table)> {
         domains
             .iter()
-            .filter_map(|d| file(&format!("{prefix}/{d}.toml")))
+            .map(|d| format!("{prefix}/{d}.toml"))
+            .filter_map(|path| file(&path).map(|t| (path, t)))
             .collect()
     };
-    let (domain_files, agent_files) = (layer("domains"), layer(agent.name()));
-    for t in domain_files.iter().chain(&agent_files) {
-        merge(&mut doc, &values(t));
-    }
+    let files: Vec<(String, toml::Table)> = layer("domains")
+        .into_iter()
+        .chain(layer(agent.name()))
+        .collect();
+    let mut out: Vec<(String, toml::Table)> =
+        files.iter().map(|(p, t)| (p.clone(), values(t))).collect();
     if preset != Preset::Paper {
         let sizes = file("sizes.toml").expect("invariant: configs/sizes.toml is embedded");
-        for t in std::iter::once(&sizes)
-            .chain(&domain_files)
-            .chain(&agent_files)
-        {
-            merge(&mut doc, &size_table(t, preset.name()));
+        for (path, t) in std::iter::once(&("sizes.toml".to_string(), sizes)).chain(&files) {
+            out.push((
+                format!("{path} [{}]", preset.name()),
+                size_table(t, preset.name()),
+            ));
         }
     }
-    toml::Value::Table(doc)
-        .try_into()
-        .unwrap_or_else(|e| panic!("invariant: the preset files hold configuration keys only: {e}"))
+    out
 }
 
 /// Every preset file as the user reads it, each under a header line with its path.
@@ -330,6 +349,84 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Each value has one home: no preset file sets a key to the value it already has wherever
+    /// the file applies (from the Rust defaults, which carry the paper's values, or from an
+    /// earlier file), so a default is never written twice and cannot drift. A value that is
+    /// new for some agent or environment the file serves (`sizes.toml` for every agent) stays.
+    #[test]
+    fn no_preset_file_restates_a_value_it_inherits() {
+        fn leaves(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+            for (k, v) in t {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match v {
+                    toml::Value::Table(inner) => leaves(&key, inner, out),
+                    _ => out.push((key, v.clone())),
+                }
+            }
+        }
+        fn get<'a>(doc: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+            let mut parts = key.split('.');
+            let mut v = doc.get(parts.next()?)?;
+            for p in parts {
+                v = v.as_table()?.get(p)?;
+            }
+            Some(v)
+        }
+        let same = |a: &toml::Value, b: &toml::Value| match (a, b) {
+            (toml::Value::Integer(x), toml::Value::Float(y))
+            | (toml::Value::Float(y), toml::Value::Integer(x)) => *x as f64 == *y,
+            _ => a == b,
+        };
+        // Per (file, key = value): in how many places it applies, and in how many it changes
+        // nothing.
+        let mut seen: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+        for preset in Preset::ALL {
+            for agent in AgentKind::ALL {
+                for env in [
+                    "pointmaze-umaze",
+                    "antmaze-large",
+                    "antmaze-ultra-diverse",
+                    "kitchen-mixed",
+                    "visual-kitchen-mixed",
+                ] {
+                    let mut doc = defaults(*agent, env);
+                    for (path, layer) in layers(*preset, *agent, env) {
+                        let mut set = Vec::new();
+                        leaves("", &layer, &mut set);
+                        for (key, value) in set {
+                            let entry = seen
+                                .entry(format!("configs/{path}: {key} = {value}"))
+                                .or_default();
+                            entry.0 += 1;
+                            if get(&doc, &key).is_some_and(|old| same(old, &value)) {
+                                entry.1 += 1;
+                            }
+                        }
+                        merge(&mut doc, &layer);
+                    }
+                }
+            }
+        }
+        let restated: Vec<&String> = seen
+            .iter()
+            .filter(|(_, (applies, unchanged))| applies == unchanged)
+            .map(|(line, _)| line)
+            .collect();
+        assert!(
+            restated.is_empty(),
+            "values that restate what they inherit everywhere they apply:\n{}",
+            restated
+                .iter()
+                .map(|l| l.as_str())
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
     }
 
     #[test]

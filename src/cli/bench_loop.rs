@@ -70,7 +70,13 @@ pub fn run(args: LoopBenchArgs) -> anyhow::Result<()> {
 
     // A rollout addition, as the schedule makes it (TempDATA only).
     if args.agent == AgentKind::Tempdata {
-        let mut td = TempData::new(&cfg, data.clone(), &candle_core::Device::Cpu)?;
+        let mut td = TempData::new(
+            &cfg.run_settings(),
+            &cfg.tempdata,
+            &cfg.gciql,
+            data.clone(),
+            &candle_core::Device::Cpu,
+        )?;
         let schedule = td.rollout_steps();
         if let Some(&first) = schedule.first() {
             let t = Instant::now();

@@ -72,7 +72,8 @@ pub(super) fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempda
 
 /// Updates per second of each phase of `cfg`'s agent that `timed` selects, `updates` timed
 /// updates each after two warm-up updates; the other phases run their warm-up only. Rollouts
-/// are left out (`tempdata bench loop` times them).
+/// are left out (`tempdata bench loop` times TempDATA's; MOPO's first addition falls in the
+/// policy phase's warm-up).
 pub(super) fn phase_rates(
     cfg: &tempdata::agents::TrainConfig,
     data: std::sync::Arc<tempdata::data::Dataset>,
@@ -83,6 +84,7 @@ pub(super) fn phase_rates(
     let steps = |phase: &str| if timed(phase) { updates + 2 } else { 2 };
     cfg.tempdata.repr_steps = steps("repr");
     cfg.tempdata.model_steps = steps("model");
+    cfg.mopo.model_steps = steps("model");
     cfg.tempdata.rollout_fraction = 0.0;
     cfg.steps = steps("policy");
     let mut agent = tempdata::agents::build(&cfg, data, &candle_core::Device::Cpu)?;

@@ -21,10 +21,14 @@ pub struct Trainable {
 impl Trainable {
     /// One Adam at learning rate `lr` over every parameter of `store`, and targets that start as
     /// copies of the networks under `targets`.
-    pub fn new(store: ParamStore, targets: &[&str], lr: f64) -> candle_core::Result<Trainable> {
+    pub fn new<S: AsRef<str>>(
+        store: ParamStore,
+        targets: impl IntoIterator<Item = S>,
+        lr: f64,
+    ) -> candle_core::Result<Trainable> {
         let mut target = HashMap::new();
         for prefix in targets {
-            target.extend(store.snapshot(prefix)?);
+            target.extend(store.snapshot(prefix.as_ref())?);
         }
         let opt = Adam::new(
             store.params().to_vec(),

@@ -251,8 +251,7 @@ pub fn load_dataset(path: &Path, factory: &EnvFactory) -> Result<LoadedData, Tra
         extras: false,
     };
     let file = D4rlFile::read_parts(path, parts)?;
-    crate::fit::check_env(&file, path, factory.spec())?;
-    crate::fit::check_model(&file, path, factory)?;
+    crate::fit::check_file(&file, path, factory)?;
     let mut dataset = Dataset::from_d4rl(&file);
     if factory.spec().filter_terminals {
         dataset = dataset.without_terminal_transitions();

@@ -21,8 +21,8 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor, D};
 
-use super::config::{AgentKind, GcIqlConfig, TrainConfig};
-use super::losses::{awr_loss, double_v_loss};
+use super::config::{AgentKind, GcIqlConfig, RunSettings};
+use super::losses::{awr, double_v};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
@@ -66,33 +66,25 @@ struct Encoders {
 }
 
 impl FlatAgent {
-    /// The agent `cfg.agent` names (GC-IQL or GCBC).
+    /// GC-IQL (two value members) or GCBC (none) on the run's settings and `[gciql]`: MOPO and
+    /// TempDATA's goal-conditioned learner build their GC-IQL so too.
     pub fn new(
-        cfg: &TrainConfig,
-        data: Arc<Dataset>,
-        device: &Device,
-    ) -> candle_core::Result<FlatAgent> {
-        FlatAgent::with_kind(cfg.agent, cfg, data, device)
-    }
-
-    /// GC-IQL (two value members) or GCBC (none) on `cfg`'s run settings and `[gciql]`, whatever
-    /// agent `cfg` names: MOPO and TempDATA's goal-conditioned learner build their GC-IQL so.
-    pub fn with_kind(
         kind: AgentKind,
-        cfg: &TrainConfig,
+        run: &RunSettings,
+        cfg: &GcIqlConfig,
         data: Arc<Dataset>,
         device: &Device,
     ) -> candle_core::Result<FlatAgent> {
         let (o, a) = (data.obs_dim(), data.act_dim());
-        if cfg.gciql.goal_dims > o {
+        if cfg.goal_dims > o {
             return Err(candle_core::Error::Msg(format!(
                 "gciql.goal_dims = {} but observations have {o} columns",
-                cfg.gciql.goal_dims
+                cfg.goal_dims
             )));
         }
-        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let mut store = ParamStore::new(device.clone(), run.seed);
         let members = if kind == AgentKind::Gciql { 2 } else { 0 };
-        let encoders = match cfg.encoder {
+        let encoders = match run.encoder {
             None => None,
             Some(encoder) => {
                 let frames = data
@@ -128,8 +120,8 @@ impl FlatAgent {
                 })
             }
         };
-        let goal_in = if cfg.gciql.goal_dims > 0 {
-            cfg.gciql.goal_dims
+        let goal_in = if cfg.goal_dims > 0 {
+            cfg.goal_dims
         } else {
             o
         };
@@ -141,28 +133,27 @@ impl FlatAgent {
                 Mlp::new(
                     &mut store,
                     &format!("value{i}"),
-                    MlpConfig::layer_norm(value_in, &cfg.value_hidden, 1),
+                    MlpConfig::layer_norm(value_in, &run.value_hidden, 1),
                 )
             })
             .collect::<candle_core::Result<_>>()?;
-        let actor = GaussianHead::new(&mut store, "actor", value_in, &cfg.actor_hidden, a, -5.0)?;
-        let value_names: Vec<String> = (0..values.len()).map(|i| format!("value{i}")).collect();
-        let targets: Vec<&str> = value_names.iter().map(String::as_str).collect();
-        let params = Trainable::new(store, &targets, cfg.lr)?;
+        let actor = GaussianHead::new(&mut store, "actor", value_in, &run.actor_hidden, a, -5.0)?;
+        let targets = (0..members).map(|i| format!("value{i}"));
+        let params = Trainable::new(store, targets, run.lr)?;
         Ok(FlatAgent {
             kind,
-            cfg: cfg.gciql.clone(),
-            seed: cfg.seed,
-            steps: cfg.steps,
-            batch_size: cfg.batch_size,
-            tau: cfg.tau,
+            cfg: cfg.clone(),
+            seed: run.seed,
+            steps: run.steps,
+            batch_size: run.batch_size,
+            tau: run.tau,
             data,
             device: device.clone(),
             params,
             values,
             actor,
             encoders,
-            p_aug: cfg.p_aug,
+            p_aug: run.p_aug,
         })
     }
 
@@ -365,7 +356,7 @@ impl FlatAgent {
                 Ok([tv[0].narrow(0, from, bsz)?, tv[1].narrow(0, from, bsz)?])
             };
             let online = self.value(&s, &g, Params::Online(&mut taped))?;
-            let (value_loss, value_metrics) = double_v_loss(
+            let value = double_v(
                 &[online[0].clone(), online[1].clone()],
                 &half(0)?,
                 &half(bsz)?,
@@ -375,11 +366,10 @@ impl FlatAgent {
                 self.cfg.expectile,
             )?;
             let adv_a = self.actor_advantage(&s, &s2, &ga, rewards)?;
-            let (actor_loss, actor_metrics) =
-                awr_loss("actor", &adv_a, &log_prob, self.cfg.temperature)?;
-            metrics.extend(value_metrics);
-            metrics.extend(actor_metrics);
-            (value_loss + actor_loss)?
+            let actor = awr(&adv_a, &log_prob, self.cfg.temperature)?;
+            metrics.extend(value.metrics()?);
+            metrics.extend(actor.metrics("actor", &adv_a)?);
+            (value.loss + actor.loss)?
         } else {
             let actor_loss = log_prob.mean_all()?.neg()?;
             metrics.push(("actor/loss".into(), scalar(&actor_loss)?));
@@ -457,6 +447,7 @@ impl Agent for FlatAgent {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agents::config::TrainConfig;
 
     /// GC-IQL with 8-unit networks on three 4-step trajectories of a 2-D state.
     fn tiny() -> FlatAgent {
@@ -480,7 +471,8 @@ mod tests {
             batch_size: 6,
             ..Default::default()
         };
-        FlatAgent::new(&cfg, Arc::new(data), &Device::Cpu).unwrap()
+        let run = cfg.run_settings();
+        FlatAgent::new(cfg.agent, &run, &cfg.gciql, Arc::new(data), &Device::Cpu).unwrap()
     }
 
     /// GCBC clones toward future states of the sample's own trajectory only (HIQL's GCBC
@@ -503,17 +495,15 @@ mod tests {
                 if env.starts_with("visual") {
                     continue; // the agent needs images; its preset is checked above
                 }
-                let agent = FlatAgent::new(
-                    &TrainConfig {
-                        value_hidden: vec![8],
-                        actor_hidden: vec![8],
-                        batch_size: 16,
-                        ..cfg
-                    },
-                    data.clone(),
-                    &Device::Cpu,
-                )
-                .unwrap();
+                let run = RunSettings {
+                    value_hidden: vec![8],
+                    actor_hidden: vec![8],
+                    batch_size: 16,
+                    ..cfg.run_settings()
+                };
+                let agent =
+                    FlatAgent::new(AgentKind::Gcbc, &run, &cfg.gciql, data.clone(), &Device::Cpu)
+                        .unwrap();
                 for step in 0..40 {
                     let b = agent.batch(step);
                     for (&i, &g) in b.indices.iter().zip(&b.actor_goal_indices) {

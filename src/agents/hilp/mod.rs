@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use candle_core::Device;
 
-use super::config::{TempdataConfig, TrainConfig};
+use super::config::{HilpConfig, RunSettings, TempdataConfig};
 use super::tempdata::losses::{policy_loss, repr_loss, Batch};
 use super::tempdata::networks::{NetworkSpec, Networks};
 use super::tempdata::random_unit_rows;
@@ -42,32 +42,34 @@ pub struct Hilp {
 }
 
 impl Hilp {
+    /// HILP on the run's settings and `[hilp]`.
     pub fn new(
-        cfg: &TrainConfig,
+        run: &RunSettings,
+        cfg: &HilpConfig,
         data: Arc<Dataset>,
         device: &Device,
     ) -> candle_core::Result<Hilp> {
-        if cfg.encoder.is_some() {
+        if run.encoder.is_some() {
             return Err(candle_core::Error::Msg(
                 "hilp supports state observations only (encoder = \"none\")".into(),
             ));
         }
-        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let mut store = ParamStore::new(device.clone(), run.seed);
         let nets = Networks::new(
             &mut store,
-            &NetworkSpec::hilp(cfg),
+            &NetworkSpec::hilp(run, cfg),
             data.obs_dim(),
             data.act_dim(),
             None,
             None,
         )?;
-        let params = Trainable::new(store, &["phi0", "phi1", "critic0", "critic1"], cfg.lr)?;
+        let params = Trainable::new(store, &["phi0", "phi1", "critic0", "critic1"], run.lr)?;
         Ok(Hilp {
-            cfg: cfg.hilp.as_tempdata(),
-            seed: cfg.seed,
-            steps: cfg.steps,
-            batch_size: cfg.batch_size,
-            tau: cfg.tau,
+            cfg: cfg.as_tempdata(),
+            seed: run.seed,
+            steps: run.steps,
+            batch_size: run.batch_size,
+            tau: run.tau,
             data,
             device: device.clone(),
             params,

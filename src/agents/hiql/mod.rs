@@ -26,8 +26,8 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor, D};
 
-use super::config::{HiqlConfig, TrainConfig};
-use super::losses::{awr_loss, double_v_loss};
+use super::config::{HiqlConfig, RunSettings};
+use super::losses::{awr, double_v};
 use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
 use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
 use crate::nn::{GaussianHead, Mlp, MlpConfig, ParamStore, Taped, Trainable};
@@ -65,12 +65,13 @@ fn observation_rows(data: &Dataset, idx: &[usize], dev: &Device) -> candle_core:
 }
 
 impl Hiql {
+    /// HIQL on the run's settings and `[hiql]`.
     pub fn new(
-        cfg: &TrainConfig,
+        run: &RunSettings,
+        h: &HiqlConfig,
         data: Arc<Dataset>,
         device: &Device,
     ) -> candle_core::Result<Hiql> {
-        let h = &cfg.hiql;
         let (o, a, k) = (data.obs_dim(), data.act_dim(), h.rep_dim);
         if h.goal_dims > o {
             return Err(candle_core::Error::Msg(format!(
@@ -78,38 +79,38 @@ impl Hiql {
                 h.goal_dims
             )));
         }
-        if cfg.encoder.is_some() {
+        if run.encoder.is_some() {
             return Err(candle_core::Error::Msg(
                 "hiql supports state observations only (encoder = \"none\")".into(),
             ));
         }
         let gd = if h.goal_dims > 0 { h.goal_dims } else { o };
-        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let mut store = ParamStore::new(device.clone(), run.seed);
         let goal_rep = Mlp::new(
             &mut store,
             "goal_rep",
-            MlpConfig::layer_norm(gd + o, &cfg.value_hidden, k),
+            MlpConfig::layer_norm(gd + o, &run.value_hidden, k),
         )?;
         let value = |store: &mut ParamStore, i: usize| {
             Mlp::new(
                 store,
                 &format!("value{i}"),
-                MlpConfig::layer_norm(o + k, &cfg.value_hidden, 1),
+                MlpConfig::layer_norm(o + k, &run.value_hidden, 1),
             )
         };
         let values = [value(&mut store, 0)?, value(&mut store, 1)?];
-        let actor = GaussianHead::new(&mut store, "actor", o + k, &cfg.actor_hidden, a, -5.0)?;
+        let actor = GaussianHead::new(&mut store, "actor", o + k, &run.actor_hidden, a, -5.0)?;
         let high_actor =
-            GaussianHead::new(&mut store, "high_actor", o + gd, &cfg.actor_hidden, k, -5.0)?;
+            GaussianHead::new(&mut store, "high_actor", o + gd, &run.actor_hidden, k, -5.0)?;
         // One Adam over every network and one summed loss, as the reference; the targets copy
         // the value MLPs only.
-        let params = Trainable::new(store, &["value0", "value1"], cfg.lr)?;
+        let params = Trainable::new(store, &["value0", "value1"], run.lr)?;
         Ok(Hiql {
             cfg: h.clone(),
-            seed: cfg.seed,
-            steps: cfg.steps,
-            batch_size: cfg.batch_size,
-            tau: cfg.tau,
+            seed: run.seed,
+            steps: run.steps,
+            batch_size: run.batch_size,
+            tau: run.tau,
             data,
             device: device.clone(),
             params,
@@ -256,7 +257,7 @@ impl Hiql {
         let half = |from: usize| -> candle_core::Result<[Tensor; 2]> {
             Ok([tv[0].narrow(0, from, n)?, tv[1].narrow(0, from, n)?])
         };
-        double_v_loss(
+        let value = double_v(
             &online,
             &half(0)?,
             &half(n)?,
@@ -264,7 +265,9 @@ impl Hiql {
             None,
             self.cfg.discount,
             self.cfg.expectile,
-        )
+        )?;
+        let metrics = value.metrics()?;
+        Ok((value.loss, metrics))
     }
 
     /// The actors' advantages from the current value (ensemble mean), as constants: low
@@ -309,7 +312,9 @@ impl Hiql {
         };
         let input = Tensor::cat(&[&b.s, &psi_low], D::Minus1)?;
         let log_prob = self.actor.log_prob_taped(&input, &b.a, taped)?;
-        awr_loss("actor", adv_low, &log_prob, self.cfg.low_temperature)
+        let actor = awr(adv_low, &log_prob, self.cfg.low_temperature)?;
+        let metrics = actor.metrics("actor", adv_low)?;
+        Ok((actor.loss, metrics))
     }
 
     /// The high-level actor's AWR (HIQL `compute_high_actor_loss`): π(ψ(s_target, s) | s, g_high),
@@ -326,8 +331,9 @@ impl Hiql {
         let (mean, log_prob) = self
             .high_actor
             .mean_and_log_prob_taped(&input, &subgoal, taped)?;
-        let (loss, mut metrics) =
-            awr_loss("high_actor", adv_high, &log_prob, self.cfg.high_temperature)?;
+        let actor = awr(adv_high, &log_prob, self.cfg.high_temperature)?;
+        let mut metrics = actor.metrics("high_actor", adv_high)?;
+        let loss = actor.loss;
         // The reference's `high_mse`: the mean over rows and dimensions, of the mean the
         // likelihood already computed.
         let mse = (mean.detach() - &subgoal)?.sqr()?.mean_all()?;
@@ -471,7 +477,7 @@ mod tests {
         .unwrap();
         cfg.apply_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
             .unwrap();
-        Hiql::new(&cfg, data(), &Device::Cpu).unwrap()
+        Hiql::new(&cfg.run_settings(), &cfg.hiql, data(), &Device::Cpu).unwrap()
     }
 
     /// The networks loss `which` (value, low actor, high actor) of update 0 reaches, by

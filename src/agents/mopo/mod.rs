@@ -37,7 +37,7 @@ use candle_core::{Device, Tensor};
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::config::{AgentKind, GcIqlConfig, MopoConfig, TrainConfig};
+use super::config::{AgentKind, GcIqlConfig, MopoConfig, RunSettings};
 use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
 use crate::data::{rollout_goal, sample_goal_batch, Dataset, GoalBatch, Matrix, Transitions};
@@ -69,27 +69,29 @@ pub struct Mopo {
 }
 
 impl Mopo {
+    /// MOPO on the run's settings and `[mopo]`, its policy GC-IQL with `[gciql]`.
     pub fn new(
-        cfg: &TrainConfig,
+        run: &RunSettings,
+        m: &MopoConfig,
+        gciql: &GcIqlConfig,
         data: Arc<Dataset>,
         device: &Device,
     ) -> candle_core::Result<Mopo> {
-        if cfg.encoder.is_some() {
+        if run.encoder.is_some() {
             return Err(candle_core::Error::Msg(
                 "mopo supports state observations only (encoder = \"none\")".into(),
             ));
         }
-        let m = &cfg.mopo;
         if data.len() < 2 {
             return Err(candle_core::Error::Msg(format!(
                 "mopo needs at least 2 transitions to hold some out, the dataset has {}",
                 data.len()
             )));
         }
-        let policy = FlatAgent::with_kind(AgentKind::Gciql, cfg, data.clone(), device)?;
+        let policy = FlatAgent::new(AgentKind::Gciql, run, gciql, data.clone(), device)?;
         // Its own init stream: the model's weights do not shift the policy's.
         let mut store =
-            ParamStore::new(device.clone(), rng::stream_seed(cfg.seed, "mopo-model", 0));
+            ParamStore::new(device.clone(), rng::stream_seed(run.seed, "mopo-model", 0));
         let model = StateEnsemble::new(&mut store, &data, m.ensemble, &m.model_hidden)?;
         let model_opt = Adam::new(
             store.params().to_vec(),
@@ -100,7 +102,7 @@ impl Mopo {
         )?;
         // MBPO holds out 20% of the data, at most `holdout` rows.
         let n_holdout = m.holdout.min(data.len() / 5).max(1);
-        let mut r = rng::stream(cfg.seed, "holdout", 0);
+        let mut r = rng::stream(run.seed, "holdout", 0);
         let mut held_out = vec![false; data.len()];
         let mut holdout = Vec::with_capacity(n_holdout);
         while holdout.len() < n_holdout {
@@ -112,9 +114,9 @@ impl Mopo {
         }
         Ok(Mopo {
             cfg: m.clone(),
-            gciql: cfg.gciql.clone(),
-            seed: cfg.seed,
-            batch_size: cfg.batch_size,
+            gciql: gciql.clone(),
+            seed: run.seed,
+            batch_size: run.batch_size,
             rollouts: ModelRollouts::new(data.obs_dim(), data.act_dim(), m.buffer_capacity),
             data,
             device: device.clone(),
@@ -124,7 +126,7 @@ impl Mopo {
             model_opt,
             holdout,
             held_out,
-            policy_steps: cfg.steps,
+            policy_steps: run.steps,
         })
     }
 
@@ -363,6 +365,7 @@ impl Agent for Mopo {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agents::config::TrainConfig;
 
     /// MOPO with 8-unit networks on six 5-step trajectories of a 3-D state, its model phase done
     /// and one rollout addition in the buffer.
@@ -400,7 +403,7 @@ mod tests {
             penalty,
             ..MopoConfig::default()
         };
-        let mut m = Mopo::new(&cfg, Arc::new(data), &Device::Cpu).unwrap();
+        let mut m = Mopo::new(&cfg.run_settings(), &cfg.mopo, &cfg.gciql, Arc::new(data), &Device::Cpu).unwrap();
         for step in 0..3 {
             m.train_step(step).unwrap();
         }

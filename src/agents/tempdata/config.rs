@@ -153,7 +153,7 @@ impl TempdataConfig {
     /// The ranges, then the goal mix and the switch that replaces it.
     pub fn validate(&self) -> Result<(), String> {
         rules::first_broken(self.rules())?;
-        if self.reference_goal_mix && self.goals != TempdataConfig::default().goals {
+        if self.reference_goal_mix && self.goals != GoalMix::PAPER {
             return Err("tempdata.reference_goal_mix replaces tempdata.goals with the notebook's mix: set one of them, not both".into());
         }
         self.goals

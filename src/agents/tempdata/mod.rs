@@ -31,7 +31,7 @@ use std::sync::Arc;
 use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::config::{AgentKind, GcIqlConfig, PolicyLearner, TempdataConfig, TrainConfig};
+use super::config::{AgentKind, GcIqlConfig, PolicyLearner, RunSettings, TempdataConfig};
 use super::flat::Rewards;
 use super::{to_matrix, to_tensor, Agent, FlatAgent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix, Shift};
@@ -172,18 +172,21 @@ impl Optimisers {
 }
 
 impl TempData {
+    /// TempDATA on the run's settings and `[tempdata]`, with `[gciql]` for its goal-conditioned
+    /// learner (`tempdata.policy = "gciql"`).
     pub fn new(
-        cfg: &TrainConfig,
+        run: &RunSettings,
+        t: &TempdataConfig,
+        gciql: &GcIqlConfig,
         data: Arc<Dataset>,
         device: &Device,
     ) -> candle_core::Result<TempData> {
-        let t = &cfg.tempdata;
         let (o, a) = (data.obs_dim(), data.act_dim());
-        let mut store = ParamStore::new(device.clone(), cfg.seed);
+        let mut store = ParamStore::new(device.clone(), run.seed);
         let image = data
             .frames
             .as_ref()
-            .filter(|_| cfg.encoder.is_some())
+            .filter(|_| run.encoder.is_some())
             .map(|f| ImageShape {
                 height: f.pixels.height,
                 width: f.pixels.width,
@@ -191,7 +194,7 @@ impl TempData {
             });
         let nets = Networks::new(
             &mut store,
-            &NetworkSpec::tempdata(cfg),
+            &NetworkSpec::tempdata(run, t),
             o,
             a,
             image,
@@ -202,7 +205,7 @@ impl TempData {
             target.extend(store.snapshot(prefix)?);
         }
         let adam = AdamConfig {
-            lr: cfg.lr,
+            lr: run.lr,
             ..Default::default()
         };
         let group = |prefixes: &[&str]| {
@@ -228,18 +231,18 @@ impl TempData {
         let goal_policy = match t.policy {
             PolicyLearner::Skill => None,
             PolicyLearner::Gciql => Some((
-                FlatAgent::with_kind(AgentKind::Gciql, cfg, data.clone(), device)?,
-                cfg.gciql.clone(),
+                FlatAgent::new(AgentKind::Gciql, run, gciql, data.clone(), device)?,
+                gciql.clone(),
             )),
         };
         Ok(TempData {
             goal_policy,
             cfg: t.clone(),
-            seed: cfg.seed,
-            policy_steps: cfg.steps,
-            batch_size: cfg.batch_size,
-            tau: cfg.tau,
-            p_aug: cfg.p_aug,
+            seed: run.seed,
+            policy_steps: run.steps,
+            batch_size: run.batch_size,
+            tau: run.tau,
+            p_aug: run.p_aug,
             buffer: RolloutBuffer::new(o, a, image.map(|i| (i.height, i.width))),
             data,
             device: device.clone(),
@@ -762,7 +765,7 @@ impl Agent for TempData {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agents::config::Preset;
+    use crate::agents::config::{Preset, TrainConfig};
     use candle_core::D;
 
     /// 6 trajectories of 50 steps on a slow spiral, with a trajectory end every 50 rows.
@@ -812,7 +815,7 @@ mod tests {
         .collect();
         all.extend(sets.iter().map(|s| s.to_string()));
         cfg.apply_overrides(&all).unwrap();
-        TempData::new(&cfg, data(), &Device::Cpu).unwrap()
+        TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data(), &Device::Cpu).unwrap()
     }
 
     fn values(t: &Tensor) -> Vec<f32> {

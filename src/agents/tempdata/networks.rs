@@ -10,7 +10,7 @@ use std::collections::HashMap;
 
 use candle_core::{Tensor, D};
 
-use crate::agents::config::{RolloutSpace, TrainConfig};
+use crate::agents::config::{HilpConfig, RolloutSpace, RunSettings, TempdataConfig};
 use crate::agents::mopo::ensemble::StateEnsemble;
 use crate::data::Dataset;
 use crate::nn::{
@@ -122,27 +122,30 @@ pub struct NetworkSpec<'a> {
     pub actor_hidden: &'a [usize],
     pub skill_dim: usize,
     pub encoder: Option<crate::nn::EncoderKind>,
-    /// The rollout model's space (read only when a model is built).
-    pub rollout_space: RolloutSpace,
+    /// The rollout model's space; `None` for networks that never build one (HILP's).
+    pub rollout_space: Option<RolloutSpace>,
 }
 
 impl<'a> NetworkSpec<'a> {
     /// TempDATA's networks.
-    pub fn tempdata(cfg: &'a TrainConfig) -> NetworkSpec<'a> {
+    pub fn tempdata(run: &'a RunSettings, cfg: &TempdataConfig) -> NetworkSpec<'a> {
         NetworkSpec {
-            value_hidden: &cfg.value_hidden,
-            actor_hidden: &cfg.actor_hidden,
-            skill_dim: cfg.tempdata.skill_dim,
-            encoder: cfg.encoder,
-            rollout_space: cfg.tempdata.rollout_space,
+            value_hidden: &run.value_hidden,
+            actor_hidden: &run.actor_hidden,
+            skill_dim: cfg.skill_dim,
+            encoder: run.encoder,
+            rollout_space: Some(cfg.rollout_space),
         }
     }
 
-    /// HILP's: TempDATA's shapes at `hilp.skill_dim`, with no rollout model.
-    pub fn hilp(cfg: &'a TrainConfig) -> NetworkSpec<'a> {
+    /// HILP's: TempDATA's shapes at `hilp.skill_dim` (it builds no rollout model).
+    pub fn hilp(run: &'a RunSettings, cfg: &HilpConfig) -> NetworkSpec<'a> {
         NetworkSpec {
-            skill_dim: cfg.hilp.skill_dim,
-            ..NetworkSpec::tempdata(cfg)
+            value_hidden: &run.value_hidden,
+            actor_hidden: &run.actor_hidden,
+            skill_dim: cfg.skill_dim,
+            encoder: run.encoder,
+            rollout_space: None,
         }
     }
 }
@@ -189,13 +192,12 @@ impl Networks {
                 )
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let space = cfg.rollout_space;
-        let model = match model_data {
-            None => None,
-            Some(data) if space == RolloutSpace::State => Some(RolloutModel::State(
+        let model = match (model_data, cfg.rollout_space) {
+            (None, _) | (_, None) => None,
+            (Some(data), Some(RolloutSpace::State)) => Some(RolloutModel::State(
                 StateEnsemble::new(store, data, 1, cfg.actor_hidden)?,
             )),
-            Some(_) => {
+            (Some(_), Some(space)) => {
                 let decoder = match image.filter(|_| encoders.is_some()) {
                     Some(im) => Decoder::Pixels(PixelDecoder::new(
                         store,
