@@ -181,12 +181,10 @@ pub fn env_check(
 ) -> EnvCheck {
     let spec = factory.spec();
     // Only what differs: the caller's message names the file and the environment.
-    let mismatch = check_file(file, path, factory)
-        .err()
-        .map(|e| match e {
-            DataError::EnvMismatch { what, .. } => what,
-            other => other.to_string(),
-        });
+    let mismatch = check_file(file, path, factory).err().map(|e| match e {
+        DataError::EnvMismatch { what, .. } => what,
+        other => other.to_string(),
+    });
     let coverage = maze
         .filter(|_| mismatch.is_none())
         .map(|m| maze_coverage(file, m));

@@ -18,6 +18,8 @@ pub struct WriteError {
     pub source: io::Error,
 }
 
+crate::error_kind!(WriteError);
+
 impl WriteError {
     pub fn kind(&self) -> crate::ErrorKind {
         crate::ErrorKind::Io

@@ -109,38 +109,41 @@ impl Failure {
     }
 }
 
-/// The kind of one error, where it is one of the library's typed errors (each knows its own
-/// kind) or an I/O error; `None` for any other. A caller walks an error's chain and takes the
-/// first kind it finds.
-pub fn kind_of(e: &(dyn std::error::Error + 'static)) -> Option<ErrorKind> {
-    // One line per typed error of the library: a new error type goes here.
-    macro_rules! typed {
-        ($($t:ty),* $(,)?) => {
-            $(if let Some(x) = e.downcast_ref::<$t>() {
-                return Some(x.kind());
-            })*
+/// Each typed error of the library registers how to find its kind here, beside its own
+/// definition ([`error_kind!`]): the binary's exit status comes from the type, with no central
+/// list for a new error type to be missing from.
+#[doc(hidden)]
+// linkme gathers the registrations in one link section: the only unsafety is the attribute.
+#[allow(unsafe_code)]
+#[linkme::distributed_slice]
+pub static ERROR_KINDS: [fn(&(dyn std::error::Error + 'static)) -> Option<ErrorKind>];
+
+/// Registers a typed error's `kind()` method with [`kind_of`]: `error_kind!(TrainError);` next
+/// to the type's `impl`.
+macro_rules! error_kind {
+    ($t:ty) => {
+        #[allow(unsafe_code)]
+        const _: () = {
+            #[linkme::distributed_slice($crate::ERROR_KINDS)]
+            static KIND: fn(&(dyn std::error::Error + 'static)) -> Option<$crate::ErrorKind> =
+                |e| e.downcast_ref::<$t>().map(<$t>::kind);
         };
-    }
-    typed!(
-        train::TrainError,
-        data::DataError,
-        envs::EnvError,
-        sim::SimError,
-        sim::RenderError,
-        eval::EvalError,
-        render::video::VideoError,
-        render::FigureError,
-        report::ReportError,
-        expert::ExpertError,
-        lock::LockError,
-        assets::AssetsError,
-        sweep::PlanError,
-        sweep::slurm::SlurmError,
-        BadUsage,
-        BadInput,
-        Failure,
-    );
-    e.downcast_ref::<std::io::Error>().map(|_| ErrorKind::Io)
+    };
+}
+pub(crate) use error_kind;
+
+error_kind!(BadInput);
+error_kind!(BadUsage);
+error_kind!(Failure);
+
+/// The kind of one error, where it is one of the library's typed errors (each registers its
+/// kind with [`error_kind!`]) or an I/O error; `None` for any other. A caller walks an error's
+/// chain and takes the first kind it finds.
+pub fn kind_of(e: &(dyn std::error::Error + 'static)) -> Option<ErrorKind> {
+    ERROR_KINDS
+        .iter()
+        .find_map(|kind| kind(e))
+        .or_else(|| e.downcast_ref::<std::io::Error>().map(|_| ErrorKind::Io))
 }
 
 #[cfg(test)]
@@ -206,5 +209,51 @@ mod tests {
         }
         assert_eq!(ErrorKind::Simulator.exit_code(), EXIT_SIM);
         assert_eq!(first_kind(&anyhow::anyhow!("untyped")), None);
+    }
+
+    /// Every error type with a `kind()` registers it: the source of each file that defines one
+    /// names it in `error_kind!`, so no typed error can fall through to "internal" (exit 1).
+    #[test]
+    fn every_error_type_with_a_kind_registers_it() {
+        let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let mut files = vec![src.clone()];
+        let mut checked = 0;
+        while let Some(path) = files.pop() {
+            if path.is_dir() {
+                files.extend(std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().path()));
+                continue;
+            }
+            if path.extension().is_none_or(|e| e != "rs") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let lines: Vec<&str> = text.lines().collect();
+            for (i, line) in lines.iter().enumerate() {
+                let line = line.trim();
+                if !(line.starts_with("pub fn kind(&self) -> ") && line.ends_with("ErrorKind {")) {
+                    continue;
+                }
+                let owner = lines[..i]
+                    .iter()
+                    .rev()
+                    .find_map(|l| l.strip_prefix("impl "))
+                    .and_then(|l| l.split([' ', '<', '{']).next())
+                    .unwrap_or_else(|| {
+                        panic!("{}:{}: kind() outside an impl", path.display(), i + 1)
+                    });
+                assert!(
+                    text.contains(&format!("error_kind!({owner});")),
+                    "{}: {owner} has a kind() but no `error_kind!({owner});`",
+                    path.display()
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 18, "found {checked} error types");
+        assert_eq!(
+            ERROR_KINDS.len(),
+            checked,
+            "one registration per error type"
+        );
     }
 }

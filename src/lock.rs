@@ -26,6 +26,8 @@ pub enum LockError {
     },
 }
 
+crate::error_kind!(LockError);
+
 impl LockError {
     pub fn kind(&self) -> crate::ErrorKind {
         crate::ErrorKind::Io

@@ -272,7 +272,14 @@ fn tempdata_adds_rollouts_on_schedule() {
     let mut cfg = tiny(AgentKind::Tempdata, &data);
     cfg.steps = 100;
     let ds = loaded_dataset(&data);
-    let mut agent = agents::TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, ds.clone(), &Device::Cpu).unwrap();
+    let mut agent = agents::TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        ds.clone(),
+        &Device::Cpu,
+    )
+    .unwrap();
     let start = cfg.tempdata.repr_steps + cfg.tempdata.model_steps;
     // 30%, 40%, ..., 90% of the policy phase.
     let expected: Vec<u64> = (3..10).map(|k| start + k * 10).collect();

@@ -753,3 +753,43 @@ fn training_refuses_rows_recorded_in_the_other_kitchen_model() {
     ant.write(&path).unwrap();
     load_dataset(&path, &EnvFactory::new("antmaze-umaze").unwrap()).unwrap();
 }
+
+/// The crash guard's child opens every dataset the read will open and reads no values, so the
+/// parent reads the file once: a key the read cannot open fails the header check with the
+/// read's own message, and values the read refuses (NaN) pass the headers and fail the read.
+#[test]
+fn the_header_check_opens_what_the_read_opens_and_reads_no_values() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let all = tempdata::data::ReadParts::ALL;
+    let good = raw_file(dir.path(), "good.hdf5", |f| valid(f, 3));
+    D4rlFile::check_headers(&good, all).unwrap();
+
+    // `actions` a group, not a dataset.
+    let group = raw_file(dir.path(), "group.hdf5", |f| {
+        put2(f, "observations", 3, 4, 0.0);
+        f.create_group("actions").unwrap();
+        put1(f, "rewards", 3);
+        put1(f, "terminals", 3);
+    });
+    let read = read_err(&group);
+    let headers = D4rlFile::check_headers(&group, all).unwrap_err();
+    assert!(read.to_string().contains("actions"), "{read}");
+    assert_eq!(headers.to_string(), read.to_string());
+
+    let nan = raw_file(dir.path(), "nan.hdf5", |f| {
+        put2(f, "observations", 3, 4, f32::NAN);
+        put2(f, "actions", 3, 2, 0.0);
+        put1(f, "rewards", 3);
+        put1(f, "terminals", 3);
+    });
+    D4rlFile::check_headers(&nan, all).unwrap();
+    assert!(
+        matches!(read_err(&nan), DataError::NonFinite { key, .. } if key == "observations"),
+        "the read checks values"
+    );
+    assert!(matches!(
+        D4rlFile::check_headers(&dir.path().join("absent.hdf5"), all),
+        Err(DataError::Io { .. })
+    ));
+}

@@ -46,7 +46,7 @@ const MOPO_MARGIN_OVER_UNTRAINED: f64 = 0.15;
 
 fn quick(agent: AgentKind, data: &Path) -> TrainConfig {
     let mut c = TrainConfig::preset(Preset::Quick, agent, "pointmaze-umaze");
-    c.dataset = data.display().to_string();
+    c.dataset = data.to_path_buf();
     c.eval_episodes = EPISODES;
     c
 }
@@ -229,7 +229,7 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
         let factory = EnvFactory::new("antmaze-umaze").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
         let mut cfg = TrainConfig::preset(Preset::Quick, AgentKind::Gciql, "antmaze-umaze");
-        cfg.dataset = data.display().to_string();
+        cfg.dataset = data.to_path_buf();
         let rate = |agent: &dyn agents::Agent| {
             let (s, _) = train::evaluate_agent_recorded(
                 agent,
@@ -317,7 +317,7 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
         let factory = EnvFactory::new("kitchen-partial").unwrap();
         let loaded = train::load_dataset(&data, &factory).unwrap();
         let mut cfg = TrainConfig::preset(Preset::Cpu, AgentKind::Gcbc, "kitchen-partial");
-        cfg.dataset = data.display().to_string();
+        cfg.dataset = data.to_path_buf();
         cfg.steps = 5_000;
 
         // Subtasks completed over `episodes` episodes toward each single-element goal.

@@ -96,7 +96,14 @@ fn each_tempdata_phase_trains_its_own_networks_and_encoders() {
     let dir = tempfile::tempdir().unwrap();
     let data = pixel_dataset();
     let cfg = tiny(AgentKind::Tempdata);
-    let mut agent = TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data.clone(), &Device::Cpu).unwrap();
+    let mut agent = TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        data.clone(),
+        &Device::Cpu,
+    )
+    .unwrap();
     let before_any = params(&agent, &dir.path().join("p0"));
     assert!(
         before_any
@@ -172,7 +179,14 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let data = pixel_dataset();
     let cfg = tiny(AgentKind::Tempdata);
-    let mut agent = TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data.clone(), &Device::Cpu).unwrap();
+    let mut agent = TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        data.clone(),
+        &Device::Cpu,
+    )
+    .unwrap();
     for step in 0..agent.total_steps() {
         agent.train_step(step).unwrap();
     }
@@ -204,7 +218,14 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     let ckpt = dir.path().join("ckpt");
     std::fs::create_dir_all(&ckpt).unwrap();
     agent.save(&ckpt).unwrap();
-    let mut loaded = TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data.clone(), &Device::Cpu).unwrap();
+    let mut loaded = TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        data.clone(),
+        &Device::Cpu,
+    )
+    .unwrap();
     assert_ne!(
         probe(&loaded, &data),
         trained,
@@ -223,7 +244,14 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
         )
     );
     // The same seed trains the same agent.
-    let mut again = TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data.clone(), &Device::Cpu).unwrap();
+    let mut again = TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        data.clone(),
+        &Device::Cpu,
+    )
+    .unwrap();
     for step in 0..again.total_steps() {
         again.train_step(step).unwrap();
     }

@@ -74,8 +74,8 @@ pub struct TrainConfig {
     pub agent: AgentKind,
     /// Environment for evaluation (and for checking the dataset).
     pub env: String,
-    /// D4RL-format dataset file.
-    pub dataset: String,
+    /// D4RL-format dataset file (a path: written into config.toml as text, so it must be UTF-8).
+    pub dataset: std::path::PathBuf,
     /// Run seed: network init, batches, skills, rollouts and evaluation all derive from it.
     pub seed: u64,
     /// Updates of the policy phase (for the flat agents: all updates).
@@ -115,7 +115,7 @@ impl Default for TrainConfig {
         TrainConfig {
             agent: AgentKind::Tempdata,
             env: "pointmaze-umaze".into(),
-            dataset: String::new(),
+            dataset: std::path::PathBuf::new(),
             seed: 0,
             steps: 1_000_000,
             batch_size: 512,

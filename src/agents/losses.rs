@@ -82,7 +82,10 @@ impl DoubleV {
     pub fn metrics(&self) -> candle_core::Result<Metrics> {
         Ok(vec![
             ("value/loss".into(), scalar(&self.loss)?),
-            ("value/v_mean".into(), scalar(&self.target_mean.mean_all()?)?),
+            (
+                "value/v_mean".into(),
+                scalar(&self.target_mean.mean_all()?)?,
+            ),
         ])
     }
 }

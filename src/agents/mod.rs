@@ -27,35 +27,6 @@ pub use tempdata::TempData;
 
 use crate::data::{Dataset, Matrix};
 
-/// Which parameters a network's forward runs on.
-pub(crate) enum Params<'a> {
-    /// A copy's, by name: a target, or the online values detached.
-    Copy(&'a std::collections::HashMap<String, Tensor>),
-    /// The online parameters, held constant: no graph.
-    Frozen,
-    /// The online parameters, the backward taped.
-    Online(&'a mut crate::nn::Taped),
-}
-
-impl Params<'_> {
-    /// `mlp` on `x` with these parameters.
-    pub fn forward(&mut self, mlp: &crate::nn::Mlp, x: &Tensor) -> candle_core::Result<Tensor> {
-        match self {
-            Params::Copy(p) => mlp.forward_with(x, p),
-            Params::Frozen => mlp.forward_frozen(x),
-            Params::Online(taped) => mlp.forward_taped(x, taped),
-        }
-    }
-
-    /// The copy's parameters, if these are a copy's (for encoders, which take them by name).
-    pub fn copy(&self) -> Option<&std::collections::HashMap<String, Tensor>> {
-        match self {
-            Params::Copy(p) => Some(p),
-            _ => None,
-        }
-    }
-}
-
 /// Named scalar results of one update (`value/loss`, `actor/adv_mean`, ...).
 pub type Metrics = Vec<(String, f64)>;
 

@@ -80,6 +80,8 @@ pub enum AssetsError {
     NotOurs { dir: PathBuf },
 }
 
+crate::error_kind!(AssetsError);
+
 impl AssetsError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;

@@ -25,7 +25,8 @@ pub enum DatasetCommand {
     /// is the visual benchmark's: for the kitchen, distance 1.86, lookat (−0.3, 0.5, 2.0), azimuth 90,
     /// elevation −60.
     Render(RenderArgs),
-    /// Read a file and exit 0, or print why not (the crash guard's child; see D4rlFile::read).
+    /// Open every dataset of a file and exit 0, or print why not (the crash guard's child; see
+    /// D4rlFile::check_headers).
     #[command(hide = true)]
     ReadCheck {
         /// Leave the `pixels` images out, as the parent's read does.
@@ -95,9 +96,7 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
                 pixels: !skip_pixels,
                 extras: !skip_extras,
             };
-            D4rlFile::read_parts(&file, parts)
-                .map(|_| ())
-                .map_err(Into::into)
+            D4rlFile::check_headers(&file, parts).map_err(Into::into)
         }
     }
 }

@@ -267,7 +267,7 @@ fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
 fn collect_datasets(plan: &Plan, pending: &[&PlannedRun], threads: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("locating the tempdata binary")?;
     for d in &plan.datasets {
-        let needed = pending.iter().any(|r| Path::new(&r.cfg.dataset) == d.path);
+        let needed = pending.iter().any(|r| r.cfg.dataset == d.path);
         if d.path.exists() || !needed {
             continue;
         }

@@ -100,10 +100,14 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         .dataset
         .clone()
         .expect("invariant: clap requires --dataset without --resume");
-    cfg.dataset = std::fs::canonicalize(&dataset)
-        .unwrap_or(dataset)
-        .display()
-        .to_string();
+    cfg.dataset = std::fs::canonicalize(&dataset).unwrap_or(dataset);
+    if cfg.dataset.to_str().is_none() {
+        return Err(UsageError(format!(
+            "--dataset {}: the path is not UTF-8, and config.toml records it as text: rename the file or a folder on its path",
+            cfg.dataset.display()
+        ))
+        .into());
+    }
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
@@ -176,7 +180,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "training {} on {} ({}) into {}",
         cfg.agent.name(),
         cfg.env,
-        cfg.dataset,
+        cfg.dataset.display(),
         run.0.display()
     );
     let outcome = train::train(

@@ -231,8 +231,8 @@ impl D4rlFile {
     /// allocated, and the result is marked [`D4rlFile::partial`].
     pub fn read_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
-        guarded_trial_read(path, parts)?;
-        Self::read_unguarded_parts(path, parts)
+        guarded_check(path, parts)?;
+        Self::read_checked(path, parts)
     }
 
     /// [`D4rlFile::read`] in this process only.
@@ -243,13 +243,45 @@ impl D4rlFile {
     /// [`D4rlFile::read_parts`] in this process only.
     pub fn read_unguarded_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
         check_signature(path)?;
-        let file =
-            hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
-        close_on_exec(path).map_err(|message| DataError::Hdf5 {
-            path: path.to_path_buf(),
-            context: "opening the file".into(),
-            message,
-        })?;
+        Self::read_checked(path, parts)
+    }
+
+    /// Opens every dataset that a read of `parts` opens, and checks its type and declared size,
+    /// without reading a value: the crash guard's child runs this (`dataset read-check`), so the
+    /// parent reads the file once. libhdf5's crashes on damaged files come from opening object
+    /// headers (`H5Dopen2`), which this does for every key the read will touch.
+    pub fn check_headers(path: &Path, parts: ReadParts) -> Result<(), DataError> {
+        check_signature(path)?;
+        let file = open_file(path)?;
+        let r = Reader { file: &file, path };
+        let mut keys: Vec<String> = KNOWN_KEYS
+            .iter()
+            .filter(|k| parts.pixels || **k != PIXELS_KEY)
+            .map(|k| k.to_string())
+            .collect();
+        if parts.extras {
+            let mut all = Vec::new();
+            collect_dataset_keys(&file, "", &mut all).map_err(|message| DataError::Hdf5 {
+                path: path.to_path_buf(),
+                context: "listing datasets".into(),
+                message,
+            })?;
+            keys.extend(
+                all.into_iter()
+                    .filter(|k| !KNOWN_KEYS.contains(&k.as_str())),
+            );
+        } else {
+            keys.extend(provenance::KEYS.iter().map(|k| k.to_string()));
+        }
+        for key in keys {
+            r.open(&key)?;
+        }
+        Ok(())
+    }
+
+    /// The read, once the signature is known to be HDF5's.
+    fn read_checked(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
+        let file = open_file(path)?;
         let r = Reader { file: &file, path };
 
         let observations = r
@@ -589,14 +621,26 @@ const GUARD_CHILD_ENV: &str = "TEMPDATA_HDF5_GUARD_CHILD";
 
 /// libhdf5 1.10 crashes (SIGSEGV in `H5Dopen2`) on some damaged object headers; the HDF5 2.2
 /// linked here reported every one of 1,024 such flips as an error, but no check before the open
-/// can rule a crash out in a C library. With a guard set, every read runs first in
-/// `program args... PATH`, which must read the file with [`D4rlFile::read`] and exit 0, or print
-/// the error and exit non-zero; a child killed by a signal becomes [`DataError::Crashed`].
+/// can rule a crash out in a C library. With a guard set, every read first runs
+/// `program args... PATH`, which must open the file's datasets with [`D4rlFile::check_headers`]
+/// and exit 0, or print the error and exit non-zero; a child killed by a signal becomes
+/// [`DataError::Crashed`]. The parent then reads the file once.
 pub fn set_crash_guard(program: PathBuf, args: Vec<String>) {
     let _ = CRASH_GUARD.set((program, args));
 }
 
-fn guarded_trial_read(path: &Path, parts: ReadParts) -> Result<(), DataError> {
+/// An HDF5 file opened for reading, its descriptor kept from child processes.
+fn open_file(path: &Path) -> Result<hdf5::File, DataError> {
+    let file = hdf5::File::open(path).map_err(|e| DataError::hdf5(path, "opening the file", e))?;
+    close_on_exec(path).map_err(|message| DataError::Hdf5 {
+        path: path.to_path_buf(),
+        context: "opening the file".into(),
+        message,
+    })?;
+    Ok(file)
+}
+
+fn guarded_check(path: &Path, parts: ReadParts) -> Result<(), DataError> {
     let Some((program, args)) = CRASH_GUARD.get() else {
         return Ok(());
     };

@@ -63,6 +63,8 @@ pub enum DataError {
     },
 }
 
+crate::error_kind!(DataError);
+
 impl DataError {
     pub fn kind(&self) -> crate::ErrorKind {
         match self {

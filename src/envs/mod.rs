@@ -136,6 +136,8 @@ pub enum EnvError {
     Sim(#[from] SimError),
 }
 
+crate::error_kind!(EnvError);
+
 impl EnvError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;

@@ -70,6 +70,8 @@ pub enum EvalError {
     Usage(String),
 }
 
+crate::error_kind!(EvalError);
+
 impl EvalError {
     pub fn kind(&self) -> crate::ErrorKind {
         match self {

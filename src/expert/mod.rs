@@ -90,6 +90,8 @@ pub enum ExpertError {
     Write(#[from] WriteError),
 }
 
+crate::error_kind!(ExpertError);
+
 impl ExpertError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;

@@ -99,7 +99,7 @@ impl Sac {
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
         let log_alpha = store.constant("log_alpha", 1, cfg.initial_log_alpha as f32)?;
-        let params = Trainable::new(store, &["critic0", "critic1"], cfg.lr)?
+        let params = Trainable::new(store, ["critic0", "critic1"], cfg.lr)?
             .with_optimizer_file("adam.safetensors");
         Ok(Sac {
             cfg: cfg.clone(),

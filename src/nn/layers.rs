@@ -431,6 +431,36 @@ impl Mlp {
     }
 }
 
+/// Which parameters a network's forward runs on: the one choice an agent makes per pass, so its
+/// networks' code is written once for targets, frozen features and taped updates.
+pub enum Params<'a> {
+    /// A copy's, by name: a target, or the online values detached.
+    Copy(&'a HashMap<String, Tensor>),
+    /// The online parameters, held constant: no graph.
+    Frozen,
+    /// The online parameters, the backward taped.
+    Online(&'a mut Taped),
+}
+
+impl Params<'_> {
+    /// `mlp` on `x` with these parameters.
+    pub fn forward(&mut self, mlp: &Mlp, x: &Tensor) -> candle_core::Result<Tensor> {
+        match self {
+            Params::Copy(p) => mlp.forward_with(x, p),
+            Params::Frozen => mlp.forward_frozen(x),
+            Params::Online(taped) => mlp.forward_taped(x, taped),
+        }
+    }
+
+    /// The copy's parameters, if these are a copy's (for encoders, which take them by name).
+    pub fn copy(&self) -> Option<&HashMap<String, Tensor>> {
+        match self {
+            Params::Copy(p) => Some(p),
+            _ => None,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

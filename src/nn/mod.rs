@@ -26,7 +26,7 @@ pub use conv::{EncoderKind, ImageShape, PixelEncoder};
 pub use decoder::PixelDecoder;
 pub use fused::bias_gelu_layer_norm;
 pub use gaussian::GaussianHead;
-pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig};
+pub use layers::{layer_norm, Activation, Dense, Mlp, MlpConfig, Params};
 pub use patches::{bias_gelu, patches, Window};
 pub use store::{load_targets, polyak_update, ParamStore};
 pub use taped::{Tape, Taped};

@@ -91,7 +91,7 @@ mod tests {
     fn net(seed: u64) -> (Trainable, Mlp) {
         let mut store = ParamStore::new(Device::Cpu, seed);
         let mlp = Mlp::new(&mut store, "value", MlpConfig::layer_norm(3, &[4], 1)).unwrap();
-        (Trainable::new(store, &["value"], 1e-2).unwrap(), mlp)
+        (Trainable::new(store, ["value"], 1e-2).unwrap(), mlp)
     }
 
     fn flat(t: &HashMap<String, Tensor>) -> Vec<f32> {

@@ -35,6 +35,8 @@ pub enum FigureError {
     Write(#[from] crate::fsx::WriteError),
 }
 
+crate::error_kind!(FigureError);
+
 impl FigureError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;

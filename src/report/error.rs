@@ -37,6 +37,8 @@ pub enum ReportError {
     Write(#[from] crate::fsx::WriteError),
 }
 
+crate::error_kind!(ReportError);
+
 impl ReportError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;

@@ -42,6 +42,8 @@ pub enum SimError {
     Alloc { what: &'static str },
 }
 
+crate::error_kind!(SimError);
+
 impl SimError {
     pub fn kind(&self) -> crate::ErrorKind {
         match self {

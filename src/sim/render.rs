@@ -104,6 +104,8 @@ pub enum RenderError {
     Sim(#[from] SimError),
 }
 
+crate::error_kind!(RenderError);
+
 impl RenderError {
     pub fn kind(&self) -> crate::ErrorKind {
         match self {

@@ -195,6 +195,8 @@ pub struct PlanError {
     pub why: String,
 }
 
+crate::error_kind!(PlanError);
+
 impl PlanError {
     pub fn kind(&self) -> crate::ErrorKind {
         crate::ErrorKind::Usage
@@ -610,7 +612,7 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
                 cfg.env = t.env.clone();
                 cfg.agent = v.spec.agent;
                 cfg.seed = seed;
-                cfg.dataset = dataset.path.display().to_string();
+                cfg.dataset = dataset.path.clone();
                 if let Some(b) = t.budget.or(sweep.budget) {
                     apply_budget(&mut cfg, b).map_err(context)?;
                 }
@@ -805,7 +807,7 @@ agent = "gcbc"
         );
         assert_eq!(p.datasets[1].path, Path::new("/s/data/umaze.hdf5"));
         assert_eq!(p.datasets[1].collect, None);
-        assert_eq!(p.runs[3].cfg.dataset, "/s/data/umaze.hdf5");
+        assert_eq!(p.runs[3].cfg.dataset, Path::new("/s/data/umaze.hdf5"));
         assert_eq!(p.runs[0].cfg.seed, 3);
     }
 

@@ -133,6 +133,8 @@ pub struct SlurmError {
     pub why: String,
 }
 
+crate::error_kind!(SlurmError);
+
 impl SlurmError {
     /// A cluster that refused or failed the job is neither bad usage nor bad input (exit 1).
     pub fn kind(&self) -> crate::ErrorKind {

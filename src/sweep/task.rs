@@ -136,7 +136,7 @@ pub fn execute(
             });
         }
     }
-    let data_path = Path::new(&run.cfg.dataset);
+    let data_path = run.cfg.dataset.as_path();
     let (sha256, bytes) = manifest::file_digest(data_path).map_err(io(data_path))?;
     let previous = manifest::read(&manifest_path(&run.dir));
     let mut m = Manifest {
@@ -159,7 +159,7 @@ pub fn execute(
             seed: run.seed,
         },
         dataset: DatasetInfo {
-            path: run.cfg.dataset.clone(),
+            path: run.cfg.dataset.display().to_string(),
             bytes,
             sha256,
         },

@@ -64,6 +64,8 @@ pub enum TrainError {
     Lock(#[from] crate::lock::LockError),
 }
 
+crate::error_kind!(TrainError);
+
 impl TrainError {
     pub fn kind(&self) -> crate::ErrorKind {
         use crate::ErrorKind as K;
@@ -171,7 +173,7 @@ impl RunDir {
             if want != run.dataset_sha256 {
                 return Err(refuse(format!(
                     "the dataset {} is not the file the run trained on (SHA-256 {}, the checkpoint's {want})",
-                    run.cfg.dataset, run.dataset_sha256
+                    run.cfg.dataset.display(), run.dataset_sha256
                 )));
             }
         }
@@ -193,7 +195,7 @@ impl RunDir {
 
 /// The SHA-256 of the dataset a configuration names.
 fn dataset_digest(cfg: &TrainConfig) -> Result<String, TrainError> {
-    let path = Path::new(&cfg.dataset);
+    let path = cfg.dataset.as_path();
     crate::fsx::sha256_file(path)
         .map(|(hex, _)| hex)
         .map_err(|source| {
@@ -345,7 +347,7 @@ pub fn train(
     cfg.validate().map_err(TrainError::Config)?;
     let factory = EnvFactory::new(&cfg.env)?;
     crate::fit::check_observations(cfg, factory.spec()).map_err(TrainError::Config)?;
-    let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
+    let data = load_dataset(&cfg.dataset, &factory)?;
     check_fits(cfg, &data.dataset)?;
     let dataset_sha256 = dataset_digest(cfg)?;
     let mut agent = agents::build(cfg, data.dataset.clone(), &opts.device)?;
@@ -555,7 +557,7 @@ pub fn load_run_untrained(
 ) -> Result<(TrainConfig, Box<dyn Agent>, LoadedData), TrainError> {
     let cfg = run.read_config()?;
     let factory = EnvFactory::new(&cfg.env)?;
-    let data = load_dataset(Path::new(&cfg.dataset), &factory)?;
+    let data = load_dataset(&cfg.dataset, &factory)?;
     let agent = agents::build(&cfg, data.dataset.clone(), device)?;
     Ok((cfg, agent, data))
 }

@@ -23,10 +23,10 @@ use candle_core::{Device, Tensor, D};
 
 use super::config::{AgentKind, GcIqlConfig, RunSettings};
 use super::losses::{awr, double_v};
-use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{crop_shifts, sample_goal_batch, Dataset, GoalBatch, Matrix};
 use crate::nn::{
-    GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, PixelEncoder, Taped, Trainable,
+    GaussianHead, ImageShape, Mlp, MlpConfig, ParamStore, Params, PixelEncoder, Taped, Trainable,
 };
 use crate::rng;
 
@@ -120,11 +120,7 @@ impl FlatAgent {
                 })
             }
         };
-        let goal_in = if cfg.goal_dims > 0 {
-            cfg.goal_dims
-        } else {
-            o
-        };
+        let goal_in = if cfg.goal_dims > 0 { cfg.goal_dims } else { o };
         let value_in = encoders
             .as_ref()
             .map_or(o + goal_in, |e| e.actor.output_dim());
@@ -501,9 +497,14 @@ mod tests {
                     batch_size: 16,
                     ..cfg.run_settings()
                 };
-                let agent =
-                    FlatAgent::new(AgentKind::Gcbc, &run, &cfg.gciql, data.clone(), &Device::Cpu)
-                        .unwrap();
+                let agent = FlatAgent::new(
+                    AgentKind::Gcbc,
+                    &run,
+                    &cfg.gciql,
+                    data.clone(),
+                    &Device::Cpu,
+                )
+                .unwrap();
                 for step in 0..40 {
                     let b = agent.batch(step);
                     for (&i, &g) in b.indices.iter().zip(&b.actor_goal_indices) {

@@ -63,7 +63,7 @@ impl Hilp {
             None,
             None,
         )?;
-        let params = Trainable::new(store, &["phi0", "phi1", "critic0", "critic1"], run.lr)?;
+        let params = Trainable::new(store, ["phi0", "phi1", "critic0", "critic1"], run.lr)?;
         Ok(Hilp {
             cfg: cfg.as_tempdata(),
             seed: run.seed,

@@ -28,9 +28,9 @@ use candle_core::{Device, Tensor, D};
 
 use super::config::{HiqlConfig, RunSettings};
 use super::losses::{awr, double_v};
-use super::{scalar, to_matrix, to_tensor, Agent, Metrics, Params};
+use super::{scalar, to_matrix, to_tensor, Agent, Metrics};
 use crate::data::{sample_goal_batch, waypoint_indices, Dataset, Matrix};
-use crate::nn::{GaussianHead, Mlp, MlpConfig, ParamStore, Taped, Trainable};
+use crate::nn::{GaussianHead, Mlp, MlpConfig, ParamStore, Params, Taped, Trainable};
 use crate::rng;
 
 /// The HIQL agent.
@@ -104,7 +104,7 @@ impl Hiql {
             GaussianHead::new(&mut store, "high_actor", o + gd, &run.actor_hidden, k, -5.0)?;
         // One Adam over every network and one summed loss, as the reference; the targets copy
         // the value MLPs only.
-        let params = Trainable::new(store, &["value0", "value1"], run.lr)?;
+        let params = Trainable::new(store, ["value0", "value1"], run.lr)?;
         Ok(Hiql {
             cfg: h.clone(),
             seed: run.seed,

@@ -403,7 +403,14 @@ mod tests {
             penalty,
             ..MopoConfig::default()
         };
-        let mut m = Mopo::new(&cfg.run_settings(), &cfg.mopo, &cfg.gciql, Arc::new(data), &Device::Cpu).unwrap();
+        let mut m = Mopo::new(
+            &cfg.run_settings(),
+            &cfg.mopo,
+            &cfg.gciql,
+            Arc::new(data),
+            &Device::Cpu,
+        )
+        .unwrap();
         for step in 0..3 {
             m.train_step(step).unwrap();
         }

@@ -260,8 +260,15 @@ mod tests {
         let dev = Device::Cpu;
         let cfg = TrainConfig::preset(Preset::Quick, AgentKind::Tempdata, "antmaze-umaze");
         let mut store = ParamStore::new(dev.clone(), 11);
-        let nets =
-            Networks::new(&mut store, &NetworkSpec::tempdata(&cfg.run_settings(), &cfg.tempdata), 29, 8, None, None).unwrap();
+        let nets = Networks::new(
+            &mut store,
+            &NetworkSpec::tempdata(&cfg.run_settings(), &cfg.tempdata),
+            29,
+            8,
+            None,
+            None,
+        )
+        .unwrap();
         let target: HashMap<String, Tensor> = ["phi0", "phi1"]
             .iter()
             .flat_map(|p| store.snapshot(p).unwrap())
@@ -330,8 +337,15 @@ mod tests {
         t.smoothing_coef = g["smoothing_coef"].as_f64().unwrap();
         t.smoothing_threshold = g["smoothing_threshold"].as_f64().unwrap();
         let mut store = ParamStore::new(dev.clone(), 3);
-        let nets =
-            Networks::new(&mut store, &NetworkSpec::tempdata(&cfg.run_settings(), &cfg.tempdata), obs, 2, None, None).unwrap();
+        let nets = Networks::new(
+            &mut store,
+            &NetworkSpec::tempdata(&cfg.run_settings(), &cfg.tempdata),
+            obs,
+            2,
+            None,
+            None,
+        )
+        .unwrap();
         let tensor = |v: &serde_json::Value| {
             let shape: Vec<usize> = v["shape"]
                 .as_array()

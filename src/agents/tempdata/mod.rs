@@ -815,7 +815,14 @@ mod tests {
         .collect();
         all.extend(sets.iter().map(|s| s.to_string()));
         cfg.apply_overrides(&all).unwrap();
-        TempData::new(&cfg.run_settings(), &cfg.tempdata, &cfg.gciql, data(), &Device::Cpu).unwrap()
+        TempData::new(
+            &cfg.run_settings(),
+            &cfg.tempdata,
+            &cfg.gciql,
+            data(),
+            &Device::Cpu,
+        )
+        .unwrap()
     }
 
     fn values(t: &Tensor) -> Vec<f32> {

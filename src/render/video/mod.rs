@@ -58,6 +58,8 @@ pub enum VideoError {
     },
 }
 
+crate::error_kind!(VideoError);
+
 impl VideoError {
     pub fn kind(&self) -> crate::ErrorKind {
         match self {
