@@ -56,7 +56,7 @@ pub fn check_env(file: &D4rlFile, path: &Path, spec: &EnvSpec) -> Result<(), Dat
 }
 
 /// Checks the file against the environment a run trains and evaluates in: its widths
-/// ([`check_env`]) and the simulator model its rows and images came from ([`check_model`]).
+/// ([`check_env`]) and the simulator model its rows and images came from.
 pub fn check_file(file: &D4rlFile, path: &Path, factory: &EnvFactory) -> Result<(), DataError> {
     check_env(file, path, factory.spec())?;
     check_model(file, path, factory)

@@ -230,20 +230,41 @@ mod tests {
             let lines: Vec<&str> = text.lines().collect();
             for (i, line) in lines.iter().enumerate() {
                 let line = line.trim();
-                if !(line.starts_with("pub fn kind(&self) -> ") && line.ends_with("ErrorKind {")) {
+                let is_kind = ["pub fn kind(&self) -> ", "pub(crate) fn kind(&self) -> "]
+                    .iter()
+                    .any(|p| line.starts_with(p));
+                if !(is_kind && line.ends_with("ErrorKind {")) {
                     continue;
                 }
+                // The type of the nearest `impl` above (`impl Name {`, `impl<T> Name<T> {`).
                 let owner = lines[..i]
                     .iter()
                     .rev()
-                    .find_map(|l| l.strip_prefix("impl "))
-                    .and_then(|l| l.split([' ', '<', '{']).next())
+                    .map(|l| l.trim())
+                    .find(|l| l.starts_with("impl ") || l.starts_with("impl<"))
+                    .map(|l| {
+                        let rest = if l.starts_with("impl<") {
+                            l.split_once("> ").map_or(l, |(_, r)| r)
+                        } else {
+                            &l["impl ".len()..]
+                        };
+                        rest.split([' ', '<', '{'])
+                            .next()
+                            .unwrap_or(rest)
+                            .to_string()
+                    })
                     .unwrap_or_else(|| {
                         panic!("{}:{}: kind() outside an impl", path.display(), i + 1)
                     });
+                // A registration is a line of its own, not a mention in a comment.
+                let registered = lines.iter().any(|l| {
+                    let l = l.trim();
+                    l == format!("crate::error_kind!({owner});")
+                        || l == format!("error_kind!({owner});")
+                });
                 assert!(
-                    text.contains(&format!("error_kind!({owner});")),
-                    "{}: {owner} has a kind() but no `error_kind!({owner});`",
+                    registered,
+                    "{}: {owner} has a kind() but no `error_kind!({owner});` line",
                     path.display()
                 );
                 checked += 1;

@@ -150,8 +150,8 @@ fn collect_then_info_round_trip() {
     assert_eq!(s["env"]["positions_in_walls"], 0);
     assert!(s["env"]["mismatch"].is_null());
 
-    // The crash guard's child reads what the parent reads; a flag it did not understand would
-    // fail it silently and leave training unguarded.
+    // The crash guard's child opens the datasets the parent reads; a flag it did not understand
+    // would fail it silently and leave training unguarded.
     let o = tempdata(&["dataset", "read-check", "--skip-pixels", "--skip-extras", f]);
     assert!(o.status.success(), "{}", stderr(&o));
 
@@ -2005,4 +2005,30 @@ mod untrusted_report {
             "{answer}"
         );
     }
+}
+
+/// A dataset path that is not UTF-8 is refused by name before a run folder is made: the run's
+/// config.toml records the path as text, and a lossy copy would name another file.
+#[test]
+fn a_dataset_path_that_is_not_utf8_is_refused_by_name() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let name = std::ffi::OsStr::from_bytes(b"data-\xff.hdf5");
+    let data = dir.path().join(name);
+    std::fs::write(&data, b"not read").unwrap();
+    let out = dir.path().join("run");
+    let o = output(
+        Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(["train", "--env", "pointmaze-umaze", "--dataset"])
+            .arg(&data)
+            .arg("--out")
+            .arg(&out),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not UTF-8") && stderr(&o).contains("data-"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists(), "no run folder is made");
 }

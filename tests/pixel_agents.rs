@@ -53,6 +53,18 @@ fn tiny(agent: AgentKind) -> TrainConfig {
     c
 }
 
+/// TempDATA on `cfg`'s run settings and sections.
+fn tempdata_agent(cfg: &TrainConfig, data: &Arc<Dataset>) -> TempData {
+    TempData::new(
+        &cfg.run_settings(),
+        &cfg.tempdata,
+        &cfg.gciql,
+        data.clone(),
+        &Device::Cpu,
+    )
+    .unwrap()
+}
+
 /// Observation and goal images of a few dataset rows.
 fn probe(agent: &dyn Agent, data: &Dataset) -> Matrix {
     let f = data.frames.as_ref().unwrap();
@@ -96,14 +108,7 @@ fn each_tempdata_phase_trains_its_own_networks_and_encoders() {
     let dir = tempfile::tempdir().unwrap();
     let data = pixel_dataset();
     let cfg = tiny(AgentKind::Tempdata);
-    let mut agent = TempData::new(
-        &cfg.run_settings(),
-        &cfg.tempdata,
-        &cfg.gciql,
-        data.clone(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let mut agent = tempdata_agent(&cfg, &data);
     let before_any = params(&agent, &dir.path().join("p0"));
     assert!(
         before_any
@@ -179,14 +184,7 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let data = pixel_dataset();
     let cfg = tiny(AgentKind::Tempdata);
-    let mut agent = TempData::new(
-        &cfg.run_settings(),
-        &cfg.tempdata,
-        &cfg.gciql,
-        data.clone(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let mut agent = tempdata_agent(&cfg, &data);
     for step in 0..agent.total_steps() {
         agent.train_step(step).unwrap();
     }
@@ -218,14 +216,7 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
     let ckpt = dir.path().join("ckpt");
     std::fs::create_dir_all(&ckpt).unwrap();
     agent.save(&ckpt).unwrap();
-    let mut loaded = TempData::new(
-        &cfg.run_settings(),
-        &cfg.tempdata,
-        &cfg.gciql,
-        data.clone(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let mut loaded = tempdata_agent(&cfg, &data);
     assert_ne!(
         probe(&loaded, &data),
         trained,
@@ -244,14 +235,7 @@ fn pixel_rollouts_are_decoded_images_and_survive_a_checkpoint() {
         )
     );
     // The same seed trains the same agent.
-    let mut again = TempData::new(
-        &cfg.run_settings(),
-        &cfg.tempdata,
-        &cfg.gciql,
-        data.clone(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let mut again = tempdata_agent(&cfg, &data);
     for step in 0..again.total_steps() {
         again.train_step(step).unwrap();
     }

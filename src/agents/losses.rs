@@ -97,6 +97,8 @@ pub struct Awr {
     pub loss: Tensor,
     /// The clipped weights `min(exp(β·adv), 100)`, `(batch)`.
     pub weight: Tensor,
+    /// The advantages the weights came from, `(batch)`.
+    pub adv: Tensor,
 }
 
 /// [`Awr`]'s loss and weights.
@@ -106,18 +108,44 @@ pub struct Awr {
 pub fn awr(adv: &Tensor, log_prob: &Tensor, temperature: f64) -> candle_core::Result<Awr> {
     let weight = awr_weight(adv, temperature)?;
     let loss = (weight.clone() * log_prob)?.mean_all()?.neg()?;
-    Ok(Awr { loss, weight })
+    Ok(Awr {
+        loss,
+        weight,
+        adv: adv.clone(),
+    })
 }
 
 impl Awr {
-    /// The advantage's mean, the weights' mean and the loss, named under `prefix` (`actor`,
-    /// `high_actor`).
-    pub fn metrics(&self, prefix: &str, adv: &Tensor) -> candle_core::Result<Metrics> {
+    /// The weights' effective sample size as a fraction of the batch, (Σw)² / (n·Σw²): 1 when
+    /// every weight is equal (behaviour cloning, whatever their mean), 1/n when one row takes
+    /// all the weight. The weights' mean alone cannot say how far AWR is from cloning. Summed in
+    /// f64 after dividing by the largest weight, so tiny weights do not underflow their squares;
+    /// a batch whose every weight underflowed to 0 in f32 reports 1.
+    pub fn effective_fraction(&self) -> candle_core::Result<f64> {
+        let w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
+        let max = w.iter().copied().fold(0f32, f32::max) as f64;
+        if w.is_empty() || max <= 0.0 {
+            return Ok(1.0);
+        }
+        let (sum, sum_sq) = w.iter().fold((0.0, 0.0), |(s, q), &x| {
+            let r = x as f64 / max;
+            (s + r, q + r * r)
+        });
+        Ok(sum * sum / (w.len() as f64 * sum_sq))
+    }
+
+    /// The advantage's mean, the weights' mean and effective fraction, and the loss, named under
+    /// `prefix` (`actor`, `high_actor`).
+    pub fn metrics(&self, prefix: &str) -> candle_core::Result<Metrics> {
         Ok(vec![
-            (format!("{prefix}/adv_mean"), scalar(&adv.mean_all()?)?),
+            (format!("{prefix}/adv_mean"), scalar(&self.adv.mean_all()?)?),
             (
                 format!("{prefix}/weight_mean"),
                 scalar(&self.weight.mean_all()?)?,
+            ),
+            (
+                format!("{prefix}/weight_ess_frac"),
+                self.effective_fraction()?,
             ),
             (format!("{prefix}/loss"), scalar(&self.loss)?),
         ])
@@ -176,7 +204,7 @@ pub(crate) mod tests {
         temperature: f64,
     ) -> candle_core::Result<(Tensor, Metrics)> {
         let a = awr(adv, log_prob, temperature)?;
-        let metrics = a.metrics(prefix, adv)?;
+        let metrics = a.metrics(prefix)?;
         Ok((a.loss, metrics))
     }
 
@@ -233,10 +261,36 @@ pub(crate) mod tests {
             [
                 "high_actor/adv_mean",
                 "high_actor/weight_mean",
+                "high_actor/weight_ess_frac",
                 "high_actor/loss"
             ]
         );
         assert!((metrics[1].1 - (1.0 + e2 + 100.0) / 3.0).abs() < 1e-4);
+        // Weights 1, e², 100: (Σw)² / (3·Σw²).
+        let (sum, sum_sq) = (1.0 + e2 + 100.0, 1.0 + e2 * e2 + 1e4);
+        assert!(
+            (metrics[2].1 - sum * sum / (3.0 * sum_sq)).abs() < 1e-5,
+            "{metrics:?}"
+        );
+    }
+
+    /// Equal weights are behaviour cloning at any mean: the effective fraction is 1 for a constant
+    /// advantage, and falls as one row's weight grows.
+    #[test]
+    fn effective_fraction_is_one_for_equal_weights_whatever_their_mean() {
+        let log_prob = t(&[-1.0, -1.0, -1.0, -1.0]);
+        for adv in [-0.5f32, 0.0, 0.3] {
+            let a = awr(&t(&[adv; 4]), &log_prob, 3.0).unwrap();
+            assert!(
+                (a.effective_fraction().unwrap() - 1.0).abs() < 1e-6,
+                "adv {adv}"
+            );
+        }
+        let spread = awr(&t(&[0.0, 0.0, 0.0, 1.0]), &log_prob, 3.0).unwrap();
+        let e3 = 3f64.exp();
+        let want = (3.0 + e3).powi(2) / (4.0 * (3.0 + e3 * e3));
+        let got = spread.effective_fraction().unwrap();
+        assert!((got - want).abs() < 1e-5 && got < 0.5, "{got} vs {want}");
     }
 
     /// The reference numbers of `tools/jax-reference/golden_losses.py` (HIQL's

@@ -72,8 +72,9 @@ pub(super) fn with_synthetic_pixels(mut data: tempdata::data::Dataset) -> tempda
 
 /// Updates per second of each phase of `cfg`'s agent that `timed` selects, `updates` timed
 /// updates each after two warm-up updates; the other phases run their warm-up only. Rollouts
-/// are left out (`tempdata bench loop` times TempDATA's; MOPO's first addition falls in the
-/// policy phase's warm-up).
+/// are left out for TempDATA (`tempdata bench loop` times them); MOPO's first addition falls in
+/// its policy phase's warm-up, and with more than `mopo.rollout_every` updates its later ones are
+/// timed with the phase, as training runs them.
 pub(super) fn phase_rates(
     cfg: &tempdata::agents::TrainConfig,
     data: std::sync::Arc<tempdata::data::Dataset>,

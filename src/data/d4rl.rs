@@ -220,9 +220,11 @@ impl D4rlFile {
         self.len() == 0
     }
 
-    /// Reads and validates a D4RL file. With a [`crash guard`](set_crash_guard) set, the file is
-    /// first read once in a child process, so a file that crashes the HDF5 library is reported
-    /// instead of taking this process down.
+    /// Reads and validates a D4RL file. With a [`crash guard`](set_crash_guard) set, a child
+    /// process first opens every dataset the read will open ([`D4rlFile::check_headers`]), so a
+    /// file whose headers crash the HDF5 library is reported instead of taking this process
+    /// down; this process then reads the file once. A crash while reading values, which no file
+    /// has shown, is not guarded.
     pub fn read(path: &Path) -> Result<D4rlFile, DataError> {
         Self::read_parts(path, ReadParts::ALL)
     }

@@ -612,6 +612,12 @@ pub fn expand(file: &Path, sweep: &SweepFile, out: &Path) -> Result<Plan, PlanEr
                 cfg.env = t.env.clone();
                 cfg.agent = v.spec.agent;
                 cfg.seed = seed;
+                if dataset.path.to_str().is_none() {
+                    return Err(context(format!(
+                        "the dataset path {} is not UTF-8, and config.toml records it as text",
+                        dataset.path.display()
+                    )));
+                }
                 cfg.dataset = dataset.path.clone();
                 if let Some(b) = t.budget.or(sweep.budget) {
                     apply_budget(&mut cfg, b).map_err(context)?;

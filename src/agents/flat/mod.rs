@@ -364,7 +364,7 @@ impl FlatAgent {
             let adv_a = self.actor_advantage(&s, &s2, &ga, rewards)?;
             let actor = awr(&adv_a, &log_prob, self.cfg.temperature)?;
             metrics.extend(value.metrics()?);
-            metrics.extend(actor.metrics("actor", &adv_a)?);
+            metrics.extend(actor.metrics("actor")?);
             (value.loss + actor.loss)?
         } else {
             let actor_loss = log_prob.mean_all()?.neg()?;

@@ -313,7 +313,7 @@ impl Hiql {
         let input = Tensor::cat(&[&b.s, &psi_low], D::Minus1)?;
         let log_prob = self.actor.log_prob_taped(&input, &b.a, taped)?;
         let actor = awr(adv_low, &log_prob, self.cfg.low_temperature)?;
-        let metrics = actor.metrics("actor", adv_low)?;
+        let metrics = actor.metrics("actor")?;
         Ok((actor.loss, metrics))
     }
 
@@ -332,7 +332,7 @@ impl Hiql {
             .high_actor
             .mean_and_log_prob_taped(&input, &subgoal, taped)?;
         let actor = awr(adv_high, &log_prob, self.cfg.high_temperature)?;
-        let mut metrics = actor.metrics("high_actor", adv_high)?;
+        let mut metrics = actor.metrics("high_actor")?;
         let loss = actor.loss;
         // The reference's `high_mse`: the mean over rows and dimensions, of the mean the
         // likelihood already computed.

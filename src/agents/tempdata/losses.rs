@@ -229,10 +229,13 @@ pub fn policy_loss(
     let log_prob = nets
         .actor
         .log_prob_taped(&nets.actor_input(s, z)?, a, taped)?;
+    let actor = awr(&adv_actor, &log_prob, cfg.skill_temperature)?;
+    let weight_ess = actor.effective_fraction()?;
     let Awr {
         loss: actor_loss,
         weight: w,
-    } = awr(&adv_actor, &log_prob, cfg.skill_temperature)?;
+        ..
+    } = actor;
     let loss = ((&value_loss + &critic_loss)? + &actor_loss)?;
     let metrics = vec![
         ("skill/value_loss".into(), scalar(&value_loss)?),
@@ -241,6 +244,7 @@ pub fn policy_loss(
         ("skill/reward_mean".into(), scalar(&reward.mean_all()?)?),
         ("skill/adv_mean".into(), scalar(&adv_actor.mean_all()?)?),
         ("skill/weight_mean".into(), scalar(&w.mean_all()?)?),
+        ("skill/weight_ess_frac".into(), weight_ess),
     ];
     Ok((loss, metrics))
 }

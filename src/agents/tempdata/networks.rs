@@ -193,7 +193,12 @@ impl Networks {
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
         let model = match (model_data, cfg.rollout_space) {
-            (None, _) | (_, None) => None,
+            (None, _) => None,
+            (Some(_), None) => {
+                return Err(candle_core::Error::Msg(
+                    "invariant: a rollout model needs a rollout space in the network spec".into(),
+                ))
+            }
             (Some(data), Some(RolloutSpace::State)) => Some(RolloutModel::State(
                 StateEnsemble::new(store, data, 1, cfg.actor_hidden)?,
             )),
