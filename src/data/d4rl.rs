@@ -256,26 +256,11 @@ impl D4rlFile {
         check_signature(path)?;
         let file = open_file(path)?;
         let r = Reader { file: &file, path };
-        let mut keys: Vec<String> = KNOWN_KEYS
+        let known = KNOWN_KEYS
             .iter()
             .filter(|k| parts.pixels || **k != PIXELS_KEY)
-            .map(|k| k.to_string())
-            .collect();
-        if parts.extras {
-            let mut all = Vec::new();
-            collect_dataset_keys(&file, "", &mut all).map_err(|message| DataError::Hdf5 {
-                path: path.to_path_buf(),
-                context: "listing datasets".into(),
-                message,
-            })?;
-            keys.extend(
-                all.into_iter()
-                    .filter(|k| !KNOWN_KEYS.contains(&k.as_str())),
-            );
-        } else {
-            keys.extend(provenance::KEYS.iter().map(|k| k.to_string()));
-        }
-        for key in keys {
+            .map(|k| k.to_string());
+        for key in known.chain(extra_keys(&file, path, parts)?) {
             r.open(&key)?;
         }
         Ok(())
@@ -376,28 +361,12 @@ impl D4rlFile {
             partial: parts != ReadParts::ALL,
             ..Default::default()
         };
-        if !parts.extras {
-            // The provenance strings are a few bytes, and training checks the model they name.
-            for key in provenance::KEYS {
-                if let Some(x) = r.extra(key)? {
-                    out.extra.push(x);
-                }
-            }
-            return Ok(out);
-        }
-        let mut keys = Vec::new();
-        collect_dataset_keys(&file, "", &mut keys).map_err(|message| DataError::Hdf5 {
-            path: path.to_path_buf(),
-            context: "listing datasets".into(),
-            message,
-        })?;
-        for key in keys
-            .into_iter()
-            .filter(|k| !KNOWN_KEYS.contains(&k.as_str()))
-        {
+        for key in extra_keys(&file, path, parts)? {
             match r.extra(&key)? {
                 Some(x) => out.extra.push(x),
-                None => out.skipped_keys.push(key),
+                None if parts.extras => out.skipped_keys.push(key),
+                // A provenance string the file does not have (or not as text): nothing to keep.
+                None => {}
             }
         }
         Ok(out)
@@ -712,6 +681,24 @@ const MAX_DATASET_BYTES: u64 = 64 << 30;
 /// otherwise list keys until memory runs out.
 const MAX_GROUP_DEPTH: usize = 16;
 const MAX_KEYS: usize = 10_000;
+
+/// The datasets beyond [`KNOWN_KEYS`] that a read of `parts` opens: with `extras` every other
+/// dataset in the file, else only the provenance strings (a few bytes, and training checks the
+/// model they name). One list for the read and for the crash guard's header check, so the
+/// check opens exactly what the read will.
+fn extra_keys(file: &hdf5::File, path: &Path, parts: ReadParts) -> Result<Vec<String>, DataError> {
+    if !parts.extras {
+        return Ok(provenance::KEYS.iter().map(|k| k.to_string()).collect());
+    }
+    let mut all = Vec::new();
+    collect_dataset_keys(file, "", &mut all).map_err(|message| DataError::Hdf5 {
+        path: path.to_path_buf(),
+        context: "listing datasets".into(),
+        message,
+    })?;
+    all.retain(|k| !KNOWN_KEYS.contains(&k.as_str()));
+    Ok(all)
+}
 
 fn collect_dataset_keys(
     group: &hdf5::Group,
