@@ -151,6 +151,18 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
         assert_eq!(m["threads"], 1);
         assert_eq!(m["mujoco_version"], "2.2.2");
         assert_eq!(m["dataset"]["sha256"].as_str().unwrap().len(), 64);
+        assert_eq!(
+            m["dataset"]["collect"],
+            serde_json::json!([
+                "--env",
+                "pointmaze-umaze",
+                "--seed",
+                "9",
+                "--steps",
+                "20000"
+            ]),
+            "the manifest says how its dataset was made: {run}"
+        );
         assert!(m["cpu_s"].as_f64().unwrap() > 0.0 && m["wall_s"].as_f64().unwrap() > 0.0);
         let e: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
@@ -303,6 +315,31 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
         text(&r).contains("changed since this sweep started"),
         "{}",
         text(&r)
+    );
+
+    // A dataset is reused by name, so a new collection seed must not pass as the old data:
+    // finished runs say `dataset.collect` changed, and with the runs moved away the sweep
+    // refuses to train on the file collected with the old flags, naming both.
+    std::fs::write(&file, SWEEP.replace("seed = 9 }", "seed = 10 }")).unwrap();
+    let r = tempdata(&["sweep", f, "--out", o, "--dry-run"]);
+    assert!(
+        text(&r).contains("finished with other settings than the file now gives (dataset.collect)"),
+        "{}",
+        text(&r)
+    );
+    std::fs::remove_dir_all(out.join("pointmaze-umaze")).unwrap();
+    let r = tempdata(&["sweep", f, "--out", o]);
+    assert_eq!(r.status.code(), Some(2), "{}", text(&r));
+    assert!(
+        text(&r).contains("was collected with `--env pointmaze-umaze --seed 9 --steps 20000`")
+            && text(&r)
+                .contains("now collects it with `--env pointmaze-umaze --seed 10 --steps 20000`"),
+        "{}",
+        text(&r)
+    );
+    assert!(
+        !out.join(RUNS[0]).exists(),
+        "no run started on the old data"
     );
 }
 

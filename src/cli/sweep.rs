@@ -129,7 +129,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             format!(
                 "{} ({})",
                 r.dir.display(),
-                sweep::task::changed_settings(r).join(", ")
+                sweep::task::changes(&plan, r).join(", ")
             )
         })
         .collect();
@@ -169,7 +169,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
                 RunState::Finished => "finished".to_string(),
                 RunState::Changed => format!(
                     "finished with other settings than the file now gives ({}): move its folder away to run it again",
-                    sweep::task::changed_settings(r).join(", ")
+                    sweep::task::changes(&plan, r).join(", ")
                 ),
             };
             println!(
@@ -268,7 +268,18 @@ fn collect_datasets(plan: &Plan, pending: &[&PlannedRun], threads: usize) -> any
     let exe = std::env::current_exe().context("locating the tempdata binary")?;
     for d in &plan.datasets {
         let needed = pending.iter().any(|r| r.cfg.dataset == d.path);
-        if d.path.exists() || !needed {
+        if !needed {
+            continue;
+        }
+        if d.path.exists() {
+            if sweep::datasets::check_collected(d)? == sweep::datasets::Reuse::Unchecked {
+                eprintln!(
+                    "dataset {}: no note of the flags it was collected with ({}), so the sweep \
+                     cannot check them against the file's; using it as it is",
+                    d.path.display(),
+                    d.flags_path().display()
+                );
+            }
             continue;
         }
         let Some(flags) = &d.collect else {
@@ -303,6 +314,7 @@ fn collect_datasets(plan: &Plan, pending: &[&PlannedRun], threads: usize) -> any
                 d.name
             );
         }
+        sweep::datasets::record_collected(d)?;
         eprintln!(
             "collected {} in {:.0} s",
             d.name,

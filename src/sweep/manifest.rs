@@ -61,6 +61,10 @@ pub struct DatasetInfo {
     pub path: String,
     pub bytes: u64,
     pub sha256: String,
+    /// The `tempdata collect` flags the sweep made the file with (absent for a file the sweep
+    /// read as it was, and in manifests written before they were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collect: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -5,6 +5,7 @@
 //! run again until it completes; with a records folder ([`records`]) even on a machine where
 //! the run folders are gone.
 
+pub mod datasets;
 pub mod manifest;
 pub mod plan;
 pub mod records;

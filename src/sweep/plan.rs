@@ -169,6 +169,11 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// The dataset a run trains on.
+    pub fn dataset_of(&self, run: &PlannedRun) -> Option<&PlannedDataset> {
+        self.datasets.iter().find(|d| d.name == run.dataset)
+    }
+
     /// A digest of the expanded runs (index, name, updates, resolved config). Run processes get
     /// the parent's, so a sweep file edited while its sweep runs cannot shift `--task I` onto
     /// another run: the child refuses instead.

@@ -47,7 +47,7 @@ pub fn progress_path(dir: &Path) -> PathBuf {
 pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
     match manifest::read(&manifest_path(&run.dir)) {
         Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => {
-            if changed_settings(run).is_empty() {
+            if changes(plan, run).is_empty() {
                 RunState::Finished
             } else {
                 RunState::Changed
@@ -67,6 +67,21 @@ pub fn steps_done(run: &PlannedRun) -> u64 {
     from_file
         .or_else(|| RunDir(run.dir.clone()).checkpoint_step().ok().flatten())
         .unwrap_or(0)
+}
+
+/// What the sweep file now gives a finished run otherwise: the settings of
+/// [`changed_settings`], and `dataset.collect` when its manifest records other collection flags
+/// for its dataset than the sweep's (manifests from before the flags were recorded say nothing,
+/// and the dataset's own note guards those: `datasets::check_collected`).
+pub fn changes(plan: &Plan, run: &PlannedRun) -> Vec<String> {
+    let mut keys = changed_settings(run);
+    let recorded = manifest::read(&manifest_path(&run.dir)).and_then(|m| m.dataset.collect);
+    if let Some(then) = recorded {
+        if Some(then) != plan.dataset_of(run).and_then(|d| d.collect_flags()) {
+            keys.push("dataset.collect".into());
+        }
+    }
+    keys
 }
 
 /// The settings (`a.b` keys) of the run's `config.toml` that the sweep file now gives otherwise,
@@ -162,6 +177,7 @@ pub fn execute(
             path: run.cfg.dataset.display().to_string(),
             bytes,
             sha256,
+            collect: plan.dataset_of(run).and_then(|d| d.collect_flags()),
         },
         model: Some(
             crate::envs::EnvFactory::new(&run.cfg.env)?
