@@ -1799,6 +1799,37 @@ mod untrusted_report {
         }
     }
 
+    /// A run resumed by another binary is named in the provenance, with every build that
+    /// trained it; the commits line lists each build once.
+    #[test]
+    fn report_names_runs_that_span_builds() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        for seed in 1..=3 {
+            fake_run(
+                &runs.join(format!("g{seed}")),
+                "pointmaze-umaze",
+                "gcbc",
+                seed,
+                Some(("pointmaze-umaze", "gcbc", "c1")),
+            );
+        }
+        let m = runs.join("g2/manifest.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+        v["builds"] = serde_json::json!(["c0", "c1"]);
+        std::fs::write(&m, v.to_string()).unwrap();
+        let rep = dir.path().join("report");
+        let o = report(&runs, &rep, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+        assert!(md.contains("- commits: c0; c1\n"), "{md}");
+        assert!(
+            md.contains("1 run(s) trained by more than one build, resumed on another binary (e.g. pointmaze-umaze/gcbc seed 2: c0, c1)"),
+            "{md}"
+        );
+    }
+
     #[test]
     fn report_copies_no_symbolic_link_out_of_a_run_folder() {
         let dir = tempfile::tempdir().unwrap();

@@ -149,6 +149,11 @@ fn a_local_sweep_runs_every_run_once_and_reports_it() {
         assert_eq!(m["finished"], true, "{run}");
         assert_eq!(m["updates"], 1200, "equal budgets: {run}");
         assert_eq!(m["threads"], 1);
+        assert_eq!(
+            m["builds"],
+            serde_json::json!([m["git_commit"]]),
+            "one binary trained it: {run}"
+        );
         assert_eq!(m["mujoco_version"], "2.2.2");
         assert_eq!(m["dataset"]["sha256"].as_str().unwrap().len(), 64);
         assert_eq!(

@@ -679,7 +679,13 @@ pub fn markdown(
     let commits: BTreeSet<String> = found
         .manifests
         .iter()
-        .map(|m| md_text(&m.git_commit))
+        .flat_map(|m| m.builds())
+        .map(|b| md_text(&b))
+        .collect();
+    let spanning: Vec<&Manifest> = found
+        .manifests
+        .iter()
+        .filter(|m| m.builds().len() > 1)
         .collect();
     let cpus: BTreeSet<String> = found
         .manifests
@@ -706,6 +712,16 @@ pub fn markdown(
         if !set.is_empty() {
             let _ = writeln!(s, "- {what}: {}", set.join("; "));
         }
+    }
+    if let Some(m) = spanning.first() {
+        let _ = writeln!(
+            s,
+            "- {} run(s) trained by more than one build, resumed on another binary (e.g. {} seed {}: {}); such a result is one build's only where the builds train alike",
+            spanning.len(),
+            md_text(&format!("{}/{}", m.sweep.task, m.sweep.method)),
+            m.sweep.seed,
+            md_text(&m.builds().join(", "))
+        );
     }
     if !found.unfinished.is_empty() {
         let _ = writeln!(

@@ -15,7 +15,13 @@ pub const GIT_COMMIT: &str = env!("TEMPDATA_GIT_COMMIT");
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
     pub tempdata_version: String,
+    /// The build of the latest attempt.
     pub git_commit: String,
+    /// Every build that trained the run, in the order each first did: a run resumed by another
+    /// binary lists both, so a reader can see that its result spans builds (manifests written
+    /// before this was recorded have none; [`Manifest::builds`] falls back to `git_commit`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub builds: Vec<String>,
     pub mujoco_version: String,
     pub host: String,
     pub cpu: CpuInfo,
@@ -42,6 +48,27 @@ pub struct Manifest {
     /// The last attempt's failure, if it failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+}
+
+impl Manifest {
+    /// The builds that trained the run ([`Manifest::builds`], or the latest attempt's alone in
+    /// manifests from before they were recorded).
+    pub fn builds(&self) -> Vec<String> {
+        if self.builds.is_empty() {
+            vec![self.git_commit.clone()]
+        } else {
+            self.builds.clone()
+        }
+    }
+}
+
+/// The builds after an attempt by `now`: the previous attempts' and `now`, each once.
+pub fn builds_after(previous: Option<&Manifest>, now: &str) -> Vec<String> {
+    let mut builds = previous.map_or_else(Vec::new, Manifest::builds);
+    if !builds.iter().any(|b| b == now) {
+        builds.push(now.to_string());
+    }
+    builds
 }
 
 /// Where in the sweep the run sits.
@@ -152,6 +179,31 @@ mod tests {
             hex,
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
+    }
+
+    /// A resume by another binary adds its build once; the same binary adds nothing; a manifest
+    /// from before builds were recorded contributes the one build it names.
+    #[test]
+    fn builds_list_every_binary_that_trained_the_run_once() {
+        assert_eq!(builds_after(None, "a"), ["a"]);
+        let mut m: Manifest = serde_json::from_value(serde_json::json!({
+            "tempdata_version": "0", "git_commit": "old", "mujoco_version": "2.2.2",
+            "host": "h", "cpu": {"model": "m", "cores": 2, "features": []}, "threads": 1,
+            "sweep": {"name": "s", "file": "f", "task": "t", "method": "x", "agent": "gcbc",
+                      "variant": "quick", "seed": 1},
+            "dataset": {"path": "d", "bytes": 1, "sha256": "0"}, "config": {}, "updates": 1,
+            "eval": {"episodes": 1, "seed": 2}, "attempts": 1, "wall_s": 0.0, "cpu_s": 0.0,
+            "finished": false,
+        }))
+        .unwrap();
+        assert_eq!(m.builds(), ["old"]);
+        assert_eq!(builds_after(Some(&m), "old"), ["old"]);
+        m.builds = builds_after(Some(&m), "new");
+        m.git_commit = "new".into();
+        assert_eq!(m.builds, ["old", "new"]);
+        assert_eq!(builds_after(Some(&m), "old"), ["old", "new"]);
+        let text = serde_json::to_string(&m).unwrap();
+        assert!(text.contains(r#""builds":["old","new"]"#), "{text}");
     }
 
     #[test]

@@ -157,6 +157,7 @@ pub fn execute(
     let mut m = Manifest {
         tempdata_version: env!("CARGO_PKG_VERSION").into(),
         git_commit: manifest::GIT_COMMIT.into(),
+        builds: manifest::builds_after(previous.as_ref(), manifest::GIT_COMMIT),
         mujoco_version: {
             let v = crate::sim::mujoco_version();
             format!("{}.{}.{}", v / 100, v / 10 % 10, v % 10)
