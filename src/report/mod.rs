@@ -680,7 +680,7 @@ pub fn markdown(
         .manifests
         .iter()
         .flat_map(|m| m.builds())
-        .map(|b| md_text(&b))
+        .map(|b| md_text(b))
         .collect();
     let spanning: Vec<&Manifest> = found
         .manifests

@@ -53,18 +53,18 @@ pub struct Manifest {
 impl Manifest {
     /// The builds that trained the run ([`Manifest::builds`], or the latest attempt's alone in
     /// manifests from before they were recorded).
-    pub fn builds(&self) -> Vec<String> {
+    pub fn builds(&self) -> &[String] {
         if self.builds.is_empty() {
-            vec![self.git_commit.clone()]
+            std::slice::from_ref(&self.git_commit)
         } else {
-            self.builds.clone()
+            &self.builds
         }
     }
 }
 
 /// The builds after an attempt by `now`: the previous attempts' and `now`, each once.
 pub fn builds_after(previous: Option<&Manifest>, now: &str) -> Vec<String> {
-    let mut builds = previous.map_or_else(Vec::new, Manifest::builds);
+    let mut builds = previous.map_or_else(Vec::new, |m| m.builds().to_vec());
     if !builds.iter().any(|b| b == now) {
         builds.push(now.to_string());
     }

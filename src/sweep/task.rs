@@ -47,7 +47,7 @@ pub fn progress_path(dir: &Path) -> PathBuf {
 pub fn state(plan: &Plan, run: &PlannedRun) -> RunState {
     match manifest::read(&manifest_path(&run.dir)) {
         Some(m) if m.finished && m.eval == plan.eval && RunDir(run.dir.clone()).eval().exists() => {
-            if changes(plan, run).is_empty() {
+            if changes_against(plan, run, Some(&m)).is_empty() {
                 RunState::Finished
             } else {
                 RunState::Changed
@@ -74,10 +74,19 @@ pub fn steps_done(run: &PlannedRun) -> u64 {
 /// for its dataset than the sweep's (manifests from before the flags were recorded say nothing,
 /// and the dataset's own note guards those: `datasets::check_collected`).
 pub fn changes(plan: &Plan, run: &PlannedRun) -> Vec<String> {
+    changes_against(plan, run, manifest::read(&manifest_path(&run.dir)).as_ref())
+}
+
+/// [`changes`] against a manifest already read from the run's folder.
+fn changes_against(plan: &Plan, run: &PlannedRun, recorded: Option<&Manifest>) -> Vec<String> {
     let mut keys = changed_settings(run);
-    let recorded = manifest::read(&manifest_path(&run.dir)).and_then(|m| m.dataset.collect);
-    if let Some(then) = recorded {
-        if Some(then) != plan.dataset_of(run).and_then(|d| d.collect_flags()) {
+    if let Some(then) = recorded.and_then(|m| m.dataset.collect.as_ref()) {
+        if plan
+            .dataset_of(run)
+            .and_then(|d| d.collect_flags())
+            .as_ref()
+            != Some(then)
+        {
             keys.push("dataset.collect".into());
         }
     }
