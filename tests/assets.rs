@@ -8,7 +8,10 @@ use std::io::Write;
 use std::path::Path;
 
 use sha2::{Digest, Sha256};
-use tempdata::assets::{fetch_wheel, AssetsError, D4rlAssets, WheelPin, ANT_XML, KITCHEN_XML};
+use tempdata::assets::{
+    fetch_package, fetch_wheel, AssetsError, D4rlAssets, OgbenchAssets, WheelPin, ANT_XML,
+    KITCHEN_XML, OGBENCH, OGBENCH_ANT_XML, OGBENCH_HUMANOID_XML, OGBENCH_POINT_XML,
+};
 
 /// A wheel-shaped zip: the two model files, a Python source and another suite's asset.
 fn wheel() -> Vec<u8> {
@@ -44,17 +47,27 @@ fn pin(bytes: &[u8], sha256: Option<&str>) -> WheelPin {
 /// Serves `/simple/d4rl/` (listing the wheel with `listed_sha`) and the wheel's `served` bytes
 /// until the test ends; returns the index URL.
 fn serve(listed_sha: String, served: Vec<u8>) -> String {
+    serve_project("d4rl", "d4rl-1.1-py3-none-any.whl", listed_sha, served)
+}
+
+/// [`serve`] for any project's wheel.
+fn serve_project(
+    project: &'static str,
+    filename: &'static str,
+    listed_sha: String,
+    served: Vec<u8>,
+) -> String {
     let server = tiny_http::Server::http("127.0.0.1:0").unwrap();
     let port = server.server_addr().to_ip().unwrap().port();
     std::thread::spawn(move || {
         for req in server.incoming_requests() {
-            let body = if req.url() == "/simple/d4rl/" {
+            let body = if req.url() == format!("/simple/{project}/") {
                 serde_json::json!({
                     "meta": {"api-version": "1.1"},
-                    "name": "d4rl",
+                    "name": project,
                     "files": [
-                        {"filename": "d4rl-1.1.tar.gz", "url": "../../files/sdist", "hashes": {"sha256": "00"}},
-                        {"filename": "d4rl-1.1-py3-none-any.whl", "url": "../../files/d4rl.whl", "hashes": {"sha256": listed_sha}},
+                        {"filename": format!("{project}.tar.gz"), "url": "../../files/sdist", "hashes": {"sha256": "00"}},
+                        {"filename": filename, "url": "../../files/d4rl.whl", "hashes": {"sha256": listed_sha}},
                     ]
                 })
                 .to_string()
@@ -114,6 +127,75 @@ fn fetch_unpacks_only_the_assets_and_refuses_what_does_not_match_the_pin() {
     let found = D4rlAssets::locate(Some(&dest)).unwrap().unwrap();
     assert_eq!(found.package, dest.join("d4rl"));
     assert_eq!(found.kitchen_xml(), dest.join("d4rl").join(KITCHEN_XML));
+}
+
+/// `fetch ogbench`: only the three robot files of `locomaze/assets/` are kept, and the folder is
+/// found as OGBench's; a wheel without them is refused and leaves nothing.
+#[test]
+fn fetch_ogbench_keeps_only_its_robot_models() {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut z = zip::ZipWriter::new(&mut buf);
+    let opts = zip::write::SimpleFileOptions::default();
+    for name in [
+        OGBENCH_POINT_XML,
+        OGBENCH_ANT_XML,
+        OGBENCH_HUMANOID_XML,
+        "locomaze/maze.py",
+        "manipspace/descriptions/cube.xml",
+    ] {
+        z.start_file(format!("ogbench/{name}"), opts).unwrap();
+        z.write_all(b"<mujoco/>").unwrap();
+    }
+    z.finish().unwrap();
+    let bytes = buf.into_inner();
+    let digest: &'static str = Box::leak(format!("{:x}", Sha256::digest(&bytes)).into_boxed_str());
+    let package = tempdata::assets::Package {
+        wheel: WheelPin {
+            size: bytes.len() as u64,
+            sha256: digest,
+            ..OGBENCH.wheel
+        },
+        ..OGBENCH
+    };
+    let index = serve_project("ogbench", OGBENCH.wheel.filename, digest.to_string(), bytes);
+    let dir = tempfile::tempdir().unwrap();
+    let dest = dir.path().join("ogbench-1.2.2");
+    let f = fetch_package(&index, &package, &dest, false, &mut |_, _| {}).unwrap();
+    assert_eq!(f.files, 3);
+    assert!(!dest.join("ogbench/locomaze/maze.py").exists());
+    assert!(!dest.join("ogbench/manipspace").exists());
+    let found = OgbenchAssets::locate(Some(&dest)).unwrap().unwrap();
+    assert_eq!(found.ant_xml(), dest.join("ogbench").join(OGBENCH_ANT_XML));
+    // D4RL's folder is not OGBench's, and the error names what is missing.
+    let e = OgbenchAssets::locate(Some(dir.path()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(OGBENCH_POINT_XML) && e.contains("fetch ogbench"),
+        "{e}"
+    );
+
+    // A wheel with the right digest but without the robots.
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut z = zip::ZipWriter::new(&mut buf);
+    z.start_file("ogbench/locomaze/maze.py", opts).unwrap();
+    z.write_all(b"print()").unwrap();
+    z.finish().unwrap();
+    let bytes = buf.into_inner();
+    let digest: &'static str = Box::leak(format!("{:x}", Sha256::digest(&bytes)).into_boxed_str());
+    let package = tempdata::assets::Package {
+        wheel: WheelPin {
+            size: bytes.len() as u64,
+            sha256: digest,
+            ..OGBENCH.wheel
+        },
+        ..OGBENCH
+    };
+    let index = serve_project("ogbench", OGBENCH.wheel.filename, digest.to_string(), bytes);
+    let empty = dir.path().join("empty");
+    let e = fetch_package(&index, &package, &empty, false, &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains(OGBENCH_ANT_XML), "{e}");
+    assert!(!empty.exists());
 }
 
 /// `--to` a folder holding a user's files, with a sibling `DIR.old`: refused without `--force`,

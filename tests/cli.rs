@@ -42,7 +42,8 @@ fn envs_without_assets(args: &[&str]) -> Output {
         Command::new(env!("CARGO_BIN_EXE_tempdata"))
             .args(args)
             .env("TEMPDATA_CACHE", cache.path())
-            .env_remove("TEMPDATA_D4RL_ASSETS"),
+            .env_remove("TEMPDATA_D4RL_ASSETS")
+            .env_remove("TEMPDATA_OGBENCH_ASSETS"),
     )
 }
 
@@ -51,6 +52,12 @@ fn envs_lists_every_environment() {
     let o = envs_without_assets(&["envs"]);
     assert!(
         stdout(&o).contains("tempdata assets fetch d4rl") && !stdout(&o).contains("@d4rl "),
+        "{}",
+        stdout(&o)
+    );
+    assert!(
+        stdout(&o).contains("tempdata assets fetch ogbench")
+            && !stdout(&o).contains("ogbench-antmaze-large "),
         "{}",
         stdout(&o)
     );
@@ -86,15 +93,31 @@ fn envs_lists_every_environment() {
         (rows[10]["name"].as_str(), rows[10]["pixels"].as_u64()),
         (Some("visual-kitchen-mixed"), Some(64))
     );
-    // Where the original files are found (CI fetches them), their variants follow.
+    // Where OGBench's and D4RL's files are found (CI fetches both), their environments follow:
+    // OGBench's eight mazes after tempdata's own, then the @d4rl variants.
+    let o = tempdata(&["envs", "--json"]);
+    let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let rows = rows.as_array().unwrap();
+    let og = match tempdata::assets::OgbenchAssets::locate(None) {
+        Ok(Some(_)) => 8,
+        _ => 0,
+    };
+    assert!(rows[11..11 + og].iter().all(|r| r["model"] == "ogbench"));
+    if og > 0 {
+        assert_eq!(rows[16]["name"], "ogbench-antmaze-large");
+        assert_eq!(
+            (
+                rows[16]["obs_dim"].as_u64(),
+                rows[16]["max_episode_steps"].as_u64()
+            ),
+            (Some(29), Some(1000))
+        );
+    }
     if let Ok(Some(_)) = tempdata::assets::D4rlAssets::locate(None) {
-        let o = tempdata(&["envs", "--json"]);
-        let rows: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-        let rows = rows.as_array().unwrap();
-        assert_eq!(rows.len(), 19);
-        assert_eq!(rows[16]["name"], "kitchen-mixed@d4rl");
-        assert_eq!(rows[16]["model"], "d4rl");
-        assert!(rows[11..].iter().all(|r| r["model"] == "d4rl"));
+        assert_eq!(rows.len(), 19 + og);
+        assert_eq!(rows[16 + og]["name"], "kitchen-mixed@d4rl");
+        assert_eq!(rows[16 + og]["model"], "d4rl");
+        assert!(rows[11 + og..].iter().all(|r| r["model"] == "d4rl"));
     }
 }
 

@@ -18,8 +18,9 @@ fn dimensions_bounds_and_lengths_match_d4rl() {
         ("antmaze-large", 29, 8, 1000),
         ("antmaze-ultra", 29, 8, 2000),
     ];
-    // And the two kitchens and their pixel versions (tests/kitchen.rs).
-    assert_eq!(EnvId::all().len(), expect.len() + 4);
+    // And the two kitchens and their pixel versions (tests/kitchen.rs), and OGBench's eight
+    // mazes (tests/ogbench.rs).
+    assert_eq!(EnvId::all().len(), expect.len() + 4 + 8);
     for (name, obs, act, steps) in expect {
         let mut env = envs::make_maze(name).unwrap();
         let s = env.spec().clone();

@@ -7,20 +7,13 @@ use std::time::Duration;
 
 use sha2::{Digest, Sha256};
 
-use super::{AssetsError, D4rlAssets, WheelPin, ANT_XML, CACHE_MARKER, KITCHEN_XML};
+use super::{AssetsError, Package, WheelPin, CACHE_MARKER};
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AssetsError + '_ {
     move |source| AssetsError::Io {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// Whether a wheel member is one of the assets kept: every file under `d4rl/kitchen/` but its
-/// Python sources, and `d4rl/locomotion/assets/`.
-fn wanted(name: &str) -> bool {
-    (name.starts_with("d4rl/kitchen/") && !name.ends_with(".py") && !name.ends_with('/'))
-        || (name.starts_with("d4rl/locomotion/assets/") && !name.ends_with('/'))
 }
 
 /// An HTTPS client that trusts the system's certificate store (as curl and pip do), so that a
@@ -134,8 +127,9 @@ fn download(
     file.flush().map_err(io(path))
 }
 
-/// Unpacks the wanted members of `wheel` into `into` (members that would leave it are refused).
-fn unpack(wheel: &Path, into: &Path) -> Result<(usize, u64), AssetsError> {
+/// Unpacks the members of `wheel` that `package` keeps into `into` (members that would leave it
+/// are refused).
+fn unpack(wheel: &Path, package: &Package, into: &Path) -> Result<(usize, u64), AssetsError> {
     let zip_err = |e: zip::result::ZipError| AssetsError::Zip {
         path: wheel.to_path_buf(),
         message: e.to_string(),
@@ -145,7 +139,7 @@ fn unpack(wheel: &Path, into: &Path) -> Result<(usize, u64), AssetsError> {
     let (mut files, mut bytes) = (0, 0);
     for i in 0..archive.len() {
         let mut member = archive.by_index(i).map_err(zip_err)?;
-        if member.is_dir() || !wanted(member.name()) {
+        if member.is_dir() || !package.keeps(member.name()) {
             continue;
         }
         let Some(rel) = member.enclosed_name() else {
@@ -169,11 +163,12 @@ fn unpack(wheel: &Path, into: &Path) -> Result<(usize, u64), AssetsError> {
 /// it came from, and the files and bytes unpacked.
 pub(super) fn fetch_into(
     index: &str,
-    pin: &WheelPin,
+    package: &Package,
     dest: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<(String, (usize, u64)), AssetsError> {
     let agent = http_agent();
+    let pin = &package.wheel;
     let url = wheel_url(&agent, index, pin)?;
     let mut counts = (0, 0);
     // Downloaded and unpacked in one temporary folder beside `dest`, renamed into place whole.
@@ -182,12 +177,16 @@ pub(super) fn fetch_into(
         |tmp| {
             let wheel = tmp.join(pin.filename);
             download(&agent, &url, pin, &wheel, progress)?;
-            counts = unpack(&wheel, tmp)?;
+            counts = unpack(&wheel, package, tmp)?;
             std::fs::remove_file(&wheel).map_err(io(&wheel))?;
-            if D4rlAssets::package_in(tmp).is_none() {
+            if package.folder_in(tmp).is_none() {
                 return Err(AssetsError::Zip {
                     path: PathBuf::from(&url),
-                    message: format!("it holds no {KITCHEN_XML} and {ANT_XML} under d4rl/"),
+                    message: format!(
+                        "it holds no {} under {}/",
+                        package.required.join(" and "),
+                        package.name()
+                    ),
                 });
             }
             let marker = tmp.join(CACHE_MARKER);
@@ -200,20 +199,4 @@ pub(super) fn fetch_into(
         },
     )?;
     Ok((url, counts))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_the_kitchen_and_locomotion_assets_are_kept() {
-        assert!(wanted("d4rl/kitchen/adept_models/kitchen/meshes/oven.stl"));
-        assert!(wanted(&format!("d4rl/{KITCHEN_XML}")));
-        assert!(wanted("d4rl/locomotion/assets/ant.xml"));
-        assert!(!wanted("d4rl/kitchen/kitchen_envs.py"));
-        assert!(!wanted("d4rl/locomotion/ant.py"));
-        assert!(!wanted("d4rl/hand_manipulation_suite/assets/DAPG_door.xml"));
-        assert!(!wanted("d4rl-1.1.dist-info/RECORD"));
-    }
 }

@@ -2,11 +2,11 @@
 
 use std::path::Path;
 
-use super::{AssetsError, WheelPin};
+use super::{AssetsError, Package};
 
 pub(super) fn fetch_into(
     _index: &str,
-    _pin: &WheelPin,
+    _package: &Package,
     _dest: &Path,
     _progress: &mut dyn FnMut(u64, u64),
 ) -> Result<(String, (usize, u64)), AssetsError> {

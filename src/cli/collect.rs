@@ -116,6 +116,13 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         (EnvId::Ant(v), _) => return collect_ant(&args, v, model),
         (EnvId::Kitchen(v), _) => return collect_kitchen_demos(&args, v, false, model),
         (EnvId::VisualKitchen(v), _) => return collect_kitchen_demos(&args, v, true, model),
+        (EnvId::Ogbench(v), _) => {
+            return Err(UsageError(format!(
+                "{}: tempdata does not collect OGBench's datasets yet (the environment itself trains and evaluates on data you give it)",
+                v.name()
+            ))
+            .into())
+        }
     };
     if args.steps < 2 {
         return Err(UsageError(format!(

@@ -3,7 +3,7 @@
 use clap::Args;
 use serde::Serialize;
 
-use tempdata::assets::D4rlAssets;
+use tempdata::assets::{D4rlAssets, OgbenchAssets};
 use tempdata::envs::{EnvFactory, EnvId, ModelSource};
 
 #[derive(Debug, Args)]
@@ -37,15 +37,19 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
     // The `@d4rl` variants are listed where the original files are found.
     let located = D4rlAssets::locate(None);
     let assets = located.as_ref().ok().and_then(|a| a.clone());
+    // OGBench's mazes run on OGBench's own files, listed where they are found.
+    let og_located = OgbenchAssets::locate(None);
+    let og_assets = og_located.as_ref().ok().and_then(|a| a.clone());
     let mut variants: Vec<(EnvId, ModelSource)> = EnvId::all()
         .into_iter()
+        .filter(|id| og_assets.is_some() || !matches!(id, EnvId::Ogbench(_)))
         .map(|id| (id, ModelSource::Builtin))
         .collect();
     if assets.is_some() {
         variants.extend(
             EnvId::all()
                 .into_iter()
-                .filter(|id| !matches!(id, EnvId::Point(_)))
+                .filter(|id| !matches!(id, EnvId::Point(_) | EnvId::Ogbench(_)))
                 .map(|id| (id, ModelSource::D4rl)),
         );
     }
@@ -113,6 +117,16 @@ pub fn run(args: EnvsArgs) -> anyhow::Result<()> {
         None => println!(
             "\nthe original D4RL models (kitchen-*@d4rl, visual-kitchen-*@d4rl, antmaze-*@d4rl) are not here{}: `tempdata assets fetch d4rl`",
             located.err().map_or(String::new(), |e| format!(" ({e})"))
+        ),
+    }
+    match og_assets {
+        Some(a) => println!(
+            "names starting with ogbench- run on OGBench's own models, from {}",
+            a.package.display()
+        ),
+        None => println!(
+            "OGBench's mazes (ogbench-pointmaze-*, ogbench-antmaze-*) need OGBench's models, not here{}: `tempdata assets fetch ogbench`",
+            og_located.err().map_or(String::new(), |e| format!(" ({e})"))
         ),
     }
     Ok(())

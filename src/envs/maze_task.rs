@@ -24,6 +24,30 @@ pub trait MazeRobot: Send {
 
     /// Where the goal marker (a mocap body) sits for goal `goal`, in world coordinates.
     fn marker(&self, goal: [f64; 2]) -> [f64; 3];
+
+    /// Appends the observation of the current state to `obs`: `[qpos, qvel]` unless the robot
+    /// observes less.
+    fn observe(&self, data: &Data, obs: &mut Vec<f32>) {
+        obs.extend(data.qpos().iter().map(|&q| q as f32));
+        obs.extend(data.qvel().iter().map(|&v| v as f32));
+    }
+
+    /// Whether the observation ends with qvel (else it is qpos alone and qvel reads as 0).
+    fn observes_velocity(&self) -> bool {
+        true
+    }
+
+    /// The episode's goal as a full observation when the robot makes one at reset (OGBench's
+    /// environments do); `None`: the task builds it from a reference observation.
+    fn goal_observation(&self) -> Option<&[f32]> {
+        None
+    }
+
+    /// Runs after a step's observation and success are taken (OGBench's teleporters move the
+    /// robot there, so the step's own observation is the one before the jump).
+    fn after_step(&mut self, _data: &mut Data) -> Result<(), SimError> {
+        Ok(())
+    }
 }
 
 /// A maze environment: the task around one robot. Observations are `[qpos, qvel]`.
@@ -135,8 +159,10 @@ impl<R: MazeRobot> Env for MazeTask<R> {
         self.steps += 1;
         let distance = self.goal_distance();
         let success = distance <= self.spec.success_radius;
+        let obs = self.observation();
+        self.robot.after_step(&mut self.data)?;
         Ok(Step {
-            obs: self.observation(),
+            obs,
             reward: success as u8 as f32,
             success,
             distance,
@@ -148,13 +174,16 @@ impl<R: MazeRobot> Env for MazeTask<R> {
 
     fn observation(&self) -> Vec<f32> {
         let mut obs = Vec::with_capacity(self.spec.obs_dim);
-        obs.extend(self.data.qpos().iter().map(|&q| q as f32));
-        obs.extend(self.data.qvel().iter().map(|&v| v as f32));
+        self.robot.observe(&self.data, &mut obs);
         obs
     }
 
+    /// The robot's own goal observation where it makes one (with the current goal's x-y, so a
+    /// goal moved by `set_goal_xy` keeps its pose), else built from `reference`.
     fn goal_observation(&self, reference: Option<&[f32]>) -> Vec<f32> {
-        let mut g = reference.map_or_else(|| self.rest_observation(), |r| r.to_vec());
+        let own = self.robot.goal_observation().map(<[f32]>::to_vec);
+        let mut g = own
+            .unwrap_or_else(|| reference.map_or_else(|| self.rest_observation(), |r| r.to_vec()));
         g.resize(self.spec.obs_dim, 0.0);
         g[0] = self.goal[0] as f32;
         g[1] = self.goal[1] as f32;
@@ -177,6 +206,30 @@ impl<R: MazeRobot> Env for MazeTask<R> {
         self.data.set_state(state)?;
         self.started = true;
         Ok(())
+    }
+
+    fn state_from_observation(&self, obs: &[f32]) -> Result<SimState, EnvError> {
+        let mut s = self.sim_state();
+        let (nq, nv) = (s.qpos.len(), s.qvel.len());
+        let needed = if self.robot.observes_velocity() {
+            nq + nv
+        } else {
+            nq
+        };
+        if obs.len() < needed {
+            return Err(EnvError::ObsShape {
+                env: self.spec.name.clone(),
+                expected: needed,
+                got: obs.len(),
+            });
+        }
+        for (q, &o) in s.qpos.iter_mut().zip(&obs[..nq]) {
+            *q = o as f64;
+        }
+        for (i, v) in s.qvel.iter_mut().enumerate() {
+            *v = if needed > nq { obs[nq + i] as f64 } else { 0.0 };
+        }
+        Ok(s)
     }
 
     fn as_maze(&self) -> Option<&dyn MazeEnv> {

@@ -11,6 +11,7 @@ mod kitchen_env;
 pub mod layouts;
 pub mod maze;
 mod maze_task;
+pub mod ogbench;
 pub mod original;
 pub mod pixels;
 mod pointmaze;
@@ -22,6 +23,7 @@ pub use kitchen::KitchenVariant;
 pub use kitchen_env::KitchenEnv;
 pub use maze::{Cell, Grid, Maze, MazeFrame};
 pub use maze_task::{MazeRobot, MazeTask};
+pub use ogbench::{OgbenchMazeEnv, OgbenchVariant};
 pub use original::{ModelInfo, ModelSource};
 pub use pixels::{PixelEnv, PixelView};
 pub use pointmaze::{PointMaze, PointMazeVariant, PointRobot};
@@ -106,13 +108,15 @@ pub enum EnvError {
     #[error("{env}: step() called before reset()")]
     NotReset { env: String },
     #[error(
-        "{env}: observation has {got} values, at least {expected} (qpos then qvel) are needed"
+        "{env}: observation has {got} values, at least {expected} (qpos, then qvel where the environment observes it) are needed"
     )]
     ObsShape {
         env: String,
         expected: usize,
         got: usize,
     },
+    #[error("{env}: task {task} does not exist; OGBench's mazes have tasks 1 to 5")]
+    BadTask { env: String, task: usize },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
     #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
@@ -144,6 +148,7 @@ impl EnvError {
         match self {
             EnvError::Unknown { .. }
             | EnvError::BadGoal { .. }
+            | EnvError::BadTask { .. }
             | EnvError::NotAMaze { .. }
             | EnvError::UnknownModel { .. }
             | EnvError::NoOriginalModel { .. }
@@ -251,6 +256,8 @@ pub enum EnvId {
     Kitchen(KitchenVariant),
     /// The pixel Kitchen (HILP's `visual-kitchen-*`): the same task seen as 64×64 renders.
     VisualKitchen(KitchenVariant),
+    /// OGBench's locomotion mazes on OGBench's robot models.
+    Ogbench(OgbenchVariant),
 }
 
 impl EnvId {
@@ -263,6 +270,7 @@ impl EnvId {
         v.extend(AntMazeVariant::ALL.iter().map(|&a| EnvId::Ant(a)));
         v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::Kitchen(k)));
         v.extend(KitchenVariant::ALL.iter().map(|&k| EnvId::VisualKitchen(k)));
+        v.extend(OgbenchVariant::ALL.iter().map(|&o| EnvId::Ogbench(o)));
         v
     }
 
@@ -273,12 +281,17 @@ impl EnvId {
             EnvId::Ant(a) => a.name(),
             EnvId::Kitchen(k) => k.name(),
             EnvId::VisualKitchen(k) => k.visual_name(),
+            EnvId::Ogbench(o) => o.name(),
         }
     }
 
     /// Looks a name up. D4RL ids (`antmaze-medium-diverse-v2`, `maze2d-umaze-v1`,
-    /// `kitchen-mixed-v0`) are accepted too: they map to the environment their evaluation uses.
+    /// `kitchen-mixed-v0`) are accepted too: they map to the environment their evaluation uses;
+    /// and so are OGBench's dataset names (`antmaze-large-navigate-v0`).
     pub fn parse(name: &str) -> Result<EnvId, EnvError> {
+        if let Some(o) = OgbenchVariant::parse(name) {
+            return Ok(EnvId::Ogbench(o));
+        }
         let lower = name.trim().to_ascii_lowercase();
         let canonical = canonical_name(&lower);
         // A D4RL id must be one D4RL (or HIQL's AntMaze-Ultra) registers: `maze2d-umaze-v9` is a
@@ -390,6 +403,7 @@ impl EnvFactory {
             EnvId::Ant(v) => v.spec(),
             EnvId::Kitchen(v) => v.spec(),
             EnvId::VisualKitchen(v) => v.visual_spec(),
+            EnvId::Ogbench(v) => v.spec(),
         };
         let (model, model_info) = match (id, source) {
             (EnvId::Point(v), ModelSource::Builtin) => {
@@ -399,7 +413,8 @@ impl EnvFactory {
             }
             (EnvId::Ant(v), _) => antmaze::compile_on(v, source)?,
             (EnvId::Kitchen(_) | EnvId::VisualKitchen(_), _) => kitchen::compile_on(source)?,
-            (EnvId::Point(_), ModelSource::D4rl) => {
+            (EnvId::Ogbench(v), ModelSource::Builtin) => ogbench::compile(v)?,
+            (EnvId::Point(_) | EnvId::Ogbench(_), ModelSource::D4rl) => {
                 return Err(EnvError::NoOriginalModel { env: spec.name })
             }
         };
@@ -460,6 +475,7 @@ impl EnvFactory {
         Ok(match self.id {
             EnvId::Point(v) => Box::new(PointMaze::new(v, self.model.clone())?),
             EnvId::Ant(v) => Box::new(AntMaze::new(v, self.model.clone())?),
+            EnvId::Ogbench(v) => Box::new(OgbenchMazeEnv::new(v, self.model.clone())?),
             EnvId::Kitchen(_) | EnvId::VisualKitchen(_) => {
                 return Err(EnvError::NotAMaze {
                     env: self.spec.name.clone(),

@@ -394,7 +394,7 @@ fn insert_sites(text: &str, sites: &[Site], placed: &mut [bool]) -> Result<Strin
 }
 
 /// The byte after the `>` closing the start tag that begins at `start` (quote-aware).
-fn start_tag_end(text: &str, start: usize) -> usize {
+pub(super) fn start_tag_end(text: &str, start: usize) -> usize {
     let mut quote = None;
     for (i, c) in text[start..].char_indices() {
         match (quote, c) {
@@ -408,7 +408,7 @@ fn start_tag_end(text: &str, start: usize) -> usize {
 }
 
 /// The byte where the end tag of the element spanning `range` begins.
-fn end_tag_start(text: &str, range: std::ops::Range<usize>) -> usize {
+pub(super) fn end_tag_start(text: &str, range: std::ops::Range<usize>) -> usize {
     text[range.clone()]
         .rfind("</")
         .map_or(range.end, |i| range.start + i)
@@ -438,14 +438,14 @@ fn tree(root: &Path) -> Result<Vec<PathBuf>, EnvError> {
     Ok(out)
 }
 
-fn io_error(path: &Path, e: std::io::Error) -> EnvError {
+pub(super) fn io_error(path: &Path, e: std::io::Error) -> EnvError {
     EnvError::OriginalModel {
         path: path.to_path_buf(),
         why: e.to_string(),
     }
 }
 
-fn hex(bytes: &[u8]) -> String {
+pub(super) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 

@@ -195,6 +195,21 @@ impl Model {
         unsafe { std::slice::from_raw_parts(self.raw().qpos0, self.nq()) }
     }
 
+    /// A named geom's position in its body's frame and its size parameters (`geom_pos`,
+    /// `geom_size`): for a world geom, where it sits and how large it is.
+    pub fn geom_pos_size(&self, name: &str) -> Result<([f64; 3], [f64; 3]), SimError> {
+        let id = self.id(ObjectKind::Geom, name)?;
+        let m = self.raw();
+        // SAFETY: id < ngeom (mj_name2id found it), and both arrays hold 3 entries per geom.
+        let (pos, size) = unsafe {
+            (
+                std::slice::from_raw_parts(m.geom_pos.add(3 * id), 3),
+                std::slice::from_raw_parts(m.geom_size.add(3 * id), 3),
+            )
+        };
+        Ok(([pos[0], pos[1], pos[2]], [size[0], size[1], size[2]]))
+    }
+
     /// Looks up the index of a named element.
     pub fn id(&self, kind: ObjectKind, name: &str) -> Result<usize, SimError> {
         let unknown = || SimError::UnknownName {
