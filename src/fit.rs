@@ -80,30 +80,37 @@ fn model_mismatch(file: &D4rlFile, path: &Path, factory: &EnvFactory) -> Result<
     let name = &factory.spec().name;
     let running = factory.source();
     let base = name.strip_suffix(running.suffix()).unwrap_or(name);
-    // What the file records, if it differs from the running model.
-    let differs = |model_key: &str| -> Result<Option<(&str, ModelSource)>, String> {
+    let running_file = factory.model_info().source.as_str();
+    // What the file records, if it differs from the running model: its name, and the source
+    // that runs it when it is one an environment name can select (`@d4rl`).
+    type Recorded<'f> = Option<(&'f str, Option<ModelSource>)>;
+    let differs = |model_key: &str| -> Result<Recorded<'_>, String> {
         let Some(recorded) = file.text(model_key) else {
             return Ok(None);
         };
         let source = match recorded {
-            "builtin" => ModelSource::Builtin,
-            "d4rl" => ModelSource::D4rl,
+            "builtin" => Some(ModelSource::Builtin),
+            "d4rl" => Some(ModelSource::D4rl),
+            // OGBench's own robot files, which only the ogbench-* environments run.
+            "ogbench" => None,
             other => {
                 return Err(format!(
-                    "{model_key} is {other:?}, a simulator model tempdata does not know (builtin or d4rl)"
+                    "{model_key} is {other:?}, a simulator model tempdata does not know (builtin, d4rl or ogbench)"
                 ))
             }
         };
-        Ok((source != running).then_some((recorded, source)))
+        Ok((recorded != running_file).then_some((recorded, source)))
     };
     if !matches!(factory.id(), EnvId::Ant(_)) {
         if let Some((recorded, source)) = differs(provenance::MODEL)? {
+            let collected_in = file.text(provenance::ENV).unwrap_or("an environment");
+            let instead = match source {
+                Some(s) => format!("{base}{}", s.suffix()),
+                None => collected_in.to_string(),
+            };
             return Err(format!(
-                "its rows were collected in {} on the {recorded} model ({}), and {name} runs the {} model: train on {base}{} instead (`--env`, or `env` in a sweep file), or collect the data again in {name}",
-                file.text(provenance::ENV).unwrap_or("an environment"),
+                "its rows were collected in {collected_in} on the {recorded} model ({}), and {name} runs the {running_file} model: train on {instead} instead (`--env`, or `env` in a sweep file), or collect the data again in {name}",
                 provenance::MODEL,
-                running.name(),
-                source.suffix(),
             ));
         }
     }

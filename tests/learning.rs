@@ -239,6 +239,7 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
                 EVAL_SEED,
                 0,
                 Some(NEAR_GOAL),
+                None,
             )
             .unwrap();
             (s.success_rate, s.mean_final_distance)

@@ -235,3 +235,309 @@ fn teleporters_move_the_robot_after_the_step_is_observed() {
     assert_eq!(&env.observation()[..2], &step.obs[..2]);
     assert!((step.obs[0] - obs[0]).abs() < 1e-6);
 }
+
+/// OGBench's evaluation protocol: without a task, `episodes` episodes of each of the five tasks,
+/// reported per task and as their mean; the policy is given the environment's goal observation.
+/// OGBench's own oracle (the unit direction to the next cell of a shortest path, as its point
+/// data is made) reaches the goals where random actions do not.
+#[test]
+fn evaluation_runs_every_task_and_an_oracle_reaches_them() {
+    if !have_assets("evaluation_runs_every_task_and_an_oracle_reaches_them") {
+        return;
+    }
+    use tempdata::data::Matrix;
+    let v = variant(OgbenchRobot::Point, OgbenchMaze::Medium);
+    let factory = EnvFactory::on(EnvId::Ogbench(v), Default::default()).unwrap();
+    let maze = v.maze(1);
+    let mut oracle = |obs: &Matrix, goals: &Matrix| -> Result<Matrix, String> {
+        let mut out = Vec::new();
+        for r in 0..obs.rows {
+            let (o, g) = (obs.row(r), goals.row(r));
+            let here = [o[0] as f64, o[1] as f64];
+            let goal = [g[0] as f64, g[1] as f64];
+            let (a, b) = (maze.cell_at(here).unwrap(), maze.cell_at(goal).unwrap());
+            let path = maze.grid.shortest_path(a, b).unwrap();
+            let aim = if path.len() > 1 {
+                maze.cell_center(path[1])
+            } else {
+                goal
+            };
+            let d = [aim[0] - here[0], aim[1] - here[1]];
+            let n = (d[0] * d[0] + d[1] * d[1]).sqrt() + 1e-6;
+            out.extend([(d[0] / n) as f32, (d[1] / n) as f32]);
+        }
+        Ok(Matrix::new(obs.rows, 2, out))
+    };
+    let s = tempdata::eval::evaluate(&factory, &mut oracle, None, 4, 11).unwrap();
+    assert_eq!(s.episodes, 20);
+    assert_eq!(
+        s.per_task
+            .iter()
+            .map(|t| (t.task, t.episodes))
+            .collect::<Vec<_>>(),
+        [(1, 4), (2, 4), (3, 4), (4, 4), (5, 4)]
+    );
+    let mean = s.per_task.iter().map(|t| t.success_rate).sum::<f64>() / 5.0;
+    assert!((s.success_rate - mean).abs() < 1e-12);
+    assert!(s.success_rate >= 0.9, "the oracle: {}", s.headline());
+    assert!(s.headline().contains("over 5 tasks"), "{}", s.headline());
+
+    let mut random = tempdata::eval::random_policy(&factory, 0);
+    let r = tempdata::eval::evaluate(&factory, &mut random, None, 4, 11).unwrap();
+    assert!(r.success_rate <= 0.1, "random actions: {}", r.headline());
+
+    // One task: its goals, its summary, no per-task list.
+    let mut seen_goals = Vec::new();
+    let mut watch = |obs: &Matrix, goals: &Matrix| -> Result<Matrix, String> {
+        for r in 0..goals.rows {
+            seen_goals.push([goals.row(r)[0] as f64, goals.row(r)[1] as f64]);
+        }
+        Ok(Matrix::new(obs.rows, 2, vec![0.0; 2 * obs.rows]))
+    };
+    let (one, _) =
+        tempdata::eval::evaluate_recorded(&factory, &mut watch, None, 3, 5, 0, None, Some(3))
+            .unwrap();
+    assert_eq!(
+        (one.task, one.episodes, one.per_task.len()),
+        (Some(3), 3, 0)
+    );
+    let goal_cell = cell_xy(OgbenchMaze::Medium.tasks()[2].1);
+    assert!(seen_goals
+        .iter()
+        .all(|g| (g[0] - goal_cell[0]).abs() <= 1.0 && (g[1] - goal_cell[1]).abs() <= 1.0));
+    let e = tempdata::eval::evaluate_recorded(&factory, &mut random, None, 1, 0, 0, None, Some(9))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no task 9") && e.contains("1 to 5"), "{e}");
+}
+
+/// OGBench's point-maze data procedure: every row replays in the environment (the state before
+/// a step and its action give the next row), episodes end on `timeouts` every `episode_steps`
+/// rows, navigate keeps reaching goals, stitch aims 4 cells away, and the file depends on the
+/// seed only.
+#[test]
+fn point_maze_data_replays_and_follows_ogbenchs_procedure() {
+    if !have_assets("point_maze_data_replays_and_follows_ogbenchs_procedure") {
+        return;
+    }
+    use tempdata::collect::{collect_ogbench, OgbenchDataConfig, OgbenchDataKind};
+    let v = variant(OgbenchRobot::Point, OgbenchMaze::Large);
+    let mut cfg = OgbenchDataConfig::ogbench(v, OgbenchDataKind::Navigate, 3);
+    assert_eq!(
+        (cfg.episodes, cfg.episode_steps, cfg.noise),
+        (1000, 1001, 0.5)
+    );
+    cfg.episodes = 10;
+    cfg.episode_steps = 301;
+    let (train, val, stats) = collect_ogbench(&cfg, &|_| {}).unwrap();
+    assert_eq!((train.len(), val.len()), (10 * 301, 301));
+    let timeouts = train.timeouts.as_ref().unwrap();
+    assert!((0..train.len()).all(|i| timeouts[i] == ((i + 1) % 301 == 0)));
+    assert!(stats.goals_reached >= 10, "{stats:?}");
+    let f = EnvFactory::on(EnvId::Ogbench(v), Default::default()).unwrap();
+    let mut env = OgbenchMazeEnv::new(v, f.model().clone()).unwrap();
+    env.reset(0);
+    let (qpos, qvel) = (train.qpos.as_ref().unwrap(), train.qvel.as_ref().unwrap());
+    for i in (0..train.len() - 1).filter(|&i| !timeouts[i]).step_by(7) {
+        let mut s = env.sim_state();
+        s.qpos = qpos.row(i).iter().map(|&x| x as f64).collect();
+        s.qvel = qvel.row(i).iter().map(|&x| x as f64).collect();
+        env.set_sim_state(&s).unwrap();
+        assert_eq!(env.observation(), train.observations.row(i));
+        let step = env.step(train.actions.row(i)).unwrap();
+        for k in 0..2 {
+            assert!(
+                (step.obs[k] - train.observations.row(i + 1)[k]).abs() < 1e-5,
+                "row {i}: {:?} then {:?}",
+                step.obs,
+                train.observations.row(i + 1)
+            );
+        }
+    }
+    assert_eq!(
+        collect_ogbench(&cfg, &|_| {}).unwrap().0,
+        train,
+        "same seed, same file"
+    );
+    cfg.seed = 4;
+    assert_ne!(
+        collect_ogbench(&cfg, &|_| {}).unwrap().0.observations,
+        train.observations
+    );
+
+    let mut stitch = OgbenchDataConfig::ogbench(v, OgbenchDataKind::Stitch, 3);
+    assert_eq!((stitch.episodes, stitch.episode_steps), (5000, 201));
+    stitch.episodes = 20;
+    let (train, _, _) = collect_ogbench(&stitch, &|_| {}).unwrap();
+    let grid = OgbenchMaze::Large.grid();
+    let maze = v.maze(1);
+    let goals = train.goals.as_ref().unwrap();
+    for ep in 0..20 {
+        let first = ep * 201;
+        let o = train.observations.row(first);
+        let start = maze.cell_at([o[0] as f64, o[1] as f64]).unwrap();
+        let g = goals.row(first);
+        let goal = maze.cell_at([g[0] as f64, g[1] as f64]).unwrap();
+        assert_eq!(grid.path_length(start, goal), Some(4), "episode {ep}");
+    }
+}
+
+/// `tempdata collect` takes OGBench's dataset names: the kind from the name, the validation
+/// file beside `--out`; the ant's data, which needs OGBench's expert, is refused by name.
+#[test]
+fn collect_takes_ogbench_dataset_names() {
+    if !have_assets("collect_takes_ogbench_dataset_names") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pointmaze-medium-stitch-v0.hdf5");
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_tempdata"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "collect",
+        "--env",
+        "pointmaze-medium-stitch-v0",
+        "--episodes",
+        "10",
+        "--seed",
+        "1",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let train = tempdata::data::D4rlFile::read(&out).unwrap();
+    let val =
+        tempdata::data::D4rlFile::read(&dir.path().join("pointmaze-medium-stitch-v0-val.hdf5"))
+            .unwrap();
+    assert_eq!((train.len(), val.len()), (10 * 201, 201));
+    assert_eq!(
+        train.text("metadata/tempdata/env"),
+        Some("ogbench-pointmaze-medium")
+    );
+    let o = run(&[
+        "collect",
+        "--env",
+        "antmaze-large-navigate-v0",
+        "--out",
+        dir.path().join("ant.hdf5").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expert"));
+    assert!(!dir.path().join("ant.hdf5").exists());
+}
+
+/// Writes arrays as OGBench's `np.savez_compressed` does: one `.npy` member per key.
+fn write_npz(
+    path: &std::path::Path,
+    arrays: &[(&str, Vec<u64>, Vec<f32>)],
+    flags: Option<(&str, Vec<bool>)>,
+) {
+    use npyz::WriterBuilder;
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    let opts = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
+    for (key, shape, values) in arrays {
+        let mut buf = Vec::new();
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(shape)
+            .writer(&mut buf)
+            .begin_nd()
+            .unwrap();
+        w.extend(values.iter().copied()).unwrap();
+        w.finish().unwrap();
+        z.start_file(format!("{key}.npy"), opts).unwrap();
+        z.write_all(&buf).unwrap();
+    }
+    if let Some((key, values)) = flags {
+        let mut buf = Vec::new();
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&[values.len() as u64])
+            .writer(&mut buf)
+            .begin_nd()
+            .unwrap();
+        w.extend(values.iter().copied()).unwrap();
+        w.finish().unwrap();
+        z.start_file(format!("{key}.npy"), opts).unwrap();
+        z.write_all(&buf).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+/// OGBench's `.npz` layout reads into the same file every command uses: its `terminals` end the
+/// episodes as `timeouts`, so the transitions are OGBench's loader's; bad files are refused by
+/// array name.
+#[test]
+fn ogbench_npz_files_read_as_datasets() {
+    if !have_assets("ogbench_npz_files_read_as_datasets") {
+        return;
+    }
+    use tempdata::collect::{collect_ogbench, OgbenchDataConfig, OgbenchDataKind};
+    use tempdata::data::{D4rlFile, Dataset};
+    let v = variant(OgbenchRobot::Point, OgbenchMaze::Medium);
+    let mut cfg = OgbenchDataConfig::ogbench(v, OgbenchDataKind::Navigate, 9);
+    cfg.episodes = 3;
+    cfg.episode_steps = 101;
+    let (ours, _, _) = collect_ogbench(&cfg, &|_| {}).unwrap();
+    let n = ours.len() as u64;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pointmaze-medium-navigate-v0.npz");
+    let arrays = |obs: Vec<f32>| {
+        vec![
+            ("observations", vec![n, 2], obs),
+            ("actions", vec![n, 2], ours.actions.data.clone()),
+            ("qpos", vec![n, 2], ours.qpos.as_ref().unwrap().data.clone()),
+            ("qvel", vec![n, 2], ours.qvel.as_ref().unwrap().data.clone()),
+        ]
+    };
+    let ends = ours.timeouts.clone().unwrap();
+    write_npz(
+        &path,
+        &arrays(ours.observations.data.clone()),
+        Some(("terminals", ends.clone())),
+    );
+    let read = D4rlFile::read(&path).unwrap();
+    assert_eq!(read.observations, ours.observations);
+    assert_eq!(read.actions, ours.actions);
+    assert_eq!(read.timeouts.as_ref(), Some(&ends));
+    assert_eq!(read.qpos, ours.qpos);
+    assert!(read.terminals.iter().all(|&t| !t));
+    let d = Dataset::from_d4rl(&read);
+    assert_eq!(
+        d.len(),
+        3 * 100,
+        "OGBench's loader: the last row of each episode starts no transition"
+    );
+    assert_eq!(d.next_observations.row(0), ours.observations.row(1));
+
+    // Refused by name: no terminals, a NaN, a short array.
+    let bad = dir.path().join("bad.npz");
+    write_npz(&bad, &arrays(ours.observations.data.clone()), None);
+    let e = D4rlFile::read(&bad).unwrap_err().to_string();
+    assert!(e.contains("\"terminals\"") && e.contains("bad.npz"), "{e}");
+    let mut obs = ours.observations.data.clone();
+    obs[2 * 5 + 1] = f32::NAN;
+    write_npz(&bad, &arrays(obs), Some(("terminals", ends.clone())));
+    let e = D4rlFile::read(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("observations") && e.contains("row 5") && e.contains("column 1"),
+        "{e}"
+    );
+    write_npz(
+        &bad,
+        &arrays(ours.observations.data.clone()),
+        Some(("terminals", ends[..10].to_vec())),
+    );
+    let e = D4rlFile::read(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("terminals") && e.contains("one flag per row"),
+        "{e}"
+    );
+}

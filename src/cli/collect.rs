@@ -33,6 +33,12 @@ pub struct CollectArgs {
     /// AntMaze: collection episodes of 1001 rows (D4RL files hold 999).
     #[arg(long, default_value_t = 999)]
     trajectories: usize,
+    /// OGBench mazes: training episodes (default OGBench's: navigate 1,000 of 1,001 steps, giant
+    /// 500 of 2,001; stitch 5,000 of 201); a tenth as many validation episodes go to
+    /// `NAME-val.hdf5` beside `--out`. The kind comes from the name
+    /// (`pointmaze-medium-stitch-v0`), navigate when it has none.
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Kitchen: scripted demonstrations of four subtasks each (400 of ours hold about as many
     /// rows as D4RL's 136,950).
     #[arg(long, default_value_t = 400)]
@@ -55,7 +61,8 @@ pub struct CollectArgs {
     #[arg(long)]
     force: bool,
     /// Std of the Gaussian noise added to each action. Defaults: pointmaze 0 (D4RL's script adds
-    /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.03.
+    /// none unless run with `--noisy`, which adds 0.5), antmaze 0.2 (D4RL's), kitchen 0.03,
+    /// ogbench-pointmaze 0.5 (OGBench's).
     #[arg(long)]
     action_noise: Option<f64>,
     /// Also render every observation to a SIDE x SIDE RGB image (stored as `pixels`,
@@ -83,6 +90,7 @@ impl CollectArgs {
             action_noise: None,
             kind: AntMazeKind::Diverse,
             trajectories: 999,
+            episodes: None,
             demos: 400,
             controller: None,
             pixels: None,
@@ -116,13 +124,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<()> {
         (EnvId::Ant(v), _) => return collect_ant(&args, v, model),
         (EnvId::Kitchen(v), _) => return collect_kitchen_demos(&args, v, false, model),
         (EnvId::VisualKitchen(v), _) => return collect_kitchen_demos(&args, v, true, model),
-        (EnvId::Ogbench(v), _) => {
-            return Err(UsageError(format!(
-                "{}: tempdata does not collect OGBench's datasets yet (the environment itself trains and evaluates on data you give it)",
-                v.name()
-            ))
-            .into())
-        }
+        (EnvId::Ogbench(v), _) => return collect_ogbench_data(&args, v),
     };
     if args.steps < 2 {
         return Err(UsageError(format!(
@@ -246,6 +248,85 @@ fn collect_kitchen_demos(
         );
     }
     Ok(())
+}
+
+/// OGBench's navigate or stitch data (the kind from the name, `pointmaze-medium-stitch-v0`;
+/// navigate when the name has none), written as `--out` and its validation episodes beside it
+/// as `NAME-val.hdf5`.
+fn collect_ogbench_data(
+    args: &CollectArgs,
+    variant: tempdata::envs::OgbenchVariant,
+) -> anyhow::Result<()> {
+    use tempdata::collect::{collect_ogbench, OgbenchDataConfig, OgbenchDataKind};
+    let kind_name = tempdata::envs::ogbench::dataset_kind(&args.env).unwrap_or("navigate");
+    let kind = OgbenchDataKind::parse(kind_name).ok_or_else(|| {
+        UsageError(format!(
+            "{}: tempdata collects OGBench's navigate and stitch data, not {kind_name}",
+            args.env
+        ))
+    })?;
+    if variant.robot != tempdata::envs::ogbench::OgbenchRobot::Point {
+        return Err(UsageError(format!(
+            "{}: OGBench's ant data is driven by a SAC expert trained on OGBench's ant, which tempdata does not have yet; the ogbench-pointmaze-* data can be collected",
+            args.env
+        ))
+        .into());
+    }
+    let mut cfg = OgbenchDataConfig::ogbench(variant, kind, args.seed);
+    if let Some(n) = args.action_noise {
+        cfg.noise = n;
+    }
+    if let Some(n) = args.episodes {
+        if n == 0 {
+            return Err(UsageError("--episodes must be at least 1".into()).into());
+        }
+        cfg.episodes = n;
+    }
+    let val_out = val_path(&args.out);
+    if val_out.exists() && !args.force {
+        return Err(UsageError(format!(
+            "{} exists (the validation file beside --out); --force replaces it",
+            val_out.display()
+        ))
+        .into());
+    }
+    let started = Instant::now();
+    let rows = (cfg.episodes + cfg.val_episodes()) * cfg.episode_steps;
+    super::check_memory(&format!("{} rows", rows), rows as u64 * 16 * 4)?;
+    let bar = progress::bar(rows as u64, "collect", args.quiet);
+    let (train, val, stats) = collect_ogbench(&cfg, &|n| bar.inc(n)).context("collecting")?;
+    bar.finish_and_clear();
+    train
+        .write(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    val.write(&val_out)
+        .with_context(|| format!("writing {}", val_out.display()))?;
+    if !args.quiet {
+        eprintln!(
+            "wrote {} rows ({} episodes of {} steps, {kind_name}, action noise {}) to {} and {} validation rows to {} in {:.1} s: {} goals reached",
+            train.len(),
+            cfg.episodes,
+            cfg.episode_steps,
+            cfg.noise,
+            args.out.display(),
+            val.len(),
+            val_out.display(),
+            started.elapsed().as_secs_f64(),
+            stats.goals_reached
+        );
+    }
+    Ok(())
+}
+
+/// OGBench's validation file beside the training one: `x.hdf5` → `x-val.hdf5`.
+fn val_path(out: &std::path::Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let ext = out
+        .extension()
+        .map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
+    out.with_file_name(format!("{stem}-val{ext}"))
 }
 
 fn collect_ant(

@@ -32,6 +32,11 @@ pub struct EvalArgs {
     /// summary is then not written to the run's eval.json.
     #[arg(long, value_parser = parse_xy)]
     goal: Option<[f64; 2]>,
+    /// OGBench's mazes: evaluate task N (1-5) only. Without it, an OGBench maze is evaluated as
+    /// OGBench does: `--episodes` episodes of each of its five tasks, reported per task and
+    /// together. A single task's summary is not written to eval.json.
+    #[arg(long, value_name = "N")]
+    task: Option<usize>,
     /// Kitchen: give every episode the goal of this one task element (microwave, kettle,
     /// bottom-burner, top-burner, light-switch, slide-cabinet, hinge-cabinet), with the robot at
     /// the dataset's first pose and every other object as the reset leaves it. Subtasks completed
@@ -75,6 +80,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         train::load_run(&run, &Device::Cpu)?
     };
     let factory = EnvFactory::new(&cfg.env)?;
+    if let Some(t) = args.task {
+        // The environment's own check names the tasks it has.
+        factory.make()?.set_task(Some(t))?;
+        if args.element.is_some() {
+            return Err(UsageError(
+                "--task is for OGBench's mazes, --element for the kitchen".into(),
+            )
+            .into());
+        }
+    }
     if let Some(k) = args.along_path {
         let path = train::along_path::evaluate(
             agent.as_ref(),
@@ -135,6 +150,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             args.seed,
             record,
             args.goal,
+            args.task,
         )?,
         Some(element) => {
             if !factory.spec().name.contains("kitchen") {
@@ -159,11 +175,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 args.seed,
                 record,
                 None,
+                None,
             )?
         }
     };
     let text = serde_json::to_string_pretty(&summary)?;
-    if args.goal.is_none() && args.element.is_none() && !args.untrained {
+    if args.goal.is_none() && args.element.is_none() && args.task.is_none() && !args.untrained {
         // A sweep run's eval.json is its held-out result, which reports read: only the sweep's
         // own evaluation plan may replace it.
         let held = std::fs::read_to_string(run.eval())

@@ -232,6 +232,10 @@ impl D4rlFile {
     /// [`D4rlFile::read`] of only the given parts: what is left out is neither read nor
     /// allocated, and the result is marked [`D4rlFile::partial`].
     pub fn read_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
+        // OGBench's `.npz` files are read by pure Rust, with nothing for a guard to catch.
+        if super::npz::is_npz(path) {
+            return super::npz::read_ogbench(path);
+        }
         check_signature(path)?;
         guarded_check(path, parts)?;
         Self::read_checked(path, parts)
@@ -244,6 +248,9 @@ impl D4rlFile {
 
     /// [`D4rlFile::read_parts`] in this process only.
     pub fn read_unguarded_parts(path: &Path, parts: ReadParts) -> Result<D4rlFile, DataError> {
+        if super::npz::is_npz(path) {
+            return super::npz::read_ogbench(path);
+        }
         check_signature(path)?;
         Self::read_checked(path, parts)
     }

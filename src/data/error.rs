@@ -53,6 +53,10 @@ pub enum DataError {
         col: usize,
         value: f64,
     },
+    #[error("{path}: missing array {key:?} (an OGBench .npz dataset has observations, actions, terminals)")]
+    NpzMissing { path: PathBuf, key: String },
+    #[error("{path}: {why}")]
+    Npz { path: PathBuf, why: String },
     #[error("{path}: the file holds no transitions")]
     Empty { path: PathBuf },
     #[error("{path}: does not match environment {env}: {what}")]

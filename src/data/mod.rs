@@ -7,6 +7,7 @@ mod error;
 pub mod frames;
 pub mod hdf5_fd;
 mod matrix;
+pub mod npz;
 pub mod sampler;
 pub mod summary;
 

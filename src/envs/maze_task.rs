@@ -43,6 +43,18 @@ pub trait MazeRobot: Send {
         None
     }
 
+    /// How many fixed evaluation tasks the robot's maze has (0: none).
+    fn task_count(&self) -> usize {
+        0
+    }
+
+    /// Fixes the task of the following resets (already checked to be 1 to `task_count`), or
+    /// with `None` lets each reset draw one; returns the maze with the task's start and goal
+    /// cells marked, when it has one.
+    fn set_task(&mut self, _task: Option<usize>) -> Option<Maze> {
+        None
+    }
+
     /// Runs after a step's observation and success are taken (OGBench's teleporters move the
     /// robot there, so the step's own observation is the one before the jump).
     fn after_step(&mut self, _data: &mut Data) -> Result<(), SimError> {
@@ -230,6 +242,25 @@ impl<R: MazeRobot> Env for MazeTask<R> {
             *v = if needed > nq { obs[nq + i] as f64 } else { 0.0 };
         }
         Ok(s)
+    }
+
+    fn task_count(&self) -> usize {
+        self.robot.task_count()
+    }
+
+    fn set_task(&mut self, task: Option<usize>) -> Result<(), EnvError> {
+        let count = self.robot.task_count();
+        if let Some(t) = task.filter(|t| !(1..=count).contains(t)) {
+            return Err(EnvError::BadTask {
+                env: self.spec.name.clone(),
+                task: t,
+                count,
+            });
+        }
+        if let Some(maze) = self.robot.set_task(task) {
+            self.maze = maze;
+        }
+        Ok(())
     }
 
     fn as_maze(&self) -> Option<&dyn MazeEnv> {

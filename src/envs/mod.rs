@@ -115,8 +115,12 @@ pub enum EnvError {
         expected: usize,
         got: usize,
     },
-    #[error("{env}: task {task} does not exist; OGBench's mazes have tasks 1 to 5")]
-    BadTask { env: String, task: usize },
+    #[error("{env}: there is no task {task}; {}", if *count == 0 { "it has no evaluation tasks (OGBench's mazes have five)".to_string() } else { format!("its tasks are 1 to {count}") })]
+    BadTask {
+        env: String,
+        task: usize,
+        count: usize,
+    },
     #[error("{env}: goal {goal:?} is outside the maze or inside a wall")]
     BadGoal { env: String, goal: [f64; 2] },
     #[error("{env} has no maze (x-y goals, maze maps and maze cameras apply to pointmaze-* and antmaze-* only)")]
@@ -221,6 +225,25 @@ pub trait Env: Send {
             .zip(&obs[nq..nq + nv])
             .for_each(|(q, &o)| *q = o as f64);
         Ok(s)
+    }
+
+    /// How many fixed evaluation tasks the environment has (OGBench's mazes: 5); 0 for one goal
+    /// distribution.
+    fn task_count(&self) -> usize {
+        0
+    }
+
+    /// Fixes the task that the following resets use (1 to [`Env::task_count`]); `None` draws
+    /// one per episode where the environment has tasks.
+    fn set_task(&mut self, task: Option<usize>) -> Result<(), EnvError> {
+        match task {
+            None => Ok(()),
+            Some(task) => Err(EnvError::BadTask {
+                env: self.spec().name.clone(),
+                task,
+                count: 0,
+            }),
+        }
     }
 
     /// The maze view, for environments whose goal is a point in a maze.

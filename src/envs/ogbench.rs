@@ -252,12 +252,13 @@ impl OgbenchVariant {
         if !matches!(kind, "navigate" | "stitch" | "explore") {
             return None;
         }
-        // OGBench makes no explore data on the point mass, and stitch/explore on teleport only
-        // for the ant and humanoid; names of datasets that do not exist are not aliases.
+        // OGBench publishes navigate and stitch data for every maze, explore data for the ant's
+        // medium, large and teleport mazes only (`data_gen_scripts/commands.sh`); names of
+        // datasets that do not exist are not aliases.
         let exists = match (robot, kind) {
             ("pointmaze", "explore") => false,
-            (_, "explore") => matches!(maze, "medium" | "large"),
-            _ => maze != "teleport" || kind == "navigate" || robot == "antmaze",
+            (_, "explore") => matches!(maze, "medium" | "large" | "teleport"),
+            _ => true,
         };
         Self::ALL
             .iter()
@@ -314,6 +315,15 @@ impl OgbenchVariant {
             OgbenchRobot::Ant => assets.ant_xml(),
         }
     }
+}
+
+/// The dataset kind an OGBench dataset name carries (`navigate`, `stitch`, `explore`), if any.
+pub fn dataset_kind(name: &str) -> Option<&'static str> {
+    let lower = name.trim().to_ascii_lowercase();
+    OgbenchVariant::parse(&lower)?;
+    ["navigate", "stitch", "explore"]
+        .into_iter()
+        .find(|k| lower.split('-').any(|p| p == *k))
 }
 
 /// OGBench's `ij_to_xy`.
@@ -465,6 +475,9 @@ pub struct OgbenchMazeRobot {
     /// The task of the current episode.
     current: usize,
     goal_obs: Vec<f32>,
+    /// The start and goal cells of the next reset only, in place of a task's (data collection:
+    /// `reset(options=dict(task_info=...))`).
+    next_cells: Option<TaskCells>,
     /// Draws which outbound teleporter a jump lands on.
     teleport_rng: Rng,
 }
@@ -507,7 +520,10 @@ impl MazeRobot for OgbenchMazeRobot {
     /// with the robot moved to the start.
     fn start(&mut self, data: &mut Data, _maze: &Maze, rng: &mut Rng) -> Option<[f64; 2]> {
         self.current = self.task.unwrap_or_else(|| rng.random_range(1..=5));
-        let (start_cell, goal_cell) = self.variant.maze.tasks()[self.current - 1];
+        let (start_cell, goal_cell) = self
+            .next_cells
+            .take()
+            .unwrap_or(self.variant.maze.tasks()[self.current - 1]);
         let start = Self::noisy(cell_xy(start_cell), rng);
         let goal = Self::noisy(cell_xy(goal_cell), rng);
         let initial = data.state();
@@ -568,6 +584,15 @@ impl MazeRobot for OgbenchMazeRobot {
         (!self.goal_obs.is_empty()).then_some(&self.goal_obs[..])
     }
 
+    fn task_count(&self) -> usize {
+        5
+    }
+
+    fn set_task(&mut self, task: Option<usize>) -> Option<Maze> {
+        self.task = task;
+        task.map(|t| self.variant.maze(t))
+    }
+
     /// `MazeEnv.step` on the teleport maze: within 1.5 m of an inbound teleporter, the robot is
     /// moved to a uniformly drawn outbound one.
     fn after_step(&mut self, data: &mut Data) -> Result<(), SimError> {
@@ -598,6 +623,7 @@ impl MazeTask<OgbenchMazeRobot> {
                 task: None,
                 current: 1,
                 goal_obs: Vec::new(),
+                next_cells: None,
                 teleport_rng: rng::stream(0, "ogbench-teleport", 0),
             },
             variant.spec(),
@@ -611,20 +637,13 @@ impl MazeTask<OgbenchMazeRobot> {
         self.robot.variant
     }
 
-    /// Fixes the task every following reset uses (`--task 1..5`), or with `None` draws one per
-    /// episode. The maze's start and goal cells become the task's.
-    pub fn set_task(&mut self, task: Option<usize>) -> Result<(), EnvError> {
-        if let Some(t) = task {
-            if !(1..=5).contains(&t) {
-                return Err(EnvError::BadTask {
-                    env: self.spec.name.clone(),
-                    task: t,
-                });
-            }
-            self.maze = self.robot.variant.maze(t);
-        }
-        self.robot.task = task;
-        Ok(())
+    /// Starts an episode from `start` to `goal` (cells), with OGBench's noise on both, in place
+    /// of a task's cells: how OGBench's data collection resets.
+    pub fn reset_with_cells(&mut self, seed: u64, cells: TaskCells) -> Vec<f32> {
+        self.robot.next_cells = Some(cells);
+        let obs = crate::envs::Env::reset(self, seed);
+        self.robot.next_cells = None;
+        obs
     }
 
     /// The task of the current episode (1-5).
@@ -663,9 +682,10 @@ mod tests {
         assert!(OgbenchVariant::parse("antmaze-large-diverse-v2").is_none());
         assert!(OgbenchVariant::parse("pointmaze-medium-explore-v0").is_none());
         assert!(OgbenchVariant::parse("antmaze-giant-explore-v0").is_none());
-        assert!(OgbenchVariant::parse("antmaze-teleport-explore-v0").is_none());
-        assert!(OgbenchVariant::parse("pointmaze-teleport-stitch-v0").is_none());
-        assert!(OgbenchVariant::parse("antmaze-teleport-stitch-v0").is_some());
+        assert!(OgbenchVariant::parse("antmaze-teleport-explore-v0").is_some());
+        assert!(OgbenchVariant::parse("pointmaze-teleport-stitch-v0").is_some());
+        assert_eq!(dataset_kind("antmaze-large-stitch-v0"), Some("stitch"));
+        assert_eq!(dataset_kind("ogbench-antmaze-large"), None);
         assert_eq!(
             OgbenchVariant::ALL
                 .iter()

@@ -134,6 +134,14 @@ impl Env for PixelEnv {
         self.inner.spec()
     }
 
+    fn task_count(&self) -> usize {
+        self.inner.task_count()
+    }
+
+    fn set_task(&mut self, task: Option<usize>) -> Result<(), EnvError> {
+        self.inner.set_task(task)
+    }
+
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         self.inner.reset(seed);
         self.or_black(self.view.render(&self.inner.sim_state()))

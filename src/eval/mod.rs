@@ -39,6 +39,24 @@ pub struct EvalSummary {
     /// The goal x-y every episode used, when one was set instead of the environment's own draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<[f64; 2]>,
+    /// The evaluation task every episode used (OGBench's mazes, `--task`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<usize>,
+    /// OGBench's protocol on an environment with tasks: `episodes` episodes of each task, one
+    /// summary per task here; the numbers above are then over all of them (the success rate is
+    /// the mean of the tasks' rates, as OGBench reports it), and `episodes` counts them all.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_task: Vec<TaskResult>,
+}
+
+/// One task's result in an evaluation over several ([`EvalSummary::per_task`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskResult {
+    pub task: usize,
+    pub episodes: usize,
+    pub success_rate: f64,
+    pub stderr: f64,
+    pub mean_final_distance: f64,
 }
 
 impl EvalSummary {
@@ -53,6 +71,17 @@ impl EvalSummary {
         );
         if let Some(m) = self.mean_subtasks {
             s += &format!(", mean subtasks completed {m:.2} of 4");
+        }
+        if let Some(t) = self.task {
+            s += &format!(" (task {t})");
+        }
+        if !self.per_task.is_empty() {
+            let each: Vec<String> = self
+                .per_task
+                .iter()
+                .map(|t| format!("{} {:.0}%", t.task, 100.0 * t.success_rate))
+                .collect();
+            s += &format!(" over {} tasks ({})", self.per_task.len(), each.join(", "));
         }
         s
     }
@@ -109,12 +138,21 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalSummary, EvalError> {
-    Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0, None)?.0)
+    Ok(evaluate_recorded(factory, policy, reference, episodes, seed, 0, None, None)?.0)
+}
+
+/// The evaluation seed of task `task` when every task is evaluated.
+pub fn task_seed(seed: u64, task: usize) -> u64 {
+    rng::stream_seed(seed, "eval-task", task as u64)
 }
 
 /// [`evaluate`], also recording the states of the first `record` episodes (recording changes
-/// nothing about the episodes themselves), and with `goal`, every episode aims at that x-y
-/// instead of the environment's own goal draw (starts are unchanged).
+/// nothing about the episodes themselves); with `goal`, every episode aims at that x-y instead
+/// of the environment's own goal draw (starts are unchanged); with `task`, every episode is that
+/// task of an environment that has tasks. An environment with tasks evaluated without one and
+/// without a goal runs OGBench's protocol: `episodes` episodes of each task, each task on its
+/// own seed ([`task_seed`]), reported per task and together ([`EvalSummary::per_task`]).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_recorded(
     factory: &EnvFactory,
     policy: &mut Policy<'_>,
@@ -123,6 +161,85 @@ pub fn evaluate_recorded(
     seed: u64,
     record: usize,
     goal: Option<[f64; 2]>,
+    task: Option<usize>,
+) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
+    let tasks = factory.make()?.task_count();
+    if task.is_some() || goal.is_some() || tasks == 0 {
+        return evaluate_episodes(
+            factory, policy, reference, episodes, seed, record, goal, task,
+        );
+    }
+    let mut each = Vec::with_capacity(tasks);
+    let mut recordings = Vec::new();
+    for t in 1..=tasks {
+        let (summary, recorded) = evaluate_episodes(
+            factory,
+            policy,
+            reference,
+            episodes,
+            task_seed(seed, t),
+            record,
+            None,
+            Some(t),
+        )?;
+        let offset = (t - 1) * episodes;
+        recordings.extend(recorded.into_iter().map(|mut r| {
+            r.episode += offset;
+            r
+        }));
+        each.push(summary);
+    }
+    Ok((combine_tasks(&each, seed), recordings))
+}
+
+/// One summary over per-task summaries of equal episode counts.
+fn combine_tasks(each: &[EvalSummary], seed: u64) -> EvalSummary {
+    let n_tasks = each.len().max(1) as f64;
+    let successes: Vec<bool> = each.iter().flat_map(|s| s.successes.clone()).collect();
+    let final_distances: Vec<f64> = each
+        .iter()
+        .flat_map(|s| s.final_distances.clone())
+        .collect();
+    let n = successes.len().max(1) as f64;
+    let p = each.iter().map(|s| s.success_rate).sum::<f64>() / n_tasks;
+    EvalSummary {
+        env: each.first().map_or(String::new(), |s| s.env.clone()),
+        episodes: successes.len(),
+        seed,
+        success_rate: p,
+        stderr: (p * (1.0 - p) / n).sqrt(),
+        mean_final_distance: final_distances.iter().sum::<f64>() / n,
+        mean_length: each.iter().map(|s| s.mean_length).sum::<f64>() / n_tasks,
+        successes,
+        final_distances,
+        mean_subtasks: None,
+        subtasks: None,
+        goal: None,
+        task: None,
+        per_task: each
+            .iter()
+            .map(|s| TaskResult {
+                task: s.task.unwrap_or(0),
+                episodes: s.episodes,
+                success_rate: s.success_rate,
+                stderr: s.stderr,
+                mean_final_distance: s.mean_final_distance,
+            })
+            .collect(),
+    }
+}
+
+/// The episodes of one evaluation: one goal distribution, or one task.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_episodes(
+    factory: &EnvFactory,
+    policy: &mut Policy<'_>,
+    reference: Option<&[f32]>,
+    episodes: usize,
+    seed: u64,
+    record: usize,
+    goal: Option<[f64; 2]>,
+    task: Option<usize>,
 ) -> Result<(EvalSummary, Vec<Recording>), EvalError> {
     struct Episode {
         env: Box<dyn Env>,
@@ -139,6 +256,7 @@ pub fn evaluate_recorded(
     let mut eps: Vec<Episode> = (0..episodes)
         .map(|i| -> Result<Episode, EnvError> {
             let mut env = factory.make()?;
+            env.set_task(task)?;
             let mut obs = env.reset(episode_seed(seed, i));
             if let Some(g) = goal {
                 let name = env.spec().name.clone();
@@ -234,6 +352,8 @@ pub fn evaluate_recorded(
             .map(|s| s.iter().sum::<usize>() as f64 / n),
         subtasks,
         goal,
+        task,
+        per_task: Vec::new(),
     };
     Ok((summary, recordings))
 }

@@ -60,6 +60,10 @@ pub fn evaluate(
             "success along the path is for the mazes; {name} has no maze"
         ))
     })?;
+    // On a maze with evaluation tasks (OGBench's), the path is task 1's, from its start.
+    let task = (env.task_count() > 0).then_some(1);
+    let mut env = env;
+    env.set_task(task)?;
     let maze = env.maze().clone();
     let start = maze.grid.reset_cell().ok_or_else(|| {
         TrainError::Config(format!(
@@ -80,7 +84,8 @@ pub fn evaluate(
     for at in picks {
         let cell = cells[at];
         let aim = (at != last).then(|| maze.cell_center(cell));
-        let (s, _) = evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, aim)?;
+        let (s, _) =
+            evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, aim, task)?;
         points.push(PathPoint {
             cells_from_start: at,
             cell: [cell.0, cell.1],

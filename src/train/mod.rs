@@ -285,10 +285,12 @@ pub fn evaluate_agent(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalSummary, TrainError> {
-    Ok(evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, None)?.0)
+    Ok(evaluate_agent_recorded(agent, factory, reference, episodes, seed, 0, None, None)?.0)
 }
 
-/// [`evaluate_agent`], also recording the states of the first `record` episodes (for videos).
+/// [`evaluate_agent`], also recording the states of the first `record` episodes (for videos),
+/// with a goal x-y or a task in place of the environment's own ([`eval::evaluate_recorded`]).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_agent_recorded(
     agent: &dyn Agent,
     factory: &EnvFactory,
@@ -297,6 +299,7 @@ pub fn evaluate_agent_recorded(
     seed: u64,
     record: usize,
     goal: Option<[f64; 2]>,
+    task: Option<usize>,
 ) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
     let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
     Ok(eval::evaluate_recorded(
@@ -307,6 +310,7 @@ pub fn evaluate_agent_recorded(
         seed,
         record,
         goal,
+        task,
     )?)
 }
 
