@@ -419,6 +419,75 @@ fn collect_takes_ogbench_dataset_names() {
         train.text("metadata/tempdata/env"),
         Some("ogbench-pointmaze-medium")
     );
+    // Trained on it, evaluated on the five tasks, and evaluated again with as many episodes a
+    // task: the new evaluation replaces the old (5 × 2 episodes is a 2-episode evaluation).
+    let run_dir = dir.path().join("run");
+    let o = run(&[
+        "--threads",
+        "1",
+        "train",
+        "--env",
+        "pointmaze-medium-stitch-v0",
+        "--dataset",
+        out.to_str().unwrap(),
+        "--agent",
+        "gcbc",
+        "--preset",
+        "quick",
+        "--set",
+        "steps=200",
+        "--set",
+        "eval_interval=200",
+        "--set",
+        "eval_episodes=2",
+        "--out",
+        run_dir.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let held: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(
+        (
+            held["episodes"].as_u64(),
+            held["per_task"].as_array().map(Vec::len)
+        ),
+        (Some(10), Some(5))
+    );
+    let o = run(&[
+        "eval",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--seed",
+        "77",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(
+        again["seed"].as_u64(),
+        Some(77),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = run(&[
+        "eval",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--task",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let one: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (one["task"].as_u64(), one["episodes"].as_u64()),
+        (Some(2), Some(1))
+    );
     let o = run(&[
         "collect",
         "--env",
@@ -431,42 +500,44 @@ fn collect_takes_ogbench_dataset_names() {
     assert!(!dir.path().join("ant.hdf5").exists());
 }
 
+/// One `.npy` member's bytes.
+fn npy_bytes<T: npyz::AutoSerialize + Copy>(shape: &[u64], values: &[T]) -> Vec<u8> {
+    use npyz::WriterBuilder;
+    let mut buf = Vec::new();
+    let mut w = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(&mut buf)
+        .begin_nd()
+        .unwrap();
+    w.extend(values.iter().copied()).unwrap();
+    w.finish().unwrap();
+    buf
+}
+
 /// Writes arrays as OGBench's `np.savez_compressed` does: one `.npy` member per key.
 fn write_npz(
     path: &std::path::Path,
     arrays: &[(&str, Vec<u64>, Vec<f32>)],
     flags: Option<(&str, Vec<bool>)>,
 ) {
-    use npyz::WriterBuilder;
     use std::io::Write;
     let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);
-    for (key, shape, values) in arrays {
-        let mut buf = Vec::new();
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(&mut buf)
-            .begin_nd()
-            .unwrap();
-        w.extend(values.iter().copied()).unwrap();
-        w.finish().unwrap();
-        z.start_file(format!("{key}.npy"), opts).unwrap();
-        z.write_all(&buf).unwrap();
-    }
+    let mut members: Vec<(String, Vec<u8>)> = arrays
+        .iter()
+        .map(|(key, shape, values)| (format!("{key}.npy"), npy_bytes(shape, values)))
+        .collect();
     if let Some((key, values)) = flags {
-        let mut buf = Vec::new();
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(&[values.len() as u64])
-            .writer(&mut buf)
-            .begin_nd()
-            .unwrap();
-        w.extend(values.iter().copied()).unwrap();
-        w.finish().unwrap();
-        z.start_file(format!("{key}.npy"), opts).unwrap();
-        z.write_all(&buf).unwrap();
+        members.push((
+            format!("{key}.npy"),
+            npy_bytes(&[values.len() as u64], &values),
+        ));
+    }
+    for (name, bytes) in members {
+        z.start_file(name, opts).unwrap();
+        z.write_all(&bytes).unwrap();
     }
     z.finish().unwrap();
 }

@@ -193,7 +193,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             (Some(m), _) if (m.eval.episodes, m.eval.seed) != (args.episodes, args.seed) => {
                 eprintln!("not saved: eval.json keeps the sweep's held-out evaluation ({} episodes, seed {})", m.eval.episodes, m.eval.seed)
             }
-            (_, Some(h)) if h.episodes > args.episodes && !args.replace => {
+            // Episodes per task on a maze with tasks: the held file's 5 × 50 is a 50-episode run.
+            (_, Some(h))
+                if h.episodes / h.per_task.len().max(1) > args.episodes && !args.replace =>
+            {
                 eprintln!("not saved: eval.json keeps its {}-episode evaluation (--replace overwrites it)", h.episodes)
             }
             _ => tempdata::fsx::write_bytes(&run.eval(), text.as_bytes())?,
