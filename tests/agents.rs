@@ -62,6 +62,7 @@ fn run(
         device: Device::Cpu,
         resume,
         stop_after,
+        checkpoint_every: None,
         skip_final_eval: true,
         progress: &mut quiet,
     };
@@ -470,6 +471,7 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
         device: Device::Cpu,
         resume: false,
         stop_after: None,
+        checkpoint_every: None,
         skip_final_eval: true,
         progress: &mut quiet,
     };

@@ -104,6 +104,7 @@ fn pointmaze_quick_training_beats_untrained_and_random(kind: AgentKind, min: f64
             device: Device::Cpu,
             resume: false,
             stop_after: None,
+            checkpoint_every: None,
             skip_final_eval: true,
             progress: &mut quiet,
         };
@@ -251,6 +252,7 @@ fn antmaze_umaze_quick_training_beats_an_untrained_policy() {
             device: Device::Cpu,
             resume: false,
             stop_after: None,
+            checkpoint_every: None,
             skip_final_eval: true,
             progress: &mut quiet,
         };
@@ -355,6 +357,7 @@ fn kitchen_short_training_completes_subtasks_an_untrained_policy_does_not() {
             device: Device::Cpu,
             resume: false,
             stop_after: None,
+            checkpoint_every: None,
             skip_final_eval: true,
             progress: &mut quiet,
         };

@@ -509,6 +509,154 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
     );
 }
 
+/// A run stopped on one machine and parked (`sweep --park`) comes back from its record on a
+/// fresh machine, in another sweep folder, resumes at its checkpoint and ends byte-identical to
+/// an uninterrupted sweep; `--checkpoint-every` changes when work is saved, not what is trained.
+/// The finished record then replaces the parked copy.
+#[test]
+fn a_parked_run_resumes_on_a_fresh_machine_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    let f = file.to_str().unwrap();
+    let clean = dir.path().join("clean");
+    let r = tempdata(&["sweep", f, "--out", clean.to_str().unwrap(), "--jobs", "1"]);
+    assert!(r.status.success(), "{}", text(&r));
+
+    let (first, records) = (dir.path().join("first"), dir.path().join("records"));
+    let rec = records.to_str().unwrap();
+    let r = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "20000",
+        "--seed",
+        "9",
+        "--quiet",
+        "--out",
+        first
+            .join("datasets/pointmaze-umaze.hdf5")
+            .to_str()
+            .unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    let mut child = Command::new(BIN)
+        .args(["sweep", f, "--out", first.to_str().unwrap(), "--jobs", "1"])
+        .args(["--records", rec, "--checkpoint-every", "300"])
+        .process_group(0)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = first.join(RUNS[1]).join("checkpoint/state.json");
+    let start = Instant::now();
+    while !ckpt.exists() && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(ckpt.exists(), "the second run never checkpointed");
+    let pgid = child.id() as libc::pid_t;
+    assert!(pgid > 1);
+    // SAFETY: killpg only sends a signal, to the process group the child leads.
+    assert_eq!(unsafe { libc::killpg(pgid, libc::SIGKILL) }, 0);
+    let _ = child.wait();
+    assert!(
+        !first.join(RUNS[1]).join("eval.json").exists(),
+        "killed before the end"
+    );
+
+    let park = [
+        "sweep",
+        f,
+        "--out",
+        first.to_str().unwrap(),
+        "--records",
+        rec,
+        "--park",
+    ];
+    let r = tempdata(&park);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains(&format!("parked {} at ", RUNS[1])),
+        "{}",
+        text(&r)
+    );
+    let parked = records.join(RUNS[1]);
+    assert!(parked.join("checkpoint/state.json").is_file());
+    assert!(!parked.join("eval.json").exists());
+    assert!(
+        records.join(RUNS[0]).join("eval.json").is_file(),
+        "the finished run's record"
+    );
+    let r = tempdata(&park);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("already"), "{}", text(&r));
+    // The report reads the records with the parked run left out, and says so.
+    let rep = dir.path().join("report");
+    let r = tempdata(&[
+        "report",
+        rec,
+        "--out",
+        rep.to_str().unwrap(),
+        "--resamples",
+        "100",
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(
+        md.contains("without a finished evaluation left out"),
+        "{md}"
+    );
+
+    // A fresh machine: the first sweep folder is gone; the sweep runs in another folder.
+    std::fs::remove_dir_all(&first).unwrap();
+    let second = dir.path().join("second");
+    let r = tempdata(&[
+        "sweep",
+        f,
+        "--out",
+        second.to_str().unwrap(),
+        "--jobs",
+        "1",
+        "--records",
+        rec,
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("1 parked run(s) brought back to resume"),
+        "{}",
+        text(&r)
+    );
+    assert!(text(&r).contains("resuming at"), "{}", text(&r));
+    // The first run came back from its finished record (no checkpoint); the others trained here.
+    assert_eq!(
+        std::fs::read(clean.join(RUNS[0]).join("eval.json")).unwrap(),
+        std::fs::read(second.join(RUNS[0]).join("eval.json")).unwrap()
+    );
+    for r in &RUNS[1..] {
+        let (a, b) = (
+            run_fingerprint(&clean.join(r)),
+            run_fingerprint(&second.join(r)),
+        );
+        assert_eq!(a.len(), b.len(), "{r} has other files");
+        for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+            assert_eq!(na, nb);
+            assert!(ba == bb, "parked and resumed elsewhere: {r}/{na} differs");
+        }
+    }
+    assert!(
+        manifest(&second.join(RUNS[1]))["attempts"]
+            .as_u64()
+            .unwrap()
+            >= 2
+    );
+    assert!(
+        !parked.join("checkpoint").exists(),
+        "the finished record kept the parked checkpoint"
+    );
+    assert!(parked.join("eval.json").is_file());
+}
+
 /// `sweep --slurm` submits a job array to a real cluster (scripts/slurm-local.sh starts one;
 /// `.ci/run` does so in CI) and follows it to the end; the runs are byte-identical to the
 /// local pool's. Without a cluster the test says so and passes, except in CI, where it fails.

@@ -57,6 +57,21 @@ pub struct SweepArgs {
     /// (so a sweep resumes on a machine where its run folders are gone).
     #[arg(long, value_name = "DIR")]
     records: Option<PathBuf>,
+    /// Checkpoint each run every this many updates (default: its configuration's
+    /// `checkpoint_interval`, 50,000). Not a setting of the runs: it changes what a stopped run
+    /// loses, not what it trains.
+    #[arg(long, value_name = "UPDATES", value_parser = clap::value_parser!(u64).range(1..))]
+    checkpoint_every: Option<u64>,
+    /// Park the sweep's unfinished runs instead of running anything: copy each one's last
+    /// checkpoint with its small files into its record (needs --records), so that the sweep,
+    /// started on another machine with the same records, resumes it there. Safe while the sweep
+    /// runs. Commit the records afterwards; the run's finished record replaces the parked copy.
+    #[arg(long, requires = "records", conflicts_with_all = ["dry_run", "task", "slurm"])]
+    park: bool,
+    /// With --park: leave checkpoints larger than this where they are (a TempDATA run's
+    /// model-rollout buffer can be hundreds of MB).
+    #[arg(long, value_name = "MB", default_value_t = 32.0, requires = "park")]
+    park_max_mb: f64,
     /// No progress bars.
     #[arg(long, short)]
     quiet: bool,
@@ -75,6 +90,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     if args.threads == 0 || args.jobs == Some(0) {
         return Err(UsageError("--threads and --jobs must be at least 1".into()).into());
     }
+    if let (true, Some(records)) = (args.park, &args.records) {
+        return park(&plan, records, args.park_max_mb);
+    }
     if let Some(index) = args.task {
         if let Some(expected) = &args.plan {
             let now = plan.fingerprint();
@@ -86,7 +104,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
                 .into());
             }
         }
-        return run_one(&plan, index, args.threads);
+        return run_one(&plan, index, args.threads, args.checkpoint_every);
     }
     // One sweep at a time on a folder: a second one stops before it writes anything, instead
     // of racing the first one's datasets, records and manifests (each run folder is locked
@@ -100,11 +118,16 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         let n = sweep::records::sync(&plan, records)
             .with_context(|| format!("synchronising the records in {}", records.display()))?;
         eprintln!(
-            "sweep {}: records in {}: {} restored, {} saved{}",
+            "sweep {}: records in {}: {} restored, {} saved{}{}",
             plan.name,
             records.display(),
             n.restored,
             n.saved,
+            if n.unparked > 0 {
+                format!(", {} parked run(s) brought back to resume", n.unparked)
+            } else {
+                String::new()
+            },
             if n.stale > 0 {
                 format!(
                     ", {} left alone (the sweep file now gives those runs other settings)",
@@ -235,13 +258,55 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         &pending,
         jobs,
         args.threads,
+        args.checkpoint_every,
         args.quiet,
         args.records.as_deref(),
     )
 }
 
+/// `--park`: each unfinished run's checkpoint into its record, with a line per run.
+fn park(plan: &Plan, records: &Path, max_mb: f64) -> anyhow::Result<()> {
+    if !(max_mb.is_finite() && max_mb >= 0.0) {
+        return Err(UsageError(format!(
+            "--park-max-mb {max_mb}: give a size in MB, 0 or more"
+        ))
+        .into());
+    }
+    let parked = sweep::records::park(plan, records, (max_mb * 1e6) as u64)
+        .with_context(|| format!("parking runs in {}", records.display()))?;
+    let mut count = 0;
+    for (name, what) in &parked {
+        match what {
+            sweep::records::Parked::Parked { step, total, bytes } => {
+                count += 1;
+                eprintln!(
+                    "parked {name} at {step} of {total} updates ({:.1} MB)",
+                    *bytes as f64 / 1e6
+                );
+            }
+            sweep::records::Parked::Skipped(why) => eprintln!("not parked {name}: {why}"),
+        }
+    }
+    eprintln!(
+        "sweep {}: {count} unfinished run(s) parked in {}{}",
+        plan.name,
+        records.display(),
+        if count > 0 {
+            "; commit them, and the sweep resumes them wherever it is started with these records"
+        } else {
+            ""
+        }
+    );
+    Ok(())
+}
+
 /// One run in this process (`--task I`).
-fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
+fn run_one(
+    plan: &Plan,
+    index: usize,
+    threads: usize,
+    checkpoint_every: Option<u64>,
+) -> anyhow::Result<()> {
     let run = plan.runs.get(index).ok_or_else(|| {
         UsageError(format!(
             "--task {index}: the sweep has runs 0 to {}",
@@ -255,7 +320,9 @@ fn run_one(plan: &Plan, index: usize, threads: usize) -> anyhow::Result<()> {
         run.updates,
         run.dir.display()
     );
-    match super::on_workers(|| sweep::execute(plan, run, threads, &mut |_, _| {}))? {
+    match super::on_workers(|| {
+        sweep::execute(plan, run, threads, checkpoint_every, &mut |_, _| {})
+    })? {
         Some(e) => eprintln!("run {index}: {}", e.headline()),
         None => eprintln!("run {index}: already finished"),
     }
@@ -426,6 +493,7 @@ fn run_local(
     pending: &[&PlannedRun],
     jobs: usize,
     threads: usize,
+    checkpoint_every: Option<u64>,
     quiet: bool,
     records: Option<&Path>,
 ) -> anyhow::Result<()> {
@@ -481,6 +549,11 @@ fn run_local(
                 .arg(plan.fingerprint())
                 .arg("--threads")
                 .arg(threads.to_string())
+                .args(
+                    checkpoint_every
+                        .map(|n| vec!["--checkpoint-every".to_string(), n.to_string()])
+                        .unwrap_or_default(),
+                )
                 .env("RAYON_NUM_THREADS", threads.to_string())
                 .stdin(Stdio::null())
                 .stdout(file.try_clone().context("duplicating the log handle")?)
@@ -615,6 +688,7 @@ fn run_slurm(
         out: plan.out.clone(),
         tasks: pending.iter().map(|r| r.index).collect(),
         threads: args.threads,
+        checkpoint_every: args.checkpoint_every,
         max_parallel: args.jobs,
         plan: plan.fingerprint(),
     };

@@ -190,6 +190,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             device: Device::Cpu,
             resume,
             stop_after: None,
+            checkpoint_every: None,
             skip_final_eval: false,
             progress: &mut on_progress,
         },

@@ -3,6 +3,11 @@
 //! control (`tempdata sweep --records DIR`). A sweep started again where its run folders are
 //! gone (a new machine, a cleaned disk) restores its finished runs from there instead of
 //! training them again, and `tempdata report` reads the records as it reads run folders.
+//!
+//! A run longer than a machine's session can be *parked* (`tempdata sweep --park`): its last
+//! checkpoint goes into its record beside its small files, and the next sweep on a fresh machine
+//! restores it and resumes the run where the checkpoint left it. Batches and noise depend only on
+//! the seed and the step, so the resumed run ends with the bytes an uninterrupted one would have.
 
 use std::fs;
 use std::io;
@@ -82,12 +87,16 @@ pub struct SyncCount {
     pub saved: usize,
     /// Finished records copied back into run folders that lacked them.
     pub restored: usize,
+    /// Parked records (an unfinished run's checkpoint) copied into run folders that were less
+    /// far along, to be resumed.
+    pub unparked: usize,
     /// Records left alone because the sweep file now gives their run other settings.
     pub stale: usize,
 }
 
-/// Brings the records and the sweep folder level: every finished run gets a record, and every
-/// record of a run the sweep folder has not finished is restored into its run folder.
+/// Brings the records and the sweep folder level: every finished run gets a record, every
+/// record of a run the sweep folder has not finished is restored into its run folder, and a
+/// parked run is restored where its run folder is less far along than its checkpoint.
 pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
     let mut count = SyncCount::default();
     for run in &plan.runs {
@@ -106,10 +115,256 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
                 count.restored += 1;
             }
             (_, RunState::Changed) => count.stale += 1,
+            (RunState::New | RunState::Started, RunState::Started) => {
+                let Some(parked) = checkpoint_step(&record.dir) else {
+                    continue;
+                };
+                if checkpoint_step(&run.dir).is_some_and(|here| here >= parked) {
+                    continue;
+                }
+                if !task::changed_settings(&record).is_empty() {
+                    count.stale += 1;
+                } else if restore_parked(run, &record.dir)? {
+                    count.unparked += 1;
+                }
+            }
             _ => {}
         }
     }
     Ok(count)
+}
+
+/// The completed-update count of the checkpoint in a run (or record) folder, if it has a
+/// readable one.
+fn checkpoint_step(dir: &Path) -> Option<u64> {
+    crate::train::RunDir(dir.to_path_buf())
+        .checkpoint_step()
+        .ok()
+        .flatten()
+}
+
+/// What `park` did with one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Parked {
+    /// Its checkpoint at `step` of `total` updates, `bytes` in all, is in its record now.
+    Parked { step: u64, total: u64, bytes: u64 },
+    /// Left as it was, and why.
+    Skipped(String),
+}
+
+/// Parks every started, unfinished run of the plan: its last checkpoint and its small files
+/// go into its record folder, replacing an older parked copy, so that a sweep on another
+/// machine resumes it ([`sync`]). Run folders are only read; one being written is copied
+/// between two checkpoints (the copy is checked against the checkpoint's step before and
+/// after, and taken again if a checkpoint landed in between). Never replaces the record of a
+/// finished run, and leaves checkpoints over `max_bytes` where they are (a model-rollout
+/// buffer can be hundreds of MB, too much for version control).
+pub fn park(plan: &Plan, records: &Path, max_bytes: u64) -> io::Result<Vec<(String, Parked)>> {
+    let mut out = Vec::new();
+    for run in &plan.runs {
+        if task::state(plan, run) != RunState::Started {
+            continue;
+        }
+        let parked = park_one(plan, run, records, max_bytes)?;
+        // A run that finished while it was being parked gets its finished record instead.
+        if task::state(plan, run) == RunState::Finished {
+            save(plan, run, records)?;
+            out.push((
+                run.name(),
+                Parked::Skipped("it finished meanwhile: its record is the finished run".into()),
+            ));
+            continue;
+        }
+        out.push((run.name(), parked));
+    }
+    Ok(out)
+}
+
+fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io::Result<Parked> {
+    let skip = |why: String| Ok(Parked::Skipped(why));
+    let dest = record_dir(plan, run, records)?;
+    let record = PlannedRun {
+        dir: dest.clone(),
+        ..run.clone()
+    };
+    if matches!(
+        task::state(plan, &record),
+        RunState::Finished | RunState::Changed
+    ) {
+        return skip(format!(
+            "its record in {} is a finished run, which a parked one never replaces",
+            dest.display()
+        ));
+    }
+    // A folder nobody writes is brought back to one whole checkpoint first (a writer killed
+    // between its renames); one being written is left to its writer.
+    let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
+        Ok(lock) => {
+            crate::train::RunDir(run.dir.clone())
+                .recover()
+                .map_err(io::Error::other)?;
+            Some(lock)
+        }
+        Err(crate::lock::LockError::Busy { .. }) => None,
+        Err(e) => return Err(io::Error::other(e)),
+    };
+    let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
+    for _attempt in 0..5 {
+        let Some(step) = checkpoint_step(&run.dir) else {
+            return skip("it has no checkpoint yet".into());
+        };
+        if checkpoint_step(&dest).is_some_and(|s| s >= step) {
+            return skip(format!("its record holds its checkpoint at {step} already"));
+        }
+        let bytes = tree_bytes(&checkpoint, 0)?;
+        if bytes > max_bytes {
+            return skip(format!(
+                "its checkpoint is {:.1} MB, over the limit of {:.1} MB (--park-max-mb)",
+                bytes as f64 / 1e6,
+                max_bytes as f64 / 1e6
+            ));
+        }
+        let copied = crate::fsx::replace_dir(
+            &dest,
+            |tmp| {
+                copy_record_files(&run.dir, tmp)?;
+                copy_tree(&checkpoint, &tmp.join("checkpoint"), 0)?;
+                let (now, copy) = (checkpoint_step(&run.dir), checkpoint_step(tmp));
+                if now == Some(step) && copy == Some(step) {
+                    Ok(())
+                } else {
+                    Err(io::Error::new(
+                        io::ErrorKind::Interrupted,
+                        "a checkpoint landed during the copy",
+                    ))
+                }
+            },
+            |e| e,
+        );
+        match copied {
+            Ok(()) => {
+                return Ok(Parked::Parked {
+                    step,
+                    total: run.updates,
+                    bytes,
+                })
+            }
+            // The writer replaced its checkpoint mid-copy: files vanished or changed under us.
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::Interrupted | io::ErrorKind::NotFound
+                ) =>
+            {
+                std::thread::sleep(std::time::Duration::from_millis(200));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    skip("its checkpoint kept changing while it was copied; try again".into())
+}
+
+/// Copies a parked record into its run folder, to be resumed: the checkpoint (replacing any
+/// there, which is less far along), the small files, and `config.toml` with its dataset line
+/// naming this sweep folder's dataset (the checkpoint's identity leaves that line out, and the
+/// dataset's SHA-256 is checked at the resume). The manifest goes last. Returns false, leaving
+/// the folder alone, when another process is writing it.
+fn restore_parked(run: &PlannedRun, src: &Path) -> io::Result<bool> {
+    fs::create_dir_all(&run.dir)?;
+    let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
+        Ok(lock) => lock,
+        Err(crate::lock::LockError::Busy { .. }) => return Ok(false),
+        Err(e) => return Err(io::Error::other(e)),
+    };
+    let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
+    crate::fsx::replace_dir(
+        &checkpoint,
+        |tmp| copy_tree(&src.join("checkpoint"), tmp, 0),
+        |e| e,
+    )?;
+    let manifest = task::manifest_path(Path::new(""));
+    for name in record_files(src)? {
+        let path = Path::new(&name);
+        if path == manifest {
+            continue;
+        }
+        let bytes = fs::read(src.join(&name))?;
+        let bytes = if path == Path::new("config.toml") {
+            with_dataset_line(&bytes, &run.cfg.dataset)?
+        } else {
+            bytes
+        };
+        crate::fsx::write_bytes(&run.dir.join(&name), &bytes).map_err(io::Error::other)?;
+    }
+    crate::fsx::write_bytes(
+        &task::manifest_path(&run.dir),
+        &fs::read(task::manifest_path(src))?,
+    )
+    .map_err(io::Error::other)?;
+    Ok(true)
+}
+
+/// `config.toml`'s bytes with its `dataset = ...` line naming `dataset` (a TOML string).
+fn with_dataset_line(config: &[u8], dataset: &Path) -> io::Result<Vec<u8>> {
+    let text = std::str::from_utf8(config)
+        .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "config.toml is not UTF-8"))?;
+    let line = format!(
+        "dataset = {}",
+        toml::Value::String(dataset.display().to_string())
+    );
+    let mut out = String::with_capacity(text.len());
+    for l in text.lines() {
+        out.push_str(if l.trim_start().starts_with("dataset =") {
+            &line
+        } else {
+            l
+        });
+        out.push('\n');
+    }
+    Ok(out.into_bytes())
+}
+
+/// Deepest folder level copied or counted inside a checkpoint (TempDATA's goal policy keeps
+/// its own sub-folder).
+const MAX_DEPTH: usize = 2;
+
+/// Copies the plain files and folders of `from` into `to`, `MAX_DEPTH` levels deep; symbolic
+/// links and anything else are left behind (a record may come from someone else and must not
+/// point the copy outside its folder).
+fn copy_tree(from: &Path, to: &Path, depth: usize) -> io::Result<()> {
+    fs::create_dir_all(to)?;
+    for entry in fs::read_dir(from)? {
+        let entry = entry?;
+        let kind = entry.file_type()?;
+        let name = entry.file_name();
+        if name.to_string_lossy().contains(".tmp-") {
+            continue;
+        }
+        if kind.is_file() {
+            fs::copy(entry.path(), to.join(&name))?;
+        } else if kind.is_dir() && depth < MAX_DEPTH {
+            copy_tree(&entry.path(), &to.join(&name), depth + 1)?;
+        }
+    }
+    Ok(())
+}
+
+/// Bytes of the plain files [`copy_tree`] would copy.
+fn tree_bytes(dir: &Path, depth: usize) -> io::Result<u64> {
+    let mut total = 0;
+    for entry in fs::read_dir(dir)? {
+        let entry = entry?;
+        let kind = entry.file_type()?;
+        if entry.file_name().to_string_lossy().contains(".tmp-") {
+            continue;
+        }
+        if kind.is_file() {
+            total += entry.metadata()?.len();
+        } else if kind.is_dir() && depth < MAX_DEPTH {
+            total += tree_bytes(&entry.path(), depth + 1)?;
+        }
+    }
+    Ok(total)
 }
 
 /// Copies a finished run's files (not its checkpoint, not its progress file) into its record
@@ -173,6 +428,70 @@ fn copy_record_files(from: &Path, to: &Path) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A parked record may come from someone else: its symbolic links (to a file or a folder
+    /// outside it) and writers' temporaries are not copied, and nothing deeper than a
+    /// checkpoint's own sub-folder is; plain files and folders are.
+    #[test]
+    fn a_parked_checkpoint_is_copied_without_its_links() {
+        let dir = tempfile::tempdir().unwrap();
+        let (src, dst, outside) = (
+            dir.path().join("ckpt"),
+            dir.path().join("copy"),
+            dir.path().join("secret"),
+        );
+        std::fs::create_dir_all(src.join("goal_policy/deeper/deepest")).unwrap();
+        std::fs::create_dir_all(&outside).unwrap();
+        std::fs::write(outside.join("key"), b"private").unwrap();
+        std::fs::write(src.join("params.safetensors"), b"weights").unwrap();
+        std::fs::write(src.join("goal_policy/params.safetensors"), b"goal").unwrap();
+        std::fs::write(src.join("goal_policy/deeper/deepest/x"), b"too deep").unwrap();
+        std::fs::write(src.join(".params.tmp-12"), b"half").unwrap();
+        std::os::unix::fs::symlink(outside.join("key"), src.join("state.json")).unwrap();
+        std::os::unix::fs::symlink(&outside, src.join("linked")).unwrap();
+        copy_tree(&src, &dst, 0).unwrap();
+        assert_eq!(
+            std::fs::read(dst.join("params.safetensors")).unwrap(),
+            b"weights"
+        );
+        assert_eq!(
+            std::fs::read(dst.join("goal_policy/params.safetensors")).unwrap(),
+            b"goal"
+        );
+        for gone in [
+            "state.json",
+            "linked",
+            ".params.tmp-12",
+            "goal_policy/deeper/deepest",
+        ] {
+            assert!(!dst.join(gone).exists(), "{gone} was copied");
+        }
+        assert_eq!(
+            tree_bytes(&src, 0).unwrap(),
+            (b"weights".len() + b"goal".len()) as u64
+        );
+    }
+
+    /// Unparking names the new sweep folder's dataset and changes no other byte of
+    /// `config.toml` (the checkpoint's identity is the file without that line).
+    #[test]
+    fn unparking_rewrites_only_the_dataset_line() {
+        let cfg = "agent = \"hiql\"\nenv = \"pointmaze-medium\"\ndataset = \"/old/datasets/a.hdf5\"\nseed = 3\n\n[hiql]\nexpectile = 0.7\n";
+        let out = with_dataset_line(cfg.as_bytes(), Path::new("/new/it's \"here\".hdf5")).unwrap();
+        let out = String::from_utf8(out).unwrap();
+        let lines: Vec<&str> = out.lines().collect();
+        assert!(lines[2].starts_with("dataset = "), "{out}");
+        let drop = |t: &str| -> Vec<String> {
+            t.lines()
+                .filter(|l| !l.starts_with("dataset ="))
+                .map(String::from)
+                .collect()
+        };
+        assert_eq!(drop(cfg), drop(&out));
+        assert!(out.ends_with("expectile = 0.7\n"));
+        let parsed: toml::Value = toml::from_str(&out).unwrap();
+        assert_eq!(parsed["dataset"].as_str(), Some("/new/it's \"here\".hdf5"));
+    }
 
     /// A records folder that is `--out`, inside it or around it is refused however it is
     /// spelled (`..`, `.`, a symbolic link), before either folder exists; folders beside it pass.

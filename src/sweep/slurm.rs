@@ -18,6 +18,8 @@ pub struct ArrayJob {
     /// Run indices of the plan to submit.
     pub tasks: Vec<usize>,
     pub threads: usize,
+    /// `--checkpoint-every` for every task, if set.
+    pub checkpoint_every: Option<u64>,
     /// At most this many tasks at once (`%N`), if set.
     pub max_parallel: Option<usize>,
     /// The plan's fingerprint: a task refuses to run if the sweep file changed after submission.
@@ -113,9 +115,12 @@ impl ArrayJob {
              #SBATCH --open-mode=append\n\
              set -euo pipefail\n\
              export RAYON_NUM_THREADS={threads}\n\
-             exec {binary} sweep {file} --out {out} --task \"$SLURM_ARRAY_TASK_ID\" --plan {plan} --threads {threads}\n",
+             exec {binary} sweep {file} --out {out} --task \"$SLURM_ARRAY_TASK_ID\" --plan {plan} --threads {threads}{every}\n",
             array = array_ranges(&self.tasks),
             threads = self.threads,
+            every = self
+                .checkpoint_every
+                .map_or(String::new(), |n| format!(" --checkpoint-every {n}")),
             binary = shell_quote(utf8("the tempdata binary", &self.binary)?),
             file = shell_quote(utf8("the sweep file", &self.sweep_file)?),
             logs = logs.display(),
@@ -208,6 +213,7 @@ mod tests {
             out: "/shared/out".into(),
             tasks: vec![0, 1, 4],
             threads: 2,
+            checkpoint_every: None,
             max_parallel: Some(8),
             plan: "0123abcd".into(),
         };
@@ -234,6 +240,7 @@ mod tests {
             out: out.into(),
             tasks: vec![0, 2],
             threads: 1,
+            checkpoint_every: None,
             max_parallel: None,
             plan: "0123abcd".into(),
         }

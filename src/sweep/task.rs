@@ -131,11 +131,13 @@ fn differing_keys(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
 }
 
 /// Trains and evaluates one run of the plan; returns its evaluation (`None` if it had finished
-/// before). Errors are also recorded in the run's manifest.
+/// before). `checkpoint_every` overrides how often it checkpoints ([`TrainOptions`]). Errors are
+/// also recorded in the run's manifest.
 pub fn execute(
     plan: &Plan,
     run: &PlannedRun,
     threads: usize,
+    checkpoint_every: Option<u64>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Option<EvalSummary>, TrainError> {
     if state(plan, run) == RunState::Finished {
@@ -231,7 +233,7 @@ pub fn execute(
     write_manifest(&run.dir, &m)?;
     let (wall0, cpu0) = (Instant::now(), manifest::process_cpu_seconds());
     let (base_wall, base_cpu) = (m.wall_s, m.cpu_s);
-    let result = train_and_evaluate(plan, run, resume, progress);
+    let result = train_and_evaluate(plan, run, resume, checkpoint_every, progress);
     m.wall_s = base_wall + wall0.elapsed().as_secs_f64();
     m.cpu_s = base_cpu + (manifest::process_cpu_seconds() - cpu0);
     match &result {
@@ -247,6 +249,7 @@ fn train_and_evaluate(
     plan: &Plan,
     run: &PlannedRun,
     resume: bool,
+    checkpoint_every: Option<u64>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<EvalSummary, TrainError> {
     let dir = RunDir(run.dir.clone());
@@ -273,6 +276,7 @@ fn train_and_evaluate(
             device: Device::Cpu,
             resume,
             stop_after: None,
+            checkpoint_every,
             skip_final_eval: false,
             progress: &mut on_progress,
         },

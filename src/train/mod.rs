@@ -329,6 +329,10 @@ pub struct TrainOptions<'a> {
     pub resume: bool,
     /// Stop after this many completed updates (for tests of interruption); `None` runs to the end.
     pub stop_after: Option<u64>,
+    /// Checkpoint every this many updates instead of the configuration's `checkpoint_interval`
+    /// (how often work is saved does not change what is trained, so it is not a setting of the
+    /// run: `sweep --checkpoint-every`).
+    pub checkpoint_every: Option<u64>,
     /// Skip the final evaluation.
     pub skip_final_eval: bool,
     pub progress: &'a mut dyn FnMut(Progress<'_>),
@@ -410,7 +414,8 @@ pub fn train(
             write_eval_row(&mut log, done, &e)?;
             last_eval = Some(e);
         }
-        if done % cfg.checkpoint_interval.max(1) == 0 || done == end {
+        let every = opts.checkpoint_every.unwrap_or(cfg.checkpoint_interval);
+        if done % every.max(1) == 0 || done == end {
             save_checkpoint(run, agent.as_ref(), done, &identity)?;
         }
         (opts.progress)(Progress {
