@@ -90,7 +90,7 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 
 /// Where [`replace_dir`] moves the previous copy of `dir` for the instant between its two
 /// renames: a hidden name of ours, so that a user's own `NAME.old` beside it is never touched.
-fn aside(dir: &Path) -> PathBuf {
+pub fn aside(dir: &Path) -> PathBuf {
     parent_of(dir).join(format!(".{}.aside", file_name(dir)))
 }
 

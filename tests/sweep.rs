@@ -657,6 +657,116 @@ fn a_parked_run_resumes_on_a_fresh_machine_to_the_same_bytes() {
     assert!(parked.join("eval.json").is_file());
 }
 
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let dest = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &dest);
+        } else {
+            std::fs::copy(entry.path(), dest).unwrap();
+        }
+    }
+}
+
+/// Parking a sweep while it runs, with a checkpoint every 100 updates so that copies race the
+/// writer's renames, disturbs nothing (the sweep ends well), and the copy taken mid-run resumes
+/// on a fresh machine to the bytes of an uninterrupted sweep.
+#[test]
+fn parking_a_running_sweep_disturbs_nothing_and_resumes_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    let f = file.to_str().unwrap();
+    let clean = dir.path().join("clean");
+    let r = tempdata(&["sweep", f, "--out", clean.to_str().unwrap(), "--jobs", "1"]);
+    assert!(r.status.success(), "{}", text(&r));
+
+    let (first, records, snapshot) = (
+        dir.path().join("first"),
+        dir.path().join("records"),
+        dir.path().join("snapshot"),
+    );
+    let (o, rec) = (first.to_str().unwrap(), records.to_str().unwrap());
+    let mut child = Command::new(BIN)
+        .args(["sweep", f, "--out", o, "--jobs", "1", "--records", rec])
+        .args(["--checkpoint-every", "100"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut parked = None;
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(300) {
+        let r = tempdata(&["sweep", f, "--out", o, "--records", rec, "--park"]);
+        assert!(r.status.success(), "{}", text(&r));
+        if parked.is_none() {
+            parked = RUNS
+                .iter()
+                .find(|run| text(&r).contains(&format!("parked {run} at ")))
+                .copied();
+            if parked.is_some() {
+                copy_dir(&records, &snapshot);
+            }
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "the parked sweep failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let parked = parked.expect("no run was parked while the sweep ran");
+    assert!(snapshot
+        .join(parked)
+        .join("checkpoint/state.json")
+        .is_file());
+    assert!(
+        !records.join(parked).join("checkpoint").exists(),
+        "the finished record kept the parked checkpoint"
+    );
+
+    let second = dir.path().join("second");
+    let r = tempdata(&[
+        "sweep",
+        f,
+        "--out",
+        second.to_str().unwrap(),
+        "--jobs",
+        "1",
+        "--records",
+        snapshot.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("1 parked run(s) brought back"),
+        "{}",
+        text(&r)
+    );
+    for run in RUNS {
+        assert_eq!(
+            std::fs::read(clean.join(run).join("eval.json")).unwrap(),
+            std::fs::read(second.join(run).join("eval.json")).unwrap(),
+            "{run}"
+        );
+        // Runs trained here (the parked one among them) match to every byte.
+        if second.join(run).join("checkpoint").exists() {
+            let (a, b) = (
+                run_fingerprint(&clean.join(run)),
+                run_fingerprint(&second.join(run)),
+            );
+            assert_eq!(a.len(), b.len(), "{run} has other files");
+            for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+                assert_eq!(na, nb);
+                assert!(ba == bb, "parked mid-run and resumed: {run}/{na} differs");
+            }
+        } else {
+            assert_ne!(run, parked, "the parked run was not trained here");
+        }
+    }
+}
+
 /// `sweep --slurm` submits a job array to a real cluster (scripts/slurm-local.sh starts one;
 /// `.ci/run` does so in CI) and follows it to the end; the runs are byte-identical to the
 /// local pool's. Without a cluster the test says so and passes, except in CI, where it fails.

@@ -66,7 +66,7 @@ pub struct SweepArgs {
     /// checkpoint with its small files into its record (needs --records), so that the sweep,
     /// started on another machine with the same records, resumes it there. Safe while the sweep
     /// runs. Commit the records afterwards; the run's finished record replaces the parked copy.
-    #[arg(long, requires = "records", conflicts_with_all = ["dry_run", "task", "slurm"])]
+    #[arg(long, requires = "records", conflicts_with_all = ["dry_run", "task", "slurm", "jobs", "checkpoint_every"])]
     park: bool,
     /// With --park: leave checkpoints larger than this where they are (a TempDATA run's
     /// model-rollout buffer can be hundreds of MB).
@@ -91,7 +91,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         return Err(UsageError("--threads and --jobs must be at least 1".into()).into());
     }
     if let (true, Some(records)) = (args.park, &args.records) {
-        return park(&plan, records, args.park_max_mb);
+        return park(&plan, records, args.park_max_mb, &args.only);
     }
     if let Some(index) = args.task {
         if let Some(expected) = &args.plan {
@@ -265,14 +265,25 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 }
 
 /// `--park`: each unfinished run's checkpoint into its record, with a line per run.
-fn park(plan: &Plan, records: &Path, max_mb: f64) -> anyhow::Result<()> {
+fn park(plan: &Plan, records: &Path, max_mb: f64, only: &[String]) -> anyhow::Result<()> {
     if !(max_mb.is_finite() && max_mb >= 0.0) {
         return Err(UsageError(format!(
             "--park-max-mb {max_mb}: give a size in MB, 0 or more"
         ))
         .into());
     }
-    let parked = sweep::records::park(plan, records, (max_mb * 1e6) as u64)
+    if let Some(p) = only
+        .iter()
+        .find(|p| !plan.runs.iter().any(|r| r.name().contains(p.as_str())))
+    {
+        return Err(UsageError(format!(
+            "--only {p}: no run of the sweep is named so (names are task/agent/variant/seed-n; `--dry-run` lists them)"
+        ))
+        .into());
+    }
+    let select =
+        |r: &PlannedRun| only.is_empty() || only.iter().any(|p| r.name().contains(p.as_str()));
+    let parked = sweep::records::park(plan, records, (max_mb * 1e6) as u64, &select)
         .with_context(|| format!("parking runs in {}", records.display()))?;
     let mut count = 0;
     for (name, what) in &parked {

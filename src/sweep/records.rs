@@ -116,7 +116,7 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
             }
             (_, RunState::Changed) => count.stale += 1,
             (RunState::New | RunState::Started, RunState::Started) => {
-                let Some(parked) = checkpoint_step(&record.dir) else {
+                let Some(parked) = parked_step(&record.dir) else {
                     continue;
                 };
                 if checkpoint_step(&run.dir).is_some_and(|here| here >= parked) {
@@ -124,7 +124,7 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
                 }
                 if !task::changed_settings(&record).is_empty() {
                     count.stale += 1;
-                } else if restore_parked(run, &record.dir)? {
+                } else if restore_parked(run, &record.dir, parked)? {
                     count.unparked += 1;
                 }
             }
@@ -134,13 +134,54 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
     Ok(count)
 }
 
-/// The completed-update count of the checkpoint in a run (or record) folder, if it has a
-/// readable one.
+/// The part of a checkpoint's `state.json` that parking reads.
+#[derive(serde::Deserialize)]
+struct CheckpointIdentity {
+    step: u64,
+    config_sha256: Option<String>,
+    dataset_sha256: Option<String>,
+}
+
+/// The state of the checkpoint folder `dir`, if it is a plain folder holding a plain, readable
+/// `state.json` (a record may come from someone else: links are not followed).
+fn state_in(dir: &Path) -> Option<CheckpointIdentity> {
+    let state = dir.join("state.json");
+    if !is_plain_dir(dir) || !is_plain_file(&state) {
+        return None;
+    }
+    serde_json::from_slice(&fs::read(state).ok()?).ok()
+}
+
+/// The completed-update count of the checkpoint in a run folder, if it has a readable one.
 fn checkpoint_step(dir: &Path) -> Option<u64> {
-    crate::train::RunDir(dir.to_path_buf())
-        .checkpoint_step()
-        .ok()
-        .flatten()
+    state_in(&crate::train::RunDir(dir.to_path_buf()).checkpoint()).map(|s| s.step)
+}
+
+/// The step of a record's parked checkpoint: only one that names the configuration and the
+/// dataset it belongs to, so that the resume can check both.
+fn parked_step(record: &Path) -> Option<u64> {
+    state_in(&record.join("checkpoint"))
+        .filter(|s| s.config_sha256.is_some() && s.dataset_sha256.is_some())
+        .map(|s| s.step)
+}
+
+fn is_plain_dir(path: &Path) -> bool {
+    fs::symlink_metadata(path).is_ok_and(|m| m.is_dir())
+}
+
+fn is_plain_file(path: &Path) -> bool {
+    fs::symlink_metadata(path).is_ok_and(|m| m.is_file())
+}
+
+/// A record's file, refused unless it is a plain file (not a link, a device or a pipe).
+fn read_plain(path: &Path) -> io::Result<Vec<u8>> {
+    if !is_plain_file(path) {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{} is not a plain file", path.display()),
+        ));
+    }
+    fs::read(path)
 }
 
 /// What `park` did with one run.
@@ -152,16 +193,24 @@ pub enum Parked {
     Skipped(String),
 }
 
-/// Parks every started, unfinished run of the plan: its last checkpoint and its small files
-/// go into its record folder, replacing an older parked copy, so that a sweep on another
-/// machine resumes it ([`sync`]). Run folders are only read; one being written is copied
-/// between two checkpoints (the copy is checked against the checkpoint's step before and
-/// after, and taken again if a checkpoint landed in between). Never replaces the record of a
-/// finished run, and leaves checkpoints over `max_bytes` where they are (a model-rollout
-/// buffer can be hundreds of MB, too much for version control).
-pub fn park(plan: &Plan, records: &Path, max_bytes: u64) -> io::Result<Vec<(String, Parked)>> {
+/// Parks the started, unfinished runs of the plan that `select` takes: each one's last
+/// checkpoint and small files go into its record folder, replacing an older parked copy, so
+/// that a sweep on another machine resumes it ([`sync`]). Run folders are only read, never
+/// locked or mended, so a run being written goes on undisturbed: its checkpoint is copied
+/// between two of its writes (the copy is checked against the checkpoint's step before and
+/// after, and taken again if one landed in between), and a checkpoint its killed writer left
+/// aside between two renames is copied from there. Never replaces the record of a finished run,
+/// skips runs the sweep file now gives other settings and runs in their final evaluation, and
+/// leaves checkpoints over `max_bytes` where they are (a model-rollout buffer can be hundreds of
+/// MB, too much for version control).
+pub fn park(
+    plan: &Plan,
+    records: &Path,
+    max_bytes: u64,
+    select: &dyn Fn(&PlannedRun) -> bool,
+) -> io::Result<Vec<(String, Parked)>> {
     let mut out = Vec::new();
-    for run in &plan.runs {
+    for run in plan.runs.iter().filter(|r| select(r)) {
         if task::state(plan, run) != RunState::Started {
             continue;
         }
@@ -182,41 +231,62 @@ pub fn park(plan: &Plan, records: &Path, max_bytes: u64) -> io::Result<Vec<(Stri
 
 fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io::Result<Parked> {
     let skip = |why: String| Ok(Parked::Skipped(why));
+    let changed = task::changed_settings(run);
+    if !changed.is_empty() {
+        return skip(format!(
+            "the sweep file now gives it other settings ({}), so it cannot resume",
+            changed.join(", ")
+        ));
+    }
+    if task::steps_done(run) >= run.updates {
+        return skip("it is in its final evaluation: its finished record follows shortly".into());
+    }
     let dest = record_dir(plan, run, records)?;
     let record = PlannedRun {
         dir: dest.clone(),
         ..run.clone()
     };
-    if matches!(
-        task::state(plan, &record),
-        RunState::Finished | RunState::Changed
-    ) {
+    let finished = crate::sweep::manifest::read(&task::manifest_path(&dest))
+        .is_some_and(|m| m.finished)
+        || matches!(
+            task::state(plan, &record),
+            RunState::Finished | RunState::Changed
+        );
+    if finished {
         return skip(format!(
             "its record in {} is a finished run, which a parked one never replaces",
             dest.display()
         ));
     }
-    // A folder nobody writes is brought back to one whole checkpoint first (a writer killed
-    // between its renames); one being written is left to its writer.
-    let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
-        Ok(lock) => {
-            crate::train::RunDir(run.dir.clone())
-                .recover()
-                .map_err(io::Error::other)?;
-            Some(lock)
-        }
-        Err(crate::lock::LockError::Busy { .. }) => None,
-        Err(e) => return Err(io::Error::other(e)),
-    };
+    // An older parked copy with other settings is replaced whatever its step.
+    let record_current = task::changed_settings(&record).is_empty();
     let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
-    for _attempt in 0..5 {
-        let Some(step) = checkpoint_step(&run.dir) else {
+    let aside = crate::fsx::aside(&checkpoint);
+    let pause = || std::thread::sleep(std::time::Duration::from_millis(200));
+    const ATTEMPTS: usize = 5;
+    for attempt in 1..=ATTEMPTS {
+        // Between a writer's two renames its checkpoint is aside; a writer killed there left it.
+        let Some((source, step)) = [&checkpoint, &aside]
+            .into_iter()
+            .find_map(|d| state_in(d).map(|s| (d.clone(), s.step)))
+        else {
+            if attempt < ATTEMPTS {
+                pause();
+                continue;
+            }
             return skip("it has no checkpoint yet".into());
         };
-        if checkpoint_step(&dest).is_some_and(|s| s >= step) {
+        if record_current && parked_step(&dest).is_some_and(|s| s >= step) {
             return skip(format!("its record holds its checkpoint at {step} already"));
         }
-        let bytes = tree_bytes(&checkpoint, 0)?;
+        let bytes = match tree_bytes(&source, 0) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                pause();
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         if bytes > max_bytes {
             return skip(format!(
                 "its checkpoint is {:.1} MB, over the limit of {:.1} MB (--park-max-mb)",
@@ -228,8 +298,13 @@ fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io
             &dest,
             |tmp| {
                 copy_record_files(&run.dir, tmp)?;
-                copy_tree(&checkpoint, &tmp.join("checkpoint"), 0)?;
-                let (now, copy) = (checkpoint_step(&run.dir), checkpoint_step(tmp));
+                // A metrics line being appended during the copy is cut off.
+                for name in ["metrics.jsonl", "metrics.csv"] {
+                    drop_partial_last_line(&tmp.join(name))?;
+                }
+                copy_tree(&source, &tmp.join("checkpoint"), 0)?;
+                let now = state_in(&source).map(|s| s.step);
+                let copy = state_in(&tmp.join("checkpoint")).map(|s| s.step);
                 if now == Some(step) && copy == Some(step) {
                     Ok(())
                 } else {
@@ -256,7 +331,7 @@ fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io
                     io::ErrorKind::Interrupted | io::ErrorKind::NotFound
                 ) =>
             {
-                std::thread::sleep(std::time::Duration::from_millis(200));
+                pause()
             }
             Err(e) => return Err(e),
         }
@@ -264,43 +339,60 @@ fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io
     skip("its checkpoint kept changing while it was copied; try again".into())
 }
 
-/// Copies a parked record into its run folder, to be resumed: the checkpoint (replacing any
-/// there, which is less far along), the small files, and `config.toml` with its dataset line
-/// naming this sweep folder's dataset (the checkpoint's identity leaves that line out, and the
-/// dataset's SHA-256 is checked at the resume). The manifest goes last. Returns false, leaving
-/// the folder alone, when another process is writing it.
-fn restore_parked(run: &PlannedRun, src: &Path) -> io::Result<bool> {
+/// Cuts a file back to its last complete line (a missing file is left missing).
+fn drop_partial_last_line(path: &Path) -> io::Result<()> {
+    let Ok(bytes) = fs::read(path) else {
+        return Ok(());
+    };
+    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    if keep < bytes.len() {
+        fs::write(path, &bytes[..keep])?;
+    }
+    Ok(())
+}
+
+/// Copies a parked record into its run folder, to be resumed, once the folder is locked and
+/// mended and still less far along than `parked`: the small files first (`config.toml` with its
+/// dataset line naming this sweep folder's dataset: the checkpoint's identity leaves that line
+/// out, and the dataset's SHA-256 is checked at the resume), then the checkpoint, the manifest
+/// last. Interrupted before the checkpoint, the folder is still less far along and the next
+/// sync restores it again; after, its checkpoint and metrics agree. Returns false, leaving the
+/// folder alone, when another process is writing it or it has caught up.
+fn restore_parked(run: &PlannedRun, src: &Path, parked: u64) -> io::Result<bool> {
     fs::create_dir_all(&run.dir)?;
     let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
         Ok(lock) => lock,
         Err(crate::lock::LockError::Busy { .. }) => return Ok(false),
         Err(e) => return Err(io::Error::other(e)),
     };
-    let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
-    crate::fsx::replace_dir(
-        &checkpoint,
-        |tmp| copy_tree(&src.join("checkpoint"), tmp, 0),
-        |e| e,
-    )?;
+    let here = crate::train::RunDir(run.dir.clone());
+    here.recover().map_err(io::Error::other)?;
+    if checkpoint_step(&run.dir).is_some_and(|step| step >= parked) {
+        return Ok(false);
+    }
     let manifest = task::manifest_path(Path::new(""));
-    for name in record_files(src)? {
-        let path = Path::new(&name);
-        if path == manifest {
-            continue;
-        }
-        let bytes = fs::read(src.join(&name))?;
-        let bytes = if path == Path::new("config.toml") {
+    let names = record_files(src)?;
+    for name in names.iter().filter(|n| Path::new(n) != manifest) {
+        let bytes = read_plain(&src.join(name))?;
+        let bytes = if name == "config.toml" {
             with_dataset_line(&bytes, &run.cfg.dataset)?
         } else {
             bytes
         };
-        crate::fsx::write_bytes(&run.dir.join(&name), &bytes).map_err(io::Error::other)?;
+        crate::fsx::write_bytes(&run.dir.join(name), &bytes).map_err(io::Error::other)?;
     }
-    crate::fsx::write_bytes(
-        &task::manifest_path(&run.dir),
-        &fs::read(task::manifest_path(src))?,
-    )
-    .map_err(io::Error::other)?;
+    crate::fsx::replace_dir(
+        &here.checkpoint(),
+        |tmp| copy_tree(&src.join("checkpoint"), tmp, 0),
+        |e| e,
+    )?;
+    if names.iter().any(|n| Path::new(n) == manifest) {
+        crate::fsx::write_bytes(
+            &task::manifest_path(&run.dir),
+            &read_plain(&task::manifest_path(src))?,
+        )
+        .map_err(io::Error::other)?;
+    }
     Ok(true)
 }
 
@@ -332,6 +424,12 @@ const MAX_DEPTH: usize = 2;
 /// links and anything else are left behind (a record may come from someone else and must not
 /// point the copy outside its folder).
 fn copy_tree(from: &Path, to: &Path, depth: usize) -> io::Result<()> {
+    if !is_plain_dir(from) {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{} is not a plain folder", from.display()),
+        ));
+    }
     fs::create_dir_all(to)?;
     for entry in fs::read_dir(from)? {
         let entry = entry?;
@@ -389,12 +487,12 @@ pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> 
     let manifest = task::manifest_path(Path::new(""));
     for name in record_files(&src)? {
         if Path::new(&name) != manifest {
-            crate::fsx::write_bytes(&run.dir.join(&name), &fs::read(src.join(&name))?)
+            crate::fsx::write_bytes(&run.dir.join(&name), &read_plain(&src.join(&name))?)
                 .map_err(io::Error::other)?;
         }
     }
     let manifest_src = task::manifest_path(&src);
-    crate::fsx::write_bytes(&task::manifest_path(&run.dir), &fs::read(&manifest_src)?)
+    crate::fsx::write_bytes(&task::manifest_path(&run.dir), &read_plain(&manifest_src)?)
         .map_err(io::Error::other)
 }
 
