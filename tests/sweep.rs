@@ -98,12 +98,16 @@ fn run_fingerprint(run: &Path) -> Vec<(String, Vec<u8>)> {
 
 fn assert_same_runs(a: &Path, b: &Path, what: &str) {
     for r in RUNS {
-        let (fa, fb) = (run_fingerprint(&a.join(r)), run_fingerprint(&b.join(r)));
-        assert_eq!(fa.len(), fb.len(), "{what}: {r} has other files");
-        for ((na, ba), (nb, bb)) in fa.iter().zip(&fb) {
-            assert_eq!(na, nb);
-            assert!(ba == bb, "{what}: {r}/{na} differs");
-        }
+        assert_same_run(a, b, r, what);
+    }
+}
+
+fn assert_same_run(a: &Path, b: &Path, r: &str, what: &str) {
+    let (fa, fb) = (run_fingerprint(&a.join(r)), run_fingerprint(&b.join(r)));
+    assert_eq!(fa.len(), fb.len(), "{what}: {r} has other files");
+    for ((na, ba), (nb, bb)) in fa.iter().zip(&fb) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{what}: {r}/{na} differs");
     }
 }
 
@@ -442,6 +446,57 @@ fn a_sweep_restores_its_finished_runs_from_the_records() {
     );
 }
 
+/// Collects the tiny sweep's dataset into `out`, starts the sweep there with `extra` flags,
+/// and SIGKILLs the pool and its run processes together once the second run has checkpointed
+/// (before it ends).
+fn kill_sweep_at_second_checkpoint(sweep_file: &str, out: &Path, extra: &[&str]) {
+    // The dataset first, so the kill lands in training.
+    let r = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "20000",
+        "--seed",
+        "9",
+        "--quiet",
+        "--out",
+        out.join("datasets/pointmaze-umaze.hdf5").to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", text(&r));
+    let mut child = Command::new(BIN)
+        .args([
+            "sweep",
+            sweep_file,
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            "1",
+        ])
+        .args(extra)
+        .process_group(0)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = out.join(RUNS[1]).join("checkpoint/state.json");
+    let start = Instant::now();
+    while !ckpt.exists() && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(ckpt.exists(), "the second run never checkpointed");
+    let pgid = child.id() as libc::pid_t;
+    assert!(pgid > 1);
+    // SAFETY: killpg only sends a signal, to the process group the child leads.
+    assert_eq!(unsafe { libc::killpg(pgid, libc::SIGKILL) }, 0);
+    let _ = child.wait();
+    assert!(
+        !out.join(RUNS[1]).join("eval.json").exists(),
+        "killed before the end"
+    );
+}
+
 /// Killing the whole sweep mid-run and starting it again resumes each run from its checkpoint;
 /// every run ends byte-identical to an uninterrupted sweep.
 #[test]
@@ -455,47 +510,7 @@ fn a_killed_sweep_resumes_to_the_same_bytes() {
 
     let killed = dir.path().join("killed");
     let k = killed.to_str().unwrap();
-    // The dataset first, so the kill lands in training.
-    let r = tempdata(&[
-        "collect",
-        "--env",
-        "pointmaze-umaze",
-        "--steps",
-        "20000",
-        "--seed",
-        "9",
-        "--quiet",
-        "--out",
-        killed
-            .join("datasets/pointmaze-umaze.hdf5")
-            .to_str()
-            .unwrap(),
-    ]);
-    assert!(r.status.success(), "{}", text(&r));
-    let mut child = Command::new(BIN)
-        .args(["sweep", f, "--out", k, "--jobs", "1"])
-        .process_group(0)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let ckpt = killed.join(RUNS[1]).join("checkpoint/state.json");
-    let start = Instant::now();
-    while !ckpt.exists() && start.elapsed() < Duration::from_secs(120) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(ckpt.exists(), "the second run never checkpointed");
-    // SIGKILL the pool and its run processes together.
-    let pgid = child.id() as libc::pid_t;
-    assert!(pgid > 1);
-    // SAFETY: killpg only sends a signal, to the process group the child leads.
-    assert_eq!(unsafe { libc::killpg(pgid, libc::SIGKILL) }, 0);
-    let _ = child.wait();
-    assert!(
-        !killed.join(RUNS[1]).join("eval.json").exists(),
-        "killed before the end"
-    );
+    kill_sweep_at_second_checkpoint(f, &killed, &[]);
 
     let r = tempdata(&["sweep", f, "--out", k, "--jobs", "1"]);
     assert!(r.status.success(), "{}", text(&r));
@@ -524,46 +539,7 @@ fn a_parked_run_resumes_on_a_fresh_machine_to_the_same_bytes() {
 
     let (first, records) = (dir.path().join("first"), dir.path().join("records"));
     let rec = records.to_str().unwrap();
-    let r = tempdata(&[
-        "collect",
-        "--env",
-        "pointmaze-umaze",
-        "--steps",
-        "20000",
-        "--seed",
-        "9",
-        "--quiet",
-        "--out",
-        first
-            .join("datasets/pointmaze-umaze.hdf5")
-            .to_str()
-            .unwrap(),
-    ]);
-    assert!(r.status.success(), "{}", text(&r));
-    let mut child = Command::new(BIN)
-        .args(["sweep", f, "--out", first.to_str().unwrap(), "--jobs", "1"])
-        .args(["--records", rec, "--checkpoint-every", "300"])
-        .process_group(0)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let ckpt = first.join(RUNS[1]).join("checkpoint/state.json");
-    let start = Instant::now();
-    while !ckpt.exists() && start.elapsed() < Duration::from_secs(120) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(ckpt.exists(), "the second run never checkpointed");
-    let pgid = child.id() as libc::pid_t;
-    assert!(pgid > 1);
-    // SAFETY: killpg only sends a signal, to the process group the child leads.
-    assert_eq!(unsafe { libc::killpg(pgid, libc::SIGKILL) }, 0);
-    let _ = child.wait();
-    assert!(
-        !first.join(RUNS[1]).join("eval.json").exists(),
-        "killed before the end"
-    );
+    kill_sweep_at_second_checkpoint(f, &first, &["--records", rec, "--checkpoint-every", "300"]);
 
     let park = [
         "sweep",
@@ -634,15 +610,7 @@ fn a_parked_run_resumes_on_a_fresh_machine_to_the_same_bytes() {
         std::fs::read(second.join(RUNS[0]).join("eval.json")).unwrap()
     );
     for r in &RUNS[1..] {
-        let (a, b) = (
-            run_fingerprint(&clean.join(r)),
-            run_fingerprint(&second.join(r)),
-        );
-        assert_eq!(a.len(), b.len(), "{r} has other files");
-        for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
-            assert_eq!(na, nb);
-            assert!(ba == bb, "parked and resumed elsewhere: {r}/{na} differs");
-        }
+        assert_same_run(&clean, &second, r, "parked and resumed elsewhere");
     }
     assert!(
         manifest(&second.join(RUNS[1]))["attempts"]
@@ -752,15 +720,7 @@ fn parking_a_running_sweep_disturbs_nothing_and_resumes_to_the_same_bytes() {
         );
         // Runs trained here (the parked one among them) match to every byte.
         if second.join(run).join("checkpoint").exists() {
-            let (a, b) = (
-                run_fingerprint(&clean.join(run)),
-                run_fingerprint(&second.join(run)),
-            );
-            assert_eq!(a.len(), b.len(), "{run} has other files");
-            for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
-                assert_eq!(na, nb);
-                assert!(ba == bb, "parked mid-run and resumed: {run}/{na} differs");
-            }
+            assert_same_run(&clean, &second, run, "parked mid-run and resumed");
         } else {
             assert_ne!(run, parked, "the parked run was not trained here");
         }
