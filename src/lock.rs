@@ -86,6 +86,38 @@ impl FolderLock {
     }
 }
 
+/// An exclusive lock on one file, waited for rather than refused: for short writes that two
+/// processes of one sweep may make at once (a run's record, saved by the sweep when the run ends
+/// and by `sweep --park` while it trains), which must follow each other, not interleave.
+#[derive(Debug)]
+pub struct WriteLock {
+    _lock: Option<Flock<fs::File>>,
+}
+
+impl WriteLock {
+    /// Waits for the lock on `path` (created if needed, in a folder that exists).
+    pub fn wait(path: &Path) -> Result<WriteLock, LockError> {
+        let io = |source| LockError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .map_err(io)?;
+        match Flock::lock(file, FlockArg::LockExclusive) {
+            Ok(lock) => Ok(WriteLock { _lock: Some(lock) }),
+            // As for folders: where the file system cannot lock, go on unguarded.
+            Err((_, Errno::ENOSYS | Errno::EOPNOTSUPP | Errno::ENOLCK)) => {
+                Ok(WriteLock { _lock: None })
+            }
+            Err((_, e)) => Err(io(e.into())),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -104,5 +136,28 @@ mod tests {
             .contains("in use by another tempdata process"));
         drop(first);
         FolderLock::acquire(&run).unwrap();
+    }
+
+    /// The second writer waits for the first one's lock to go, then gets it.
+    #[test]
+    fn a_write_lock_is_waited_for() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(".record.lock");
+        let first = WriteLock::wait(&path).unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p = path.clone();
+        let waiter = std::thread::spawn(move || {
+            let _second = WriteLock::wait(&p).unwrap();
+            tx.send(()).unwrap();
+        });
+        let early = rx.recv_timeout(std::time::Duration::from_millis(300));
+        assert!(
+            early.is_err(),
+            "the second lock was granted while the first was held"
+        );
+        drop(first);
+        rx.recv_timeout(std::time::Duration::from_secs(10))
+            .expect("the second lock once the first was dropped");
+        waiter.join().unwrap();
     }
 }

@@ -1933,6 +1933,66 @@ mod untrusted_report {
         );
     }
 
+    /// docs/comparators.md's report: a suite's records in `DIR/runs`, plus a cell read from another
+    /// suite's records. The other cell's copies go beside the records, never among them, and every
+    /// link of the page opens a file.
+    #[test]
+    fn report_over_its_records_copies_other_runs_beside_them_not_among_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let rep = dir.path().join("report");
+        let records = rep.join("runs");
+        three_runs(&records);
+        let elsewhere = dir.path().join("elsewhere");
+        for seed in 1..=3 {
+            let d = elsewhere.join(format!("gciql/seed-{seed}"));
+            fake_run(&d, "pointmaze-umaze", "gciql", seed, None);
+        }
+        let listing = |d: &Path| {
+            let mut v: Vec<_> = std::fs::read_dir(d)
+                .unwrap()
+                .map(|e| e.unwrap().file_name())
+                .collect();
+            v.sort();
+            v
+        };
+        let before = listing(&records);
+        let o = tempdata(&[
+            "report",
+            records.to_str().unwrap(),
+            elsewhere.to_str().unwrap(),
+            "--out",
+            rep.to_str().unwrap(),
+            "--resamples",
+            "100",
+            "--html",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(
+            listing(&records),
+            before,
+            "nothing is written among the records"
+        );
+        assert!(rep
+            .join("copies/pointmaze-umaze/gciql/seed-2/eval.json")
+            .is_file());
+        let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
+        let files: Vec<String> = targets(&page)
+            .into_iter()
+            .filter(|t| t.starts_with("runs/") || t.starts_with("copies/"))
+            .collect();
+        assert!(files.len() >= 12, "{files:?}");
+        for f in &files {
+            assert!(
+                rep.join(f).is_file(),
+                "the page links {f}, which is not there"
+            );
+        }
+        assert!(
+            files.iter().any(|f| f == "runs/gcbc-1/eval.json"),
+            "{files:?}"
+        );
+    }
+
     #[test]
     fn two_runs_of_one_task_method_and_seed_are_refused() {
         let dir = tempfile::tempdir().unwrap();

@@ -1,5 +1,6 @@
 //! The report as a static web page: `index.html` beside the report's figures, with every run's
-//! configuration, manifest, evaluation, heatmaps and evaluation videos copied under `runs/`, so
+//! configuration, manifest, evaluation, heatmaps and evaluation videos copied under `runs/` (or
+//! linked where they are, when they lie in the report's folder; copies then go to `copies/`), so
 //! the folder opens from disk (no server) and can be moved or published as it is.
 
 use std::fmt::Write as _;
@@ -20,7 +21,7 @@ const RUN_FILES: [&str; 5] = [
 const VIDEO_DIRS: [&str; 2] = ["videos", "video"];
 
 /// Writes `out/index.html` from the report's Markdown and copies each run's artefacts under
-/// `out/runs/`. Returns the page's path.
+/// `out/runs/` (or `out/copies/`, [`copy_root`]). Returns the page's path.
 pub fn write_page(
     out: &Path,
     title: &str,
@@ -35,6 +36,7 @@ pub fn write_page(
     let mut task = None;
     // Distinct names can share a slug (`a/b`, `a_b`): each run gets a folder of its own.
     let mut used = std::collections::BTreeSet::new();
+    let copies = copy_root(out, found);
     for run in runs {
         if task != Some(&run.task) {
             if task.is_some() {
@@ -48,11 +50,11 @@ pub fn write_page(
             );
         }
         // A run already under `out` (a suite's records beside its report) is linked where it
-        // is; any other run is copied to a folder of its own under `out/runs/`.
+        // is; any other run is copied to a folder of its own under the copy root.
         let rel = match relative_inside(&run.path, out) {
             Some(rel) => rel,
             None => {
-                let base = Path::new("runs")
+                let base = Path::new(copies)
                     .join(slug(&run.task))
                     .join(slug(&run.method));
                 let mut rel = base.join(format!("seed-{}", run.seed));
@@ -106,6 +108,21 @@ pub fn write_page(
     let path = out.join("index.html");
     crate::fsx::write_bytes(&path, page.as_bytes())?;
     Ok(path)
+}
+
+/// The folder under `out` that copies of runs from elsewhere go to: `runs/`, unless some of the
+/// report's runs already live under `out` (a suite's records in `out/runs/`, with a cell read
+/// from another suite's records): then `copies/`, so that no copy lands among the records.
+fn copy_root(out: &Path, found: &Found) -> &'static str {
+    if found
+        .runs
+        .iter()
+        .any(|r| relative_inside(&r.path, out).is_some())
+    {
+        "copies"
+    } else {
+        "runs"
+    }
 }
 
 /// `run`'s path relative to `out` when it lies inside it, both resolved first.

@@ -134,17 +134,9 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
     Ok(count)
 }
 
-/// The part of a checkpoint's `state.json` that parking reads.
-#[derive(serde::Deserialize)]
-struct CheckpointIdentity {
-    step: u64,
-    config_sha256: Option<String>,
-    dataset_sha256: Option<String>,
-}
-
 /// The state of the checkpoint folder `dir`, if it is a plain folder holding a plain, readable
 /// `state.json` (a record may come from someone else: links are not followed).
-fn state_in(dir: &Path) -> Option<CheckpointIdentity> {
+fn state_in(dir: &Path) -> Option<crate::train::CheckpointState> {
     let state = dir.join("state.json");
     if !is_plain_dir(dir) || !is_plain_file(&state) {
         return None;
@@ -196,7 +188,8 @@ pub enum Parked {
 /// Parks the started, unfinished runs of the plan that `select` takes: each one's last
 /// checkpoint and small files go into its record folder, replacing an older parked copy, so
 /// that a sweep on another machine resumes it ([`sync`]). Run folders are only read, never
-/// locked or mended, so a run being written goes on undisturbed: its checkpoint is copied
+/// locked or mended (the one file made in them is the record's own lock, [`lock_record`]), so a
+/// run being written goes on undisturbed: its checkpoint is copied
 /// between two of its writes (the copy is checked against the checkpoint's step before and
 /// after, and taken again if one landed in between), and a checkpoint its killed writer left
 /// aside between two renames is copied from there. Never replaces the record of a finished run,
@@ -231,6 +224,8 @@ pub fn park(
 
 fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io::Result<Parked> {
     let skip = |why: String| Ok(Parked::Skipped(why));
+    // Checked and written under the record's lock: a save that finishes first is seen below.
+    let _record = lock_record(run)?;
     let changed = task::changed_settings(run);
     if !changed.is_empty() {
         return skip(format!(
@@ -470,8 +465,24 @@ fn tree_bytes(dir: &Path, depth: usize) -> io::Result<u64> {
 /// renamed into place).
 pub fn save(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
     let dest = record_dir(plan, run, records)?;
+    let _record = lock_record(run)?;
     crate::fsx::replace_dir(&dest, |tmp| copy_record_files(&run.dir, tmp), |e| e)
 }
+
+/// The lock that a run's record is written under, by [`save`] and by [`park`] (another process):
+/// two `replace_dir`s of one folder at once would share its aside name. The lock file lies in
+/// the run folder, not among the records, which are kept in version control; hidden, it is not
+/// copied into them.
+fn lock_record(run: &PlannedRun) -> io::Result<crate::lock::WriteLock> {
+    fs::create_dir_all(&run.dir)?;
+    crate::lock::WriteLock::wait(&run.dir.join(RECORD_LOCK)).map_err(|e| match e {
+        crate::lock::LockError::Io { source, .. } => source,
+        other => io::Error::other(other.to_string()),
+    })
+}
+
+/// See [`lock_record`].
+const RECORD_LOCK: &str = ".record.lock";
 
 /// Copies a record into its run folder. A checkpoint already there (an unfinished attempt, or
 /// one with other settings) is removed first: it is not the record's model. The manifest goes

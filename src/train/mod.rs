@@ -91,18 +91,19 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
 
 /// What `checkpoint/state.json` records: the counters, and what the checkpoint belongs to, so
 /// a resume or an evaluation refuses a checkpoint that is not the run's.
+/// Read here on resume, and by the sweep's records, which park and bring back checkpoints.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct CheckpointState {
+pub(crate) struct CheckpointState {
     /// Updates completed.
-    step: u64,
-    agent: String,
+    pub(crate) step: u64,
+    pub(crate) agent: String,
     /// SHA-256 of the run's config.toml with its dataset line left out ([`config_digest`]);
     /// absent in checkpoints written before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    config_sha256: Option<String>,
+    pub(crate) config_sha256: Option<String>,
     /// SHA-256 of the dataset file the run trained on; absent in older checkpoints.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    dataset_sha256: Option<String>,
+    pub(crate) dataset_sha256: Option<String>,
 }
 
 /// SHA-256 of a run's config.toml as written, without its `dataset = ...` line: the path
