@@ -79,6 +79,38 @@ pub fn write_file<E>(
     tmp.persist(path).map_err(|e| io(e.error))
 }
 
+/// Opens `path` for reading only if it is a plain file: a symbolic link is not followed (it
+/// fails as `InvalidData`, naming the path), and a pipe or a device is refused without blocking
+/// on it. For files that come from someone else (records, run folders of a report).
+pub fn open_plain(path: &Path) -> io::Result<fs::File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let refuse = |what: &str| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{} is {what}, not a plain file", path.display()),
+        )
+    };
+    let file = fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(nix::libc::O_NOFOLLOW | nix::libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| match e.raw_os_error() {
+            Some(nix::libc::ELOOP) => refuse("a symbolic link"),
+            _ => e,
+        })?;
+    if !file.metadata()?.is_file() {
+        return Err(refuse("a pipe, a device or a folder"));
+    }
+    Ok(file)
+}
+
+/// Copies the plain file `from` ([`open_plain`]) to `to`, which it creates or truncates.
+pub fn copy_plain(from: &Path, to: &Path) -> io::Result<u64> {
+    let mut src = open_plain(from)?;
+    let mut dst = fs::File::create(to)?;
+    io::copy(&mut src, &mut dst)
+}
+
 /// Writes `bytes` to `path` atomically ([`write_file`]).
 pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let err = |source| WriteError {

@@ -638,6 +638,144 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
+/// Every file below `dir` with its bytes, links named as links.
+fn tree_fingerprint(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let m = std::fs::symlink_metadata(&p).unwrap();
+            if m.is_dir() {
+                stack.push(p);
+            } else if m.file_type().is_symlink() {
+                out.push((
+                    p.clone(),
+                    std::fs::read_link(&p)
+                        .unwrap()
+                        .into_os_string()
+                        .into_encoded_bytes(),
+                ));
+            } else {
+                out.push((p.clone(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Records come from other people's repositories. A folder among them linked to elsewhere, a
+/// record file linked out of its folder and a file too large for a record are each refused by
+/// name, before anything is read through them, and nothing outside the records changes. A parked
+/// checkpoint that lies about its step is not brought back: the run trains anew and ends with
+/// the bytes of a clean sweep.
+#[test]
+fn hostile_records_are_refused_and_change_nothing_outside_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_sweep(dir.path());
+    let f = file.to_str().unwrap();
+    let at = |name: &str| dir.path().join(name);
+    let sweep = |out: &str, records: &Path| {
+        tempdata(&[
+            "sweep",
+            f,
+            "--out",
+            at(out).to_str().unwrap(),
+            "--records",
+            records.to_str().unwrap(),
+            "--jobs",
+            "2",
+            "--only",
+            "gcbc/",
+        ])
+    };
+    let clean = at("clean");
+    let r = sweep("clean", &at("records"));
+    assert!(r.status.success(), "{}", text(&r));
+    let (finished, other) = (RUNS[0], RUNS[2]);
+
+    // A folder of the records linked to a copy of them elsewhere.
+    let outside = at("outside");
+    copy_dir(&at("records"), &outside);
+    let linked = at("linked");
+    std::fs::create_dir(&linked).unwrap();
+    std::os::unix::fs::symlink(
+        outside.join("pointmaze-umaze"),
+        linked.join("pointmaze-umaze"),
+    )
+    .unwrap();
+    let before = tree_fingerprint(&outside);
+    let r = sweep("o1", &linked);
+    assert!(!r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("pointmaze-umaze is a symbolic link where the records need a folder"),
+        "{}",
+        text(&r)
+    );
+    assert!(!at("o1").join(finished).join("eval.json").exists());
+    assert!(
+        tree_fingerprint(&outside) == before,
+        "the folder the link names changed"
+    );
+
+    // A record file linked out of its folder; a file too large for a record.
+    let link_out = at("link-out");
+    copy_dir(&at("records"), &link_out);
+    let manifest = link_out.join(finished).join("manifest.json");
+    std::fs::remove_file(&manifest).unwrap();
+    std::os::unix::fs::symlink(outside.join(finished).join("manifest.json"), &manifest).unwrap();
+    let r = sweep("o2", &link_out);
+    assert!(!r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("manifest.json is a symbolic link: records are plain files and folders"),
+        "{}",
+        text(&r)
+    );
+    let huge = at("huge");
+    copy_dir(&at("records"), &huge);
+    let metrics = std::fs::OpenOptions::new()
+        .write(true)
+        .open(huge.join(other).join("metrics.csv"))
+        .unwrap();
+    metrics.set_len(300 << 20).unwrap(); // sparse: no disk is spent on it
+    let r = sweep("o3", &huge);
+    assert!(!r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("metrics.csv is 314572800 bytes, more than a record's file may hold"),
+        "{}",
+        text(&r)
+    );
+    assert!(
+        tree_fingerprint(&outside) == before,
+        "the folder the link names changed"
+    );
+
+    // A parked record made from the finished run's last checkpoint, saying it is past the end.
+    let lying = at("lying");
+    copy_dir(&at("records"), &lying);
+    let parked = lying.join(other);
+    std::fs::remove_file(parked.join("manifest.json")).unwrap();
+    std::fs::remove_file(parked.join("eval.json")).unwrap();
+    copy_dir(
+        &clean.join(other).join("checkpoint"),
+        &parked.join("checkpoint"),
+    );
+    let state_path = parked.join("checkpoint/state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state_path).unwrap()).unwrap();
+    state["step"] = serde_json::json!(u64::MAX);
+    std::fs::write(&state_path, state.to_string()).unwrap();
+    let r = sweep("o4", &lying);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        text(&r).contains("is not brought back: its checkpoint says 18446744073709551615 updates are done, past the run's 1200"),
+        "{}",
+        text(&r)
+    );
+    assert_same_run(&clean, &at("o4"), other, "a lying parked record");
+}
+
 /// Parking a sweep while it runs, with a checkpoint every 100 updates so that copies race the
 /// writer's renames, disturbs nothing (the sweep ends well), and the copy taken mid-run resumes
 /// on a fresh machine to the bytes of an uninterrupted sweep.

@@ -177,11 +177,17 @@ fn copy_artefacts(run: &Path, out: &Path, rel: &Path) -> Result<Copied, ReportEr
         if let Some(parent) = dest.parent() {
             fs::create_dir_all(parent).map_err(ReportError::io(parent))?;
         }
-        fs::copy(&from, &dest).map_err(|source| ReportError::Copy {
+        // Through a temporary beside it, never following a link planted in the run folder.
+        let err = |source| ReportError::Copy {
             from: from.clone(),
             to: dest.clone(),
             source,
-        })?;
+        };
+        crate::fsx::write_file(
+            &dest,
+            |tmp| crate::fsx::copy_plain(&from, tmp).map(drop).map_err(err),
+            err,
+        )?;
         Ok(())
     };
     for f in RUN_FILES {

@@ -102,7 +102,13 @@ fn is_report_output(dir: &Path) -> bool {
 }
 
 /// The records `collect_runs` reads from a run folder.
-const RECORDS: [&str; 4] = ["config.toml", "manifest.json", "eval.json", "probe.json"];
+const RECORDS: [&str; 5] = [
+    "config.toml",
+    "manifest.json",
+    "eval.json",
+    "probe.json",
+    "path-eval.json",
+];
 
 /// Reads every run folder under `roots`: its config, its evaluation and (sweep runs) its
 /// manifest. Runs under a folder of `skip` (the report's own output) are left out, unless that
@@ -138,14 +144,22 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> Result<Found, Report
     dirs.dedup();
     let mut found = Found::default();
     for dir in dirs {
-        // A record linked from elsewhere would be read (and its files copied) as the run's.
+        // A record linked from elsewhere would be read (and its files copied) as the run's; a
+        // pipe or a device would be read without end.
         for f in RECORDS {
             let path = dir.join(f);
-            if fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
-                return Err(ReportError::BadInput(format!(
-                    "{}: a symbolic link; a run's records must be files in its folder",
-                    path.display()
-                )));
+            if let Ok(m) = fs::symlink_metadata(&path) {
+                if !m.is_file() {
+                    let what = if m.file_type().is_symlink() {
+                        "a symbolic link"
+                    } else {
+                        "not a plain file"
+                    };
+                    return Err(ReportError::BadInput(format!(
+                        "{}: {what}; a run's records must be files in its folder",
+                        path.display()
+                    )));
+                }
             }
         }
         let run = RunDir(dir.clone());

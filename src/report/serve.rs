@@ -149,9 +149,16 @@ fn answer(mut stream: TcpStream, root: &Path) -> io::Result<()> {
         Err(Refused::Forbidden) => return respond_error(stream, 403, "Forbidden"),
     };
     let len = file.metadata()?.len();
+    // The folder can hold files from others (a suite's records): any page or SVG but the
+    // report's own index.html opens sandboxed, so that no script in it runs as this origin.
+    let sandbox = if path == root.join("index.html") {
+        ""
+    } else {
+        "Content-Security-Policy: sandbox\r\n"
+    };
     write!(
         stream,
-        "HTTP/1.0 200 OK\r\nContent-Type: {}\r\nContent-Length: {len}\r\nConnection: close\r\n\r\n",
+        "HTTP/1.0 200 OK\r\nContent-Type: {}\r\nContent-Length: {len}\r\nX-Content-Type-Options: nosniff\r\n{sandbox}Connection: close\r\n\r\n",
         content_type(&path)
     )?;
     if !head_only {
@@ -333,6 +340,7 @@ mod tests {
         std::fs::write(dir.path().join("big.mp4"), vec![7u8; 32 << 20]).unwrap();
         std::fs::write(outside.path().join("secret.txt"), "secret").unwrap();
         std::fs::create_dir(dir.path().join("runs")).unwrap();
+        std::fs::write(dir.path().join("runs/drawing.svg"), "<svg></svg>").unwrap();
         let link =
             |to: &Path, at: &str| std::os::unix::fs::symlink(to, dir.path().join(at)).unwrap();
         link(&outside.path().join("secret.txt"), "secret.txt");
@@ -374,6 +382,14 @@ mod tests {
                 && page.contains("Connection: close\r\n")
                 && page.ends_with("\r\n\r\n<p>report</p>"),
             "{page}"
+        );
+        assert!(!page.contains("sandbox"), "{page}");
+        // Anything else, which may come from someone else's run folder, runs no script here.
+        let svg = ask(addr, b"GET /runs/drawing.svg HTTP/1.0\r\n\r\n");
+        assert!(
+            svg.contains("Content-Security-Policy: sandbox\r\n")
+                && svg.contains("X-Content-Type-Options: nosniff\r\n"),
+            "{svg}"
         );
         let head = ask(addr, b"HEAD /index.html HTTP/1.0\r\n\r\n");
         assert!(

@@ -25,7 +25,7 @@ pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<P
         .map(|rel| records.join(rel))
         .ok()
         .filter(|dir| inside(records, dir));
-    dir.ok_or_else(|| {
+    let dir = dir.ok_or_else(|| {
         io::Error::new(
             io::ErrorKind::InvalidInput,
             format!(
@@ -34,7 +34,90 @@ pub fn record_dir(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<P
                 records.display()
             ),
         )
-    })
+    })?;
+    plain_folders_down(records, &dir)?;
+    Ok(dir)
+}
+
+/// Refuses `dir` when a part of it below `root` that exists is a symbolic link or not a folder:
+/// records may come from someone else's repository, and a link among them would have a record
+/// read from, written to or deleted in a folder outside them (a live run folder, say).
+fn plain_folders_down(root: &Path, dir: &Path) -> io::Result<()> {
+    let (root, dir) = (lexical(root), lexical(dir));
+    let Ok(rel) = dir.strip_prefix(&root) else {
+        return Ok(());
+    };
+    let mut at = root.clone();
+    for part in rel.components() {
+        at.push(part);
+        match fs::symlink_metadata(&at) {
+            Ok(m) if m.is_dir() => {}
+            Ok(m) => {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    format!(
+                    "{} is {} where the records need a folder: records are plain files and folders",
+                    at.display(),
+                    if m.file_type().is_symlink() {
+                        "a symbolic link"
+                    } else {
+                        "not a folder"
+                    }
+                ),
+                ))
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+/// The largest file of a record that is read (a long run's metrics are a few MB).
+const RECORD_FILE_MAX: u64 = 256 << 20;
+
+/// Refuses a record that holds what a record of ours never does: at its top, a symbolic link,
+/// a pipe or a device, a name that is not UTF-8, or a file over [`RECORD_FILE_MAX`]. Run before
+/// anything reads the record by name (its manifest, its config.toml): a `manifest.json` linked to
+/// `/dev/zero` would otherwise be read without end.
+fn vet_record(dir: &Path) -> io::Result<()> {
+    let entries = match fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e),
+    };
+    let bad = |why: String| Err(io::Error::new(io::ErrorKind::InvalidData, why));
+    for entry in entries {
+        let entry = entry?;
+        let path = entry.path();
+        if entry.file_name().to_str().is_none() {
+            return bad(format!(
+                "{}: a file name in the record that is not UTF-8",
+                path.display()
+            ));
+        }
+        let kind = entry.file_type()?;
+        if kind.is_file() {
+            let len = entry.metadata()?.len();
+            if len > RECORD_FILE_MAX {
+                return bad(format!(
+                    "{} is {len} bytes, more than a record's file may hold ({RECORD_FILE_MAX})",
+                    path.display()
+                ));
+            }
+        } else if !kind.is_dir() {
+            return bad(format!(
+                "{} is {}: records are plain files and folders",
+                path.display(),
+                if kind.is_symlink() {
+                    "a symbolic link"
+                } else {
+                    "not a plain file"
+                }
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Refuses a records folder that is the sweep folder, lies inside it or holds it (exit 2):
@@ -104,15 +187,16 @@ pub fn sync(plan: &Plan, records: &Path) -> io::Result<SyncCount> {
             dir: record_dir(plan, run, records)?,
             ..run.clone()
         };
+        vet_record(&record.dir)?;
         match (task::state(plan, run), task::state(plan, &record)) {
             (RunState::Finished, RunState::Finished) => {}
             (RunState::Finished, _) => {
                 save(plan, run, records)?;
                 count.saved += 1;
             }
+            // Not restored while another process writes the run folder.
             (_, RunState::Finished) => {
-                restore(plan, run, records)?;
-                count.restored += 1;
+                count.restored += usize::from(restore(plan, run, records)?);
             }
             (_, RunState::Changed) => count.stale += 1,
             (RunState::New | RunState::Started, RunState::Started) => {
@@ -141,7 +225,7 @@ fn state_in(dir: &Path) -> Option<crate::train::CheckpointState> {
     if !is_plain_dir(dir) || !is_plain_file(&state) {
         return None;
     }
-    serde_json::from_slice(&fs::read(state).ok()?).ok()
+    serde_json::from_slice(&read_plain(&state).ok()?).ok()
 }
 
 /// The completed-update count of the checkpoint in a run folder, if it has a readable one.
@@ -165,15 +249,31 @@ fn is_plain_file(path: &Path) -> bool {
     fs::symlink_metadata(path).is_ok_and(|m| m.is_file())
 }
 
-/// A record's file, refused unless it is a plain file (not a link, a device or a pipe).
+/// A record's file, refused unless it is a plain file (not a link, a device or a pipe) of at
+/// most [`RECORD_FILE_MAX`] bytes. Opened without following a link, so that one put in place
+/// after the check is refused too.
 fn read_plain(path: &Path) -> io::Result<Vec<u8>> {
-    if !is_plain_file(path) {
-        return Err(io::Error::new(
+    use std::io::Read as _;
+    let file = crate::fsx::open_plain(path)?;
+    let too_big = || {
+        io::Error::new(
             io::ErrorKind::InvalidData,
-            format!("{} is not a plain file", path.display()),
-        ));
+            format!(
+                "{} is more than a record's file may hold ({RECORD_FILE_MAX} bytes)",
+                path.display()
+            ),
+        )
+    };
+    let len = file.metadata()?.len();
+    if len > RECORD_FILE_MAX {
+        return Err(too_big());
     }
-    fs::read(path)
+    let mut bytes = Vec::with_capacity(len as usize);
+    file.take(RECORD_FILE_MAX + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > RECORD_FILE_MAX {
+        return Err(too_big());
+    }
+    Ok(bytes)
 }
 
 /// What `park` did with one run.
@@ -237,6 +337,7 @@ fn park_one(plan: &Plan, run: &PlannedRun, records: &Path, max_bytes: u64) -> io
         return skip("it is in its final evaluation: its finished record follows shortly".into());
     }
     let dest = record_dir(plan, run, records)?;
+    vet_record(&dest)?;
     let record = PlannedRun {
         dir: dest.clone(),
         ..run.clone()
@@ -349,11 +450,21 @@ fn drop_partial_last_line(path: &Path) -> io::Result<()> {
 /// Copies a parked record into its run folder, to be resumed, once the folder is locked and
 /// mended and still less far along than `parked`: the small files first (`config.toml` with its
 /// dataset line naming this sweep folder's dataset: the checkpoint's identity leaves that line
-/// out, and the dataset's SHA-256 is checked at the resume), then the checkpoint, the manifest
-/// last. Interrupted before the checkpoint, the folder is still less far along and the next
-/// sync restores it again; after, its checkpoint and metrics agree. Returns false, leaving the
-/// folder alone, when another process is writing it or it has caught up.
+/// out), then the checkpoint, the manifest last. Interrupted before the checkpoint, the folder is
+/// still less far along and the next sync restores it again; after, its checkpoint and metrics
+/// agree. Returns false, leaving the folder alone, when another process is writing it, it has
+/// caught up, or the parked checkpoint is not this run's ([`check_parked`], said on stderr).
 fn restore_parked(run: &PlannedRun, src: &Path, parked: u64) -> io::Result<bool> {
+    // Everything is read and checked before the first write: a record that fails a check
+    // leaves the run folder as it was.
+    let files = read_record(src)?;
+    if let Err(why) = check_parked(run, src, &files) {
+        eprintln!(
+            "warning: the parked run in {} is not brought back: {why}",
+            src.display()
+        );
+        return Ok(false);
+    }
     fs::create_dir_all(&run.dir)?;
     let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
         Ok(lock) => lock,
@@ -366,13 +477,11 @@ fn restore_parked(run: &PlannedRun, src: &Path, parked: u64) -> io::Result<bool>
         return Ok(false);
     }
     let manifest = task::manifest_path(Path::new(""));
-    let names = record_files(src)?;
-    for name in names.iter().filter(|n| Path::new(n) != manifest) {
-        let bytes = read_plain(&src.join(name))?;
+    for (name, bytes) in files.iter().filter(|(n, _)| Path::new(n) != manifest) {
         let bytes = if name == "config.toml" {
-            with_dataset_line(&bytes, &run.cfg.dataset)?
+            with_dataset_line(bytes, &run.cfg.dataset)?
         } else {
-            bytes
+            bytes.clone()
         };
         crate::fsx::write_bytes(&run.dir.join(name), &bytes).map_err(io::Error::other)?;
     }
@@ -381,14 +490,84 @@ fn restore_parked(run: &PlannedRun, src: &Path, parked: u64) -> io::Result<bool>
         |tmp| copy_tree(&src.join("checkpoint"), tmp, 0),
         |e| e,
     )?;
-    if names.iter().any(|n| Path::new(n) == manifest) {
-        crate::fsx::write_bytes(
-            &task::manifest_path(&run.dir),
-            &read_plain(&task::manifest_path(src))?,
-        )
-        .map_err(io::Error::other)?;
+    if let Some((_, bytes)) = files.iter().find(|(n, _)| Path::new(n) == manifest) {
+        crate::fsx::write_bytes(&task::manifest_path(&run.dir), bytes).map_err(io::Error::other)?;
     }
     Ok(true)
+}
+
+/// The most a parked checkpoint may hold to be brought back (parking leaves anything over
+/// `--park-max-mb` behind, 32 MB by default): a record cannot fill the disk under `--out`.
+const UNPARK_MAX: u64 = 4 << 30;
+
+/// What the resume would check, checked before the parked record replaces anything: the
+/// checkpoint is of this run's agent, within its total, written for the record's config.toml
+/// (once its dataset line names this sweep's dataset, the only dataset line it has) and for this
+/// sweep's dataset file where that exists already, and of a size that can be copied.
+fn check_parked(run: &PlannedRun, src: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
+    let state = state_in(&src.join("checkpoint")).ok_or("its checkpoint has no readable state")?;
+    let agent = run.cfg.agent.name();
+    if state.agent != agent {
+        return Err(format!(
+            "its checkpoint is of a {} agent, the run trains {agent}",
+            state.agent
+        ));
+    }
+    if state.step > run.updates {
+        return Err(format!(
+            "its checkpoint says {} updates are done, past the run's {}",
+            state.step, run.updates
+        ));
+    }
+    let config = files
+        .iter()
+        .find(|(n, _)| n == "config.toml")
+        .ok_or("it has no config.toml")?;
+    let config = with_dataset_line(&config.1, &run.cfg.dataset).map_err(|e| e.to_string())?;
+    let text = String::from_utf8(config).map_err(|_| "its config.toml is not UTF-8")?;
+    let table: toml::Table = text.parse().map_err(|e| {
+        format!("its config.toml does not parse once its dataset line is this sweep's: {e}")
+    })?;
+    let named = table.get("dataset").and_then(|v| v.as_str());
+    if named != Some(&*run.cfg.dataset.to_string_lossy()) {
+        return Err(
+            "its config.toml names its dataset in a way that is not `dataset = \"...\"`".into(),
+        );
+    }
+    if state.config_sha256.as_deref() != Some(&*crate::train::config_text_digest(&text)) {
+        return Err("its checkpoint was written for another config.toml (SHA-256 differs)".into());
+    }
+    // On a fresh machine the records are synchronised before the datasets are collected; the
+    // resume checks the dataset then, and no run folder here has trained on one yet.
+    let dataset = run.cfg.dataset.as_path();
+    if dataset.exists() {
+        let (sha, _) = crate::fsx::sha256_file(dataset)
+            .map_err(|e| format!("reading the dataset {}: {e}", dataset.display()))?;
+        if state.dataset_sha256.as_deref() != Some(&*sha) {
+            return Err(format!(
+                "its checkpoint was written for another dataset than {} (SHA-256 {sha})",
+                dataset.display()
+            ));
+        }
+    }
+    let bytes = tree_bytes(&src.join("checkpoint"), 0).map_err(|e| e.to_string())?;
+    if bytes > UNPARK_MAX {
+        return Err(format!(
+            "its checkpoint is {bytes} bytes, more than {UNPARK_MAX}"
+        ));
+    }
+    Ok(())
+}
+
+/// The record files of `dir` ([`record_files`]) with their bytes, each read by [`read_plain`].
+fn read_record(dir: &Path) -> io::Result<Vec<(String, Vec<u8>)>> {
+    record_files(dir)?
+        .into_iter()
+        .map(|name| {
+            let bytes = read_plain(&dir.join(&name))?;
+            Ok((name, bytes))
+        })
+        .collect()
 }
 
 /// `config.toml`'s bytes with its `dataset = ...` line naming `dataset` (a TOML string).
@@ -434,7 +613,7 @@ fn copy_tree(from: &Path, to: &Path, depth: usize) -> io::Result<()> {
             continue;
         }
         if kind.is_file() {
-            fs::copy(entry.path(), to.join(&name))?;
+            crate::fsx::copy_plain(&entry.path(), &to.join(&name))?;
         } else if kind.is_dir() && depth < MAX_DEPTH {
             copy_tree(&entry.path(), &to.join(&name), depth + 1)?;
         }
@@ -484,27 +663,37 @@ fn lock_record(run: &PlannedRun) -> io::Result<crate::lock::WriteLock> {
 /// See [`lock_record`].
 const RECORD_LOCK: &str = ".record.lock";
 
-/// Copies a record into its run folder. A checkpoint already there (an unfinished attempt, or
-/// one with other settings) is removed first: it is not the record's model. The manifest goes
-/// last, so an interrupted restore leaves a run that is not yet finished rather than one that
-/// looks finished with files missing.
-pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<()> {
+/// Copies a record into its run folder, once every file of it is read and the folder is locked
+/// (false, leaving it alone, while another process writes it). A checkpoint already there (an
+/// unfinished attempt, or one with other settings) is removed first: it is not the record's
+/// model. The manifest goes last, so an interrupted restore leaves a run that is not yet
+/// finished rather than one that looks finished with files missing.
+pub fn restore(plan: &Plan, run: &PlannedRun, records: &Path) -> io::Result<bool> {
     let src = record_dir(plan, run, records)?;
+    let files = read_record(&src)?;
+    let manifest = task::manifest_path(Path::new(""));
+    let Some((_, manifest_bytes)) = files.iter().find(|(n, _)| Path::new(n) == manifest) else {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{}: the record has no manifest", src.display()),
+        ));
+    };
     fs::create_dir_all(&run.dir)?;
+    let _lock = match crate::lock::FolderLock::acquire(&run.dir) {
+        Ok(lock) => lock,
+        Err(crate::lock::LockError::Busy { .. }) => return Ok(false),
+        Err(e) => return Err(io::Error::other(e)),
+    };
     let checkpoint = crate::train::RunDir(run.dir.clone()).checkpoint();
     if checkpoint.exists() {
         fs::remove_dir_all(&checkpoint)?;
     }
-    let manifest = task::manifest_path(Path::new(""));
-    for name in record_files(&src)? {
-        if Path::new(&name) != manifest {
-            crate::fsx::write_bytes(&run.dir.join(&name), &read_plain(&src.join(&name))?)
-                .map_err(io::Error::other)?;
-        }
+    for (name, bytes) in files.iter().filter(|(n, _)| Path::new(n) != manifest) {
+        crate::fsx::write_bytes(&run.dir.join(name), bytes).map_err(io::Error::other)?;
     }
-    let manifest_src = task::manifest_path(&src);
-    crate::fsx::write_bytes(&task::manifest_path(&run.dir), &read_plain(&manifest_src)?)
-        .map_err(io::Error::other)
+    crate::fsx::write_bytes(&task::manifest_path(&run.dir), manifest_bytes)
+        .map_err(io::Error::other)?;
+    Ok(true)
 }
 
 /// The plain files at the top of a run folder that make up its record.
@@ -529,7 +718,7 @@ fn record_files(dir: &Path) -> io::Result<Vec<String>> {
 
 fn copy_record_files(from: &Path, to: &Path) -> io::Result<()> {
     for name in record_files(from)? {
-        fs::copy(from.join(&name), to.join(&name))?;
+        crate::fsx::copy_plain(&from.join(&name), &to.join(&name))?;
     }
     Ok(())
 }

@@ -113,12 +113,17 @@ pub(crate) struct CheckpointState {
 fn config_digest(run: &RunDir) -> Result<String, TrainError> {
     let path = run.config();
     let text = fs::read_to_string(&path).map_err(io(&path))?;
+    Ok(config_text_digest(&text))
+}
+
+/// [`config_digest`] of a config.toml's text.
+pub(crate) fn config_text_digest(text: &str) -> String {
     let kept: String = text
         .lines()
         .filter(|l| !l.trim_start().starts_with("dataset ="))
         .map(|l| format!("{l}\n"))
         .collect();
-    Ok(crate::fsx::sha256_bytes(kept.as_bytes()))
+    crate::fsx::sha256_bytes(kept.as_bytes())
 }
 
 /// What a checkpoint must match to be the run's: its agent, its total, its config.toml and its
