@@ -104,6 +104,59 @@ pub fn open_plain(path: &Path) -> io::Result<fs::File> {
     Ok(file)
 }
 
+/// What a file type is, for a message: "a symbolic link", "a folder", "a plain file", or "a
+/// pipe, a device or a socket".
+pub fn kind_name(kind: fs::FileType) -> &'static str {
+    if kind.is_symlink() {
+        "a symbolic link"
+    } else if kind.is_dir() {
+        "a folder"
+    } else if kind.is_file() {
+        "a plain file"
+    } else {
+        "a pipe, a device or a socket"
+    }
+}
+
+/// Reads all of `file`, opened from `path`, refusing it (`InvalidData`, naming the path and the
+/// limit) once it holds more than `max` bytes: a file someone else gave us cannot fill memory,
+/// even one that grows while it is read.
+pub fn read_capped(file: fs::File, path: &Path, max: u64) -> io::Result<Vec<u8>> {
+    use std::io::Read as _;
+    let too_big = || {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{} holds more than the {max} bytes it may", path.display()),
+        )
+    };
+    let len = file.metadata()?.len();
+    if len > max {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::with_capacity(len as usize);
+    file.take(max + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max {
+        return Err(too_big());
+    }
+    Ok(bytes)
+}
+
+/// The most a run's small text file (config.toml, eval.json, manifest.json, probe.json) may
+/// hold when it is read: ours are kilobytes.
+pub const SMALL_FILE_MAX: u64 = 16 << 20;
+
+/// Reads the plain file `path` ([`open_plain`]) as UTF-8 text of at most [`SMALL_FILE_MAX`]
+/// bytes; anything else is `InvalidData`, naming the path.
+pub fn read_small_text(path: &Path) -> io::Result<String> {
+    let bytes = read_capped(open_plain(path)?, path, SMALL_FILE_MAX)?;
+    String::from_utf8(bytes).map_err(|_| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{} is not UTF-8 text", path.display()),
+        )
+    })
+}
+
 /// Copies the plain file `from` ([`open_plain`]) to `to`, which it creates or truncates.
 pub fn copy_plain(from: &Path, to: &Path) -> io::Result<u64> {
     let mut src = open_plain(from)?;

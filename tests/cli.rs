@@ -2041,6 +2041,32 @@ mod untrusted_report {
         assert!(stderr(&o).contains("gcbc-2/eval.json"), "{}", stderr(&o));
     }
 
+    /// An eval.json or config.toml that holds more than any of ours ever does is refused by name
+    /// before it is read into memory (both files are sparse here: 17 MiB on paper, nothing on disk).
+    #[test]
+    fn report_refuses_an_oversized_record_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        for (file, run) in [("eval.json", "gcbc-2"), ("config.toml", "gcbc-3")] {
+            let _ = std::fs::remove_dir_all(&runs);
+            three_runs(&runs);
+            let path = runs.join(run).join(file);
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(&path)
+                .unwrap();
+            f.set_len(17 << 20).unwrap();
+            let o = report(&runs, &dir.path().join("r"), &[]);
+            assert!(!o.status.success(), "{file}: {}", stderr(&o));
+            let named = format!("{run}/{file} holds more than the 16777216 bytes it may");
+            assert!(stderr(&o).contains(&named), "{file}: {}", stderr(&o));
+            assert!(
+                !dir.path().join("r/report.md").exists(),
+                "{file}: a report was written"
+            );
+        }
+    }
+
     /// `--serve 0` listens on a port the system picks and says which; the page is there.
     #[test]
     fn report_serve_0_prints_the_port_it_listens_on() {

@@ -769,7 +769,7 @@ fn hostile_records_are_refused_and_change_nothing_outside_them() {
     let r = sweep("o4", &lying);
     assert!(r.status.success(), "{}", text(&r));
     assert!(
-        text(&r).contains("is not brought back: its checkpoint says 18446744073709551615 updates are done, past the run's 1200"),
+        text(&r).contains("is not brought back: the checkpoint says 18446744073709551615 updates are done, past the run's 1200"),
         "{}",
         text(&r)
     );

@@ -9,6 +9,7 @@ use std::sync::OnceLock;
 use super::FigureError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::run::RunDir;
 
@@ -223,8 +224,12 @@ pub fn plot_runs_styled(
     }
     let cols = metrics.len().min(3);
     let rows = metrics.len().div_ceil(cols);
-    // Wide enough for the figure title over a single panel.
-    let size = ((420 * cols as u32).max(720), 320 * rows as u32 + 40);
+    // Wide enough for the figure's title over a single panel.
+    let (title, _) = figure_title(style, runs.len());
+    let size = (
+        (420 * cols as u32).max(720).max(title_width(&title)),
+        320 * rows as u32 + TITLE_BAND_PX,
+    );
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).map_err(FigureError::io(dir))?;
     }
@@ -234,6 +239,28 @@ pub fn plot_runs_styled(
         |root| draw_panels(root, runs, metrics, rows, cols, style),
         |root| draw_panels(root, runs, metrics, rows, cols, style),
     )
+}
+
+/// The title's font size, and the height of the band the title and its note take at the top.
+const TITLE_PX: u32 = 20;
+const TITLE_BAND_PX: u32 = 56;
+
+/// A figure's title (what the curves are of) and the note under it (what the lines mean).
+fn figure_title(style: &CurveStyle, runs: usize) -> (String, String) {
+    let title = match &style.subject {
+        Some(subject) => format!("{subject}: learning curves"),
+        None => "Learning curves".to_string(),
+    };
+    (
+        title,
+        format!("{runs} runs; line = mean over seeds, band = min-max"),
+    )
+}
+
+/// A width in pixels that holds `title` at [`TITLE_PX`] with a margin: DejaVu Sans averages
+/// under 0.6 em a character, so 0.65 em errs wide.
+fn title_width(title: &str) -> u32 {
+    (title.chars().count() as f64 * 0.65 * TITLE_PX as f64).ceil() as u32 + 40
 }
 
 /// Draws one figure into `stem.png` and `stem.svg` (each written whole, then renamed): `draw`
@@ -292,16 +319,18 @@ where
     root.fill(&WHITE).map_err(e)?;
     let seeds: usize = runs.len();
     let labels = colour_order(runs, &style.order);
-    let what = match &style.subject {
-        Some(subject) => format!("{subject}: learning curves"),
-        None => "Learning curves".to_string(),
+    let (title, note) = figure_title(style, seeds);
+    // Two centred lines, the explanation under the subject, so that neither is wider than the
+    // figure (`plot_runs_styled` sizes it for the title).
+    let (width, _) = root.dim_in_pixel();
+    let centre = |size: u32| {
+        TextStyle::from(("sans-serif", size).into_font()).pos(Pos::new(HPos::Center, VPos::Top))
     };
-    let root = root
-        .titled(
-            &format!("{what} ({seeds} runs; line = mean over seeds, band = min-max)"),
-            ("sans-serif", 20),
-        )
+    root.draw(&Text::new(title, (width as i32 / 2, 6), centre(TITLE_PX)))
         .map_err(e)?;
+    root.draw(&Text::new(note, (width as i32 / 2, 32), centre(14)))
+        .map_err(e)?;
+    let (_, root) = root.split_vertically(TITLE_BAND_PX);
     for (panel, metric) in root.split_evenly((rows, cols)).iter().zip(metrics) {
         let mut bands = bands(runs, metric);
         bands.sort_by_key(|b| labels.iter().position(|l| *l == b.label));
@@ -434,5 +463,39 @@ mod tests {
         assert_eq!(s, 10);
         assert!((mean - 0.6).abs() < 1e-12 && (lo - 0.5).abs() < 1e-12 && (hi - 0.7).abs() < 1e-12);
         assert_eq!(b[1].points, vec![(0, 0.1, 0.1, 0.1)]);
+    }
+
+    /// A long task name widens the figure instead of running its title off both edges.
+    #[test]
+    fn a_long_title_stays_inside_the_figure() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = [run("gcbc", 0, &[(0, 0.0), (10, 0.5)])];
+        let style = CurveStyle {
+            subject: Some("antmaze-medium-diverse-with-a-name-longer-than-a-panel".into()),
+            order: vec![],
+        };
+        let metric = ["eval/success_rate".to_string()];
+        plot_runs_styled(&runs, &metric, &dir.path().join("c"), &style).unwrap();
+        let decoder = png::Decoder::new(std::io::BufReader::new(
+            fs::File::open(dir.path().join("c.png")).unwrap(),
+        ));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        let (w, channels) = (info.width as usize, info.color_type.samples());
+        assert!(w > 720, "the figure was not widened for its title ({w} px)");
+        let dark = |x: usize, y: usize| {
+            let at = (y * w + x) * channels;
+            buf[at..at + 3].iter().any(|&v| v < 128)
+        };
+        let band = 0..TITLE_BAND_PX as usize;
+        let inked: Vec<usize> = (0..w)
+            .filter(|&x| band.clone().any(|y| dark(x, y)))
+            .collect();
+        let (first, last) = (inked[0], *inked.last().unwrap());
+        assert!(
+            first >= 8 && last + 8 < w,
+            "the title reaches the figure's edge: ink from x = {first} to {last} of {w}"
+        );
     }
 }

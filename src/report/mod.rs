@@ -150,14 +150,10 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> Result<Found, Report
             let path = dir.join(f);
             if let Ok(m) = fs::symlink_metadata(&path) {
                 if !m.is_file() {
-                    let what = if m.file_type().is_symlink() {
-                        "a symbolic link"
-                    } else {
-                        "not a plain file"
-                    };
                     return Err(ReportError::BadInput(format!(
-                        "{}: {what}; a run's records must be files in its folder",
-                        path.display()
+                        "{} is {}: a run's records must be files in its folder",
+                        path.display(),
+                        crate::fsx::kind_name(m.file_type())
                     )));
                 }
             }
@@ -172,7 +168,8 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> Result<Found, Report
             found.unfinished.push(dir);
             continue;
         }
-        let text = fs::read_to_string(run.eval()).map_err(ReportError::io(&run.eval()))?;
+        let text =
+            crate::fsx::read_small_text(&run.eval()).map_err(ReportError::io(&run.eval()))?;
         let e: EvalSummary = serde_json::from_str(&text).map_err(|e| {
             ReportError::BadInput(format!(
                 "{}: not an evaluation summary: {e}",
@@ -184,11 +181,11 @@ pub fn collect_runs(roots: &[PathBuf], skip: &[PathBuf]) -> Result<Found, Report
             Some(m) => (m.sweep.task.clone(), m.sweep.method.clone()),
             None => (cfg.env.clone(), cfg.agent.name().to_string()),
         };
-        let distance_rho = fs::read_to_string(dir.join("probe.json"))
+        let distance_rho = crate::fsx::read_small_text(&dir.join("probe.json"))
             .ok()
             .and_then(|t| serde_json::from_str::<crate::eval::probe::DistanceProbe>(&t).ok())
             .map(|p| p.spearman_per_goal);
-        let along_path = fs::read_to_string(dir.join("path-eval.json"))
+        let along_path = crate::fsx::read_small_text(&dir.join("path-eval.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
         found.runs.push(RunResult {

@@ -161,7 +161,7 @@ pub fn process_cpu_seconds() -> f64 {
 
 /// Reads a manifest; `None` when there is none or it does not parse (a run from another version).
 pub fn read(path: &Path) -> Option<Manifest> {
-    serde_json::from_str(&fs::read_to_string(path).ok()?).ok()
+    serde_json::from_str(&crate::fsx::read_small_text(path).ok()?).ok()
 }
 
 #[cfg(test)]

@@ -53,17 +53,10 @@ fn plain_folders_down(root: &Path, dir: &Path) -> io::Result<()> {
         match fs::symlink_metadata(&at) {
             Ok(m) if m.is_dir() => {}
             Ok(m) => {
-                return Err(io::Error::new(
-                    io::ErrorKind::InvalidData,
-                    format!(
-                    "{} is {} where the records need a folder: records are plain files and folders",
-                    at.display(),
-                    if m.file_type().is_symlink() {
-                        "a symbolic link"
-                    } else {
-                        "not a folder"
-                    }
-                ),
+                return Err(not_plain(
+                    &at,
+                    m.file_type(),
+                    " where the records need a folder",
                 ))
             }
             Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
@@ -71,6 +64,18 @@ fn plain_folders_down(root: &Path, dir: &Path) -> io::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The refusal of a record's entry that is not a plain file or folder where one is needed.
+fn not_plain(path: &Path, kind: fs::FileType, need: &str) -> io::Error {
+    io::Error::new(
+        io::ErrorKind::InvalidData,
+        format!(
+            "{} is {}{need}: records are plain files and folders",
+            path.display(),
+            crate::fsx::kind_name(kind)
+        ),
+    )
 }
 
 /// The largest file of a record that is read (a long run's metrics are a few MB).
@@ -106,15 +111,7 @@ fn vet_record(dir: &Path) -> io::Result<()> {
                 ));
             }
         } else if !kind.is_dir() {
-            return bad(format!(
-                "{} is {}: records are plain files and folders",
-                path.display(),
-                if kind.is_symlink() {
-                    "a symbolic link"
-                } else {
-                    "not a plain file"
-                }
-            ));
+            return Err(not_plain(&path, kind, ""));
         }
     }
     Ok(())
@@ -253,27 +250,7 @@ fn is_plain_file(path: &Path) -> bool {
 /// most [`RECORD_FILE_MAX`] bytes. Opened without following a link, so that one put in place
 /// after the check is refused too.
 fn read_plain(path: &Path) -> io::Result<Vec<u8>> {
-    use std::io::Read as _;
-    let file = crate::fsx::open_plain(path)?;
-    let too_big = || {
-        io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!(
-                "{} is more than a record's file may hold ({RECORD_FILE_MAX} bytes)",
-                path.display()
-            ),
-        )
-    };
-    let len = file.metadata()?.len();
-    if len > RECORD_FILE_MAX {
-        return Err(too_big());
-    }
-    let mut bytes = Vec::with_capacity(len as usize);
-    file.take(RECORD_FILE_MAX + 1).read_to_end(&mut bytes)?;
-    if bytes.len() as u64 > RECORD_FILE_MAX {
-        return Err(too_big());
-    }
-    Ok(bytes)
+    crate::fsx::read_capped(crate::fsx::open_plain(path)?, path, RECORD_FILE_MAX)
 }
 
 /// What `park` did with one run.
@@ -506,18 +483,10 @@ const UNPARK_MAX: u64 = 4 << 30;
 /// sweep's dataset file where that exists already, and of a size that can be copied.
 fn check_parked(run: &PlannedRun, src: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
     let state = state_in(&src.join("checkpoint")).ok_or("its checkpoint has no readable state")?;
-    let agent = run.cfg.agent.name();
-    if state.agent != agent {
-        return Err(format!(
-            "its checkpoint is of a {} agent, the run trains {agent}",
-            state.agent
-        ));
-    }
-    if state.step > run.updates {
-        return Err(format!(
-            "its checkpoint says {} updates are done, past the run's {}",
-            state.step, run.updates
-        ));
+    if state.config_sha256.is_none() || state.dataset_sha256.is_none() {
+        return Err(
+            "its checkpoint does not record the config.toml and dataset it was written for".into(),
+        );
     }
     let config = files
         .iter()
@@ -534,21 +503,24 @@ fn check_parked(run: &PlannedRun, src: &Path, files: &[(String, Vec<u8>)]) -> Re
             "its config.toml names its dataset in a way that is not `dataset = \"...\"`".into(),
         );
     }
-    if state.config_sha256.as_deref() != Some(&*crate::train::config_text_digest(&text)) {
-        return Err("its checkpoint was written for another config.toml (SHA-256 differs)".into());
-    }
     // On a fresh machine the records are synchronised before the datasets are collected; the
     // resume checks the dataset then, and no run folder here has trained on one yet.
-    let dataset = run.cfg.dataset.as_path();
-    if dataset.exists() {
-        let (sha, _) = crate::fsx::sha256_file(dataset)
-            .map_err(|e| format!("reading the dataset {}: {e}", dataset.display()))?;
-        if state.dataset_sha256.as_deref() != Some(&*sha) {
-            return Err(format!(
-                "its checkpoint was written for another dataset than {} (SHA-256 {sha})",
-                dataset.display()
-            ));
-        }
+    let path = run.cfg.dataset.as_path();
+    let dataset = if path.exists() {
+        let (sha, _) = crate::fsx::sha256_file(path)
+            .map_err(|e| format!("reading the dataset {}: {e}", path.display()))?;
+        Some((path, sha))
+    } else {
+        None
+    };
+    let identity = crate::train::RunIdentity {
+        agent: run.cfg.agent.name(),
+        total: run.updates,
+        config_sha256: crate::train::config_text_digest(&text),
+        dataset,
+    };
+    if let Some(why) = state.mismatch(&identity) {
+        return Err(why);
     }
     let bytes = tree_bytes(&src.join("checkpoint"), 0).map_err(|e| e.to_string())?;
     if bytes > UNPARK_MAX {

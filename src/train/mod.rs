@@ -126,20 +126,61 @@ pub(crate) fn config_text_digest(text: &str) -> String {
     crate::fsx::sha256_bytes(kept.as_bytes())
 }
 
-/// What a checkpoint must match to be the run's: its agent, its total, its config.toml and its
+/// What a checkpoint must match to be a run's: its agent, its total, its config.toml and its
 /// dataset.
-struct RunIdentity<'a> {
-    cfg: &'a TrainConfig,
-    total: u64,
-    config_sha256: String,
-    dataset_sha256: &'a str,
+pub(crate) struct RunIdentity<'a> {
+    pub(crate) agent: &'a str,
+    pub(crate) total: u64,
+    /// [`config_text_digest`] of the run's config.toml.
+    pub(crate) config_sha256: String,
+    /// The dataset and its SHA-256; `None` where the dataset is not there yet to be read (a
+    /// parked record brought back before the sweep collects its data).
+    pub(crate) dataset: Option<(&'a Path, String)>,
+}
+
+impl CheckpointState {
+    /// Why this checkpoint is not the run's, if it is not: another agent wrote it, it is past
+    /// the run's total, or it was written for another config.toml or dataset. A digest the
+    /// checkpoint does not record (one written before digests were) is not compared.
+    pub(crate) fn mismatch(&self, run: &RunIdentity<'_>) -> Option<String> {
+        if self.agent != run.agent {
+            return Some(format!(
+                "the checkpoint was written by a {} agent, and the run trains {}",
+                self.agent, run.agent
+            ));
+        }
+        if self.step > run.total {
+            return Some(format!(
+                "the checkpoint says {} updates are done, past the run's {}",
+                self.step, run.total
+            ));
+        }
+        if self
+            .config_sha256
+            .as_ref()
+            .is_some_and(|want| *want != run.config_sha256)
+        {
+            return Some(
+                "config.toml has changed since the checkpoint was written (its SHA-256 differs)"
+                    .into(),
+            );
+        }
+        if let (Some(want), Some((path, sha))) = (&self.dataset_sha256, &run.dataset) {
+            if want != sha {
+                return Some(format!(
+                    "the dataset {} is not the file the run trained on (SHA-256 {sha}, the checkpoint's {want})",
+                    path.display()
+                ));
+            }
+        }
+        None
+    }
 }
 
 impl RunDir {
     /// The checkpoint's completed-update count, after checking that the checkpoint belongs to
-    /// this run (`None`: the run has no checkpoint yet). A checkpoint folder without a state, of
-    /// another agent, past the run's total, or written for another configuration or dataset is
-    /// refused with what differs.
+    /// this run (`None`: the run has no checkpoint yet). A checkpoint folder without a state, or
+    /// one that is not the run's ([`CheckpointState::mismatch`]), is refused with what differs.
     fn checked_checkpoint_step(&self, run: &RunIdentity<'_>) -> Result<Option<u64>, TrainError> {
         let path = self.checkpoint_state();
         let refuse = |why: String| {
@@ -155,35 +196,10 @@ impl RunDir {
             return Ok(None);
         }
         let state = self.read_checkpoint_state()?;
-        let agent = run.cfg.agent.name();
-        if state.agent != agent {
-            return Err(refuse(format!(
-                "it was written by a {} agent, and config.toml trains {agent}",
-                state.agent
-            )));
+        match state.mismatch(run) {
+            Some(why) => Err(refuse(why)),
+            None => Ok(Some(state.step)),
         }
-        if state.step > run.total {
-            return Err(refuse(format!(
-                "it says {} updates are done, past the run's {}",
-                state.step, run.total
-            )));
-        }
-        if let Some(want) = &state.config_sha256 {
-            if *want != run.config_sha256 {
-                return Err(refuse(
-                    "config.toml has changed since it was written (its SHA-256 differs)".into(),
-                ));
-            }
-        }
-        if let Some(want) = &state.dataset_sha256 {
-            if want != run.dataset_sha256 {
-                return Err(refuse(format!(
-                    "the dataset {} is not the file the run trained on (SHA-256 {}, the checkpoint's {want})",
-                    run.cfg.dataset.display(), run.dataset_sha256
-                )));
-            }
-        }
-        Ok(Some(state.step))
     }
 
     fn read_checkpoint_state(&self) -> Result<CheckpointState, TrainError> {
@@ -218,17 +234,24 @@ impl RunDir {
     /// Reads the resolved configuration of an existing run.
     pub fn read_config(&self) -> Result<TrainConfig, TrainError> {
         let path = self.config();
-        let text = fs::read_to_string(&path).map_err(|e| TrainError::Resume {
+        let refuse = |why: String| TrainError::Resume {
             path: path.clone(),
-            why: match e.kind() {
-                std::io::ErrorKind::NotFound => format!(
-                    "not a run folder (no config.toml; `tempdata train --out {}` makes one)",
-                    self.0.display()
-                ),
-                std::io::ErrorKind::InvalidData => "config.toml is not UTF-8 text".into(),
-                _ => format!("config.toml cannot be read: {e}"),
-            },
-        })?;
+            why,
+        };
+        // Capped: a report reads the config.toml of run folders others give us.
+        let bytes = fs::File::open(&path)
+            .and_then(|file| fsx::read_capped(file, &path, fsx::SMALL_FILE_MAX))
+            .map_err(|e| {
+                refuse(match e.kind() {
+                    std::io::ErrorKind::NotFound => format!(
+                        "not a run folder (no config.toml; `tempdata train --out {}` makes one)",
+                        self.0.display()
+                    ),
+                    _ => format!("config.toml cannot be read: {e}"),
+                })
+            })?;
+        let text =
+            String::from_utf8(bytes).map_err(|_| refuse("config.toml is not UTF-8 text".into()))?;
         toml::from_str(&text).map_err(|e| TrainError::Resume {
             path,
             why: format!("config.toml does not parse: {e}"),
@@ -362,10 +385,10 @@ pub fn train(
         run.start_fresh(&toml::to_string(cfg).map_err(|e| TrainError::Config(e.to_string()))?)?;
     }
     let identity = RunIdentity {
-        cfg,
+        agent: cfg.agent.name(),
         total,
         config_sha256: config_digest(run)?,
-        dataset_sha256: &dataset_sha256,
+        dataset: Some((&cfg.dataset, dataset_sha256)),
     };
 
     let mut start = 0;
@@ -536,10 +559,10 @@ pub fn load_run(
     let (cfg, mut agent, data) = load_run_untrained(run, device)?;
     let dataset_sha256 = dataset_digest(&cfg)?;
     let identity = RunIdentity {
-        cfg: &cfg,
+        agent: cfg.agent.name(),
         total: agent.total_steps(),
         config_sha256: config_digest(run)?,
-        dataset_sha256: &dataset_sha256,
+        dataset: Some((&cfg.dataset, dataset_sha256)),
     };
     let step = run
         .checked_checkpoint_step(&identity)?
@@ -582,9 +605,9 @@ fn save_checkpoint(
         })?;
         let state = CheckpointState {
             step,
-            agent: identity.cfg.agent.name().into(),
+            agent: identity.agent.into(),
             config_sha256: Some(identity.config_sha256.clone()),
-            dataset_sha256: Some(identity.dataset_sha256.to_string()),
+            dataset_sha256: identity.dataset.as_ref().map(|(_, sha)| sha.clone()),
         };
         fs::write(
             tmp.join("state.json"),
