@@ -225,9 +225,9 @@ pub fn plot_runs_styled(
     let cols = metrics.len().min(3);
     let rows = metrics.len().div_ceil(cols);
     // Wide enough for the figure's title over a single panel.
-    let (title, _) = figure_title(style, runs.len());
+    let heading = figure_title(style, runs.len());
     let size = (
-        (420 * cols as u32).max(720).max(title_width(&title)),
+        (420 * cols as u32).max(720).max(title_width(&heading.0)),
         320 * rows as u32 + TITLE_BAND_PX,
     );
     if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -236,8 +236,8 @@ pub fn plot_runs_styled(
     write_png_and_svg(
         stem,
         size,
-        |root| draw_panels(root, runs, metrics, rows, cols, style),
-        |root| draw_panels(root, runs, metrics, rows, cols, style),
+        |root| draw_panels(root, runs, metrics, (rows, cols), style, &heading),
+        |root| draw_panels(root, runs, metrics, (rows, cols), style, &heading),
     )
 }
 
@@ -304,32 +304,48 @@ fn colour_order<'a>(runs: &'a [RunCurves], order: &'a [String]) -> Vec<&'a str> 
     labels
 }
 
+/// An update count as a tick label: whole thousands as "150k", so that six-digit budgets stay
+/// short; anything else as it is.
+fn update_label(update: &u64) -> String {
+    match update {
+        0 => "0".to_string(),
+        u if u % 1000 == 0 => format!("{}k", u / 1000),
+        u => u.to_string(),
+    }
+}
+
 fn draw_panels<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     runs: &[RunCurves],
     metrics: &[String],
-    rows: usize,
-    cols: usize,
+    (rows, cols): (usize, usize),
     style: &CurveStyle,
+    (title, note): &(String, String),
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let seeds: usize = runs.len();
     let labels = colour_order(runs, &style.order);
-    let (title, note) = figure_title(style, seeds);
     // Two centred lines, the explanation under the subject, so that neither is wider than the
     // figure (`plot_runs_styled` sizes it for the title).
     let (width, _) = root.dim_in_pixel();
     let centre = |size: u32| {
         TextStyle::from(("sans-serif", size).into_font()).pos(Pos::new(HPos::Center, VPos::Top))
     };
-    root.draw(&Text::new(title, (width as i32 / 2, 6), centre(TITLE_PX)))
-        .map_err(e)?;
-    root.draw(&Text::new(note, (width as i32 / 2, 32), centre(14)))
-        .map_err(e)?;
+    root.draw(&Text::new(
+        title.as_str(),
+        (width as i32 / 2, 6),
+        centre(TITLE_PX),
+    ))
+    .map_err(e)?;
+    root.draw(&Text::new(
+        note.as_str(),
+        (width as i32 / 2, 32),
+        centre(14),
+    ))
+    .map_err(e)?;
     let (_, root) = root.split_vertically(TITLE_BAND_PX);
     for (panel, metric) in root.split_evenly((rows, cols)).iter().zip(metrics) {
         let mut bands = bands(runs, metric);
@@ -354,6 +370,8 @@ where
         let mut chart = ChartBuilder::on(panel)
             .caption(metric, ("sans-serif", 16))
             .margin(8)
+            // Room for the last update label, which centres on the axis' right end.
+            .margin_right(28)
             .x_label_area_size(36)
             .y_label_area_size(56)
             .build_cartesian_2d(0u64..x_max, (y_lo - pad)..(y_hi + pad))
@@ -364,6 +382,7 @@ where
             .light_line_style(TRANSPARENT)
             .y_desc(metric.rsplit('/').next().unwrap_or(metric))
             .x_labels(5)
+            .x_label_formatter(&update_label)
             .y_labels(5)
             .draw()
             .map_err(e)?;
@@ -465,6 +484,49 @@ mod tests {
         assert_eq!(b[1].points, vec![(0, 0.1, 0.1, 0.1)]);
     }
 
+    #[test]
+    fn update_labels_count_whole_thousands() {
+        let labels: Vec<String> = [0, 50_000, 150_000, 2_500, 1_000_000]
+            .iter()
+            .map(update_label)
+            .collect();
+        assert_eq!(labels, ["0", "50k", "150k", "2500", "1000k"]);
+    }
+
+    /// Reads a PNG the figure code wrote: width, height and a test for dark ink at (x, y).
+    fn inked_png(path: &Path) -> (usize, usize, impl Fn(usize, usize) -> bool) {
+        let decoder = png::Decoder::new(std::io::BufReader::new(fs::File::open(path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        let (w, h) = (info.width as usize, info.height as usize);
+        let channels = info.color_type.samples();
+        (w, h, move |x: usize, y: usize| {
+            let at = (y * w + x) * channels;
+            buf[at..at + 3].iter().any(|&v| v < 128)
+        })
+    }
+
+    /// The axis' last label sits under its right end; it once ran off the figure ("15000" of
+    /// a 150000-update run).
+    #[test]
+    fn the_last_update_label_stays_inside_the_figure() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = [run("gcbc", 0, &[(25_000, 0.1), (150_000, 0.5)])];
+        let metric = ["eval/success_rate".to_string()];
+        plot_runs(&runs, &metric, &dir.path().join("c")).unwrap();
+        let (w, h, dark) = inked_png(&dir.path().join("c.png"));
+        let edge: Vec<(usize, usize)> = (w - 6..w)
+            .flat_map(|x| (0..h).map(move |y| (x, y)))
+            .filter(|&(x, y)| dark(x, y))
+            .collect();
+        assert!(
+            edge.is_empty(),
+            "ink within 6 px of the right edge at {:?}",
+            &edge[..edge.len().min(5)]
+        );
+    }
+
     /// A long task name widens the figure instead of running its title off both edges.
     #[test]
     fn a_long_title_stays_inside_the_figure() {
@@ -476,18 +538,8 @@ mod tests {
         };
         let metric = ["eval/success_rate".to_string()];
         plot_runs_styled(&runs, &metric, &dir.path().join("c"), &style).unwrap();
-        let decoder = png::Decoder::new(std::io::BufReader::new(
-            fs::File::open(dir.path().join("c.png")).unwrap(),
-        ));
-        let mut reader = decoder.read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        let (w, channels) = (info.width as usize, info.color_type.samples());
+        let (w, _, dark) = inked_png(&dir.path().join("c.png"));
         assert!(w > 720, "the figure was not widened for its title ({w} px)");
-        let dark = |x: usize, y: usize| {
-            let at = (y * w + x) * channels;
-            buf[at..at + 3].iter().any(|&v| v < 128)
-        };
         let band = 0..TITLE_BAND_PX as usize;
         let inked: Vec<usize> = (0..w)
             .filter(|&x| band.clone().any(|y| dark(x, y)))
