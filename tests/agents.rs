@@ -484,3 +484,62 @@ fn goal_dims_hides_the_goal_velocity_from_the_flat_agents() {
         "{err}"
     );
 }
+
+/// Test-time planning drives the skill policy of TempDATA and HILP: with no refinement it is
+/// the plain policy (the waypoint is the goal), with refinements it aims elsewhere, and an
+/// agent without a skill policy is refused by name.
+#[test]
+fn planning_steers_the_skill_policy_and_only_it() {
+    use tempdata::eval::plan::{agent_policy, PlanSettings, Planner};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let obs = Matrix::new(2, 4, vec![1.0, 2.0, 0.1, -0.1, 3.0, 3.0, 0.0, 0.0]);
+    let goals = Matrix::new(2, 4, vec![3.0, 1.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0]);
+    for kind in [AgentKind::Tempdata, AgentKind::Hilp] {
+        let cfg = tiny(kind, &data);
+        let agent = run(&dir.path().join(kind.name()), &cfg, false, None);
+        let loaded = loaded_dataset(&data);
+        let three = Planner::for_agent(agent.as_ref(), &loaded, PlanSettings::hilp(3), 7).unwrap();
+        let mut planned = agent_policy(agent.as_ref(), Some(&three)).unwrap();
+        let aimed = planned(&obs, &goals).unwrap();
+        assert!(aimed.data.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+        let plain = agent.act(&obs, &goals).unwrap();
+        assert_ne!(aimed, plain, "{}: planning changed no action", kind.name());
+        // The same candidates with no refinement: the goal itself is the waypoint.
+        let skills = agent.skill_policy().unwrap();
+        let mut candidates = Matrix::with_cols(cfg.hilp.skill_dim);
+        candidates.push_row(skills.embed(&obs).unwrap().row(0));
+        let none = Planner::new(
+            PlanSettings {
+                recursions: 0,
+                ..PlanSettings::hilp(1)
+            },
+            candidates,
+        );
+        let direct = agent_policy(agent.as_ref(), Some(&none)).unwrap()(&obs, &goals).unwrap();
+        for (a, b) in direct.data.iter().zip(&plain.data) {
+            assert!(
+                (a - b).abs() < 1e-5,
+                "{}: {direct:?} against {plain:?}",
+                kind.name()
+            );
+        }
+        // The same seed draws the same candidates.
+        let again = Planner::for_agent(agent.as_ref(), &loaded, PlanSettings::hilp(3), 7).unwrap();
+        assert_eq!(
+            agent_policy(agent.as_ref(), Some(&again)).unwrap()(&obs, &goals).unwrap(),
+            aimed
+        );
+    }
+    let cfg = tiny(AgentKind::Gciql, &data);
+    let gciql = run(&dir.path().join("gciql"), &cfg, false, None);
+    let refused = Planner::for_agent(
+        gciql.as_ref(),
+        &loaded_dataset(&data),
+        PlanSettings::hilp(3),
+        7,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(refused.contains("skill policy"), "{refused}");
+}

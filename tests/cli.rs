@@ -315,6 +315,35 @@ fn eval_along_the_shortest_path_reports_success_against_path_length() {
         serde_json::from_slice(&std::fs::read(run.join("path-eval.json")).unwrap()).unwrap();
     assert_eq!(saved, path);
     assert_eq!(std::fs::read(run.join("eval.json")).unwrap(), eval_before);
+    // On a sweep's run (a committed record's manifest, its evaluation 6 goals of 50 episodes
+    // of seed 4242) the held-out path evaluation stays; only the sweep's own settings replace it.
+    let record = "docs/results/antmaze/runs/antmaze-umaze-diverse/gcbc/quick/seed-61/manifest.json";
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(record).unwrap()).unwrap();
+    manifest["eval"]["seed"] = serde_json::json!(4242);
+    std::fs::write(run.join("manifest.json"), manifest.to_string()).unwrap();
+    let path_before = std::fs::read(run.join("path-eval.json")).unwrap();
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        rs,
+        "--along-path",
+        "2",
+        "--episodes",
+        "2",
+        "--seed",
+        "6",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not saved: path-eval.json keeps the sweep's held-out evaluation (6 goals, 50 episodes, seed 4242)"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read(run.join("path-eval.json")).unwrap(),
+        path_before
+    );
 
     let pm = dir.path().join("pm.hdf5");
     let pr = dir.path().join("pm-run");
@@ -361,6 +390,133 @@ fn eval_along_the_shortest_path_reports_success_against_path_length() {
         Some(2),
         "--goal and --along-path exclude each other"
     );
+}
+
+/// `eval --plan` steers a skill policy by test-time planning, leaves the run's results alone,
+/// and is refused by name for an agent without a skill policy.
+#[test]
+fn eval_plan_steers_a_skill_policy_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let pm = dir.path().join("pm.hdf5");
+    let pm = pm.to_str().unwrap();
+    let o = tempdata(&[
+        "collect",
+        "--env",
+        "pointmaze-umaze",
+        "--steps",
+        "2000",
+        "--out",
+        pm,
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let train = |agent: &str| {
+        let run = dir.path().join(agent);
+        let o = tempdata(&[
+            "train",
+            "--env",
+            "pointmaze-umaze",
+            "--dataset",
+            pm,
+            "--agent",
+            agent,
+            "--preset",
+            "quick",
+            "--set",
+            "steps=20",
+            "--set",
+            "eval_episodes=2",
+            "--set",
+            "tempdata.repr_steps=10",
+            "--set",
+            "tempdata.model_steps=5",
+            "--out",
+            run.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{agent}: {}", stderr(&o));
+        run
+    };
+    for agent in ["hilp", "tempdata"] {
+        let run = train(agent);
+        let rs = run.to_str().unwrap();
+        let before = std::fs::read(run.join("eval.json")).unwrap();
+        let eval = |extra: &[&str]| {
+            let mut args = vec![
+                "eval",
+                "--run",
+                rs,
+                "--episodes",
+                "3",
+                "--seed",
+                "4",
+                "--json",
+            ];
+            args.extend_from_slice(extra);
+            let o = tempdata(&args);
+            assert!(o.status.success(), "{agent} {extra:?}: {}", stderr(&o));
+            serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+        };
+        let planned = eval(&[
+            "--plan",
+            "2",
+            "--plan-states",
+            "300",
+            "--plan-neighbours",
+            "5",
+        ]);
+        assert_eq!(planned["episodes"], 3);
+        let rate = planned["success_rate"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&rate), "{planned}");
+        assert_eq!(
+            eval(&[
+                "--plan",
+                "2",
+                "--plan-states",
+                "300",
+                "--plan-neighbours",
+                "5"
+            ]),
+            planned
+        );
+        assert_eq!(
+            std::fs::read(run.join("eval.json")).unwrap(),
+            before,
+            "{agent}"
+        );
+        // The plain policy on the same episodes (this one may replace eval.json).
+        assert_ne!(
+            planned["final_distances"],
+            eval(&[])["final_distances"],
+            "{agent}: the plan changed no episode"
+        );
+    }
+    let gcbc = train("gcbc");
+    let o = tempdata(&["eval", "--run", gcbc.to_str().unwrap(), "--plan", "3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("gcbc agent has none"), "{}", stderr(&o));
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        gcbc.to_str().unwrap(),
+        "--plan-states",
+        "10",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "--plan-states needs --plan");
+    let hilp = dir.path().join("hilp");
+    let o = tempdata(&[
+        "eval",
+        "--run",
+        hilp.to_str().unwrap(),
+        "--plan",
+        "3",
+        "--plan-neighbours",
+        "400",
+        "--plan-states",
+        "300",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("neighbours"), "{}", stderr(&o));
 }
 
 /// `eval --untrained` evaluates the run's agent as its training started: the same episodes

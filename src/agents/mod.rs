@@ -65,6 +65,12 @@ pub trait Agent: Send {
         Ok(None)
     }
 
+    /// The skill policy of an agent that acts along directions in phi's space (TempDATA's skill
+    /// policy, HILP), which test-time planning steers; `None` for the others.
+    fn skill_policy(&self) -> Option<SkillPolicy<'_>> {
+        None
+    }
+
     /// Writes weights, optimiser state and any buffers into `dir`.
     fn save(&self, dir: &Path) -> candle_core::Result<()>;
 
@@ -73,6 +79,38 @@ pub trait Agent: Send {
 
     /// Number of trainable parameters.
     fn num_params(&self) -> usize;
+}
+
+/// A policy conditioned on skills, unit directions in the space of phi (phi member 0, the one
+/// the reference's evaluation steers by): the part of TempDATA and HILP that test-time planning
+/// drives (`eval::plan`).
+pub struct SkillPolicy<'a> {
+    nets: &'a tempdata::networks::Networks,
+    device: &'a Device,
+}
+
+impl SkillPolicy<'_> {
+    /// Whether the networks read images (then planning would embed renders, not states).
+    pub fn reads_pixels(&self) -> bool {
+        self.nets.pixels()
+    }
+
+    /// phi(s) of each observation.
+    ///
+    /// # Shapes
+    /// `obs: (batch, obs_dim)` → `(batch, skill_dim)`.
+    pub fn embed(&self, obs: &Matrix) -> candle_core::Result<Matrix> {
+        to_matrix(&self.nets.phi_frozen(0, &to_tensor(obs, self.device)?)?)
+    }
+
+    /// Deterministic actions along `skills`, clipped to [−1, 1].
+    ///
+    /// # Shapes
+    /// `obs: (batch, obs_dim)`, `skills: (batch, skill_dim)` → `(batch, act_dim)`.
+    pub fn act_along(&self, obs: &Matrix, skills: &Matrix) -> candle_core::Result<Matrix> {
+        let s = to_tensor(obs, self.device)?;
+        to_matrix(&self.nets.act_along(&s, &to_tensor(skills, self.device)?)?)
+    }
 }
 
 /// Builds the agent that `cfg.agent` names.

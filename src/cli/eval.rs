@@ -8,6 +8,7 @@ use clap::Args;
 use tempdata::data::Matrix;
 use tempdata::envs::kitchen::Element;
 use tempdata::envs::{self, EnvFactory};
+use tempdata::eval::plan::{PlanSettings, Planner};
 use tempdata::eval::EvalOptions;
 use tempdata::render;
 use tempdata::train::{self, RunDir};
@@ -46,9 +47,22 @@ pub struct EvalArgs {
     element: Option<Element>,
     /// Mazes: evaluate at K goals spaced along the maze's shortest path, from the start cell to
     /// the benchmark goal (the last one), and report success against path length. Saved as the
-    /// run's path-eval.json, never as eval.json.
+    /// run's path-eval.json (never as eval.json), except on a sweep's run, whose own held-out
+    /// path evaluation only its sweep's goals, episodes and seed replace.
     #[arg(long, value_name = "K", conflicts_with_all = ["goal", "element", "video"])]
     along_path: Option<usize>,
+    /// Steer the skill policy (TempDATA's, HILP's) by test-time planning as HILP-Plan does: N
+    /// midpoint refinements toward the state, through dataset states (`--plan 3` is HILP's
+    /// setting). An evaluation option, not the method: nothing is written to the run's
+    /// eval.json or path-eval.json.
+    #[arg(long, value_name = "N")]
+    plan: Option<usize>,
+    /// With --plan: dataset states drawn (with the evaluation seed) as candidate waypoints.
+    #[arg(long, value_name = "N", default_value_t = 50_000, requires = "plan")]
+    plan_states: usize,
+    /// With --plan: candidates averaged into each waypoint.
+    #[arg(long, value_name = "N", default_value_t = 50, requires = "plan")]
+    plan_neighbours: usize,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -81,6 +95,35 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         train::load_run(&run, &Device::Cpu)?
     };
     let factory = EnvFactory::new(&cfg.env)?;
+    let planner = match args.plan {
+        None => None,
+        Some(recursions) => {
+            if agent.skill_policy().is_none() {
+                return Err(UsageError(format!(
+                    "--plan steers a skill policy (TempDATA with its skill policy, HILP); this run's {} agent has none",
+                    cfg.agent.name()
+                ))
+                .into());
+            }
+            let settings = PlanSettings {
+                recursions,
+                states: args.plan_states,
+                neighbours: args.plan_neighbours,
+            };
+            let planner = Planner::for_agent(agent.as_ref(), &data.dataset, settings, args.seed)?;
+            Some(planner)
+        }
+    };
+    let planned = match &planner {
+        None => String::new(),
+        Some(p) => {
+            let s = p.settings();
+            format!(
+                ", planning {} recursions over {} states, {} neighbours",
+                s.recursions, s.states, s.neighbours
+            )
+        }
+    };
     if let Some(t) = args.task {
         envs::check_task(&factory.spec().name, t, factory.task_count())?;
         if args.element.is_some() {
@@ -93,6 +136,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(k) = args.along_path {
         let path = train::along_path::evaluate(
             agent.as_ref(),
+            planner.as_ref(),
             &factory,
             &data.reference,
             k,
@@ -100,14 +144,29 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             args.seed,
         )?;
         let text = serde_json::to_string_pretty(&path)?;
-        if !args.untrained {
-            tempdata::fsx::write_bytes(&run.0.join("path-eval.json"), text.as_bytes())?;
+        // A sweep run's path-eval.json is part of its held-out result, as eval.json is.
+        let sweeps = tempdata::sweep::manifest::read(&run.0.join("manifest.json"))
+            .map(|m| m.eval)
+            .filter(|e| e.along_path.is_some());
+        match sweeps {
+            _ if args.untrained || planner.is_some() => {}
+            Some(e)
+                if (e.episodes, e.seed, e.along_path) != (args.episodes, args.seed, Some(k)) =>
+            {
+                eprintln!(
+                    "not saved: path-eval.json keeps the sweep's held-out evaluation ({} goals, {} episodes, seed {})",
+                    e.along_path.unwrap_or(0),
+                    e.episodes,
+                    e.seed
+                )
+            }
+            _ => tempdata::fsx::write_bytes(&run.0.join("path-eval.json"), text.as_bytes())?,
         }
         if args.json {
             println!("{text}");
         } else {
             println!(
-                "{} ({} after {step} updates), {} episodes of seed {} per goal, along the shortest path:",
+                "{} ({} after {step} updates{planned}), {} episodes of seed {} per goal, along the shortest path:",
                 cfg.env,
                 cfg.agent.name(),
                 args.episodes,
@@ -148,9 +207,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ..EvalOptions::new(args.episodes, args.seed)
     };
     let (summary, recordings) = match args.element {
-        None => {
-            train::evaluate_agent_recorded(agent.as_ref(), &factory, &data.reference, &options)?
-        }
+        None => train::evaluate_agent_planned(
+            agent.as_ref(),
+            planner.as_ref(),
+            &factory,
+            &data.reference,
+            &options,
+        )?,
         Some(element) => {
             if !factory.spec().name.contains("kitchen") {
                 return Err(UsageError(format!(
@@ -162,9 +225,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             let state_goal = element.alone_goal(Some(&data.reference));
             // On the pixel benchmark the goal is that state rendered.
             let goal = factory.make()?.view_of(&state_goal)?;
+            let mut act = tempdata::eval::plan::agent_policy(agent.as_ref(), planner.as_ref())?;
             let mut policy = |obs: &Matrix, _: &Matrix| {
                 let goals = Matrix::new(obs.rows, goal.len(), goal.repeat(obs.rows));
-                agent.act(obs, &goals).map_err(|e| e.to_string())
+                act(obs, &goals)
             };
             tempdata::eval::evaluate_recorded(
                 &factory,
@@ -178,7 +242,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
     };
     let text = serde_json::to_string_pretty(&summary)?;
-    if args.goal.is_none() && args.element.is_none() && args.task.is_none() && !args.untrained {
+    let saved_as_held = args.goal.is_none()
+        && args.element.is_none()
+        && args.task.is_none()
+        && !args.untrained
+        && planner.is_none();
+    if saved_as_held {
         // A sweep run's eval.json is its held-out result, which reports read: only the sweep's
         // own evaluation plan may replace it.
         let held = std::fs::read_to_string(run.eval())
@@ -213,7 +282,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             format!("after {step} updates")
         };
         println!(
-            "{} ({} {when}): {}",
+            "{} ({} {when}{planned}): {}",
             cfg.env,
             cfg.agent.name(),
             summary.headline()

@@ -3,6 +3,7 @@
 //! parallel on all cores. Each episode has its own seed, so results do not depend on threads.
 
 pub mod distances;
+pub mod plan;
 pub mod probe;
 
 use rand::Rng as _;

@@ -307,6 +307,7 @@ fn train_and_evaluate(
     if let Some(goals) = plan.eval.along_path {
         let path = train::along_path::evaluate(
             agent.as_ref(),
+            None,
             &factory,
             &data.reference,
             goals,

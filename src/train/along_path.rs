@@ -4,9 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{evaluate_agent_recorded, TrainError};
+use super::{evaluate_agent_planned, TrainError};
 use crate::agents::Agent;
 use crate::envs::EnvFactory;
+use crate::eval::plan::Planner;
 use crate::eval::EvalOptions;
 
 /// The evaluations along one maze's shortest path (a run's `path-eval.json`).
@@ -41,9 +42,10 @@ pub const MAX_GOALS: usize = 64;
 /// Evaluates `agent` at `goals` goals spaced evenly along the shortest path from the maze's
 /// start cell to the cell of its goal, `episodes` episodes of `seed` each. The last is the
 /// benchmark goal itself, drawn as the benchmark draws it, so that point repeats the run's plain
-/// evaluation.
+/// evaluation. With `plan`, a skill policy is steered by test-time planning (`eval::plan`).
 pub fn evaluate(
     agent: &dyn Agent,
+    plan: Option<&Planner>,
     factory: &EnvFactory,
     reference: &[f32],
     goals: usize,
@@ -90,7 +92,7 @@ pub fn evaluate(
             task,
             ..EvalOptions::new(episodes, seed)
         };
-        let (s, _) = evaluate_agent_recorded(agent, factory, reference, &options)?;
+        let (s, _) = evaluate_agent_planned(agent, plan, factory, reference, &options)?;
         points.push(PathPoint {
             cells_from_start: at,
             cell: [cell.0, cell.1],

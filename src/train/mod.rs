@@ -23,7 +23,7 @@ use candle_core::Device;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::{self, Agent, Metrics, TrainConfig};
-use crate::data::{D4rlFile, DataError, Dataset, Matrix, ReadParts};
+use crate::data::{D4rlFile, DataError, Dataset, ReadParts};
 use crate::envs::{EnvError, EnvFactory};
 use crate::eval::{self, EvalError, EvalSummary};
 use crate::fsx;
@@ -326,10 +326,22 @@ pub fn evaluate_agent_recorded(
     reference: &[f32],
     options: &eval::EvalOptions,
 ) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
-    let mut policy = |o: &Matrix, g: &Matrix| agent.act(o, g).map_err(|e| e.to_string());
+    evaluate_agent_planned(agent, None, factory, reference, options)
+}
+
+/// [`evaluate_agent_recorded`], the skill policy steered by test-time planning where `plan` is
+/// given (`eval::plan`).
+pub fn evaluate_agent_planned(
+    agent: &dyn Agent,
+    plan: Option<&eval::plan::Planner>,
+    factory: &EnvFactory,
+    reference: &[f32],
+    options: &eval::EvalOptions,
+) -> Result<(EvalSummary, Vec<eval::Recording>), TrainError> {
+    let mut policy = eval::plan::agent_policy(agent, plan)?;
     Ok(eval::evaluate_recorded(
         factory,
-        &mut policy,
+        &mut *policy,
         Some(reference),
         options,
     )?)

@@ -149,6 +149,13 @@ impl Agent for Hilp {
         Ok(Some(d.to_vec1::<f32>()?))
     }
 
+    fn skill_policy(&self) -> Option<super::SkillPolicy<'_>> {
+        Some(super::SkillPolicy {
+            nets: &self.nets,
+            device: &self.device,
+        })
+    }
+
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
         self.params.save(dir)
     }

@@ -710,6 +710,14 @@ impl Agent for TempData {
         Ok(Some(self.nets.latent_distance(&s, &g)?.to_vec1::<f32>()?))
     }
 
+    fn skill_policy(&self) -> Option<super::SkillPolicy<'_>> {
+        // With `policy = "gciql"` the actions come from a goal-conditioned actor, not skills.
+        self.goal_policy.is_none().then_some(super::SkillPolicy {
+            nets: &self.nets,
+            device: &self.device,
+        })
+    }
+
     fn save(&self, dir: &Path) -> candle_core::Result<()> {
         super::save_weights(dir, &self.store, &self.target)?;
         match &self.opts {

@@ -282,8 +282,16 @@ impl Networks {
         // The reference divides without an epsilon; a floor keeps s == g from producing NaN.
         let norm = diff.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.maximum(1e-6)?;
         let w = diff.broadcast_div(&norm)?;
+        self.act_along(s, &w)
+    }
+
+    /// The actor's deterministic action along skills `z`, clipped to [−1, 1].
+    ///
+    /// # Shapes
+    /// `s: (batch, obs)`, `z: (batch, skill_dim)` → `(batch, act_dim)`.
+    pub fn act_along(&self, s: &Tensor, z: &Tensor) -> candle_core::Result<Tensor> {
         self.actor
-            .mean_frozen(&self.actor_input(s, &w)?)?
+            .mean_frozen(&self.actor_input(s, z)?)?
             .clamp(-1.0, 1.0)
     }
 
